@@ -15,7 +15,7 @@ import argparse
 import statistics
 import time
 
-from swarm.algorithm import registered
+from swarm.algorithms import registered
 from tools.runner import RunSpec, run_once
 
 

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from scenarios.model import Scenario, Uav, Vehicle
-from swarm.world import AgentSpec, Kind, PointSpec, WorldSetup
+from swarm.agent.views import Kind
+from swarm.world import AgentSpec, PointSpec, WorldSetup
 
 _KIND = {"uav": Kind.UAV, "worker": Kind.WORKER, "vehicle": Kind.VEHICLE}
 

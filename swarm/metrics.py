@@ -9,7 +9,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.actions import Action
+from swarm.agent.actions import Action
 
 
 def circle_intersection_area(d: NDArray[np.float64], r1: NDArray[np.float64],

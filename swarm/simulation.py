@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from swarm.actions import Action
-from swarm.host import HostCounters
+from swarm.agent.actions import Action
+from swarm.agent.views import Kind
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
-from swarm.runtime import EpochOutcome, OnAir, Runtime
-from swarm.world import Kind, World, WorldSetup
+from swarm.runtime.base import EpochOutcome, OnAir, Runtime
+from swarm.runtime.host import HostCounters
+from swarm.world import World, WorldSetup
 
 
 @dataclass(frozen=True)

@@ -15,13 +15,16 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from scenarios.convert import world_setup
-from swarm.actions import Action
-from swarm.algorithm import Algorithm, Received, Step, get_algorithm, make_params
-from swarm.host import Commit
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Algorithm, Received, Step
+from swarm.agent.registry import make_params
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.algorithms import get_algorithm
 from swarm.radio import RadioConfig
-from swarm.runtime import EpochOutcome, MemoryRuntime, OnAir
+from swarm.runtime.base import EpochOutcome, OnAir
+from swarm.runtime.host import Commit
+from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
-from swarm.world import EpochView, Kind, SelfState, SensedPoint
 from tools.runner import resolve_scenario
 
 Hook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from swarm.world import AgentSpec, EpochView, Kind, PointSpec, SelfState, SensedPoint, WorldSetup
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.world import AgentSpec, PointSpec, WorldSetup
 
 
 def uav(i: int, x: float, y: float, *, power: float = 40.0, full: float = 40.0, speed: float = 1.0,

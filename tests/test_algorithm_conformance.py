@@ -19,12 +19,15 @@ import pytest
 from scenarios.convert import world_setup
 from scenarios.generate import generate
 from scenarios.model import ChargePoint, Scenario, TaskPoint, Uav, Vehicle, Worker
-from swarm.actions import ActionKind
-from swarm.algorithm import Algorithm, Knowledge, get_algorithm, make_params, registered
+from swarm.agent.actions import ActionKind
+from swarm.agent.algorithm import Algorithm, Knowledge
+from swarm.agent.registry import make_params
+from swarm.agent.views import EpochView, Kind
+from swarm.algorithms import get_algorithm, registered
 from swarm.radio import RadioConfig
-from swarm.runtime import EpochOutcome, MemoryRuntime, OnAir
+from swarm.runtime.base import EpochOutcome, OnAir
+from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
-from swarm.world import EpochView, Kind
 
 ALGORITHMS = sorted(registered())
 
@@ -158,7 +161,7 @@ def test_decisions_use_local_information_only(name: str) -> None:
     assert any(c[2].kind != ActionKind.STAY for c in alone.commits)
 
 
-FORBIDDEN = ("transport", "zenoh", "swarm.host", "swarm.runtime", "swarm.simulation", "tools",
+FORBIDDEN = ("transport", "zenoh", "swarm.runtime", "swarm.radio", "swarm.world", "swarm.simulation", "tools",
              "scenarios")
 
 
@@ -174,5 +177,3 @@ def test_algorithm_modules_import_no_runtime_transport_or_world_internals(name: 
                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             for m in mods:
                 assert not m.startswith(FORBIDDEN), f"{klass.__name__} imports {m}"
-            if isinstance(node, ast.ImportFrom) and node.module == "swarm.world":
-                assert "World" not in {a.name for a in node.names}

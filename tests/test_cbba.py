@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Received
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Received
+from swarm.agent.views import Kind
 from swarm.algorithms.cbba import Bids, CbbaParams, scores
 from swarm.algorithms.common import beacon_of, neighbour_table
-from swarm.world import Kind
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
 from tools.runner import RunSpec, run_once
 

@@ -7,10 +7,10 @@ from typing import Any
 
 import pytest
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Received
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Received
+from swarm.agent.views import Kind
 from swarm.algorithms.grape import VOID, GrapeParams, GrapeState, role_of
-from swarm.world import Kind
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
 from tools.runner import RunSpec, run_once
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import make_params
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import make_params
+from swarm.agent.views import Kind
 from swarm.algorithms.claims import Claim, ClaimParams, taken_points
 from swarm.algorithms.greedy import Greedy
 from swarm.algorithms.kwta import Kwta, KwtaParams, TopK
-from swarm.lockstep import charge, drive, me, task, view
-from swarm.messages import Beacon
-from swarm.world import Kind
+from swarm.testing.fakes import charge, drive, me, task, view
 from tools.runner import RunSpec, run_once
 
 T = [task(0, 0.0, 0.0), task(1, 3.0, 0.0)]

@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from swarm.actions import ActionKind
+from swarm.agent.actions import ActionKind
+from swarm.agent.views import EpochView, Kind
 from swarm.rng import uniform
-from swarm.world import EpochView, Kind
 from tests.guarantee_tools import drive, me, point, view
 
 ALGOS = ("cbba", "grape", "hoas-mgm")

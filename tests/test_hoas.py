@@ -6,8 +6,11 @@ import math
 
 import pytest
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Received, make_params
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Received
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import make_params
+from swarm.agent.views import Kind, SensedPoint
 from swarm.algorithms.common import (
     action_set,
     charge_feasible,
@@ -26,8 +29,6 @@ from swarm.algorithms.hoas import (
     softmax,
     task_reward,
 )
-from swarm.messages import Beacon
-from swarm.world import Kind, SensedPoint
 from tests.helpers import me, view
 
 

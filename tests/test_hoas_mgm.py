@@ -6,13 +6,13 @@ from typing import Any
 
 import pytest
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Received
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Received
+from swarm.agent.views import Kind
 from swarm.algorithms.common import action_set, beacon_of, neighbour_table
 from swarm.algorithms.hoas import Proposal, _Game
 from swarm.algorithms.hoas_mgm import HoasMgm, best_response, point_rewards
 from swarm.rng import uniform
-from swarm.world import Kind
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
 from tools.runner import RunSpec, run_once
 

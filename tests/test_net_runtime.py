@@ -11,9 +11,9 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
-from swarm.algorithm import registered
-from swarm.netruntime import NetRuntime
+from swarm.algorithms import registered
 from swarm.radio import RadioConfig
+from swarm.runtime.net import NetRuntime
 from swarm.simulation import RunConfig, build_result, simulate
 from tools.runner import RunSpec, resolve_scenario, run_once, write_results
 

@@ -6,13 +6,12 @@ from dataclasses import replace
 
 import pytest
 
-from swarm.actions import Action
-from swarm.algorithm import registered
-from swarm.algorithms import oracle
+from swarm.agent.actions import Action
+from swarm.agent.views import Kind, SelfState, SensedPoint
+from swarm.algorithms import oracle, registered
 from swarm.algorithms.common import beacon_of
 from swarm.algorithms.oracle import Oracle, OracleParams, Problem, solve
-from swarm.lockstep import charge, drive, me, task, view
-from swarm.world import Kind, SelfState, SensedPoint
+from swarm.testing.fakes import charge, drive, me, task, view
 from tools.runner import RunSpec, run_once
 
 TASKS = (task(0, 0.0, 0.0), task(1, 4.0, 0.0))

@@ -13,7 +13,7 @@ import pytest
 from scenarios.builders import BUILDER_NAMES, DATA_ENV, FILES, TABLE_1_REAL, build, data_dir
 from scenarios.importer import ImportResult
 from scenarios.model import Scenario, ScenarioError, save_scenario
-from swarm.algorithm import registered
+from swarm.algorithms import registered
 from tools.cli import main
 from tools.runner import RunSpec, run_once
 

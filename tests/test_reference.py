@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from swarm.actions import ActionKind
-from swarm.algorithm import Knowledge
+from swarm.agent.actions import ActionKind
+from swarm.agent.algorithm import Knowledge
+from swarm.agent.messages import Beacon
+from swarm.agent.views import Kind
 from swarm.algorithms.hoas import HoasParams, Proposal
 from swarm.algorithms.reference import (
     GlobalNash,
@@ -16,9 +18,7 @@ from swarm.algorithms.reference import (
     joint_actions,
     local_view,
 )
-from swarm.lockstep import charge, drive, me, task, view
-from swarm.messages import Beacon
-from swarm.world import Kind
+from swarm.testing.fakes import charge, drive, me, task, view
 from tools.runner import RunSpec, run_once
 
 TASK, CHARGE = int(ActionKind.TASK), int(ActionKind.CHARGE)

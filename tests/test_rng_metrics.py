@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm.actions import Action
+from swarm.agent.actions import Action
 from swarm.metrics import circle_intersection_area, coupling_strength, schedule_digest
 from swarm.rng import generator, uniform, uniform_array
 

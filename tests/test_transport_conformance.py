@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from swarm.radio import Partition, RadioConfig, RadioFailure, RadioModel
-from swarm.radiolink import RadioLink
-from transport.base import Transport, radio_key
+from swarm.radio.cells import radio_key
+from swarm.radio.link import RadioLink
+from transport.base import Transport
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
 from transport.zenoh_transport import ZenohConfig, ZenohTransport

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from swarm.actions import Action
+from swarm.agent.actions import Action
 from swarm.world import Status, World
 from tests.helpers import setup, uav, vehicle, worker
 

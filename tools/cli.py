@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from scenarios.model import ScenarioError
-from swarm.algorithm import AlgorithmError
+from swarm.agent.registry import AlgorithmError
 from tools import cmd_compare, cmd_run, cmd_scenario
 
 COMMANDS = (cmd_run, cmd_scenario, cmd_compare)

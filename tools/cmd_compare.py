@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarm.algorithm import get_algorithm
+from swarm.algorithms import get_algorithm
 from tools.compare import Cell, parse_seeds, run_grid
 from tools.experiment import COMPARISON, DATASETS, groups, run_experiment
 from tools.plots import plot_completion, plot_trajectory

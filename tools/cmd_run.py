@@ -10,7 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from swarm.algorithm import registered
+from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, write_results
 
@@ -135,7 +135,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
-    from swarm.netruntime import host_process_main
+    from swarm.runtime.net import host_process_main
 
     name = a.name or f"r{os.getpid()}"
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarm.algorithm import registered
+from swarm.algorithms import registered
 from tools.compare import Cell, GridOutcome, run_grid
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)

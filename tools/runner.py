@@ -19,10 +19,13 @@ from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
-from swarm.algorithm import Knowledge, Params, get_algorithm, make_params
+from swarm.agent.algorithm import Knowledge, Params
+from swarm.agent.registry import make_params
+from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.radio import RadioConfig
-from swarm.runtime import MemoryRuntime, Runtime
+from swarm.runtime.base import Runtime
+from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
 
 DEFAULT_SCENARIO = "random_1"
@@ -95,7 +98,7 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
         return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
                              max_phases=spec.max_phases)
     if spec.transport == "zenoh":
-        from swarm.netruntime import NetRuntime
+        from swarm.runtime.net import NetRuntime
 
         return NetRuntime(spec.algorithm, params.model_dump(), spec.seed, ids, radio,
                           cell_km=cell_km, processes=spec.processes,

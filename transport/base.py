@@ -66,7 +66,3 @@ def _match(pat: list[str], key: list[str]) -> bool:
     if not key:
         return False
     return (head == "*" or head == key[0]) and _match(pat[1:], key[1:])
-
-
-def radio_key(run: str, cell: tuple[int, int]) -> str:
-    return f"swarm/{run}/radio/{cell[0]}/{cell[1]}"

@@ -25,13 +25,7 @@ from typing import Any
 
 import zenoh
 
-from transport.base import (
-    FrameHandler,
-    LivelinessHandler,
-    Subscription,
-    Transport,
-    TransportCounters,
-)
+from transport.base import FrameHandler, LivelinessHandler, Subscription, Transport, TransportCounters
 
 log = logging.getLogger(__name__)
 _log_ready = False

@@ -46,12 +46,13 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Params, Received, Step, register
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import ActionSetParams, BeaconFirst, action_set, dist, neighbour_table
 from swarm.algorithms.consensus import Flood
-from swarm.messages import Beacon
-from swarm.world import EpochView, Kind
 
 
 class Bids(NamedTuple):

@@ -25,8 +25,10 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Params, Received, Step
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import (
     ActionSetParams,
     BeaconFirst,
@@ -34,8 +36,6 @@ from swarm.algorithms.common import (
     dist,
     neighbour_table,
 )
-from swarm.messages import Beacon
-from swarm.world import EpochView, Kind
 
 
 class Claim(NamedTuple):

@@ -16,10 +16,10 @@ from typing import Annotated
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Algorithm, Params, Received, Step
-from swarm.messages import Beacon
-from swarm.world import EpochView, Kind, SelfState, SensedPoint
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Algorithm, Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 
 log = logging.getLogger(__name__)
 

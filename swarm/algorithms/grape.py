@@ -59,13 +59,14 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Params, Received, Step, register
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import ActionSetParams, BeaconFirst, action_set, neighbour_table
 from swarm.algorithms.consensus import Flood
-from swarm.messages import Beacon
 from swarm.rng import uniform
-from swarm.world import EpochView, Kind
 
 _EPS = 1e-9
 _NEVER = 1 << 30

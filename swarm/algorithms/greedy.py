@@ -24,10 +24,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import ClassVar
 
-from swarm.algorithm import register
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import Kind
 from swarm.algorithms.claims import Claim, ClaimAlgorithm
-from swarm.messages import Beacon
-from swarm.world import Kind
 
 
 @register

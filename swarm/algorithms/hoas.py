@@ -21,8 +21,11 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Params, Received, Step, register
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import (
     ActionSet,
     ActionSetParams,
@@ -30,9 +33,7 @@ from swarm.algorithms.common import (
     action_set,
     neighbour_table,
 )
-from swarm.messages import Beacon
 from swarm.rng import uniform
-from swarm.world import EpochView, Kind
 
 
 class Proposal(NamedTuple):

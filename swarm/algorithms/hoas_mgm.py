@@ -37,11 +37,12 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.algorithm import Params, Received, Step, register
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView
 from swarm.algorithms.consensus import Flood
 from swarm.algorithms.hoas import HoasPaln, HoasParams, Proposal, _Game
-from swarm.messages import Beacon
-from swarm.world import EpochView
 
 _EPS = 1e-9
 

@@ -27,10 +27,11 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
-from swarm.algorithm import Params, Received, register
+from swarm.agent.algorithm import Params, Received
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import Kind
 from swarm.algorithms.claims import Claim, ClaimAlgorithm, ClaimParams
-from swarm.messages import Beacon
-from swarm.world import Kind
 
 
 class TopK(NamedTuple):

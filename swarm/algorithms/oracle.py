@@ -42,11 +42,12 @@ from pydantic import Field
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Algorithm, Knowledge, Params, Received, Step, register
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Algorithm, Knowledge, Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView, Kind, SensedPoint
 from swarm.algorithms.common import beacon_of, neighbour_table
-from swarm.messages import Beacon
-from swarm.world import EpochView, Kind, SensedPoint
 
 EPS_T = 1e-6  # minutes of slack kept before a downtime (float safety)
 #: weight of the whole charge term (< 1/2 of one task) and of the whole time term (< 1/4)

@@ -23,8 +23,11 @@ from typing import Annotated, ClassVar
 
 from pydantic import Field
 
-from swarm.actions import Action, ActionKind
-from swarm.algorithm import Knowledge, Params, Received, Step, register
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Knowledge, Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.registry import register
+from swarm.agent.views import EpochView, Kind, SelfState
 from swarm.algorithms.common import (
     ActionSet,
     action_set,
@@ -34,8 +37,6 @@ from swarm.algorithms.common import (
     task_feasible,
 )
 from swarm.algorithms.hoas import HoasPaln, HoasParams, Proposal, softmax
-from swarm.messages import Beacon
-from swarm.world import EpochView, Kind, SelfState
 
 TOL = 1e-12  # the same improvement threshold as hoas._Game.stable
 

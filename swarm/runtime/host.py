@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.actions import Action
-from swarm.algorithm import Algorithm, Params, Received, Step
-from swarm.messages import MessageCodec, MessageError
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Algorithm, Params, Received, Step
+from swarm.agent.messages import MessageCodec, MessageError
+from swarm.agent.views import EpochView
 from swarm.radio import RadioModel
-from swarm.world import EpochView
 from transport.frame import Frame, FrameError, decode_frame, encode_frame
 
 log = logging.getLogger(__name__)

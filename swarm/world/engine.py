@@ -22,15 +22,10 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.actions import Action, ActionKind
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 
 EPS = 1e-9
-
-
-class Kind(IntEnum):
-    UAV = 0
-    WORKER = 1
-    VEHICLE = 2
 
 
 class Status(IntEnum):
@@ -79,52 +74,6 @@ class WorldSetup:
     agents: tuple[AgentSpec, ...]
     tasks: tuple[PointSpec, ...]
     charges: tuple[PointSpec, ...]
-
-
-@dataclass(frozen=True)
-class SelfState:
-    """What an agent knows of itself."""
-
-    id: int
-    kind: Kind
-    x: float
-    y: float
-    speed: float
-    radius: float
-    uptime: float
-    downtime: float
-    full_power: float
-    power: float
-    charge_rate: float
-    busy: bool
-
-
-@dataclass(frozen=True)
-class SensedPoint:
-    """A task or charge point within the agent's radius (cost and weight 0/1 for charges)."""
-
-    id: int
-    x: float
-    y: float
-    cost: float
-    weight: float
-
-
-@dataclass(frozen=True)
-class EpochView:
-    """Everything an agent may know at an epoch start, besides its inbox (SPEC §3)."""
-
-    epoch: int
-    t_min: float
-    me: SelfState
-    tasks: tuple[SensedPoint, ...]  # open task points within radius
-    charges: tuple[SensedPoint, ...]  # charge points within radius
-    #: charge points the agent knows of, sensed now or remembered (filled by the agent itself)
-    known_charges: tuple[SensedPoint, ...] = ()
-
-    def __post_init__(self) -> None:
-        if not self.known_charges:
-            object.__setattr__(self, "known_charges", self.charges)
 
 
 @dataclass

@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from swarm.actions import Action
-from swarm.algorithm import Algorithm, Params, Received
-from swarm.world import EpochView, Kind, SelfState, SensedPoint
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Algorithm, Params, Received
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 
 
 def me(id: int, kind: Kind, x: float, y: float, *, power: float = 30.0, full: float = 30.0,

@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.radio import RadioModel
-from swarm.runtime import cell_of, cells_around
-from transport.base import Subscription, Transport, radio_key
+from swarm.radio.cells import cell_of, cells_around, radio_key
+from transport.base import Subscription, Transport
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 
 FrameSink = Callable[[int, Frame], None]  # (receiver, frame), called on the event loop

@@ -18,12 +18,12 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, ClassVar, NamedTuple, TypeVar
+from typing import Any, ClassVar, NamedTuple
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict
 
-from swarm.actions import Action
-from swarm.world import EpochView
+from swarm.agent.actions import Action
+from swarm.agent.views import EpochView
 
 
 class Step(NamedTuple):
@@ -79,50 +79,3 @@ class Algorithm(ABC):
     @abstractmethod
     def on_phase(self, inbox: Sequence[Received]) -> Step:
         """Called once per phase with the messages delivered in the previous phase."""
-
-
-class AlgorithmError(ValueError):
-    """An unknown algorithm name or an invalid parameter, with the valid choices."""
-
-
-_REGISTRY: dict[str, type[Algorithm]] = {}
-A = TypeVar("A", bound=type[Algorithm])
-
-
-def register(cls: A) -> A:
-    """Class decorator: make an algorithm available under ``cls.name``."""
-    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
-        raise AlgorithmError(f"algorithm name {cls.name!r} is registered twice")
-    _REGISTRY[cls.name] = cls
-    return cls
-
-
-def registered() -> dict[str, type[Algorithm]]:
-    """Every registered algorithm by name (importing the built-in ones first)."""
-    import swarm.algorithms  # noqa: F401  (registers the built-in algorithms)
-
-    return dict(sorted(_REGISTRY.items()))
-
-
-def get_algorithm(name: str) -> type[Algorithm]:
-    algos = registered()
-    if name not in algos:
-        raise AlgorithmError(f"unknown algorithm {name!r}; valid: {', '.join(algos)}")
-    return algos[name]
-
-
-def make_params(cls: type[Algorithm], values: dict[str, Any]) -> Params:
-    """Validate ``values`` against the algorithm's parameter model."""
-    valid = ", ".join(f"{k} ({f.annotation.__name__ if isinstance(f.annotation, type) else f.annotation})"
-                      for k, f in cls.params_type.model_fields.items()) or "none"
-    unknown = sorted(set(values) - set(cls.params_type.model_fields))
-    if unknown:
-        raise AlgorithmError(
-            f"algorithm {cls.name!r} has no parameter {', '.join(map(repr, unknown))}; valid: {valid}")
-    try:
-        return cls.params_type.model_validate(values)
-    except ValidationError as err:
-        e = err.errors()[0]
-        loc = ".".join(str(p) for p in e["loc"])
-        raise AlgorithmError(
-            f"algorithm {cls.name!r}: parameter {loc}: {e['msg']} (got {e.get('input')!r})") from None

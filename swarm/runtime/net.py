@@ -2,7 +2,7 @@
 
 :class:`NetRuntime` is the world's side (it lives in the process that owns the
 :class:`~swarm.world.World`); :class:`HostNode` runs a shard of agents (an
-:class:`~swarm.host.AgentHost`) in the same process or in a spawned one
+:class:`~swarm.runtime.host.AgentHost`) in the same process or in a spawned one
 (:func:`host_process_main`), or on another machine (``swarm host --connect``).
 
 No phase is a barrier across hosts. A host advances its agents from phase ``p``
@@ -34,9 +34,15 @@ from typing import Any
 
 import numpy as np
 
-from swarm.actions import Action
-from swarm.algorithm import Knowledge, get_algorithm, make_params
-from swarm.backplane import (
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Knowledge
+from swarm.agent.messages import MessageError
+from swarm.agent.registry import make_params
+from swarm.agent.views import EpochView
+from swarm.algorithms import get_algorithm
+from swarm.radio import RadioConfig, RadioModel
+from swarm.radio.cells import cell_of, cells_around, radio_key
+from swarm.runtime.backplane import (
     BackplaneError,
     CommitRecord,
     EpochStart,
@@ -49,12 +55,9 @@ from swarm.backplane import (
     small_to_wire,
     world_token_key,
 )
-from swarm.host import AgentHost, Commit, HostCounters, Outgoing
-from swarm.messages import MessageError
-from swarm.radio import RadioConfig, RadioModel
-from swarm.runtime import EpochOutcome, OnAir, Runtime, cell_of, cells_around
-from swarm.world import EpochView
-from transport.base import Subscription, Transport, radio_key
+from swarm.runtime.base import EpochOutcome, OnAir, Runtime
+from swarm.runtime.host import AgentHost, Commit, HostCounters, Outgoing
+from transport.base import Subscription, Transport
 from transport.frame import decode_batch, encode_batch
 from transport.zenoh_transport import ZenohConfig, ZenohTransport, free_tcp_endpoint
 

@@ -21,8 +21,8 @@ import msgpack
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.actions import Action, ActionKind
-from swarm.world import EpochView, Kind, SelfState, SensedPoint
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 
 
 class BackplaneError(ValueError):

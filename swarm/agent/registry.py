@@ -1,0 +1,49 @@
+"""The algorithm registry: algorithms are registered by name, explicitly, with typed
+parameters; an unknown name or parameter is an error that lists the valid ones."""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+
+from swarm.agent.algorithm import Algorithm, Params
+
+
+class AlgorithmError(ValueError):
+    """An unknown algorithm name or an invalid parameter, with the valid choices."""
+
+
+_REGISTRY: dict[str, type[Algorithm]] = {}
+A = TypeVar("A", bound=type[Algorithm])
+
+
+def register(cls: A) -> A:
+    """Class decorator: make an algorithm available under ``cls.name``."""
+    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
+        raise AlgorithmError(f"algorithm name {cls.name!r} is registered twice")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def registered_so_far() -> dict[str, type[Algorithm]]:
+    """The algorithms registered by the modules imported so far, by name. The catalogue
+    with the built-in ones loaded is :func:`swarm.algorithms.registered`."""
+    return dict(sorted(_REGISTRY.items()))
+
+
+def make_params(cls: type[Algorithm], values: dict[str, Any]) -> Params:
+    """Validate ``values`` against the algorithm's parameter model."""
+    valid = ", ".join(f"{k} ({f.annotation.__name__ if isinstance(f.annotation, type) else f.annotation})"
+                      for k, f in cls.params_type.model_fields.items()) or "none"
+    unknown = sorted(set(values) - set(cls.params_type.model_fields))
+    if unknown:
+        raise AlgorithmError(
+            f"algorithm {cls.name!r} has no parameter {', '.join(map(repr, unknown))}; valid: {valid}")
+    try:
+        return cls.params_type.model_validate(values)
+    except ValidationError as err:
+        e = err.errors()[0]
+        loc = ".".join(str(p) for p in e["loc"])
+        raise AlgorithmError(
+            f"algorithm {cls.name!r}: parameter {loc}: {e['msg']} (got {e.get('input')!r})") from None

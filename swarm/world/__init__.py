@@ -1,0 +1,14 @@
+"""The world: the only ground truth (movement, energy, tasks, charging, online windows)."""
+
+from swarm.world.engine import (
+    BUSY,
+    EPS,
+    AgentSpec,
+    PointSpec,
+    Status,
+    World,
+    WorldCounters,
+    WorldSetup,
+)
+
+__all__ = ["BUSY", "EPS", "AgentSpec", "PointSpec", "Status", "World", "WorldCounters", "WorldSetup"]
