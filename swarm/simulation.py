@@ -18,8 +18,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
-from swarm.runtime.base import EpochOutcome, OnAir, Runtime
-from swarm.runtime.host import HostCounters
+from swarm.runtime.base import EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import World, WorldSetup
 
 

@@ -13,7 +13,7 @@ import pytest
 from scenarios.convert import world_setup
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
-from swarm.runtime.net import NetRuntime
+from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, build_result, simulate
 from tools.runner import RunSpec, resolve_scenario, run_once, write_results
 

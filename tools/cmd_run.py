@@ -135,7 +135,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
-    from swarm.runtime.net import host_process_main
+    from swarm.runtime.launch import host_process_main
 
     name = a.name or f"r{os.getpid()}"
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)

@@ -98,7 +98,7 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
         return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
                              max_phases=spec.max_phases)
     if spec.transport == "zenoh":
-        from swarm.runtime.net import NetRuntime
+        from swarm.runtime.worldnode import NetRuntime
 
         return NetRuntime(spec.algorithm, params.model_dump(), spec.seed, ids, radio,
                           cell_km=cell_km, processes=spec.processes,

@@ -1,7 +1,7 @@
 """The transport interface: move opaque frames on key expressions. Nothing more.
 
 A transport knows keys and bytes. It does not know agents, positions or
-algorithms: the radio layer (:mod:`transport.radio`) decides who hears what,
+algorithms: the radio layer (:mod:`swarm.radio`) decides who hears what,
 and the swarm's hosts turn frames into messages.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 FrameHandler = Callable[[str, bytes], None]
 LivelinessHandler = Callable[[str, bool], None]
@@ -21,12 +21,15 @@ class TransportCounters:
     bytes_published: int = 0
     received: int = 0
     dropped: int = 0  # lost by the transport itself (never by the radio model)
-    extra: dict[str, int] = field(default_factory=dict)
 
 
 class Subscription(ABC):
     @abstractmethod
     def close(self) -> None: ...
+
+    def forget_publisher(self, key: str) -> None:  # noqa: B027  (optional hook)
+        """Release whatever the transport keeps for publishing on ``key`` (a cell nobody
+        local sends on any more); publishing there again re-creates it."""
 
 
 class Transport(ABC):
@@ -42,6 +45,10 @@ class Transport(ABC):
 
     @abstractmethod
     def close(self) -> None: ...
+
+    def forget_publisher(self, key: str) -> None:  # noqa: B027  (optional hook)
+        """Release whatever the transport keeps for publishing on ``key`` (a cell nobody
+        local sends on any more); publishing there again re-creates it."""
 
     def declare_token(self, key: str) -> Subscription:
         """Announce this process as alive under ``key`` until the token is closed."""

@@ -8,6 +8,8 @@ from math import floor
 import numpy as np
 from numpy.typing import NDArray
 
+from transport.base import FrameHandler, Subscription, Transport
+
 Cell = tuple[int, int]
 
 
@@ -36,3 +38,37 @@ def radio_key(run: str, cell: tuple[int, int]) -> str:
 def radio_prefix(run: str) -> str:
     """Every radio key of a run (a wildcard expression)."""
     return f"swarm/{run}/radio/**"
+
+
+class CellListener:
+    """Keeps a host subscribed to the radio cells its agents can hear, and moves the
+    subscriptions at every epoch start (``everything``: one wildcard subscription, for
+    methods whose agents hear every frame)."""
+
+    def __init__(self, transport: Transport, run: str, cell_km: float, handler: FrameHandler,
+                 *, everything: bool = False) -> None:
+        self.t, self.run, self.cell_km, self.handler = transport, run, cell_km, handler
+        self.everything = everything
+        self._subs: dict[Cell, Subscription] = {}
+
+    @property
+    def cells(self) -> frozenset[Cell]:
+        return frozenset(self._subs)
+
+    def move(self, xy: NDArray[np.float64], reach: float) -> None:
+        """Listen to the cells within ``reach`` km of the positions ``xy``."""
+        if self.everything:
+            want: set[Cell] = {(-1, -1)} if len(xy) else set()
+        else:
+            want = cells_around(np.asarray(xy, dtype=np.float64).reshape(-1, 2),
+                                max(reach, self.cell_km), self.cell_km)
+        for c in [c for c in self._subs if c not in want]:
+            self._subs.pop(c).close()
+        for c in sorted(want - set(self._subs)):
+            key = radio_prefix(self.run) if self.everything else radio_key(self.run, c)
+            self._subs[c] = self.t.subscribe(key, self.handler)
+
+    def close(self) -> None:
+        for s in self._subs.values():
+            s.close()
+        self._subs.clear()

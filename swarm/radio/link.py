@@ -1,11 +1,10 @@
-"""The radio model as a layer over any transport, frame by frame (SPEC §6).
+"""The radio model as a layer over any transport, frame by frame.
 
-:class:`RadioLink` publishes frames as batches on the sender's cell key and,
-for the receivers it listens for, decides each frame's fate with the
-:class:`~swarm.radio.RadioModel` (range on true positions, partitions, failures,
-keyed loss) and hands it over after its emulated latency + jitter. It is what
-the transport conformance suite drives over every transport; the networked
-runtime's hosts use the same model, batches and decoding, plus a per-phase wait.
+:class:`RadioLink` publishes frames as batches on the sender's cell key and, for the
+receivers it listens for, decides each frame's fate with :meth:`RadioModel.hear` (the
+same sparse rule the host loop uses: range on true positions, partitions, failures,
+keyed loss) and hands it over after its emulated latency + jitter. It is what the
+transport conformance suite drives over every transport.
 """
 
 from __future__ import annotations
@@ -17,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.radio import RadioModel
-from swarm.radio.cells import cell_of, cells_around, radio_key
-from transport.base import Subscription, Transport
+from swarm.radio.cells import CellListener, cell_of, radio_key
+from swarm.radio.model import RadioModel
+from transport.base import Transport
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 
 FrameSink = Callable[[int, Frame], None]  # (receiver, frame), called on the event loop
@@ -44,7 +43,7 @@ class RadioLink:
         self.loop, self.sink = loop, sink
         self.counters = LinkCounters()
         self.receivers: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
-        self._subs: dict[tuple[int, int], Subscription] = {}
+        self._cells = CellListener(transport, run, cell_km, self._on_batch)
         self._pending = 0  # deliveries waiting for their emulated delay
         #: called after every batch is processed (tests wait on it instead of sleeping)
         self.on_batch: Callable[[], None] | None = None
@@ -61,13 +60,8 @@ class RadioLink:
         """Receive for these agents (on the air this epoch); subscribe the cells they hear."""
         self.receivers = np.array(sorted(receivers), dtype=np.int64)
         rows = self.model.rows(self.receivers)
-        xy = self.model.xy[rows[rows >= 0]]
         reach = float(self.model.radius.max()) if len(self.model.radius) else self.cell_km
-        want = cells_around(xy, max(reach, self.cell_km), self.cell_km)
-        for c in [c for c in self._subs if c not in want]:
-            self._subs.pop(c).close()
-        for c in sorted(want - set(self._subs)):
-            self._subs[c] = self.t.subscribe(radio_key(self.run, c), self._on_batch)
+        self._cells.move(self.model.xy[rows[rows >= 0]], reach)
 
     def send(self, frames: Sequence[Frame]) -> None:
         """Publish frames, one batch per sender cell (true positions from the model)."""
@@ -87,28 +81,28 @@ class RadioLink:
         frames, bad = decode_batch(data)
         c = self.counters
         c.frames_invalid += bad
-        by_phase: dict[int, list[Frame]] = {}
+        by_phase: dict[int, dict[int, Frame]] = {}
         for f in frames:
             if f.epoch != self.model.epoch:
                 c.frames_stale += 1
                 continue
-            by_phase.setdefault(f.phase, []).append(f)
+            by_phase.setdefault(f.phase, {})[f.sender] = f
         for phase, fs in sorted(by_phase.items()):
             c.frames_heard += len(fs)
             if not len(self.receivers):
                 continue
-            senders = np.array([f.sender for f in fs], dtype=np.int64)
-            ok, dropped = self.model.deliveries(senders, self.receivers, phase)
-            c.frames_dropped += int(dropped.sum())
-            delays = self.model.delays_s(senders, self.receivers, phase)
-            for si, ri in zip(*np.nonzero(ok), strict=True):
-                r, f, d = int(self.receivers[ri]), fs[si], float(delays[si, ri])
+            heard = self.model.hear(np.fromiter(fs, dtype=np.int64, count=len(fs)),
+                                    self.receivers, phase)
+            c.frames_dropped += int(heard.lost.sum())
+            ok = ~heard.lost
+            for s, r, d in zip(heard.sender[ok].tolist(), heard.receiver[ok].tolist(),
+                               heard.delay_s[ok].tolist(), strict=True):
                 if d > 0:
                     self._pending += 1
-                    self.loop.call_later(d, self._deliver, r, f)
+                    self.loop.call_later(d, self._deliver, r, fs[s])
                 else:
                     c.frames_delivered += 1
-                    self.sink(r, f)
+                    self.sink(r, fs[s])
         if self.on_batch is not None:
             self.on_batch()
 
@@ -118,6 +112,4 @@ class RadioLink:
         self.sink(receiver, frame)
 
     def close(self) -> None:
-        for s in self._subs.values():
-            s.close()
-        self._subs.clear()
+        self._cells.close()

@@ -11,7 +11,7 @@ Every draw is keyed, so the same frames are lost in every runtime.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,6 +61,15 @@ class RadioConfig(BaseModel):
     failures: tuple[RadioFailure, ...] = ()
 
 
+class Heard(NamedTuple):
+    """Aligned arrays, one entry per (sender, receiver) pair in range."""
+
+    sender: NDArray[np.int64]
+    receiver: NDArray[np.int64]
+    lost: NDArray[np.bool_]
+    delay_s: NDArray[np.float64]
+
+
 class RadioModel:
     """Answers "does this frame reach that agent, and after how long" for whole batches."""
 
@@ -72,7 +81,8 @@ class RadioModel:
         self.ids = np.zeros(0, dtype=np.int64)
         self.xy = np.zeros((0, 2))
         self.radius = np.zeros(0)
-        self._row: dict[int, int] = {}
+        self._sorted_ids = np.zeros(0, dtype=np.int64)
+        self._sorted_rows = np.zeros(0, dtype=np.int64)
         self._group = np.zeros(0, dtype=np.int64)
         self._deaf = np.zeros(0, dtype=bool)
 
@@ -83,7 +93,8 @@ class RadioModel:
         self.ids = np.asarray(ids, dtype=np.int64)
         self.xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         self.radius = np.asarray(radius, dtype=np.float64)
-        self._row = {int(a): k for k, a in enumerate(self.ids)}
+        order = np.argsort(self.ids, kind="stable")
+        self._sorted_ids, self._sorted_rows = self.ids[order], order.astype(np.int64)
         # partition group bit-mask per agent: agents talk iff their masks are equal
         group = np.zeros(len(self.ids), dtype=np.int64)
         for bit, p in enumerate(self.config.partitions):
@@ -102,54 +113,34 @@ class RadioModel:
 
     def rows(self, agent_ids: NDArray[np.int64]) -> NDArray[np.int64]:
         """Row index of each agent id on the air (-1 if not on the air)."""
-        return np.array([self._row.get(int(a), -1) for a in agent_ids], dtype=np.int64)
+        ids = np.asarray(agent_ids, dtype=np.int64)
+        if not len(self.ids) or not len(ids):
+            return np.full(len(ids), -1, dtype=np.int64)
+        pos = np.searchsorted(self._sorted_ids, ids)
+        pos = np.minimum(pos, len(self._sorted_ids) - 1)
+        hit = self._sorted_ids[pos] == ids
+        return np.where(hit, self._sorted_rows[pos], -1).astype(np.int64)
 
-    def deliveries(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
-                   phase: int) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-        """For sender ids × receiver ids: (delivered, heard-but-dropped) boolean matrices.
+    # ------------------------------------------------ the one API: sparse pairs
+    def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
+             phase: int) -> Heard:
+        """The fate of the frames of ``phase`` from ``senders`` at ``receivers`` (agent
+        ids): every (sender, receiver) pair in range (the sender not being the receiver),
+        whether the radio drops it, and its delay. What the host loop does per phase, for
+        callers that hold ids rather than rows (the radio link, tests)."""
+        r_ids = np.asarray(receivers, dtype=np.int64)
+        s_rows, r_idx = self.in_range_rows(r_ids)
+        s_ids = self.ids[s_rows]
+        keep = np.isin(s_ids, np.asarray(senders, dtype=np.int64))
+        s_rows, r_idx, s_ids = s_rows[keep], r_idx[keep], s_ids[keep]
+        r_out = r_ids[r_idx]
+        lost = self.fate_rows(s_rows, self.rows(r_out), phase)
+        return Heard(s_ids, r_out, lost, self.pair_delays_s(s_ids, r_out, phase))
 
-        "Heard" means in range and not the sender itself; of those, a partition, a
-        failed radio or the loss draw drops the frame.
-        """
-        s = self.rows(senders)
-        r = self.rows(receivers)
-        ok_s, ok_r = s >= 0, r >= 0
-        s_, r_ = np.where(ok_s, s, 0), np.where(ok_r, r, 0)
-        if self.global_range:
-            in_range = np.ones((len(s), len(r)), dtype=bool)
-        else:
-            d = np.hypot(self.xy[s_, None, 0] - self.xy[None, r_, 0],
-                         self.xy[s_, None, 1] - self.xy[None, r_, 1])
-            reach = self.radius[s_][:, None]
-            if self.config.range_rule == "min":
-                reach = np.minimum(reach, self.radius[r_][None, :])
-            in_range = d <= reach
-        heard = in_range & ok_s[:, None] & ok_r[None, :]
-        heard &= np.asarray(senders)[:, None] != np.asarray(receivers)[None, :]
-        cut = (self._group[s_][:, None] != self._group[r_][None, :]) | self._deaf[s_][:, None] \
-            | self._deaf[r_][None, :]
-        lost = cut
-        if self.config.loss > 0:
-            u = uniform_array(self.seed, "loss", np.asarray(senders)[:, None],
-                              np.asarray(receivers)[None, :], self.epoch, phase)
-            lost = lost | (u < self.config.loss)
-        delivered = heard & ~lost
-        return delivered, heard & lost
-
-    def delays_s(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
-                 phase: int) -> NDArray[np.float64]:
-        """Wall-time delay of each (sender, receiver) delivery, seconds."""
-        base = self.config.latency_ms / 1000.0
-        if self.config.jitter_ms <= 0:
-            return np.full((len(senders), len(receivers)), base)
-        u = uniform_array(self.seed, "jitter", np.asarray(senders)[:, None],
-                          np.asarray(receivers)[None, :], self.epoch, phase)
-        return base + u * (self.config.jitter_ms / 1000.0)
-
-    # ------------------------------------------------ pairwise (sparse) forms
     def pair_delays_s(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
                       phase: int) -> NDArray[np.float64]:
-        """:meth:`delays_s` for aligned (sender, receiver) pairs."""
+        """Wall-time delay of each aligned (sender, receiver) delivery, seconds:
+        ``latency + U[0, jitter]`` with a keyed draw."""
         base = self.config.latency_ms / 1000.0
         if self.config.jitter_ms <= 0:
             return np.full(len(senders), base)
@@ -161,8 +152,8 @@ class RadioModel:
     def in_range_rows(self, receivers: NDArray[np.int64]) -> tuple[NDArray[np.int64],
                                                                    NDArray[np.int64]]:
         """Every (sender row, receiver index) pair in range this epoch, the sender not being
-        the receiver: what :meth:`deliveries` calls "heard" before loss, partitions and
-        failures, for all on-air senders. ``receivers`` are agent ids; the second array
+        the receiver ("heard", before loss, partitions and failures), for all on-air
+        senders. ``receivers`` are agent ids; the second array
         indexes into it. Cost grows with the pairs in range, not with all pairs."""
         r_rows = self.rows(np.asarray(receivers, dtype=np.int64))
         ok = np.flatnonzero(r_rows >= 0)
@@ -195,7 +186,7 @@ class RadioModel:
     def fate_rows(self, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
                   phase: int) -> NDArray[np.bool_]:
         """For heard (sender row, receiver row) pairs: True where the frame is lost
-        (partition, failed radio, or the same keyed loss draw as :meth:`deliveries`)."""
+        (partition, failed radio, or the keyed loss draw)."""
         lost = (self._group[s_rows] != self._group[r_rows]) | self._deaf[s_rows] \
             | self._deaf[r_rows]
         if self.config.loss > 0:

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.runtime.base import HostCounters
 
 
 class BackplaneError(ValueError):
@@ -175,3 +176,31 @@ def small_from_wire(data: bytes, n: int) -> list[Any]:
     if not isinstance(obj, list) or len(obj) != n:
         raise BackplaneError(f"control message is not a {n}-element array")
     return obj
+
+
+@dataclass(frozen=True)
+class HostReport:
+    """What a host tells the world at an epoch's end: its counters, by name."""
+
+    host: str
+    epoch: int
+    phase: int  # the phase it had reached
+    counters: HostCounters
+    transport_dropped: int  # frames its transport itself lost (never the radio)
+    control_invalid: int  # control messages it could not decode
+
+    def to_wire(self) -> bytes:
+        return pack({"host": self.host, "epoch": self.epoch, "phase": self.phase,
+                     "counters": self.counters.as_list(),
+                     "transport_dropped": self.transport_dropped,
+                     "control_invalid": self.control_invalid})
+
+    @staticmethod
+    def from_wire(data: bytes) -> HostReport:
+        d = unpack(data)
+        try:
+            return HostReport(str(d["host"]), int(d["epoch"]), int(d["phase"]),
+                              HostCounters.from_list(d["counters"]),
+                              int(d["transport_dropped"]), int(d["control_invalid"]))
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
+            raise BackplaneError(f"bad host report: {err}") from None

@@ -7,13 +7,53 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm.agent.actions import Action
 from swarm.agent.views import EpochView
-from swarm.runtime.host import Commit, HostCounters
+
+
+@dataclass
+class HostCounters:
+    """What one host counted in one epoch (summed over hosts by the world)."""
+
+    frames_sent: int = 0
+    bytes_sent: int = 0
+    frames_delivered: int = 0  # (frame, receiver) pairs the radio let through
+    frames_dropped: int = 0  # heard in range but dropped by loss / partition / failure
+    frames_invalid: int = 0  # undecodable frames or bodies
+    frames_stale: int = 0  # frames of an earlier phase or epoch
+    frames_early: int = 0  # frames of a later phase, buffered until their phase
+    frames_rejected: int = 0  # outside the window a host buffers (other epoch, unknown sender)
+    frames_late: int = 0  # arrived, but their emulated delay was not over at the phase timeout
+    phase_timeouts: int = 0  # phases ended by the timeout, and agents forced at the phase cap
+    agent_errors: int = 0
+
+    def as_list(self) -> list[int]:
+        return [getattr(self, f.name) for f in fields(self)]
+
+    @classmethod
+    def from_list(cls, values: Sequence[int]) -> HostCounters:
+        names = [f.name for f in fields(cls)]
+        if len(values) != len(names):
+            raise ValueError(f"host counters need {len(names)} values, got {len(values)}")
+        return cls(**{n: int(v) for n, v in zip(names, values, strict=True)})
+
+    def __iadd__(self, other: HostCounters) -> HostCounters:
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+        return self
+
+
+@dataclass(frozen=True)
+class Commit:
+    action: Action
+    wall_s: float  # emulator wall time from the epoch start to the commit
+    phase: int
+    rounds: int
 
 
 @dataclass

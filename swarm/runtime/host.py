@@ -1,195 +1,342 @@
-"""An agent host: runs the logic of a set of agents and turns frames into inboxes.
+"""The agent host: the one loop that runs a set of agents, under every runtime.
 
-A host is what one process (or one asyncio task group) runs: it calls each
-local agent's algorithm, encodes what they send as frames, and for the frames
-it hears decodes each one once, asks the radio model which local agents it
-reaches (one vectorized call per batch), and hands every agent its inbox,
-sorted by sender id. Garbled or foreign frames and bodies are counted and
-dropped; an algorithm that raises is counted and its agent stays.
+A host owns everything an agent host does per epoch and phase: the epoch and phase
+state, decoding each heard batch once, buffering frames that arrive before their
+phase, the radio decision for every (sender, receiver, epoch, phase) pair (range,
+partitions, failures, loss: drawn once, when the phase's plan is made), the senders
+each agent waits for, calling the algorithms, encoding what they send, commits and
+counters. Runtimes are thin drivers around it: they move bytes and keep time.
+
+Per epoch a driver calls :meth:`AgentHost.begin_epoch` (who is on the air, from the
+world, and the local agents' views) and :meth:`AgentHost.start` (phase 0: the
+algorithms' ``on_epoch_start``); then,
+until the epoch ends, it hands every batch it hears to :meth:`AgentHost.receive` and
+calls :meth:`AgentHost.step` once the host is ready (:meth:`AgentHost.ready_at`) or the
+phase has timed out. ``start`` and ``step`` return the frames to publish, grouped by
+cell key. Time comes from the injectable ``clock`` (seconds); a lockstep driver may
+ignore it.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
+from numpy.typing import NDArray
 
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
-from swarm.radio import RadioModel
-from transport.frame import Frame, FrameError, decode_frame, encode_frame
+from swarm.radio import RadioModel, cell_of, radio_key
+from swarm.runtime.base import Commit, HostCounters, OnAir
+from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 
 log = logging.getLogger(__name__)
 
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
-
-@dataclass
-class HostCounters:
-    frames_sent: int = 0
-    bytes_sent: int = 0
-    frames_delivered: int = 0  # (frame, receiver) pairs handed to an inbox
-    frames_dropped: int = 0  # heard in range but dropped by loss / partition / failure
-    frames_invalid: int = 0  # undecodable frames or bodies
-    frames_stale: int = 0  # frames of another epoch or phase
-    agent_errors: int = 0
-
-    def add(self, other: HostCounters) -> None:
-        for k in self.__dataclass_fields__:
-            setattr(self, k, getattr(self, k) + getattr(other, k))
+Clock = Callable[[], float]
 
 
 @dataclass
-class Commit:
-    action: Action
-    wall_s: float  # wall time from the epoch start to the commit
+class _Plan:
+    """The radio's verdict for the frames of one phase, drawn once when the phase begins.
+
+    ``pairs`` are (receiver index into ``active``, sender id) of the deliveries that will
+    happen if the sender speaks (in range, not lost, and the receiver waits for it);
+    ``delay`` their emulated radio delay, seconds."""
+
     phase: int
-    rounds: int
-
-
-@dataclass
-class Outgoing:
-    sender: int
-    data: bytes
-
-
-@dataclass
-class EpochLog:
-    commits: dict[int, Commit] = field(default_factory=dict)
-    counters: HostCounters = field(default_factory=HostCounters)
+    recv: NDArray[np.int64]
+    send: NDArray[np.int64]
+    delay: NDArray[np.float64]
+    need: set[int]  # senders whose frame of this phase has not arrived yet
+    heard: NDArray[np.int64]  # sender of every in-range pair (for the radio counters)
+    lost: NDArray[np.bool_]  # and whether the radio drops it
 
 
 class AgentHost:
-    """The logic of the agents ``agent_ids`` with one algorithm."""
+    """The logic of the agents ``agent_ids`` with one algorithm, and their radio."""
 
     def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
-                 agent_ids: Iterable[int], radio: RadioModel) -> None:
+                 agent_ids: Iterable[int], radio: RadioModel, *, run: str = "local",
+                 cell_km: float = 1.0, max_phases: int = 1000,
+                 clock: Clock = time.perf_counter) -> None:
+        if max_phases < 1:
+            raise ValueError(f"max_phases must be >= 1, got {max_phases}")
         self.algo_cls = algo_cls
-        self.logic = {a: algo_cls(a, params, seed) for a in sorted(agent_ids)}
-        self.codec = MessageCodec(algo_cls.messages)
+        self._logic = {a: algo_cls(a, params, seed) for a in sorted(agent_ids)}
+        self._codec = MessageCodec(algo_cls.messages)
         self.radio = radio
-        self.epoch = -1
-        self.phase = 0
-        self.active: list[int] = []
-        self.expect: dict[int, frozenset[int] | None] = {}
-        self.log = EpochLog()
+        self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
+        self._clock = clock
+        self._epoch = -1
+        self._phase = 0
+        self._active: list[int] = []
+        self._views: list[EpochView] = []
+        self._expect: dict[int, frozenset[int] | None] = {}
+        self._commits: dict[int, Commit] = {}
+        self._reported: set[int] = set()
+        self.counters = HostCounters()
         self._t0 = 0.0
-        self._pairs: tuple[np.ndarray, np.ndarray] | None = None
-        self._pairs_epoch = -1
+        self._keys: dict[int, str] = {}
+        self._pairs: tuple[NDArray[np.int64], NDArray[np.int64]] = (
+            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
-        self._expect_keys: dict[int, tuple[frozenset[int], np.ndarray]] = {}
-        self._keys_cache: tuple[list[int], tuple[frozenset[int] | None, ...], np.ndarray,
-                                np.ndarray] | None = None
+        self._audible: set[int] = set()  # senders in range of some local agent this epoch
+        self._buf: dict[int, dict[int, tuple[object, float]]] = {}  # phase -> sender -> (body, t)
+        self._plan: _Plan | None = None
+        self._dead: set[int] = set()
+        self._expect_keys: dict[int, tuple[frozenset[int], NDArray[np.int64]]] = {}
+        self._keys_cache: tuple[list[int], tuple[frozenset[int] | None, ...], NDArray[np.int64],
+                                NDArray[np.bool_]] | None = None
 
-    # --------------------------------------------------------------- epochs
-    def start_epoch(self, epoch: int, views: Sequence[EpochView],
-                    t0: float | None = None) -> list[Outgoing]:
-        """Phase 0 for the local online agents in ``views``; returns their frames."""
-        self.epoch, self.phase = epoch, 0
-        self._t0 = time.perf_counter() if t0 is None else t0
-        self.log = EpochLog()
-        self.active = sorted(v.me.id for v in views if v.me.id in self.logic)
-        self._pairs = None
-        self.expect = {}
-        out: list[Outgoing] = []
-        for v in sorted(views, key=lambda v: v.me.id):
-            if v.me.id in self.logic:
-                self._handle(v.me.id, self._call(v.me.id, lambda lg, v=v: lg.on_epoch_start(v)),
-                             out)
-        return out
+    # ------------------------------------------------------------ read-only state
+    @property
+    def agents(self) -> tuple[int, ...]:
+        return tuple(self._logic)
+
+    @property
+    def logic(self) -> Mapping[int, Algorithm]:
+        """The agents' algorithm objects (for tests that check the state an epoch ended in)."""
+        return self._logic
+
+    @property
+    def epoch(self) -> int:
+        return self._epoch
+
+    @property
+    def phase(self) -> int:
+        """The phase whose frames the host is collecting (frames sent by the last call)."""
+        return self._phase
+
+    @property
+    def active(self) -> tuple[int, ...]:
+        """Local agents online this epoch."""
+        return tuple(self._active)
 
     @property
     def pending(self) -> list[int]:
         """Local online agents that have not committed yet."""
-        return [a for a in self.active if a not in self.log.commits]
+        return [a for a in self._active if a not in self._commits]
 
-    def decode(self, frames: Iterable[bytes]) -> list[tuple[int, object]]:
-        """Decode frames of the current epoch and phase into (sender, message), sorted by sender."""
-        got: dict[int, object] = {}
-        c = self.log.counters
-        for data in frames:
-            try:
-                f = decode_frame(data)
-            except FrameError:
-                c.frames_invalid += 1
+    @property
+    def commits(self) -> Mapping[int, Commit]:
+        return self._commits
+
+    @property
+    def capped(self) -> bool:
+        """The epoch reached the phase cap: nothing more is stepped."""
+        return self._phase >= self.max_phases
+
+    @property
+    def idle(self) -> bool:
+        """Every local agent has decided, and none waits for anybody: stepping on would
+        only spin through empty phases until the epoch ends."""
+        return not self.pending and not any(
+            self._expect.get(a) is None or self._expect.get(a) for a in self._active)
+
+    def waiting_for(self) -> frozenset[int]:
+        """Senders whose frame of the current phase some local agent will receive and has
+        not yet arrived."""
+        return frozenset(self._plan.need) if self._plan is not None else frozenset()
+
+    def new_commits(self) -> list[tuple[int, Commit]]:
+        """Commits not returned by an earlier call (what a networked host reports)."""
+        new = [(a, c) for a, c in sorted(self._commits.items()) if a not in self._reported]
+        self._reported.update(a for a, _ in new)
+        return new
+
+    # ------------------------------------------------------------------ epochs
+    def begin_epoch(self, epoch: int, on_air: OnAir, views: Sequence[EpochView]) -> None:
+        """Set the epoch, who is on the air (true positions, from the world) and the views
+        of the local online agents (others in ``views`` are ignored). From here on the
+        host buffers the epoch's frames; :meth:`start` runs phase 0."""
+        self.radio.begin_epoch(epoch, on_air.ids, on_air.xy, on_air.radius)
+        self._epoch, self._phase = epoch, 0
+        self._views = sorted((v for v in views if v.me.id in self._logic), key=lambda v: v.me.id)
+        self._active = [v.me.id for v in self._views]
+        self._keys = {v.me.id: radio_key(self.run, cell_of(v.me.x, v.me.y, self.cell_km))
+                      for v in self._views}
+        act = np.array(self._active, dtype=np.int64)
+        self._active_rows = self.radio.rows(act)
+        self._pairs = self.radio.in_range_rows(act)
+        self._audible = set(self.radio.ids[self._pairs[0]].tolist())
+        self._expect = {}
+        self._commits = {}
+        self._reported = set()
+        self.counters = HostCounters()
+        self._plan = None
+        self._dead = set()
+        self._buf = {}
+
+    @property
+    def send_keys(self) -> frozenset[str]:
+        """The cell keys the local online agents send on this epoch."""
+        return frozenset(self._keys.values())
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        """True positions of the local online agents (where their radios listen)."""
+        rows = self._active_rows
+        return self.radio.xy[rows[rows >= 0]]
+
+    def start(self) -> dict[str, list[bytes]]:
+        """Phase 0 for the local online agents; returns the frames to publish by key."""
+        self._t0 = self._clock()
+        out: list[tuple[int, bytes]] = []
+        for v in self._views:
+            self._handle(v.me.id, self._call(v.me.id, partial(_epoch_start, v)),
+                         out)
+        self._plan_phase()
+        return self._by_key(out)
+
+    def mark_dead(self, agents: Iterable[int]) -> None:
+        """These agents went offline with their host: nobody waits for them any more."""
+        self._dead.update(agents)
+        if self._plan is not None:
+            self._plan.need -= self._dead
+
+    # ----------------------------------------------------------------- frames
+    def receive(self, data: bytes) -> None:
+        """Take one heard batch: decode it once, keep the frames of this epoch's current
+        and later phases from senders that some local agent can hear."""
+        frames, bad = decode_batch(data)
+        c = self.counters
+        c.frames_invalid += bad
+        now = self._clock()
+        plan = self._plan
+        for f in frames:
+            if f.epoch != self._epoch:
+                if f.epoch < self._epoch:
+                    c.frames_stale += 1
+                else:
+                    c.frames_rejected += 1
                 continue
-            if f.epoch != self.epoch or f.phase != self.phase:
+            if f.phase < self._phase:
                 c.frames_stale += 1
                 continue
-            try:
-                got[f.sender] = self.codec.unpack(f.body)
-            except MessageError:
-                c.frames_invalid += 1
-        return sorted(got.items())
+            if f.phase >= self.max_phases or f.sender not in self._audible:
+                c.frames_rejected += 1
+                continue
+            if f.phase > self._phase:
+                c.frames_early += 1
+            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now)
+            if plan is not None and f.phase == plan.phase:
+                plan.need.discard(f.sender)
 
-    def step(self, messages: Sequence[tuple[int, object]]) -> list[Outgoing]:
-        """Deliver the phase's messages through the radio model and run the next phase.
+    def ready_at(self) -> float | None:
+        """When the current phase can be stepped: ``None`` while an expected frame is
+        missing, else the clock time by which every frame has its emulated delay behind
+        it (in the past when ready now)."""
+        plan = self._plan
+        if plan is None or plan.need:
+            return None
+        if not len(plan.delay):
+            return 0.0
+        got = self._buf.get(plan.phase, {})
+        arrival = np.array([got[s][1] if s in got else -np.inf for s in plan.send.tolist()])
+        return float(np.max(arrival + plan.delay, initial=0.0))
 
-        Sparse: the pairs in range are found once per epoch (a k-d tree), and each phase
-        only draws the fate of the pairs whose sender spoke, so the cost grows with the
-        frames heard, not with all (sender, receiver) pairs.
+    def step(self, *, timed_out: bool = False) -> dict[str, list[bytes]]:
+        """Deliver the current phase's frames and run the next phase; returns the frames
+        to publish by key (empty once capped).
+
+        ``timed_out``: the driver gave up waiting for the phase (counted); a frame whose
+        emulated delay is not over by then is withheld from that receiver (counted as
+        late). Otherwise every frame is due (the driver waited for :meth:`ready_at`, or
+        keeps no time at all, as the lockstep driver).
         """
-        c = self.log.counters
-        inbox: dict[int, list[Received]] = {a: [] for a in self.active}
-        if messages and self.active:
-            radio = self.radio
-            s_rows, r_idx = self._in_range()
-            # which message (if any) each on-air sender row sent this phase
-            msg_of = np.full(len(radio.ids), -1, dtype=np.int64)
-            sender_rows = radio.rows(np.array([s for s, _ in messages], dtype=np.int64))
-            on_air = sender_rows >= 0
-            msg_of[sender_rows[on_air]] = np.flatnonzero(on_air)
-            k = msg_of[s_rows]
-            spoke = k >= 0
-            ps, pr, pk = s_rows[spoke], r_idx[spoke], k[spoke]
-            lost = radio.fate_rows(ps, self._active_rows[pr], self.phase)
-            c.frames_delivered += int((~lost).sum())  # radio deliveries, before the expect filter
-            c.frames_dropped += int(lost.sum())
-            pr, pk = pr[~lost], pk[~lost]
-            senders = np.array([s for s, _ in messages], dtype=np.int64)
-            want = self._wanted(pr, senders[pk])
-            pr, pk = pr[want], pk[want]
-            order = np.lexsort((pk, pr))  # by receiver, then by sender (messages are sorted)
-            received = [Received(s, m) for s, m in messages]
-            active = self.active
-            for ri, ki in zip(pr[order].tolist(), pk[order].tolist(), strict=True):
-                inbox[active[ri]].append(received[ki])
-        self.phase += 1
-        out: list[Outgoing] = []
-        for a in self.active:
+        plan = self._plan
+        if plan is None or self.capped:
+            return {}
+        c = self.counters
+        if timed_out:
+            c.phase_timeouts += 1
+        got = self._buf.pop(plan.phase, {})
+        inbox: dict[int, list[Received]] = {a: [] for a in self._active}
+        if got and len(plan.heard):
+            # radio deliveries and drops of the senders that spoke, before the expect filter
+            heard = np.isin(plan.heard, np.fromiter(got, dtype=np.int64, count=len(got)))
+            c.frames_delivered += int((heard & ~plan.lost).sum())
+            c.frames_dropped += int((heard & plan.lost).sum())
+        if got and len(plan.recv):
+            senders = plan.send.tolist()
+            spoke = np.fromiter((s in got for s in senders), dtype=bool, count=len(senders))
+            if timed_out and len(plan.delay):
+                now = self._clock()
+                due = np.array([got[s][1] if s in got else 0.0 for s in senders]) + plan.delay
+                late = spoke & (due > now + 1e-9)
+                c.frames_late += int(late.sum())
+                spoke &= ~late
+            msgs: dict[int, Received | None] = {}
+            for ri, s in zip(plan.recv[spoke].tolist(), plan.send[spoke].tolist(), strict=True):
+                if s not in msgs:  # decode a body once, and only if someone receives it
+                    msgs[s] = self._unpack(s, got[s][0])
+                m = msgs[s]
+                if m is not None:
+                    inbox[self._active[ri]].append(m)
+        self._phase += 1
+        out: list[tuple[int, bytes]] = []
+        for a in self._active:
             box = inbox[a]
-            self._handle(a, self._call(a, lambda lg, box=box: lg.on_phase(box)), out)
-        return out
+            self._handle(a, self._call(a, partial(_phase, box)), out)
+        if self.capped:
+            c.phase_timeouts += self.force_commit_pending()
+            self._plan = None
+            return {}
+        self._plan_phase()
+        return self._by_key(out)
 
-    def _in_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """(sender row, index into ``active``) of the pairs in range, once per epoch."""
-        if self._pairs is None or self._pairs_epoch != self.epoch:
-            act = np.array(self.active, dtype=np.int64)
-            self._pairs = self.radio.in_range_rows(act)
-            self._pairs_epoch = self.epoch
-            self._active_rows = self.radio.rows(act)
-        return self._pairs
+    def force_commit_pending(self) -> int:
+        """Agents still undecided when the epoch is given up stay; returns how many."""
+        n = 0
+        for a in self.pending:
+            self._commits[a] = Commit(Action.stay(), self._clock() - self._t0, self._phase,
+                                      int(getattr(self._logic[a], "rounds", 0)))
+            n += 1
+        return n
 
-    def expected(self) -> tuple[np.ndarray, np.ndarray]:
-        """(sender ids, receiver ids): the frames of the current phase that will reach a
-        local agent waiting for them (the radio lets them through and the agent's
-        ``expect`` names the sender; everyone in range at the beacon phase), if every
-        on-air agent speaks. What an asynchronous runtime waits for."""
-        if not self.active:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        s_rows, r_idx = self._in_range()
-        lost = self.radio.fate_rows(s_rows, self._active_rows[r_idx], self.phase)
-        s_rows, r_idx = s_rows[~lost], r_idx[~lost]
-        s_ids = self.radio.ids[s_rows]
-        want = self._wanted(r_idx, s_ids)
-        return s_ids[want], np.array(self.active, dtype=np.int64)[r_idx[want]]
+    # ---------------------------------------------------------------- internals
+    def _plan_phase(self) -> None:
+        """Draw the fate of every in-range pair for the frames of the current phase,
+        keep the deliveries to receivers that wait for the sender, and the senders still
+        to hear from."""
+        s_rows, r_idx = self._pairs
+        radio = self.radio
+        phase = self._phase
+        s_ids = radio.ids[s_rows]
+        if len(s_rows):
+            lost = radio.fate_rows(s_rows, self._active_rows[r_idx], phase)
+            sel = ~lost & self._wanted(r_idx, s_ids)
+            recv, send = r_idx[sel], s_ids[sel]
+            order = np.lexsort((send, recv))  # by receiver, then by sender: sorted inboxes
+            recv, send = recv[order], send[order]
+        else:
+            lost = np.zeros(0, dtype=bool)
+            recv = send = np.zeros(0, dtype=np.int64)
+        cfg = radio.config
+        if len(send) and (cfg.latency_ms > 0 or cfg.jitter_ms > 0):
+            delay = radio.pair_delays_s(send, np.array(self._active, dtype=np.int64)[recv], phase)
+        else:
+            delay = np.zeros(0)
+        got = self._buf.get(phase, {})
+        need = set(send.tolist()) - self._dead - set(got)
+        self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
 
-    def _wanted(self, pr: np.ndarray, senders: np.ndarray) -> np.ndarray:
+    def _unpack(self, sender: int, body: object) -> Received | None:
+        try:
+            return Received(sender, self._codec.unpack(body))
+        except MessageError:
+            self.counters.frames_invalid += 1
+            return None
+
+    def _wanted(self, pr: NDArray[np.int64], senders: NDArray[np.int64]) -> NDArray[np.bool_]:
         """An agent hears only the senders it declared (its neighbour table), so every
         runtime hands it the same inbox whatever else reached it."""
         if not len(pr):
@@ -205,19 +352,19 @@ class AgentHost:
             want |= open_rows[pr]
         return want
 
-    def _wanted_keys(self) -> tuple[np.ndarray, np.ndarray]:
+    def _wanted_keys(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Sorted (receiver row, sender) keys of the declared senders, and a mask of the
         receivers that take anyone; rebuilt only when an expect set changes (in most
         algorithms it is fixed for the epoch after the first phase)."""
-        objs = tuple(self.expect.get(a) for a in self.active)
+        objs = tuple(self._expect.get(a) for a in self._active)
         c = self._keys_cache
-        if (c is not None and c[0] == self.active and len(c[1]) == len(objs)
+        if (c is not None and c[0] == self._active and len(c[1]) == len(objs)
                 and all(x is y for x, y in zip(c[1], objs, strict=True))):
             return c[2], c[3]
-        keys: list[np.ndarray] = []
-        open_rows = np.zeros(len(self.active), dtype=bool)
-        for i, a in enumerate(self.active):
-            e = self.expect.get(a)
+        keys: list[NDArray[np.int64]] = []
+        open_rows = np.zeros(len(self._active), dtype=bool)
+        for i, a in enumerate(self._active):
+            e = self._expect.get(a)
             if e is None:
                 open_rows[i] = True
                 continue
@@ -230,42 +377,51 @@ class AgentHost:
         flat = np.sort(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
         mask = open_rows if open_rows.any() else np.zeros(0, dtype=bool)
         # the cache holds the expect objects themselves, so identity cannot be recycled
-        self._keys_cache = (list(self.active), objs, flat, mask)
+        self._keys_cache = (list(self._active), objs, flat, mask)
         return flat, mask
 
-    # -------------------------------------------------------------- helpers
-    def _call(self, agent: int, fn: object) -> Step:
+    def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> Step:
         try:
-            return fn(self.logic[agent])  # type: ignore[operator]
+            return fn(self._logic[agent])
         except Exception:
-            self.log.counters.agent_errors += 1
+            self.counters.agent_errors += 1
             log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
-                          self.algo_cls.name, self.epoch, self.phase)
-            return Step(commit=Action.stay() if agent not in self.log.commits else None)
+                          self.algo_cls.name, self._epoch, self._phase)
+            return Step(commit=Action.stay() if agent not in self._commits else None)
 
-    def _handle(self, agent: int, step: Step, out: list[Outgoing]) -> None:
-        self.expect[agent] = step.expect
-        if step.commit is not None and agent not in self.log.commits:
-            rounds = getattr(self.logic[agent], "rounds", 0)
-            self.log.commits[agent] = Commit(step.commit, time.perf_counter() - self._t0,
-                                             self.phase, int(rounds))
+    def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
+        self._expect[agent] = step.expect
+        if step.commit is not None and agent not in self._commits:
+            rounds = getattr(self._logic[agent], "rounds", 0)
+            self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
+                                          int(rounds))
         if step.send is not None:
             try:
-                body = self.codec.pack(step.send)
+                body = self._codec.pack(step.send)
             except MessageError:
-                self.log.counters.agent_errors += 1
+                self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
                 return
-            data = encode_frame(Frame(self.epoch, self.phase, agent, body))
-            self.log.counters.frames_sent += 1
-            self.log.counters.bytes_sent += len(data)
-            out.append(Outgoing(agent, data))
+            data = encode_frame(Frame(self._epoch, self._phase, agent, body))
+            self.counters.frames_sent += 1
+            self.counters.bytes_sent += len(data)
+            out.append((agent, data))
 
-    def force_commit_pending(self) -> int:
-        """Agents still undecided when the runtime gives up the epoch stay; returns how many."""
-        n = 0
-        for a in self.pending:
-            self.log.commits[a] = Commit(Action.stay(), time.perf_counter() - self._t0,
-                                         self.phase, int(getattr(self.logic[a], "rounds", 0)))
-            n += 1
-        return n
+    def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:
+        by: dict[str, list[bytes]] = {}
+        for agent, data in out:
+            by.setdefault(self._keys[agent], []).append(data)
+        return by
+
+
+def _epoch_start(view: EpochView, logic: Algorithm) -> Step:
+    return logic.on_epoch_start(view)
+
+
+def _phase(inbox: Sequence[Received], logic: Algorithm) -> Step:
+    return logic.on_phase(inbox)
+
+
+def batches(out: Mapping[str, list[bytes]]) -> list[tuple[str, bytes]]:
+    """One batch per key, in key order: what a driver publishes."""
+    return [(k, encode_batch(v)) for k, v in sorted(out.items())]

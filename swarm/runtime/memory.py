@@ -1,5 +1,6 @@
 """The in-memory runtime: every agent in one host over the in-memory transport, phase by
-phase as barriers (lockstep): deterministic and fast."""
+phase as barriers (lockstep): deterministic and fast. A thin driver over the host loop:
+it publishes the host's batches on their cell keys, flushes, and steps."""
 
 from __future__ import annotations
 
@@ -8,10 +9,9 @@ from collections.abc import Sequence
 
 from swarm.agent.algorithm import Algorithm, Knowledge, Params
 from swarm.agent.views import EpochView
-from swarm.radio import RadioConfig, RadioModel
-from swarm.radio.cells import cell_of, radio_key
+from swarm.radio import CellListener, RadioConfig, RadioModel
 from swarm.runtime.base import EpochOutcome, OnAir, Runtime
-from swarm.runtime.host import AgentHost, Outgoing
+from swarm.runtime.host import AgentHost, Clock, batches
 from transport.memory import MemoryTransport
 
 
@@ -20,41 +20,32 @@ class MemoryRuntime(Runtime):
 
     def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
                  agent_ids: Sequence[int], radio: RadioConfig, *, cell_km: float,
-                 run_id: str = "local", max_phases: int = 1000) -> None:
-        if max_phases < 1:
-            raise ValueError(f"max_phases must be >= 1, got {max_phases}")
+                 run_id: str = "local", max_phases: int = 1000,
+                 clock: Clock = time.perf_counter) -> None:
         self.transport = MemoryTransport()
         self.global_knowledge = algo_cls.knowledge == Knowledge.GLOBAL
         self.radio = RadioModel(radio, seed, global_range=self.global_knowledge)
-        self.host = AgentHost(algo_cls, params, seed, agent_ids, self.radio)
-        self.run_id, self.cell_km, self.max_phases = run_id, cell_km, max_phases
-        self._heard: list[bytes] = []
-        self._sub = self.transport.subscribe(f"swarm/{run_id}/radio/**",
-                                             lambda _k, d: self._heard.append(d))
+        self.host = AgentHost(algo_cls, params, seed, agent_ids, self.radio, run=run_id,
+                              cell_km=cell_km, max_phases=max_phases, clock=clock)
+        self.cells = CellListener(self.transport, run_id, cell_km,
+                                  lambda _k, d: self.host.receive(d),
+                                  everything=self.global_knowledge)
 
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
-        self.radio.begin_epoch(epoch, on_air.ids, on_air.xy, on_air.radius)
-        keys = {v.me.id: radio_key(self.run_id, cell_of(v.me.x, v.me.y, self.cell_km))
-                for v in views}
         host = self.host
-        t0 = time.perf_counter()
-        out = host.start_epoch(epoch, views, t0)
-        phases = 0
-        while host.pending and phases < self.max_phases:
-            self._publish(out, keys)
+        host.begin_epoch(epoch, on_air, views)
+        self.cells.move(host.positions, float(on_air.radius.max(initial=0.0)))
+        out = host.start()
+        while host.pending and not host.capped:
+            for key, data in batches(out):
+                self.transport.publish(key, data)
             self.transport.flush()
-            msgs = host.decode(self._heard)
-            self._heard.clear()
-            out = host.step(msgs)
-            phases += 1
-        timeouts = host.force_commit_pending()
-        wall = max((c.wall_s for c in host.log.commits.values()), default=0.0)
-        return EpochOutcome(dict(host.log.commits), host.log.counters, phases, wall, timeouts)
-
-    def _publish(self, out: list[Outgoing], keys: dict[int, str]) -> None:
-        for o in out:
-            self.transport.publish(keys[o.sender], o.data)
+            out = host.step()
+        commits = dict(host.commits)
+        wall = max((c.wall_s for c in commits.values()), default=0.0)
+        return EpochOutcome(commits, host.counters, host.phase, wall,
+                            host.counters.phase_timeouts)
 
     def close(self) -> None:
-        self._sub.close()
+        self.cells.close()
         self.transport.close()

@@ -1,0 +1,240 @@
+"""An agent host on the network: a thin driver that moves the host loop's bytes over a
+transport and keeps its time on the event loop's clock.
+
+It receives its configuration and every epoch start on the backplane, subscribes the
+radio cells its agents hear, and then does three things only: hands every heard batch
+to :meth:`AgentHost.receive`, steps the host when :meth:`AgentHost.ready_at` says the
+phase's frames (after their emulated radio delay) are in or when the per-phase timeout
+fires, and publishes what the step returns (one batch per cell key) and the new commits.
+
+No phase is a barrier across hosts: each host advances as soon as its own agents have
+what they will receive. Hosts keep stepping (committed agents keep answering) until
+the world announces the epoch's end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+from swarm.agent.algorithm import Knowledge
+from swarm.agent.registry import make_params
+from swarm.algorithms import get_algorithm
+from swarm.radio import CellListener, RadioConfig, RadioModel
+from swarm.runtime.backplane import (
+    BackplaneError,
+    CommitRecord,
+    EpochStart,
+    HostConfig,
+    HostReport,
+    commits_to_wire,
+    ctl_key,
+    host_token_key,
+    small_from_wire,
+    small_to_wire,
+    world_token_key,
+)
+from swarm.runtime.base import OnAir
+from swarm.runtime.host import AgentHost, batches
+from transport.base import Subscription, Transport
+
+log = logging.getLogger(__name__)
+
+
+class HostNode:
+    """One agent host of a networked run, on ``loop`` over ``transport``."""
+
+    def __init__(self, transport: Transport, loop: asyncio.AbstractEventLoop, run: str,
+                 name: str) -> None:
+        self.t, self.loop, self.run, self.name = transport, loop, run, name
+        self.stopped = asyncio.Event()
+        self.host: AgentHost | None = None
+        self.cfg: HostConfig | None = None
+        self._cells: CellListener | None = None
+        self.running = False  # between go and end
+        self._timer: asyncio.TimerHandle | None = None
+        self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
+        self._keys_used: set[str] = set()
+        self.control_invalid = 0
+        sub = self.t.subscribe
+        self._subs: list[Subscription] = [
+            sub(ctl_key(run, "config", name), self._on_config),
+            sub(ctl_key(run, "start", name), self._on_start),
+            sub(ctl_key(run, "go"), self._on_go),
+            sub(ctl_key(run, "end"), self._on_end),
+            sub(ctl_key(run, "dead"), self._on_dead),
+            sub(ctl_key(run, "stop"), lambda _k, _d: self.stopped.set()),
+            sub(ctl_key(run, "ping", name), self._on_ping),
+            self.t.subscribe_liveliness(world_token_key(run), self._on_world),
+        ]
+        # the token comes last: once the world sees it, the subscriptions above exist
+        self._token = self.t.declare_token(host_token_key(run, name))
+
+    # ------------------------------------------------------------ control
+    def _send(self, what: str, data: bytes) -> None:
+        self.t.publish(ctl_key(self.run, what), data)
+
+    def _on_world(self, _key: str, alive: bool) -> None:
+        if not alive:
+            log.warning("host %s: the world went away; stopping", self.name)
+            self.stopped.set()
+
+    def _on_ping(self, _key: str, data: bytes) -> None:
+        self.t.publish(ctl_key(self.run, "pong", self.name), data)
+
+    def _on_config(self, _key: str, data: bytes) -> None:
+        try:
+            cfg = HostConfig.from_wire(data)
+            algo = get_algorithm(cfg.algorithm)
+            params = make_params(algo, cfg.params)
+            radio = RadioConfig.model_validate(cfg.radio)
+        except Exception as err:  # a bad config is the world's bug: say so, do not die
+            log.error("host %s: bad config: %s", self.name, err)
+            return
+        self.cfg = cfg
+        global_range = algo.knowledge == Knowledge.GLOBAL
+        self.host = AgentHost(algo, params, cfg.seed, cfg.agents,
+                              RadioModel(radio, cfg.seed, global_range=global_range),
+                              run=self.run, cell_km=cfg.cell_km, max_phases=cfg.max_phases,
+                              clock=self.loop.time)
+        self._cells = CellListener(self.t, self.run, cfg.cell_km, self._on_radio,
+                                   everything=global_range)
+        self._send("ready", small_to_wire(self.name, -1))
+
+    def _on_start(self, _key: str, data: bytes) -> None:
+        host, cells = self.host, self._cells
+        if host is None or cells is None:
+            return
+        try:
+            st = EpochStart.from_wire(data)
+        except BackplaneError as err:
+            self.control_invalid += 1
+            log.error("host %s: %s", self.name, err)
+            return
+        self._stop_waiting()
+        host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
+        # subscriptions move before ``ready``, so no frame of the epoch is missed
+        cells.move(host.positions, float(st.radius.max(initial=0.0)))
+        keys = host.send_keys
+        for key in self._keys_used - keys:  # release the publishers of cells we left
+            self.t.forget_publisher(key)
+        self._keys_used = set(keys)
+        self._send("ready", small_to_wire(self.name, st.epoch))
+
+    def _on_go(self, _key: str, data: bytes) -> None:
+        try:
+            (epoch,) = small_from_wire(data, 1)
+        except BackplaneError:
+            self.control_invalid += 1
+            return
+        host = self.host
+        if host is None or epoch != host.epoch or self.running:
+            return
+        self.running = True
+        self._after_step(host.start())
+
+    def _on_dead(self, _key: str, data: bytes) -> None:
+        try:
+            epoch, agents = small_from_wire(data, 2)
+            gone = {int(a) for a in agents}
+        except (BackplaneError, TypeError, ValueError, OverflowError):
+            self.control_invalid += 1
+            return
+        host = self.host
+        if host is not None and epoch == host.epoch:
+            host.mark_dead(gone)
+            self._poke()
+
+    def _on_end(self, _key: str, data: bytes) -> None:
+        try:
+            (epoch,) = small_from_wire(data, 1)
+        except BackplaneError:
+            self.control_invalid += 1
+            return
+        host = self.host
+        if host is None or epoch != host.epoch:
+            return
+        self._stop_waiting()
+        self._send("report", HostReport(self.name, epoch, host.phase, host.counters,
+                                        self.t.counters.dropped,
+                                        self.control_invalid).to_wire())
+
+    def _stop_waiting(self) -> None:
+        self.running = False
+        for h in (self._timer, self._ready):
+            if h is not None:
+                h.cancel()
+        self._timer = self._ready = None
+
+    # -------------------------------------------------------------- radio
+    def _on_radio(self, _key: str, data: bytes) -> None:
+        host = self.host
+        if host is None:
+            return
+        host.receive(data)
+        if self.running:
+            self._poke()
+
+    def _publish(self, out: dict[str, list[bytes]]) -> None:
+        for key, batch in batches(out):
+            self.t.publish(key, batch)
+
+    def _after_step(self, out: dict[str, list[bytes]]) -> None:
+        """Report new commits, publish the phase's frames, start waiting for the next."""
+        host = self.host
+        assert host is not None and self.cfg is not None
+        new = host.new_commits()
+        if new:
+            self._send("commit", commits_to_wire(self.name, host.epoch, [
+                CommitRecord(a, c.action, c.wall_s, c.phase, c.rounds) for a, c in new]))
+        if host.capped:
+            return  # wait for the end
+        if out:
+            self._publish(out)
+        elif host.idle:
+            # every local agent has decided, sent nothing and waits for nobody (or there
+            # is none): stepping on would only spin through empty phases until the end
+            return
+        self._timer = self.loop.call_later(self.cfg.phase_timeout_s, self._advance,
+                                           host.epoch, host.phase, True)
+        # never step straight from here: a host whose agents wait for nobody would
+        # recurse through its phases, and control messages (``end``) could not get in
+        self._poke(soon=True)
+
+    def _poke(self, soon: bool = False) -> None:
+        """Step now, soon, or when the last frame's emulated delay is over, once every
+        expected frame of the phase is in."""
+        host = self.host
+        if host is None or not self.running or self._ready is not None:
+            return
+        due = host.ready_at()
+        if due is None:
+            return
+        wait = due - self.loop.time()
+        if wait > 0:
+            self._ready = self.loop.call_later(wait, self._advance, host.epoch, host.phase, False)
+        elif soon:
+            self._ready = self.loop.call_soon(self._advance, host.epoch, host.phase, False)
+        else:
+            self._advance(host.epoch, host.phase, False)
+
+    def _advance(self, epoch: int, phase: int, timed_out: bool) -> None:
+        host = self.host
+        if host is None or not self.running or (epoch, phase) != (host.epoch, host.phase):
+            return
+        if timed_out:
+            log.info("host %s: epoch %d phase %d timed out waiting for %s", self.name, epoch,
+                     phase, sorted(host.waiting_for())[:10])
+        for h in (self._timer, self._ready):
+            if h is not None:
+                h.cancel()
+        self._timer = self._ready = None
+        self._after_step(host.step(timed_out=timed_out))
+
+    def close(self) -> None:
+        self._stop_waiting()
+        if self._cells is not None:
+            self._cells.close()
+        for s in self._subs:
+            s.close()
+        self._token.close()

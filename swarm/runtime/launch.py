@@ -1,0 +1,56 @@
+"""Starting agent hosts: in spawned processes, or standalone on another machine
+(``swarm host --connect``). Each process opens one Zenoh session and runs one
+:class:`~swarm.runtime.hostnode.HostNode` until the world says stop or goes away."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing as mp
+from collections.abc import Sequence
+from typing import Any
+
+from swarm.runtime.hostnode import HostNode
+from transport.zenoh_transport import ZenohConfig, ZenohTransport
+
+
+async def _host_main(config: ZenohConfig, run: str, name: str) -> None:
+    loop = asyncio.get_running_loop()
+    t = ZenohTransport(config, loop)
+    node = HostNode(t, loop, run, name)
+    try:
+        await node.stopped.wait()
+    finally:
+        node.close()
+        t.close()
+
+
+def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
+                      log_level: int = logging.WARNING) -> None:
+    """Entry point of a spawned (or standalone) agent-host process."""
+    logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
+    asyncio.run(_host_main(ZenohConfig(mode=mode, connect=tuple(connect)), run, name))
+
+
+def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str) -> list[Any]:
+    """Start one agent-host process per name (``spawn``: a forked child of a process
+    that has a Zenoh session open would hang in its own ``zenoh.open``)."""
+    ctx = mp.get_context("spawn")
+    procs = []
+    for name in names:
+        p = ctx.Process(target=host_process_main,
+                        args=(config.mode, tuple(config.connect), run, name,
+                              logging.getLogger().level),
+                        name=f"swarm-host-{name}", daemon=True)
+        p.start()
+        procs.append(p)
+    return procs
+
+
+def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:
+    """Wait for spawned hosts to leave (they were told to stop), then end the rest."""
+    for p in procs:
+        p.join(timeout=grace_s)
+        if p.is_alive():
+            p.terminate()
+            p.join(timeout=2.0)

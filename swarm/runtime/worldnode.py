@@ -1,0 +1,384 @@
+"""The world's side of a networked run: the process that owns the world talks to its agent
+hosts over the backplane (:mod:`swarm.runtime.backplane`) and collects their commits.
+
+Hosts run as objects on this process's event loop over its one session, in spawned
+processes (:mod:`swarm.runtime.launch`; this process's session is then their router), or
+on other machines (``swarm host --connect``). Per epoch the world sends each host its
+agents' views and the true positions of everyone on the air, waits until every host has
+moved its cell subscriptions (``ready``), says ``go``, collects ``commit`` batches until
+every online agent has committed, says ``end`` and sums the hosts' typed reports.
+
+A transport and an event loop may be injected: over the in-memory transport on a
+virtual-time loop (:mod:`swarm.testing.clock`) the whole protocol, its timeouts and its
+emulated latencies run deterministically, with no network and no wall clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Knowledge
+from swarm.agent.registry import make_params
+from swarm.agent.views import EpochView
+from swarm.algorithms import get_algorithm
+from swarm.radio import RadioConfig
+from swarm.runtime.backplane import (
+    BackplaneError,
+    EpochStart,
+    HostConfig,
+    HostReport,
+    commits_from_wire,
+    ctl_key,
+    host_token_key,
+    small_from_wire,
+    small_to_wire,
+    world_token_key,
+)
+from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
+from swarm.runtime.hostnode import HostNode
+from transport.base import Transport
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _EpochState:
+    epoch: int
+    t0: float
+    waiting_ready: set[str]
+    pending: set[int]  # online agents of live hosts that have not committed
+    commits: dict[int, Commit] = field(default_factory=dict)
+    commit_t: dict[int, float] = field(default_factory=dict)
+    reports: dict[str, HostReport] = field(default_factory=dict)
+    ready: asyncio.Event = field(default_factory=asyncio.Event)
+    all_committed: asyncio.Event = field(default_factory=asyncio.Event)
+    reported: asyncio.Event = field(default_factory=asyncio.Event)
+    ending: bool = False
+
+
+class NetRuntime(Runtime):
+    """The world's side of a networked run: hosts in this process, in spawned processes,
+    or on other machines (joined through this process's router).
+
+    ``processes`` = 0 runs ``local_hosts`` hosts as objects on this process's event loop
+    over its one Zenoh session; otherwise ``processes`` hosts are spawned, each with its
+    own client session, and this process's session is their router (or, with
+    ``connect``, everyone is a client of an external router). ``remote_hosts`` more
+    hosts may join from elsewhere (``swarm host --connect ENDPOINT --run RUN``).
+    """
+
+    def __init__(self, algorithm: str, params: dict[str, Any], seed: int,
+                 agent_ids: Sequence[int], radio: RadioConfig, *, cell_km: float,
+                 processes: int = 0, local_hosts: int = 1, remote_hosts: int = 0,
+                 listen: str | None = None, connect: str | None = None,
+                 run_id: str | None = None, phase_timeout_s: float = 2.0,
+                 max_phases: int = 1000, join_timeout_s: float = 60.0,
+                 floor_samples: int = 200, transport: Transport | None = None,
+                 loop: asyncio.AbstractEventLoop | None = None) -> None:
+        algo = get_algorithm(algorithm)
+        make_params(algo, params)  # validate here, where errors reach the user
+        if processes < 0 or remote_hosts < 0 or local_hosts < 0:
+            raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
+        if phase_timeout_s <= 0:
+            raise ValueError(f"phase_timeout_s must be > 0, got {phase_timeout_s}")
+        self.global_knowledge = algo.knowledge == Knowledge.GLOBAL
+        self.run = run_id or uuid.uuid4().hex[:10]
+        self._own_loop = loop is None
+        self.loop = loop or asyncio.new_event_loop()
+        self._clock = self.loop.time
+        networked = processes > 0 or remote_hosts > 0 or listen is not None
+        if transport is not None and networked:
+            raise ValueError("an injected transport runs hosts in this process only")
+        from transport.zenoh_transport import ZenohConfig, free_tcp_endpoint
+
+        if connect is not None:
+            zc = ZenohConfig(mode="client", connect=(connect,))
+            host_conf = ZenohConfig(mode="client", connect=(connect,))
+        elif networked:
+            endpoint = listen or free_tcp_endpoint()
+            zc = ZenohConfig(mode="router", listen=(endpoint,))
+            host_conf = ZenohConfig(mode="client", connect=(endpoint,))
+        else:
+            zc = ZenohConfig(mode="peer")
+            host_conf = zc
+        self.endpoint = (connect or listen or
+                         (zc.listen[0] if zc.listen else None))
+        if transport is None:
+            from transport.zenoh_transport import ZenohTransport
+
+            transport = ZenohTransport(zc, self.loop)
+        self.t = transport
+        self.t_timeout = join_timeout_s
+        self._world_token = self.t.declare_token(world_token_key(self.run))
+        self.hosts_alive: set[str] = set()
+        self.hosts_lost: set[str] = set()
+        self._joined = asyncio.Event()
+        self._state: _EpochState | None = None
+        self._ready0: set[str] = set()
+        self._ready0_ev = asyncio.Event()
+        self.invalid = 0
+        self.agents_of: dict[str, tuple[int, ...]] = {}
+        self.dead_agents: set[int] = set()
+        self._pongs: asyncio.Queue[bytes] = asyncio.Queue()
+        sub = self.t.subscribe
+        self._subs = [
+            sub(ctl_key(self.run, "ready"), self._on_ready),
+            sub(ctl_key(self.run, "commit"), self._on_commit),
+            sub(ctl_key(self.run, "report"), self._on_report),
+            sub(ctl_key(self.run, "pong", "*"), lambda _k, d: self._pongs.put_nowait(d)),
+            self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
+        ]
+        self._closing = False
+        self.local: list[HostNode] = []
+        self.procs: list[Any] = []
+        names: list[str] = []
+        if processes == 0 and remote_hosts == 0:
+            for k in range(max(local_hosts, 1)):
+                name = f"h{k}"
+                names.append(name)
+                self.local.append(HostNode(self.t, self.loop, self.run, name))
+        else:
+            from swarm.runtime.launch import spawn_hosts
+
+            names = [f"h{k}" for k in range(processes)]
+            self.procs = spawn_hosts(names, host_conf, self.run)
+        self.expected_hosts = len(names) + remote_hosts
+        try:
+            self._arun(self._join(names, remote_hosts))
+            ids = sorted(agent_ids)
+            hosts = sorted(self.hosts_alive, key=_host_order)
+            for k, h in enumerate(hosts):
+                self.agents_of[h] = tuple(ids[k::len(hosts)])
+                cfg = HostConfig(algorithm, dict(params), seed, radio.model_dump(mode="json"),
+                                 cell_km, self.agents_of[h], phase_timeout_s, max_phases)
+                self.t.publish(ctl_key(self.run, "config", h), cfg.to_wire())
+            self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
+            self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
+        except BaseException:
+            self.close()
+            raise
+        self.phase_timeout_s = phase_timeout_s
+        self.max_phases = max_phases
+
+    # ------------------------------------------------------------- helpers
+    def _arun(self, coro: Any) -> Any:
+        return self.loop.run_until_complete(coro)
+
+    async def _wait_event(self, ev: asyncio.Event, what: str,
+                          timeout: float | None = None) -> None:
+        try:
+            await asyncio.wait_for(ev.wait(), timeout or self.t_timeout)
+        except TimeoutError:
+            raise RuntimeError(f"timed out after {timeout or self.t_timeout:.0f} s waiting "
+                               f"for {what}") from None
+
+    async def _join(self, names: list[str], remote: int) -> None:
+        exited: list[str] = []
+
+        def on_exit(proc: Any) -> None:  # a spawned host died before joining: fail fast
+            self.loop.remove_reader(proc.sentinel)
+            exited.append(f"{proc.name} (exit code {proc.exitcode})")
+            self._joined.set()
+
+        for proc in self.procs:
+            self.loop.add_reader(proc.sentinel, on_exit, proc)
+
+        async def joined() -> None:
+            while len(self.hosts_alive) < self.expected_hosts:
+                self._joined.clear()
+                await self._joined.wait()
+                if exited:
+                    raise RuntimeError(f"agent host process {exited[0]} ended before joining "
+                                       f"run {self.run}; see its error above")
+        try:
+            await asyncio.wait_for(joined(), self.t_timeout)
+        except TimeoutError:
+            raise RuntimeError(
+                f"only {len(self.hosts_alive)} of {self.expected_hosts} agent hosts joined run "
+                f"{self.run} within {self.t_timeout:.0f} s (endpoint {self.endpoint})") from None
+        finally:
+            for proc in self.procs:
+                self.loop.remove_reader(proc.sentinel)
+
+    async def _measure_floor(self, host: str, n: int) -> float:
+        """One-way latency world <-> ``host`` (round trip / 2, median of ``n``), seconds."""
+        if n <= 0:
+            return 0.0
+        key = ctl_key(self.run, "ping", host)
+        rtts = []
+        for i in range(n):
+            t = self._clock()
+            self.t.publish(key, small_to_wire(i))
+            await asyncio.wait_for(self._pongs.get(), 10.0)
+            rtts.append(self._clock() - t)
+        return float(np.median(rtts)) / 2
+
+    def _on_host(self, key: str, alive: bool) -> None:
+        name = key.rsplit("/", 1)[-1]
+        if alive:
+            if name not in self.hosts_lost:
+                self.hosts_alive.add(name)
+                self._joined.set()
+            return
+        if name not in self.hosts_alive or self._closing:
+            return
+        self.hosts_alive.discard(name)
+        self.hosts_lost.add(name)
+        gone = set(self.agents_of.get(name, ()))
+        self.dead_agents |= gone
+        log.warning("agent host %s is gone: its %d agents are offline from now on", name,
+                    len(gone))
+        st = self._state
+        if st is not None:
+            st.pending -= gone
+            st.waiting_ready.discard(name)
+            self.t.publish(ctl_key(self.run, "dead"), small_to_wire(st.epoch, sorted(gone)))
+            self._check(st)
+        if self._ready0 >= self.hosts_alive:
+            self._ready0_ev.set()
+
+    def _on_ready(self, _key: str, data: bytes) -> None:
+        try:
+            name, epoch = small_from_wire(data, 2)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        if epoch == -1:
+            self._ready0.add(str(name))
+            if self._ready0 >= self.hosts_alive:
+                self._ready0_ev.set()
+            return
+        st = self._state
+        if st is not None and epoch == st.epoch:
+            st.waiting_ready.discard(str(name))
+            if not st.waiting_ready:
+                st.ready.set()
+
+    def _on_commit(self, _key: str, data: bytes) -> None:
+        try:
+            _host, epoch, rows = commits_from_wire(data)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        st = self._state
+        if st is None or epoch != st.epoch:
+            return
+        now = self._clock()
+        for r in rows:
+            if r.agent in st.pending:
+                st.pending.discard(r.agent)
+                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds)
+                st.commit_t[r.agent] = now
+        self._check(st)
+
+    def _on_report(self, _key: str, data: bytes) -> None:
+        try:
+            rep = HostReport.from_wire(data)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        st = self._state
+        if st is None or rep.epoch != st.epoch:
+            return
+        st.reports[rep.host] = rep
+        self._check(st)
+
+    def _check(self, st: _EpochState) -> None:
+        if not st.pending:
+            st.all_committed.set()
+        if not st.waiting_ready:
+            st.ready.set()
+        if st.ending and set(st.reports) >= self.hosts_alive:
+            st.reported.set()
+
+    # ------------------------------------------------------------- epochs
+    def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
+        outcome: EpochOutcome = self._arun(self._epoch(epoch, views, on_air))
+        return outcome
+
+    async def _epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
+        dead = self.dead_agents
+        keep = np.array([int(a) not in dead for a in on_air.ids], dtype=bool)
+        ids, xy, radius = on_air.ids[keep], on_air.xy[keep], on_air.radius[keep]
+        views = [v for v in views if v.me.id not in dead]
+        hosts = sorted(self.hosts_alive, key=_host_order)
+        owner = {a: h for h in hosts for a in self.agents_of[h]}
+        st = _EpochState(epoch, self._clock(), set(hosts),
+                         {v.me.id for v in views if v.me.id in owner})
+        self._state = st
+        by_host: dict[str, list[EpochView]] = {h: [] for h in hosts}
+        for v in views:
+            if v.me.id in owner:
+                by_host[owner[v.me.id]].append(v)
+        for h in hosts:
+            self.t.publish(ctl_key(self.run, "start", h),
+                           EpochStart(epoch, ids, xy, radius, tuple(by_host[h])).to_wire())
+        self._check(st)
+        await self._wait_event(st.ready, f"hosts to be ready for epoch {epoch}")
+        self.t.publish(ctl_key(self.run, "go"), small_to_wire(epoch))
+        cap = self.phase_timeout_s * (self.max_phases + 2) + self.t_timeout
+        try:
+            await asyncio.wait_for(st.all_committed.wait(), cap)
+        except TimeoutError:
+            log.error("epoch %d: %d agents never committed; they stay", epoch, len(st.pending))
+        wall = max(st.commit_t.values(), default=st.t0) - st.t0
+        st.ending = True
+        self.t.publish(ctl_key(self.run, "end"), small_to_wire(epoch))
+        self._check(st)
+        await self._wait_event(st.reported, f"host reports of epoch {epoch}")
+        self._state = None
+        counters = HostCounters()
+        tdrop = tinv = 0
+        for rep in st.reports.values():
+            counters += rep.counters
+            tdrop = max(tdrop, rep.transport_dropped)
+            tinv += rep.control_invalid
+        forced = 0
+        for a in sorted(st.pending):  # never committed (the safety cap): they stay
+            st.commits[a] = Commit(Action.stay(), wall, 0, 0)
+            forced += 1
+        phases = max((c.phase for c in st.commits.values()), default=0)
+        lost = len(dead & {int(a) for a in on_air.ids})
+        return EpochOutcome(
+            st.commits, counters, phases, wall, timeouts=forced + counters.phase_timeouts,
+            extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
+                   "early_frames": counters.frames_early,
+                   "transport_dropped": tdrop + self.t.counters.dropped,
+                   "control_invalid": tinv + self.invalid,
+                   "hosts_alive": len(self.hosts_alive), "agents_lost_with_host": lost})
+
+    def close(self) -> None:
+        loop = self.loop
+        if loop.is_closed():
+            return
+        self._closing = True
+        with contextlib.suppress(Exception):
+            self.t.publish(ctl_key(self.run, "stop"), small_to_wire())
+        if self.procs:
+            from swarm.runtime.launch import stop_hosts
+
+            stop_hosts(self.procs)
+        for n in self.local:
+            n.close()
+        for s in self._subs:
+            s.close()
+        self._world_token.close()
+        self.t.close()
+        loop.run_until_complete(asyncio.sleep(0))
+        if self._own_loop:
+            loop.close()
+
+
+def _host_order(name: str) -> tuple[int, str]:
+    """Spawned hosts h0, h1, ... in numeric order, then any other names."""
+    digits = name[1:] if name.startswith("h") else ""
+    return (int(digits) if digits.isdigit() else 1 << 30, name)
