@@ -1,8 +1,7 @@
 """Shared helpers of the tests of the algorithms with guarantees (CBBA, GRAPE, HoAs-MGM).
 
-``drive`` is a minimal lockstep network for hand-built views (no transport, no
-world): it delivers each phase's messages to the agents within range that
-expect them, exactly as the host does. ``run_checked`` runs a whole
+``drive`` runs hand-built views through the host loop (no transport, no world): each
+phase's messages reach the agents within range that expect them. ``run_checked`` runs a whole
 simulation in memory and calls ``check`` after every epoch with the epoch's
 outcome and the agents' logic objects, so a test can assert a property of the
 state each epoch ended in.
@@ -16,18 +15,17 @@ from typing import Any
 
 from scenarios.convert import world_setup
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Received, Step
+from swarm.agent.algorithm import Algorithm
 from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.algorithms import get_algorithm
 from swarm.radio import RadioConfig
 from swarm.runtime.base import EpochOutcome, OnAir
-from swarm.runtime.host import Commit
+from swarm.runtime.host import Commit, StepHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
+from swarm.testing.fakes import lockstep
 from tools.runner import resolve_scenario
-
-Hook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,
@@ -51,32 +49,14 @@ def view(state: SelfState, tasks: Sequence[SensedPoint], charges: Sequence[Sense
 
 
 def drive(algorithm: str, views: Sequence[EpochView], *, params: dict[str, Any] | None = None,
-          seed: int = 0, max_phases: int = 300, hook: Hook | None = None
-          ) -> tuple[dict[int, Action], dict[int, Algorithm], int]:
-    """Run one epoch of ``algorithm`` on hand-built views; returns (commits, logic, phases)."""
+          seed: int = 0, max_phases: int = 300, hook: StepHook | None = None
+          ) -> tuple[dict[int, Action], Mapping[int, Algorithm], int]:
+    """Run one epoch of ``algorithm`` on hand-built views, each agent hearing the senders
+    within the sender's radius; returns (commits, logic, phases)."""
     cls = get_algorithm(algorithm)
-    p = make_params(cls, params or {})
-    logic = {v.me.id: cls(v.me.id, p, seed) for v in views}
-    pos = {v.me.id: (v.me.x, v.me.y, v.me.radius) for v in views}
-    steps = {v.me.id: logic[v.me.id].on_epoch_start(v) for v in views}
-    commits: dict[int, Action] = {}
-    phase = 0
-    while True:
-        for a, s in steps.items():
-            if s.commit is not None and a not in commits:
-                commits[a] = s.commit
-        if len(commits) == len(logic) or phase >= max_phases:
-            return commits, logic, phase
-        phase += 1
-        sends = sorted((a, s.send) for a, s in steps.items() if s.send is not None)
-        nxt: dict[int, Step] = {}
-        for a, lg in logic.items():
-            want = steps[a].expect
-            box = [Received(s, m) for s, m in sends
-                   if s != a and math.hypot(pos[s][0] - pos[a][0], pos[s][1] - pos[a][1]) <= pos[s][2]
-                   and (want is None or s in want)]
-            nxt[a] = lg.on_phase(box)
-        steps = hook(phase, logic, nxt) if hook is not None else nxt
+    r = lockstep(cls, make_params(cls, params or {}), views, seed=seed, max_phases=max_phases,
+                 hearing="radius", hook=hook)
+    return r.commits, r.logic, r.phases
 
 
 Check = Callable[[int, EpochOutcome, Mapping[int, Any]], None]

@@ -1,4 +1,5 @@
-"""The networked runtime reproduces the lockstep schedule (SPEC §5) and survives a lost host."""
+"""The networked runtime over Zenoh reproduces the lockstep schedule and survives a lost host
+(the protocol itself is pinned deterministically in virtual time in test_host_loop.py)."""
 
 from __future__ import annotations
 
@@ -38,8 +39,6 @@ def test_equivalence_holds_under_loss_latency_and_jitter() -> None:
     net = run_once(RunSpec(**SMALL, transport="zenoh", local_hosts=3, radio=radio))
     assert _summary(net) == _summary(mem)
     assert sum(e["frames_dropped"] for e in net["epochs"]) > 0
-    # hosts ran out of step: frames of later phases arrived early and were buffered
-    assert sum(e.get("early_frames", 0) for e in net["epochs"]) > 0
 
 
 @pytest.mark.slow

@@ -1,5 +1,6 @@
-"""One conformance suite, run against every transport: the radio layer over it must give
-the same answers (SPEC §6) whether frames cross memory or a Zenoh session."""
+"""One conformance suite, run against every transport: the radio layer over it (the same
+sparse rule the host loop uses) must give the same answers whether frames cross memory or
+a Zenoh session."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from swarm.radio import Partition, RadioConfig, RadioFailure, RadioModel
 from swarm.radio.cells import radio_key
 from swarm.radio.link import RadioLink
+from swarm.testing import VirtualClockLoop
 from transport.base import Transport
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
@@ -102,31 +104,51 @@ async def test_loss_rate_matches_the_setting(harness: Harness) -> None:
     assert link.counters.frames_dropped == 10_000 - len(harness.got)
 
 
-async def test_latency_p50_matches_the_setting(harness: Harness) -> None:
-    # A busy machine wakes the event loop late, for the radio layer's timers and any other
-    # timer alike. So each frame is sent together with a probe timer of the same delay on
-    # the same loop: the probe's lateness is the machine's, and what is left of a frame's
-    # delay after subtracting it is what the radio layer added. No idle machine needed.
-    latency = 0.020
+async def test_no_frame_arrives_before_its_emulated_latency(harness: Harness) -> None:
+    # a lower bound only: how late a loaded machine wakes its event loop is not the radio's
+    # doing (the exact delays are pinned in virtual time below)
+    latency = 0.005
     link = harness.make_link(RadioConfig(latency_ms=latency * 1e3), [0, 1],
                              [(12.0, 12.0), (13.0, 12.0)], receivers=[0])
-    loop = asyncio.get_running_loop()
     sent_at: dict[int, float] = {}
-    probes: dict[int, asyncio.Future[float]] = {}
-    for phase in range(100):  # one at a time, so each is received as soon as it is sent
-        probes[phase] = probe = loop.create_future()
+    for phase in range(20):
         sent_at[phase] = time.perf_counter()
-        loop.call_later(latency, lambda p=probe: p.done() or p.set_result(time.perf_counter()))
         link.send(frames([1], phase))
         await harness.settle(heard=phase + 1, in_flight_ok=True)
-    await harness.settle(heard=100)
-    late = {ph: await fut - sent_at[ph] - latency for ph, fut in probes.items()}
-    raw = [t_arr - sent_at[f.phase] for _, f, t_arr in harness.got]
-    assert len(raw) == 100
-    assert min(raw) >= latency - 1e-3  # never early, however loaded the machine
-    added = [t_arr - sent_at[f.phase] - late[f.phase] for _, f, t_arr in harness.got]
-    p50 = float(np.median(added))
-    assert abs(p50 - latency) <= 0.1 * latency, p50
+    await harness.settle(heard=20)
+    assert len(harness.got) == 20
+    assert min(t - sent_at[f.phase] for _, f, t in harness.got) >= latency - 1e-4
+
+
+def test_latency_and_jitter_are_exact_in_virtual_time() -> None:
+    loop = VirtualClockLoop()
+    bus = MemoryTransport(loop=loop)
+    got: list[tuple[int, Frame, float]] = []
+    cfg = RadioConfig(latency_ms=20.0, jitter_ms=4.0)
+    model = RadioModel(cfg, seed=7)
+    link = RadioLink(bus, model, "conf", CELL, loop,
+                     lambda r, f: got.append((r, f, loop.time())))
+    ids = np.array([0, 1, 2], dtype=np.int64)
+    link.begin_epoch(0, ids, np.array([(12.0, 12.0), (13.0, 12.0), (12.0, 13.0)]), np.full(3, 8.0))
+    link.listen([0, 2])
+    sent: dict[int, float] = {}
+
+    async def main() -> None:
+        for phase in range(50):
+            sent[phase] = loop.time()
+            link.send(frames([1], phase))
+            await asyncio.sleep(0.003)
+        await asyncio.sleep(1.0)
+
+    loop.run_until_complete(main())
+    loop.close()
+    assert len(got) == 100
+    want = {(r, ph): float(model.hear(np.array([1]), np.array([r]), ph).delay_s[0])
+            for r in (0, 2) for ph in range(50)}
+    for r, f, t in got:
+        assert t - sent[f.phase] == pytest.approx(want[(r, f.phase)], abs=1e-12)
+    delays = list(want.values())
+    assert min(delays) >= 0.020 and max(delays) <= 0.024 and len(set(delays)) > 50
 
 
 async def test_partition_and_radio_failure_are_respected(harness: Harness) -> None:

@@ -41,6 +41,10 @@ log = logging.getLogger(__name__)
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
 Clock = Callable[[], float]
+#: ``(phase, logic, steps) -> steps``: a test driver's interposition point between the
+#: algorithms' calls of a phase and the handling of their steps (fault injection); no
+#: runtime sets it
+StepHook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]
 
 
 @dataclass
@@ -66,7 +70,7 @@ class AgentHost:
     def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
                  agent_ids: Iterable[int], radio: RadioModel, *, run: str = "local",
                  cell_km: float = 1.0, max_phases: int = 1000,
-                 clock: Clock = time.perf_counter) -> None:
+                 clock: Clock = time.perf_counter, step_hook: StepHook | None = None) -> None:
         if max_phases < 1:
             raise ValueError(f"max_phases must be >= 1, got {max_phases}")
         self.algo_cls = algo_cls
@@ -75,6 +79,7 @@ class AgentHost:
         self.radio = radio
         self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
         self._clock = clock
+        self._hook = step_hook
         self._epoch = -1
         self._phase = 0
         self._active: list[int] = []
@@ -124,6 +129,11 @@ class AgentHost:
     def pending(self) -> list[int]:
         """Local online agents that have not committed yet."""
         return [a for a in self._active if a not in self._commits]
+
+    @property
+    def expects(self) -> Mapping[int, frozenset[int] | None]:
+        """The senders each local agent waits for in the current phase (None: anyone)."""
+        return self._expect
 
     @property
     def commits(self) -> Mapping[int, Commit]:
@@ -283,9 +293,14 @@ class AgentHost:
                     inbox[self._active[ri]].append(m)
         self._phase += 1
         out: list[tuple[int, bytes]] = []
-        for a in self._active:
-            box = inbox[a]
-            self._handle(a, self._call(a, partial(_phase, box)), out)
+        if self._hook is None:
+            for a in self._active:
+                self._handle(a, self._call(a, partial(_phase, inbox[a])), out)
+        else:
+            steps = {a: self._call(a, partial(_phase, inbox[a])) for a in self._active}
+            steps = self._hook(self._phase, self._logic, steps)
+            for a in self._active:
+                self._handle(a, steps[a], out)
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None

@@ -352,6 +352,7 @@ class NetRuntime(Runtime):
             st.commits, counters, phases, wall, timeouts=forced + counters.phase_timeouts,
             extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
                    "early_frames": counters.frames_early,
+                   "rejected_frames": counters.frames_rejected,
                    "transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
                    "hosts_alive": len(self.hosts_alive), "agents_lost_with_host": lost})

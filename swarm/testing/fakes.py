@@ -1,18 +1,27 @@
-"""Hand-built views and a lockstep driver for algorithm unit tests (no world, no radio).
+"""Hand-built views and a lockstep driver for algorithm tests: no world, no transport.
 
-The driver plays the runtime's part with no world and no radio: every agent hears
-every other agent's frame of the previous phase, filtered by the ``expect`` set it
-declared (None: everyone), inboxes sorted by sender id, until all have committed.
+:func:`lockstep` runs one epoch of an algorithm for hand-built views through the same
+host loop every runtime uses (:class:`~swarm.runtime.host.AgentHost`): it feeds the
+host's own batches back to it, phase by phase. Who hears whom: ``"everyone"`` (every
+agent hears every other) or ``"radius"`` (the sender's radius on the views' positions);
+either way an agent's inbox holds only the senders its ``expect`` set names.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
 
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Params, Received
+from swarm.agent.algorithm import Algorithm, Params
+from swarm.agent.messages import MessageCodec
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.radio import RadioConfig, RadioModel
+from swarm.runtime.base import OnAir
+from swarm.runtime.host import AgentHost, StepHook
+from transport.frame import decode_batch, encode_batch
 
 
 def me(id: int, kind: Kind, x: float, y: float, *, power: float = 30.0, full: float = 30.0,
@@ -43,35 +52,48 @@ def view(s: SelfState, tasks: Sequence[SensedPoint], charges: Sequence[SensedPoi
                      charges=tuple(p for p in charges if near(p)))
 
 
+class Lockstep(NamedTuple):
+    """What one driven epoch gave: commits, the agents' logic, phases, and the messages
+    sent in each phase (``sent[0]`` at the epoch start), by sender."""
+
+    commits: dict[int, Action]
+    logic: Mapping[int, Algorithm]
+    phases: int
+    sent: list[dict[int, Any]]
+
+
+def lockstep(algo: type[Algorithm], params: Params, views: Sequence[EpochView], *,
+             seed: int = 0, max_phases: int = 500,
+             hearing: Literal["everyone", "radius"] = "everyone",
+             hook: StepHook | None = None) -> Lockstep:
+    """Run one epoch of ``algo`` for the agents of ``views`` until all have committed
+    (agents still undecided at ``max_phases`` stay, as in every runtime)."""
+    ids = np.array([v.me.id for v in views], dtype=np.int64)
+    radio = RadioModel(RadioConfig(), seed, global_range=hearing == "everyone")
+    host = AgentHost(algo, params, seed, ids.tolist(), radio, max_phases=max_phases,
+                     step_hook=hook)
+    host.begin_epoch(views[0].epoch if views else 0,
+                     OnAir(ids, np.array([[v.me.x, v.me.y] for v in views]).reshape(-1, 2),
+                           np.array([v.me.radius for v in views], dtype=np.float64)), views)
+    codec = MessageCodec(algo.messages)
+    out = host.start()
+    sent = [_messages(out, codec)]
+    while host.pending and not host.capped:
+        for data in (encode_batch(v) for _, v in sorted(out.items())):
+            host.receive(data)
+        out = host.step()
+        sent.append(_messages(out, codec))
+    return Lockstep({a: c.action for a, c in host.commits.items()}, host.logic, host.phase,
+                    sent)
+
+
+def _messages(out: Mapping[str, list[bytes]], codec: MessageCodec) -> dict[int, Any]:
+    frames = [f for v in out.values() for f in decode_batch(encode_batch(v))[0]]
+    return {f.sender: codec.unpack(f.body) for f in sorted(frames, key=lambda f: f.sender)}
+
+
 def drive(algo: type[Algorithm], params: Params, views: Sequence[EpochView], *, seed: int = 0,
           max_phases: int = 500) -> tuple[dict[int, Action], int, list[dict[int, Any]]]:
-    """Run one epoch of ``algo`` for the agents of ``views``; (commits, phases, sent per phase)."""
-    agents = {v.me.id: algo(v.me.id, params, seed) for v in views}
-    commits: dict[int, Action] = {}
-    sent: dict[int, Any] = {}
-    expect: dict[int, frozenset[int] | None] = {}
-    for v in sorted(views, key=lambda v: v.me.id):
-        st = agents[v.me.id].on_epoch_start(v)
-        expect[v.me.id] = st.expect
-        if st.send is not None:
-            sent[v.me.id] = st.send
-        if st.commit is not None:
-            commits[v.me.id] = st.commit
-    history = [dict(sent)]
-    phases = 0
-    while len(commits) < len(agents) and phases < max_phases:
-        nxt: dict[int, Any] = {}
-        for a in sorted(agents):
-            want = expect[a]
-            box = [Received(s, m) for s, m in sorted(sent.items())
-                   if s != a and (want is None or s in want)]
-            st = agents[a].on_phase(box)
-            expect[a] = st.expect
-            if st.send is not None:
-                nxt[a] = st.send
-            if st.commit is not None and a not in commits:
-                commits[a] = st.commit
-        sent = nxt
-        history.append(dict(sent))
-        phases += 1
-    return commits, phases, history
+    """One epoch where everyone hears everyone: (commits, phases, sent per phase)."""
+    r = lockstep(algo, params, views, seed=seed, max_phases=max_phases)
+    return r.commits, r.phases, r.sent
