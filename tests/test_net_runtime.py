@@ -12,7 +12,6 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
-from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, build_result, simulate
@@ -95,16 +94,3 @@ def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> 
                                max_phases=3)) for t in ("memory", "zenoh")}
     assert got["memory"]["phase_timeouts"] == got["zenoh"]["phase_timeouts"] > 0
     assert got["memory"]["schedule_digest"] == got["zenoh"]["schedule_digest"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", sorted(registered()))
-def test_every_algorithm_schedules_the_same_over_zenoh_as_in_memory(algo: str) -> None:
-    common = dict(scenario="random_1", seed=0, limit_time=40.0, algorithm=algo)
-    mem = run_once(RunSpec(transport="memory", **common))  # type: ignore[arg-type]
-    net = run_once(RunSpec(transport="zenoh", local_hosts=2, **common))  # type: ignore[arg-type]
-    assert mem["phase_timeouts"] == net["phase_timeouts"] == 0
-    assert mem["agent_errors"] == net["agent_errors"] == 0
-    assert (mem["schedule_digest"], mem["tasks_completed"]) == (
-        net["schedule_digest"], net["tasks_completed"])
-    assert net["frames"]["frames_sent"] > 0 and net["tasks_completed"] > 0

@@ -1,0 +1,68 @@
+"""Every registered algorithm gives one schedule in every runtime: in memory (lockstep),
+over Zenoh in one process (two hosts) and over Zenoh with four agent-host processes.
+
+The digests are pinned: they were recorded before the host loop was unified, so a change
+of the loop, the radio plan or a transport that alters any decision fails here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from swarm.algorithms import registered
+from tools.runner import RunSpec, run_once
+
+SETTINGS = {"random_1": 25.0, "random_10": 30.0}  # scenario -> LimitTime (seed 2)
+PINNED = {
+    "cbba|random_1": ("260157060be482e4", 2),
+    "cbba|random_10": ("9f30abbe304e6efc", 0),
+    "global-nash|random_1": ("f03fdee76d5c6031", 1),
+    "global-nash|random_10": ("9f30abbe304e6efc", 0),
+    "grape|random_1": ("260157060be482e4", 2),
+    "grape|random_10": ("9f30abbe304e6efc", 0),
+    "greedy|random_1": ("dfe55e4a3b6dbc7b", 1),
+    "greedy|random_10": ("9f30abbe304e6efc", 0),
+    "hoas-5d|random_1": ("7c47a8b204c542b0", 1),
+    "hoas-5d|random_10": ("9f30abbe304e6efc", 0),
+    "hoas-mgm|random_1": ("3a2b759ef6dbc756", 1),
+    "hoas-mgm|random_10": ("9f30abbe304e6efc", 0),
+    "hoas-paln|random_1": ("025c45feb4291113", 1),
+    "hoas-paln|random_10": ("9f30abbe304e6efc", 0),
+    "hoas-raln|random_1": ("9fbe8895892b4203", 0),
+    "hoas-raln|random_10": ("651ae236a281d01e", 0),
+    "kwta|random_1": ("0d693562f9d210ef", 1),
+    "kwta|random_10": ("9f30abbe304e6efc", 0),
+    "oracle|random_1": ("260157060be482e4", 2),
+    "oracle|random_10": ("0ca50d9947049849", 0),
+}
+CASES = [(a, s) for a in sorted(registered()) for s in SETTINGS]
+
+
+def _run(algo: str, scenario: str, **kw: Any) -> tuple[str, int]:
+    r = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2,
+                         limit_time=SETTINGS[scenario], **kw))
+    assert r["phase_timeouts"] == 0 and r["agent_errors"] == 0
+    return r["schedule_digest"][:16], r["tasks_completed"]
+
+
+def test_every_registered_algorithm_is_pinned() -> None:
+    assert {f"{a}|{s}" for a, s in CASES} <= set(PINNED), "pin the new algorithm's digests"
+
+
+@pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
+def test_memory_runtime_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
+    assert _run(algo, scenario, transport="memory") == PINNED[f"{algo}|{scenario}"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
+def test_zenoh_in_one_process_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
+    assert _run(algo, scenario, transport="zenoh", local_hosts=2) == PINNED[f"{algo}|{scenario}"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
+def test_zenoh_with_four_processes_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
+    assert _run(algo, scenario, transport="zenoh", processes=4) == PINNED[f"{algo}|{scenario}"]
