@@ -11,6 +11,7 @@ Physical parameters the paper does not give live in :mod:`scenarios.defaults`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,14 +86,35 @@ def _draw(rng: np.random.Generator, value: Range, n: int) -> list[float]:
     return [float(value)] * n
 
 
-def generate(name: str, seed: int) -> Scenario:
-    """The instance ``seed`` of generator ``name`` (``random_1`` ... ``random_27``)."""
+MAX_SCALE = 2000.0  # 160,000 agents: more does not fit a run on one machine
+
+
+def scaled(row: GeneratorRow, k: float) -> GeneratorRow:
+    """``row`` with ``k`` times the agents, tasks and charge points on an area ``k`` times
+    larger (each side times sqrt(k)): the same densities, so the same per-agent load."""
+    if not (k > 0 and k <= MAX_SCALE):
+        raise ValueError(f"scale must be in (0, {MAX_SCALE:g}], got {k}")
+    side = math.sqrt(k)
+
+    def n(v: int) -> int:
+        return max(1, round(v * k)) if v else 0
+
+    return GeneratorRow(width=max(1, round(row.width * side)),
+                        height=max(1, round(row.height * side)), tasks=n(row.tasks),
+                        charges=n(row.charges), online_min=row.online_min,
+                        workers=n(row.workers), uavs=n(row.uavs), vehicles=n(row.vehicles),
+                        task_cost=row.task_cost, charge_rate=row.charge_rate)
+
+
+def generate(name: str, seed: int, scale: float = 1.0) -> Scenario:
+    """The instance ``seed`` of generator ``name`` (``random_1`` ... ``random_27``), at
+    ``scale`` times its agents, tasks and charge points on ``scale`` times the area."""
     key = name.lower()
     if key not in TABLE_1:
         raise KeyError(f"unknown generator {name!r}; valid: {', '.join(GENERATOR_NAMES)}")
     if seed < 0:
         raise ValueError(f"scenario seed must be >= 0, got {seed}")
-    row = TABLE_1[key]
+    row = TABLE_1[key] if scale == 1 else scaled(TABLE_1[key], scale)
     index = GENERATOR_NAMES.index(key) + 1
     rng = generator(seed, "scenario", index)
     w, h = float(row.width), float(row.height)
@@ -132,9 +154,11 @@ def generate(name: str, seed: int) -> Scenario:
                                 charge_rate=rate))
         next_id += 1
 
+    label = key if scale == 1 else f"{key}-x{scale:g}"
     return Scenario(
-        name=f"{key}-s{seed}", width=w, height=h, uavs=uavs, workers=workers,
+        name=f"{label}-s{seed}", width=w, height=h, uavs=uavs, workers=workers,
         vehicles=vehicles, tasks=tasks, charges=charges,
         meta={"generator": key, "scenario_seed": seed, "table_1": row.__dict__
-              | {"task_cost": row.task_cost, "charge_rate": row.charge_rate}},
+              | {"task_cost": row.task_cost, "charge_rate": row.charge_rate}}
+        | ({"scale": scale} if scale != 1 else {}),
     )

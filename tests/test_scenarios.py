@@ -92,3 +92,18 @@ def test_summary_reports_the_table_1_sizes() -> None:
     s = generate("random_20", 2).summary()
     assert s["tasks"] == 80 and s["agents (workers, uavs, vehicles)"] == (50, 30, 20)
     assert s["task_cost_km"].startswith("[2") and s["online_min"] == "60"
+
+
+def test_scale_multiplies_agents_and_points_at_the_same_density() -> None:
+    from scenarios.generate import generate
+
+    base, big = generate("random_1", 3), generate("random_1", 3, scale=4)
+    assert generate("random_1", 3, scale=1) == base
+    assert (big.width, big.height) == (60, 60)
+    for k in ("uavs", "workers", "vehicles", "tasks", "charges"):
+        assert len(getattr(big, k)) == 4 * len(getattr(base, k))
+    half = generate("random_1", 3, scale=0.5)
+    assert len(half.workers) == 25 and half.width == round(30 * 0.5 ** 0.5)
+    assert big.name == "random_1-x4-s3" and big.meta["scale"] == 4
+    with pytest.raises(ValueError, match="scale must be in"):
+        generate("random_1", 0, scale=-1)

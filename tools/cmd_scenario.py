@@ -47,7 +47,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g.add_argument("name", choices=GENERATOR_NAMES, metavar="NAME",
                    help="random_1 ... random_27")
     g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--out", type=Path, default=None, help="file (default NAME-sSEED.json)")
+    g.add_argument("--scale", type=float, default=1.0, metavar="K",
+                   help="K times the agents, tasks and charge points on an area K times "
+                        "larger (same density; K may be fractional; default 1)")
+    g.add_argument("--out", type=Path, default=None,
+                   help="file (default NAME-sSEED.json, NAME-xK-sSEED.json when scaled)")
     g.set_defaults(func=_generate)
 
     b = ss.add_parser("build", help="build a real-world scenario from the shared public data")
@@ -108,8 +112,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _generate(a: argparse.Namespace) -> int:
-    sc = generate(a.name, a.seed)
-    out = a.out or Path(f"{a.name}-s{a.seed}.json")
+    try:
+        sc = generate(a.name, a.seed, a.scale)
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    out = a.out or Path(f"{sc.name}.json")
     save_scenario(sc, out)
     print(f"wrote {out}")
     return 0
