@@ -105,7 +105,8 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
                           local_hosts=spec.local_hosts, remote_hosts=spec.remote_hosts,
                           listen=spec.listen, connect=spec.connect, run_id=spec.run_id,
                           phase_timeout_s=spec.phase_timeout_ms / 1000.0,
-                          max_phases=spec.max_phases)
+                          max_phases=spec.max_phases,
+                          positions={a.id: (a.x, a.y) for a in scenario.agents})
     raise ValueError(f"unknown transport {spec.transport!r}; valid: memory, zenoh")
 
 

@@ -7,11 +7,15 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing as mp
+import os
 from collections.abc import Sequence
 from typing import Any
 
 from swarm.runtime.hostnode import HostNode
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
+
+#: a folder: each host process writes its cProfile statistics there (for profiling runs)
+PROFILE_ENV = "SWARM_PROFILE_DIR"
 
 
 async def _host_main(config: ZenohConfig, run: str, name: str) -> None:
@@ -29,7 +33,16 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
                       log_level: int = logging.WARNING) -> None:
     """Entry point of a spawned (or standalone) agent-host process."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
-    asyncio.run(_host_main(ZenohConfig(mode=mode, connect=tuple(connect)), run, name))
+    main = _host_main(ZenohConfig(mode=mode, connect=tuple(connect)), run, name)
+    prof_dir = os.environ.get(PROFILE_ENV)
+    if not prof_dir:
+        asyncio.run(main)
+        return
+    import cProfile
+
+    with cProfile.Profile() as prof:
+        asyncio.run(main)
+    prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
 def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str) -> list[Any]:

@@ -19,7 +19,7 @@ import asyncio
 import contextlib
 import logging
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,6 +83,7 @@ class NetRuntime(Runtime):
                  run_id: str | None = None, phase_timeout_s: float = 2.0,
                  max_phases: int = 1000, join_timeout_s: float = 60.0,
                  floor_samples: int = 200, transport: Transport | None = None,
+                 positions: Mapping[int, tuple[float, float]] | None = None,
                  loop: asyncio.AbstractEventLoop | None = None) -> None:
         algo = get_algorithm(algorithm)
         make_params(algo, params)  # validate here, where errors reach the user
@@ -154,10 +155,9 @@ class NetRuntime(Runtime):
         self.expected_hosts = len(names) + remote_hosts
         try:
             self._arun(self._join(names, remote_hosts))
-            ids = sorted(agent_ids)
             hosts = sorted(self.hosts_alive, key=_host_order)
-            for k, h in enumerate(hosts):
-                self.agents_of[h] = tuple(ids[k::len(hosts)])
+            for h, shard in zip(hosts, shards(agent_ids, positions, len(hosts)), strict=True):
+                self.agents_of[h] = shard
                 cfg = HostConfig(algorithm, dict(params), seed, radio.model_dump(mode="json"),
                                  cell_km, self.agents_of[h], phase_timeout_s, max_phases)
                 self.t.publish(ctl_key(self.run, "config", h), cfg.to_wire())
@@ -377,6 +377,30 @@ class NetRuntime(Runtime):
         loop.run_until_complete(asyncio.sleep(0))
         if self._own_loop:
             loop.close()
+
+
+def shards(agent_ids: Sequence[int], positions: Mapping[int, tuple[float, float]] | None,
+           k: int) -> list[tuple[int, ...]]:
+    """Split the agents over ``k`` hosts. With their starting positions, by region
+    (recursive median cuts along the wider side): a host's agents are mostly each other's
+    neighbours, so it hears few cells beyond its own and decodes few frames it cannot use.
+    Without positions, round-robin by id. Shards never change the schedule, only the cost."""
+    ids = sorted(int(a) for a in agent_ids)
+    if positions is None or k <= 1 or any(a not in positions for a in ids):
+        return [tuple(ids[j::k]) for j in range(k)]
+
+    def cut(group: list[int], parts: int) -> list[list[int]]:
+        if parts == 1:
+            return [sorted(group)]
+        xy = np.array([positions[a] for a in group], dtype=np.float64).reshape(-1, 2)
+        axis = int(np.ptp(xy[:, 1]) > np.ptp(xy[:, 0])) if len(group) else 0
+        order = sorted(range(len(group)), key=lambda i: (xy[i, axis], group[i]))
+        left = parts // 2
+        n_left = round(len(group) * left / parts)
+        return (cut([group[i] for i in order[:n_left]], left)
+                + cut([group[i] for i in order[n_left:]], parts - left))
+
+    return [tuple(s) for s in cut(ids, k)]
 
 
 def _host_order(name: str) -> tuple[int, str]:
