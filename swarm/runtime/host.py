@@ -38,6 +38,7 @@ from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 
 log = logging.getLogger(__name__)
 
+_NONE: tuple[Received, ...] = ()
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
 Clock = Callable[[], float]
@@ -95,6 +96,7 @@ class AgentHost:
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
         self._buf: dict[int, dict[int, tuple[object, float]]] = {}  # phase -> sender -> (body, t)
+        self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
         self._expect_keys: dict[int, tuple[frozenset[int], NDArray[np.int64]]] = {}
@@ -184,6 +186,7 @@ class AgentHost:
         self._plan = None
         self._dead = set()
         self._buf = {}
+        self._own = {}
 
     @property
     def send_keys(self) -> frozenset[str]:
@@ -269,35 +272,45 @@ class AgentHost:
         if timed_out:
             c.phase_timeouts += 1
         got = self._buf.pop(plan.phase, {})
-        inbox: dict[int, list[Received]] = {a: [] for a in self._active}
-        if got and len(plan.heard):
-            # radio deliveries and drops of the senders that spoke, before the expect filter
-            heard = np.isin(plan.heard, np.fromiter(got, dtype=np.int64, count=len(got)))
-            c.frames_delivered += int((heard & ~plan.lost).sum())
-            c.frames_dropped += int((heard & plan.lost).sum())
-        if got and len(plan.recv):
-            senders = plan.send.tolist()
-            spoke = np.fromiter((s in got for s in senders), dtype=bool, count=len(senders))
-            if timed_out and len(plan.delay):
-                now = self._clock()
-                due = np.array([got[s][1] if s in got else 0.0 for s in senders]) + plan.delay
-                late = spoke & (due > now + 1e-9)
-                c.frames_late += int(late.sum())
-                spoke &= ~late
-            msgs: dict[int, Received | None] = {}
-            for ri, s in zip(plan.recv[spoke].tolist(), plan.send[spoke].tolist(), strict=True):
-                if s not in msgs:  # decode a body once, and only if someone receives it
-                    msgs[s] = self._unpack(s, got[s][0])
-                m = msgs[s]
-                if m is not None:
-                    inbox[self._active[ri]].append(m)
+        own, self._own = self._own, {}
+        inbox: dict[int, list[Received]] = {}
+        if got:
+            got_ids = np.fromiter(got, dtype=np.int64, count=len(got))
+            if len(plan.heard):
+                # radio deliveries and drops of the senders that spoke, before the expect filter
+                heard = np.isin(plan.heard, got_ids)
+                c.frames_delivered += int((heard & ~plan.lost).sum())
+                c.frames_dropped += int((heard & plan.lost).sum())
+            if len(plan.recv):
+                spoke = np.isin(plan.send, got_ids)
+                if timed_out and len(plan.delay):
+                    now = self._clock()
+                    arrived = np.array([got[s][1] if s in got else 0.0
+                                        for s in plan.send.tolist()])
+                    late = spoke & (arrived + plan.delay > now + 1e-9)
+                    c.frames_late += int(late.sum())
+                    spoke &= ~late
+                recv, send = plan.recv[spoke], plan.send[spoke]
+                msgs = {s: self._message(s, got[s][0], own.get(s))
+                        for s in np.unique(send).tolist()}
+                # deliveries are sorted by receiver, then sender: one slice per receiver
+                cut = np.flatnonzero(np.diff(recv)) + 1
+                starts = np.concatenate(([0], cut)).tolist() if len(recv) else []
+                ends = [*cut.tolist(), len(recv)] if len(recv) else []
+                send_l = send.tolist()
+                recv_l = recv.tolist()
+                active = self._active
+                for a, b in zip(starts, ends, strict=True):
+                    box = [m for m in (msgs[x] for x in send_l[a:b]) if m is not None]
+                    inbox[active[recv_l[a]]] = box
         self._phase += 1
         out: list[tuple[int, bytes]] = []
         if self._hook is None:
             for a in self._active:
-                self._handle(a, self._call(a, partial(_phase, inbox[a])), out)
+                self._handle(a, self._call(a, partial(_phase, inbox.get(a, _NONE))), out)
         else:
-            steps = {a: self._call(a, partial(_phase, inbox[a])) for a in self._active}
+            steps = {a: self._call(a, partial(_phase, inbox.get(a, _NONE)))
+                     for a in self._active}
             steps = self._hook(self._phase, self._logic, steps)
             for a in self._active:
                 self._handle(a, steps[a], out)
@@ -344,7 +357,13 @@ class AgentHost:
         need = set(send.tolist()) - self._dead - set(got)
         self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
 
-    def _unpack(self, sender: int, body: object) -> Received | None:
+    def _message(self, sender: int, body: object,
+                 own: tuple[object, Received] | None) -> Received | None:
+        """The message of a heard frame body. A frame this host sent itself comes back
+        with the very body it packed: the message it was packed from is reused (the
+        schema check is for what others send); anything else is validated."""
+        if own is not None and own[0] == body:
+            return own[1]
         try:
             return Received(sender, self._codec.unpack(body))
         except MessageError:
@@ -418,6 +437,7 @@ class AgentHost:
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
                 return
             data = encode_frame(Frame(self._epoch, self._phase, agent, body))
+            self._own[agent] = (body, Received(agent, step.send))
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
             out.append((agent, data))

@@ -375,15 +375,10 @@ class World:
             return []
         idx = np.asarray(indices, dtype=np.int64)
         pos = self.positions()[idx]
-        rad = np.full((len(idx), 1), np.inf) if sense_all else self.radius[idx][:, None]
-        tmask = np.zeros((len(idx), 0), dtype=bool)
-        cmask = np.zeros((len(idx), 0), dtype=bool)
-        if len(self.tx):
-            dt = np.hypot(pos[:, :1] - self.tx[None, :], pos[:, 1:] - self.ty[None, :])
-            tmask = (dt <= rad) & self.open_tasks()[None, :]
-        if len(self.cx):
-            dc = np.hypot(pos[:, :1] - self.cx[None, :], pos[:, 1:] - self.cy[None, :])
-            cmask = dc <= rad
+        rad = np.full(len(idx), np.inf) if sense_all else self.radius[idx]
+        open_t = self.open_tasks()
+        t_hits = _within(pos, rad, self.tx, self.ty, open_t if len(self.tx) else None)
+        c_hits = _within(pos, rad, self.cx, self.cy, None)
         tasks = [SensedPoint(int(self.task_ids[k]), float(self.tx[k]), float(self.ty[k]),
                              float(self.tcost[k]), float(self.tweight[k]))
                  for k in range(len(self.tx))]
@@ -399,8 +394,8 @@ class World:
                 charge_rate=float(self.rate[i]), busy=self.busy(i))
             out.append(EpochView(
                 epoch=epoch, t_min=self.now, me=me,
-                tasks=tuple(tasks[k] for k in np.flatnonzero(tmask[row])),
-                charges=tuple(charges[k] for k in np.flatnonzero(cmask[row]))))
+                tasks=tuple(tasks[k] for k in t_hits[row]),
+                charges=tuple(charges[k] for k in c_hits[row])))
         return out
 
     def apply(self, commits: dict[int, Action]) -> None:
@@ -474,3 +469,33 @@ class World:
         """(id, kind, x, y, energy, online, status) of every agent, for trajectory logs."""
         return [(int(self.ids[i]), int(self.kind[i]), self.x[i], self.y[i], self.energy[i],
                  self.online[i], int(self.status[i])) for i in range(len(self.specs))]
+
+
+def _within(pos: NDArray[np.float64], rad: NDArray[np.float64], px: NDArray[np.float64],
+            py: NDArray[np.float64], keep: NDArray[np.bool_] | None) -> list[list[int]]:
+    """For each position, the indices (ascending) of the points within its radius, among
+    those ``keep`` allows. A k-d tree finds candidates (a hair wider than the radius); the
+    exact test is the same ``hypot(dx, dy) <= r`` as everywhere else, so the result does
+    not depend on the tree."""
+    n = len(pos)
+    if not len(px) or not n:
+        return [[] for _ in range(n)]
+    if not np.isfinite(rad).all():  # global sensing: every point
+        allowed = np.flatnonzero(keep) if keep is not None else np.arange(len(px))
+        return [allowed.tolist()] * n
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.column_stack([px, py]))
+    cand = tree.query_ball_point(pos, r=rad * (1 + 1e-9) + 1e-12)
+    out: list[list[int]] = []
+    for row, ks in enumerate(cand):
+        if not ks:
+            out.append([])
+            continue
+        k = np.sort(np.asarray(ks, dtype=np.int64))
+        d = np.hypot(pos[row, 0] - px[k], pos[row, 1] - py[k])
+        ok = d <= rad[row]
+        if keep is not None:
+            ok &= keep[k]
+        out.append(k[ok].tolist())
+    return out
