@@ -25,6 +25,7 @@ test: $(STAMP) lint
 	$(BIN)/pytest -q
 
 bench: $(STAMP)
+	$(BIN)/python -m bench.runtimes
 	$(BIN)/python -m bench.bench_memory
 	$(BIN)/python -m bench.zenoh_bench
 
