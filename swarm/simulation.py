@@ -44,6 +44,7 @@ class RunRecord:
     epochs: list[dict[str, Any]] = field(default_factory=list)
     commits: list[tuple[int, int, Action]] = field(default_factory=list)
     agent_wall_s: list[float] = field(default_factory=list)
+    agent_critical_s: list[float] = field(default_factory=list)
     trajectory: list[tuple[float, int, int, float, float, float, bool, int]] = field(
         default_factory=list)
     coupling: list[float] = field(default_factory=list)
@@ -77,6 +78,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.epochs.append(entry)
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())
+        rec.agent_critical_s.extend(c.critical_s for c in outcome.commits.values())
         rec.timeouts += outcome.timeouts
         rec.frames_invalid += outcome.counters.frames_invalid
         rec.frames_stale += outcome.counters.frames_stale
@@ -96,7 +98,8 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
     rounds = max((c.rounds for c in o.commits.values()), default=0)
     c = o.counters
     return {
-        "epoch": epoch, "t_min": t, "wall_s": o.wall_s, "rounds": rounds, "phases": o.phases,
+        "epoch": epoch, "t_min": t, "wall_s": o.wall_s, "critical_s": o.critical_s,
+        "cpu_s": o.cpu_s, "rounds": rounds, "phases": o.phases,
         "agents": len(o.commits), "frames_sent": c.frames_sent,
         "frames_delivered": c.frames_delivered, "frames_dropped": c.frames_dropped,
         "bytes": c.bytes_sent, "timeouts": o.timeouts, "tasks_done": world.counters.tasks_done,
@@ -118,6 +121,8 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
     stranded = sum(1 for i in np.flatnonzero(uav)
                    if world.stranded[i] or world.energy[i] <= 1e-9)
     epoch_walls = [e["wall_s"] for e in rec.epochs]
+    # epochs in which somebody decided (the others have no decision to time)
+    critical = [e["critical_s"] for e in rec.epochs if e["agents"]]
     totals = {k: int(sum(e[k] for e in rec.epochs))
               for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes")}
     done = world.counters.tasks_done
@@ -138,6 +143,12 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "agent_wall_s_mean": mean(rec.agent_wall_s),
             "agent_wall_s_p50": percentile(rec.agent_wall_s, 50),
             "agent_wall_s_p99": percentile(rec.agent_wall_s, 99),
+            "critical_s_p50": percentile(critical, 50),
+            "critical_s_p99": percentile(critical, 99),
+            "critical_s_max": max(critical, default=0.0),
+            "agent_critical_s_p50": percentile(rec.agent_critical_s, 50),
+            "agent_critical_s_p99": percentile(rec.agent_critical_s, 99),
+            "cpu_s_total": float(sum(e["cpu_s"] for e in rec.epochs)),
             "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
         },

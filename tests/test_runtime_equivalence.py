@@ -1,5 +1,7 @@
 """Every registered algorithm gives one schedule in every runtime: in memory (lockstep),
-over Zenoh in one process (two hosts) and over Zenoh with four agent-host processes.
+over Zenoh in one process (two hosts) and over Zenoh with four agent-host processes; and,
+with the CPU left out of the causal clock (``agent_cpu_scale`` 0) and a 2 ms radio
+latency, exactly the same critical-path decision latency of every epoch.
 
 The digests are pinned: they were recorded before the host loop was unified, so a change
 of the loop, the radio plan or a transport that alters any decision fails here.
@@ -40,10 +42,21 @@ PINNED = {
 CASES = [(a, s) for a in sorted(registered()) for s in SETTINGS]
 
 
+CAUSAL = {"radio": {"latency_ms": 2.0}, "agent_cpu_scale": 0.0, "hop_us": 50.0}
+_memory: dict[tuple[str, str], list[float]] = {}
+
+
 def _run(algo: str, scenario: str, **kw: Any) -> tuple[str, int]:
     r = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2,
-                         limit_time=SETTINGS[scenario], **kw))
+                         limit_time=SETTINGS[scenario], **CAUSAL, **kw))  # type: ignore[arg-type]
     assert r["phase_timeouts"] == 0 and r["agent_errors"] == 0
+    critical = [e["critical_s"] for e in r["epochs"]]
+    if kw.get("transport") == "memory":
+        _memory[(algo, scenario)] = critical
+    else:
+        if (algo, scenario) not in _memory:
+            _run(algo, scenario, transport="memory")
+        assert critical == _memory[(algo, scenario)], "critical path differs from memory's"
     return r["schedule_digest"][:16], r["tasks_completed"]
 
 

@@ -63,6 +63,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--phase-timeout-ms", type=float, default=2000.0,
                    help="zenoh: how long a phase waits for a missing frame")
     r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
+    r.add_argument("--hop-us", type=float, default=None,
+                   help="per-hop transmission cost on the causal decision clock, µs (default: "
+                        "zenoh, the one-way floor measured at the start of the run; memory, 0)")
+    r.add_argument("--agent-cpu-scale", type=float, default=1.0,
+                   help="an agent's CPU time counts this many times on the causal clock (4: "
+                        "an onboard computer 4x slower than this core; 0: messaging only)")
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
     r.set_defaults(func=_cmd_run)
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
@@ -81,6 +87,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:
     print(f"  epoch {epoch + 1:3d}/{total} t={e['t_min']:6.1f} min  agents={e['agents']:3d} "
           f"rounds={e['rounds']:3d} frames={e['frames_sent']:6d} wall={e['wall_s'] * 1e3:7.1f} ms "
+          f"critical={e['critical_s'] * 1e3:7.1f} ms "
           f"done={e['tasks_done']}", file=sys.stderr, flush=True)
 
 
@@ -107,7 +114,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    radius=a.radius, algo_params=params, radio=radio, transport=a.transport,
                    processes=a.processes, remote_hosts=a.remote_hosts, listen=a.listen,
                    connect=a.connect, run_id=a.run_id, phase_timeout_ms=a.phase_timeout_ms,
-                   max_phases=a.max_phases)
+                   max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale)
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
     rpath, _ = write_results(res, a.out)
@@ -115,8 +122,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
     print(f"{res['algorithm']} on {res['scenario']} seed {res['seed']}: "
           f"completion {res['completion_rate']:.1%} ({res['tasks_completed']}/{res['tasks_total']}, "
           f"weighted {res['weighted_completion_rate']:.1%}), "
-          f"epoch wall mean {d['epoch_wall_s_mean'] * 1e3:.1f} ms max "
-          f"{d['epoch_wall_s_max'] * 1e3:.1f} ms, rounds mean {d['rounds_mean']:.1f}, "
+          f"decision critical path p50 {d['critical_s_p50'] * 1e3:.1f} ms p99 "
+          f"{d['critical_s_p99'] * 1e3:.1f} ms (emulator wall p50 "
+          f"{d['epoch_wall_s_p50'] * 1e3:.1f} ms p99 {d['epoch_wall_s_p99'] * 1e3:.1f} ms, "
+          f"agents' CPU {d['cpu_s_total']:.2f} s), rounds mean {d['rounds_mean']:.1f}, "
           f"moved {res['mean_moving_distance_km']:.2f} km/agent, "
           f"charges {res['charging_events']}, stranded {res['stranded_uavs']}, "
           f"digest {res['schedule_digest'][:12]}")

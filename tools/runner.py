@@ -73,6 +73,8 @@ class RunSpec:
     connect: str | None = None  # zenoh: join an existing router instead
     run_id: str | None = None  # zenoh key-space name (default: random)
     phase_timeout_ms: float = 2000.0
+    hop_us: float | None = None  # causal clock's per-hop cost (None: zenoh floor; memory 0)
+    agent_cpu_scale: float = 1.0  # agents' CPU time on the causal clock, times this
 
 
 def resolve_params(spec: RunSpec) -> Params:
@@ -96,7 +98,8 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
             raise ValueError("--processes, --remote-hosts, --listen and --connect need "
                              "--transport zenoh")
         return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
-                             max_phases=spec.max_phases)
+                             max_phases=spec.max_phases, cpu_scale=spec.agent_cpu_scale,
+                             hop_s=(spec.hop_us or 0.0) * 1e-6)
     if spec.transport == "zenoh":
         from swarm.runtime.worldnode import NetRuntime
 
@@ -106,7 +109,9 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
                           listen=spec.listen, connect=spec.connect, run_id=spec.run_id,
                           phase_timeout_s=spec.phase_timeout_ms / 1000.0,
                           max_phases=spec.max_phases,
-                          positions={a.id: (a.x, a.y) for a in scenario.agents})
+                          positions={a.id: (a.x, a.y) for a in scenario.agents},
+                          cpu_scale=spec.agent_cpu_scale,
+                          hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6)
     raise ValueError(f"unknown transport {spec.transport!r}; valid: memory, zenoh")
 
 
@@ -114,6 +119,10 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     """Execute one run; return the result document (with the trajectory under '_trajectory')."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
+    if not (spec.agent_cpu_scale >= 0 and spec.agent_cpu_scale < 1e6):
+        raise ValueError(f"--agent-cpu-scale must be in [0, 1e6), got {spec.agent_cpu_scale}")
+    if spec.hop_us is not None and not (spec.hop_us >= 0 and spec.hop_us < 1e9):
+        raise ValueError(f"--hop-us must be in [0, 1e9), got {spec.hop_us}")
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scenario = resolve_scenario(spec.scenario, sseed)
     if spec.radius is not None:
@@ -138,7 +147,9 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
                 "radius": spec.radius, "scenario_seed": sseed, "transport": spec.transport,
                 "algorithm": params.model_dump(), "radio": radio.model_dump()},
         wall_total_s=time.perf_counter() - t0)
-    result["params"].update(processes=spec.processes, phase_timeout_ms=spec.phase_timeout_ms)
+    result["params"].update(processes=spec.processes, phase_timeout_ms=spec.phase_timeout_ms,
+                            hop_s=float(getattr(runtime, "hop_s", (spec.hop_us or 0.0) * 1e-6)),
+                            agent_cpu_scale=spec.agent_cpu_scale)
     floor = getattr(runtime, "floor_one_way_s", None)
     if floor:
         result["decision"].update(floor_stats(result["epochs"], floor,

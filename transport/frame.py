@@ -1,7 +1,9 @@
 """The frame envelope: what every transport carries (msgpack).
 
-``[version, epoch, phase, sender, body]``: the transport and the radio layer
-read the header; the body is the algorithm's message, opaque down here.
+``[version, epoch, phase, sender, clock, body]``: the transport and the radio layer
+read the header; the body is the algorithm's message, opaque down here. ``clock`` is
+the sender's causal decision clock at the send (seconds of virtual time since the
+epoch start: the critical path of computation and radio hops that led to this frame).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from typing import Any, NamedTuple
 
 import msgpack
 
-FRAME_VERSION = 1
+FRAME_VERSION = 2
 
 
 class FrameError(ValueError):
@@ -22,11 +24,12 @@ class Frame(NamedTuple):
     phase: int
     sender: int
     body: Any
+    clock: float = 0.0
 
 
 def encode_frame(frame: Frame) -> bytes:
-    return msgpack.packb([FRAME_VERSION, frame.epoch, frame.phase, frame.sender, frame.body],
-                         use_bin_type=True)
+    return msgpack.packb([FRAME_VERSION, frame.epoch, frame.phase, frame.sender,
+                          float(frame.clock), frame.body], use_bin_type=True)
 
 
 def decode_frame(data: bytes) -> Frame:
@@ -40,15 +43,17 @@ def decode_frame(data: bytes) -> Frame:
 
 def frame_from_obj(obj: Any) -> Frame:
     """Check an already unpacked frame (an element of a batch); raise :class:`FrameError`."""
-    if not isinstance(obj, list) or len(obj) != 5:
-        raise FrameError("frame is not a 5-element array")
-    version, epoch, phase, sender, body = obj
+    if not isinstance(obj, list) or len(obj) != 6:
+        raise FrameError("frame is not a 6-element array")
+    version, epoch, phase, sender, clock, body = obj
     if version != FRAME_VERSION:
         raise FrameError(f"frame version {version!r:.20} is not {FRAME_VERSION}")
     for name, v in (("epoch", epoch), ("phase", phase), ("sender", sender)):
         if type(v) is not int or v < 0:
             raise FrameError(f"frame {name} {v!r:.20} is not a non-negative integer")
-    return Frame(epoch, phase, sender, body)
+    if type(clock) is not float or not 0.0 <= clock <= 1e9:
+        raise FrameError(f"frame clock {clock!r:.20} is not a finite number of seconds >= 0")
+    return Frame(epoch, phase, sender, body, clock)
 
 
 def encode_batch(frames: list[bytes]) -> bytes:
@@ -56,7 +61,7 @@ def encode_batch(frames: list[bytes]) -> bytes:
 
     A msgpack array is its header followed by its elements, so the batch is the
     header for ``len(frames)`` plus the frames' bytes: a stock msgpack reader sees
-    ``[[version, epoch, phase, sender, body], ...]``.
+    ``[[version, epoch, phase, sender, clock, body], ...]``.
     """
     n = len(frames)
     if n < 16:

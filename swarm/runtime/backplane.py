@@ -98,11 +98,14 @@ class HostConfig:
     agents: tuple[int, ...]
     phase_timeout_s: float
     max_phases: int
+    cpu_scale: float = 1.0  # --agent-cpu-scale: how much slower an agent's processor is
+    hop_s: float = 0.0  # per-hop transmission cost on the causal clock
 
     def to_wire(self) -> bytes:
         return pack({"algorithm": self.algorithm, "params": self.params, "seed": self.seed,
                      "radio": self.radio, "cell_km": self.cell_km, "agents": list(self.agents),
-                     "phase_timeout_s": self.phase_timeout_s, "max_phases": self.max_phases})
+                     "phase_timeout_s": self.phase_timeout_s, "max_phases": self.max_phases,
+                     "cpu_scale": self.cpu_scale, "hop_s": self.hop_s})
 
     @staticmethod
     def from_wire(data: bytes) -> HostConfig:
@@ -111,7 +114,7 @@ class HostConfig:
             return HostConfig(str(d["algorithm"]), dict(d["params"]), int(d["seed"]),
                               dict(d["radio"]), float(d["cell_km"]),
                               tuple(int(a) for a in d["agents"]), float(d["phase_timeout_s"]),
-                              int(d["max_phases"]))
+                              int(d["max_phases"]), float(d["cpu_scale"]), float(d["hop_s"]))
         except (KeyError, TypeError, ValueError) as err:
             raise BackplaneError(f"bad host config: {err}") from None
 
@@ -150,19 +153,21 @@ class CommitRecord:
     wall_s: float  # host wall time from its epoch go to the commit
     phase: int
     rounds: int
+    critical_s: float = 0.0  # the agent's causal clock at the commit
 
 
 def commits_to_wire(host: str, epoch: int, commits: list[CommitRecord]) -> bytes:
     return pack([host, epoch, [[c.agent, int(c.action.kind), c.action.point, c.wall_s, c.phase,
-                                c.rounds] for c in commits]])
+                                c.rounds, c.critical_s] for c in commits]])
 
 
 def commits_from_wire(data: bytes) -> tuple[str, int, list[CommitRecord]]:
     try:
         host, epoch, rows = unpack(data)
         return str(host), int(epoch), [
-            CommitRecord(int(a), Action(ActionKind(int(k)), int(p)), float(w), int(ph), int(r))
-            for a, k, p, w, ph, r in rows]
+            CommitRecord(int(a), Action(ActionKind(int(k)), int(p)), float(w), int(ph), int(r),
+                         float(cr))
+            for a, k, p, w, ph, r, cr in rows]
     except (TypeError, ValueError) as err:
         raise BackplaneError(f"bad commit message: {err}") from None
 
@@ -188,12 +193,13 @@ class HostReport:
     counters: HostCounters
     transport_dropped: int  # frames its transport itself lost (never the radio)
     control_invalid: int  # control messages it could not decode
+    cpu_s: float = 0.0  # CPU time of its agents' calls
 
     def to_wire(self) -> bytes:
         return pack({"host": self.host, "epoch": self.epoch, "phase": self.phase,
                      "counters": self.counters.as_list(),
                      "transport_dropped": self.transport_dropped,
-                     "control_invalid": self.control_invalid})
+                     "control_invalid": self.control_invalid, "cpu_s": self.cpu_s})
 
     @staticmethod
     def from_wire(data: bytes) -> HostReport:
@@ -201,6 +207,7 @@ class HostReport:
         try:
             return HostReport(str(d["host"]), int(d["epoch"]), int(d["phase"]),
                               HostCounters.from_list(d["counters"]),
-                              int(d["transport_dropped"]), int(d["control_invalid"]))
+                              int(d["transport_dropped"]), int(d["control_invalid"]),
+                              float(d["cpu_s"]))
         except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise BackplaneError(f"bad host report: {err}") from None

@@ -54,6 +54,7 @@ class Commit:
     wall_s: float  # emulator wall time from the epoch start to the commit
     phase: int
     rounds: int
+    critical_s: float = 0.0  # causal critical path to the commit (virtual seconds)
 
 
 @dataclass
@@ -64,6 +65,13 @@ class EpochOutcome:
     wall_s: float  # epoch start to the last commit
     timeouts: int = 0  # agents forced to stay because the epoch hit its phase cap
     extra: dict[str, float] = field(default_factory=dict)
+    cpu_s: float = 0.0  # CPU time of every agent's calls (unscaled)
+
+    @property
+    def critical_s(self) -> float:
+        """The latest commit's causal critical path: the epoch's decision latency as a swarm
+        with a processor per agent would see it."""
+        return max((c.critical_s for c in self.commits.values()), default=0.0)
 
 
 @dataclass(frozen=True)

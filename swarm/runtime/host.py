@@ -71,7 +71,9 @@ class AgentHost:
     def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
                  agent_ids: Iterable[int], radio: RadioModel, *, run: str = "local",
                  cell_km: float = 1.0, max_phases: int = 1000,
-                 clock: Clock = time.perf_counter, step_hook: StepHook | None = None) -> None:
+                 clock: Clock = time.perf_counter, step_hook: StepHook | None = None,
+                 cpu_scale: float = 1.0, hop_s: float = 0.0, phase_timeout_s: float = 0.0,
+                 cpu_meter: Clock = time.thread_time) -> None:
         if max_phases < 1:
             raise ValueError(f"max_phases must be >= 1, got {max_phases}")
         self.algo_cls = algo_cls
@@ -81,6 +83,12 @@ class AgentHost:
         self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
         self._clock = clock
         self._hook = step_hook
+        if not (cpu_scale >= 0 and hop_s >= 0 and phase_timeout_s >= 0):
+            raise ValueError("cpu_scale, hop_s and phase_timeout_s must be >= 0")
+        self.cpu_scale, self.hop_s, self.phase_timeout_s = cpu_scale, hop_s, phase_timeout_s
+        self._meter = cpu_meter
+        self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
+        self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
         self._phase = 0
         self._active: list[int] = []
@@ -95,7 +103,8 @@ class AgentHost:
             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
-        self._buf: dict[int, dict[int, tuple[object, float]]] = {}  # phase -> sender -> (body, t)
+        # phase -> sender -> (body, arrival time, sender's causal clock at the send)
+        self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
@@ -187,6 +196,8 @@ class AgentHost:
         self._dead = set()
         self._buf = {}
         self._own = {}
+        self._vclock = dict.fromkeys(self._active, 0.0)
+        self.cpu_s = 0.0
 
     @property
     def send_keys(self) -> frozenset[str]:
@@ -204,8 +215,9 @@ class AgentHost:
         self._t0 = self._clock()
         out: list[tuple[int, bytes]] = []
         for v in self._views:
-            self._handle(v.me.id, self._call(v.me.id, partial(_epoch_start, v)),
-                         out)
+            step, cpu = self._call(v.me.id, partial(_epoch_start, v))
+            self._tick(v.me.id, 0.0, cpu)
+            self._handle(v.me.id, step, out)
         self._plan_phase()
         return self._by_key(out)
 
@@ -239,7 +251,7 @@ class AgentHost:
                 continue
             if f.phase > self._phase:
                 c.frames_early += 1
-            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now)
+            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock)
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
 
@@ -274,6 +286,15 @@ class AgentHost:
         got = self._buf.pop(plan.phase, {})
         own, self._own = self._own, {}
         inbox: dict[int, list[Received]] = {}
+        reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
+        floor: dict[int, float] = {}  # receiver -> its clock after waiting out the timeout
+        if timed_out and len(plan.recv):
+            # a receiver that waited for a frame that never came (or came too late) waited
+            # the whole timeout: that wait is on its causal chain
+            missing = ~np.isin(plan.send, np.fromiter(got, dtype=np.int64, count=len(got)))
+            for ri in np.unique(plan.recv[missing]).tolist():
+                a = self._active[ri]
+                floor[a] = self._vclock[a] + self.phase_timeout_s
         if got:
             got_ids = np.fromiter(got, dtype=np.int64, count=len(got))
             if len(plan.heard):
@@ -290,7 +311,11 @@ class AgentHost:
                     late = spoke & (arrived + plan.delay > now + 1e-9)
                     c.frames_late += int(late.sum())
                     spoke &= ~late
+                    for ri in np.unique(plan.recv[late]).tolist():
+                        a = self._active[ri]
+                        floor[a] = self._vclock[a] + self.phase_timeout_s
                 recv, send = plan.recv[spoke], plan.send[spoke]
+                link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
                 msgs = {s: self._message(s, got[s][0], own.get(s))
                         for s in np.unique(send).tolist()}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
@@ -300,20 +325,21 @@ class AgentHost:
                 send_l = send.tolist()
                 recv_l = recv.tolist()
                 active = self._active
-                for a, b in zip(starts, ends, strict=True):
+                arrive = np.array([got[x][2] for x in send_l], dtype=np.float64) + link
+                latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                for a, b, t in zip(starts, ends, latest, strict=True):
                     box = [m for m in (msgs[x] for x in send_l[a:b]) if m is not None]
                     inbox[active[recv_l[a]]] = box
+                    reach[active[recv_l[a]]] = t
         self._phase += 1
         out: list[tuple[int, bytes]] = []
-        if self._hook is None:
-            for a in self._active:
-                self._handle(a, self._call(a, partial(_phase, inbox.get(a, _NONE))), out)
-        else:
-            steps = {a: self._call(a, partial(_phase, inbox.get(a, _NONE)))
-                     for a in self._active}
+        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in self._active}
+        steps = {a: st for a, (st, _cpu) in calls.items()}
+        if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
-            for a in self._active:
-                self._handle(a, steps[a], out)
+        for a in self._active:
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1])
+            self._handle(a, steps[a], out)
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
@@ -326,7 +352,8 @@ class AgentHost:
         n = 0
         for a in self.pending:
             self._commits[a] = Commit(Action.stay(), self._clock() - self._t0, self._phase,
-                                      int(getattr(self._logic[a], "rounds", 0)))
+                                      int(getattr(self._logic[a], "rounds", 0)),
+                                      self._vclock.get(a, 0.0))
             n += 1
         return n
 
@@ -414,21 +441,33 @@ class AgentHost:
         self._keys_cache = (list(self._active), objs, flat, mask)
         return flat, mask
 
-    def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> Step:
+    def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
+        """The agent's step and the CPU time (the calling thread's) it took."""
+        meter = self._meter
+        t0 = meter()
         try:
-            return fn(self._logic[agent])
+            step = fn(self._logic[agent])
         except Exception:
             self.counters.agent_errors += 1
             log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
                           self.algo_cls.name, self._epoch, self._phase)
-            return Step(commit=Action.stay() if agent not in self._commits else None)
+            step = Step(commit=Action.stay() if agent not in self._commits else None)
+        cpu = max(meter() - t0, 0.0)
+        self.cpu_s += cpu
+        return step, cpu
+
+    def _tick(self, agent: int, reach: float, cpu: float) -> None:
+        """Lamport-style: the agent's clock after a call is the later of its own clock and
+        the latest consumed frame's send clock + link delay, plus its own computation."""
+        clk = self._vclock
+        clk[agent] = max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
         self._expect[agent] = step.expect
         if step.commit is not None and agent not in self._commits:
             rounds = getattr(self._logic[agent], "rounds", 0)
             self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
-                                          int(rounds))
+                                          int(rounds), self._vclock[agent])
         if step.send is not None:
             try:
                 body = self._codec.pack(step.send)
@@ -436,7 +475,8 @@ class AgentHost:
                 self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
                 return
-            data = encode_frame(Frame(self._epoch, self._phase, agent, body))
+            data = encode_frame(Frame(self._epoch, self._phase, agent, body,
+                                      self._vclock[agent]))
             self._own[agent] = (body, Received(agent, step.send))
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)

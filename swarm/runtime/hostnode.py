@@ -96,7 +96,8 @@ class HostNode:
         self.host = AgentHost(algo, params, cfg.seed, cfg.agents,
                               RadioModel(radio, cfg.seed, global_range=global_range),
                               run=self.run, cell_km=cfg.cell_km, max_phases=cfg.max_phases,
-                              clock=self.loop.time)
+                              clock=self.loop.time, cpu_scale=cfg.cpu_scale, hop_s=cfg.hop_s,
+                              phase_timeout_s=cfg.phase_timeout_s)
         self._cells = CellListener(self.t, self.run, cfg.cell_km, self._on_radio,
                                    everything=global_range)
         self._send("ready", small_to_wire(self.name, -1))
@@ -156,8 +157,8 @@ class HostNode:
             return
         self._stop_waiting()
         self._send("report", HostReport(self.name, epoch, host.phase, host.counters,
-                                        self.t.counters.dropped,
-                                        self.control_invalid).to_wire())
+                                        self.t.counters.dropped, self.control_invalid,
+                                        host.cpu_s).to_wire())
 
     def _stop_waiting(self) -> None:
         self.running = False
@@ -186,7 +187,8 @@ class HostNode:
         new = host.new_commits()
         if new:
             self._send("commit", commits_to_wire(self.name, host.epoch, [
-                CommitRecord(a, c.action, c.wall_s, c.phase, c.rounds) for a, c in new]))
+                CommitRecord(a, c.action, c.wall_s, c.phase, c.rounds, c.critical_s)
+                for a, c in new]))
         if host.capped:
             return  # wait for the end
         if out:

@@ -21,12 +21,14 @@ class MemoryRuntime(Runtime):
     def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
                  agent_ids: Sequence[int], radio: RadioConfig, *, cell_km: float,
                  run_id: str = "local", max_phases: int = 1000,
-                 clock: Clock = time.perf_counter) -> None:
+                 clock: Clock = time.perf_counter, cpu_scale: float = 1.0,
+                 hop_s: float = 0.0) -> None:
         self.transport = MemoryTransport()
         self.global_knowledge = algo_cls.knowledge == Knowledge.GLOBAL
         self.radio = RadioModel(radio, seed, global_range=self.global_knowledge)
         self.host = AgentHost(algo_cls, params, seed, agent_ids, self.radio, run=run_id,
-                              cell_km=cell_km, max_phases=max_phases, clock=clock)
+                              cell_km=cell_km, max_phases=max_phases, clock=clock,
+                              cpu_scale=cpu_scale, hop_s=hop_s)
         self.cells = CellListener(self.transport, run_id, cell_km,
                                   lambda _k, d: self.host.receive(d),
                                   everything=self.global_knowledge)
@@ -44,7 +46,7 @@ class MemoryRuntime(Runtime):
         commits = dict(host.commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
         return EpochOutcome(commits, host.counters, host.phase, wall,
-                            host.counters.phase_timeouts)
+                            host.counters.phase_timeouts, cpu_s=host.cpu_s)
 
     def close(self) -> None:
         self.cells.close()

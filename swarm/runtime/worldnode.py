@@ -84,6 +84,7 @@ class NetRuntime(Runtime):
                  max_phases: int = 1000, join_timeout_s: float = 60.0,
                  floor_samples: int = 200, transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
+                 cpu_scale: float = 1.0, hop_s: float | None = None,
                  loop: asyncio.AbstractEventLoop | None = None) -> None:
         algo = get_algorithm(algorithm)
         make_params(algo, params)  # validate here, where errors reach the user
@@ -156,13 +157,16 @@ class NetRuntime(Runtime):
         try:
             self._arun(self._join(names, remote_hosts))
             hosts = sorted(self.hosts_alive, key=_host_order)
+            # the floor first: by default it is the per-hop cost of the causal clock
+            self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
+            self.hop_s = self.floor_one_way_s if hop_s is None else hop_s
             for h, shard in zip(hosts, shards(agent_ids, positions, len(hosts)), strict=True):
                 self.agents_of[h] = shard
                 cfg = HostConfig(algorithm, dict(params), seed, radio.model_dump(mode="json"),
-                                 cell_km, self.agents_of[h], phase_timeout_s, max_phases)
+                                 cell_km, self.agents_of[h], phase_timeout_s, max_phases,
+                                 cpu_scale, self.hop_s)
                 self.t.publish(ctl_key(self.run, "config", h), cfg.to_wire())
             self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
-            self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
         except BaseException:
             self.close()
             raise
@@ -276,7 +280,7 @@ class NetRuntime(Runtime):
         for r in rows:
             if r.agent in st.pending:
                 st.pending.discard(r.agent)
-                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds)
+                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s)
                 st.commit_t[r.agent] = now
         self._check(st)
 
@@ -338,8 +342,10 @@ class NetRuntime(Runtime):
         self._state = None
         counters = HostCounters()
         tdrop = tinv = 0
+        cpu = 0.0
         for rep in st.reports.values():
             counters += rep.counters
+            cpu += rep.cpu_s
             tdrop = max(tdrop, rep.transport_dropped)
             tinv += rep.control_invalid
         forced = 0
@@ -350,6 +356,7 @@ class NetRuntime(Runtime):
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
             st.commits, counters, phases, wall, timeouts=forced + counters.phase_timeouts,
+            cpu_s=cpu,
             extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
                    "early_frames": counters.frames_early,
                    "rejected_frames": counters.frames_rejected,

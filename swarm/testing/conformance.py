@@ -81,7 +81,7 @@ class RecordingRuntime(MemoryRuntime):
         commits = dict(host.commits)
         outcome = EpochOutcome(commits, host.counters, host.phase,
                                max((c.wall_s for c in commits.values()), default=0.0),
-                               host.counters.phase_timeouts)
+                               host.counters.phase_timeouts, cpu_s=host.cpu_s)
         self.outcomes[epoch] = outcome
         return outcome
 

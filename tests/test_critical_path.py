@@ -1,0 +1,130 @@
+"""The causal decision clock: each agent's clock becomes max(own, latest consumed frame's
+send clock + link delay) + its own CPU time per call; the epoch's critical path is the
+latest commit. Hand-computed on a three-agent chain with a fake CPU meter."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+import pytest
+
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Algorithm, Params, Received, Step
+from swarm.agent.views import EpochView, Kind
+from swarm.radio import Partition, RadioConfig, RadioModel
+from swarm.runtime.base import OnAir
+from swarm.runtime.host import AgentHost
+from swarm.testing import me, view
+from transport.frame import decode_batch, encode_batch
+
+MS = 1e-3
+COST = {0: 1 * MS, 1: 2 * MS, 2: 3 * MS}  # CPU per call of agents 0, 1, 2
+LAT, HOP = 10 * MS, 0.5 * MS
+
+
+class Ping(NamedTuple):
+    n: int
+
+
+class Chain(Algorithm):
+    """Speaks every phase, listens to whoever it heard first, commits after three phases."""
+
+    name: ClassVar[str] = "chain-test"
+    messages: ClassVar[tuple[type, ...]] = (Ping,)
+
+    def on_epoch_start(self, view: EpochView) -> Step:
+        self.n = 0
+        self.table: frozenset[int] | None = None
+        return Step(send=Ping(0))
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        if self.table is None:
+            self.table = frozenset(r.sender for r in inbox)
+        self.n += 1
+        return Step(send=Ping(self.n), expect=self.table,
+                    commit=Action.stay() if self.n == 3 else None)
+
+
+class FakeMeter:
+    """CPU time that advances only inside a call, by the called agent's known cost (calls
+    run in agent-id order, so the k-th call of a round is agent k)."""
+
+    def __init__(self) -> None:
+        self.t, self.reads = 0.0, 0
+
+    def __call__(self) -> float:
+        self.reads += 1
+        if self.reads % 2 == 0:  # the read after a call
+            self.t += COST[(self.reads // 2 - 1) % 3]
+        return self.t
+
+
+class Wall:
+    """The emulator's clock, moved on by the test: every frame is long due at each step."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        self.now += 1.0
+        return self.now
+
+
+def _chain(radio: RadioConfig, timeout_s: float = 0.0) -> AgentHost:
+    host = AgentHost(Chain, Params(), 0, [0, 1, 2], RadioModel(radio, 1), cpu_scale=1.0,
+                     hop_s=HOP, phase_timeout_s=timeout_s, cpu_meter=FakeMeter(), clock=Wall())
+    xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]  # radius 6: 0 - 1 - 2, 0 and 2 apart
+    views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
+    host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)
+    return host
+
+
+def _run(host: AgentHost, withhold: tuple[int, int] | None = None) -> dict[int, float]:
+    """Loop the host's frames back phase by phase; ``withhold`` = (phase, sender): that
+    frame never arrives and the phase ends by the timeout."""
+    out = host.start()
+    phase = 0
+    while host.pending:
+        for frames in out.values():
+            keep = [f for f in frames
+                    if withhold is None or decode_batch(encode_batch([f]))[0][0].sender
+                    != withhold[1] or phase != withhold[0]]
+            host.receive(encode_batch(keep))
+        out = host.step(timed_out=withhold is not None and phase == withhold[0])
+        phase += 1
+    return {a: c.critical_s for a, c in host.commits.items()}
+
+
+def test_the_critical_path_of_a_three_agent_chain_is_the_hand_computed_one() -> None:
+    got = _run(_chain(RadioConfig(latency_ms=LAT / MS)))
+    # phase 0: 1, 2, 3 ms. Each later phase: max(own, neighbours' clocks + 10.5) + cost:
+    # p1 13.5 15.5 15.5, p2 27 28 29, p3 39.5 41.5 41.5 (ms)
+    assert got == pytest.approx({0: 39.5 * MS, 1: 41.5 * MS, 2: 41.5 * MS}, abs=1e-12)
+
+
+def test_a_dropped_frame_carries_nothing() -> None:
+    cut = RadioConfig(latency_ms=LAT / MS,
+                      partitions=(Partition(from_epoch=0, to_epoch=1, agents=(2,)),))
+    got = _run(_chain(cut))
+    # 2 hears nobody (3, 6, 9, 12 ms); 0 and 1 only each other: 13.5 13.5, 25 26, 37.5 37.5
+    assert got == pytest.approx({0: 37.5 * MS, 1: 37.5 * MS, 2: 12 * MS}, abs=1e-12)
+
+
+def test_a_phase_timeout_counts_its_timeout_in_the_chain() -> None:
+    got = _run(_chain(RadioConfig(latency_ms=LAT / MS), timeout_s=50 * MS), withhold=(0, 2))
+    # 1 waits 50 ms for 2's beacon: 2 + 50 -> 52 + 2 = 54; it then listens to 0 only.
+    # p1 13.5 54 15.5, p2 65.5 56 67.5, p3 67.5 78 70.5 (ms)
+    assert got == pytest.approx({0: 67.5 * MS, 1: 78 * MS, 2: 70.5 * MS}, abs=1e-12)
+
+
+def test_with_cpu_scale_zero_the_clock_is_the_messaging_chain_alone() -> None:
+    host = AgentHost(Chain, Params(), 0, [0, 1, 2], RadioModel(RadioConfig(latency_ms=2), 1),
+                     cpu_scale=0.0, hop_s=0.0)
+    xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
+    views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
+    host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)
+    got = _run(host)
+    assert got == {0: pytest.approx(6 * MS), 1: pytest.approx(6 * MS), 2: pytest.approx(6 * MS)}
+    assert host.cpu_s > 0  # the CPU was measured, only not counted
