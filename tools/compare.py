@@ -31,12 +31,13 @@ from tools.runner import RunSpec, run_once, write_results
 RUN_COLUMNS = (
     "algorithm", "scenario", "setting", "seed", "completion_rate", "weighted_completion_rate",
     "tasks_completed", "tasks_total", "epoch_wall_s_mean", "epoch_wall_s_max",
-    "agent_wall_s_mean", "agent_wall_s_p99", "rounds_mean", "frames_sent", "frames_delivered",
+    "agent_wall_s_mean", "agent_wall_s_p99", "critical_s_p50", "critical_s_p99",
+    "agent_critical_s_p50", "agent_critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent", "frames_delivered",
     "frames_dropped", "bytes", "mean_moving_distance_km", "stranded_uavs", "charging_events",
     "coupling_strength", "phase_timeouts", "agent_errors", "schedule_digest", "wall_total_s",
 )
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
-                   "agent_wall_s_p99", "rounds_mean", "frames_sent", "mean_moving_distance_km",
+                   "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent", "mean_moving_distance_km",
                    "coupling_strength", "charging_events")
 
 
@@ -94,6 +95,8 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
         "tasks_completed": r["tasks_completed"], "tasks_total": r["tasks_total"],
         "epoch_wall_s_mean": d["epoch_wall_s_mean"], "epoch_wall_s_max": d["epoch_wall_s_max"],
         "agent_wall_s_mean": d["agent_wall_s_mean"], "agent_wall_s_p99": d["agent_wall_s_p99"],
+        **{k: d[k] for k in ("critical_s_p50", "critical_s_p99", "agent_critical_s_p50",
+                             "agent_critical_s_p99", "cpu_s_total")},
         "rounds_mean": d["rounds_mean"], "frames_sent": fr["frames_sent"],
         "frames_delivered": fr["frames_delivered"], "frames_dropped": fr["frames_dropped"],
         "bytes": fr["bytes"], "mean_moving_distance_km": r["mean_moving_distance_km"],

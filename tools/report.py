@@ -17,6 +17,9 @@ COLUMNS = (
     ("weighted_completion_rate", "weighted", 100.0, "{:.1f} %"),
     ("epoch_wall_s_mean", "epoch wall", 1e3, "{:.1f} ms"),
     ("agent_wall_s_p99", "agent p99", 1e3, "{:.1f} ms"),
+    ("critical_s_p50", "critical p50", 1e3, "{:.1f} ms"),
+    ("critical_s_p99", "critical p99", 1e3, "{:.1f} ms"),
+    ("cpu_s_total", "agents' CPU", 1.0, "{:.2f} s"),
     ("rounds_mean", "rounds", 1.0, "{:.1f}"),
     ("frames_sent", "frames sent", 1.0, "{:.0f}"),
     ("mean_moving_distance_km", "moved km/agent", 1.0, "{:.2f}"),
@@ -48,6 +51,9 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
             g = by[(scen, setting, a)]
             cells = [a]
             for key, _, scale, fmt in COLUMNS:
+                if key not in g[0]:  # a grid run before the column existed
+                    cells.append("-")
+                    continue
                 m, h = ci95([float(r[key]) * scale for r in g])
                 cells.append(fmt.format(m, h) if fmt.count("{") == 2 else fmt.format(m))
             ratios = [float(r["completion_rate"]) / oracle[(scen, setting, r["seed"])]
