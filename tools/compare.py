@@ -32,12 +32,14 @@ RUN_COLUMNS = (
     "algorithm", "scenario", "setting", "seed", "completion_rate", "weighted_completion_rate",
     "tasks_completed", "tasks_total", "epoch_wall_s_mean", "epoch_wall_s_max",
     "agent_wall_s_mean", "agent_wall_s_p99", "critical_s_p50", "critical_s_p99",
-    "agent_critical_s_p50", "agent_critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent", "frames_delivered",
+    "agent_critical_s_p50", "agent_critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent",
+    "frames_delivered",
     "frames_dropped", "bytes", "mean_moving_distance_km", "stranded_uavs", "charging_events",
     "coupling_strength", "phase_timeouts", "agent_errors", "schedule_digest", "wall_total_s",
 )
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
-                   "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent", "mean_moving_distance_km",
+                   "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
+                   "rounds_mean", "frames_sent", "mean_moving_distance_km",
                    "coupling_strength", "charging_events")
 
 
