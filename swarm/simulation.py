@@ -51,6 +51,7 @@ class RunRecord:
     timeouts: int = 0
     frames_invalid: int = 0
     frames_stale: int = 0
+    frames_rejected: int = 0  # outside a host's window, forged or unsigned (summed over hosts)
     agent_errors: int = 0
 
 
@@ -82,6 +83,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.timeouts += outcome.timeouts
         rec.frames_invalid += outcome.counters.frames_invalid
         rec.frames_stale += outcome.counters.frames_stale
+        rec.frames_rejected += outcome.counters.frames_rejected
         rec.agent_errors += outcome.counters.agent_errors
         if progress is not None:
             progress(epoch, len(times), entry)
@@ -152,7 +154,8 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
         },
-        "frames": totals | {"invalid": rec.frames_invalid, "stale": rec.frames_stale},
+        "frames": totals | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
+                                     "rejected": rec.frames_rejected},
         "mean_moving_distance_km": mean(world.moved),
         "stranded_uavs": int(stranded),
         "charging_events": world.counters.charging_events,

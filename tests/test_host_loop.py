@@ -221,9 +221,10 @@ def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() ->
     def drop(key: str, data: bytes) -> bool:
         if "/radio/" not in key:
             return False
+        from transport.auth import payload_of
         from transport.frame import decode_batch
 
-        return any(f.sender in h1 for f in decode_batch(data)[0])
+        return any(f.sender in h1 for f in decode_batch(payload_of(data))[0])
 
     epochs, _ = _net_run({}, drop=drop, timeout_s=0.5)
     timed = [e for e in epochs if e.get("phase_timeouts")]

@@ -25,8 +25,9 @@ def test_a_plain_zenoh_subscriber_sees_every_radio_frame_of_a_run() -> None:
     changed = threading.Condition(lock)
 
     def show(sample: zenoh.Sample) -> None:  # the documented few lines, counting instead
-        for version, epoch, phase, sender, _clock, body in msgpack.unpackb(
-                sample.payload.to_bytes()):
+        batch, host, _tag = msgpack.unpackb(sample.payload.to_bytes())  # signed by `host`
+        assert isinstance(host, str) and host
+        for version, epoch, phase, sender, _clock, body in msgpack.unpackb(batch):
             assert version == 2 and isinstance(body, list) and isinstance(body[0], str)
             with changed:
                 seen.append((epoch, phase, sender))

@@ -69,6 +69,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--agent-cpu-scale", type=float, default=1.0,
                    help="an agent's CPU time counts this many times on the causal clock (4: "
                         "an onboard computer 4x slower than this core; 0: messaging only)")
+    r.add_argument("--key-file", type=Path, default=None, metavar="FILE",
+                   help="zenoh: the run key for `swarm host --key-file` (written there, mode "
+                        "0600, if FILE does not exist; needed to --listen beyond loopback)")
+    _link_security(r, listener=True)
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
     r.set_defaults(func=_cmd_run)
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
@@ -76,12 +80,29 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="the run's router, e.g. tcp/10.0.0.5:7447")
     h.add_argument("--run-id", required=True, help="the run's key space name (--run-id)")
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
+    h.add_argument("--key-file", type=Path, required=True, metavar="FILE",
+                   help="the run key (the file `swarm run --key-file` wrote)")
+    _link_security(h, listener=False)
     h.set_defaults(func=_cmd_host)
     z = sub.add_parser("router", help="a plain Zenoh router for runs spanning machines")
     z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
     z.set_defaults(func=_cmd_router)
     a = sub.add_parser("algos", help="list the registered algorithms and their parameters")
     a.set_defaults(func=_cmd_algos)
+
+
+def _link_security(p: argparse.ArgumentParser, *, listener: bool) -> None:
+    if listener:
+        p.add_argument("--tls-cert", default=None, metavar="PEM",
+                       help="zenoh: TLS certificate of a tls/ --listen endpoint")
+        p.add_argument("--tls-key", default=None, metavar="PEM",
+                       help="zenoh: the private key of --tls-cert")
+    p.add_argument("--tls-ca", default=None, metavar="PEM",
+                   help="zenoh: the CA certificate a tls/ endpoint is checked against")
+    p.add_argument("--auth-user", default=None,
+                   help="zenoh: user name of Zenoh's user/password link authentication")
+    p.add_argument("--auth-password-file", type=Path, default=None, metavar="FILE",
+                   help="zenoh: a file holding the password of --auth-user")
 
 
 def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:
@@ -114,7 +135,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    radius=a.radius, algo_params=params, radio=radio, transport=a.transport,
                    processes=a.processes, remote_hosts=a.remote_hosts, listen=a.listen,
                    connect=a.connect, run_id=a.run_id, phase_timeout_ms=a.phase_timeout_ms,
-                   max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale)
+                   max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
+                   key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
+                   auth_user=a.auth_user, auth_password_file=a.auth_password_file)
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
     rpath, _ = write_results(res, a.out)
@@ -145,10 +168,15 @@ def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
     from swarm.runtime.launch import host_process_main
+    from swarm.runtime.security import Security, read_key_file, read_secret_file
 
     name = a.name or f"r{os.getpid()}"
+    password = (None if a.auth_password_file is None
+                else read_secret_file(a.auth_password_file, "--auth-password-file"))
+    sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,
+                   auth_password=password)
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)
-    host_process_main("client", (a.connect,), a.run_id, name)
+    host_process_main("client", (a.connect,), a.run_id, name, sec)
     return 0
 
 

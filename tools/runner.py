@@ -26,7 +26,9 @@ from swarm.atomic import atomic_write_text
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.security import Security, key_from_file, read_secret_file
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
+from transport.auth import new_key
 
 DEFAULT_SCENARIO = "random_1"
 
@@ -75,6 +77,13 @@ class RunSpec:
     phase_timeout_ms: float = 2000.0
     hop_us: float | None = None  # causal clock's per-hop cost (None: zenoh floor; memory 0)
     agent_cpu_scale: float = 1.0  # agents' CPU time on the causal clock, times this
+    key_file: Path | None = None  # zenoh: the run key (read, or written there if missing)
+    tls_cert: str | None = None  # zenoh: TLS certificate / key of the listener (PEM files)
+    tls_key: str | None = None
+    tls_ca: str | None = None  # zenoh: the CA that signed the listener's certificate
+    auth_user: str | None = None  # zenoh: user/password authentication of the links
+    auth_password_file: Path | None = None
+    authenticate: bool = True  # sign frames (False only to measure what the MAC costs)
 
 
 def resolve_params(spec: RunSpec) -> Params:
@@ -111,8 +120,24 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
                           max_phases=spec.max_phases,
                           positions={a.id: (a.x, a.y) for a in scenario.agents},
                           cpu_scale=spec.agent_cpu_scale,
-                          hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6)
+                          hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6,
+                          security=run_security(spec))
     raise ValueError(f"unknown transport {spec.transport!r}; valid: memory, zenoh")
+
+
+def run_security(spec: RunSpec) -> Security | None:
+    """The run's key and link security from the spec; ``None``: a fresh key, no TLS."""
+    links = (spec.tls_cert, spec.tls_key, spec.tls_ca, spec.auth_user, spec.auth_password_file)
+    if spec.key_file is None and not any(v is not None for v in links) and spec.authenticate:
+        return None
+    if spec.key_file is None and any(v is not None for v in links):
+        raise ValueError("TLS and --auth-user options need --key-file too")
+    key = key_from_file(spec.key_file) if spec.key_file is not None else new_key()
+    password = (None if spec.auth_password_file is None
+                else read_secret_file(spec.auth_password_file, "--auth-password-file"))
+    return Security(key, tls_cert=spec.tls_cert, tls_key=spec.tls_key, tls_ca=spec.tls_ca,
+                    auth_user=spec.auth_user, auth_password=password,
+                    authenticate=spec.authenticate)
 
 
 def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, Any]:

@@ -58,6 +58,11 @@ class Transport(ABC):
         """Call ``handler(key, alive)`` for every token matching ``key_expr`` (current ones too)."""
         raise NotImplementedError(f"{type(self).__name__} has no liveliness")
 
+    def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """The keys of the tokens matching ``key_expr`` alive now (asked of the network,
+        waiting at most ``timeout_s``): e.g. whether a run id is already in use."""
+        raise NotImplementedError(f"{type(self).__name__} has no liveliness")
+
 
 def key_matches(key_expr: str, key: str) -> bool:
     """Zenoh-style matching: ``*`` is one chunk, ``**`` any number of chunks (also none)."""

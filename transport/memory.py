@@ -146,6 +146,9 @@ class MemoryTransport(Transport):
                 self._notify(sub, key, True)
         return sub
 
+    def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        return sorted({t.key for t in self._tokens if key_matches(key_expr, t.key)})
+
     def _notify(self, sub: _LiveSub, key: str, alive: bool) -> None:
         if self.loop is not None:
             self.loop.call_soon(sub.handler, key, alive)

@@ -162,6 +162,15 @@ class ZenohTransport(Transport):
         self._subs.append(sub)
         return sub
 
+    def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """A liveliness query: blocks (at most ``timeout_s``) until the network answered."""
+        keys = set()
+        for reply in self.session.liveliness().get(key_expr, timeout=timeout_s):
+            ok = getattr(reply, "ok", None)
+            if ok is not None:
+                keys.add(str(ok.key_expr))
+        return sorted(keys)
+
     def close(self) -> None:
         if self._closed:
             return

@@ -10,11 +10,17 @@ fires, and publishes what the step returns (one batch per cell key) and the new 
 No phase is a barrier across hosts: each host advances as soon as its own agents have
 what they will receive. Hosts keep stepping (committed agents keep answering) until
 the world announces the epoch's end.
+
+Everything it publishes is signed with its own key (derived from the run key,
+:mod:`transport.auth`); it takes a control message only if the world signed it, and only
+once: a configuration once, an epoch start only for a later epoch than the current one,
+``go``/``end``/``dead`` only for the current epoch (so a replayed old one does nothing).
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 
 from swarm.agent.algorithm import Knowledge
@@ -36,7 +42,9 @@ from swarm.runtime.backplane import (
 )
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost, batches
-from transport.base import Subscription, Transport
+from swarm.runtime.security import WORLD_SIGNER
+from transport.auth import SignedTransport
+from transport.base import FrameHandler, Subscription, Transport
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +53,11 @@ class HostNode:
     """One agent host of a networked run, on ``loop`` over ``transport``."""
 
     def __init__(self, transport: Transport, loop: asyncio.AbstractEventLoop, run: str,
-                 name: str) -> None:
-        self.t, self.loop, self.run, self.name = transport, loop, run, name
+                 name: str, key: bytes, *, authenticate: bool = True) -> None:
+        if name == WORLD_SIGNER:
+            raise ValueError(f"a host may not be called {WORLD_SIGNER!r}")
+        self.t = SignedTransport(transport, run, key, name, authenticate=authenticate)
+        self.loop, self.run, self.name = loop, run, name
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
         self.cfg: HostConfig | None = None
@@ -56,7 +67,11 @@ class HostNode:
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
         self.control_invalid = 0
-        sub = self.t.subscribe
+        self._rejected_reported = 0  # of self.t.rejected, already in an earlier report
+
+        def sub(key: str, handler: FrameHandler) -> Subscription:  # the world's word only
+            return self.t.subscribe_from(key, WORLD_SIGNER, handler)
+
         self._subs: list[Subscription] = [
             sub(ctl_key(run, "config", name), self._on_config),
             sub(ctl_key(run, "start", name), self._on_start),
@@ -75,14 +90,18 @@ class HostNode:
         self.t.publish(ctl_key(self.run, what), data)
 
     def _on_world(self, _key: str, alive: bool) -> None:
-        if not alive:
-            log.warning("host %s: the world went away; stopping", self.name)
-            self.stopped.set()
+        if alive:  # the world subscribes before it declares its token: it hears this
+            self._send("hello", small_to_wire(self.name))
+            return
+        log.warning("host %s: the world went away; stopping", self.name)
+        self.stopped.set()
 
     def _on_ping(self, _key: str, data: bytes) -> None:
         self.t.publish(ctl_key(self.run, "pong", self.name), data)
 
     def _on_config(self, _key: str, data: bytes) -> None:
+        if self.cfg is not None:  # configured once per run: a repeat is a replay
+            return
         try:
             cfg = HostConfig.from_wire(data)
             algo = get_algorithm(cfg.algorithm)
@@ -111,6 +130,8 @@ class HostNode:
         except BackplaneError as err:
             self.control_invalid += 1
             log.error("host %s: %s", self.name, err)
+            return
+        if st.epoch <= host.epoch:  # epochs only go forward: an old start is a replay
             return
         self._stop_waiting()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
@@ -156,7 +177,11 @@ class HostNode:
         if host is None or epoch != host.epoch:
             return
         self._stop_waiting()
-        self._send("report", HostReport(self.name, epoch, host.phase, host.counters,
+        # what the signed transport refused (forged or foreign frames) counts as rejected
+        counters = dataclasses.replace(host.counters, frames_rejected=(
+            host.counters.frames_rejected + self.t.rejected - self._rejected_reported))
+        self._rejected_reported = self.t.rejected
+        self._send("report", HostReport(self.name, epoch, host.phase, counters,
                                         self.t.counters.dropped, self.control_invalid,
                                         host.cpu_s).to_wire())
 

@@ -1,6 +1,10 @@
 """Starting agent hosts: in spawned processes, or standalone on another machine
 (``swarm host --connect``). Each process opens one Zenoh session and runs one
-:class:`~swarm.runtime.hostnode.HostNode` until the world says stop or goes away."""
+:class:`~swarm.runtime.hostnode.HostNode` until the world says stop or goes away.
+
+A spawned host gets the run's :class:`~swarm.runtime.security.Security` (its key) as an
+argument of ``spawn``: pickled to the child over a pipe, so the key is never on a command
+line, in the environment or in the process list."""
 
 from __future__ import annotations
 
@@ -12,16 +16,17 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarm.runtime.hostnode import HostNode
+from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
 
 
-async def _host_main(config: ZenohConfig, run: str, name: str) -> None:
+async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) -> None:
     loop = asyncio.get_running_loop()
     t = ZenohTransport(config, loop)
-    node = HostNode(t, loop, run, name)
+    node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate)
     try:
         await node.stopped.wait()
     finally:
@@ -30,10 +35,12 @@ async def _host_main(config: ZenohConfig, run: str, name: str) -> None:
 
 
 def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
-                      log_level: int = logging.WARNING) -> None:
+                      sec: Security, log_level: int = logging.WARNING) -> None:
     """Entry point of a spawned (or standalone) agent-host process."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
-    main = _host_main(ZenohConfig(mode=mode, connect=tuple(connect)), run, name)
+    conf = ZenohConfig(mode=mode, connect=tuple(connect),
+                       extra=sec.zenoh_extra(listening=False))
+    main = _host_main(conf, run, name, sec)
     prof_dir = os.environ.get(PROFILE_ENV)
     if not prof_dir:
         asyncio.run(main)
@@ -45,14 +52,15 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
-def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str) -> list[Any]:
+def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
+                sec: Security) -> list[Any]:
     """Start one agent-host process per name (``spawn``: a forked child of a process
     that has a Zenoh session open would hang in its own ``zenoh.open``)."""
     ctx = mp.get_context("spawn")
     procs = []
     for name in names:
         p = ctx.Process(target=host_process_main,
-                        args=(config.mode, tuple(config.connect), run, name,
+                        args=(config.mode, tuple(config.connect), run, name, sec,
                               logging.getLogger().level),
                         name=f"swarm-host-{name}", daemon=True)
         p.start()

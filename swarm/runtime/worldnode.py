@@ -11,6 +11,15 @@ every online agent has committed, says ``end`` and sums the hosts' typed reports
 A transport and an event loop may be injected: over the in-memory transport on a
 virtual-time loop (:mod:`swarm.testing.clock`) the whole protocol, its timeouts and its
 emulated latencies run deterministically, with no network and no wall clock.
+
+Security (:mod:`swarm.runtime.security`): the world holds the run key, signs everything
+it sends as ``world`` and verifies everything it receives. A host joins by a signed
+``hello`` (a liveliness token alone does not make a host); a ``ready``, ``commit``,
+``report`` or ``pong`` counts only from the host it names, and a commit only for that
+host's own agents. Before declaring its token the world asks whether another world holds
+the run id and refuses to start if one does. Nothing fed from the network grows without
+bound: per epoch the world keeps at most one commit per pending agent and one report per
+live host, and it keeps no pong but the one it waits for.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import os
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +55,8 @@ from swarm.runtime.backplane import (
 )
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.runtime.hostnode import HostNode
+from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
+from transport.auth import SignedTransport, new_key
 from transport.base import Transport
 
 log = logging.getLogger(__name__)
@@ -85,7 +97,8 @@ class NetRuntime(Runtime):
                  floor_samples: int = 200, transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
                  cpu_scale: float = 1.0, hop_s: float | None = None,
-                 loop: asyncio.AbstractEventLoop | None = None) -> None:
+                 loop: asyncio.AbstractEventLoop | None = None,
+                 security: Security | None = None) -> None:
         algo = get_algorithm(algorithm)
         make_params(algo, params)  # validate here, where errors reach the user
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
@@ -100,14 +113,28 @@ class NetRuntime(Runtime):
         networked = processes > 0 or remote_hosts > 0 or listen is not None
         if transport is not None and networked:
             raise ValueError("an injected transport runs hosts in this process only")
+        self.security = security or Security(new_key())
+        sec = self.security
+        if listen is not None and not is_loopback(listen):
+            if security is None:
+                raise ValueError(f"--listen {listen} is not a loopback address: anyone who "
+                                 f"reaches it joins the run; give --key-file FILE (and "
+                                 f"--tls-cert/--tls-key for a tls/ endpoint)")
+            if listen.startswith("tls/") and sec.tls_cert is None:
+                raise ValueError(f"--listen {listen} needs --tls-cert and --tls-key")
         from transport.zenoh_transport import ZenohConfig, free_tcp_endpoint
 
+        self._dictionary: str | None = None
         if connect is not None:
-            zc = ZenohConfig(mode="client", connect=(connect,))
+            zc = ZenohConfig(mode="client", connect=(connect,),
+                             extra=sec.zenoh_extra(listening=False))
             host_conf = ZenohConfig(mode="client", connect=(connect,))
         elif networked:
             endpoint = listen or free_tcp_endpoint()
-            zc = ZenohConfig(mode="router", listen=(endpoint,))
+            self._dictionary = sec.write_dictionary()
+            zc = ZenohConfig(mode="router", listen=(endpoint,),
+                             extra=sec.zenoh_extra(listening=True,
+                                                   dictionary_file=self._dictionary))
             host_conf = ZenohConfig(mode="client", connect=(endpoint,))
         else:
             zc = ZenohConfig(mode="peer")
@@ -117,28 +144,53 @@ class NetRuntime(Runtime):
         if transport is None:
             from transport.zenoh_transport import ZenohTransport
 
-            transport = ZenohTransport(zc, self.loop)
-        self.t = transport
+            try:
+                transport = ZenohTransport(zc, self.loop)
+            finally:
+                self._forget_dictionary()  # Zenoh has read it (or failed to)
+        self.raw = transport
+        self.t = SignedTransport(transport, self.run, sec.key, WORLD_SIGNER,
+                                 authenticate=sec.authenticate)
         self.t_timeout = join_timeout_s
-        self._world_token = self.t.declare_token(world_token_key(self.run))
         self.hosts_alive: set[str] = set()
+        self._hellos: set[str] = set()  # hosts that said hello (signed) while joining
+        self._tokens: set[str] = set()  # hosts whose liveliness token is up
+        self._joining = True
+        self.expected_hosts = ((max(local_hosts, 1) if processes == 0 and remote_hosts == 0
+                                else processes) + remote_hosts)
         self.hosts_lost: set[str] = set()
         self._joined = asyncio.Event()
         self._state: _EpochState | None = None
         self._ready0: set[str] = set()
         self._ready0_ev = asyncio.Event()
         self.invalid = 0
+        self.forged = 0  # signed by a host of the run, but for someone else's agents
         self.agents_of: dict[str, tuple[int, ...]] = {}
         self.dead_agents: set[int] = set()
-        self._pongs: asyncio.Queue[bytes] = asyncio.Queue()
-        sub = self.t.subscribe
+        self._pong: tuple[str, int, asyncio.Future[None]] | None = None
+        self._rejected_reported = 0  # of self.t.rejected, already in an epoch's outcome
+        try:
+            in_use = self.t.alive_tokens(world_token_key(self.run), min(2.0, join_timeout_s))
+        except BaseException:
+            self.t.close()
+            raise
+        if in_use:
+            self.t.close()
+            if self._own_loop:
+                self.loop.close()
+            raise ValueError(f"run id {self.run!r} is in use: another world is running it on "
+                             f"{connect or listen or 'this session'}; pick another --run-id")
+        sub = self.t.subscribe_signed
         self._subs = [
+            sub(ctl_key(self.run, "hello"), self._on_hello),
             sub(ctl_key(self.run, "ready"), self._on_ready),
             sub(ctl_key(self.run, "commit"), self._on_commit),
             sub(ctl_key(self.run, "report"), self._on_report),
-            sub(ctl_key(self.run, "pong", "*"), lambda _k, d: self._pongs.put_nowait(d)),
+            sub(ctl_key(self.run, "pong", "*"), self._on_pong),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
+        # the token comes after the subscriptions: a host says hello when it sees it
+        self._world_token = self.t.declare_token(world_token_key(self.run))
         self._closing = False
         self.local: list[HostNode] = []
         self.procs: list[Any] = []
@@ -147,15 +199,16 @@ class NetRuntime(Runtime):
             for k in range(max(local_hosts, 1)):
                 name = f"h{k}"
                 names.append(name)
-                self.local.append(HostNode(self.t, self.loop, self.run, name))
+                self.local.append(HostNode(self.raw, self.loop, self.run, name, sec.key,
+                                           authenticate=sec.authenticate))
         else:
             from swarm.runtime.launch import spawn_hosts
 
             names = [f"h{k}" for k in range(processes)]
-            self.procs = spawn_hosts(names, host_conf, self.run)
-        self.expected_hosts = len(names) + remote_hosts
+            self.procs = spawn_hosts(names, host_conf, self.run, sec)
         try:
             self._arun(self._join(names, remote_hosts))
+            self._joining = False  # the hosts are fixed from here: later hellos do nothing
             hosts = sorted(self.hosts_alive, key=_host_order)
             # the floor first: by default it is the per-hop cost of the causal clock
             self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
@@ -220,19 +273,57 @@ class NetRuntime(Runtime):
         key = ctl_key(self.run, "ping", host)
         rtts = []
         for i in range(n):
+            fut = self.loop.create_future()
+            self._pong = (host, i, fut)
             t = self._clock()
             self.t.publish(key, small_to_wire(i))
-            await asyncio.wait_for(self._pongs.get(), 10.0)
+            try:
+                await asyncio.wait_for(fut, 10.0)
+            finally:
+                self._pong = None
             rtts.append(self._clock() - t)
         return float(np.median(rtts)) / 2
+
+    def _on_pong(self, key: str, data: bytes, signer: str) -> None:
+        """Only the answer awaited, from the host pinged: nothing is queued."""
+        want = self._pong
+        if want is None or key.rsplit("/", 1)[-1] != signer or signer != want[0]:
+            return
+        try:
+            (i,) = small_from_wire(data, 1)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        if i == want[1] and not want[2].done():
+            want[2].set_result(None)
+
+    def _on_hello(self, _key: str, data: bytes, signer: str) -> None:
+        try:
+            (name,) = small_from_wire(data, 1)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        if name != signer or not self._joining:
+            return
+        if len(self._hellos) < 4 * self.expected_hosts + 16:  # names from the network
+            self._hellos.add(signer)
+        self._admit(signer)
+
+    def _admit(self, name: str) -> None:
+        """A host joins once it said hello (signed) and its liveliness token is up."""
+        if (self._joining and name in self._hellos and name in self._tokens
+                and name not in self.hosts_lost):
+            self.hosts_alive.add(name)
+            self._joined.set()
 
     def _on_host(self, key: str, alive: bool) -> None:
         name = key.rsplit("/", 1)[-1]
         if alive:
-            if name not in self.hosts_lost:
-                self.hosts_alive.add(name)
-                self._joined.set()
+            if self._joining and len(self._tokens) < 4 * self.expected_hosts + 16:
+                self._tokens.add(name)
+                self._admit(name)
             return
+        self._tokens.discard(name)
         if name not in self.hosts_alive or self._closing:
             return
         self.hosts_alive.discard(name)
@@ -250,11 +341,13 @@ class NetRuntime(Runtime):
         if self._ready0 >= self.hosts_alive:
             self._ready0_ev.set()
 
-    def _on_ready(self, _key: str, data: bytes) -> None:
+    def _on_ready(self, _key: str, data: bytes, signer: str) -> None:
         try:
             name, epoch = small_from_wire(data, 2)
         except BackplaneError:
             self.invalid += 1
+            return
+        if name != signer or signer not in self.hosts_alive:
             return
         if epoch == -1:
             self._ready0.add(str(name))
@@ -267,31 +360,39 @@ class NetRuntime(Runtime):
             if not st.waiting_ready:
                 st.ready.set()
 
-    def _on_commit(self, _key: str, data: bytes) -> None:
+    def _on_commit(self, _key: str, data: bytes, signer: str) -> None:
         try:
-            _host, epoch, rows = commits_from_wire(data)
+            host, epoch, rows = commits_from_wire(data)
         except BackplaneError:
             self.invalid += 1
             return
         st = self._state
         if st is None or epoch != st.epoch:
             return
+        own = self.agents_of.get(signer, ())
+        if host != signer or not own:
+            self.forged += 1
+            return
         now = self._clock()
         for r in rows:
-            if r.agent in st.pending:
+            if r.agent not in own:  # a host speaks for its own agents only
+                self.forged += 1
+            elif r.agent in st.pending:
                 st.pending.discard(r.agent)
                 st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s)
                 st.commit_t[r.agent] = now
         self._check(st)
 
-    def _on_report(self, _key: str, data: bytes) -> None:
+    def _on_report(self, _key: str, data: bytes, signer: str) -> None:
         try:
             rep = HostReport.from_wire(data)
         except BackplaneError:
             self.invalid += 1
             return
         st = self._state
-        if st is None or rep.epoch != st.epoch:
+        if st is None or rep.epoch != st.epoch or rep.host != signer:
+            return
+        if signer not in self.hosts_alive:
             return
         st.reports[rep.host] = rep
         self._check(st)
@@ -348,6 +449,9 @@ class NetRuntime(Runtime):
             cpu += rep.cpu_s
             tdrop = max(tdrop, rep.transport_dropped)
             tinv += rep.control_invalid
+        # what the world's own signed transport refused counts as rejected frames too
+        counters.frames_rejected += self.t.rejected - self._rejected_reported
+        self._rejected_reported = self.t.rejected
         forced = 0
         for a in sorted(st.pending):  # never committed (the safety cap): they stay
             st.commits[a] = Commit(Action.stay(), wall, 0, 0)
@@ -362,6 +466,7 @@ class NetRuntime(Runtime):
                    "rejected_frames": counters.frames_rejected,
                    "transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
+                   "control_forged": self.forged,
                    "hosts_alive": len(self.hosts_alive), "agents_lost_with_host": lost})
 
     def close(self) -> None:
@@ -381,9 +486,17 @@ class NetRuntime(Runtime):
             s.close()
         self._world_token.close()
         self.t.close()
+        self._forget_dictionary()
         loop.run_until_complete(asyncio.sleep(0))
         if self._own_loop:
             loop.close()
+
+
+    def _forget_dictionary(self) -> None:
+        if self._dictionary is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._dictionary)
+            self._dictionary = None
 
 
 def shards(agent_ids: Sequence[int], positions: Mapping[int, tuple[float, float]] | None,
