@@ -1,0 +1,256 @@
+"""Authenticated runs: signed frames, who may say what, a second world on a run id, the
+run key's file, the refusal to listen beyond loopback without a key. The networked
+runtime runs in virtual time over the in-memory transport, with a hostile publisher on
+the same bus that forges, re-signs and replays what it hears."""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import pytest
+
+from scenarios.convert import world_setup
+from swarm.agent.actions import Action
+from swarm.radio import RadioConfig
+from swarm.runtime.backplane import (
+    CommitRecord,
+    commits_to_wire,
+    ctl_key,
+    small_to_wire,
+    world_token_key,
+)
+from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
+from swarm.runtime.worldnode import NetRuntime
+from swarm.simulation import RunConfig, simulate
+from swarm.testing import VirtualClockLoop
+from tools.runner import RunSpec, resolve_params, resolve_scenario, run_once
+from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
+from transport.frame import Frame, decode_batch, encode_batch, encode_frame
+from transport.memory import MemoryTransport
+
+RUN = "auth"
+
+
+# ------------------------------------------------------------------ the wrapper
+def test_a_signed_payload_verifies_and_names_its_signer() -> None:
+    bus = MemoryTransport()
+    key = new_key()
+    a = SignedTransport(bus, RUN, key, "h0")
+    b = SignedTransport(bus, RUN, key, "h1")
+    got: list[tuple[str, bytes, str]] = []
+    b.subscribe_signed("x/**", lambda k, d, s: got.append((k, d, s)))
+    a.publish("x/1", b"hello")
+    bus.flush()
+    assert got == [("x/1", b"hello", "h0")] and b.rejected == 0
+
+
+@pytest.mark.parametrize("wire", [
+    b"\xc1garbage", msgpack.packb([1, 2, 3]), msgpack.packb([b"p", "h0"]),
+    msgpack.packb([b"p", "", b"t"]), msgpack.packb([b"p", "h0", b"\x00" * 16]),
+])
+def test_anything_unsigned_or_malformed_is_rejected_before_the_handler(wire: bytes) -> None:
+    bus = MemoryTransport()
+    b = SignedTransport(bus, RUN, new_key(), "h1")
+    got: list[bytes] = []
+    b.subscribe("x/**", lambda _k, d: got.append(d))
+    bus.publish("x/1", wire)
+    bus.flush()
+    assert got == [] and b.rejected == 1
+
+
+def test_the_tag_covers_key_run_signer_and_payload() -> None:
+    key = new_key()
+    sk = signer_key(key, "h0")
+    bus = MemoryTransport()
+    b = SignedTransport(bus, RUN, key, "h1")
+    got: list[bytes] = []
+    b.subscribe("x/**", lambda _k, d: got.append(d))
+    genuine = seal(sk, "x/1", RUN, "h0", b"p")
+    payload, signer, tag = msgpack.unpackb(genuine)
+    for k, w in [("x/2", genuine),  # moved to another key
+                 ("x/1", seal(sk, "x/1", "other-run", "h0", b"p")),  # another run
+                 ("x/1", msgpack.packb([payload, "h2", tag])),  # claims another signer
+                 ("x/1", msgpack.packb([b"q", signer, tag])),  # another payload
+                 ("x/1", seal(signer_key(new_key(), "h0"), "x/1", RUN, "h0", b"p"))]:
+        bus.publish(k, w)
+    bus.publish("x/1", genuine)
+    bus.flush()
+    assert got == [b"p"] and b.rejected == 5
+
+
+def test_a_control_message_counts_only_from_the_expected_signer() -> None:
+    bus = MemoryTransport()
+    key = new_key()
+    host = SignedTransport(bus, RUN, key, "h0")
+    got: list[bytes] = []
+    host.subscribe_from("ctl/stop", "world", lambda _k, d: got.append(d))
+    SignedTransport(bus, RUN, key, "h1").publish("ctl/stop", b"from a host")
+    SignedTransport(bus, RUN, key, "world").publish("ctl/stop", b"from the world")
+    bus.flush()
+    assert got == [b"from the world"] and host.rejected == 1
+
+
+def test_keys_must_be_32_bytes() -> None:
+    with pytest.raises(AuthError, match="32 bytes"):
+        SignedTransport(MemoryTransport(), RUN, b"short", "h0")
+
+
+# ------------------------------------------------------------------ key files
+def test_the_key_file_is_written_private_once_and_then_reused(tmp_path: Path) -> None:
+    path = tmp_path / "run.key"
+    key = key_from_file(path)
+    assert len(key) == 32 and stat.S_IMODE(os.stat(path).st_mode) == 0o600
+    assert key_from_file(path) == key == read_key_file(path)
+
+
+def test_a_bad_key_file_is_one_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.key"
+    bad.write_text("not hex\n")
+    with pytest.raises(AuthError, match=r"--key-file .*bad.key: not a key"):
+        read_key_file(bad)
+    with pytest.raises(AuthError, match="No such file"):
+        read_key_file(tmp_path / "missing.key")
+    bad.write_text("ab" * 8)
+    with pytest.raises(AuthError, match="64 hex digits"):
+        read_key_file(bad)
+
+
+def test_loopback_endpoints() -> None:
+    assert is_loopback("tcp/127.0.0.1:7447") and is_loopback("tcp/[::1]:7447")
+    assert is_loopback("tls/localhost:7447")
+    assert not is_loopback("tcp/0.0.0.0:7447") and not is_loopback("tcp/10.213.0.1:7447")
+    assert not is_loopback("tcp/example.org:7447")
+
+
+def test_a_run_refuses_to_listen_beyond_loopback_without_a_key() -> None:
+    with pytest.raises(ValueError, match=r"tcp/0.0.0.0:7447 is not a loopback .*--key-file"):
+        run_once(RunSpec(scenario="random_10", transport="zenoh", processes=1,
+                         listen="tcp/0.0.0.0:7447"))
+
+
+def test_tls_listen_needs_a_certificate(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="needs --tls-cert"):
+        run_once(RunSpec(scenario="random_10", transport="zenoh", processes=1,
+                         listen="tls/0.0.0.0:7447", key_file=tmp_path / "k"))
+
+
+# ------------------------------------------------ the networked runtime in virtual time
+def _net(bus: MemoryTransport, loop: VirtualClockLoop, *, key: bytes, run: str = RUN,
+         hosts: int = 3) -> NetRuntime:
+    scen = resolve_scenario("random_10", 1)
+    return NetRuntime("hoas-paln", resolve_params(RunSpec()).model_dump(), 1,
+                      [a.id for a in scen.agents], RadioConfig(), cell_km=8.0,
+                      local_hosts=hosts, transport=bus, loop=loop, run_id=run,
+                      security=Security(key), positions={a.id: (a.x, a.y) for a in scen.agents})
+
+
+def _run(hostile: Any = None) -> tuple[list[tuple[int, int, Action]], dict[str, Any], Any]:
+    scen = resolve_scenario("random_10", 1)
+    loop = VirtualClockLoop()
+    bus = MemoryTransport(loop=loop)
+    key = new_key()
+    spy = hostile(bus, key) if hostile is not None else None
+    rt = _net(bus, loop, key=key)
+    if spy is not None:
+        spy.skip = set(rt.agents_of["h0"])
+    try:
+        _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
+    finally:
+        rt.close()
+        loop.close()
+    totals = {"rejected": rec.frames_rejected, "invalid": rec.frames_invalid,
+              "forged": sum(e.get("control_forged", 0) for e in rec.epochs)}
+    return rec.commits, totals, spy
+
+
+class Hostile:
+    """On the run's bus, without the key (and once with a genuine host's key, which it
+    should not have, to check that a host may speak only for its own agents): forges,
+    re-signs and replays what it hears."""
+
+    def __init__(self, bus: MemoryTransport, key: bytes) -> None:
+        self.bus = bus
+        self.wrong = signer_key(new_key(), "h0")
+        self.h0 = signer_key(key, "h0")  # a leaked host key: still only h0's agents
+        self.heard: list[tuple[str, bytes]] = []
+        self.sent = 0
+        self.mine: set[bytes] = set()  # what it published itself (it hears that too)
+        self.skip: set[int] = set()  # h0's own agents: h0's key may commit those
+        bus.subscribe(f"swarm/{RUN}/**", self._on)
+
+    def _put(self, key: str, wire: bytes) -> None:
+        self.sent += 1
+        self.mine.add(wire)
+        self.bus.publish(key, wire)
+
+    def _on(self, key: str, wire: bytes) -> None:
+        if wire in self.mine or self.sent > 20_000:
+            return
+        payload, signer, _tag = msgpack.unpackb(wire)
+        if "/radio/" in key:
+            frames, _ = decode_batch(payload)
+            busy = [encode_frame(Frame(f.epoch, f.phase, f.sender, _busy(f.body), f.clock))
+                    for f in frames]
+            nan = [encode_frame(Frame(f.epoch, f.phase, f.sender,
+                                      ["beacon", float("nan"), float("nan")], f.clock))
+                   for f in frames]
+            future = [encode_frame(Frame(f.epoch + 1 + i, f.phase, f.sender, f.body, f.clock))
+                      for f in frames for i in range(3)]
+            for batch in (busy, nan, future):
+                self._put(key, seal(self.wrong, key, RUN, signer, encode_batch(batch)))
+                self._put(key, msgpack.packb([encode_batch(batch), "mallory", b""]))
+            self._put(key, os.urandom(40))
+            self._put(key, msgpack.packb({"wrong": "schema"}))
+            self.heard.append((key, wire))
+            if len(self.heard) > 30:  # replay something genuine from a while ago
+                self._put(*self.heard[-30])
+        elif key.endswith("/ctl/go"):
+            (epoch,) = msgpack.unpackb(payload)
+            everyone = [CommitRecord(a, Action.stay(), 0.0, 0, 0) for a in range(200)
+                        if a not in self.skip]
+            self._put(ctl_key(RUN, "commit"), seal(self.wrong, ctl_key(RUN, "commit"), RUN,
+                                                   "h0", commits_to_wire("h0", epoch, everyone)))
+            # with h0's key: h0 may not commit the others' agents
+            self._put(ctl_key(RUN, "commit"), seal(self.h0, ctl_key(RUN, "commit"), RUN, "h0",
+                                                   commits_to_wire("h0", epoch, everyone)))
+            self._put(ctl_key(RUN, "stop"), seal(self.wrong, ctl_key(RUN, "stop"), RUN,
+                                                 "world", small_to_wire()))
+            self._put(ctl_key(RUN, "stop"), seal(self.h0, ctl_key(RUN, "stop"), RUN, "h0",
+                                                 small_to_wire()))
+
+
+def _busy(body: Any) -> Any:
+    return [*body[:-1], True] if isinstance(body, list) and body else body
+
+
+def test_a_hostile_publisher_on_the_bus_changes_nothing() -> None:
+    clean, clean_totals, _ = _run()
+    attacked, totals, spy = _run(Hostile)
+    assert spy.sent > 1000
+    assert attacked == clean  # the same schedule, commit for commit
+    # (a clean run rejects too: frames from senders no local agent can hear)
+    assert totals["rejected"] - clean_totals["rejected"] > spy.sent // 4
+    assert totals["forged"] > 0  # h0's commits for other hosts' agents were refused
+
+
+def test_payload_of_unwraps_without_verifying() -> None:
+    assert payload_of(seal(signer_key(new_key(), "h"), "k", RUN, "h", b"x")) == b"x"
+
+
+def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
+    loop = VirtualClockLoop()
+    bus = MemoryTransport(loop=loop)
+    first = _net(bus, loop, key=new_key(), hosts=1)
+    try:
+        assert bus.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
+        with pytest.raises(ValueError, match=r"run id 'auth' is in use: another world"):
+            _net(bus, loop, key=new_key(), hosts=1)
+        other = _net(bus, loop, key=new_key(), run="auth2", hosts=1)  # another id: fine
+        other.close()
+    finally:
+        first.close()
+        loop.close()
