@@ -141,6 +141,7 @@ class NetRuntime(Runtime):
             host_conf = zc
         self.endpoint = (connect or listen or
                          (zc.listen[0] if zc.listen else None))
+        own_transport = transport is None
         if transport is None:
             from transport.zenoh_transport import ZenohTransport
 
@@ -175,7 +176,8 @@ class NetRuntime(Runtime):
             self.t.close()
             raise
         if in_use:
-            self.t.close()
+            if own_transport:  # an injected one is shared with the world that holds the id
+                self.t.close()
             if self._own_loop:
                 self.loop.close()
             raise ValueError(f"run id {self.run!r} is in use: another world is running it on "
