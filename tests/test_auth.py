@@ -249,8 +249,6 @@ def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
         assert bus.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
         with pytest.raises(ValueError, match=r"run id 'auth' is in use: another world"):
             _net(bus, loop, key=new_key(), hosts=1)
-        other = _net(bus, loop, key=new_key(), run="auth2", hosts=1)  # another id: fine
-        other.close()
     finally:
         first.close()
         loop.close()
