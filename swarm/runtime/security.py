@@ -61,8 +61,10 @@ class Security:
         certificate and key) and for connecting (the CA to check the server with), and
         user/password authentication (a listener checks against ``dictionary_file``)."""
         extra: dict[str, Any] = {}
-        if self.tls_ca is not None:
-            extra["transport/link/tls/root_ca_certificate"] = self.tls_ca
+        # without --tls-ca, a self-signed --tls-cert is its own CA (spawned hosts trust it)
+        ca = self.tls_ca or self.tls_cert
+        if ca is not None:
+            extra["transport/link/tls/root_ca_certificate"] = ca
         if listening and self.tls_cert is not None:
             extra["transport/link/tls/listen_certificate"] = self.tls_cert
             extra["transport/link/tls/listen_private_key"] = self.tls_key
