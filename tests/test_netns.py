@@ -141,5 +141,7 @@ def test_cutting_a_hosts_link_mid_run_still_ends_with_a_whole_result(
     assert rc == 0, log[-2000:]
     epochs = doc["epochs"]
     assert isinstance(epochs, list) and len(epochs) == 12  # 60 min / 5 min: every epoch
-    assert epochs[-1]["hosts_alive"] == 1 and epochs[0]["hosts_alive"] == 2
+    alive = [e["hosts_alive"] for e in epochs if "hosts_alive" in e]  # epochs with agents
+    assert alive[0] == 2 and alive[-1] == 1, alive
+    assert any(e.get("agents_lost_with_host", 0) > 0 for e in epochs)
     assert "is gone" in log
