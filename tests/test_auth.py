@@ -5,8 +5,12 @@ the same bus that forges, re-signs and replays what it hears."""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import stat
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -252,3 +256,115 @@ def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
     finally:
         first.close()
         loop.close()
+
+
+# ------------------------------------------------------------------ over Zenoh
+SWARM = [sys.executable, "-m", "tools.cli"]
+
+
+def test_zenoh_answers_a_liveliness_query() -> None:
+    import asyncio
+
+    from transport.zenoh_transport import ZenohConfig, ZenohTransport, free_tcp_endpoint
+
+    ep = free_tcp_endpoint()
+    loop = asyncio.new_event_loop()
+    a = ZenohTransport(ZenohConfig(mode="router", listen=(ep,)), loop)
+    b = ZenohTransport(ZenohConfig(mode="client", connect=(ep,)), loop)
+    try:
+        a.declare_token(world_token_key("q1"))
+        assert b.alive_tokens(world_token_key("q1"), 5.0) == [world_token_key("q1")]
+        assert b.alive_tokens(world_token_key("q2"), 5.0) == []
+    finally:
+        b.close()
+        a.close()
+        loop.close()
+
+
+def _world(args: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([*SWARM, "run", "random_10", "--seed", "1", "--limit-time", "30",
+                             "--quiet", *args], text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+
+
+def _wait_for_token(endpoint: str, run: str) -> None:
+    """Until the world of ``run`` holds its token (a liveliness query, retried)."""
+    import asyncio
+
+    from transport.zenoh_transport import ZenohConfig, ZenohTransport
+
+    loop = asyncio.new_event_loop()
+    t = ZenohTransport(ZenohConfig(mode="client", connect=(endpoint,)), loop)
+    try:
+        for _ in range(100):
+            if t.alive_tokens(world_token_key(run), 0.2):
+                return
+        raise AssertionError(f"no world token for {run} at {endpoint}")
+    finally:
+        t.close()
+        loop.close()
+
+
+@pytest.mark.slow
+def test_a_second_world_through_one_router_refuses_the_run_id(tmp_path: Path) -> None:
+    from transport.zenoh_transport import free_tcp_endpoint
+
+    ep = free_tcp_endpoint()
+    first = _world(["--listen", ep, "--remote-hosts", "1", "--run-id", "busy",
+                    "--key-file", str(tmp_path / "k"), "--out", str(tmp_path / "a")])
+    try:
+        _wait_for_token(ep, "busy")
+        second = subprocess.run([*SWARM, "run", "random_10", "--connect", ep, "--run-id", "busy",
+                                 "--out", str(tmp_path / "b")], capture_output=True,
+                                text=True, timeout=120)
+        assert second.returncode == 2
+        assert "run id 'busy' is in use: another world" in second.stderr
+        assert "Traceback" not in second.stderr
+        assert not (tmp_path / "b").exists()
+    finally:
+        first.kill()
+        first.communicate(timeout=30)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path) -> None:
+    from transport.zenoh_transport import free_tcp_endpoint
+
+    def ssl(*args: str) -> None:
+        subprocess.run(["openssl", *args], check=True, capture_output=True, cwd=tmp_path,
+                       timeout=60)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.crt",
+        "-days", "1", "-subj", "/CN=swarm test CA")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "srv.key", "-out", "srv.csr",
+        "-subj", "/CN=localhost")
+    (tmp_path / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n"
+                                      "basicConstraints=CA:FALSE\n")
+    ssl("x509", "-req", "-in", "srv.csr", "-CA", "ca.crt", "-CAkey", "ca.key",
+        "-CAcreateserial", "-out", "srv.crt", "-days", "1", "-extfile", "ext.cnf")
+    (tmp_path / "pw").write_text("s3cret\n")
+    port = free_tcp_endpoint().rsplit(":", 1)[1]
+    ep = f"tls/127.0.0.1:{port}"
+    key = tmp_path / "run.key"
+    key_from_file(key)
+    sec = ["--tls-ca", str(tmp_path / "ca.crt"), "--auth-user", "swarm",
+           "--auth-password-file", str(tmp_path / "pw")]
+    world = _world(["--listen", ep, "--remote-hosts", "1", "--run-id", "tls", "--key-file",
+                    str(key), "--tls-cert", str(tmp_path / "srv.crt"), "--tls-key",
+                    str(tmp_path / "srv.key"), *sec, "--out", str(tmp_path / "out")])
+    host = subprocess.Popen([*SWARM, "host", "--connect", ep, "--run-id", "tls", "--key-file",
+                             str(key), *sec], text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    try:
+        _, err = world.communicate(timeout=240)
+        assert world.returncode == 0, err[-2000:]
+        host.wait(timeout=60)
+    finally:
+        for p in (world, host):
+            if p.poll() is None:
+                p.kill()
+                p.communicate(timeout=30)
+    res = json.loads((tmp_path / "out" / "result.json").read_text())
+    mem = run_once(RunSpec(scenario="random_10", seed=1, limit_time=30))
+    assert res["schedule_digest"] == mem["schedule_digest"]
