@@ -7,6 +7,7 @@ nothing checked; only this bench uses it).
 
 Per run, in a fresh process: ``wall s`` is that whole process, start to exit; ``cpu s``
 its user + system CPU and that of every process it spawned. The digests must agree.
+Then the cost per payload: signing and verifying one radio-batch-sized payload.
 """
 
 from __future__ import annotations
@@ -42,6 +43,30 @@ def one(auth: bool, processes: int) -> dict[str, float | str]:
     return {"wall": wall, "cpu": cpu, **doc}
 
 
+def per_payload(n: int = 20_000, size: int = 300) -> tuple[float, float]:
+    """Microseconds to sign, and to verify, one payload of ``size`` bytes (a radio batch of
+    a few frames), through :class:`SignedTransport` over the in-memory transport."""
+    from transport.auth import SignedTransport, new_key
+    from transport.memory import MemoryTransport
+
+    bus = MemoryTransport()
+    key = new_key()
+    tx = SignedTransport(bus, "bench", key, "h0")
+    rx = SignedTransport(bus, "bench", key, "h1")
+    body = bytes(size)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        tx.publish("swarm/bench/radio/1/2", body)
+    sign = (time.perf_counter() - t0) / n * 1e6
+    wires = [w for _k, w in bus._pending]
+    t0 = time.perf_counter()
+    for w in wires:
+        rx.open("swarm/bench/radio/1/2", w)
+    verify = (time.perf_counter() - t0) / n * 1e6
+    assert rx.rejected == 0
+    return sign, verify
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -65,6 +90,8 @@ def main() -> None:
     print(f"cost of the MAC: wall {100 * (med[True][0] / med[False][0] - 1):+.1f} %, "
           f"cpu {100 * (med[True][1] / med[False][1] - 1):+.1f} %; "
           f"digests {'agree' if len(digests) == 1 else 'DIFFER: ' + ', '.join(digests)}")
+    sign, verify = per_payload()
+    print(f"per 300-byte payload: sign + wrap {sign:.1f} µs, unwrap + verify {verify:.1f} µs")
 
 
 if __name__ == "__main__":
