@@ -16,7 +16,9 @@ from swarm.algorithms import (
     hoas,  # noqa: F401
     hoas_mgm,  # noqa: F401
     kwta,  # noqa: F401
+    madl,  # noqa: F401
     oracle,  # noqa: F401
+    qmix,  # noqa: F401
     reference,  # noqa: F401
 )
 

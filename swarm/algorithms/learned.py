@@ -1,0 +1,89 @@
+"""The per-agent algorithm that commits a trained network's greedy action (the base of
+``madl`` and ``qmix``).
+
+Torch is imported only when a network is first used (:mod:`swarm.algorithms.policy_net`),
+so registering ``madl`` / ``qmix`` costs nothing and every other command works without
+the ``[learn]`` extra.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+from pydantic import Field, field_validator
+
+from swarm.agent.algorithm import Params, Received, Step
+from swarm.agent.messages import Beacon
+from swarm.agent.views import EpochView
+from swarm.algorithms.common import BeaconFirst, neighbour_table
+from swarm.algorithms.observation import observe
+
+#: shipped checkpoints (package data, see the README beside them)
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "learn" / "checkpoints"
+
+
+class LearnedParams(Params):
+    """Where the policy's weights come from."""
+
+    weights: str | None = Field(
+        None, description="a checkpoint file (`swarm train`); default: the shipped one")
+
+    @field_validator("weights")
+    @classmethod
+    def _exists(cls, v: str | None) -> str | None:
+        if v is not None and not Path(v).is_file():
+            raise ValueError(f"no such checkpoint file: {v}")
+        return v
+
+
+def learning_available() -> bool:
+    """True when torch (the ``[learn]`` extra) is installed."""
+    return importlib.util.find_spec("torch") is not None
+
+
+_NETS: dict[str, Any] = {}
+_NETS_LOCK = threading.Lock()
+
+
+def load_policy(path: Path) -> Any:
+    """The network of checkpoint ``path``, loaded once per process (eval mode, one thread)."""
+    key = str(path.resolve())
+    with _NETS_LOCK:
+        if key not in _NETS:
+            from swarm.algorithms import policy_net
+
+            _NETS[key] = policy_net.load(path)
+        return _NETS[key]
+
+
+class LearnedPolicy(BeaconFirst):
+    """A beacon round, then the trained network's greedy action over the observation.
+
+    Subclasses name the shipped checkpoint (:attr:`checkpoint`). No global information
+    enters the decision unless the subclass declares ``Knowledge.GLOBAL``.
+    """
+
+    params_type: ClassVar[type[Params]] = LearnedParams
+    messages: ClassVar[tuple[type, ...]] = (Beacon,)
+    checkpoint: ClassVar[str]
+
+    def weights_path(self) -> Path:
+        w = self.params.weights  # type: ignore[attr-defined]
+        return Path(w) if w else CHECKPOINT_DIR / self.checkpoint
+
+    def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
+        if self.committed is not None:
+            return Step(expect=frozenset())
+        if not learning_available():
+            raise RuntimeError(f"{self.name} needs torch: pip install -e '.[learn]'")
+        obs = observe(view, neighbour_table(self.agent_id, inbox))
+        net = load_policy(self.weights_path())
+        from swarm.algorithms import policy_net
+
+        self.committed = obs.action(policy_net.greedy(net, obs.vector, obs.mask))
+        self.rounds = 1
+        return Step(commit=self.committed, expect=frozenset())

@@ -1,0 +1,91 @@
+"""What both trainers share: seeded acting in the environment, greedy evaluation, and the
+training curve (losses and completion per episode)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from swarm.algorithms.policy_net import PolicyNet
+from swarm.learn.env import SwarmParallelEnv
+from swarm.rng import generator
+
+#: instance seeds of the training episodes start here: the evaluation instances are 0-4
+#: (``swarm run --seed 0..4``), so training never sees them (paper Section 5.3)
+TRAIN_SEED_BASE = 1000
+
+ProgressFn = Callable[[int, dict[str, float]], None]
+
+
+@dataclass
+class Curve:
+    """One row per training episode."""
+
+    episode: list[int] = field(default_factory=list)
+    loss: list[float] = field(default_factory=list)
+    completion: list[float] = field(default_factory=list)
+    epsilon: list[float] = field(default_factory=list)
+
+    def add(self, episode: int, loss: float, completion: float, epsilon: float) -> None:
+        self.episode.append(episode)
+        self.loss.append(loss)
+        self.completion.append(completion)
+        self.epsilon.append(epsilon)
+
+    def as_dict(self) -> dict[str, list[Any]]:
+        return {"episode": self.episode, "loss": self.loss, "completion": self.completion,
+                "epsilon": self.epsilon}
+
+
+def free_agents(env: SwarmParallelEnv, infos: dict[str, dict[str, Any]]) -> list[str]:
+    """The agents of the current epoch that take a decision (not busy)."""
+    return [a for a in env.agents if not infos[a]["busy"]]
+
+
+def act(net: PolicyNet, obs: dict[str, dict[str, NDArray[Any]]], agents: list[str],
+        epsilon: float, rng: np.random.Generator) -> dict[str, int]:
+    """Epsilon-greedy slots for ``agents`` (one batched forward pass)."""
+    if not agents:
+        return {}
+    x = torch.from_numpy(np.stack([obs[a]["observation"] for a in agents]))
+    m = torch.from_numpy(np.stack([obs[a]["action_mask"] for a in agents]))
+    with torch.no_grad():
+        best = torch.argmax(net(x, m), dim=1).numpy()
+    out: dict[str, int] = {}
+    for k, a in enumerate(agents):
+        if epsilon > 0 and rng.random() < epsilon:
+            allowed = np.flatnonzero(obs[a]["action_mask"])
+            out[a] = int(allowed[rng.integers(len(allowed))])
+        else:
+            out[a] = int(best[k])
+    return out
+
+
+def completion(env: SwarmParallelEnv) -> float:
+    """Completed / all tasks of the episode so far."""
+    n = len(env.world.task_ids)
+    return env.world.counters.tasks_done / n if n else 0.0
+
+
+def evaluate(net: PolicyNet, env: SwarmParallelEnv, seeds: list[int]) -> list[float]:
+    """Greedy completion on each instance of ``seeds`` (no exploration)."""
+    rng = generator(0, "evaluate")
+    out = []
+    for s in seeds:
+        obs, infos = env.reset(seed=s)
+        while env.agents:
+            obs, _r, _te, _tr, infos = env.step(act(net, obs, free_agents(env, infos), 0.0, rng))
+        out.append(completion(env))
+    return out
+
+
+def epsilon_at(episode: int, episodes: int, start: float = 1.0, end: float = 0.05,
+               share: float = 0.6) -> float:
+    """Linear exploration decay over the first ``share`` of the episodes."""
+    span = max(1.0, share * episodes)
+    return max(end, start - (start - end) * episode / span)

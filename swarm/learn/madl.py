@@ -1,0 +1,124 @@
+"""MADL training: one shared network, optimized end-to-end for immediate task completion.
+
+Every free agent of every epoch is one sample: its observation (global distribution
+map + local state and candidates), the slot it took (epsilon-greedy) and whether that
+choice led it to work: ``y = 1`` if it started the task (or charge) it chose during the
+interval, else ``y = gamma * y'`` of its next decision if it chose the same point again
+(it was still on its way), else 0. The network's score of the chosen slot is trained
+as the logit of ``y`` (binary cross-entropy), so the greedy action is the point most
+likely to be worked on soon: the paper's "instantaneous action value".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from swarm.agent.actions import Action
+from swarm.algorithms.policy_net import PolicyNet, setup_inference
+from swarm.learn.common import (
+    TRAIN_SEED_BASE,
+    Curve,
+    ProgressFn,
+    act,
+    completion,
+    epsilon_at,
+    free_agents,
+)
+from swarm.learn.env import SwarmParallelEnv
+from swarm.rng import generator
+
+
+@dataclass(frozen=True)
+class MadlConfig:
+    hidden: int = 64
+    lr: float = 1e-3
+    gamma: float = 0.8  # credit to earlier decisions for the same point
+    batch: int = 256
+    updates_per_episode: int = 30
+    buffer: int = 60_000
+
+
+def _targets(steps: list[tuple[int, Action, float]], gamma: float) -> list[float]:
+    """Targets of one agent's decisions ``(epoch, action, engaged)``, in order."""
+    y = [0.0] * len(steps)
+    nxt = 0.0
+    for k in range(len(steps) - 1, -1, -1):
+        epoch, a, engaged = steps[k]
+        later = steps[k + 1] if k + 1 < len(steps) else None
+        carry = (gamma * nxt if later is not None and later[0] == epoch + 1 and later[1] == a
+                 and a.point >= 0 else 0.0)
+        y[k] = max(engaged, carry)
+        nxt = y[k]
+    return y
+
+
+def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
+               config: MadlConfig = MadlConfig(), progress: ProgressFn | None = None
+               ) -> tuple[PolicyNet, Curve]:
+    """Train a MADL network for ``episodes`` episodes of ``env`` (global knowledge)."""
+    setup_inference()  # one thread: reproducible, and kind to a shared machine
+    torch.manual_seed(seed)
+    net = PolicyNet(config.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    bce = nn.BCEWithLogitsLoss()
+    xs: list[NDArray[np.float32]] = []
+    ms: list[NDArray[np.int8]] = []
+    acts: list[int] = []
+    ys: list[float] = []
+    curve = Curve()
+    for ep in range(episodes):
+        rng = generator(seed, "madl-explore", ep)
+        eps = epsilon_at(ep, episodes)
+        obs, infos = env.reset(seed=TRAIN_SEED_BASE + seed * 100_000 + ep)
+        hist: dict[str, list[tuple[int, Action, float]]] = {}
+        samples: dict[str, list[tuple[NDArray[np.float32], NDArray[np.int8], int]]] = {}
+        while env.agents:
+            free = free_agents(env, infos)
+            chosen = act(net, obs, free, eps, rng)
+            epoch = env.epoch
+            actions = {a: env.action_of(a, s) for a, s in chosen.items()}
+            for a, s in chosen.items():
+                samples.setdefault(a, []).append((obs[a]["observation"], obs[a]["action_mask"], s))
+            obs, _r, _te, _tr, infos = env.step(chosen)
+            for a in chosen:
+                hist.setdefault(a, []).append((epoch, actions[a], infos[a]["engaged"]))
+        for a, steps in hist.items():
+            for (x, m, s), y in zip(samples[a], _targets(steps, config.gamma), strict=True):
+                xs.append(x)
+                ms.append(m)
+                acts.append(s)
+                ys.append(y)
+        del xs[:-config.buffer], ms[:-config.buffer], acts[:-config.buffer], ys[:-config.buffer]
+        losses = []
+        n = len(xs)
+        brng = generator(seed, "madl-batch", ep)
+        for _ in range(config.updates_per_episode if n else 0):
+            idx = brng.integers(0, n, min(config.batch, n))
+            x = torch.from_numpy(np.stack([xs[i] for i in idx]))
+            m = torch.from_numpy(np.stack([ms[i] for i in idx]))
+            a_t = torch.tensor([acts[i] for i in idx], dtype=torch.long)
+            y_t = torch.tensor([ys[i] for i in idx], dtype=torch.float32)
+            q = net(x, m).gather(1, a_t[:, None]).squeeze(1)
+            loss = bce(q, y_t)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.item()))
+        row = {"loss": float(np.mean(losses)) if losses else float("nan"),
+               "completion": completion(env), "epsilon": eps}
+        curve.add(ep, row["loss"], row["completion"], eps)
+        if progress is not None:
+            progress(ep, row)
+    net.eval()
+    return net, curve
+
+
+def describe() -> dict[str, Any]:
+    """The hyper-parameters, for the checkpoint's metadata."""
+    return {"method": "madl", **MadlConfig().__dict__}

@@ -1,0 +1,120 @@
+"""`swarm train madl|qmix`: train a learned row in the emulator's PettingZoo environment.
+
+Writes the checkpoint (``--out FILE.pt``), its metadata with the exact command and the
+training curve (``FILE.json``) and the curve as a picture (``FILE.png``) beside it.
+``--episodes 0`` writes the untrained network of the same shape (the comparison's
+floor). Needs the ``[learn]`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm.algorithms.learned import learning_available
+from swarm.atomic import atomic_write_text
+
+METHODS = ("madl", "qmix")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    t = sub.add_parser("train", help="train MADL or QMIX in the PettingZoo environment")
+    t.add_argument("method", choices=METHODS)
+    t.add_argument("scenario", nargs="?", default="random_1",
+                   help="generator (random_1..27), builder or scenario file (default random_1); "
+                        "episode k uses instance 1000 + 100000 * seed + k, never 0-4")
+    t.add_argument("--episodes", type=int, default=100, help="training episodes (default 100)")
+    t.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    t.add_argument("--out", type=Path, required=True, metavar="FILE.pt",
+                   help="checkpoint to write; FILE.json and FILE.png go beside it")
+    t.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
+    t.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(a: argparse.Namespace) -> int:
+    if a.episodes < 0:
+        raise ValueError(f"--episodes must be >= 0, got {a.episodes}")
+    if a.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {a.seed}")
+    if not learning_available():
+        raise ValueError("swarm train needs the learning extra: pip install -e '.[learn]'")
+    import torch
+    from tqdm import tqdm
+
+    from scenarios.env import parallel_env
+    from swarm.algorithms import policy_net
+    from swarm.learn import madl, qmix
+
+    knowledge = "global" if a.method == "madl" else "local"
+    env = parallel_env(a.scenario, seed=0, interval=a.interval, limit_time=a.limit_time,
+                       knowledge=knowledge)
+    bar = tqdm(total=a.episodes, desc=f"train {a.method}", unit="episode", disable=a.quiet,
+               file=sys.stderr)
+
+    def progress(ep: int, row: dict[str, float]) -> None:
+        bar.update(1)
+        bar.set_postfix(loss=f"{row['loss']:.4f}", completion=f"{row['completion']:.1%}",
+                        eps=f"{row['epsilon']:.2f}")
+
+    t0 = time.perf_counter()
+    if a.method == "madl":
+        net, curve = madl.train_madl(env, a.episodes, a.seed, progress=progress)
+        hyper = madl.describe()
+    else:
+        net, curve = qmix.train_qmix(env, a.episodes, a.seed, progress=progress)
+        hyper = qmix.describe()
+    bar.close()
+    wall = time.perf_counter() - t0
+    command = "swarm train " + shlex.join([a.method, a.scenario, "--episodes", str(a.episodes),
+                                           "--seed", str(a.seed), "--out", str(a.out)]
+                                          + (["--limit-time", f"{a.limit_time:g}"]
+                                             if a.limit_time != 180.0 else [])
+                                          + (["--interval", f"{a.interval:g}"]
+                                             if a.interval != 5.0 else []))
+    meta: dict[str, Any] = {"command": command, "method": a.method, "scenario": a.scenario,
+                            "episodes": a.episodes, "seed": a.seed, "knowledge": knowledge,
+                            "train_wall_s": round(wall, 1), "torch": torch.__version__,
+                            "hyper": hyper, "parameters": sum(p.numel() for p in net.parameters())}
+    policy_net.save(net, a.out, meta)
+    side = a.out.with_suffix(".json")
+    atomic_write_text(side, json.dumps(meta | {"curve": curve.as_dict()}, indent=1) + "\n")
+    png = a.out.with_suffix(".png")
+    if a.episodes:
+        _plot(curve.as_dict(), png, f"{a.method} on {a.scenario}, seed {a.seed}")
+    print(f"trained {a.method} for {a.episodes} episodes in {wall:.0f} s -> {a.out}, {side}"
+          + (f", {png}" if a.episodes else ""))
+    return 0
+
+
+def _plot(curve: dict[str, list[Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    ep = np.asarray(curve["episode"])
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    for axis, key, label in ((ax[0], "loss", "training loss"),
+                             (ax[1], "completion", "completion (exploring)")):
+        y = np.asarray(curve[key], dtype=float)
+        axis.plot(ep, y, lw=0.8, alpha=0.5)
+        k = max(1, len(y) // 10)
+        if len(y) >= k:
+            axis.plot(ep[k - 1:], np.convolve(y, np.ones(k) / k, mode="valid"), lw=2)
+        axis.set_xlabel("episode")
+        axis.set_title(label)
+        axis.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    tmp.replace(path)
