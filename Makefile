@@ -6,6 +6,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+LEARN_STAMP := $(VENV)/.installed-learn
+
 .PHONY: run test lint bench clean
 
 $(STAMP): pyproject.toml
@@ -14,14 +16,21 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# the learning extra (torch, torchrl, pettingzoo) for the tests of MADL / QMIX; `make run`
+# does not need it. torch is installed first, on its own, so nothing can pull another build.
+$(LEARN_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet 'torch==2.13.0'
+	$(BIN)/pip install --quiet -e '.[dev,learn]'
+	touch $(LEARN_STAMP)
+
 run: $(STAMP)
 	$(BIN)/swarm run --out runs/default
 
-lint: $(STAMP)
+lint: $(LEARN_STAMP)
 	$(BIN)/ruff check swarm transport scenarios tools tests bench
 	$(BIN)/mypy
 
-test: $(STAMP) lint
+test: $(LEARN_STAMP) lint
 	$(BIN)/pytest -q
 
 bench: $(STAMP)

@@ -14,7 +14,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from swarm.algorithms.learned import learning_available
 from swarm.atomic import atomic_write_text
@@ -52,7 +52,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
     from swarm.algorithms import policy_net
     from swarm.learn import madl, qmix
 
-    knowledge = "global" if a.method == "madl" else "local"
+    knowledge: Literal["local", "global"] = "global" if a.method == "madl" else "local"
     env = parallel_env(a.scenario, seed=0, interval=a.interval, limit_time=a.limit_time,
                        knowledge=knowledge)
     bar = tqdm(total=a.episodes, desc=f"train {a.method}", unit="episode", disable=a.quiet,

@@ -27,7 +27,6 @@ cases, so the actions stay local. Torch is imported only when a network is first
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np

@@ -197,18 +197,18 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
             return i, j
 
         open_ = w.open_tasks()
-        for k in np.flatnonzero(open_):
-            s[(0, *cell(float(w.tx[k]), float(w.ty[k])))] += 1.0 / 3.0
-        for k in range(len(w.cx)):
-            s[(1, *cell(float(w.cx[k]), float(w.cy[k])))] += 1.0 / 3.0
+        for t in np.flatnonzero(open_).tolist():
+            s[(0, *cell(float(w.tx[t]), float(w.ty[t])))] += 1.0 / 3.0
+        for c in range(len(w.cx)):
+            s[(1, *cell(float(w.cx[c]), float(w.cy[c])))] += 1.0 / 3.0
         for i in w.online_indices():
-            c = cell(w.x[i], w.y[i])
+            ci, cj = cell(w.x[i], w.y[i])
             if w.status[i] in BUSY:
-                s[(5, *c)] += 1.0 / 3.0
+                s[5, ci, cj] += 1.0 / 3.0
             else:
-                s[(2 + int(w.kind[i]), *c)] += 1.0 / 3.0
+                s[2 + int(w.kind[i]), ci, cj] += 1.0 / 3.0
             if w.kind[i] == Kind.UAV and w.full[i] > 0:
-                s[(6, *c)] += w.energy[i] / float(w.full[i]) / 3.0
+                s[6, ci, cj] += w.energy[i] / float(w.full[i]) / 3.0
         frac = w.now / self.config.limit_time
         return np.concatenate([s.ravel(), [frac]]).astype(np.float32)
 

@@ -58,6 +58,47 @@ def _targets(steps: list[tuple[int, Action, float]], gamma: float) -> list[float
     return y
 
 
+Sample = tuple[NDArray[np.float32], NDArray[np.int8], int, float]  # obs, mask, slot, target
+
+
+def collect(env: SwarmParallelEnv, net: PolicyNet, instance: int, epsilon: float,
+            rng: np.random.Generator, gamma: float) -> list[Sample]:
+    """One episode on instance ``instance`` with epsilon-greedy ``net``: every free agent's
+    decision with its target (module docstring)."""
+    obs, infos = env.reset(seed=instance)
+    hist: dict[str, list[tuple[int, Action, float]]] = {}
+    seen: dict[str, list[tuple[NDArray[np.float32], NDArray[np.int8], int]]] = {}
+    while env.agents:
+        chosen = act(net, obs, free_agents(env, infos), epsilon, rng)
+        epoch = env.epoch
+        actions = {a: env.action_of(a, s) for a, s in chosen.items()}
+        for a, s in chosen.items():
+            seen.setdefault(a, []).append((obs[a]["observation"], obs[a]["action_mask"], s))
+        obs, _r, _te, _tr, infos = env.step(chosen)
+        for a in chosen:
+            hist.setdefault(a, []).append((epoch, actions[a], infos[a]["engaged"]))
+    out: list[Sample] = []
+    for a in sorted(hist):
+        for (x, m, s), y in zip(seen[a], _targets(hist[a], gamma), strict=True):
+            out.append((x, m, s, y))
+    return out
+
+
+def _batch_loss(net: PolicyNet, batch: list[Sample]) -> torch.Tensor:
+    x = torch.from_numpy(np.stack([b[0] for b in batch]))
+    m = torch.from_numpy(np.stack([b[1] for b in batch]))
+    a = torch.tensor([b[2] for b in batch], dtype=torch.long)
+    y = torch.tensor([b[3] for b in batch], dtype=torch.float32)
+    q = net(x, m).gather(1, a[:, None]).squeeze(1)
+    return nn.functional.binary_cross_entropy_with_logits(q, y)
+
+
+def loss_on(net: PolicyNet, samples: list[Sample]) -> float:
+    """The training loss of ``net`` on ``samples`` (for held-out evaluation)."""
+    with torch.no_grad():
+        return float(_batch_loss(net, samples).item())
+
+
 def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
                config: MadlConfig = MadlConfig(), progress: ProgressFn | None = None
                ) -> tuple[PolicyNet, Curve]:
@@ -66,52 +107,25 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
     torch.manual_seed(seed)
     net = PolicyNet(config.hidden)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
-    bce = nn.BCEWithLogitsLoss()
-    xs: list[NDArray[np.float32]] = []
-    ms: list[NDArray[np.int8]] = []
-    acts: list[int] = []
-    ys: list[float] = []
+    buffer: list[Sample] = []
     curve = Curve()
     for ep in range(episodes):
-        rng = generator(seed, "madl-explore", ep)
         eps = epsilon_at(ep, episodes)
-        obs, infos = env.reset(seed=TRAIN_SEED_BASE + seed * 100_000 + ep)
-        hist: dict[str, list[tuple[int, Action, float]]] = {}
-        samples: dict[str, list[tuple[NDArray[np.float32], NDArray[np.int8], int]]] = {}
-        while env.agents:
-            free = free_agents(env, infos)
-            chosen = act(net, obs, free, eps, rng)
-            epoch = env.epoch
-            actions = {a: env.action_of(a, s) for a, s in chosen.items()}
-            for a, s in chosen.items():
-                samples.setdefault(a, []).append((obs[a]["observation"], obs[a]["action_mask"], s))
-            obs, _r, _te, _tr, infos = env.step(chosen)
-            for a in chosen:
-                hist.setdefault(a, []).append((epoch, actions[a], infos[a]["engaged"]))
-        for a, steps in hist.items():
-            for (x, m, s), y in zip(samples[a], _targets(steps, config.gamma), strict=True):
-                xs.append(x)
-                ms.append(m)
-                acts.append(s)
-                ys.append(y)
-        del xs[:-config.buffer], ms[:-config.buffer], acts[:-config.buffer], ys[:-config.buffer]
+        buffer.extend(collect(env, net, TRAIN_SEED_BASE + seed * 100_000 + ep, eps,
+                              generator(seed, "madl-explore", ep), config.gamma))
+        del buffer[:-config.buffer]
+        done = completion(env)
         losses = []
-        n = len(xs)
         brng = generator(seed, "madl-batch", ep)
-        for _ in range(config.updates_per_episode if n else 0):
-            idx = brng.integers(0, n, min(config.batch, n))
-            x = torch.from_numpy(np.stack([xs[i] for i in idx]))
-            m = torch.from_numpy(np.stack([ms[i] for i in idx]))
-            a_t = torch.tensor([acts[i] for i in idx], dtype=torch.long)
-            y_t = torch.tensor([ys[i] for i in idx], dtype=torch.float32)
-            q = net(x, m).gather(1, a_t[:, None]).squeeze(1)
-            loss = bce(q, y_t)
+        for _ in range(config.updates_per_episode if buffer else 0):
+            idx = brng.integers(0, len(buffer), min(config.batch, len(buffer)))
+            loss = _batch_loss(net, [buffer[i] for i in idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
             losses.append(float(loss.item()))
         row = {"loss": float(np.mean(losses)) if losses else float("nan"),
-               "completion": completion(env), "epsilon": eps}
+               "completion": done, "epsilon": eps}
         curve.add(ep, row["loss"], row["completion"], eps)
         if progress is not None:
             progress(ep, row)
