@@ -1,7 +1,7 @@
 """The per-agent algorithm that commits a trained network's greedy action (the base of
 ``madl`` and ``qmix``).
 
-Torch is imported only when a network is first used (:mod:`swarm.algorithms.policy_net`),
+Torch is imported only when an agent of a learned row is made (:mod:`swarm.algorithms.policy_net`),
 so registering ``madl`` / ``qmix`` costs nothing and every other command works without
 the ``[learn]`` extra.
 """
@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from swarm.agent.algorithm import Params, Received, Step
 from swarm.agent.messages import Beacon
@@ -38,6 +38,12 @@ class LearnedParams(Params):
         if v is not None and not Path(v).is_file():
             raise ValueError(f"no such checkpoint file: {v}")
         return v
+
+    @model_validator(mode="after")
+    def _torch(self) -> LearnedParams:
+        if not learning_available():
+            raise ValueError("learned policies need torch: pip install -e '.[learn]'")
+        return self
 
 
 def learning_available() -> bool:
@@ -71,6 +77,12 @@ class LearnedPolicy(BeaconFirst):
     messages: ClassVar[tuple[type, ...]] = (Beacon,)
     checkpoint: ClassVar[str]
 
+    def __init__(self, agent_id: int, params: Params, seed: int) -> None:
+        super().__init__(agent_id, params, seed)
+        # loaded when the agent is made, before the first epoch: importing torch takes
+        # seconds, which inside a phase would run into the Zenoh phase timeout
+        self.net = load_policy(self.weights_path())
+
     def weights_path(self) -> Path:
         w = self.params.weights  # type: ignore[attr-defined]
         return Path(w) if w else CHECKPOINT_DIR / self.checkpoint
@@ -78,12 +90,9 @@ class LearnedPolicy(BeaconFirst):
     def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
         if self.committed is not None:
             return Step(expect=frozenset())
-        if not learning_available():
-            raise RuntimeError(f"{self.name} needs torch: pip install -e '.[learn]'")
         obs = observe(view, neighbour_table(self.agent_id, inbox))
-        net = load_policy(self.weights_path())
         from swarm.algorithms import policy_net
 
-        self.committed = obs.action(policy_net.greedy(net, obs.vector, obs.mask))
+        self.committed = obs.action(policy_net.greedy(self.net, obs.vector, obs.mask))
         self.rounds = 1
         return Step(commit=self.committed, expect=frozenset())
