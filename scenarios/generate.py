@@ -92,8 +92,12 @@ def generate(name: str, seed: int) -> Scenario:
         raise KeyError(f"unknown generator {name!r}; valid: {', '.join(GENERATOR_NAMES)}")
     if seed < 0:
         raise ValueError(f"scenario seed must be >= 0, got {seed}")
-    row = TABLE_1[key]
-    index = GENERATOR_NAMES.index(key) + 1
+    return generate_row(TABLE_1[key], seed, key, GENERATOR_NAMES.index(key) + 1)
+
+
+def generate_row(row: GeneratorRow, seed: int, key: str, index: int) -> Scenario:
+    """Instance ``seed`` of a Table-1-style ``row`` (named ``key``; ``index`` keys the draws).
+    For rows the table does not have, e.g. other agent numbers."""
     rng = generator(seed, "scenario", index)
     w, h = float(row.width), float(row.height)
 

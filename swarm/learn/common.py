@@ -47,9 +47,29 @@ def free_agents(env: SwarmParallelEnv, infos: dict[str, dict[str, Any]]) -> list
     return [a for a in env.agents if not infos[a]["busy"]]
 
 
+#: temperature of the "nearest" exploration prior, in radii (1 km at the default 8 km:
+#: HoAs-PALN's tau, Eq. 20-21)
+PRIOR_TAU = 0.125
+
+
+def prior_slot(observation: NDArray[np.float32], mask: NDArray[np.int8],
+               rng: np.random.Generator) -> int:
+    """An exploratory slot drawn like HoAs-PALN's tentative action: softmax over minus the
+    distance to each candidate point; "stay" only when there is no candidate."""
+    from swarm.algorithms.observation import N_CAND, N_OWN, STAY
+
+    cand = np.flatnonzero(mask[:STAY])
+    if not len(cand):
+        return STAY
+    d = np.array([observation[N_OWN + k * N_CAND + 2] for k in cand], dtype=np.float64)
+    w = np.exp(-(d - d.min()) / PRIOR_TAU)
+    return int(cand[rng.choice(len(cand), p=w / w.sum())])
+
+
 def act(net: PolicyNet, obs: dict[str, dict[str, NDArray[Any]]], agents: list[str],
-        epsilon: float, rng: np.random.Generator) -> dict[str, int]:
-    """Epsilon-greedy slots for ``agents`` (one batched forward pass)."""
+        epsilon: float, rng: np.random.Generator, explore: str = "uniform") -> dict[str, int]:
+    """Epsilon-greedy slots for ``agents`` (one batched forward pass). The exploratory
+    action is uniform over the allowed slots, or drawn from :func:`prior_slot`."""
     if not agents:
         return {}
     x = torch.from_numpy(np.stack([obs[a]["observation"] for a in agents]))
@@ -59,8 +79,11 @@ def act(net: PolicyNet, obs: dict[str, dict[str, NDArray[Any]]], agents: list[st
     out: dict[str, int] = {}
     for k, a in enumerate(agents):
         if epsilon > 0 and rng.random() < epsilon:
-            allowed = np.flatnonzero(obs[a]["action_mask"])
-            out[a] = int(allowed[rng.integers(len(allowed))])
+            if explore == "prior":
+                out[a] = prior_slot(obs[a]["observation"], obs[a]["action_mask"], rng)
+            else:
+                allowed = np.flatnonzero(obs[a]["action_mask"])
+                out[a] = int(allowed[rng.integers(len(allowed))])
         else:
             out[a] = int(best[k])
     return out

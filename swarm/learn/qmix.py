@@ -41,13 +41,15 @@ from swarm.rng import generator
 class QmixConfig:
     hidden: int = 64
     mixing_embed: int = 16
-    lr: float = 5e-4
-    gamma: float = 0.9  # per 5-minute epoch
-    batch: int = 16  # transitions (epochs) per update
+    lr: float = 1e-3
+    gamma: float = 0.7  # per 5-minute epoch: a task pays off within a few epochs
+    batch: int = 32  # transitions (epochs) per update
     updates_per_step: int = 1
-    target_every: int = 100  # updates between target-network copies
+    target_every: int = 50  # updates between target-network copies
     episodes_kept: int = 60
     grad_clip: float = 10.0
+    #: exploratory actions: "prior" (HoAs-PALN's softmax over distance) or "uniform"
+    explore: str = "prior"
 
 
 @dataclass
@@ -155,7 +157,7 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
         losses: list[float] = []
         while env.agents:
             free = free_agents(env, infos)
-            chosen = act(learner.net, obs, free, eps, rng)
+            chosen = act(learner.net, obs, free, eps, rng, explore=config.explore)
             rec = _epoch_of(env, obs, free, chosen, index)
             obs, rewards, _te, _tr, infos = env.step(chosen)
             rec.reward = next(iter(rewards.values()), 0.0)
