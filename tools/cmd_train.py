@@ -102,16 +102,18 @@ def _plot(curve: dict[str, list[Any]], path: Path, title: str) -> None:
 
     ep = np.asarray(curve["episode"])
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
-    for axis, key, label in ((ax[0], "loss", "training loss"),
-                             (ax[1], "completion", "completion (exploring)")):
+    panels = [(ax[0], "loss", "training loss"), (ax[1], "completion", "completion (exploring)")]
+    if curve.get("held_out_loss"):
+        panels.insert(1, (ax[0], "held_out_loss", "held-out loss"))
+    for axis, key, label in panels:
         y = np.asarray(curve[key], dtype=float)
-        axis.plot(ep, y, lw=0.8, alpha=0.5)
         k = max(1, len(y) // 10)
-        if len(y) >= k:
-            axis.plot(ep[k - 1:], np.convolve(y, np.ones(k) / k, mode="valid"), lw=2)
+        raw = axis.plot(ep, y, lw=0.8, alpha=0.4)[0]
+        axis.plot(ep[k - 1:], np.convolve(y, np.ones(k) / k, mode="valid"), lw=2,
+                  color=raw.get_color(), label=label)
         axis.set_xlabel("episode")
-        axis.set_title(label)
         axis.grid(alpha=0.3)
+        axis.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     tmp = path.with_name(path.name + ".tmp.png")

@@ -13,14 +13,17 @@ from pathlib import Path
 from typing import Any
 
 from swarm.algorithms import registered
+from swarm.algorithms.learned import learning_available
 from tools.compare import Cell, GridOutcome, run_grid
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)
 DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
 
-#: the comparison rows, in the order the plots list them (those registered are used)
+#: the comparison rows, in the order the plots list them (those registered are used); the
+#: learning rows only where the ``[learn]`` extra is installed
 COMPARISON: tuple[str, ...] = ("greedy", "kwta", "hoas-raln", "hoas-paln", "hoas-mgm", "cbba",
-                               "grape", "oracle")
+                               "grape", "oracle") + (("madl", "qmix") if learning_available()
+                                                     else ())
 QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
 
 

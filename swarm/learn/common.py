@@ -18,6 +18,8 @@ from swarm.rng import generator
 #: instance seeds of the training episodes start here: the evaluation instances are 0-4
 #: (``swarm run --seed 0..4``), so training never sees them (paper Section 5.3)
 TRAIN_SEED_BASE = 1000
+#: the instance of the held-out decisions (neither an evaluation nor a training instance)
+HELD_OUT_SEED = 999
 
 ProgressFn = Callable[[int, dict[str, float]], None]
 
@@ -30,16 +32,21 @@ class Curve:
     loss: list[float] = field(default_factory=list)
     completion: list[float] = field(default_factory=list)
     epsilon: list[float] = field(default_factory=list)
+    #: loss on a fixed held-out set of decisions, where the method has one (MADL)
+    held_out: list[float] = field(default_factory=list)
 
-    def add(self, episode: int, loss: float, completion: float, epsilon: float) -> None:
+    def add(self, episode: int, loss: float, completion: float, epsilon: float,
+            held_out: float | None = None) -> None:
         self.episode.append(episode)
         self.loss.append(loss)
         self.completion.append(completion)
         self.epsilon.append(epsilon)
+        if held_out is not None:
+            self.held_out.append(held_out)
 
     def as_dict(self) -> dict[str, list[Any]]:
         return {"episode": self.episode, "loss": self.loss, "completion": self.completion,
-                "epsilon": self.epsilon}
+                "epsilon": self.epsilon, "held_out_loss": self.held_out}
 
 
 def free_agents(env: SwarmParallelEnv, infos: dict[str, dict[str, Any]]) -> list[str]:

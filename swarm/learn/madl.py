@@ -22,6 +22,7 @@ from torch import nn
 from swarm.agent.actions import Action
 from swarm.algorithms.policy_net import PolicyNet, setup_inference
 from swarm.learn.common import (
+    HELD_OUT_SEED,
     TRAIN_SEED_BASE,
     Curve,
     ProgressFn,
@@ -109,6 +110,9 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     buffer: list[Sample] = []
     curve = Curve()
+    # decisions of a random policy on an instance training never sees: the loss on them
+    # shows the fit improving while the training loss rises with the share of positives
+    held = collect(env, net, HELD_OUT_SEED, 1.0, generator(seed, "madl-held-out"), config.gamma)
     for ep in range(episodes):
         eps = epsilon_at(ep, episodes)
         buffer.extend(collect(env, net, TRAIN_SEED_BASE + seed * 100_000 + ep, eps,
@@ -126,7 +130,8 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
             losses.append(float(loss.item()))
         row = {"loss": float(np.mean(losses)) if losses else float("nan"),
                "completion": done, "epsilon": eps}
-        curve.add(ep, row["loss"], row["completion"], eps)
+        row["held_out"] = loss_on(net, held)
+        curve.add(ep, row["loss"], row["completion"], eps, row["held_out"])
         if progress is not None:
             progress(ep, row)
     net.eval()
