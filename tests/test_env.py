@@ -11,15 +11,15 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from scenarios.env import parallel_env  # noqa: E402
-from scenarios.model import ScenarioError  # noqa: E402
-from swarm.agent.actions import ActionKind  # noqa: E402
-from swarm.agent.views import Kind  # noqa: E402
-from swarm.algorithms.common import ChargeMemory, charge_feasible, task_feasible  # noqa: E402
-from swarm.algorithms.observation import SLOTS, STAY  # noqa: E402
-from tools.runner import resolve_scenario  # noqa: E402
+from scenarios.env import parallel_env
+from scenarios.model import ScenarioError
+from swarm.agent.actions import ActionKind
+from swarm.agent.views import Kind
+from swarm.algorithms.common import ChargeMemory, charge_feasible, task_feasible
+from swarm.algorithms.observation import SLOTS, STAY
+from tools.runner import resolve_scenario
 
 
 def _api_and_seed(scenario: str, **kw: object) -> None:
@@ -98,11 +98,11 @@ def test_busy_agents_stay_in_the_episode_with_only_stay_allowed() -> None:
 
 def test_rewards_are_the_tasks_completed_and_the_state_is_global() -> None:
     env = parallel_env("random_1", seed=0)
-    obs, _infos = env.reset(seed=0)
+    env.reset(seed=0)
     total = 0.0
     while env.agents:
         assert env.state().shape == env.state_space.shape
-        obs, rewards, _te, _tr, _i = env.step({a: 0 for a in env.agents})
+        _obs, rewards, _te, _tr, _i = env.step({a: 0 for a in env.agents})
         values = set(rewards.values())
         assert len(values) <= 1  # the same team reward for every agent
         total += next(iter(values), 0.0)

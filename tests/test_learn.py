@@ -76,8 +76,9 @@ def test_qmix_mixer_is_monotone_in_every_agent_q() -> None:
 
 def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch() -> None:
     env = parallel_env("random_1", limit_time=60.0)
-    net, curve = qmix.train_qmix(env, 2, 0)
+    trained, curve = qmix.train_qmix(env, 2, 0, config=qmix.QmixConfig(batch=8))
     assert len(curve.loss) == 2 and np.isfinite(curve.loss[-1])
+    assert sum(p.numel() for p in trained.parameters()) > 0
     # the TD update itself: repeated updates on one batch fit it
     learner = qmix._Learner(len(env.possible_agents), qmix.QmixConfig(target_every=10_000))
     index = {a: k for k, a in enumerate(env.possible_agents)}
@@ -123,7 +124,7 @@ def test_shipped_checkpoints_are_small_and_documented(algo: str) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["madl", "qmix"])
 def test_same_schedule_in_memory_and_over_zenoh_with_two_processes(algo: str) -> None:
-    common = dict(scenario="random_1", seed=1, limit_time=40.0, algorithm=algo)
+    common = dict(scenario="random_1", seed=0, limit_time=40.0, algorithm=algo)
     mem = run_once(RunSpec(transport="memory", **common))  # type: ignore[arg-type]
     net = run_once(RunSpec(transport="zenoh", processes=2, **common))  # type: ignore[arg-type]
     assert mem["phase_timeouts"] == net["phase_timeouts"] == 0
