@@ -70,7 +70,7 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
     ``instances(seed)`` gives the world of an episode (for a generator: instance
     ``seed``); ``reset(seed=s)`` switches to instance ``s`` and radio seed ``s``.
     ``knowledge="global"`` gives every agent every point and every beacon (MADL's
-    distribution map); ``"local"`` is the radio's range rule (QMIX, SPEC-style agents).
+    distribution map); ``"local"`` is the radio's range rule (QMIX, and every local method).
     """
 
     metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": [], "is_parallelizable": True}  # noqa: RUF012
