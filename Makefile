@@ -34,6 +34,7 @@ test: $(LEARN_STAMP) lint
 	$(BIN)/pytest -q
 
 bench: $(STAMP)
+	$(BIN)/python -m bench.runtimes
 	$(BIN)/python -m bench.bench_memory
 	$(BIN)/python -m bench.zenoh_bench
 

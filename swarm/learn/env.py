@@ -248,16 +248,20 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
         self._obs = {}
         if not views:
             return
-        delivered, _ = self._radio.deliveries(ids, ids, 0)
-        beacons: list[Beacon] = [beacon_of(v.me) for v in views]
-        for r, v in enumerate(views):
+        # the beacon phase (phase 0) through the radio: the same keyed fates as a run
+        heard = self._radio.hear(ids, ids, 0)
+        beacons: dict[int, Beacon] = {v.me.id: beacon_of(v.me) for v in views}
+        tables: dict[int, dict[int, Beacon]] = {v.me.id: {} for v in views}
+        for s_id, r_id, lost in zip(heard.sender.tolist(), heard.receiver.tolist(),
+                                    heard.lost.tolist(), strict=True):
+            if not lost and s_id != r_id and not beacons[s_id].busy:
+                tables[r_id][s_id] = beacons[s_id]
+        for v in views:
             name = self._names[v.me.id]
             if v.me.busy:
                 self._obs[name] = empty_observation()
                 continue
-            table = {int(ids[s]): beacons[s] for s in np.flatnonzero(delivered[:, r])
-                     if not beacons[s].busy and int(ids[s]) != v.me.id}
-            self._obs[name] = observe(v, dict(sorted(table.items())))
+            self._obs[name] = observe(v, dict(sorted(tables[v.me.id].items())))
 
     def views_now(self) -> list[EpochView]:
         """The world's views of the online agents at the current epoch (for tests)."""
