@@ -36,8 +36,12 @@ PINNED = {
     "hoas-raln|random_10": ("651ae236a281d01e", 0),
     "kwta|random_1": ("0d693562f9d210ef", 1),
     "kwta|random_10": ("9f30abbe304e6efc", 0),
+    "madl|random_1": ("4bf3a2021be9465f", 2),
+    "madl|random_10": ("9f30abbe304e6efc", 0),
     "oracle|random_1": ("260157060be482e4", 2),
     "oracle|random_10": ("0ca50d9947049849", 0),
+    "qmix|random_1": ("86c4bfba55bd46d6", 1),
+    "qmix|random_10": ("7e965ea8ea5b5f20", 0),
 }
 CASES = [(a, s) for a in sorted(registered()) for s in SETTINGS]
 
