@@ -115,7 +115,16 @@ def generate(name: str, seed: int, scale: float = 1.0) -> Scenario:
     if seed < 0:
         raise ValueError(f"scenario seed must be >= 0, got {seed}")
     row = TABLE_1[key] if scale == 1 else scaled(TABLE_1[key], scale)
-    index = GENERATOR_NAMES.index(key) + 1
+    label = key if scale == 1 else f"{key}-x{scale:g}"
+    return generate_row(row, seed, label, GENERATOR_NAMES.index(key) + 1, generator_name=key,
+                        extra_meta={"scale": scale} if scale != 1 else {})
+
+
+def generate_row(row: GeneratorRow, seed: int, label: str, index: int, *,
+                 generator_name: str | None = None,
+                 extra_meta: dict[str, object] | None = None) -> Scenario:
+    """Instance ``seed`` of a Table-1-style ``row`` named ``label`` (``index`` keys the
+    draws). For rows the table does not have, e.g. other agent numbers."""
     rng = generator(seed, "scenario", index)
     w, h = float(row.width), float(row.height)
 
@@ -154,11 +163,10 @@ def generate(name: str, seed: int, scale: float = 1.0) -> Scenario:
                                 charge_rate=rate))
         next_id += 1
 
-    label = key if scale == 1 else f"{key}-x{scale:g}"
     return Scenario(
         name=f"{label}-s{seed}", width=w, height=h, uavs=uavs, workers=workers,
         vehicles=vehicles, tasks=tasks, charges=charges,
-        meta={"generator": key, "scenario_seed": seed, "table_1": row.__dict__
+        meta={"generator": generator_name or label, "scenario_seed": seed, "table_1": row.__dict__
               | {"task_cost": row.task_cost, "charge_rate": row.charge_rate}}
-        | ({"scale": scale} if scale != 1 else {}),
+        | (extra_meta or {}),
     )
