@@ -2,16 +2,15 @@
 
 ``bicycle``, ``taxi`` and ``ridehail`` stand in for the paper's BicycleOrder,
 TaxiTrajectories and DidiOrders (Table 1); ``napa`` is a real disaster layer.
-They read the public files in the shared data folder as they are (see its
-``PROVENANCE.md``): ``<repo>/../shared/data/real``, or the folder named by the
-environment variable ``SWARM_DATA_DIR``. Every choice made where the data
+They read the public files shipped in ``scenarios/data/real`` as they are (see
+its ``PROVENANCE.md``; :mod:`scenarios.datafiles`), or those in the folder named
+by the environment variable ``SWARM_DATA_DIR``. Every choice made where the data
 differ from the paper is recorded in ``scenario.meta`` and in docs/scenarios.md.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import xml.parsers.expat
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -20,6 +19,10 @@ from typing import Any
 
 import numpy as np
 
+# DATA_ENV and data_dir are re-exported: callers and tests name them from here
+from scenarios.datafiles import DATA_ENV as DATA_ENV
+from scenarios.datafiles import data_dir as data_dir
+from scenarios.datafiles import data_files
 from scenarios.importer import (
     BadRow,
     ImportResult,
@@ -34,8 +37,6 @@ from scenarios.importer import (
 )
 from scenarios.model import ScenarioError
 
-DATA_ENV = "SWARM_DATA_DIR"
-
 #: Sampling period of the Porto GPS traces (ECML/PKDD 2015 challenge description).
 PORTO_SAMPLE_S = 15.0
 
@@ -46,14 +47,6 @@ NAPA_EPICENTRE = (38.2152, -122.3123)
 #: from ``[T, ONLINE_STRETCH * T]`` so they are online "more than T" while the
 #: whole window still fits in the 240-minute span with room for start times.
 ONLINE_STRETCH = 1.5
-
-
-def data_dir() -> Path:
-    """The shared real-data folder: ``$SWARM_DATA_DIR``, else ``<repo>/../shared/data/real``."""
-    env = os.environ.get(DATA_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 
 
 @dataclass(frozen=True)
@@ -87,14 +80,10 @@ FILES = {
 
 
 def _files(name: str, folder: Path | None) -> list[Path]:
-    base = folder if folder is not None else data_dir()
-    paths = [base / f for f in FILES[name]]
-    missing = [p for p in paths if not p.is_file()]
-    if missing:
-        raise ScenarioError(
-            f"scenario {name!r} needs {', '.join(str(p) for p in missing)}; put the shared data "
-            f"there or point {DATA_ENV} at the folder that holds them")
-    return paths
+    try:
+        return data_files(FILES[name], folder)
+    except ScenarioError as err:
+        raise ScenarioError(f"scenario {name!r} {err}") from None
 
 
 def _spec(name: str, seed: int, row: PaperRow, **changes: Any) -> ImportSpec:

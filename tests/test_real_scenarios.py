@@ -1,27 +1,47 @@
-"""The real-world builders on the shared public data, and every algorithm on what they build.
-
-Skipped, with the reason, when the shared data folder is not there.
-"""
+"""The real-world builders on the public data shipped in the package, and every algorithm
+on what they build. The data are package data: these tests never skip."""
 
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import pytest
 
 from scenarios.builders import BUILDER_NAMES, DATA_ENV, FILES, TABLE_1_REAL, build, data_dir
+from scenarios.datafiles import PROVENANCE, check_folder, packaged_dir, parse_sums
 from scenarios.importer import ImportResult
 from scenarios.model import Scenario, ScenarioError, save_scenario
 from swarm.algorithms import registered
 from tools.cli import main
 from tools.runner import RunSpec, run_once
 
-_MISSING = [f for files in FILES.values() for f in files if not (data_dir() / f).is_file()]
-pytestmark = pytest.mark.skipif(
-    bool(_MISSING),
-    reason=f"shared real data not found in {data_dir()} (missing {', '.join(_MISSING)}); "
-           f"set {DATA_ENV} to the folder holding them")
+
+
+def test_the_shipped_data_match_their_provenance_sums() -> None:
+    folder = packaged_dir()
+    assert folder.is_relative_to(Path(__file__).resolve().parents[1] / "scenarios")
+    sums = parse_sums((folder / PROVENANCE).read_text())
+    # every file a builder reads is listed and shipped, and every listed file matches
+    assert {f for files in FILES.values() for f in files} <= set(sums)
+    assert check_folder(folder) == []
+
+
+def test_a_damaged_copy_is_named_with_its_sha256(tmp_path: Path) -> None:
+    shutil.copy(packaged_dir() / PROVENANCE, tmp_path / PROVENANCE)
+    shutil.copy(packaged_dir() / "porto_taxistands.csv", tmp_path / "porto_taxistands.csv")
+    assert check_folder(tmp_path, ["porto_taxistands.csv"]) == []
+    with (tmp_path / "porto_taxistands.csv").open("a") as f:
+        f.write("\n")
+    (problem,) = check_folder(tmp_path, ["porto_taxistands.csv"])
+    assert "porto_taxistands.csv: sha256" in problem and "does not match" in problem
+
+
+def test_the_data_are_found_without_the_environment_variable(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(DATA_ENV, raising=False)
+    assert data_dir() == packaged_dir()
 
 
 @pytest.fixture(scope="module")

@@ -54,7 +54,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("name", choices=BUILDER_NAMES, metavar="NAME", help=", ".join(BUILDER_NAMES))
     b.add_argument("--seed", type=int, default=0, help="agents' draws (default 0)")
     b.add_argument("--data-dir", type=Path, default=None,
-                   help="folder of the public data (default $SWARM_DATA_DIR or ../shared/data/real)")
+                   help="folder of the public data (default: $SWARM_DATA_DIR, else the data shipped "
+                        "in the package)")
     b.add_argument("--out", type=Path, default=None, help="file (default NAME-sSEED.json)")
     b.set_defaults(func=_build)
 
