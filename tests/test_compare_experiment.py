@@ -9,7 +9,7 @@ import pytest
 
 from tools.cli import main
 from tools.compare import Cell, ci95, parse_seeds, read_csv, run_grid
-from tools.experiment import cells_of, groups, run_experiment
+from tools.experiment import cells_of, groups, plot_experiment, run_experiment
 
 
 def test_seed_lists_and_ranges() -> None:
@@ -82,10 +82,11 @@ def test_a_tiny_experiment_writes_csvs_and_a_plot(tmp_path: Path) -> None:
                          datasets=["random_10"], limit_time=10, jobs=1, progress=False)
     assert not run.outcome.failures
     assert len(read_csv(run.out / "runs.csv")) == 6
+    assert plot_experiment(run) == run.out / "radius.png"
     assert (run.out / "radius.png").stat().st_size > 10_000
     bars = run_experiment("paln-vs-raln", tmp_path, seeds=[0], datasets=["random_10"],
                           limit_time=10, jobs=1, progress=False)
-    assert (bars.out / "paln-vs-raln.png").exists()
+    assert plot_experiment(bars) == bars.out / "paln-vs-raln.png"
 
 
 def test_unknown_experiment_lists_the_groups(tmp_path: Path) -> None:

@@ -3,31 +3,109 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from importlib import metadata
+from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
-from tools import cmd_compare, cmd_run, cmd_scenario
+from tools import cmd_compare, cmd_run, cmd_scenario, cmd_schema
 
-COMMANDS = (cmd_run, cmd_scenario, cmd_compare)
+COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_schema)
+
+DESCRIPTION = """\
+swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.
+
+UAVs, ground workers and charging vehicles, each with a limited radio range, decide
+every few minutes, only from what their neighbours tell them over the radio, which
+task point or charge point to head for (HoAs-PALN and other algorithms). Run one
+scenario, compare algorithms over seeds, rerun the paper's experiments, build
+scenarios from real or your own data, and watch a run replayed in a browser."""
+
+EPILOG = """\
+examples:
+  swarm run random_1 --algo hoas-paln --seed 0 --out runs/x
+  swarm compare --algos hoas-paln,hoas-raln --scenarios random_1 --seeds 0-4 --out runs/cmp
+  swarm plot completion runs/cmp --out completion.png
+  swarm scenario build taxi --out taxi.json
+  swarm view runs/x --out replay.html
+docs: README.md and docs/ of the repository"""
+
+
+def version() -> str:
+    """The installed package's version ("unknown" when run from an uninstalled tree)."""
+    try:
+        return metadata.version("swarm-emulator")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps descriptions' line breaks and appends ``(default: X)`` to every option's help
+    that does not already state its default. A default of None means "see the text"."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (default is None or default is False or default == [] or default is argparse.SUPPRESS
+                or "default" in text.lower() or isinstance(action, argparse._HelpAction)):
+            return text
+        if action.option_strings or action.nargs in ("?", "*"):
+            shown = ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
+            shown = shown.replace("%", "%%")  # help strings are %-formatted by argparse
+            text = f"{text} (default: {shown})" if text else f"default: {shown}"
+        return text
+
+
+class Parser(argparse.ArgumentParser):
+    """Every (sub)command parser uses :class:`HelpFormatter`."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="swarm", description=__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True)
+    p = Parser(prog="swarm", description=DESCRIPTION, epilog=EPILOG)
+    p.add_argument("--version", action="version", version=f"swarm {version()}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND",
+                           parser_class=Parser)
     for module in COMMANDS:
         module.register(sub)
     return p
 
 
+def _error(msg: object) -> int:
+    print(f"swarm: error: {msg}", file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: the process arguments), run the command, return its exit code.
+
+    Bad input of any kind ends in one line on stderr and exit code 2, never a traceback; a
+    reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly."""
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args))
+    except BrokenPipeError:
+        # the reader went away: say nothing more, and keep Python's exit flush from failing
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # what a shell reports for a process ended by SIGPIPE
     except (ScenarioError, AlgorithmError, ValueError, KeyError) as err:
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"swarm: error: {msg}", file=sys.stderr)
-        return 2
+        return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
+    except IsADirectoryError as err:
+        return _error(f"{err.filename}: is a folder, expected a file")
+    except NotADirectoryError as err:
+        return _error(f"{err.filename}: is a file, expected a folder")
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        return _error(f"{where}{err.strerror or err}")
+    except KeyboardInterrupt:
+        print("swarm: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -8,45 +8,64 @@ from pathlib import Path
 
 from swarm.algorithms import get_algorithm
 from tools.compare import Cell, parse_seeds, run_grid
-from tools.experiment import COMPARISON, DATASETS, groups, run_experiment
+from tools.experiment import COMPARISON, DATASETS, groups, plot_experiment, run_experiment
 from tools.plots import plot_completion, plot_trajectory
 from tools.report import markdown
 from tools.runner import DEFAULT_SCENARIO, emit_text
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    c = sub.add_parser("compare", help="algorithms x scenarios x seeds, in parallel processes")
+    c = sub.add_parser("compare", help="algorithms x scenarios x seeds, in parallel processes",
+                       description="Run every algorithm on every scenario at every seed (memory "
+                                   "transport by default); write runs.csv and summary.csv into "
+                                   "--out. Runs already in --out are read back, not repeated, and "
+                                   "rows of earlier grids there are kept.")
     c.add_argument("--algos", required=True, help="comma-separated algorithm names")
-    c.add_argument("--scenarios", default=DEFAULT_SCENARIO,
-                   help="comma-separated scenario files or generator names")
+    c.add_argument("--scenarios", "--scenario", dest="scenarios", default=DEFAULT_SCENARIO,
+                   metavar="LIST",
+                   help="comma-separated scenario files, generator or builder names")
     c.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,2,7 (default 0-4)")
-    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--out", type=Path, required=True, help="folder of the grid's results")
     c.add_argument("--jobs", type=int, default=None, help="parallel processes (default: cores)")
-    c.add_argument("--limit-time", type=float, default=None)
-    c.add_argument("--interval", type=float, default=None)
-    c.add_argument("--radius", type=float, default=None)
-    c.add_argument("--transport", default="memory")
+    c.add_argument("--limit-time", type=float, default=None,
+                   help="mission length, minutes (default: 180)")
+    c.add_argument("--interval", type=float, default=None,
+                   help="minutes between decisions (default: 5)")
+    c.add_argument("--radius", type=float, default=None,
+                   help="every agent's radius, km (default: the scenario's)")
+    c.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
+                   help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_compare)
 
     names = ", ".join(["all", *groups()])
-    e = sub.add_parser("experiment", help=f"the paper's experiment groups: {names}")
-    e.add_argument("group", help=names)
+    e = sub.add_parser("experiment", help=f"the paper's experiment groups: {names}",
+                       description="Rerun one of the paper's experiment groups (Table 2) or "
+                                   "analyses, or all of them: a grid per group under --out, its "
+                                   "CSVs and its figure. Panels whose data cannot be had are "
+                                   "skipped with a message; the exit code is 1 if any run failed.")
+    e.add_argument("group", metavar="GROUP", help=names)
     e.add_argument("--quick", action="store_true",
                    help="1 seed and the core rows (greedy, hoas-raln, hoas-paln): a few minutes")
-    e.add_argument("--seeds", default=None, help="default 0-4 (quick: 0)")
-    e.add_argument("--algos", default=None, help="override the rows")
-    e.add_argument("--datasets", default=",".join(DATASETS),
-                   help="datasets of groups interval/limit/radius and the analyses")
+    e.add_argument("--seeds", default=None, help="seeds (default: 0-4; with --quick: 0)")
+    e.add_argument("--algos", default=None,
+                   help="comma-separated algorithms instead of the group's rows (default: the "
+                        "group's)")
+    e.add_argument("--scenarios", "--scenario", "--datasets", dest="datasets",
+                   default=",".join(DATASETS), metavar="LIST",
+                   help="scenarios of groups interval/limit/radius and of the analyses")
     e.add_argument("--limit-time", type=float, default=None,
-                   help="shorten every run (not the limit group's own settings)")
-    e.add_argument("--out", type=Path, default=Path("runs/experiments"))
-    e.add_argument("--jobs", type=int, default=None)
-    e.add_argument("--quiet", action="store_true")
+                   help="shorten every run (not the limit group's own settings; default: "
+                        "each group's)")
+    e.add_argument("--out", type=Path, default=Path("runs/experiments"),
+                   help="folder of the groups' results")
+    e.add_argument("--jobs", type=int, default=None,
+                   help="parallel processes (default: cores)")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_experiment)
 
     r = sub.add_parser("report", help="markdown table of a compare directory (docs/results.md)")
-    r.add_argument("run_dir", type=Path)
+    r.add_argument("run_dir", type=Path, help="a compare folder (with runs.csv)")
     r.add_argument("--command", default="swarm compare ...", help="the command that made it")
     r.add_argument("--out", type=Path, default=None, help="file (default: print)")
     r.set_defaults(func=_report_cmd)
@@ -54,12 +73,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("plot", help="pictures of finished runs")
     ps = p.add_subparsers(dest="pcmd", required=True)
     t = ps.add_parser("trajectory", help="agents' paths, task and charge points of one run")
-    t.add_argument("run_dir", type=Path)
+    t.add_argument("run_dir", type=Path, help="one run's folder (swarm run --out)")
     t.add_argument("--out", type=Path, default=None, help="PNG (default RUN_DIR/trajectory.png)")
     t.set_defaults(func=_plot_trajectory)
-    o = ps.add_parser("completion", help="completion over simulated time of one or more runs")
-    o.add_argument("run_dirs", type=Path, nargs="+")
-    o.add_argument("--out", type=Path, required=True)
+    o = ps.add_parser("completion", help="completion over simulated time, mean and 95 %% CI "
+                                         "per algorithm",
+                      description="Task completion over simulated time: for each algorithm, "
+                                  "the mean over every run found (seeds, scenarios) with its "
+                                  "95 %% confidence band.")
+    o.add_argument("run_dirs", type=Path, nargs="+", metavar="DIR",
+                   help="run folders and/or compare/experiment folders")
+    o.add_argument("--out", type=Path, required=True, help="PNG file to write")
     o.set_defaults(func=_plot_completion)
 
 
@@ -92,16 +116,27 @@ def _report(failures: list[tuple[Cell, str]], total: int, resumed: int, out: Pat
 
 def _experiment(a: argparse.Namespace) -> int:
     names = list(groups()) if a.group == "all" else [a.group]
+    if a.group != "all" and a.group not in groups():
+        raise ValueError(f"unknown experiment {a.group!r}; valid: all, {', '.join(groups())}")
     seeds = parse_seeds(a.seeds or ("0" if a.quick else "0-4"))
-    failed = 0
+    failed = skipped = 0
     for name in names:
         run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
                              algorithms=_split(a.algos) if a.algos else None,
                              datasets=_split(a.datasets), limit_time=a.limit_time, jobs=a.jobs,
                              progress=not a.quiet)
+        for title, why in run.skipped:
+            print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
+        skipped += len(run.skipped)
         total = len(run.outcome.rows) + len(run.outcome.failures)
+        # failures first: a figure must never hide that some of its runs are missing
         _report(run.outcome.failures, total, run.outcome.resumed, run.out)
         failed += len(run.outcome.failures)
+        if (png := plot_experiment(run)) is not None:
+            print(f"wrote {png}")
+    if failed or skipped:
+        print(f"swarm experiment: {failed} run(s) failed, {skipped} panel(s) skipped",
+              file=sys.stderr)
     return 1 if failed else 0
 
 

@@ -27,10 +27,15 @@ def _kv(text: str) -> tuple[str, Any]:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    r = sub.add_parser("run", help="run one scenario with one algorithm")
-    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+    r = sub.add_parser("run", help="run one scenario with one algorithm",
+                       description="Run one scenario with one algorithm; write result.json, "
+                                   "trajectory.csv and scenario.json into --out.")
+    r.add_argument("scenario", nargs="?", default=None,
                    help=f"scenario file, generator (random_1..27) or builder (bicycle, taxi, ridehail, "
                         f"napa) name (default {DEFAULT_SCENARIO})")
+    r.add_argument("--scenario", "--scenarios", dest="scenario_opt", default=None,
+                   metavar="SCENARIO", help="the same as the positional SCENARIO (the spelling "
+                                            "compare and experiment use)")
     r.add_argument("--algo", default="hoas-paln", help="algorithm name (see `swarm algos`)")
     r.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     r.add_argument("--scenario-seed", type=int, default=None,
@@ -38,14 +43,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
     r.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
     r.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
-    r.add_argument("--radius", type=float, default=None, help="every agent's radius, km")
-    r.add_argument("--max-rounds", type=int, default=None, help="negotiation rounds cap")
-    r.add_argument("--tau", type=float, default=None, help="softmax temperature, km")
+    r.add_argument("--radius", type=float, default=None,
+                   help="every agent's radius, km (default: the scenario's)")
+    r.add_argument("--max-rounds", type=int, default=None,
+                   help="negotiation rounds cap (default: the algorithm's, see `swarm algos`)")
+    r.add_argument("--tau", type=float, default=None,
+                   help="softmax temperature, km (default: the algorithm's)")
     r.add_argument("--param", type=_kv, action="append", default=[], metavar="NAME=VALUE",
                    help="any other algorithm parameter")
-    r.add_argument("--loss", type=float, default=None, help="radio frame loss probability")
-    r.add_argument("--latency-ms", type=float, default=None)
-    r.add_argument("--jitter-ms", type=float, default=None)
+    r.add_argument("--loss", type=float, default=None,
+                   help="radio frame loss probability (default: the scenario's radio, 0)")
+    r.add_argument("--latency-ms", type=float, default=None,
+                   help="radio latency per frame, ms of wall time (default: the scenario's, 0)")
+    r.add_argument("--jitter-ms", type=float, default=None,
+                   help="extra uniform random latency up to this, ms (default: the scenario's, 0)")
     r.add_argument("--radio", type=Path, default=None, metavar="FILE.json",
                    help="a RadioConfig document (loss, latency, partitions, failures); "
                         "--loss/--latency-ms/--jitter-ms override its fields")
@@ -58,8 +69,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--listen", default=None, metavar="ENDPOINT",
                    help="zenoh: where this run's router listens (default tcp/127.0.0.1:<free>)")
     r.add_argument("--connect", default=None, metavar="ENDPOINT",
-                   help="zenoh: join an existing router instead of being one")
-    r.add_argument("--run-id", default=None, help="zenoh key space name (default random)")
+                   help="zenoh: join an existing router instead of being one (default: be one)")
+    r.add_argument("--run-id", default=None, help="zenoh key space name (default: random)")
     r.add_argument("--phase-timeout-ms", type=float, default=2000.0,
                    help="zenoh: how long a phase waits for a missing frame")
     r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
@@ -72,7 +83,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
     h.set_defaults(func=_cmd_host)
     z = sub.add_parser("router", help="a plain Zenoh router for runs spanning machines")
-    z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
+    z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT",
+                   help="where the router listens")
     z.set_defaults(func=_cmd_router)
     a = sub.add_parser("algos", help="list the registered algorithms and their parameters")
     a.set_defaults(func=_cmd_algos)
@@ -84,7 +96,14 @@ def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:
           f"done={e['tasks_done']}", file=sys.stderr, flush=True)
 
 
+def _scenario_of(a: argparse.Namespace) -> str:
+    if a.scenario and a.scenario_opt and a.scenario != a.scenario_opt:
+        raise ValueError(f"two scenarios given: {a.scenario!r} and --scenario {a.scenario_opt!r}")
+    return str(a.scenario or a.scenario_opt or DEFAULT_SCENARIO)
+
+
 def _cmd_run(a: argparse.Namespace) -> int:
+    a.scenario = _scenario_of(a)
     params = dict(a.param)
     if a.max_rounds is not None:
         params["max_rounds"] = a.max_rounds

@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g = ss.add_parser("generate", help="write a generated scenario (Table 1)")
     g.add_argument("name", choices=GENERATOR_NAMES, metavar="NAME",
                    help="random_1 ... random_27")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="instance seed")
     g.add_argument("--out", type=Path, default=None, help="file (default NAME-sSEED.json)")
     g.set_defaults(func=_generate)
 
@@ -70,9 +70,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a cell's demand from its events' weights (default sum)")
     i.add_argument("--charges", type=Path, default=None, metavar="CHARGES.csv",
                    help="stations/depots for the charge points (default: k-means of the demand)")
-    i.add_argument("--charges-lat", default=None)
-    i.add_argument("--charges-lon", default=None)
-    i.add_argument("--charges-id", default=None)
+    i.add_argument("--charges-lat", default=None, help="latitude column of CHARGES (default: detected)")
+    i.add_argument("--charges-lon", default=None, help="longitude column of CHARGES (default: detected)")
+    i.add_argument("--charges-id", default=None,
+                   help="id column of CHARGES (default: detected, or row order)")
     i.add_argument("--cell-km", type=float, default=1.0, help="cell size, km (default 1)")
     i.add_argument("--tasks", type=int, default=80, help="task points K (default 80)")
     i.add_argument("--charges-k", type=int, default=20, help="charge points K (default 20)")
@@ -81,30 +82,30 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     i.add_argument("--online", type=_floats((1, 2), "--online"), default=(60.0,), metavar="MIN[,MAX]",
                    help="online minutes per agent, or a range (default 60)")
     i.add_argument("--box", type=_floats(4, "--box"), default=None,
-                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX", help="crop to this box")
+                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX", help="crop to this box (default: no crop)")
     i.add_argument("--window", type=_floats(2, "--window"), default=None, metavar="W,H",
                    help="crop to a W x H km window (the densest one, or around --centre)")
     i.add_argument("--centre", type=_floats(2, "--centre"), default=None, metavar="LAT,LON",
                    help="centre of the --window (and of the projection)")
     i.add_argument("--crs", default=None,
-                   help="projected CRS to use instead of a local transverse Mercator")
+                   help="projected CRS to use (default: a local transverse Mercator)")
     i.add_argument("--name", default=None, help="scenario name (default: the file's stem)")
     i.add_argument("--seed", type=int, default=0, help="agents' draws (default 0)")
     i.add_argument("--out", type=Path, required=True, help="scenario file to write")
     i.set_defaults(func=_import)
 
     sh = ss.add_parser("show", help="print a scenario's summary")
-    sh.add_argument("file", type=Path)
+    sh.add_argument("file", type=Path, help="a scenario file")
     sh.set_defaults(func=_show)
 
     pl = ss.add_parser("plot", help="draw a scenario's task and charge points (PNG)")
-    pl.add_argument("file", type=Path)
+    pl.add_argument("file", type=Path, help="a scenario file")
     pl.add_argument("--out", type=Path, default=None, help="PNG file (default FILE with .png)")
     pl.add_argument("--no-agents", action="store_true", help="leave out agents' start positions")
     pl.set_defaults(func=_plot)
 
     sc = ss.add_parser("schema", help="print (or write) the scenario JSON Schema")
-    sc.add_argument("--out", type=Path, default=None)
+    sc.add_argument("--out", type=Path, default=None, help="file (default: print)")
     sc.set_defaults(func=_schema)
 
 

@@ -4,7 +4,8 @@ Every run writes its own ``result.json`` atomically under ``DIR/runs/...`` as so
 as it finishes, so an interrupted grid loses nothing and a re-run resumes: runs
 whose result already exists are read back, not repeated. ``runs.csv`` (one row
 per run) and ``summary.csv`` (mean and 95 % confidence interval per algorithm,
-scenario and setting) are written atomically at the end.
+scenario and setting) are written atomically at the end; rows that an earlier
+grid wrote into the same folder are kept, so folders accumulate.
 """
 
 from __future__ import annotations
@@ -150,10 +151,27 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     order = {(c.algorithm, c.scenario, c.setting, c.seed): k for k, c in enumerate(cells)}
     outcome.rows.sort(key=lambda r: order.get(
         (r["algorithm"], r["scenario"], r["setting"], r["seed"]), len(order)))
-    write_csv(out / "runs.csv", RUN_COLUMNS, outcome.rows)
-    summary = summarize(outcome.rows)
+    # rows of earlier grids into the same folder stay: a rerun with another grid adds to
+    # runs.csv instead of shrinking it (this grid's rows replace their own earlier ones)
+    mine = set(order)
+    earlier = [r for r in _earlier_rows(out / "runs.csv")
+               if (r["algorithm"], r["scenario"], r["setting"], int(r["seed"])) not in mine]
+    all_rows = earlier + outcome.rows
+    write_csv(out / "runs.csv", RUN_COLUMNS, all_rows)
+    summary = summarize(all_rows)
     write_csv(out / "summary.csv", tuple(summary[0]) if summary else ("algorithm",), summary)
     return outcome
+
+
+def _earlier_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    try:
+        rows = read_csv(path)
+    except (OSError, csv.Error):
+        return []
+    need = {"algorithm", "scenario", "setting", "seed"}
+    return [dict(r) for r in rows if need <= set(r) and r["seed"].isdigit()]
 
 
 def _collect(outcome: GridOutcome, cell: Cell, fn: Any) -> None:

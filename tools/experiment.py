@@ -8,10 +8,14 @@ comparison algorithms × seeds. Each group writes ``DIR/GROUP/runs.csv``,
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from scenarios.builders import BUILDER_NAMES, FILES
+from scenarios.datafiles import data_files
+from scenarios.generate import GENERATOR_NAMES
+from scenarios.model import ScenarioError
 from swarm.algorithms import registered
 from tools.compare import Cell, GridOutcome, run_grid
 
@@ -109,10 +113,41 @@ def groups(datasets: Sequence[str] = DATASETS) -> dict[str, Group]:
 
 @dataclass
 class ExperimentRun:
+    """What one group did: its grid's outcome, the panels it skipped (title, why)."""
+
     group: Group
     out: Path
     outcome: GridOutcome
     algorithms: tuple[str, ...] = field(default=())
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    plot: Path | None = None
+
+
+def unavailable(scenario: str) -> str | None:
+    """Why ``scenario`` cannot be had (a builder's data or a file missing), or None."""
+    key = scenario.lower()
+    if key in GENERATOR_NAMES:
+        return None
+    if key in BUILDER_NAMES:
+        try:
+            data_files(FILES[key])
+        except ScenarioError as err:
+            return str(err)
+        return None
+    return None if Path(scenario).is_file() else f"{scenario}: no such scenario file"
+
+
+def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:
+    """The group without the panels whose scenario input cannot be had, and those skipped."""
+    keep: list[Panel] = []
+    skipped: list[tuple[str, str]] = []
+    for panel in group.panels:
+        why = next((w for p in panel.points if (w := unavailable(p.scenario))), None)
+        if why is None:
+            keep.append(panel)
+        else:
+            skipped.append((panel.title, why))
+    return replace(group, panels=tuple(keep)), skipped
 
 
 def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
@@ -136,12 +171,15 @@ def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
 def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = False,
                    algorithms: Sequence[str] | None = None, datasets: Sequence[str] = DATASETS,
                    limit_time: float | None = None, jobs: int | None = None,
-                   progress: bool = True, plot: bool = True) -> ExperimentRun:
-    """Run one group (or analysis); write its CSVs and its plot."""
+                   progress: bool = True) -> ExperimentRun:
+    """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
+
+    Panels whose input cannot be had (a real data set missing) are skipped and listed
+    in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
     table = groups(datasets)
     if name not in table:
         raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
-    group = table[name]
+    group, skipped = available_panels(table[name])
     known = registered()
     wanted = tuple(algorithms) if algorithms else (
         tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind != "lines")
@@ -153,10 +191,17 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     if not algos:
         raise ValueError(f"experiment {name!r}: none of {', '.join(wanted)} is registered")
     gdir = out / name
-    outcome = run_grid(cells_of(group, algos, seeds, limit_time), gdir, jobs=jobs,
-                       progress=progress, desc=name)
-    if plot and outcome.rows:
-        from tools.plots import plot_group
+    cells = cells_of(group, algos, seeds, limit_time)
+    outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name) if cells else (
+        GridOutcome())
+    return ExperimentRun(group, gdir, outcome, algos, skipped)
 
-        plot_group(group, outcome.rows, gdir / f"{name}.png")
-    return ExperimentRun(group, gdir, outcome, algos)
+
+def plot_experiment(run: ExperimentRun) -> Path | None:
+    """Draw a finished group's figure from its rows (None when no run succeeded)."""
+    if not run.outcome.rows:
+        return None
+    from tools.plots import plot_group
+
+    run.plot = plot_group(run.group, run.outcome.rows, run.out / f"{run.group.name}.png")
+    return run.plot

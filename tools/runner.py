@@ -27,6 +27,7 @@ from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
+from tools.results import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJECTORY_COLUMNS
 
 DEFAULT_SCENARIO = "random_1"
 
@@ -36,15 +37,22 @@ def _built(name: str, seed: int) -> Scenario:
     return build(name, seed).scenario  # reading the real data takes a second: once per process
 
 
-def resolve_scenario(spec: str, scenario_seed: int) -> Scenario:
+def resolve_scenario(spec: str | Path | Scenario, scenario_seed: int) -> Scenario:
     """A generator name (``random_1`` ... ``random_27``), a real-world builder name
-    (``bicycle``, ``taxi``, ``ridehail``, ``napa``) or a scenario file path."""
+    (``bicycle``, ``taxi``, ``ridehail``, ``napa``), a scenario file path, or a
+    :class:`Scenario` object (returned as it is)."""
+    if isinstance(spec, Scenario):
+        return spec
+    spec = str(spec)
     key = spec.lower()
     if key in GENERATOR_NAMES:
         return generate(key, scenario_seed)
     if key in BUILDER_NAMES:
         return _built(key, scenario_seed)
     path = Path(spec)
+    if path.is_dir():
+        raise ScenarioError(f"{spec}: is a folder; a scenario is a file (or a generator or "
+                            f"builder name)")
     if not path.exists():
         raise ScenarioError(
             f"{spec}: no such scenario file, and not a generator name "
@@ -55,7 +63,9 @@ def resolve_scenario(spec: str, scenario_seed: int) -> Scenario:
 
 @dataclass
 class RunSpec:
-    scenario: str = DEFAULT_SCENARIO
+    """Everything that defines one run (the CLI's options; :func:`run_once` executes it)."""
+
+    scenario: str | Path | Scenario = DEFAULT_SCENARIO
     algorithm: str = "hoas-paln"
     seed: int = 0
     scenario_seed: int | None = None
@@ -131,7 +141,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)
     finally:
         runtime.close()
-    result = build_result(
+    result = {"schema_version": RESULT_SCHEMA_VERSION} | build_result(
         world, rec, scenario=scenario.name, algorithm=spec.algorithm, seed=spec.seed,
         params={"interval": spec.interval, "limit_time": spec.limit_time,
                 "radius": spec.radius, "scenario_seed": sseed, "transport": spec.transport,
@@ -164,9 +174,6 @@ def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> di
                                   if floor_sum else 0.0)}
 
 
-TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
-
-
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically."""
     out.mkdir(parents=True, exist_ok=True)
@@ -176,10 +183,10 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(TRAJECTORY_COLUMNS)
-    kinds = ("uav", "worker", "vehicle")
+    # names, not codes: the file explains itself (tools.results.trajectory_schema)
     for t, aid, kind, x, y, e, online, status in traj:
-        w.writerow((f"{t:g}", aid, kinds[kind], f"{x:.4f}", f"{y:.4f}", f"{e:.4f}",
-                    int(online), status))
+        w.writerow((f"{t:g}", aid, KIND_NAMES[kind], f"{x:.4f}", f"{y:.4f}", f"{e:.4f}",
+                    "true" if online else "false", STATUS_NAMES[int(status)]))
     tpath = atomic_write_text(out / "trajectory.csv", buf.getvalue())
     if scenario is not None:
         save_scenario(scenario, out / "scenario.json")

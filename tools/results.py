@@ -1,0 +1,141 @@
+"""The run's output files, described: ``result.json`` as a versioned pydantic model (its
+JSON Schema is ``swarm schema result``) and ``trajectory.csv``'s self-describing values.
+
+``schema_version`` is raised whenever a field is removed or changes meaning; adding a
+field keeps the version (readers must ignore fields they do not know).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from swarm.world.engine import Status
+
+#: The version of the result document this code writes.
+RESULT_SCHEMA_VERSION = 1
+
+#: ``trajectory.csv``'s columns, in order.
+TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
+
+#: Agent kinds as written in ``trajectory.csv`` (``Kind`` order of the world).
+KIND_NAMES = ("uav", "worker", "vehicle")
+
+#: Status names as written in ``trajectory.csv`` (``Status`` of the world, lower case).
+STATUS_NAMES: dict[int, str] = {int(s): s.name.lower() for s in Status}
+
+#: What each status means, for the docs and the viewer.
+STATUS_MEANINGS: dict[str, str] = {
+    "idle": "online with no target, or target reached and served",
+    "moving": "flying or driving towards its target point",
+    "waiting": "at its target point, waiting for a partner or a free vehicle",
+    "tasking": "executing a task (UAV and worker together)",
+    "charging": "a UAV being charged, or a vehicle charging one",
+}
+
+
+class _Open(BaseModel):
+    # readers of older/newer files: unknown fields are kept, not refused
+    model_config = ConfigDict(extra="allow")
+
+
+class EpochRow(_Open):
+    """One decision epoch's figures."""
+
+    epoch: int = Field(description="epoch index, 0-based")
+    t_min: float = Field(description="simulated time of the decision, minutes")
+    wall_s: float = Field(description="wall time of the epoch's negotiation, seconds")
+    rounds: int = Field(description="negotiation rounds the epoch took")
+    phases: int = Field(description="message phases (beacon, proposals, checks, ...)")
+    agents: int = Field(description="agents that decided in this epoch")
+    frames_sent: int
+    frames_delivered: int
+    frames_dropped: int
+    bytes: int = Field(description="payload bytes sent")
+    timeouts: int = Field(description="phases that ended on their timeout")
+    tasks_done: int = Field(description="tasks completed so far (cumulative)")
+
+
+class Decision(_Open):
+    """Decision wall-time statistics over the run (seconds)."""
+
+    epoch_wall_s_mean: float
+    epoch_wall_s_max: float
+    epoch_wall_s_p50: float
+    epoch_wall_s_p99: float
+    agent_wall_s_mean: float
+    agent_wall_s_p50: float
+    agent_wall_s_p99: float
+    rounds_mean: float
+    rounds_max: int
+
+
+class Frames(_Open):
+    """Radio frame totals over the run."""
+
+    frames_sent: int
+    frames_delivered: int
+    frames_dropped: int
+    bytes: int
+    invalid: int
+    stale: int
+
+
+class RunResult(_Open):
+    """The ``result.json`` document of one run."""
+
+    schema_version: int = Field(RESULT_SCHEMA_VERSION, description="version of this document")
+    scenario: str = Field(description="scenario name")
+    algorithm: str
+    seed: int
+    params: dict[str, Any] = Field(description="every setting of the run (interval, limit_time, "
+                                               "radius, scenario_seed, transport, algorithm, "
+                                               "radio, ...)")
+    completion_rate: float = Field(description="completed / all tasks")
+    weighted_completion_rate: float
+    tasks_completed: int
+    tasks_total: int
+    task_completion_times_min: list[float]
+    tasks_done_ids: list[int]
+    epochs: list[EpochRow]
+    decision: Decision
+    frames: Frames
+    mean_moving_distance_km: float
+    stranded_uavs: int
+    charging_events: int
+    energy_charged_km: float
+    aborted_tasks: int
+    aborted_charges: int
+    invalid_commits: int
+    phase_timeouts: int
+    agent_errors: int
+    coupling_strength: float = Field(description="paper Eq. 26, mean over epochs")
+    schedule_digest: str = Field(description="sha256 of every committed action, in order")
+    wall_total_s: float
+    finished_utc: str
+
+
+def result_schema() -> dict[str, Any]:
+    """The JSON Schema of ``result.json`` (``$id`` carries the version)."""
+    schema = RunResult.model_json_schema()
+    schema["$id"] = f"swarm-result-v{RESULT_SCHEMA_VERSION}"
+    schema["title"] = "swarm run result"
+    return schema
+
+
+def trajectory_schema() -> dict[str, Any]:
+    """A description of ``trajectory.csv`` (columns, units and values), as JSON."""
+    return {
+        "$id": f"swarm-trajectory-v{RESULT_SCHEMA_VERSION}",
+        "title": "swarm trajectory.csv",
+        "columns": {
+            "t_min": "simulated time, minutes (every epoch start, and the end)",
+            "agent": "agent id",
+            "kind": {"enum": list(KIND_NAMES)},
+            "x": "km east of the area's west edge", "y": "km north of its south edge",
+            "energy": "UAVs: km of flight left; others: 0",
+            "online": {"enum": ["true", "false"], "meaning": "inside its online window"},
+            "status": {"enum": list(STATUS_NAMES.values()), "meanings": STATUS_MEANINGS},
+        },
+    }
