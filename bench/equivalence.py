@@ -1,5 +1,5 @@
 """Equivalence on the default scenario: memory (lockstep) vs Zenoh in one process vs
-Zenoh with 4 agent-host processes, seeds 0..2 (SPEC §5).
+Zenoh with 4 agent-host processes, seeds 0..2 (docs/spec.md §5).
 
     python -m bench.equivalence [--seeds 0 1 2] [--loss 0.0]
 """

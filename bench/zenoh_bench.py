@@ -4,7 +4,7 @@ epoch time at 100 / 1,000 / 10,000 agents at fixed density.
     python -m bench.zenoh_bench [--skip-scale] [--scale-transports zenoh,memory]
 
 Numbers are wall time on whatever machine runs this; with other jobs on the
-cores they are provisional. Targets (SPEC/issue 3): default run over Zenoh with
+cores they are provisional. Targets (issue 3): default run over Zenoh with
 4 processes < 10 s, epoch p50 < 50 ms, floor ratio <= 5, 1,000 agents over Zenoh
 < 1 s per epoch, 10,000 in memory < 2 s per epoch.
 """

@@ -1,6 +1,6 @@
-"""Physical parameters the paper does not give (SPEC §1), each defined once, with its reason.
+"""Physical parameters the paper does not give (docs/spec.md §1), each defined once, with its reason.
 
-SPEC §1 allows tuning only ``WORKER_SPEED`` (0.1-0.3 km/min) and ``FULL_POWER``
+docs/spec.md §1 allows tuning only ``WORKER_SPEED`` (0.1-0.3 km/min) and ``FULL_POWER``
 (20-40 km), once, to put HoAs-PALN's default-scenario completion in the 75-90 %
 band. The chosen values and the measurement behind them are in docs/model.md.
 """
@@ -14,17 +14,17 @@ UAV_SPEED = 1.0
 VEHICLE_SPEED = 0.5
 
 #: A responder on a bicycle or trail motorbike over debris-strewn streets: 18 km/h.
-#: Tuned once within SPEC's 0.1-0.3 km/min (docs/model.md, "Calibration").
+#: Tuned once within docs/spec.md's 0.1-0.3 km/min (docs/model.md, "Calibration").
 WORKER_SPEED = 0.3
 
 #: Fullpower: 40 km of flight (40 min at 1 km/min, an enterprise survey multirotor's
-#: endurance); UAVs start full. Tuned once within SPEC's 20-40 km (docs/model.md).
+#: endurance); UAVs start full. Tuned once within docs/spec.md's 20-40 km (docs/model.md).
 FULL_POWER = 40.0
 
 #: Radio and sensing range of every agent, km (paper default Radius = 8).
 RADIUS = 8.0
 
-#: Span over which generated online windows are drawn (SPEC §1).
+#: Span over which generated online windows are drawn (docs/spec.md §1).
 SPAN_MIN = 240.0
 
 #: Decision interval and mission length, minutes (paper defaults).

@@ -3,7 +3,7 @@
 Each row fixes the area, task and charge counts, online time, agent numbers
 (workers, UAVs, vehicles), task cost and charging power; a range ``(a, b)``
 means each task (or vehicle) draws its value uniformly from ``[a, b]``.
-Positions are uniform over the area. Online windows follow SPEC §1:
+Positions are uniform over the area. Online windows follow docs/spec.md §1:
 ``uptime ~ U[0, span - online]``, ``downtime = uptime + online``.
 
 Physical parameters the paper does not give live in :mod:`scenarios.defaults`.

@@ -1,6 +1,6 @@
 """Latitude/longitude to a local metric plane (km), through a proper map projection.
 
-Scenarios live on a flat ``x, y`` plane in km (SPEC §1). Real data come as WGS84
+Scenarios live on a flat ``x, y`` plane in km (docs/spec.md §1). Real data come as WGS84
 latitude/longitude, and treating degrees as km (or even as a fixed number of km
 per degree) distorts distances by the cosine of the latitude and more. We use a
 transverse Mercator projection on the WGS84 ellipsoid centred on the data: its

@@ -33,7 +33,7 @@ filter, classify and annotate"), with every step a documented rule:
    cell, and, if the data have times, comes online at that event's time of day,
    mapped linearly from the data's first..last time of day onto
    ``[0, span - online]``; without times ``uptime ~ U[0, span - online]`` as in
-   SPEC §1. Each agent's online time is ``U[online_min, online_max]``.
+   docs/spec.md §1. Each agent's online time is ``U[online_min, online_max]``.
 
 Every random draw comes from ``swarm.rng.generator(seed, purpose, ...)``.
 """

@@ -1,7 +1,7 @@
 """The scenario document: a validated, versioned description of one instance.
 
 A scenario fixes the area, the task and charge points, and every agent with its
-start position, speed, radio radius and online window (SPEC §1). Units: km,
+start position, speed, radio radius and online window (docs/spec.md §1). Units: km,
 minutes, km of flight range for energy, km of range per minute for charging.
 
 Agents carry one integer ``id`` that is unique across kinds; frames, arrays and

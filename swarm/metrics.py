@@ -1,4 +1,4 @@
-"""Run metrics (SPEC §8): coupling strength (Eq. 26), schedule digest, summaries."""
+"""Run metrics (docs/spec.md §8): coupling strength (Eq. 26), schedule digest, summaries."""
 
 from __future__ import annotations
 

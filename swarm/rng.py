@@ -1,4 +1,4 @@
-"""Seeded randomness keyed by purpose (SPEC §5).
+"""Seeded randomness keyed by purpose (docs/spec.md §5).
 
 Every random draw comes from a key ``(seed, purpose, id1, id2, ...)``, never from
 a shared stream, so the result of a draw does not depend on which process makes

@@ -1,4 +1,4 @@
-"""Conformance of every registered algorithm (the PettingZoo-style kit of STYLE.md).
+"""Conformance of every registered algorithm (a PettingZoo-style kit).
 
 Each algorithm must: terminate every epoch within the phase cap; commit only points
 from its own view and of its role's kind; be deterministic under a seed; send a

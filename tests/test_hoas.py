@@ -1,4 +1,4 @@
-"""HoAs-PALN's rules (SPEC §4) on hand-built views and neighbourhoods."""
+"""HoAs-PALN's rules (docs/spec.md §4) on hand-built views and neighbourhoods."""
 
 from __future__ import annotations
 

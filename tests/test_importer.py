@@ -295,7 +295,7 @@ def test_time_column_shapes_online_windows(tmp_path: Path) -> None:
                              None, spec).scenario
     assert _fraction_early(morning, spec) > 0.8  # 90 % of the demand at 06:xx: early windows
     assert _fraction_early(evening, spec) < 0.2
-    assert 0.05 < _fraction_early(untimed, spec) < 0.4  # SPEC's uniform rule: about 0.2
+    assert 0.05 < _fraction_early(untimed, spec) < 0.4  # docs/spec.md's uniform rule: about 0.2
     # an agent comes online when and where its drawn event happened: early agents start at A
     sites = _site_xy(morning)
     for a in morning.agents:

@@ -61,7 +61,7 @@ def test_no_import_cycle_among_project_modules() -> None:
             if n in _ancestors(m):
                 continue
             if state.get(n) == 1:
-                cycle = stack[stack.index(n):] + [n]
+                cycle = [*stack[stack.index(n):], n]
                 raise AssertionError("import cycle: " + " -> ".join(cycle))
             if n not in state:
                 visit(n)

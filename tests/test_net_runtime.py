@@ -1,4 +1,4 @@
-"""The networked runtime reproduces the lockstep schedule (SPEC §5) and survives a lost host."""
+"""The networked runtime reproduces the lockstep schedule (docs/spec.md §5) and survives a lost host."""
 
 from __future__ import annotations
 

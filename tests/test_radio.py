@@ -1,4 +1,4 @@
-"""The radio model (SPEC §6): range rule on true positions, keyed loss, partitions, failures."""
+"""The radio model (docs/spec.md §6): range rule on true positions, keyed loss, partitions, failures."""
 
 from __future__ import annotations
 

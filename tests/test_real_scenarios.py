@@ -18,7 +18,6 @@ from tools.cli import main
 from tools.runner import RunSpec, run_once
 
 
-
 def test_the_shipped_data_match_their_provenance_sums() -> None:
     folder = packaged_dir()
     assert folder.is_relative_to(Path(__file__).resolve().parents[1] / "scenarios")

@@ -1,4 +1,4 @@
-"""Keyed randomness (SPEC §5) and run metrics (SPEC §8)."""
+"""Keyed randomness (docs/spec.md §5) and run metrics (docs/spec.md §8)."""
 
 from __future__ import annotations
 

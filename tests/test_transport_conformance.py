@@ -1,5 +1,5 @@
 """One conformance suite, run against every transport: the radio layer over it must give
-the same answers (SPEC §6) whether frames cross memory or a Zenoh session."""
+the same answers (docs/spec.md §6) whether frames cross memory or a Zenoh session."""
 
 from __future__ import annotations
 

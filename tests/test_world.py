@@ -1,4 +1,4 @@
-"""Physics of the world (SPEC §1-2), one rule per test."""
+"""Physics of the world (docs/spec.md §1-2), one rule per test."""
 
 from __future__ import annotations
 

@@ -47,7 +47,7 @@ class Received:
 
 
 class Knowledge(Enum):
-    """What an algorithm may know (SPEC §3): local by default."""
+    """What an algorithm may know (docs/spec.md §3): local by default."""
 
     LOCAL = "local"  # radio range rule applies, sensing within Radius
     GLOBAL = "global"  # reference methods only: every online agent hears every frame

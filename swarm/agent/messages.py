@@ -19,7 +19,7 @@ class MessageError(ValueError):
 
 
 class Beacon(NamedTuple):
-    """An agent's state, broadcast at the start of every epoch (SPEC §4.1)."""
+    """An agent's state, broadcast at the start of every epoch (docs/spec.md §4.1)."""
 
     id: int
     kind: int

@@ -48,7 +48,7 @@ class SensedPoint:
 
 @dataclass(frozen=True)
 class EpochView:
-    """Everything an agent may know at an epoch start, besides its inbox (SPEC §3)."""
+    """Everything an agent may know at an epoch start, besides its inbox (docs/spec.md §3)."""
 
     epoch: int
     t_min: float

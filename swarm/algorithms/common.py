@@ -2,8 +2,8 @@
 
 Everything here works on one agent's view and its neighbour table (the beacons
 the radio delivered): constraints 6 and 7, the online-window filter, the UAV's
-expected benefits R_task / R_charge (paper Eq. 6-19, SPEC §4.2) and the action
-sets P_i (SPEC §4.3).
+expected benefits R_task / R_charge (paper Eq. 6-19, docs/spec.md §4.2) and the action
+sets P_i (docs/spec.md §4.3).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class ChargeMemory:
     """Charge points this agent has sensed in earlier epochs (they do not move).
 
     Constraint 7 needs the nearest charge point to a task. An agent knows only
-    what it senses and remembers (SPEC §3), so the nearest point it remembers
+    what it senses and remembers (docs/spec.md §3), so the nearest point it remembers
     stands in: an upper bound on the true distance, hence conservative.
     """
 
@@ -127,7 +127,7 @@ def r_charge(me: SelfState, charge: SensedPoint, vehicle: Beacon | None, now: fl
 
 
 def uav_mode(view: EpochView, table: dict[int, Beacon], assumed_rate: float) -> ModeChoice:
-    """SPEC §4.2: compare R_task and R_charge; infeasible sides drop out; ties go to the task."""
+    """docs/spec.md §4.2: compare R_task and R_charge; infeasible sides drop out; ties go to the task."""
     me, now = view.me, view.t_min
     tasks = [t for t in view.tasks if task_feasible(me, t, view.known_charges, now)]
     charges = [c for c in view.charges if charge_feasible(me, c, now)]
@@ -173,7 +173,7 @@ class ActionSet:
 
 def action_set(view: EpochView, table: dict[int, Beacon], assumed_rate: float,
                nominal_uav_speed: float) -> tuple[ActionSet, ModeChoice | None]:
-    """SPEC §4.3: the action set of this agent (UAV mode by dimension reduction)."""
+    """docs/spec.md §4.3: the action set of this agent (UAV mode by dimension reduction)."""
     me, now = view.me, view.t_min
     mode: ModeChoice | None = None
     if me.kind == Kind.UAV:
@@ -214,7 +214,7 @@ class BeaconFirst(Algorithm):
 
     Phase 0 remembers the sensed charge points and broadcasts the agent's beacon; a busy
     agent (executing or charging) commits stay at once and is silent afterwards: it takes
-    no new decision (SPEC §2) and is in nobody's neighbour table. Every later phase of a
+    no new decision (docs/spec.md §2) and is in nobody's neighbour table. Every later phase of a
     free agent goes to :meth:`step`, with ``self._phase`` already counting it (1 = the
     beacons are in). Subclasses set their per-epoch state in :meth:`reset`.
     """

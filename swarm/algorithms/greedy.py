@@ -1,4 +1,4 @@
-"""GREEDY (paper Section 5.3 (1)), as strong as its description allows (SPEC §7).
+"""GREEDY (paper Section 5.3 (1)), as strong as its description allows (docs/spec.md §7).
 
 Each agent takes the point of highest immediate benefit: a UAV the nearest
 point of the side chosen by dimension reduction (R_task vs R_charge), a worker

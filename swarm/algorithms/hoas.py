@@ -1,4 +1,4 @@
-"""HoAs-PALN and HoAs-RALN as per-agent logic (SPEC §4, paper Section 4, Algorithm 1).
+"""HoAs-PALN and HoAs-RALN as per-agent logic (docs/spec.md §4, paper Section 4, Algorithm 1).
 
 One epoch, as message phases:
 

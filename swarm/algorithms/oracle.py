@@ -1,6 +1,6 @@
 """The centralized per-epoch oracle: each epoch's exact optimal assignment, by a MILP (HiGHS).
 
-A reference method with global knowledge (SPEC §3, §7). It runs inside the
+A reference method with global knowledge (docs/spec.md §3, §7). It runs inside the
 per-agent interface: every agent broadcasts its beacon, every online agent
 hears every beacon (``Knowledge.GLOBAL``) and senses every open task and every
 charge point, so every agent builds the *same* :class:`Problem`, solves it with
@@ -315,7 +315,7 @@ class Oracle(Algorithm):
     def on_epoch_start(self, view: EpochView) -> Step:
         self._view = view
         self._done = view.me.busy
-        if view.me.busy:  # busy agents take no new decision (SPEC §2)
+        if view.me.busy:  # busy agents take no new decision (docs/spec.md §2)
             return Step(send=beacon_of(view.me), commit=Action.stay(), expect=frozenset())
         return Step(send=beacon_of(view.me))
 

@@ -1,4 +1,4 @@
-"""Reference rows built on the HoAs-PALN game (SPEC §7): global Nash and 5-D matching.
+"""Reference rows built on the HoAs-PALN game (docs/spec.md §7): global Nash and 5-D matching.
 
 * ``global-nash`` (paper Table 3, last row): HoAs-PALN with every online agent as
   everyone's neighbour (``Knowledge.GLOBAL``: every frame reaches everyone). The

@@ -1,4 +1,4 @@
-"""The world: the only ground truth (SPEC §1-2).
+"""The world: the only ground truth (docs/spec.md §1-2).
 
 Movement, energy, task execution, FCFS charging, online windows, busy agents
 across epochs, aborts at downtime and the LimitTime cut-off are resolved here
@@ -368,7 +368,7 @@ class World:
     def views(self, epoch: int, indices: Sequence[int], *, sense_all: bool = False) -> list[EpochView]:
         """The view of each agent in ``indices`` at the current time (vectorized sensing).
 
-        ``sense_all`` is for reference methods with global knowledge (SPEC §3): every
+        ``sense_all`` is for reference methods with global knowledge (docs/spec.md §3): every
         point is sensed whatever the radius.
         """
         if not indices:
