@@ -1,0 +1,198 @@
+"""CSV readers: demand events (:func:`read_points`) and stations (:func:`read_stations`)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from scenarios.importer.columns import _LAT_NAMES, _LON_NAMES, _TIME_NAMES, _find_column, _norm
+from scenarios.importer.records import BadRow, Points, ReadReport, Stations
+from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
+from scenarios.model import ScenarioError
+
+_GLUED = re.compile(r"^\s*([+-]?\d+(?:\.\d+)?)([+-]\d+(?:\.\d+)?)\s*$")
+
+
+def _open_rows(path: Path) -> tuple[list[str], Iterator[tuple[int, list[str]]], str]:
+    """Header and ``(line, fields)`` rows of a CSV; the line is where the record starts."""
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ScenarioError(f"{source}: cannot read ({err.strerror})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # never fails; names may look odd, numbers are ASCII
+    if not text.strip():
+        raise ScenarioError(f"{source}: the file is empty (expected a header row and data rows)")
+    sample = text[:8192]
+    try:
+        delimiter = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t|").delimiter
+    except csv.Error:
+        delimiter = ","
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
+    header: list[str] | None = None
+    header_line = 0
+    for row in reader:
+        if row and any(f.strip() for f in row):
+            header = [h.strip() for h in row]
+            header_line = reader.line_num
+            break
+    if header is None:
+        raise ScenarioError(f"{source}: no header row")
+
+    def rows() -> Iterator[tuple[int, list[str]]]:
+        prev = header_line
+        for row in reader:
+            start, prev = prev + 1, reader.line_num
+            if row and any(f.strip() for f in row):
+                yield start, row
+
+    return header, rows(), source
+
+
+def _repair(row: list[str], n: int) -> tuple[list[str], str] | None:
+    """Split the one field in which two numbers are glued, if that makes the row whole."""
+    if len(row) != n - 1:
+        return None
+    for i, f in enumerate(row):
+        m = _GLUED.match(f)
+        if m:
+            fixed = [*row[:i], m.group(1), m.group(2), *row[i + 1:]]
+            return fixed, (f"field {i + 1} {f.strip()!r} split into {m.group(1)!r} and "
+                           f"{m.group(2)!r} (missing delimiter)")
+    return None
+
+
+def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = None,
+                time: str | None = None, weight: str | None = None,
+                detect_time: bool = True) -> Points:
+    """Demand events from a CSV (see the module docstring for the rules).
+
+    ``lat``/``lon`` name the columns, else they are detected (``lat``,
+    ``latitude``, ``lon``, ``lng``, ``longitude``, or a header with one of those
+    words). ``time`` likewise (``time``, ``timestamp``, ``datetime``, or a header
+    with one of those words) when ``detect_time``; an ambiguous time column is
+    not used and a note says so. ``weight`` is used only when given; weights
+    must be positive numbers. Raises :class:`ScenarioError` for an unreadable
+    file, a missing column or no usable rows.
+    """
+    p = Path(path)
+    header, rows, source = _open_rows(p)
+    ilat = _find_column(header, lat, "latitude", _LAT_NAMES, source, "--lat")
+    ilon = _find_column(header, lon, "longitude", _LON_NAMES, source, "--lon")
+    if ilat is None or ilon is None:
+        missing = "latitude (--lat)" if ilat is None else "longitude (--lon)"
+        raise ScenarioError(f"{source}: found no {missing} column; columns are: "
+                            f"{', '.join(repr(h) for h in header)}")
+    report = ReadReport(p.name)
+    itime: int | None = None
+    if time is not None:
+        itime = _find_column(header, time, "time", _TIME_NAMES, source, "--time")
+    elif detect_time:
+        try:
+            itime = _find_column(header, None, "time", _TIME_NAMES, source, "--time")
+        except ScenarioError as err:
+            report.notes.append(f"no time column used: {err.args[0].split(': ', 1)[1]}")
+    iweight = (_find_column(header, weight, "weight", (), source, "--weight")
+               if weight is not None else None)
+    report.columns = {"lat": header[ilat], "lon": header[ilon]}
+    if itime is not None:
+        report.columns["time"] = header[itime]
+    if iweight is not None:
+        report.columns["weight"] = header[iweight]
+
+    lats: list[float] = []
+    lons: list[float] = []
+    mins: list[float] = []
+    ws: list[float] = []
+    n = len(header)
+    for line, row in _sound_rows(rows, n, report):
+        try:
+            la, lo = parse_lat_lon(row[ilat], row[ilon])
+            mi = minute_of_day(row[itime]) if itime is not None else 0.0
+            w = 1.0
+            if iweight is not None:
+                w = _number(row[iweight], "weight")
+                if not w > 0:
+                    raise ValueError(f"weight {w:g} is not positive")
+        except ValueError as err:
+            report.bad.append(BadRow(line, str(err)))
+            continue
+        lats.append(la)
+        lons.append(lo)
+        mins.append(mi)
+        ws.append(w)
+    report.used = len(lats)
+    if not lats:
+        detail = f"; first problems: {'; '.join(str(b) for b in report.bad[:3])}" if report.bad else ""
+        raise ScenarioError(f"{source}: no usable rows ({report.rows} data rows, "
+                            f"{len(report.bad)} bad){detail}")
+    return Points(np.array(lats), np.array(lons),
+                  np.array(mins) if itime is not None else None,
+                  np.array(ws) if iweight is not None else None, None, (report,))
+
+
+def _sound_rows(rows: Iterable[tuple[int, list[str]]], n: int,
+                report: ReadReport) -> Iterator[tuple[int, list[str]]]:
+    """The rows with ``n`` fields, or repaired to ``n`` (recorded as recovered); every other
+    row is recorded as bad with its line number. Counts every row in ``report.rows``."""
+    for line, row in rows:
+        report.rows += 1
+        if len(row) == n:
+            yield line, row
+            continue
+        fixed = _repair(row, n)
+        if fixed is None:
+            report.bad.append(BadRow(line, f"expected {n} fields, found {len(row)}"))
+            continue
+        report.recovered.append(BadRow(line, fixed[1]))
+        yield line, fixed[0]
+
+
+def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None = None,
+                  id_column: str | None = None) -> Stations:
+    """Stations/depots from a CSV: lat/lon as in :func:`read_points`, ids from ``id_column``
+    (or a detected ``id`` column, or the row's position)."""
+    p = Path(path)
+    header, rows, source = _open_rows(p)
+    ilat = _find_column(header, lat, "latitude", _LAT_NAMES, source, "--charges-lat")
+    ilon = _find_column(header, lon, "longitude", _LON_NAMES, source, "--charges-lon")
+    if ilat is None or ilon is None:
+        missing = "latitude" if ilat is None else "longitude"
+        raise ScenarioError(f"{source}: found no {missing} column; columns are: "
+                            f"{', '.join(repr(h) for h in header)}")
+    iid = (_find_column(header, id_column, "station id", (), source, "id column")
+           if id_column is not None else
+           next((i for i, h in enumerate(header) if _norm(h) == "id"), None))
+    report = ReadReport(p.name, columns={"lat": header[ilat], "lon": header[ilon]}
+                        | ({"id": header[iid]} if iid is not None else {}))
+    ids: list[str] = []
+    lats: list[float] = []
+    lons: list[float] = []
+    n = len(header)
+    for line, row in _sound_rows(rows, n, report):
+        try:
+            la, lo = parse_lat_lon(row[ilat], row[ilon])
+        except ValueError as err:
+            report.bad.append(BadRow(line, str(err)))
+            continue
+        sid = row[iid].strip() if iid is not None else str(report.rows)
+        if not sid:
+            report.bad.append(BadRow(line, "empty station id"))
+            continue
+        ids.append(sid)
+        lats.append(la)
+        lons.append(lo)
+    report.used = len(ids)
+    if not ids:
+        raise ScenarioError(f"{source}: no usable station rows ({report.rows} data rows, "
+                            f"{len(report.bad)} bad)")
+    return Stations(tuple(ids), np.array(lats), np.array(lons), (report,))
+
