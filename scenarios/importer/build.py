@@ -10,6 +10,7 @@ import numpy as np
 
 from scenarios import defaults
 from scenarios.geo import LocalProjection
+from scenarios.importer.area import Area, choose_area, in_box
 from scenarios.importer.records import FloatArray, Points, Stations, WeightAgg
 from scenarios.model import ChargePoint, Scenario, ScenarioError, TaskPoint, Uav, Vehicle, Worker
 from swarm.rng import generator
@@ -65,8 +66,10 @@ class ImportSpec:
              f"weight_agg must be sum, max or mean, got {self.weight_agg!r}")
         if self.box is not None:
             s, w, n, e = self.box
-            need(-90 <= s < n <= 90 and -180 <= w < e <= 180,
-                 f"box must be lat_min,lon_min,lat_max,lon_max with min < max, got {self.box}")
+            # lon_min > lon_max is a box across the antimeridian (e.g. 170 .. -170)
+            need(-90 <= s < n <= 90 and -180 <= w <= 180 and -180 <= e <= 180 and w != e,
+                 f"box must be lat_min,lon_min,lat_max,lon_max with lat_min < lat_max, "
+                 f"got {self.box}")
         if self.window_km is not None:
             need(len(self.window_km) == 2 and all(v > 0 for v in self.window_km),
                  f"window_km must be two sizes > 0, got {self.window_km}")
@@ -86,71 +89,6 @@ class ImportResult:
 
     scenario: Scenario
     summary: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class _Area:
-    x0: float
-    y0: float
-    width: float
-    height: float
-
-
-def _choose_window(x: FloatArray, y: FloatArray, w: FloatArray, spec: ImportSpec,
-                   proj: LocalProjection) -> _Area:
-    ww, wh = spec.window_km  # type: ignore[misc]
-    c = spec.cell_km
-    if spec.centre is not None:
-        cx, cy = proj.forward([spec.centre[0]], [spec.centre[1]])
-        x0, y0 = float(cx[0]) - ww / 2, float(cy[0]) - wh / 2
-        if spec.crs is not None:
-            x0, y0 = math.floor(x0 / c) * c, math.floor(y0 / c) * c
-        return _Area(x0, y0, ww, wh)
-
-    def offsets(v: FloatArray, size: float) -> FloatArray:
-        lo, hi = float(v.min()), float(v.max())
-        if hi - lo <= size:  # the data fit: centre the window on them
-            return np.array([(lo + hi) / 2 - size / 2])
-        # windows may stick out past the extent: a cluster at the data's edge can then
-        # still sit in the middle of its window
-        base = lo - size
-        if spec.crs is not None:
-            base = math.floor(base / c) * c
-        n = math.ceil((hi - base) / c) + 1
-        return (base + c * np.arange(max(n, 1))).astype(np.float64)
-
-    ox, oy = offsets(x, ww), offsets(y, wh)
-    if len(ox) * len(oy) == 1:
-        return _Area(float(ox[0]), float(oy[0]), ww, wh)
-    # demand in every window: prefix sums over a fine grid would be exact only on
-    # grid-aligned data, so count directly; the candidate count is small (extent / cell).
-    xs = np.sort(x)
-    order = np.argsort(x, kind="stable")
-    ys, ws = y[order], w[order]
-    best, ties = -1.0, [(float(ox[0]), float(oy[0]))]
-    eps = 1e-9
-    for a in ox:
-        lo_i, hi_i = np.searchsorted(xs, [a, a + ww], side="left")
-        yy, wwts = ys[lo_i:hi_i], ws[lo_i:hi_i]
-        if len(yy) == 0:
-            continue
-        yo = np.argsort(yy, kind="stable")
-        ysorted, csum = yy[yo], np.concatenate([[0.0], np.cumsum(wwts[yo])])
-        lo_j = np.searchsorted(ysorted, oy, side="left")
-        hi_j = np.searchsorted(ysorted, oy + wh, side="left")
-        tot = csum[hi_j] - csum[lo_j]
-        m = float(tot.max())
-        if m > best + eps:
-            best, ties = m, []
-        if m >= best - eps:
-            ties += [(float(a), float(oy[j])) for j in np.flatnonzero(tot >= m - eps)]
-    # several placements hold the same demand (a compact cluster fits in many): take the
-    # middle one, so the cluster sits in the middle of the area rather than at its edge
-    tx = np.array([t[0] for t in ties])
-    ty = np.array([t[1] for t in ties])
-    k = int(np.argmin((tx - tx.mean()) ** 2 + (ty - ty.mean()) ** 2))
-    best_xy = ties[k]
-    return _Area(best_xy[0], best_xy[1], ww, wh)
 
 
 def _kmeans_depots(px: FloatArray, py: FloatArray, w: FloatArray, k: int, seed: int) -> list[int]:
@@ -189,74 +127,41 @@ def _kmeans_depots(px: FloatArray, py: FloatArray, w: FloatArray, k: int, seed: 
     return [first_event[u] for u in chosen]
 
 
-def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
-                   seed: int = 0) -> ImportResult:
-    """Turn demand events (and stations) into a :class:`Scenario` following ``spec``."""
-    if seed < 0:
-        raise ScenarioError(f"import: seed must be >= 0, got {seed}")
-    if len(points) == 0:
-        raise ScenarioError("import: no demand events")
-    lat, lon = points.lat, points.lon
-    keep = np.ones(len(points), dtype=bool)
-    if spec.box is not None:
-        s, w_, n, e = spec.box
-        keep = (lat >= s) & (lat <= n) & (lon >= w_) & (lon <= e)
-        if not keep.any():
-            raise ScenarioError(f"import: no event lies inside the box {spec.box}")
-    if spec.crs is not None:
-        proj = LocalProjection.from_crs(spec.crs)
-    else:
-        if spec.centre is not None:
-            lat0, lon0 = spec.centre
-        elif spec.box is not None:
-            lat0, lon0 = (spec.box[0] + spec.box[2]) / 2, (spec.box[1] + spec.box[3]) / 2
-        else:
-            lat0 = (float(lat.min()) + float(lat.max())) / 2
-            lon0 = (float(lon.min()) + float(lon.max())) / 2
-        proj = LocalProjection.centred(lat0, lon0)
-    x, y = proj.forward(lat, lon)
-    weights = points.weight if points.weight is not None else np.ones(len(points))
-    c = spec.cell_km
+@dataclass(frozen=True)
+class _Grid:
+    """The events inside the area: their indices, positions in the area and cells."""
 
-    if spec.window_km is not None:
-        area = _choose_window(x[keep], y[keep], weights[keep], spec, proj)
-        if spec.centre is None and spec.crs is None:
-            # re-centre the projection on the chosen window: the data's extent may be far
-            # larger than the window, and the projection is exact near its centre
-            clat, clon = proj.inverse([area.x0 + area.width / 2], [area.y0 + area.height / 2])
-            proj = LocalProjection.centred(float(clat[0]), float(clon[0]))
-            x, y = proj.forward(lat, lon)
-            area = _Area(-area.width / 2, -area.height / 2, area.width, area.height)
-    elif spec.box is not None:
-        s, w_, n, e = spec.box
-        blat = np.array([s, s, n, n, s, n, (s + n) / 2, (s + n) / 2])
-        blon = np.array([w_, e, w_, e, (w_ + e) / 2, (w_ + e) / 2, w_, e])
-        bx, by = proj.forward(blat, blon)
-        area = _Area(float(bx.min()), float(by.min()), float(bx.max() - bx.min()),
-                     float(by.max() - by.min()))
-    else:
-        kx, ky = x[keep], y[keep]
-        x0, y0 = float(kx.min()), float(ky.min())
-        if spec.crs is not None:
-            x0, y0 = math.floor(x0 / c) * c, math.floor(y0 / c) * c
-        # floor(+1) so that the event at the far edge still has a cell of its own
-        area = _Area(x0, y0, (math.floor((float(kx.max()) - x0) / c) + 1) * c,
-                     (math.floor((float(ky.max()) - y0) / c) + 1) * c)
+    idx: np.ndarray
+    px: FloatArray
+    py: FloatArray
+    w: FloatArray
+    ix: np.ndarray
+    iy: np.ndarray
+    nx: int
+    ny: int
+
+
+def _grid(x: FloatArray, y: FloatArray, weights: FloatArray, keep: np.ndarray, area: Area,
+          c: float) -> _Grid:
     nx, ny = max(1, math.ceil(area.width / c - 1e-9)), max(1, math.ceil(area.height / c - 1e-9))
     px, py = x - area.x0, y - area.y0
-    keep &= (px >= 0) & (px < area.width) & (py >= 0) & (py < area.height)
+    keep = keep & (px >= 0) & (px < area.width) & (py >= 0) & (py < area.height)
     if not keep.any():
         raise ScenarioError("import: no event lies inside the chosen area")
     idx = np.flatnonzero(keep)
-    px, py, wk = px[idx], py[idx], weights[idx]
+    px, py = px[idx], py[idx]
     ix = np.minimum((px // c).astype(np.int64), nx - 1)
     iy = np.minimum((py // c).astype(np.int64), ny - 1)
-    cell = iy * nx + ix
+    return _Grid(idx, px, py, weights[idx], ix, iy, nx, ny)
 
-    # --- tasks: the K cells of highest demand
-    occupied, inv = np.unique(cell, return_inverse=True)
+
+def _tasks(g: _Grid, weighted: bool, spec: ImportSpec, area: Area
+           ) -> tuple[list[TaskPoint], int]:
+    """The ``K`` cells of highest demand as task points; also the occupied-cell count."""
+    px, py, wk = g.px, g.py, g.w
+    occupied, inv = np.unique(g.iy * g.nx + g.ix, return_inverse=True)
     inv = inv.ravel()
-    if points.weight is None:
+    if not weighted:
         score = np.bincount(inv, minlength=len(occupied)).astype(float)
     elif spec.weight_agg == "sum":
         score = np.bincount(inv, weights=wk, minlength=len(occupied))
@@ -272,7 +177,7 @@ def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
     sy = np.bincount(inv, weights=wk * py, minlength=len(occupied))
     sw = np.bincount(inv, weights=wk, minlength=len(occupied))
     strongest: dict[int, int] = {}
-    if points.weight is not None and spec.weight_agg == "max":
+    if weighted and spec.weight_agg == "max":
         for j in np.lexsort((np.arange(len(wk)), -wk)):  # first strongest event per cell
             strongest.setdefault(int(inv[j]), int(j))
     tasks: list[TaskPoint] = []
@@ -282,12 +187,16 @@ def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
             tx, ty = float(px[strongest[k]]), float(py[strongest[k]])
         else:
             tx, ty = float(sx[k] / sw[k]), float(sy[k] / sw[k])
-        tw = 1.0 if points.weight is None else float(score[k])
+        tw = 1.0 if not weighted else float(score[k])
         tasks.append(TaskPoint(id=tid, x=_clamp(tx, area.width), y=_clamp(ty, area.height),
                                cost=spec.task_cost, weight=round(tw, 6)))
+    return tasks, len(occupied)
 
-    # --- charge points
-    charge_summary: dict[str, Any]
+
+def _charges(g: _Grid, stations: Stations | None, spec: ImportSpec, area: Area,
+             proj: LocalProjection, seed: int) -> tuple[list[ChargePoint], dict[str, Any]]:
+    """Charge points: the stations in the area with the largest catchment, else depots."""
+    px, py, wk = g.px, g.py, g.w
     charges: list[ChargePoint] = []
     if stations is not None and len(stations):
         sxk, syk = proj.forward(stations.lat, stations.lon)
@@ -309,20 +218,25 @@ def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
             s_ = int(inside[j])
             charges.append(ChargePoint(id=cid, x=_clamp(float(sxk[s_]), area.width),
                                        y=_clamp(float(syk[s_]), area.height)))
-        charge_summary = {
+        return charges, {
             "rule": "stations inside the area; the ones with the largest demand catchment",
             "stations": len(stations), "inside_area": len(inside), "used": len(charges),
             "station_ids": [stations.ids[int(inside[j])] for j in sorted(int(p) for p in pick)]}
-    elif spec.charges > 0:
+    if spec.charges > 0:
         chosen = _kmeans_depots(px, py, wk, spec.charges, seed)
         charges = [ChargePoint(id=cid, x=float(px[j]), y=float(py[j]))
                    for cid, j in enumerate(chosen)]
-        charge_summary = {"rule": "weighted k-means of the demand, depots snapped to demand events",
-                          "used": len(charges)}
-    else:
-        charge_summary = {"rule": "none requested", "used": 0}
+        return charges, {"rule": "weighted k-means of the demand, depots snapped to demand events",
+                         "used": len(charges)}
+    return charges, {"rule": "none requested", "used": 0}
 
-    # --- agents: start cell and time of day from one drawn event each
+
+def _agents(g: _Grid, points: Points, spec: ImportSpec, area: Area, seed: int
+            ) -> tuple[dict[str, list[Any]], str]:
+    """Agents by kind, each starting in the cell (and at the time of day) of a drawn event;
+    also the rule their uptimes followed."""
+    c = spec.cell_km
+    idx, ix, iy = g.idx, g.ix, g.iy
     pres = points.presence[idx] if points.presence is not None else np.ones(len(idx))
     if not (pres > 0).any():
         raise ScenarioError("import: every presence weight inside the area is zero")
@@ -363,6 +277,31 @@ def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
                 built[kind].append(Vehicle(**common, speed=defaults.VEHICLE_SPEED,
                                            charge_rate=spec.charge_rate))
             next_id += 1
+    rule = (f"event time of day {t_lo / 60:.2f} h .. {t_hi / 60:.2f} h mapped onto "
+            f"[0, {spec.span_min:g} - online]" if tod is not None
+            else f"uniform on [0, {spec.span_min:g} - online]")
+    return built, rule
+
+
+def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
+                   seed: int = 0) -> ImportResult:
+    """Turn demand events (and stations) into a :class:`Scenario` following ``spec``."""
+    if seed < 0:
+        raise ScenarioError(f"import: seed must be >= 0, got {seed}")
+    if len(points) == 0:
+        raise ScenarioError("import: no demand events")
+    lat, lon = points.lat, points.lon
+    keep = np.ones(len(points), dtype=bool)
+    if spec.box is not None:
+        keep = in_box(lat, lon, spec.box)
+        if not keep.any():
+            raise ScenarioError(f"import: no event lies inside the box {spec.box}")
+    weights = points.weight if points.weight is not None else np.ones(len(points))
+    proj, x, y, area = choose_area(lat, lon, weights, keep, spec)
+    g = _grid(x, y, weights, keep, area, spec.cell_km)
+    tasks, occupied = _tasks(g, points.weight is not None, spec, area)
+    charges, charge_summary = _charges(g, stations, spec, area, proj, seed)
+    built, uptime_rule = _agents(g, points, spec, area, seed)
 
     olat, olon = proj.inverse([area.x0], [area.y0])
     summary: dict[str, Any] = {
@@ -371,25 +310,43 @@ def build_scenario(points: Points, stations: Stations | None, spec: ImportSpec,
         "area_rule": ("window centred on a given point" if spec.window_km and spec.centre else
                       "window holding the most demand" if spec.window_km else
                       "box" if spec.box else "extent of the data"),
-        "cell_km": c, "grid_cells": [nx, ny], "events": len(points),
-        "events_in_area": len(idx), "events_outside_area": int(len(points) - len(idx)),
-        "occupied_cells": len(occupied),
+        "cell_km": spec.cell_km, "grid_cells": [g.nx, g.ny], "events": len(points),
+        "events_in_area": len(g.idx), "events_outside_area": int(len(points) - len(g.idx)),
+        "occupied_cells": occupied,
         "tasks": {"requested": spec.tasks, "built": len(tasks),
                   "demand": "count" if points.weight is None else f"{spec.weight_agg} of weight"},
         "charges": {"requested": spec.charges} | charge_summary,
         "agents (workers, uavs, vehicles)": list(spec.agents),
         "online_min": [spec.online_min, spec.online_hi],
-        "uptime_rule": (f"event time of day {t_lo / 60:.2f} h .. {t_hi / 60:.2f} h mapped onto "
-                        f"[0, {spec.span_min:g} - online]" if tod is not None
-                        else f"uniform on [0, {spec.span_min:g} - online]"),
+        "uptime_rule": uptime_rule,
         "reads": [r.as_dict() for r in points.reports]
         + ([r.as_dict() for r in stations.reports] if stations is not None else []),
     }
+    warning = coverage_warning(area.width, area.height, spec)
+    if warning:
+        summary["warnings"] = [warning]
     scenario = Scenario(
         name=spec.name, width=round(area.width, 9), height=round(area.height, 9),
         uavs=built["uav"], workers=built["worker"], vehicles=built["vehicle"],
         tasks=tasks, charges=charges, meta={**spec.meta, "seed": seed, "import": summary})
     return ImportResult(scenario, summary)
+
+
+def coverage_warning(width: float, height: float, spec: ImportSpec,
+                     limit_time: float = 180.0) -> str | None:
+    """A warning when the area is larger than agents could cover in ``limit_time``.
+
+    The fastest agent, a UAV, flies ``UAV_SPEED`` km a minute, and is online at most
+    ``min(LimitTime, online)`` minutes: an area whose longer side exceeds that distance
+    cannot be crossed by any agent in a run, so most tasks are out of everyone's reach
+    (a 584 x 574 km import completes nothing)."""
+    minutes = min(limit_time, spec.online_hi)
+    reach = defaults.UAV_SPEED * minutes
+    if max(width, height) <= reach:
+        return None
+    return (f"the area is {width:.0f} x {height:.0f} km, but even a UAV flies only "
+            f"{reach:.0f} km in its {minutes:g} online minutes: most tasks will be out of "
+            f"reach; crop with --bbox or --window, or use coarser cells (--cell-km)")
 
 
 def _clamp(v: float, hi: float) -> float:
