@@ -227,7 +227,7 @@ def test_file_whose_rows_are_all_bad_names_the_first_problems(tmp_path: Path) ->
 def test_wrong_column_name_lists_the_columns_there_are(tmp_path: Path) -> None:
     path = _csv(tmp_path / "p.csv", "Latitude,Longitude\n40.7,-74.0\n")
     with pytest.raises(ScenarioError, match=r"no column 'lat_deg' for latitude \(--lat\); "
-                                            r"columns are: 'Latitude', 'Longitude'"):
+                                            r"columns are: 1='Latitude', 2='Longitude'"):
         read_points(path, lat="lat_deg")
 
 

@@ -130,6 +130,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
     rpath, _ = write_results(res, a.out)
+    meta = getattr(res.get("_scenario"), "meta", {}) or {}
+    for w in (meta.get("import") or {}).get("warnings", []):
+        print(f"warning: scenario: {w}", file=sys.stderr)
     d = res["decision"]
     print(f"{res['algorithm']} on {res['scenario']} seed {res['seed']}: "
           f"completion {res['completion_rate']:.1%} ({res['tasks_completed']}/{res['tasks_total']}, "

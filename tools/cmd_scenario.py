@@ -10,7 +10,7 @@ from typing import Any
 
 from scenarios.builders import BUILDER_NAMES, build
 from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.importer import ImportResult, ImportSpec, build_scenario, read_points, read_stations
+from scenarios.importer import DEMANDS, FORMATS, ImportResult, ImportSpec, import_file
 from scenarios.model import Scenario, ScenarioError, json_schema, load_scenario, save_scenario
 from tools.runner import emit_text
 
@@ -59,13 +59,35 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("--out", type=Path, default=None, help="file (default NAME-sSEED.json)")
     b.set_defaults(func=_build)
 
-    i = ss.add_parser("import", help="make a scenario from your own point data (CSV)")
-    i.add_argument("points", type=Path, metavar="POINTS.csv", help="one demand event per row")
-    i.add_argument("--lat", default=None, help="latitude column (default: detected)")
-    i.add_argument("--lon", default=None, help="longitude column (default: detected)")
+    i = ss.add_parser("import", help="make a scenario from your own data (CSV, GeoJSON, trips)",
+                      description="Make a scenario from your own demand data: a CSV of events "
+                                  "(with or without a header row), GeoJSON points or polygons, "
+                                  "or trajectories (a column of coordinate lists). Columns are "
+                                  "named or numbered (1 = first), or detected.")
+    i.add_argument("points", type=Path, metavar="FILE",
+                   help="demand events: CSV rows, GeoJSON features or trips")
+    i.add_argument("--format", choices=FORMATS, default="auto",
+                   help="auto: GeoJSON by name (.geojson/.json) or content, trajectories when "
+                        "--trajectory-column is given, else CSV")
+    i.add_argument("--no-header", action="store_true",
+                   help="the CSV has no header row (default: detected: a first row of numbers)")
+    i.add_argument("--lat", default=None, help="latitude column, name or number (default: detected)")
+    i.add_argument("--lon", default=None, help="longitude column, name or number (default: detected)")
     i.add_argument("--time", default=None, help="time column (default: detected, if unambiguous)")
     i.add_argument("--no-time", action="store_true", help="ignore any time column")
-    i.add_argument("--weight", default=None, help="weight column (positive numbers)")
+    i.add_argument("--weight", default=None,
+                   help="weight column or GeoJSON property (positive numbers; default: none, "
+                        "every event counts 1)")
+    i.add_argument("--trajectory-column", default=None, metavar="COLUMN",
+                   help="trajectory files: the column of coordinate lists (default: detected, "
+                        "e.g. POLYLINE, with --format trajectories)")
+    i.add_argument("--demand", choices=DEMANDS, default="ends",
+                   help="trajectories: which points of a trip are demand")
+    i.add_argument("--coords", choices=("lonlat", "latlon"), default="lonlat",
+                   help="trajectories: order of each coordinate pair")
+    i.add_argument("--sample-s", type=float, default=None,
+                   help="trajectories: seconds between points, for their times (default: every "
+                        "point at the trip's start time)")
     i.add_argument("--weight-agg", choices=("sum", "max", "mean"), default="sum",
                    help="a cell's demand from its events' weights (default sum)")
     i.add_argument("--charges", type=Path, default=None, metavar="CHARGES.csv",
@@ -81,8 +103,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="workers, UAVs, vehicles (default 50,30,20)")
     i.add_argument("--online", type=_floats((1, 2), "--online"), default=(60.0,), metavar="MIN[,MAX]",
                    help="online minutes per agent, or a range (default 60)")
-    i.add_argument("--box", type=_floats(4, "--box"), default=None,
-                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX", help="crop to this box (default: no crop)")
+    i.add_argument("--bbox", "--box", dest="box", type=_floats(4, "--bbox"), default=None,
+                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX",
+                   help="crop to this box; LON_MIN > LON_MAX crosses the antimeridian "
+                        "(default: no crop)")
     i.add_argument("--window", type=_floats(2, "--window"), default=None, metavar="W,H",
                    help="crop to a W x H km window (the densest one, or around --centre)")
     i.add_argument("--centre", type=_floats(2, "--centre"), default=None, metavar="LAT,LON",
@@ -134,6 +158,8 @@ def _report(res: ImportResult) -> None:
           f"occupied cells of {s['cell_km']:g} km; tasks {s['tasks']['built']} (asked "
           f"{s['tasks']['requested']}), charges {s['charges']['used']} (asked "
           f"{s['charges']['requested']})", file=sys.stderr)
+    for w in s.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
 
 
 def _build(a: argparse.Namespace) -> int:
@@ -146,10 +172,6 @@ def _build(a: argparse.Namespace) -> int:
 
 
 def _import(a: argparse.Namespace) -> int:
-    points = read_points(a.points, lat=a.lat, lon=a.lon, time=None if a.no_time else a.time,
-                         weight=a.weight, detect_time=not a.no_time)
-    stations = (read_stations(a.charges, lat=a.charges_lat, lon=a.charges_lon,
-                              id_column=a.charges_id) if a.charges else None)
     online = tuple(a.online)
     spec = ImportSpec(
         name=a.name or a.points.stem, cell_km=a.cell_km, tasks=a.tasks, charges=a.charges_k,
@@ -158,7 +180,12 @@ def _import(a: argparse.Namespace) -> int:
         centre=tuple(a.centre) if a.centre else None, crs=a.crs, weight_agg=a.weight_agg,
         meta={"imported_from": str(a.points)}
         | ({"charges_from": str(a.charges)} if a.charges else {}))
-    res = build_scenario(points, stations, spec, a.seed)
+    res = import_file(a.points, fmt=a.format, lat=a.lat, lon=a.lon,
+                      time=None if a.no_time else a.time, weight=a.weight,
+                      detect_time=not a.no_time, header_row=False if a.no_header else None,
+                      trajectory_column=a.trajectory_column, demand=a.demand, order=a.coords,
+                      sample_s=a.sample_s, charges=a.charges, charges_lat=a.charges_lat,
+                      charges_lon=a.charges_lon, charges_id=a.charges_id, seed=a.seed, spec=spec)
     _report(res)
     save_scenario(res.scenario, a.out)
     print(f"wrote {a.out}")

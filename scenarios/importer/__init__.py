@@ -4,8 +4,13 @@ The recipe follows the paper's Section 5.1 ("discretize the coverage area, then
 filter, classify and annotate"), with every step a documented rule:
 
 1. **Read.** :func:`read_points` reads demand events (one row = one event at a
-   latitude/longitude, optionally with a time and a weight) from a CSV;
-   :func:`read_stations` reads stations/depots. Columns are given or detected.
+   latitude/longitude, optionally with a time and a weight) from a CSV, with or
+   without a header row (columns by name or by number; detection knows names in
+   several languages, :mod:`.columns`); :func:`read_geojson` reads GeoJSON points
+   and polygon centroids; :func:`read_trajectories` reads trips (a column of
+   coordinate lists) as pick-ups, drop-offs, both or every point;
+   :func:`read_stations` reads stations/depots. :func:`import_file` picks the
+   reader and builds in one call.
    A row that cannot be used is reported with its line number and a reason and
    counted (:class:`ReadReport`); a file with no usable row is an error. One
    malformation is recovered instead, and reported as such: a row one field
@@ -35,13 +40,22 @@ filter, classify and annotate"), with every step a documented rule:
    ``[0, span - online]``; without times ``uptime ~ U[0, span - online]`` as in
    docs/spec.md §1. Each agent's online time is ``U[online_min, online_max]``.
 
+The modules: ``records`` (what readers produce), ``values`` and ``columns`` (parsing
+and column detection), ``csvfile``, ``geojson``, ``trajectories`` (readers),
+``area`` (projection and area), ``build`` (tasks, charges, agents), ``recipe``.
+
 Every random draw comes from ``swarm.rng.generator(seed, purpose, ...)``.
 """
 
-from scenarios.importer.build import ImportResult, ImportSpec, build_scenario
+from scenarios.importer.build import ImportResult, ImportSpec, build_scenario, coverage_warning
 from scenarios.importer.csvfile import read_points, read_stations
+from scenarios.importer.geojson import read_geojson
+from scenarios.importer.recipe import FORMATS, import_file, read_any
 from scenarios.importer.records import QUOTE_BAD, BadRow, Points, ReadReport, Stations
+from scenarios.importer.trajectories import DEMANDS, read_trajectories
 from scenarios.importer.values import minute_of_day, parse_lat_lon
 
-__all__ = ["QUOTE_BAD", "BadRow", "ImportResult", "ImportSpec", "Points", "ReadReport", "Stations",
-           "build_scenario", "minute_of_day", "parse_lat_lon", "read_points", "read_stations"]
+__all__ = ["DEMANDS", "FORMATS", "QUOTE_BAD", "BadRow", "ImportResult", "ImportSpec", "Points",
+           "ReadReport", "Stations", "build_scenario", "coverage_warning", "import_file",
+           "minute_of_day", "parse_lat_lon", "read_any", "read_geojson", "read_points",
+           "read_stations", "read_trajectories"]

@@ -10,7 +10,17 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.importer.columns import _LAT_NAMES, _LON_NAMES, _TIME_NAMES, _find_column, _norm
+from scenarios.importer.columns import (
+    LAT_AXIS,
+    LAT_NAMES,
+    LON_AXIS,
+    LON_NAMES,
+    TIME_NAMES,
+    _find_column,
+    _norm,
+    not_found,
+    short,
+)
 from scenarios.importer.records import BadRow, Points, ReadReport, Stations
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
@@ -18,8 +28,20 @@ from scenarios.model import ScenarioError
 _GLUED = re.compile(r"^\s*([+-]?\d+(?:\.\d+)?)([+-]\d+(?:\.\d+)?)\s*$")
 
 
-def _open_rows(path: Path) -> tuple[list[str], Iterator[tuple[int, list[str]]], str]:
-    """Header and ``(line, fields)`` rows of a CSV; the line is where the record starts."""
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _open_rows(path: Path, header_row: bool | None = None
+               ) -> tuple[list[str], Iterator[tuple[int, list[str]]], str]:
+    """Header and ``(line, fields)`` rows of a CSV; the line is where the record starts.
+
+    ``header_row`` None detects it: a first row of numbers only is data, and the
+    columns are then named by number (``"1"``, ``"2"``, ...)."""
     source = str(path)
     try:
         raw = path.read_bytes()
@@ -31,6 +53,9 @@ def _open_rows(path: Path) -> tuple[list[str], Iterator[tuple[int, list[str]]], 
         text = raw.decode("latin-1")  # never fails; names may look odd, numbers are ASCII
     if not text.strip():
         raise ScenarioError(f"{source}: the file is empty (expected a header row and data rows)")
+    if text.lstrip()[:1] in ("{", "["):
+        raise ScenarioError(f"{source}: starts like JSON ({short(text.lstrip()[:30])}), not a CSV "
+                            f"table; for GeoJSON use --format geojson (or a .geojson name)")
     sample = text[:8192]
     try:
         delimiter = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t|").delimiter
@@ -39,6 +64,7 @@ def _open_rows(path: Path) -> tuple[list[str], Iterator[tuple[int, list[str]]], 
     reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
     header: list[str] | None = None
     header_line = 0
+    first: list[str] | None = None
     for row in reader:
         if row and any(f.strip() for f in row):
             header = [h.strip() for h in row]
@@ -46,9 +72,14 @@ def _open_rows(path: Path) -> tuple[list[str], Iterator[tuple[int, list[str]]], 
             break
     if header is None:
         raise ScenarioError(f"{source}: no header row")
+    if header_row is False or (header_row is None and all(
+            _is_number(h) for h in header if h)):
+        first, header = header, [str(i + 1) for i in range(len(header))]
 
     def rows() -> Iterator[tuple[int, list[str]]]:
         prev = header_line
+        if first is not None:
+            yield header_line, first
         for row in reader:
             start, prev = prev + 1, reader.line_num
             if row and any(f.strip() for f in row):
@@ -72,7 +103,7 @@ def _repair(row: list[str], n: int) -> tuple[list[str], str] | None:
 
 def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = None,
                 time: str | None = None, weight: str | None = None,
-                detect_time: bool = True) -> Points:
+                detect_time: bool = True, header_row: bool | None = None) -> Points:
     """Demand events from a CSV (see the module docstring for the rules).
 
     ``lat``/``lon`` name the columns, else they are detected (``lat``,
@@ -80,24 +111,30 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
     words). ``time`` likewise (``time``, ``timestamp``, ``datetime``, or a header
     with one of those words) when ``detect_time``; an ambiguous time column is
     not used and a note says so. ``weight`` is used only when given; weights
-    must be positive numbers. Raises :class:`ScenarioError` for an unreadable
-    file, a missing column or no usable rows.
+    must be positive numbers. Any column may be given by its 1-based number; a
+    file without a header row (detected, or ``header_row=False``) needs that.
+    Raises :class:`ScenarioError` for an unreadable file, a missing column or no
+    usable rows.
     """
     p = Path(path)
-    header, rows, source = _open_rows(p)
-    ilat = _find_column(header, lat, "latitude", _LAT_NAMES, source, "--lat")
-    ilon = _find_column(header, lon, "longitude", _LON_NAMES, source, "--lon")
-    if ilat is None or ilon is None:
-        missing = "latitude (--lat)" if ilat is None else "longitude (--lon)"
-        raise ScenarioError(f"{source}: found no {missing} column; columns are: "
-                            f"{', '.join(repr(h) for h in header)}")
+    header, rows, source = _open_rows(p, header_row)
+    headerless = header == [str(i + 1) for i in range(len(header))]
+    if headerless and (lat is None or lon is None):
+        raise ScenarioError(f"{source}: no header row (its first row is {len(header)} numbers); "
+                            f"name the columns by number, e.g. --lat 1 --lon 2")
+    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--lat", LAT_AXIS)
+    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--lon", LON_AXIS)
+    if ilat is None:
+        raise not_found(source, "latitude", "--lat", LAT_NAMES, LAT_AXIS, header)
+    if ilon is None:
+        raise not_found(source, "longitude", "--lon", LON_NAMES, LON_AXIS, header)
     report = ReadReport(p.name)
     itime: int | None = None
     if time is not None:
-        itime = _find_column(header, time, "time", _TIME_NAMES, source, "--time")
-    elif detect_time:
+        itime = _find_column(header, time, "time", TIME_NAMES, source, "--time")
+    elif detect_time and not headerless:
         try:
-            itime = _find_column(header, None, "time", _TIME_NAMES, source, "--time")
+            itime = _find_column(header, None, "time", TIME_NAMES, source, "--time")
         except ScenarioError as err:
             report.notes.append(f"no time column used: {err.args[0].split(': ', 1)[1]}")
     iweight = (_find_column(header, weight, "weight", (), source, "--weight")
@@ -162,12 +199,12 @@ def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None =
     (or a detected ``id`` column, or the row's position)."""
     p = Path(path)
     header, rows, source = _open_rows(p)
-    ilat = _find_column(header, lat, "latitude", _LAT_NAMES, source, "--charges-lat")
-    ilon = _find_column(header, lon, "longitude", _LON_NAMES, source, "--charges-lon")
-    if ilat is None or ilon is None:
-        missing = "latitude" if ilat is None else "longitude"
-        raise ScenarioError(f"{source}: found no {missing} column; columns are: "
-                            f"{', '.join(repr(h) for h in header)}")
+    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--charges-lat", LAT_AXIS)
+    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--charges-lon", LON_AXIS)
+    if ilat is None:
+        raise not_found(source, "latitude", "--charges-lat", LAT_NAMES, LAT_AXIS, header)
+    if ilon is None:
+        raise not_found(source, "longitude", "--charges-lon", LON_NAMES, LON_AXIS, header)
     iid = (_find_column(header, id_column, "station id", (), source, "id column")
            if id_column is not None else
            next((i for i, h in enumerate(header) if _norm(h) == "id"), None))

@@ -8,12 +8,14 @@ from datetime import datetime
 
 
 def _number(text: str, what: str) -> float:
+    t = text.strip()
+    shown = repr(t if len(t) <= 40 else t[:37] + "...")  # a message never quotes a whole file
     try:
-        v = float(text)
+        v = float(t)
     except ValueError:
-        raise ValueError(f"{what} {text.strip()!r} is not a number") from None
+        raise ValueError(f"{what} {shown} is not a number") from None
     if not math.isfinite(v):
-        raise ValueError(f"{what} {text.strip()!r} is not a finite number")
+        raise ValueError(f"{what} {shown} is not a finite number")
     return v
 
 
