@@ -55,7 +55,7 @@ def test_polygon_with_a_hole_moves_the_centroid_away_from_it() -> None:
     outer = [[0, 0], [0.02, 0], [0.02, 0.01], [0, 0.01], [0, 0]]
     hole = [[0.011, 0.001], [0.019, 0.001], [0.019, 0.009], [0.011, 0.009], [0.011, 0.001]]
     la, lo = polygon_centroid([[outer]])
-    la_h, lo_h = polygon_centroid([[outer, hole]])
+    _, lo_h = polygon_centroid([[outer, hole]])
     assert lo == pytest.approx(0.01, abs=1e-6) and la == pytest.approx(0.005, abs=1e-6)
     assert lo_h < lo - 1e-3  # the hole is on the east side
 
@@ -77,7 +77,7 @@ def test_a_headerless_file_is_read_with_columns_by_number(tmp_path: Path) -> Non
     p = read_points(path, lat="3", lon="2", weight="4")
     assert len(p) == 12 and p.reports[0].rows == 12  # the first row is data, not a header
     assert p.lat[0] == LAT0 and p.lon[0] == LON0 and p.weight is not None
-    with pytest.raises(ScenarioError, match="column number 9 .* the file has 4 columns"):
+    with pytest.raises(ScenarioError, match=r"column number 9 .* the file has 4 columns"):
         read_points(path, lat="9", lon="2")
 
 
