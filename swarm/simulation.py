@@ -130,6 +130,7 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
         "tasks_completed": done, "tasks_total": n_tasks,
         "task_completion_times_min": sorted(world.counters.completion_times),
         "tasks_done_ids": [int(world.task_ids[k]) for k in np.flatnonzero(world.task_done)],
+        "task_completions": [[t, tid] for t, tid in sorted(world.counters.completions)],
         "epochs": rec.epochs,
         "decision": {
             "epoch_wall_s_mean": mean(epoch_walls), "epoch_wall_s_max": max(epoch_walls,

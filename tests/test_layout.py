@@ -8,6 +8,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("swarm", "transport", "scenarios", "tools")
 
+#: The one import against the layers: ``import swarm`` gives the Python API, which lives
+#: in ``tools.api``; ``swarm/__init__.py`` imports it lazily, inside its PEP 562
+#: ``__getattr__``, so nothing above ``swarm`` is imported by ``import swarm`` itself.
+LAZY_UPWARD = {("swarm", "tools"), ("swarm", "tools.api")}
+
 
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
@@ -37,9 +42,34 @@ def _graph() -> dict[str, set[str]]:
                 # the deepest project module named by the import
                 while t and t not in mods:
                     t = t.rpartition(".")[0]
-                if t and t != name:
+                if t and t != name and (name, t) not in LAZY_UPWARD:
                     graph[name].add(t)
     return graph
+
+
+def test_the_only_upward_import_is_swarms_lazy_api() -> None:
+    tree = ast.parse((ROOT / "swarm" / "__init__.py").read_text())
+    top_level = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    # at module level only __future__ and typing: nothing of the project
+    assert all(isinstance(n, ast.ImportFrom) and n.module in ("__future__", "typing")
+               for n in top_level)
+    getattr_fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
+                      and n.name == "__getattr__")
+    inner = [n for n in ast.walk(getattr_fn) if isinstance(n, ast.ImportFrom)]
+    assert [(n.module, [a.name for a in n.names]) for n in inner if n.module == "tools"] == [
+        ("tools", ["api"])]
+
+
+def test_import_swarm_imports_nothing_above_it() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys, swarm, swarm.agent.algorithm; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('tools', 'scenarios', 'transport')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout.strip()
+    assert out == "[]"
 
 
 def _ancestors(mod: str) -> set[str]:

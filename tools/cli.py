@@ -10,9 +10,9 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
-from tools import cmd_compare, cmd_run, cmd_scenario, cmd_schema
+from tools import cmd_compare, cmd_run, cmd_scenario, cmd_schema, cmd_view
 
-COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_schema)
+COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_schema, cmd_view)
 
 DESCRIPTION = """\
 swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.

@@ -98,6 +98,8 @@ class RunResult(_Open):
     tasks_total: int
     task_completion_times_min: list[float]
     tasks_done_ids: list[int]
+    task_completions: list[tuple[float, int]] = Field(
+        default_factory=list, description="[time in minutes, task id] of every completion")
     epochs: list[EpochRow]
     decision: Decision
     frames: Frames

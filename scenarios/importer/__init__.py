@@ -47,11 +47,12 @@ and column detection), ``csvfile``, ``geojson``, ``trajectories`` (readers),
 Every random draw comes from ``swarm.rng.generator(seed, purpose, ...)``.
 """
 
-from scenarios.importer.build import ImportResult, ImportSpec, build_scenario, coverage_warning
+from scenarios.importer.build import build_scenario, coverage_warning
 from scenarios.importer.csvfile import read_points, read_stations
 from scenarios.importer.geojson import read_geojson
 from scenarios.importer.recipe import FORMATS, import_file, read_any
 from scenarios.importer.records import QUOTE_BAD, BadRow, Points, ReadReport, Stations
+from scenarios.importer.spec import ImportResult, ImportSpec
 from scenarios.importer.trajectories import DEMANDS, read_trajectories
 from scenarios.importer.values import minute_of_day, parse_lat_lon
 

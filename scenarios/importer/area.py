@@ -10,16 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from scenarios.geo import LocalProjection
 from scenarios.importer.records import FloatArray
+from scenarios.importer.spec import ImportSpec
 from scenarios.model import ScenarioError
-
-if TYPE_CHECKING:
-    from scenarios.importer.build import ImportSpec
 
 
 @dataclass(frozen=True)

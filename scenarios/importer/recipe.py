@@ -6,10 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from scenarios.importer.build import ImportResult, ImportSpec, build_scenario
+from scenarios.importer.build import build_scenario
 from scenarios.importer.csvfile import read_points, read_stations
 from scenarios.importer.geojson import read_geojson
 from scenarios.importer.records import Points
+from scenarios.importer.spec import ImportResult, ImportSpec
 from scenarios.importer.trajectories import Demand, read_trajectories
 from scenarios.model import ScenarioError
 

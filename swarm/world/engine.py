@@ -86,6 +86,8 @@ class WorldCounters:
     aborted_charges: int = 0
     invalid_commits: int = 0
     completion_times: list[float] = field(default_factory=list)
+    #: (time, task id) of every completion, in order: which task was done when (replays)
+    completions: list[tuple[float, int]] = field(default_factory=list)
 
 
 class World:
@@ -217,6 +219,7 @@ class World:
         self.counters.tasks_done += 1
         self.counters.weight_done += float(self.tweight[k])
         self.counters.completion_times.append(t)
+        self.counters.completions.append((t, int(self.task_ids[k])))
         self.energy[u] = max(0.0, self.energy[u] - float(self.tcost[k]))
         for a in (u, w):
             self._release(a)

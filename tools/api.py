@@ -1,0 +1,241 @@
+"""The Python API: what ``import swarm`` gives a notebook user.
+
+``swarm/__init__.py`` forwards its public names here lazily (PEP 562), so that
+``import swarm.agent ...`` in spawned agent hosts stays light and the layers keep
+importing one way (``tools -> scenarios -> swarm``) at import time.
+
+Scenarios are objects (:class:`Scenario`) or names/paths wherever one is taken:
+``swarm.run(swarm.generate("random_3", seed=2))`` works as well as
+``swarm.run("random_3", scenario_seed=2)``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from scenarios.builders import build as _build
+from scenarios.generate import generate as _generate
+from scenarios.importer import ImportSpec, import_file
+from scenarios.model import Scenario, save_scenario
+from scenarios.model import load_scenario as _load
+from swarm.algorithms import registered
+from swarm.simulation import ProgressFn
+from tools.compare import Cell, read_csv, run_grid
+from tools.results import RunResult
+from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario, run_once, write_results
+
+ScenarioLike = str | Path | Scenario
+
+__all__ = ["Comparison", "Result", "Scenario", "algorithms", "build", "compare", "generate",
+           "import_points", "load_scenario", "run", "scenario", "view"]
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    return _load(path)
+
+
+def generate(name: str = DEFAULT_SCENARIO, seed: int = 0) -> Scenario:
+    """A Table-1 scenario (``random_1`` ... ``random_27``), instance ``seed``."""
+    return _generate(name, seed)
+
+
+def build(name: str, seed: int = 0, data_dir: str | Path | None = None) -> Scenario:
+    """A real-world scenario (``bicycle``, ``taxi``, ``ridehail``, ``napa``) from the data
+    shipped in the package (or ``data_dir``); what the build did is in ``.meta``."""
+    return _build(name, seed, Path(data_dir) if data_dir is not None else None).scenario
+
+
+def import_points(path: str | Path, *, seed: int = 0, charges: str | Path | None = None,
+                  charges_lat: str | None = None, charges_lon: str | None = None,
+                  charges_id: str | None = None, fmt: str = "auto", lat: str | None = None,
+                  lon: str | None = None, time: str | None = None, weight: str | None = None,
+                  header_row: bool | None = None, trajectory_column: str | None = None,
+                  demand: str = "ends", order: str = "lonlat", sample_s: float | None = None,
+                  **spec: Any) -> Scenario:
+    """A scenario from your own data (CSV, GeoJSON or trajectories), as
+    ``swarm scenario import`` makes it. ``spec`` takes :class:`ImportSpec`'s fields
+    (``cell_km``, ``tasks``, ``charges_k`` for its ``charges``, ``agents``, ``box``,
+    ``window_km``, ``name``, ...). Warnings (an area too large) are in
+    ``.meta["import"]["warnings"]``."""
+    p = Path(path)
+    if "charges_k" in spec:
+        spec["charges"] = spec.pop("charges_k")
+    spec.setdefault("name", p.stem)
+    spec.setdefault("meta", {"imported_from": str(p)})
+    res = import_file(p, fmt=fmt, lat=lat, lon=lon, time=time, weight=weight,
+                      header_row=header_row, trajectory_column=trajectory_column,
+                      demand=demand, order=order, sample_s=sample_s, charges=charges,
+                      charges_lat=charges_lat, charges_lon=charges_lon, charges_id=charges_id,
+                      seed=seed, spec=ImportSpec(**spec))
+    return res.scenario
+
+
+def scenario(spec: ScenarioLike = DEFAULT_SCENARIO, seed: int = 0) -> Scenario:
+    """Any scenario reference (object, generator or builder name, file) as an object."""
+    return resolve_scenario(spec, seed)
+
+
+def algorithms() -> dict[str, Any]:
+    """The registered algorithms (built-in and plugins) by name."""
+    return dict(registered())
+
+
+@dataclass
+class Result:
+    """One finished run: the validated ``result.json`` document, the trajectory and the
+    scenario it ran on. Attribute access reaches the document's fields
+    (``r.completion_rate``, ``r.decision.rounds_mean``, ``r.schedule_digest``, ...)."""
+
+    document: RunResult
+    trajectory: list[dict[str, Any]]
+    scenario: Scenario
+    out: Path | None = None
+    _raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or name in ("document", "trajectory", "scenario", "out"):
+            raise AttributeError(name)
+        return getattr(self.document, name)
+
+    @property
+    def completion_rate(self) -> float:
+        """Completed tasks / all tasks."""
+        return self.document.completion_rate
+
+    @property
+    def epochs(self) -> list[dict[str, Any]]:
+        """The per-epoch table as rows (``pandas.DataFrame(r.epochs)`` takes it)."""
+        return [e.model_dump() for e in self.document.epochs]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``result.json`` document as a dict."""
+        return self.document.model_dump(mode="json")
+
+    def to_json(self, indent: int | None = 1) -> str:
+        """The ``result.json`` document as JSON text."""
+        return json.dumps(self.to_dict(), indent=indent)
+
+    def save(self, out: str | Path) -> Path:
+        """Write ``result.json``, ``trajectory.csv`` and ``scenario.json`` into ``out``."""
+        rpath, _ = write_results(self._raw, Path(out))
+        self.out = Path(out)
+        return rpath
+
+    def __repr__(self) -> str:
+        d = self.document
+        return (f"Result({d.algorithm} on {d.scenario} seed {d.seed}: completion "
+                f"{d.completion_rate:.1%}, {len(d.epochs)} epochs)")
+
+
+def _result(raw: dict[str, Any], out: Path | None) -> Result:
+    kinds = ("uav", "worker", "vehicle")
+    from tools.results import STATUS_NAMES
+
+    traj = [{"t_min": t, "agent": a, "kind": kinds[k], "x": x, "y": y, "energy": e,
+             "online": bool(on), "status": STATUS_NAMES[int(st)]}
+            for t, a, k, x, y, e, on, st in raw.get("_trajectory", [])]
+    doc = RunResult.model_validate({k: v for k, v in raw.items() if not k.startswith("_")})
+    return Result(doc, traj, raw["_scenario"], out, raw)
+
+
+def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed: int = 0, *,
+        transport: str = "zenoh", scenario_seed: int | None = None, interval: float = 5.0,
+        limit_time: float = 180.0, radius: float | None = None,
+        params: dict[str, Any] | None = None, radio: dict[str, Any] | None = None,
+        processes: int = 0, out: str | Path | None = None, progress: bool = False,
+        **options: Any) -> Result:
+    """Run one scenario with one algorithm; as ``swarm run`` (Zenoh messaging by
+    default; ``transport="memory"`` for the lockstep in-memory runtime).
+
+    ``params`` are the algorithm's parameters (``swarm.algorithms()[algo].params_type``);
+    ``radio`` a :class:`swarm.radio.RadioConfig`'s fields; ``out`` a folder to write
+    the result files into (default: none written). Other :class:`RunSpec` fields
+    (``max_phases``, ``phase_timeout_ms``, ``listen``, ...) pass as keywords."""
+    spec = RunSpec(scenario=scenario, algorithm=algo, seed=seed, scenario_seed=scenario_seed,
+                   interval=interval, limit_time=limit_time, radius=radius,
+                   algo_params=dict(params or {}), radio=dict(radio or {}), transport=transport,
+                   processes=processes, **options)
+    progress_fn: ProgressFn | None = None
+    if progress:
+        from tools.cmd_run import _progress
+
+        progress_fn = _progress
+    raw = run_once(spec, progress=progress_fn)
+    res = _result(raw, None)
+    if out is not None:
+        res.save(out)
+    return res
+
+
+@dataclass
+class Comparison:
+    """A finished grid: one row per run and the summary (mean and 95 % CI per algorithm,
+    scenario and setting), both as rows a DataFrame takes; failures as (run, why)."""
+
+    out: Path
+    rows: list[dict[str, Any]]
+    summary: list[dict[str, Any]]
+    failures: list[tuple[str, str]]
+
+    def __repr__(self) -> str:
+        return (f"Comparison({len(self.rows)} runs, {len(self.failures)} failed, "
+                f"out={str(self.out)!r})")
+
+
+def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
+    from tools.compare import parse_seeds
+
+    if isinstance(seeds, str):
+        return parse_seeds(seeds)
+    if isinstance(seeds, int):
+        return list(range(seeds))
+    return sorted(set(int(s) for s in seeds))
+
+
+def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLike] = DEFAULT_SCENARIO,
+            seeds: int | Iterable[int] | str = 5, *, out: str | Path | None = None,
+            jobs: int | None = None, transport: str = "memory", limit_time: float | None = None,
+            interval: float | None = None, radius: float | None = None,
+            progress: bool = False) -> Comparison:
+    """Every algorithm on every scenario at every seed (``seeds``: a count, a list or
+    ``"0-4"``), in parallel processes, as ``swarm compare`` (memory transport by
+    default). Results go to ``out`` (default: a new temporary folder); runs already
+    there are read back, not repeated."""
+    root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
+    if isinstance(scenarios, (str, Path, Scenario)):
+        scenarios = [scenarios]
+    names: list[str] = []
+    for sc in scenarios:
+        if isinstance(sc, Scenario):  # spawned workers read it back from a file
+            names.append(str(save_scenario(sc, root / "scenarios" / f"{sc.name}.json")))
+        else:
+            names.append(str(sc))
+    overrides = tuple((k, v) for k, v in (("limit_time", limit_time), ("interval", interval),
+                                          ("radius", radius)) if v is not None)
+    setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
+    cells = [Cell(a, s, seed, setting, overrides) for s in names for a in algos
+             for seed in _seeds(seeds)]
+    outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress)
+    fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)
+             for c, why in outcome.failures]
+    return Comparison(root, read_csv(root / "runs.csv"), read_csv(root / "summary.csv"), fails)
+
+
+def view(run: Result | str | Path, out: str | Path | None = None) -> Path:
+    """Write the replay page of a run (a :class:`Result` saved or not, or a run folder)."""
+    from tools.viewer import write_viewer
+
+    if isinstance(run, Result):
+        if run.out is None:
+            run.save(Path(tempfile.mkdtemp(prefix="swarm-run-")))
+        assert run.out is not None
+        folder = run.out
+    else:
+        folder = Path(run)
+    return write_viewer(folder, Path(out) if out is not None else folder / "replay.html")
