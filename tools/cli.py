@@ -10,6 +10,7 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
+from swarm.algorithms import add_plugin
 from tools import cmd_compare, cmd_run, cmd_scenario, cmd_schema, cmd_view
 
 COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_schema, cmd_view)
@@ -88,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly."""
     args = _parser().parse_args(argv)
     try:
+        for module in getattr(args, "plugin", None) or ():
+            add_plugin(module)
         return int(args.func(args))
     except BrokenPipeError:
         # the reader went away: say nothing more, and keep Python's exit flush from failing

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from swarm.algorithms import get_algorithm
+from tools.cmd_run import add_plugin_option
 from tools.compare import Cell, parse_seeds, run_grid
 from tools.experiment import COMPARISON, DATASETS, groups, plot_experiment, run_experiment
 from tools.plots import plot_completion, plot_trajectory
@@ -36,6 +37,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_plugin_option(c)
     c.set_defaults(func=_compare)
 
     names = ", ".join(["all", *groups()])
@@ -62,6 +64,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--jobs", type=int, default=None,
                    help="parallel processes (default: cores)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_plugin_option(e)
     e.set_defaults(func=_experiment)
 
     r = sub.add_parser("report", help="markdown table of a compare directory (docs/results.md)")

@@ -26,6 +26,13 @@ def _kv(text: str) -> tuple[str, Any]:
 
 
 
+def add_plugin_option(p: argparse.ArgumentParser) -> None:
+    """``--plugin MODULE`` (repeatable): load an outside algorithm package's module."""
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import MODULE (or MODULE:Class) to register its algorithms; agent "
+                        "hosts and workers this run starts load it too (repeatable)")
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r = sub.add_parser("run", help="run one scenario with one algorithm",
                        description="Run one scenario with one algorithm; write result.json, "
@@ -75,18 +82,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="zenoh: how long a phase waits for a missing frame")
     r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
+    add_plugin_option(r)
     r.set_defaults(func=_cmd_run)
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
     h.add_argument("--connect", required=True, metavar="ENDPOINT",
                    help="the run's router, e.g. tcp/10.0.0.5:7447")
     h.add_argument("--run-id", required=True, help="the run's key space name (--run-id)")
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
+    add_plugin_option(h)
     h.set_defaults(func=_cmd_host)
     z = sub.add_parser("router", help="a plain Zenoh router for runs spanning machines")
     z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT",
                    help="where the router listens")
     z.set_defaults(func=_cmd_router)
     a = sub.add_parser("algos", help="list the registered algorithms and their parameters")
+    add_plugin_option(a)
     a.set_defaults(func=_cmd_algos)
 
 
