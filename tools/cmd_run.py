@@ -30,7 +30,8 @@ def add_plugin_option(p: argparse.ArgumentParser) -> None:
     """``--plugin MODULE`` (repeatable): load an outside algorithm package's module."""
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
                    help="import MODULE (or MODULE:Class) to register its algorithms; agent "
-                        "hosts and workers this run starts load it too (repeatable)")
+                        "hosts and workers this run starts load it too (repeatable; default: "
+                        "only the installed entry points)")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -42,7 +43,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         f"napa) name (default {DEFAULT_SCENARIO})")
     r.add_argument("--scenario", "--scenarios", dest="scenario_opt", default=None,
                    metavar="SCENARIO", help="the same as the positional SCENARIO (the spelling "
-                                            "compare and experiment use)")
+                                            "compare and experiment use; default random_1)")
     r.add_argument("--algo", default="hoas-paln", help="algorithm name (see `swarm algos`)")
     r.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     r.add_argument("--scenario-seed", type=int, default=None,
@@ -57,7 +58,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--tau", type=float, default=None,
                    help="softmax temperature, km (default: the algorithm's)")
     r.add_argument("--param", type=_kv, action="append", default=[], metavar="NAME=VALUE",
-                   help="any other algorithm parameter")
+                   help="any other algorithm parameter (repeatable; default: the algorithm's "
+                        "defaults, see `swarm algos`)")
     r.add_argument("--loss", type=float, default=None,
                    help="radio frame loss probability (default: the scenario's radio, 0)")
     r.add_argument("--latency-ms", type=float, default=None,
@@ -66,7 +68,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="extra uniform random latency up to this, ms (default: the scenario's, 0)")
     r.add_argument("--radio", type=Path, default=None, metavar="FILE.json",
                    help="a RadioConfig document (loss, latency, partitions, failures); "
-                        "--loss/--latency-ms/--jitter-ms override its fields")
+                        "--loss/--latency-ms/--jitter-ms override its fields (default: the "
+                        "scenario's radio)")
     r.add_argument("--transport", default="zenoh", choices=("zenoh", "memory"),
                    help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
     r.add_argument("--processes", type=int, default=0,

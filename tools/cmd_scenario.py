@@ -108,9 +108,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="crop to this box; LON_MIN > LON_MAX crosses the antimeridian "
                         "(default: no crop)")
     i.add_argument("--window", type=_floats(2, "--window"), default=None, metavar="W,H",
-                   help="crop to a W x H km window (the densest one, or around --centre)")
+                   help="crop to a W x H km window (the densest one, or around --centre; default: "
+                        "the data's extent)")
     i.add_argument("--centre", type=_floats(2, "--centre"), default=None, metavar="LAT,LON",
-                   help="centre of the --window (and of the projection)")
+                   help="centre of the --window (and of the projection; default: the data's "
+                        "middle)")
     i.add_argument("--crs", default=None,
                    help="projected CRS to use (default: a local transverse Mercator)")
     i.add_argument("--name", default=None, help="scenario name (default: the file's stem)")
