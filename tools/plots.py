@@ -148,7 +148,9 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str], out: Pat
                       [p.x for p in panels])
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[0][0].legend(frameon=False)
+        if metric == "completion_rate":
+            ax.set_ylim(0, 1.02)
+    axes[0][0].legend(frameon=False, loc="lower right")
     fig.suptitle(f"{group.title}: {_seeds_note(seeds)}")
     return _save(fig, out)
 
