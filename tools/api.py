@@ -26,7 +26,7 @@ from scenarios.model import load_scenario as _load
 from swarm.algorithms import registered
 from swarm.simulation import ProgressFn
 from tools.compare import Cell, read_csv, run_grid
-from tools.results import RunResult
+from tools.results import KIND_NAMES, STATUS_NAMES, RunResult
 from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario, run_once, write_results
 
 ScenarioLike = str | Path | Scenario
@@ -134,10 +134,7 @@ class Result:
 
 
 def _result(raw: dict[str, Any], out: Path | None) -> Result:
-    kinds = ("uav", "worker", "vehicle")
-    from tools.results import STATUS_NAMES
-
-    traj = [{"t_min": t, "agent": a, "kind": kinds[k], "x": x, "y": y, "energy": e,
+    traj = [{"t_min": t, "agent": a, "kind": KIND_NAMES[k], "x": x, "y": y, "energy": e,
              "online": bool(on), "status": STATUS_NAMES[int(st)]}
             for t, a, k, x, y, e, on, st in raw.get("_trajectory", [])]
     doc = RunResult.model_validate({k: v for k, v in raw.items() if not k.startswith("_")})
