@@ -17,6 +17,8 @@ from pathlib import Path
 import pytest
 
 from swarm.agent import registry
+from swarm.agent.actions import Action
+from swarm.testing import ConformanceError, check_algorithm
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "algorithms.md"
@@ -108,25 +110,23 @@ def imported(tmp_path: Path) -> Iterator[str]:
         registry._REGISTRY.pop("nearpair", None)
 
 
-def _check_algorithm(name: str) -> None:
-    """The public kit when it is there; until then the same checks as the built-in
-    algorithms' conformance tests, through the same name."""
-    try:
-        from swarm.testing import check_algorithm  # type: ignore[attr-defined]
-    except ImportError:
-        from scenarios.generate import generate
-        from tests import test_algorithm_conformance as kit
-
-        def check_algorithm(n: str) -> None:
-            small = generate("random_10", 2)
-            kit.test_terminates_every_epoch_without_errors(n, small)
-            kit.test_commits_stay_in_the_agents_action_set(n, small)
-            kit.test_deterministic_under_a_seed(n, small)
-            kit.test_every_awaited_neighbour_sends_each_phase(n, small)
-            kit.test_decisions_use_local_information_only(n)
-            kit.test_algorithm_modules_import_no_runtime_transport_or_world_internals(n)
-    check_algorithm(name)
-
-
 def test_the_outside_algorithm_passes_the_conformance_kit(imported: str) -> None:
-    _check_algorithm(imported)
+    check_algorithm(imported)  # raises ConformanceError naming every failed check
+
+
+def test_the_kit_tells_the_author_what_is_wrong(imported: str) -> None:
+    from nearpair import NearPair
+
+    class Wanders(NearPair):  # commits a point it cannot know: outside its action set
+        name = "nearpair-wanders"
+
+        def _choose(self, heard: list[object]) -> Action:  # type: ignore[override]
+            return Action.task(10_000 + self.agent_id)
+
+    try:
+        with pytest.raises(ConformanceError) as err:
+            check_algorithm(Wanders)
+        assert "nearpair-wanders: stays in its action set" in str(err.value)
+        assert "committed task 1000" in str(err.value)
+    finally:
+        registry._REGISTRY.pop("nearpair-wanders", None)

@@ -13,7 +13,7 @@ TEXT = {".py", ".md", ".toml", ".cfg", ".txt", ".in", ".html", ".js", ".sh", ""}
 # spelled in pieces so that this file does not match itself
 OUTSIDE = ("SPEC" + " §", "SPEC" + ".md", "STYLE" + ".md", ".." + "/shared", "/work" + "/")
 #: files whose citations the lead is rewriting together with their code (remove when done)
-PENDING = {"swarm/radio/link.py", "swarm/radio/model.py"}
+PENDING = {"swarm/radio/model.py"}
 
 
 def _files() -> list[Path]:
