@@ -150,7 +150,10 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str], out: Pat
         ax.grid(axis="y", alpha=0.3)
         if metric == "completion_rate":
             ax.set_ylim(0, 1.02)
-    axes[0][0].legend(frameon=False, loc="lower right")
+    # below the panels, outside them: a legend inside would cover bars
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=max(1, len(labels)),
+               frameon=False)
     fig.suptitle(f"{group.title}: {_seeds_note(seeds)}")
     return _save(fig, out)
 
