@@ -227,7 +227,7 @@ def test_file_whose_rows_are_all_bad_names_the_first_problems(tmp_path: Path) ->
 def test_wrong_column_name_lists_the_columns_there_are(tmp_path: Path) -> None:
     path = _csv(tmp_path / "p.csv", "Latitude,Longitude\n40.7,-74.0\n")
     with pytest.raises(ScenarioError, match=r"no column 'lat_deg' for latitude \(--lat\); "
-                                            r"columns are: 'Latitude', 'Longitude'"):
+                                            r"columns are: 1='Latitude', 2='Longitude'"):
         read_points(path, lat="lat_deg")
 
 
@@ -295,7 +295,7 @@ def test_time_column_shapes_online_windows(tmp_path: Path) -> None:
                              None, spec).scenario
     assert _fraction_early(morning, spec) > 0.8  # 90 % of the demand at 06:xx: early windows
     assert _fraction_early(evening, spec) < 0.2
-    assert 0.05 < _fraction_early(untimed, spec) < 0.4  # SPEC's uniform rule: about 0.2
+    assert 0.05 < _fraction_early(untimed, spec) < 0.4  # docs/spec.md's uniform rule: about 0.2
     # an agent comes online when and where its drawn event happened: early agents start at A
     sites = _site_xy(morning)
     for a in morning.agents:

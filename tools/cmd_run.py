@@ -26,11 +26,24 @@ def _kv(text: str) -> tuple[str, Any]:
 
 
 
+def add_plugin_option(p: argparse.ArgumentParser) -> None:
+    """``--plugin MODULE`` (repeatable): load an outside algorithm package's module."""
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import MODULE (or MODULE:Class) to register its algorithms; agent "
+                        "hosts and workers this run starts load it too (repeatable; default: "
+                        "only the installed entry points)")
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    r = sub.add_parser("run", help="run one scenario with one algorithm")
-    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+    r = sub.add_parser("run", help="run one scenario with one algorithm",
+                       description="Run one scenario with one algorithm; write result.json, "
+                                   "trajectory.csv and scenario.json into --out.")
+    r.add_argument("scenario", nargs="?", default=None,
                    help=f"scenario file, generator (random_1..27) or builder (bicycle, taxi, ridehail, "
                         f"napa) name (default {DEFAULT_SCENARIO})")
+    r.add_argument("--scenario", "--scenarios", dest="scenario_opt", default=None,
+                   metavar="SCENARIO", help="the same as the positional SCENARIO (the spelling "
+                                            "compare and experiment use; default random_1)")
     r.add_argument("--algo", default="hoas-paln", help="algorithm name (see `swarm algos`)")
     r.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     r.add_argument("--scenario-seed", type=int, default=None,
@@ -38,17 +51,25 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
     r.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
     r.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
-    r.add_argument("--radius", type=float, default=None, help="every agent's radius, km")
-    r.add_argument("--max-rounds", type=int, default=None, help="negotiation rounds cap")
-    r.add_argument("--tau", type=float, default=None, help="softmax temperature, km")
+    r.add_argument("--radius", type=float, default=None,
+                   help="every agent's radius, km (default: the scenario's)")
+    r.add_argument("--max-rounds", type=int, default=None,
+                   help="negotiation rounds cap (default: the algorithm's, see `swarm algos`)")
+    r.add_argument("--tau", type=float, default=None,
+                   help="softmax temperature, km (default: the algorithm's)")
     r.add_argument("--param", type=_kv, action="append", default=[], metavar="NAME=VALUE",
-                   help="any other algorithm parameter")
-    r.add_argument("--loss", type=float, default=None, help="radio frame loss probability")
-    r.add_argument("--latency-ms", type=float, default=None)
-    r.add_argument("--jitter-ms", type=float, default=None)
+                   help="any other algorithm parameter (repeatable; default: the algorithm's "
+                        "defaults, see `swarm algos`)")
+    r.add_argument("--loss", type=float, default=None,
+                   help="radio frame loss probability (default: the scenario's radio, 0)")
+    r.add_argument("--latency-ms", type=float, default=None,
+                   help="radio latency per frame, ms of wall time (default: the scenario's, 0)")
+    r.add_argument("--jitter-ms", type=float, default=None,
+                   help="extra uniform random latency up to this, ms (default: the scenario's, 0)")
     r.add_argument("--radio", type=Path, default=None, metavar="FILE.json",
                    help="a RadioConfig document (loss, latency, partitions, failures); "
-                        "--loss/--latency-ms/--jitter-ms override its fields")
+                        "--loss/--latency-ms/--jitter-ms override its fields (default: the "
+                        "scenario's radio)")
     r.add_argument("--transport", default="zenoh", choices=("zenoh", "memory"),
                    help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
     r.add_argument("--processes", type=int, default=0,
@@ -58,8 +79,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--listen", default=None, metavar="ENDPOINT",
                    help="zenoh: where this run's router listens (default tcp/127.0.0.1:<free>)")
     r.add_argument("--connect", default=None, metavar="ENDPOINT",
-                   help="zenoh: join an existing router instead of being one")
-    r.add_argument("--run-id", default=None, help="zenoh key space name (default random)")
+                   help="zenoh: join an existing router instead of being one (default: be one)")
+    r.add_argument("--run-id", default=None, help="zenoh key space name (default: random)")
     r.add_argument("--phase-timeout-ms", type=float, default=2000.0,
                    help="zenoh: how long a phase waits for a missing frame")
     r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
@@ -74,6 +95,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "0600, if FILE does not exist; needed to --listen beyond loopback)")
     _link_security(r, listener=True)
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
+    add_plugin_option(r)
     r.set_defaults(func=_cmd_run)
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
     h.add_argument("--connect", required=True, metavar="ENDPOINT",
@@ -83,11 +105,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h.add_argument("--key-file", type=Path, required=True, metavar="FILE",
                    help="the run key (the file `swarm run --key-file` wrote)")
     _link_security(h, listener=False)
+    add_plugin_option(h)
     h.set_defaults(func=_cmd_host)
     z = sub.add_parser("router", help="a plain Zenoh router for runs spanning machines")
-    z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
+    z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT",
+                   help="where the router listens")
     z.set_defaults(func=_cmd_router)
     a = sub.add_parser("algos", help="list the registered algorithms and their parameters")
+    add_plugin_option(a)
     a.set_defaults(func=_cmd_algos)
 
 
@@ -112,7 +137,14 @@ def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:
           f"done={e['tasks_done']}", file=sys.stderr, flush=True)
 
 
+def _scenario_of(a: argparse.Namespace) -> str:
+    if a.scenario and a.scenario_opt and a.scenario != a.scenario_opt:
+        raise ValueError(f"two scenarios given: {a.scenario!r} and --scenario {a.scenario_opt!r}")
+    return str(a.scenario or a.scenario_opt or DEFAULT_SCENARIO)
+
+
 def _cmd_run(a: argparse.Namespace) -> int:
+    a.scenario = _scenario_of(a)
     params = dict(a.param)
     if a.max_rounds is not None:
         params["max_rounds"] = a.max_rounds
@@ -141,6 +173,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
     rpath, _ = write_results(res, a.out)
+    meta = getattr(res.get("_scenario"), "meta", {}) or {}
+    for w in (meta.get("import") or {}).get("warnings", []):
+        print(f"warning: scenario: {w}", file=sys.stderr)
     d = res["decision"]
     print(f"{res['algorithm']} on {res['scenario']} seed {res['seed']}: "
           f"completion {res['completion_rate']:.1%} ({res['tasks_completed']}/{res['tasks_total']}, "

@@ -10,7 +10,7 @@ from typing import Any
 
 from scenarios.builders import BUILDER_NAMES, build
 from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.importer import ImportResult, ImportSpec, build_scenario, read_points, read_stations
+from scenarios.importer import DEMANDS, FORMATS, ImportResult, ImportSpec, import_file
 from scenarios.model import Scenario, ScenarioError, json_schema, load_scenario, save_scenario
 from tools.runner import emit_text
 
@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g = ss.add_parser("generate", help="write a generated scenario (Table 1)")
     g.add_argument("name", choices=GENERATOR_NAMES, metavar="NAME",
                    help="random_1 ... random_27")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="instance seed")
     g.add_argument("--scale", type=float, default=1.0, metavar="K",
                    help="K times the agents, tasks and charge points on an area K times "
                         "larger (same density; K may be fractional; default 1)")
@@ -58,24 +58,48 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("name", choices=BUILDER_NAMES, metavar="NAME", help=", ".join(BUILDER_NAMES))
     b.add_argument("--seed", type=int, default=0, help="agents' draws (default 0)")
     b.add_argument("--data-dir", type=Path, default=None,
-                   help="folder of the public data (default $SWARM_DATA_DIR or ../shared/data/real)")
+                   help="folder of the public data (default: $SWARM_DATA_DIR, else the data shipped "
+                        "in the package)")
     b.add_argument("--out", type=Path, default=None, help="file (default NAME-sSEED.json)")
     b.set_defaults(func=_build)
 
-    i = ss.add_parser("import", help="make a scenario from your own point data (CSV)")
-    i.add_argument("points", type=Path, metavar="POINTS.csv", help="one demand event per row")
-    i.add_argument("--lat", default=None, help="latitude column (default: detected)")
-    i.add_argument("--lon", default=None, help="longitude column (default: detected)")
+    i = ss.add_parser("import", help="make a scenario from your own data (CSV, GeoJSON, trips)",
+                      description="Make a scenario from your own demand data: a CSV of events "
+                                  "(with or without a header row), GeoJSON points or polygons, "
+                                  "or trajectories (a column of coordinate lists). Columns are "
+                                  "named or numbered (1 = first), or detected.")
+    i.add_argument("points", type=Path, metavar="FILE",
+                   help="demand events: CSV rows, GeoJSON features or trips")
+    i.add_argument("--format", choices=FORMATS, default="auto",
+                   help="auto: GeoJSON by name (.geojson/.json) or content, trajectories when "
+                        "--trajectory-column is given, else CSV")
+    i.add_argument("--no-header", action="store_true",
+                   help="the CSV has no header row (default: detected: a first row of numbers)")
+    i.add_argument("--lat", default=None, help="latitude column, name or number (default: detected)")
+    i.add_argument("--lon", default=None, help="longitude column, name or number (default: detected)")
     i.add_argument("--time", default=None, help="time column (default: detected, if unambiguous)")
     i.add_argument("--no-time", action="store_true", help="ignore any time column")
-    i.add_argument("--weight", default=None, help="weight column (positive numbers)")
+    i.add_argument("--weight", default=None,
+                   help="weight column or GeoJSON property (positive numbers; default: none, "
+                        "every event counts 1)")
+    i.add_argument("--trajectory-column", default=None, metavar="COLUMN",
+                   help="trajectory files: the column of coordinate lists (default: detected, "
+                        "e.g. POLYLINE, with --format trajectories)")
+    i.add_argument("--demand", choices=DEMANDS, default="ends",
+                   help="trajectories: which points of a trip are demand")
+    i.add_argument("--coords", choices=("lonlat", "latlon"), default="lonlat",
+                   help="trajectories: order of each coordinate pair")
+    i.add_argument("--sample-s", type=float, default=None,
+                   help="trajectories: seconds between points, for their times (default: every "
+                        "point at the trip's start time)")
     i.add_argument("--weight-agg", choices=("sum", "max", "mean"), default="sum",
                    help="a cell's demand from its events' weights (default sum)")
     i.add_argument("--charges", type=Path, default=None, metavar="CHARGES.csv",
                    help="stations/depots for the charge points (default: k-means of the demand)")
-    i.add_argument("--charges-lat", default=None)
-    i.add_argument("--charges-lon", default=None)
-    i.add_argument("--charges-id", default=None)
+    i.add_argument("--charges-lat", default=None, help="latitude column of CHARGES (default: detected)")
+    i.add_argument("--charges-lon", default=None, help="longitude column of CHARGES (default: detected)")
+    i.add_argument("--charges-id", default=None,
+                   help="id column of CHARGES (default: detected, or row order)")
     i.add_argument("--cell-km", type=float, default=1.0, help="cell size, km (default 1)")
     i.add_argument("--tasks", type=int, default=80, help="task points K (default 80)")
     i.add_argument("--charges-k", type=int, default=20, help="charge points K (default 20)")
@@ -83,31 +107,35 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="workers, UAVs, vehicles (default 50,30,20)")
     i.add_argument("--online", type=_floats((1, 2), "--online"), default=(60.0,), metavar="MIN[,MAX]",
                    help="online minutes per agent, or a range (default 60)")
-    i.add_argument("--box", type=_floats(4, "--box"), default=None,
-                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX", help="crop to this box")
+    i.add_argument("--bbox", "--box", dest="box", type=_floats(4, "--bbox"), default=None,
+                   metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX",
+                   help="crop to this box; LON_MIN > LON_MAX crosses the antimeridian "
+                        "(default: no crop)")
     i.add_argument("--window", type=_floats(2, "--window"), default=None, metavar="W,H",
-                   help="crop to a W x H km window (the densest one, or around --centre)")
+                   help="crop to a W x H km window (the densest one, or around --centre; default: "
+                        "the data's extent)")
     i.add_argument("--centre", type=_floats(2, "--centre"), default=None, metavar="LAT,LON",
-                   help="centre of the --window (and of the projection)")
+                   help="centre of the --window (and of the projection; default: the data's "
+                        "middle)")
     i.add_argument("--crs", default=None,
-                   help="projected CRS to use instead of a local transverse Mercator")
+                   help="projected CRS to use (default: a local transverse Mercator)")
     i.add_argument("--name", default=None, help="scenario name (default: the file's stem)")
     i.add_argument("--seed", type=int, default=0, help="agents' draws (default 0)")
     i.add_argument("--out", type=Path, required=True, help="scenario file to write")
     i.set_defaults(func=_import)
 
     sh = ss.add_parser("show", help="print a scenario's summary")
-    sh.add_argument("file", type=Path)
+    sh.add_argument("file", type=Path, help="a scenario file")
     sh.set_defaults(func=_show)
 
     pl = ss.add_parser("plot", help="draw a scenario's task and charge points (PNG)")
-    pl.add_argument("file", type=Path)
+    pl.add_argument("file", type=Path, help="a scenario file")
     pl.add_argument("--out", type=Path, default=None, help="PNG file (default FILE with .png)")
     pl.add_argument("--no-agents", action="store_true", help="leave out agents' start positions")
     pl.set_defaults(func=_plot)
 
     sc = ss.add_parser("schema", help="print (or write) the scenario JSON Schema")
-    sc.add_argument("--out", type=Path, default=None)
+    sc.add_argument("--out", type=Path, default=None, help="file (default: print)")
     sc.set_defaults(func=_schema)
 
 
@@ -139,6 +167,8 @@ def _report(res: ImportResult) -> None:
           f"occupied cells of {s['cell_km']:g} km; tasks {s['tasks']['built']} (asked "
           f"{s['tasks']['requested']}), charges {s['charges']['used']} (asked "
           f"{s['charges']['requested']})", file=sys.stderr)
+    for w in s.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
 
 
 def _build(a: argparse.Namespace) -> int:
@@ -151,10 +181,6 @@ def _build(a: argparse.Namespace) -> int:
 
 
 def _import(a: argparse.Namespace) -> int:
-    points = read_points(a.points, lat=a.lat, lon=a.lon, time=None if a.no_time else a.time,
-                         weight=a.weight, detect_time=not a.no_time)
-    stations = (read_stations(a.charges, lat=a.charges_lat, lon=a.charges_lon,
-                              id_column=a.charges_id) if a.charges else None)
     online = tuple(a.online)
     spec = ImportSpec(
         name=a.name or a.points.stem, cell_km=a.cell_km, tasks=a.tasks, charges=a.charges_k,
@@ -163,7 +189,12 @@ def _import(a: argparse.Namespace) -> int:
         centre=tuple(a.centre) if a.centre else None, crs=a.crs, weight_agg=a.weight_agg,
         meta={"imported_from": str(a.points)}
         | ({"charges_from": str(a.charges)} if a.charges else {}))
-    res = build_scenario(points, stations, spec, a.seed)
+    res = import_file(a.points, fmt=a.format, lat=a.lat, lon=a.lon,
+                      time=None if a.no_time else a.time, weight=a.weight,
+                      detect_time=not a.no_time, header_row=False if a.no_header else None,
+                      trajectory_column=a.trajectory_column, demand=a.demand, order=a.coords,
+                      sample_s=a.sample_s, charges=a.charges, charges_lat=a.charges_lat,
+                      charges_lon=a.charges_lon, charges_id=a.charges_id, seed=a.seed, spec=spec)
     _report(res)
     save_scenario(res.scenario, a.out)
     print(f"wrote {a.out}")

@@ -1,4 +1,4 @@
-"""The world: the only ground truth (SPEC §1-2).
+"""The world: the only ground truth (docs/spec.md §1-2).
 
 Movement, energy, task execution, FCFS charging, online windows, busy agents
 across epochs, aborts at downtime and the LimitTime cut-off are resolved here
@@ -86,6 +86,8 @@ class WorldCounters:
     aborted_charges: int = 0
     invalid_commits: int = 0
     completion_times: list[float] = field(default_factory=list)
+    #: (time, task id) of every completion, in order: which task was done when (replays)
+    completions: list[tuple[float, int]] = field(default_factory=list)
 
 
 class World:
@@ -217,6 +219,7 @@ class World:
         self.counters.tasks_done += 1
         self.counters.weight_done += float(self.tweight[k])
         self.counters.completion_times.append(t)
+        self.counters.completions.append((t, int(self.task_ids[k])))
         self.energy[u] = max(0.0, self.energy[u] - float(self.tcost[k]))
         for a in (u, w):
             self._release(a)
@@ -368,7 +371,7 @@ class World:
     def views(self, epoch: int, indices: Sequence[int], *, sense_all: bool = False) -> list[EpochView]:
         """The view of each agent in ``indices`` at the current time (vectorized sensing).
 
-        ``sense_all`` is for reference methods with global knowledge (SPEC §3): every
+        ``sense_all`` is for reference methods with global knowledge (docs/spec.md §3): every
         point is sensed whatever the radius.
         """
         if not indices:
