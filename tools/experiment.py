@@ -19,8 +19,8 @@ from tools.compare import Cell, GridOutcome, run_grid
 DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
 
 #: the comparison rows, in the order the plots list them (those registered are used)
-COMPARISON: tuple[str, ...] = ("greedy", "kwta", "hoas-raln", "hoas-paln", "hoas-mgm", "cbba",
-                               "grape", "oracle")
+COMPARISON: tuple[str, ...] = ("greedy-paper", "kwta-paper", "greedy", "kwta", "hoas-raln",
+                               "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle")
 QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
 
 

@@ -13,9 +13,11 @@ from swarm.algorithms import (
     cbba,  # noqa: F401
     grape,  # noqa: F401
     greedy,  # noqa: F401
+    greedy_paper,  # noqa: F401
     hoas,  # noqa: F401
     hoas_mgm,  # noqa: F401
     kwta,  # noqa: F401
+    kwta_paper,  # noqa: F401
     oracle,  # noqa: F401
     reference,  # noqa: F401
 )
