@@ -1,0 +1,396 @@
+"""A sound upper bound on the tasks any schedule of the world can complete.
+
+This is an analysis tool on the world side (global knowledge of the whole
+scenario, every agent's window, every point), not an algorithm. It relaxes the
+whole-horizon scheduling problem of :class:`swarm.world.World` to a mixed-integer
+program whose optimum every feasible run satisfies; the argument, constraint by
+constraint, is in docs/bounds.md. In short:
+
+* a task counts only if one UAV ``u`` and one worker ``w`` are both at it and it
+  finishes (``cost / speed_u`` minutes after the later arrival) by both
+  downtimes and LimitTime; the earliest arrival of an agent is its first epoch
+  start while online plus the straight-line trip from its start position; ``u``
+  needs ``cost`` km left on arrival, and its energy there is at most what it had
+  at its last charge point or start minus the straight distance since;
+* each task is done at most once (``task_once``);
+* a worker's tasks and the trips between them fit in its window
+  (``worker_time``), the trip into a task being at least the distance from the
+  nearest other place it could come from (its start or another task it could
+  do);
+* a UAV's tasks, trips and charging time fit in its window (``uav_time``);
+* a UAV's energy spent on trips and tasks is at most its initial energy plus
+  what vehicles charged into it (``uav_energy``);
+* what vehicles charge is at most their rate times the time they can be at a
+  charge point (``vehicle_energy``), and per UAV at most what the vehicles whose
+  windows overlap its own can deliver (variable bounds).
+
+The program is solved with HiGHS (:func:`scipy.optimize.milp`) with the task
+assignment integral; if that does not finish in its time limit, the LP
+relaxation (or the solver's dual bound) is used, which is still a bound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+from scipy.optimize import Bounds, LinearConstraint, milp
+
+from swarm.agent.views import Kind
+from swarm.world import WorldSetup
+
+#: slack in every feasibility test and on every right-hand side, in the direction
+#: that admits more schedules (the world compares times and energies with 1e-9)
+TOL = 1e-6
+#: route arcs kept explicitly per task: from its nearest possible predecessors; the
+#: others share one arc (see docs/bounds.md)
+NEAREST = 4
+
+
+def epoch_times(interval: float, limit_time: float) -> list[float]:
+    """The decision times of a run (the same rule as ``RunConfig.epoch_times``)."""
+    n = math.ceil(limit_time / interval - 1e-9)
+    return [k * interval for k in range(n) if k * interval < limit_time]
+
+
+def first_decision(uptime: float, downtime: float, times: list[float]) -> float:
+    """The first epoch start at which an agent with this window is online (inf: never).
+
+    Before it an agent has no target: it stays where it starts.
+    """
+    for t in times:
+        if uptime <= t + TOL and t < downtime + TOL:
+            return t
+    return math.inf
+
+
+@dataclass
+class Bound:
+    """The bound and the pieces it is made of."""
+
+    n_tasks: int
+    total_weight: float
+    upper_bound_tasks: float  # tasks (an integer unless only the LP could be solved)
+    upper_bound: float  # fraction of tasks
+    upper_bound_weighted: float  # fraction of the total weight
+    reachable_tasks: int  # tasks with at least one feasible (UAV, worker) pair
+    lp_value: float  # LP relaxation, tasks
+    milp_value: float | None  # integral optimum of the relaxation, tasks (None: not solved)
+    milp_status: str
+    triples: int
+    binding: dict[str, int] = field(default_factory=dict)  # tight rows at the LP optimum
+    limit_time: float = 0.0
+    interval: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary."""
+        return {
+            "upper_bound": self.upper_bound, "upper_bound_weighted": self.upper_bound_weighted,
+            "upper_bound_tasks": self.upper_bound_tasks, "n_tasks": self.n_tasks,
+            "total_weight": self.total_weight, "reachable_tasks": self.reachable_tasks,
+            "lp_value": self.lp_value, "milp_value": self.milp_value,
+            "milp_status": self.milp_status, "triples": self.triples,
+            "binding": self.binding, "limit_time": self.limit_time, "interval": self.interval,
+        }
+
+
+@dataclass
+class _Model:
+    c: NDArray[np.float64]  # objective (to maximize)
+    a: sparse.csr_matrix
+    lb: NDArray[np.float64]  # row bounds
+    ub: NDArray[np.float64]
+    rows: list[str]  # constraint family of every row
+    lo: NDArray[np.float64]
+    hi: NDArray[np.float64]
+    integral: NDArray[np.int64]
+    n_triples: int
+    reachable: int
+
+
+def _build(setup: WorldSetup, limit_time: float, interval: float,
+           weights: NDArray[np.float64], routes: bool = False) -> _Model:
+    times = epoch_times(interval, limit_time)
+    ag = sorted(setup.agents, key=lambda a: a.id)
+    first = np.array([first_decision(a.uptime, a.downtime, times) for a in ag])
+    end = np.array([min(a.downtime, limit_time) for a in ag])
+    active = np.isfinite(first) & (end > first)
+    uavs = [i for i, a in enumerate(ag) if a.kind == Kind.UAV and active[i] and a.speed > 0]
+    workers = [i for i, a in enumerate(ag) if a.kind == Kind.WORKER and active[i] and a.speed > 0]
+    vehicles = [i for i, a in enumerate(ag) if a.kind == Kind.VEHICLE and active[i]
+                and a.speed > 0 and a.charge_rate > 0]
+    tx = np.array([t.x for t in setup.tasks])
+    ty = np.array([t.y for t in setup.tasks])
+    cost = np.array([t.cost for t in setup.tasks])
+    cx = np.array([c.x for c in setup.charges])
+    cy = np.array([c.y for c in setup.charges])
+    nt, nu, nw = len(tx), len(uavs), len(workers)
+    can_charge = bool(len(cx)) and bool(vehicles)
+
+    def pos(idx: list[int]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return np.array([ag[i].x for i in idx]), np.array([ag[i].y for i in idx])
+
+    ux, uy = pos(uavs)
+    wx, wy = pos(workers)
+    us = np.array([ag[i].speed for i in uavs])
+    ws = np.array([ag[i].speed for i in workers])
+    upow = np.array([ag[i].power for i in uavs])
+    ufull = np.array([ag[i].full_power for i in uavs])
+    du = np.hypot(ux[:, None] - tx[None, :], uy[:, None] - ty[None, :])  # (nu, nt)
+    dw = np.hypot(wx[:, None] - tx[None, :], wy[:, None] - ty[None, :])  # (nw, nt)
+    dct = (np.hypot(cx[:, None] - tx[None, :], cy[:, None] - ty[None, :]).min(axis=0)
+           if len(cx) else np.full(nt, np.inf))  # nearest charge point of each task
+    arr_u = first[uavs][:, None] + du / us[:, None]
+    arr_w = first[workers][:, None] + dw / ws[:, None]
+    dur = cost[None, :] / us[:, None]  # (nu, nt): a task lasts cost / speed of its UAV
+    # energy on arrival is at most what it had at its start or at a charge point, minus
+    # the straight distance since
+    e_arr = upow[:, None] - du
+    if can_charge:
+        e_arr = np.maximum(e_arr, ufull[:, None] - dct[None, :])
+    uav_ok = e_arr + TOL >= cost[None, :]  # (nu, nt)
+    # (u, w, j): the later arrival plus the duration ends by both windows' ends
+    start = np.maximum(arr_u[:, None, :], arr_w[None, :, :])  # (nu, nw, nt)
+    fin = start + dur[:, None, :]
+    ok = (fin <= np.minimum(end[uavs][:, None, None], end[workers][None, :, None]) + TOL)
+    ok &= uav_ok[:, None, :]
+    iu, iw, ij = np.nonzero(ok)
+    ntr = len(iu)
+    reachable = len(np.unique(ij))
+
+    dtt = np.hypot(tx[:, None] - tx[None, :], ty[:, None] - ty[None, :]) if nt else np.zeros((0, 0))
+    u_end, w_end = end[uavs], end[workers]
+    pair_end = np.minimum(u_end[:, None], w_end[None, :])  # (nu, nw)
+
+    # columns: p (one per triple), then route arcs and charged energies, allocated below
+    ncol = ntr
+    lb: list[float] = []
+    ub: list[float] = []
+    rows: list[str] = []
+    ri: list[NDArray[np.int64]] = []
+    ci: list[NDArray[np.int64]] = []
+    data: list[NDArray[np.float64]] = []
+
+    def cols(n: int) -> NDArray[np.int64]:
+        nonlocal ncol
+        ncol += n
+        return np.arange(ncol - n, ncol, dtype=np.int64)
+
+    def row(family: str, col: NDArray[np.int64], val: NDArray[np.float64], lo: float,
+            hi: float) -> None:
+        ri.append(np.full(len(col), len(ub), dtype=np.int64))
+        ci.append(np.asarray(col, dtype=np.int64))
+        data.append(np.asarray(val, dtype=float))
+        lb.append(lo)
+        ub.append(hi)
+        rows.append(family)
+
+    tri = np.arange(ntr, dtype=np.int64)
+    for j in np.unique(ij):
+        row("task_once", tri[ij == j], np.ones(int((ij == j).sum())), -np.inf, 1.0)
+
+    def arcs(family: str, t_of: NDArray[np.int64], d0: NDArray[np.float64], speed: float,
+               ef: NDArray[np.float64], ls: NDArray[np.float64],
+               via: NDArray[np.float64] | None) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Arcs of one agent's route (start or a task -> a task; a UAV also charge -> task).
+
+        Every task the agent completes has one predecessor: its start, the task it
+        completed last, or (a UAV) a charge point visited since; each task and the
+        start precede at most one task. Returns the arc columns and their lengths, km.
+        """
+        f = np.unique(ij[t_of])
+        a_cols: list[NDArray[np.int64]] = []
+        a_len: list[NDArray[np.float64]] = []
+        in_c: dict[int, list[NDArray[np.int64]]] = {int(j): [] for j in f}
+        out_c: dict[int, list[NDArray[np.int64]]] = {int(j): [] for j in f}
+        s_cols = cols(len(f))
+        a_cols.append(s_cols)
+        a_len.append(d0[f])
+        for k, cc in zip(f, s_cols, strict=True):
+            in_c[int(k)].append(np.array([cc]))
+        if via is not None:
+            v_cols = cols(len(f))
+            a_cols.append(v_cols)
+            a_len.append(via[f])
+            for k, cc in zip(f, v_cols, strict=True):
+                in_c[int(k)].append(np.array([cc]))
+        # k -> j only if j can still start after k's earliest finish and the trip
+        feas = (f[:, None] != f[None, :]) & (
+            ef[f][:, None] + dtt[np.ix_(f, f)] / speed <= ls[f][None, :] + TOL)  # (k, j)
+        for jj, j in enumerate(f):
+            preds = f[feas[:, jj]]
+            if not len(preds):
+                continue
+            order = np.argsort(dtt[preds, j], kind="stable")
+            near, far = preds[order[:NEAREST]], preds[order[NEAREST:]]
+            cc = cols(len(near))
+            a_cols.append(cc)
+            a_len.append(dtt[near, j])
+            in_c[int(j)].append(cc)
+            for k, c1 in zip(near, cc, strict=True):
+                out_c[int(k)].append(np.array([c1]))
+            if len(far):
+                # every farther predecessor, merged into one arc without its out-degree
+                # limit: a relaxation of their separate arcs
+                c1 = cols(1)
+                a_cols.append(c1)
+                a_len.append(np.array([dtt[far[0], j]]))
+                in_c[int(j)].append(c1)
+        row(f"{family}_start", s_cols, np.ones(len(s_cols)), -np.inf, 1.0)
+        for k in f:
+            mine = t_of[ij[t_of] == k]
+            inn = np.concatenate(in_c[int(k)])
+            row(f"{family}_in", np.concatenate([inn, mine]),
+                np.concatenate([np.ones(len(inn)), -np.ones(len(mine))]), 0.0, 0.0)
+            if out_c[int(k)]:
+                out = np.concatenate(out_c[int(k)])
+                row(f"{family}_out", np.concatenate([out, mine]),
+                    np.concatenate([np.ones(len(out)), -np.ones(len(mine))]), -np.inf, 0.0)
+        return np.concatenate(a_cols), np.concatenate(a_len)
+
+    def trip(d0: NDArray[np.float64], can: NDArray[np.bool_],
+             extra: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """Per (agent, task): the shortest trip into the task from anywhere the agent could
+        come from (its start, another task it could do, a UAV also a charge point), km."""
+        dmask = dtt.copy()
+        np.fill_diagonal(dmask, np.inf)
+        out = d0.copy()
+        for a in range(d0.shape[0]):
+            if can[a].any():
+                out[a] = np.minimum(out[a], dmask[can[a]].min(axis=0))
+            if extra is not None:
+                out[a] = np.minimum(out[a], extra)
+        return out
+
+    trip_u = trip(du, ok.any(axis=1), dct if can_charge else None)  # (nu, nt) km
+    trip_w = trip(dw, ok.any(axis=0), None)  # (nw, nt) km
+    fin_ok = np.where(ok, fin, np.inf)
+    ls_all = np.where(ok, pair_end[:, :, None] - dur[:, None, :], -np.inf)
+    for a in range(nw):
+        t_of = tri[iw == a]
+        if not len(t_of):
+            continue
+        if routes:
+            ac, al = arcs("worker", t_of, dw[a], float(ws[a]), fin_ok[:, a, :].min(axis=0),
+                          ls_all[:, a, :].max(axis=0), None)
+        else:  # each task's trip in its own coefficient
+            ac, al = np.zeros(0, dtype=np.int64), np.zeros(0)
+        row("worker_time", np.concatenate([t_of, ac]),
+            np.concatenate([dur[iu[t_of], ij[t_of]]
+                            + (0.0 if routes else trip_w[a, ij[t_of]] / ws[a]), al / ws[a]]),
+            -np.inf,
+            float(w_end[a] - first[workers[a]]) + TOL)
+
+    rmax = max((ag[v].charge_rate for v in vehicles), default=0.0)
+    q_cols = cols(nu) if can_charge else np.zeros(0, dtype=np.int64)
+    qhi = np.zeros(nu)
+    if can_charge:
+        vx, vy = pos(vehicles)
+        dvc = np.hypot(vx[:, None] - cx[None, :], vy[:, None] - cy[None, :])  # (nv, nc)
+        duc = np.hypot(ux[:, None] - cx[None, :], uy[:, None] - cy[None, :])  # (nu, nc)
+        v_at = first[vehicles][:, None] + dvc / np.array([ag[v].speed for v in vehicles])[:, None]
+        u_at = first[uavs][:, None] + duc / us[:, None]
+        rates = np.array([ag[v].charge_rate for v in vehicles])
+        v_on = np.maximum(0.0, end[vehicles] - v_at.min(axis=1))
+        row("vehicle_energy", q_cols, np.ones(nu), -np.inf, float(rates @ v_on) + TOL)
+        for a in range(nu):
+            # a session of u with v starts once both are at the same charge point
+            start_uv = np.maximum(u_at[a][None, :], v_at).min(axis=1)  # (nv,)
+            overlap = np.maximum(0.0, np.minimum(u_end[a], end[vehicles]) - start_uv)
+            qhi[a] = float(rates @ overlap) + TOL
+    for a in range(nu):
+        t_of = tri[iu == a]
+        q = q_cols[a:a + 1] if can_charge else np.zeros(0, dtype=np.int64)
+        if len(t_of) and routes:
+            ac, al = arcs("uav", t_of, du[a], float(us[a]), fin_ok[a].min(axis=0),
+                          ls_all[a].max(axis=0), dct if can_charge else None)
+        else:
+            ac, al = np.zeros(0, dtype=np.int64), np.zeros(0)
+        own = np.zeros(len(t_of)) if routes else trip_u[a, ij[t_of]]
+        row("uav_time", np.concatenate([t_of, ac, q]),
+            np.concatenate([dur[a, ij[t_of]] + own / us[a], al / us[a],
+                            np.full(len(q), 1.0 / max(rmax, 1e-12))]),
+            -np.inf, float(u_end[a] - first[uavs[a]]) + TOL)
+        row("uav_energy", np.concatenate([t_of, ac, q]),
+            np.concatenate([cost[ij[t_of]] + own, al, -np.ones(len(q))]), -np.inf,
+            float(upow[a]) + TOL * (1 + nt))
+    c = np.zeros(ncol)
+    c[:ntr] = weights[ij]
+    a_mat = sparse.csr_matrix((np.concatenate(data), (np.concatenate(ri), np.concatenate(ci))),
+                              shape=(len(ub), ncol))
+    lo = np.zeros(ncol)
+    hi = np.full(ncol, np.inf)
+    hi[:ntr] = 1.0
+    if can_charge:
+        hi[q_cols] = qhi
+    integral = np.zeros(ncol, dtype=np.int64)
+    integral[:ntr] = 1
+    return _Model(c, a_mat, np.asarray(lb, dtype=float), np.asarray(ub, dtype=float), rows, lo,
+                  hi, integral, ntr, reachable)
+
+
+def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, dict[str, int]]:
+    """(LP value, MILP bound or None, status, tight rows per family at the LP optimum)."""
+    if m.n_triples == 0:
+        return 0.0, 0.0, "no feasible triple", {}
+    cons = LinearConstraint(m.a, m.lb, m.ub)
+    bounds = Bounds(m.lo, m.hi)
+    lp = milp(-m.c, constraints=cons, bounds=bounds, integrality=np.zeros_like(m.integral),
+              options={"time_limit": time_limit_s, "disp": False})
+    if lp.status != 0 or lp.x is None:
+        raise RuntimeError(f"bound LP failed: {lp.message}")
+    lp_val = float(-lp.fun)
+    ax = m.a @ lp.x
+    binding: dict[str, int] = {}
+    for fam, v, lo, hi in zip(m.rows, ax, m.lb, m.ub, strict=True):
+        if fam.endswith("_in"):
+            continue  # equalities: always tight
+        if hi - v <= 1e-7 or v - lo <= 1e-7:
+            binding[fam] = binding.get(fam, 0) + 1
+    res = milp(-m.c, constraints=cons, bounds=bounds, integrality=m.integral,
+               options={"time_limit": time_limit_s, "mip_rel_gap": 1e-9, "disp": False})
+    if res.status == 0 and res.fun is not None:
+        return lp_val, float(-res.fun), "optimal", binding
+    dual = getattr(res, "mip_dual_bound", None)
+    if dual is not None and math.isfinite(dual):
+        return lp_val, min(lp_val, float(-dual)), "time limit: dual bound", binding
+    return lp_val, None, f"not solved ({res.message}); LP used", binding
+
+
+def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
+                time_limit_s: float = 20.0, routes: bool = False) -> Bound:
+    """The bound on completion (and weighted completion) of every run of ``setup``.
+
+    Valid for every schedule of commits at the epoch starts ``k * interval`` and
+    every sensing radius (the world accepts any point; the radius only limits what
+    an algorithm sees). ``routes`` replaces each agent's per-task trip lower bound
+    by route arcs (each task and the start precede at most one task): never looser,
+    much larger, rarely tighter in practice (docs/bounds.md).
+    """
+    if not (interval > 0 and math.isfinite(interval)):
+        raise ValueError(f"interval must be a positive number of minutes, got {interval}")
+    if not (limit_time > 0 and math.isfinite(limit_time)):
+        raise ValueError(f"limit_time must be a positive number of minutes, got {limit_time}")
+    nt = len(setup.tasks)
+    w = np.array([t.weight for t in setup.tasks], dtype=float)
+    total_w = float(w.sum())
+    if nt == 0:
+        return Bound(0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, "no tasks", 0, {}, limit_time, interval)
+    m = _build(setup, limit_time, interval, np.ones(nt), routes)
+    lp_val, milp_val, status, binding = _solve(m, time_limit_s)
+    # the count is an integer: any bound on it can be rounded down
+    best = min(lp_val, milp_val if milp_val is not None else math.inf, float(m.reachable))
+    tasks_ub = float(math.floor(best + 1e-6))
+    if np.allclose(w, w[0]):
+        weighted = tasks_ub / nt
+    else:
+        mw = _build(setup, limit_time, interval, w, routes)
+        lw, mwv, _, _ = _solve(mw, time_limit_s)
+        weighted = min(lw, mwv if mwv is not None else lw) / total_w
+    return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt), min(1.0, weighted + 1e-12),
+                 m.reachable, lp_val, milp_val, status, m.n_triples, binding, limit_time,
+                 interval)

@@ -1,0 +1,130 @@
+"""The bound is a theorem and the exact search is the world's optimum, on small instances.
+
+On seeded small random instances: every registered method's completion <= the
+exact optimum (every schedule replayed in the real world) <= the LP bound, in
+both of its forms; the optimum's schedule replays to the same count in a fresh
+world. The full count over 200+ instances is printed by ``bench/bounds_check.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from swarm.agent.actions import Action
+from swarm.agent.views import Kind
+from swarm.algorithms import get_algorithm, registered
+from swarm.bounds import epoch_times, first_decision, upper_bound
+from swarm.exact import clone, exact_optimum, random_small_setup, replay, state_key
+from swarm.radio import RadioConfig
+from swarm.runtime.memory import MemoryRuntime
+from swarm.simulation import RunConfig, simulate
+from swarm.world import AgentSpec, PointSpec, World, WorldSetup
+from tools.runner import RunSpec, resolve_params
+
+SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
+          dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=2)]
+LIMIT, INTERVAL = 40.0, 10.0
+
+
+def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
+    """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
+    algo = get_algorithm(name)
+    params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
+    runtime = MemoryRuntime(algo, params, 0, [a.id for a in setup.agents], RadioConfig(),
+                            cell_km=max(a.radius for a in setup.agents))
+    try:
+        world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
+    finally:
+        runtime.close()
+    return world.counters.tasks_done
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_methods_le_exact_le_bound(seed: int) -> None:
+    setup = random_small_setup(seed, limit_time=LIMIT, **SHAPES[seed % len(SHAPES)])
+    ex = exact_optimum(setup, limit_time=LIMIT, interval=INTERVAL)
+    # the optimum's schedule, replayed in a fresh world, completes what the search says
+    assert replay(setup, ex.schedule, limit_time=LIMIT, interval=INTERVAL).counters.tasks_done \
+        == ex.tasks
+    for routes in (False, True):
+        b = upper_bound(setup, limit_time=LIMIT, interval=INTERVAL, routes=routes)
+        assert b.upper_bound_tasks >= ex.tasks, (routes, b.as_dict())
+        assert b.upper_bound_weighted * b.total_weight >= ex.weight - 1e-9
+    for name in registered():
+        assert method_tasks(setup, name, LIMIT, INTERVAL) <= ex.tasks, name
+
+
+def _setup(agents: list[AgentSpec], tasks: list[PointSpec],
+           charges: list[PointSpec] | None = None) -> WorldSetup:
+    return WorldSetup(10.0, 10.0, tuple(agents), tuple(tasks), tuple(charges or []))
+
+
+def _uav(i: int, x: float, up: float = 0.0, down: float = 100.0, power: float = 20.0) -> AgentSpec:
+    return AgentSpec(i, Kind.UAV, x, 0.0, 1.0, 20.0, up, down, full_power=20.0, power=power)
+
+
+def _worker(i: int, x: float, up: float = 0.0, down: float = 100.0) -> AgentSpec:
+    return AgentSpec(i, Kind.WORKER, x, 0.0, 0.5, 20.0, up, down)
+
+
+def test_bound_is_tight_where_the_world_allows_exactly_one_task() -> None:
+    # task 0 is reachable by both in time; task 1 is 10 km from the worker (20 min at
+    # 0.5 km/min) and the worker goes offline at 15
+    s = _setup([_uav(0, 0.0), _worker(1, 0.0, down=15.0)],
+               [PointSpec(0, 1.0, 0.0, cost=2.0), PointSpec(1, 10.0, 0.0, cost=2.0)])
+    b = upper_bound(s, limit_time=40.0, interval=10.0)
+    assert b.reachable_tasks == 1 and b.upper_bound_tasks == 1
+    assert exact_optimum(s, limit_time=40.0, interval=10.0).tasks == 1
+
+
+def test_bound_counts_the_first_decision_not_the_uptime() -> None:
+    # online at 1, first decision at 10: the task (1 km away, 3 min) can end at 13 at
+    # the earliest, after the UAV's downtime 12
+    s = _setup([_uav(0, 0.0, up=1.0, down=12.0), _worker(1, 1.0)],
+               [PointSpec(0, 1.0, 0.0, cost=3.0)])
+    assert first_decision(1.0, 12.0, epoch_times(10.0, 60.0)) == 10.0
+    assert upper_bound(s, limit_time=60.0, interval=10.0).upper_bound_tasks == 0
+    assert exact_optimum(s, limit_time=60.0, interval=10.0).tasks == 0
+    # with decisions every minute it is possible, and the bound says so
+    assert upper_bound(s, limit_time=60.0, interval=1.0).upper_bound_tasks == 1
+
+
+def test_bound_uses_uav_energy_and_charging() -> None:
+    # 4 tasks of cost 4 next to each other, a UAV with 9 km: 2 tasks without a vehicle
+    tasks = [PointSpec(k, 1.0 + 0.01 * k, 0.0, cost=4.0) for k in range(4)]
+    base = [_uav(0, 1.0, power=9.0), _worker(1, 1.0)]
+    b = upper_bound(_setup(base, tasks), limit_time=100.0, interval=5.0)
+    assert b.upper_bound_tasks == 2 and b.binding.get("uav_energy") == 1
+    # a vehicle at a charge point next door can refill it: the energy row no longer binds
+    van = AgentSpec(2, Kind.VEHICLE, 1.0, 1.0, 0.5, 20.0, 0.0, 100.0, charge_rate=10.0)
+    b2 = upper_bound(_setup([*base, van], tasks, [PointSpec(0, 1.0, 0.5)]), limit_time=100.0,
+                     interval=5.0)
+    assert b2.upper_bound_tasks == 4
+
+
+def test_weighted_bound_and_bad_settings() -> None:
+    s = _setup([_uav(0, 0.0), _worker(1, 0.0, down=15.0)],
+               [PointSpec(0, 1.0, 0.0, cost=2.0, weight=3.0), PointSpec(1, 10.0, 0.0, cost=2.0)])
+    b = upper_bound(s, limit_time=60.0, interval=5.0)
+    assert math.isclose(b.upper_bound_weighted, 0.75, rel_tol=1e-6)
+    assert b.upper_bound == 0.5
+    with pytest.raises(ValueError, match="interval"):
+        upper_bound(s, limit_time=60.0, interval=0.0)
+    with pytest.raises(ValueError, match="limit_time"):
+        upper_bound(s, limit_time=-1.0, interval=5.0)
+
+
+def test_clone_is_independent_and_keyed_by_state() -> None:
+    s = random_small_setup(3, uavs=1, workers=1, vehicles=1, tasks=2)
+    w = World(s, limit_time=30.0)
+    w.advance(10.0)
+    c = clone(w)
+    assert state_key(c) == state_key(w)
+    c.apply({a.id: Action.charge(0) if a.kind == Kind.VEHICLE else Action.task(0)
+             for a in s.agents})
+    c.advance(20.0)
+    assert state_key(c) != state_key(w)
+    assert w.now == 10.0 and w.counters.tasks_done == 0
+
