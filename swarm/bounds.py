@@ -351,6 +351,9 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
             continue  # equalities: always tight
         if hi - v <= 1e-7 or v - lo <= 1e-7:
             binding[fam] = binding.get(fam, 0) + 1
+    p = lp.x[m.integral == 1]
+    if np.all(np.minimum(p, 1.0 - p) <= 1e-9):
+        return lp_val, lp_val, "optimal (LP integral)", binding
     res = milp(-m.c, constraints=cons, bounds=bounds, integrality=m.integral,
                options={"time_limit": time_limit_s, "mip_rel_gap": 1e-9, "disp": False})
     if res.status == 0 and res.fun is not None:

@@ -8,7 +8,9 @@ world. The full count over 200+ instances is printed by ``bench/bounds_check.py`
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -21,6 +23,8 @@ from swarm.radio import RadioConfig
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
+from tools.cli import main
+from tools.compare import read_csv
 from tools.runner import RunSpec, resolve_params
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
@@ -128,3 +132,29 @@ def test_clone_is_independent_and_keyed_by_state() -> None:
     assert state_key(c) != state_key(w)
     assert w.now == 10.0 and w.counters.tasks_done == 0
 
+
+
+def test_compare_writes_the_bound_column_and_the_report_the_ratio(tmp_path: Path) -> None:
+    assert main(["compare", "--algos", "greedy,oracle", "--scenarios", "random_10", "--seeds",
+                 "0", "--limit-time", "20", "--jobs", "1", "--quiet", "--out",
+                 str(tmp_path)]) == 0
+    rows = read_csv(tmp_path / "runs.csv")
+    assert len(rows) == 2 and all(0 <= float(r["completion_rate"]) <= float(r["upper_bound"])
+                                  for r in rows)
+    assert len(json.loads((tmp_path / "bounds.json").read_text())) == 1  # once per setting
+    assert "upper_bound_mean" in read_csv(tmp_path / "summary.csv")[0]
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r.md")]) == 0
+    md = (tmp_path / "r.md").read_text()
+    assert "ratio to bound" in md and "myopic centralized planner" in md and "gap" in md
+
+
+def test_bound_command_prints_json_and_rejects_bad_input(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bound", "random_10", "--limit-time", "20"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert 0 <= doc["upper_bound"] <= 1 and doc["n_tasks"] > 0 and "binding" in doc
+    assert main(["bound", "no-such.json"]) == 2
+    assert main(["bound", "random_10", "--interval", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "no such scenario file" in err and "interval must be" in err
+    assert "Traceback" not in err

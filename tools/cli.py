@@ -7,9 +7,9 @@ import sys
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
-from tools import cmd_compare, cmd_run, cmd_scenario
+from tools import cmd_bound, cmd_compare, cmd_run, cmd_scenario
 
-COMMANDS = (cmd_run, cmd_scenario, cmd_compare)
+COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound)
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -34,10 +34,11 @@ RUN_COLUMNS = (
     "agent_wall_s_mean", "agent_wall_s_p99", "rounds_mean", "frames_sent", "frames_delivered",
     "frames_dropped", "bytes", "mean_moving_distance_km", "stranded_uavs", "charging_events",
     "coupling_strength", "phase_timeouts", "agent_errors", "schedule_digest", "wall_total_s",
+    "upper_bound",
 )
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "rounds_mean", "frames_sent", "mean_moving_distance_km",
-                   "coupling_strength", "charging_events")
+                   "coupling_strength", "charging_events", "upper_bound")
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,12 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     order = {(c.algorithm, c.scenario, c.setting, c.seed): k for k, c in enumerate(cells)}
     outcome.rows.sort(key=lambda r: order.get(
         (r["algorithm"], r["scenario"], r["setting"], r["seed"]), len(order)))
+    # the sound bound of each run's setting (docs/bounds.md), solved once and cached
+    from tools.cmd_bound import attach_bounds
+
+    attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
+                                              r["seed"])]].spec(transport)
+                                 for r in outcome.rows], out)
     write_csv(out / "runs.csv", RUN_COLUMNS, outcome.rows)
     summary = summarize(outcome.rows)
     write_csv(out / "summary.csv", tuple(summary[0]) if summary else ("algorithm",), summary)
@@ -187,6 +194,9 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"algorithm": k[0], "scenario": k[1], "setting": k[2],
                                "runs": len(g)}
         for m in SUMMARY_METRICS:
+            if any(x.get(m) is None for x in g):  # e.g. a setting without its bound
+                row[f"{m}_mean"] = row[f"{m}_ci95"] = None
+                continue
             mean, half = ci95([float(x[m]) for x in g])
             row[f"{m}_mean"], row[f"{m}_ci95"] = mean, half
         out.append(row)

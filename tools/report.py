@@ -1,7 +1,10 @@
 """Markdown tables from a compare directory (``runs.csv``), for docs/results.md.
 
-Each algorithm's completion is also given as a ratio to the oracle's on the same
-scenario and seed (mean of per-seed ratios), when the oracle is in the grid.
+Each algorithm's completion is also given as a ratio to the sound upper bound of
+its run's setting (``upper_bound`` column, docs/bounds.md; mean of per-seed
+ratios), and each table ends with the gap between the best row and the bound.
+``oracle`` is the myopic centralized planner (global knowledge, per epoch): a
+row like the others, not a ceiling.
 """
 
 from __future__ import annotations
@@ -23,6 +26,14 @@ COLUMNS = (
     ("charging_events", "charges", 1.0, "{:.1f}"),
 )
 
+#: what a row name means where it is not obvious
+DESCRIPTIONS = {"oracle": "myopic centralized planner (global knowledge, per epoch)"}
+
+
+def _bound(r: dict[str, str]) -> float | None:
+    v = r.get("upper_bound", "")
+    return float(v) if v not in ("", None) else None
+
 
 def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
     rows = read_csv(run_dir / "runs.csv")
@@ -31,9 +42,10 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
     by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
         by[(r["scenario"], r["setting"], r["algorithm"])].append(r)
-    oracle = {(r["scenario"], r["setting"], r["seed"]): float(r["completion_rate"])
-              for r in rows if r["algorithm"] == "oracle"}
-    out = [f"Produced by `{command}` (then `swarm report {run_dir}`).", ""]
+    out = [f"Produced by `{command}` (then `swarm report {run_dir}`). "
+           "\"bound\" is the sound upper bound of `swarm bound` (docs/bounds.md) for each "
+           "run's scenario and setting; \"ratio to bound\" the mean of per-seed "
+           "completion / bound.", ""]
     scenarios = sorted({(k[0], k[1]) for k in by})
     for scen, setting in scenarios:
         algos = sorted({k[2] for k in by if k[:2] == (scen, setting)},
@@ -41,18 +53,31 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
         seeds = len(by[(scen, setting, algos[0])])
         out.append(f"### {scen} ({setting}, {seeds} seeds)")
         out.append("")
-        head = ["algorithm", *[c[1] for c in COLUMNS], "ratio to oracle"]
+        head = ["algorithm", *[c[1] for c in COLUMNS], "bound", "ratio to bound"]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
+        best: tuple[float, str] = (-1.0, "")
+        bounds: list[float] = []
         for a in algos:
             g = by[(scen, setting, a)]
-            cells = [a]
+            name = f"{a} ({DESCRIPTIONS[a]})" if a in DESCRIPTIONS else a
+            cells = [name]
             for key, _, scale, fmt in COLUMNS:
                 m, h = ci95([float(r[key]) * scale for r in g])
                 cells.append(fmt.format(m, h) if fmt.count("{") == 2 else fmt.format(m))
-            ratios = [float(r["completion_rate"]) / oracle[(scen, setting, r["seed"])]
-                      for r in g if oracle.get((scen, setting, r["seed"]))]
-            cells.append(f"{sum(ratios) / len(ratios):.2f}" if ratios and a != "oracle" else "-")
+            bs = [b for b in (_bound(r) for r in g) if b is not None]
+            ratios = [float(r["completion_rate"]) / b for r in g
+                      if (b := _bound(r)) is not None and b > 0]
+            cells.append(f"{100 * sum(bs) / len(bs):.1f} %" if bs else "-")
+            cells.append(f"{sum(ratios) / len(ratios):.3f}" if ratios else "-")
             out.append("| " + " | ".join(cells) + " |")
+            comp = sum(float(r["completion_rate"]) for r in g) / len(g)
+            best = max(best, (comp, a))
+            bounds = bounds or bs
+        if bounds:
+            bmean = sum(bounds) / len(bounds)
+            out.append("")
+            out.append(f"Best row: {best[1]}, {100 * best[0]:.1f} %; bound {100 * bmean:.1f} %; "
+                       f"gap {100 * (bmean - best[0]):.1f} points.")
         out.append("")
     return "\n".join(out)

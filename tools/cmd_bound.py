@@ -1,0 +1,102 @@
+"""`swarm bound`: the sound upper bound on completion of a scenario (docs/bounds.md).
+
+Also the cached bound of a grid's settings, for the ``upper_bound`` column of
+``swarm compare`` / ``swarm experiment``: one bound per (scenario, scenario seed,
+LimitTime, Interval, radius), kept in ``DIR/bounds.json`` so that a resumed grid
+does not solve them again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from scenarios.convert import world_setup
+from swarm.atomic import atomic_write_text
+from swarm.bounds import upper_bound
+from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario
+
+#: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)
+#: is used, which is still a bound
+GRID_TIME_LIMIT_S = 5.0
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    b = sub.add_parser("bound", help="sound upper bound on completion (LP/MILP relaxation)")
+    b.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                   help=f"scenario file, generator or builder name (default {DEFAULT_SCENARIO})")
+    b.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    b.add_argument("--scenario-seed", type=int, default=None,
+                   help="instance of a generated scenario (default: --seed)")
+    b.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
+    b.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
+    b.add_argument("--radius", type=float, default=None,
+                   help="every agent's radius, km (the bound holds for every radius)")
+    b.add_argument("--routes", action="store_true",
+                   help="route arcs instead of per-task trip bounds (larger, never looser)")
+    b.add_argument("--time-limit", type=float, default=20.0,
+                   help="seconds for the integral solve; past it the LP or dual bound is used")
+    b.set_defaults(func=_bound)
+
+
+def bound_of(scenario: str, scenario_seed: int, limit_time: float, interval: float,
+             radius: float | None, *, routes: bool = False,
+             time_limit_s: float = 20.0) -> dict[str, Any]:
+    """The bound document of one setting (what ``swarm bound`` prints)."""
+    if scenario_seed < 0:
+        raise ValueError(f"seed must be >= 0, got {scenario_seed}")
+    scen = resolve_scenario(scenario, scenario_seed)
+    if radius is not None:
+        scen = scen.with_radius(radius)
+    t0 = time.perf_counter()
+    b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
+                    time_limit_s=time_limit_s, routes=routes)
+    return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
+            "routes": routes, **b.as_dict(), "wall_s": time.perf_counter() - t0}
+
+
+def _bound(a: argparse.Namespace) -> int:
+    sseed = a.seed if a.scenario_seed is None else a.scenario_seed
+    doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
+                   time_limit_s=a.time_limit)
+    print(json.dumps(doc, indent=1))
+    return 0
+
+
+def _key(spec: RunSpec) -> str:
+    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
+    return json.dumps([spec.scenario, sseed, spec.limit_time, spec.interval, spec.radius])
+
+
+def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path) -> None:
+    """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
+
+    ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``;
+    a setting whose bound cannot be computed gets an empty cell and a warning.
+    """
+    cache_path = out / "bounds.json"
+    try:
+        cache: dict[str, Any] = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    except json.JSONDecodeError:
+        cache = {}
+    dirty = False
+    for row, spec in zip(rows, specs, strict=True):
+        k = _key(spec)
+        if k not in cache:
+            sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
+            try:
+                cache[k] = bound_of(spec.scenario, sseed, spec.limit_time, spec.interval,
+                                    spec.radius, time_limit_s=GRID_TIME_LIMIT_S)
+            except Exception as err:  # the grid's runs stay usable without their bound
+                print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
+                      file=sys.stderr)
+                cache[k] = {"upper_bound": None}
+            dirty = True
+        row["upper_bound"] = cache[k]["upper_bound"]
+    if dirty:
+        atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
