@@ -16,33 +16,17 @@ import pytest
 
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
-from swarm.algorithms import get_algorithm, registered
+from swarm.algorithms import registered
 from swarm.bounds import epoch_times, first_decision, upper_bound
 from swarm.exact import clone, exact_optimum, random_small_setup, replay, state_key
-from swarm.radio import RadioConfig
-from swarm.runtime.memory import MemoryRuntime
-from swarm.simulation import RunConfig, simulate
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from tools.cli import main
+from tools.cmd_bound import method_tasks
 from tools.compare import read_csv
-from tools.runner import RunSpec, resolve_params
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
           dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=2)]
 LIMIT, INTERVAL = 40.0, 10.0
-
-
-def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
-    """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
-    algo = get_algorithm(name)
-    params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
-    runtime = MemoryRuntime(algo, params, 0, [a.id for a in setup.agents], RadioConfig(),
-                            cell_km=max(a.radius for a in setup.agents))
-    try:
-        world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
-    finally:
-        runtime.close()
-    return world.counters.tasks_done
 
 
 @pytest.mark.parametrize("seed", range(8))

@@ -17,9 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.convert import world_setup
+from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.bounds import upper_bound
-from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario
+from swarm.radio import RadioConfig
+from swarm.runtime.memory import MemoryRuntime
+from swarm.simulation import RunConfig, simulate
+from swarm.world import WorldSetup
+from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_params, resolve_scenario
 
 #: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)
 #: is used, which is still a bound
@@ -100,3 +105,16 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
         row["upper_bound"] = cache[k]["upper_bound"]
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
+
+
+def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
+    """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
+    algo = get_algorithm(name)
+    params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
+    runtime = MemoryRuntime(algo, params, 0, [a.id for a in setup.agents], RadioConfig(),
+                            cell_km=max(a.radius for a in setup.agents))
+    try:
+        world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
+    finally:
+        runtime.close()
+    return world.counters.tasks_done

@@ -1,0 +1,91 @@
+"""Bound >= exact optimum >= every method, counted over many small random instances.
+
+For each seeded instance (:func:`swarm.exact.random_small_setup`, shapes cycling
+over a few agents and tasks): the exact optimum by exhaustive replay in the real
+world, the sound bound in both forms (per-task trips and route arcs), and every
+registered method's completion (memory runtime). Prints how often each
+inequality holds (it must be always), how often the bound is tight, and each
+method's mean ratio to the optimum.
+
+    python -m bench.bounds_check --instances 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+
+from swarm.algorithms import registered
+from swarm.bounds import upper_bound
+from swarm.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
+from tools.cmd_bound import method_tasks
+
+SHAPES = (
+    dict(uavs=1, workers=1, vehicles=0, tasks=2),
+    dict(uavs=1, workers=1, vehicles=1, tasks=2),
+    dict(uavs=2, workers=1, vehicles=0, tasks=2),
+    dict(uavs=1, workers=2, vehicles=0, tasks=2),
+    dict(uavs=1, workers=1, vehicles=0, tasks=3),
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--instances", type=int, default=200)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--limit-time", type=float, default=40.0)
+    ap.add_argument("--interval", type=float, default=10.0)
+    ap.add_argument("--max-states", type=int, default=100_000)
+    a = ap.parse_args()
+    names = sorted(registered())
+    n = too_large = 0
+    ok_bound = ok_routes = ok_replay = tight = tight_routes = 0
+    ok_method: dict[str, int] = defaultdict(int)
+    ratio: dict[str, list[float]] = defaultdict(list)
+    sum_opt = sum_b = sum_br = 0.0
+    t0 = time.perf_counter()
+    for seed in range(a.first_seed, a.first_seed + a.instances):
+        shape = SHAPES[seed % len(SHAPES)]
+        s = random_small_setup(seed, limit_time=a.limit_time, **shape)
+        try:
+            ex = exact_optimum(s, limit_time=a.limit_time, interval=a.interval,
+                               max_states=a.max_states)
+        except SearchTooLarge:
+            too_large += 1
+            continue
+        n += 1
+        w = replay(s, ex.schedule, limit_time=a.limit_time, interval=a.interval)
+        ok_replay += w.counters.tasks_done == ex.tasks
+        b = upper_bound(s, limit_time=a.limit_time, interval=a.interval).upper_bound_tasks
+        br = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
+                         routes=True).upper_bound_tasks
+        ok_bound += b >= ex.tasks
+        ok_routes += br >= ex.tasks
+        tight += b == ex.tasks
+        tight_routes += br == ex.tasks
+        sum_opt += ex.tasks
+        sum_b += b
+        sum_br += br
+        for name in names:
+            done = method_tasks(s, name, a.limit_time, a.interval)
+            ok_method[name] += done <= ex.tasks
+            if ex.tasks:
+                ratio[name].append(done / ex.tasks)
+    wall = time.perf_counter() - t0
+    print(f"instances: {n} solved exactly, {too_large} skipped (more than {a.max_states} "
+          f"states); LimitTime {a.limit_time:g}, Interval {a.interval:g}; {wall:.0f} s")
+    print(f"optimum replayed in a fresh world to the same count: {ok_replay}/{n}")
+    print(f"bound (per-task trips) >= optimum: {ok_bound}/{n}; tight: {tight}/{n}")
+    print(f"bound (route arcs)     >= optimum: {ok_routes}/{n}; tight: {tight_routes}/{n}")
+    print(f"tasks summed: optimum {sum_opt:.0f}, bound {sum_b:.0f}, route bound {sum_br:.0f}")
+    print("| method | completion <= optimum | mean ratio to optimum (instances with optimum > 0) |")
+    print("|---|---|---|")
+    for name in names:
+        r = ratio[name]
+        print(f"| {name} | {ok_method[name]}/{n} | "
+              f"{sum(r) / len(r):.3f} ({len(r)}) |" if r else f"| {name} | {ok_method[name]}/{n} | - |")
+
+
+if __name__ == "__main__":
+    main()
