@@ -46,6 +46,11 @@ from swarm.world import WorldSetup
 #: slack in every feasibility test and on every right-hand side, in the direction
 #: that admits more schedules (the world compares times and energies with 1e-9)
 TOL = 1e-6
+#: seconds for the LP relaxation (past it only the count of reachable tasks is used)
+LP_TIME_LIMIT_S = 120.0
+#: above this many triples the LP is not tried (minutes on 2 cores): the count of
+#: reachable tasks is the bound
+MAX_TRIPLES = 60_000
 #: route arcs kept explicitly per task: from its nearest possible predecessors; the
 #: others share one arc (see docs/bounds.md)
 NEAREST = 4
@@ -337,12 +342,16 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
     """(LP value, MILP bound or None, status, tight rows per family at the LP optimum)."""
     if m.n_triples == 0:
         return 0.0, 0.0, "no feasible triple", {}
+    if m.n_triples > MAX_TRIPLES:
+        return float(m.reachable), None, (f"{m.n_triples} triples: LP not tried; "
+                                          "reachable tasks used"), {}
     cons = LinearConstraint(m.a, m.lb, m.ub)
     bounds = Bounds(m.lo, m.hi)
     lp = milp(-m.c, constraints=cons, bounds=bounds, integrality=np.zeros_like(m.integral),
-              options={"time_limit": time_limit_s, "disp": False})
+              options={"time_limit": max(LP_TIME_LIMIT_S, time_limit_s), "disp": False})
     if lp.status != 0 or lp.x is None:
-        raise RuntimeError(f"bound LP failed: {lp.message}")
+        # no LP optimum in time: the count of reachable tasks is still a bound
+        return float(m.reachable), None, f"LP not solved ({lp.message}); reachable tasks used", {}
     lp_val = float(-lp.fun)
     ax = m.a @ lp.x
     binding: dict[str, int] = {}

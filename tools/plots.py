@@ -36,6 +36,16 @@ def _stats(rows: Sequence[dict[str, Any]], metric: str) -> dict[tuple[str, str, 
     return {k: ci95(v) for k, v in acc.items()}
 
 
+def _bound_of(rows: Sequence[dict[str, Any]], point: Any) -> float | None:
+    """Mean over seeds of the ``upper_bound`` column at one point (None if absent)."""
+    seen: dict[Any, float] = {}
+    for r in rows:
+        if r["scenario"] == point.scenario and r["setting"] == point.setting \
+                and r.get("upper_bound") not in (None, ""):
+            seen[r["seed"]] = float(r["upper_bound"])
+    return sum(seen.values()) / len(seen) if seen else None
+
+
 def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
     """One column per panel; rows: completion rate and mean epoch decision time."""
     algos = [a for a in group.algorithms if any(r["algorithm"] == a for r in rows)]
@@ -60,6 +70,11 @@ def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
                                 **style)
             axes[1][j].errorbar(xs, [w[0] * 1e3 for _, _, w in pts],
                                 yerr=[w[1] * 1e3 for _, _, w in pts], **style)
+        if group.kind == "lines":  # the sound upper bound of each setting (docs/bounds.md)
+            bpts = [(p.x, b) for p in panel.points if (b := _bound_of(rows, p)) is not None]
+            if bpts:
+                axes[0][j].plot([x for x, _ in bpts], [b for _, b in bpts], "k--", lw=1.2,
+                                label="upper bound")
         axes[0][j].set_title(panel.title)
         axes[1][j].set_xlabel(panel.xlabel)
         axes[0][j].set_ylim(0, 1.02)

@@ -1,6 +1,10 @@
-"""The centralized per-epoch oracle: each epoch's exact optimal assignment, by a MILP (HiGHS).
+"""``oracle``: the myopic centralized planner (global knowledge, per epoch), by a MILP (HiGHS).
 
-A reference method with global knowledge (SPEC §3, §7). It runs inside the
+Registered as ``oracle`` for compatibility; it is **not** a ceiling. Each epoch it
+solves that epoch's assignment exactly, blind to agents not yet online and to
+later epochs, so decentralized methods can beat it; the sound ceiling of a run
+is :mod:`swarm.bounds` (and on small instances the exact optimum of
+:mod:`swarm.exact`). A reference method with global knowledge. It runs inside the
 per-agent interface: every agent broadcasts its beacon, every online agent
 hears every beacon (``Knowledge.GLOBAL``) and senses every open task and every
 charge point, so every agent builds the *same* :class:`Problem`, solves it with
@@ -297,7 +301,7 @@ def problem_of(view: EpochView, inbox: Sequence[Received],
 
 @register
 class Oracle(Algorithm):
-    """Beacon; then every agent solves the same epoch MILP and commits its own part."""
+    """Myopic centralized planner: beacon; every agent solves the same epoch MILP, commits its part."""
 
     name: ClassVar[str] = "oracle"
     params_type: ClassVar[type[Params]] = OracleParams
