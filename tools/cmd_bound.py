@@ -82,7 +82,8 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
 
     ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``;
-    a setting whose bound cannot be computed gets an empty cell and a warning.
+    a setting whose bound cannot be computed gets an empty cell and a warning (and is
+    tried again on the next resume).
     """
     cache_path = out / "bounds.json"
     try:
@@ -90,19 +91,20 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     except json.JSONDecodeError:
         cache = {}
     dirty = False
+    failed: set[str] = set()
     for row, spec in zip(rows, specs, strict=True):
         k = _key(spec)
-        if k not in cache:
+        if cache.get(k, {}).get("upper_bound") is None and k not in failed:
             sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
             try:
                 cache[k] = bound_of(spec.scenario, sseed, spec.limit_time, spec.interval,
                                     spec.radius, time_limit_s=GRID_TIME_LIMIT_S)
+                dirty = True
             except Exception as err:  # the grid's runs stay usable without their bound
                 print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
                       file=sys.stderr)
-                cache[k] = {"upper_bound": None}
-            dirty = True
-        row["upper_bound"] = cache[k]["upper_bound"]
+                failed.add(k)  # not cached: a later resume tries again
+        row["upper_bound"] = cache.get(k, {}).get("upper_bound")
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
 

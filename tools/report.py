@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from tools.compare import ci95, read_csv
 
@@ -79,5 +80,73 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
             out.append("")
             out.append(f"Best row: {best[1]}, {100 * best[0]:.1f} %; bound {100 * bmean:.1f} %; "
                        f"gap {100 * (bmean - best[0]):.1f} points.")
+        out.append("")
+    return "\n".join(out)
+
+
+def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:
+    if not vals:
+        return "-"
+    m, h = ci95([v * scale for v in vals])
+    return f"{m:.1f} ± {h:.1f}{unit}"
+
+
+def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
+    """Tables of one experiment group (``runs.csv`` rows) for docs/experiments.md.
+
+    Line groups: per panel, one row per algorithm and one column per setting
+    (completion, mean ± 95 % CI over seeds), then the bound row. Coupling: per
+    dataset, one row per radius (coupling strength, completion and decision time of
+    each algorithm, bound). Bars: per dataset, one row per algorithm.
+    """
+    by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by[(r["algorithm"], r["scenario"], r["setting"])].append(r)
+    algos = [a for a in group.algorithms if any(k[0] == a for k in by)]
+
+    def vals(a: str, p: Any, key: str) -> list[float]:
+        return [float(r[key]) for r in by.get((a, p.scenario, p.setting), [])]
+
+    def bound(p: Any) -> str:
+        seen = {r["seed"]: b for (_, s, st), g in by.items() if (s, st) == (p.scenario, p.setting)
+                for r in g if (b := _bound(r)) is not None}
+        return _cell(list(seen.values())) if seen else "-"
+
+    out: list[str] = []
+    for panel in group.panels:
+        if group.kind == "lines":
+            out += [f"**{panel.title}** ({panel.xlabel}): completion", "",
+                    "| algorithm | " + " | ".join(p.x for p in panel.points) + " |",
+                    "|---|" + "---|" * len(panel.points)]
+            for a in algos:
+                name = f"{a} (myopic planner)" if a == "oracle" else a
+                out.append(f"| {name} | " + " | ".join(
+                    _cell(vals(a, p, "completion_rate")) for p in panel.points) + " |")
+            out.append("| **upper bound** | " + " | ".join(bound(p) for p in panel.points)
+                       + " |")
+        elif group.kind == "coupling":
+            head = ["radius", "coupling strength"]
+            for a in algos:
+                head += [f"{a} completion", f"{a} epoch ms"]
+            out += [f"**{panel.title}**", "", "| " + " | ".join([*head, "upper bound"]) + " |",
+                    "|" + "---|" * (len(head) + 1)]
+            for p in panel.points:
+                cs = vals(algos[0], p, "coupling_strength") if algos else []
+                cells = [p.x, f"{sum(cs) / len(cs):.3f}" if cs else "-"]
+                for a in algos:
+                    cells += [_cell(vals(a, p, "completion_rate")),
+                              _cell(vals(a, p, "epoch_wall_s_mean"), 1e3, "")]
+                out.append("| " + " | ".join([*cells, bound(p)]) + " |")
+        else:
+            p = panel.points[0]
+            out += [f"**{panel.title}**", "",
+                    "| algorithm | completion | agent decision ms | epoch ms | moved km/agent |",
+                    "|---|---|---|---|---|"]
+            for a in algos:
+                out.append(f"| {a} | {_cell(vals(a, p, 'completion_rate'))} | "
+                           f"{_cell(vals(a, p, 'agent_wall_s_mean'), 1e3, '')} | "
+                           f"{_cell(vals(a, p, 'epoch_wall_s_mean'), 1e3, '')} | "
+                           f"{_cell(vals(a, p, 'mean_moving_distance_km'), 1.0, '')} |")
+            out.append(f"| **upper bound** | {bound(p)} | | | |")
         out.append("")
     return "\n".join(out)
