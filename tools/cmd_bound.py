@@ -30,6 +30,9 @@ from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_params, resolve_scen
 #: is used, which is still a bound
 GRID_TIME_LIMIT_S = 5.0
 
+#: bounds solved in this process, shared by the grids it runs (``swarm experiment all``)
+_MEMO: dict[str, dict[str, Any]] = {}
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b = sub.add_parser("bound", help="sound upper bound on completion (LP/MILP relaxation)")
@@ -94,6 +97,9 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     failed: set[str] = set()
     for row, spec in zip(rows, specs, strict=True):
         k = _key(spec)
+        if cache.get(k, {}).get("upper_bound") is None and k in _MEMO:
+            cache[k] = _MEMO[k]  # solved for another grid in this process
+            dirty = True
         if cache.get(k, {}).get("upper_bound") is None and k not in failed:
             sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
             try:
@@ -104,6 +110,8 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
                 print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
                       file=sys.stderr)
                 failed.add(k)  # not cached: a later resume tries again
+        if cache.get(k, {}).get("upper_bound") is not None:
+            _MEMO[k] = cache[k]
         row["upper_bound"] = cache.get(k, {}).get("upper_bound")
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
