@@ -2,8 +2,8 @@
 
 Also the cached bound of a grid's settings, for the ``upper_bound`` column of
 ``swarm compare`` / ``swarm experiment``: one bound per (scenario, scenario seed,
-LimitTime, Interval, radius), kept in ``DIR/bounds.json`` so that a resumed grid
-does not solve them again.
+LimitTime, Interval) -- it does not depend on the radius --, kept in
+``DIR/bounds.json`` so that a resumed grid does not solve them again.
 """
 
 from __future__ import annotations
@@ -77,8 +77,10 @@ def _bound(a: argparse.Namespace) -> int:
 
 
 def _key(spec: RunSpec) -> str:
+    # no radius: the bound holds for every radius (the world accepts any point), so one
+    # solve serves every radius of a setting
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-    return json.dumps([spec.scenario, sseed, spec.limit_time, spec.interval, spec.radius])
+    return json.dumps([spec.scenario, sseed, spec.limit_time, spec.interval])
 
 
 def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path) -> None:
@@ -104,7 +106,7 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
             sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
             try:
                 cache[k] = bound_of(spec.scenario, sseed, spec.limit_time, spec.interval,
-                                    spec.radius, time_limit_s=GRID_TIME_LIMIT_S)
+                                    None, time_limit_s=GRID_TIME_LIMIT_S)
                 dirty = True
             except Exception as err:  # the grid's runs stay usable without their bound
                 print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
