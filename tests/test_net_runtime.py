@@ -108,4 +108,7 @@ def test_every_algorithm_schedules_the_same_over_zenoh_as_in_memory(algo: str) -
     assert mem["agent_errors"] == net["agent_errors"] == 0
     assert (mem["schedule_digest"], mem["tasks_completed"]) == (
         net["schedule_digest"], net["tasks_completed"])
-    assert net["frames"]["frames_sent"] > 0 and net["tasks_completed"] > 0
+    assert net["frames"]["frames_sent"] > 0
+    # the paper's K-WTA as written completes nothing in the first 40 minutes of this
+    # instance (each side takes its own nearest shared point; docs/baselines.md)
+    assert net["tasks_completed"] > 0 or algo == "kwta-paper"
