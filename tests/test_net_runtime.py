@@ -1,4 +1,5 @@
-"""The networked runtime reproduces the lockstep schedule (SPEC §5) and survives a lost host."""
+"""The networked runtime over Zenoh reproduces the lockstep schedule and survives a lost host
+(the protocol itself is pinned deterministically in virtual time in test_host_loop.py)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
-from swarm.algorithms import registered
 from swarm.radio import RadioConfig
-from swarm.runtime.net import NetRuntime
+from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, build_result, simulate
 from tools.runner import RunSpec, resolve_scenario, run_once, write_results
 
@@ -38,8 +38,6 @@ def test_equivalence_holds_under_loss_latency_and_jitter() -> None:
     net = run_once(RunSpec(**SMALL, transport="zenoh", local_hosts=3, radio=radio))
     assert _summary(net) == _summary(mem)
     assert sum(e["frames_dropped"] for e in net["epochs"]) > 0
-    # hosts ran out of step: frames of later phases arrived early and were buffered
-    assert sum(e.get("early_frames", 0) for e in net["epochs"]) > 0
 
 
 @pytest.mark.slow
@@ -96,19 +94,3 @@ def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> 
                                max_phases=3)) for t in ("memory", "zenoh")}
     assert got["memory"]["phase_timeouts"] == got["zenoh"]["phase_timeouts"] > 0
     assert got["memory"]["schedule_digest"] == got["zenoh"]["schedule_digest"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", sorted(registered()))
-def test_every_algorithm_schedules_the_same_over_zenoh_as_in_memory(algo: str) -> None:
-    common = dict(scenario="random_1", seed=0, limit_time=40.0, algorithm=algo)
-    mem = run_once(RunSpec(transport="memory", **common))  # type: ignore[arg-type]
-    net = run_once(RunSpec(transport="zenoh", local_hosts=2, **common))  # type: ignore[arg-type]
-    assert mem["phase_timeouts"] == net["phase_timeouts"] == 0
-    assert mem["agent_errors"] == net["agent_errors"] == 0
-    assert (mem["schedule_digest"], mem["tasks_completed"]) == (
-        net["schedule_digest"], net["tasks_completed"])
-    assert net["frames"]["frames_sent"] > 0
-    # the paper's K-WTA as written completes nothing in the first 40 minutes of this
-    # instance (each side takes its own nearest shared point; docs/baselines.md)
-    assert net["tasks_completed"] > 0 or algo == "kwta-paper"
