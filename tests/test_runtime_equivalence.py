@@ -26,6 +26,8 @@ PINNED = {
     "grape|random_10": ("9f30abbe304e6efc", 0),
     "greedy|random_1": ("dfe55e4a3b6dbc7b", 1),
     "greedy|random_10": ("9f30abbe304e6efc", 0),
+    "greedy-paper|random_1": ("682f68a62a68548f", 1),
+    "greedy-paper|random_10": ("9f30abbe304e6efc", 0),
     "hoas-5d|random_1": ("7c47a8b204c542b0", 1),
     "hoas-5d|random_10": ("9f30abbe304e6efc", 0),
     "hoas-mgm|random_1": ("3a2b759ef6dbc756", 1),
@@ -36,6 +38,8 @@ PINNED = {
     "hoas-raln|random_10": ("651ae236a281d01e", 0),
     "kwta|random_1": ("0d693562f9d210ef", 1),
     "kwta|random_10": ("9f30abbe304e6efc", 0),
+    "kwta-paper|random_1": ("682f68a62a68548f", 1),
+    "kwta-paper|random_10": ("9f30abbe304e6efc", 0),
     "oracle|random_1": ("260157060be482e4", 2),
     "oracle|random_10": ("0ca50d9947049849", 0),
 }
