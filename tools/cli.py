@@ -11,9 +11,17 @@ from typing import Any
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
 from swarm.algorithms import add_plugin
-from tools import cmd_compare, cmd_run, cmd_scenario, cmd_schema, cmd_train, cmd_view
+from tools import (
+    cmd_bound,
+    cmd_compare,
+    cmd_run,
+    cmd_scenario,
+    cmd_schema,
+    cmd_train,
+    cmd_view,
+)
 
-COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_schema, cmd_view, cmd_train)
+COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound, cmd_schema, cmd_view, cmd_train)
 
 DESCRIPTION = """\
 swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.

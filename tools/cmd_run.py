@@ -92,7 +92,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "an onboard computer 4x slower than this core; 0: messaging only)")
     r.add_argument("--key-file", type=Path, default=None, metavar="FILE",
                    help="zenoh: the run key for `swarm host --key-file` (written there, mode "
-                        "0600, if FILE does not exist; needed to --listen beyond loopback)")
+                        "0600, if FILE does not exist; needed to --listen beyond loopback; "
+                        "default: a fresh key kept in memory)")
     _link_security(r, listener=True)
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
     add_plugin_option(r)
@@ -119,15 +120,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def _link_security(p: argparse.ArgumentParser, *, listener: bool) -> None:
     if listener:
         p.add_argument("--tls-cert", default=None, metavar="PEM",
-                       help="zenoh: TLS certificate of a tls/ --listen endpoint")
+                       help="zenoh: TLS certificate of a tls/ --listen endpoint (default: none, "
+                            "no TLS)")
         p.add_argument("--tls-key", default=None, metavar="PEM",
-                       help="zenoh: the private key of --tls-cert")
+                       help="zenoh: the private key of --tls-cert (default: none)")
     p.add_argument("--tls-ca", default=None, metavar="PEM",
-                   help="zenoh: the CA certificate a tls/ endpoint is checked against")
+                   help="zenoh: the CA certificate a tls/ endpoint is checked against "
+                        "(default: none)")
     p.add_argument("--auth-user", default=None,
-                   help="zenoh: user name of Zenoh's user/password link authentication")
+                   help="zenoh: user name of Zenoh's user/password link authentication "
+                        "(default: none, no password authentication)")
     p.add_argument("--auth-password-file", type=Path, default=None, metavar="FILE",
-                   help="zenoh: a file holding the password of --auth-user")
+                   help="zenoh: a file holding the password of --auth-user (default: none)")
 
 
 def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:

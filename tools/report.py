@@ -1,7 +1,10 @@
 """Markdown tables from a compare directory (``runs.csv``), for docs/results.md.
 
-Each algorithm's completion is also given as a ratio to the oracle's on the same
-scenario and seed (mean of per-seed ratios), when the oracle is in the grid.
+Each algorithm's completion is also given as a ratio to the sound upper bound of
+its run's setting (``upper_bound`` column, docs/bounds.md; mean of per-seed
+ratios), and each table ends with the gap between the best row and the bound.
+``oracle`` is the myopic centralized planner (global knowledge, per epoch): a
+row like the others, not a ceiling.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from tools.compare import ci95, read_csv
 
@@ -26,6 +30,14 @@ COLUMNS = (
     ("charging_events", "charges", 1.0, "{:.1f}"),
 )
 
+#: what a row name means where it is not obvious
+DESCRIPTIONS = {"oracle": "myopic centralized planner (global knowledge, per epoch)"}
+
+
+def _bound(r: dict[str, str]) -> float | None:
+    v = r.get("upper_bound", "")
+    return float(v) if v not in ("", None) else None
+
 
 def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
     rows = read_csv(run_dir / "runs.csv")
@@ -34,9 +46,10 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
     by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
         by[(r["scenario"], r["setting"], r["algorithm"])].append(r)
-    oracle = {(r["scenario"], r["setting"], r["seed"]): float(r["completion_rate"])
-              for r in rows if r["algorithm"] == "oracle"}
-    out = [f"Produced by `{command}` (then `swarm report {run_dir}`).", ""]
+    out = [f"Produced by `{command}` (then `swarm report {run_dir}`). "
+           "\"bound\" is the sound upper bound of `swarm bound` (docs/bounds.md) for each "
+           "run's scenario and setting; \"ratio to bound\" the mean of per-seed "
+           "completion / bound.", ""]
     scenarios = sorted({(k[0], k[1]) for k in by})
     for scen, setting in scenarios:
         algos = sorted({k[2] for k in by if k[:2] == (scen, setting)},
@@ -44,21 +57,102 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
         seeds = len(by[(scen, setting, algos[0])])
         out.append(f"### {scen} ({setting}, {seeds} seeds)")
         out.append("")
-        head = ["algorithm", *[c[1] for c in COLUMNS], "ratio to oracle"]
+        head = ["algorithm", *[c[1] for c in COLUMNS], "bound", "ratio to bound"]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
+        best: tuple[float, str] = (-1.0, "")
+        bounds: list[float] = []
         for a in algos:
             g = by[(scen, setting, a)]
-            cells = [a]
+            name = f"{a} ({DESCRIPTIONS[a]})" if a in DESCRIPTIONS else a
+            cells = [name]
             for key, _, scale, fmt in COLUMNS:
                 if key not in g[0]:  # a grid run before the column existed
                     cells.append("-")
                     continue
                 m, h = ci95([float(r[key]) * scale for r in g])
                 cells.append(fmt.format(m, h) if fmt.count("{") == 2 else fmt.format(m))
-            ratios = [float(r["completion_rate"]) / oracle[(scen, setting, r["seed"])]
-                      for r in g if oracle.get((scen, setting, r["seed"]))]
-            cells.append(f"{sum(ratios) / len(ratios):.2f}" if ratios and a != "oracle" else "-")
+            bs = [b for b in (_bound(r) for r in g) if b is not None]
+            ratios = [float(r["completion_rate"]) / b for r in g
+                      if (b := _bound(r)) is not None and b > 0]
+            cells.append(f"{100 * sum(bs) / len(bs):.1f} %" if bs else "-")
+            cells.append(f"{sum(ratios) / len(ratios):.3f}" if ratios else "-")
             out.append("| " + " | ".join(cells) + " |")
+            comp = sum(float(r["completion_rate"]) for r in g) / len(g)
+            best = max(best, (comp, a))
+            bounds = bounds or bs
+        if bounds:
+            bmean = sum(bounds) / len(bounds)
+            out.append("")
+            out.append(f"Best row: {best[1]}, {100 * best[0]:.1f} %; bound {100 * bmean:.1f} %; "
+                       f"gap {100 * (bmean - best[0]):.1f} points.")
+        out.append("")
+    return "\n".join(out)
+
+
+def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:
+    if not vals:
+        return "-"
+    m, h = ci95([v * scale for v in vals])
+    return f"{m:.1f} ± {h:.1f}{unit}"
+
+
+def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
+    """Tables of one experiment group (``runs.csv`` rows) for docs/experiments.md.
+
+    Line groups: per panel, one row per algorithm and one column per setting
+    (completion, mean ± 95 % CI over seeds), then the bound row. Coupling: per
+    dataset, one row per radius (coupling strength, completion and decision time of
+    each algorithm, bound). Bars: per dataset, one row per algorithm.
+    """
+    by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by[(r["algorithm"], r["scenario"], r["setting"])].append(r)
+    algos = [a for a in group.algorithms if any(k[0] == a for k in by)]
+
+    def vals(a: str, p: Any, key: str) -> list[float]:
+        return [float(r[key]) for r in by.get((a, p.scenario, p.setting), [])]
+
+    def bound(p: Any) -> str:
+        seen = {r["seed"]: b for (_, s, st), g in by.items() if (s, st) == (p.scenario, p.setting)
+                for r in g if (b := _bound(r)) is not None}
+        return _cell(list(seen.values())) if seen else "-"
+
+    out: list[str] = []
+    for panel in group.panels:
+        if group.kind == "lines":
+            out += [f"**{panel.title}** ({panel.xlabel}): completion", "",
+                    "| algorithm | " + " | ".join(p.x for p in panel.points) + " |",
+                    "|---|" + "---|" * len(panel.points)]
+            for a in algos:
+                name = f"{a} (myopic planner)" if a == "oracle" else a
+                out.append(f"| {name} | " + " | ".join(
+                    _cell(vals(a, p, "completion_rate")) for p in panel.points) + " |")
+            out.append("| **upper bound** | " + " | ".join(bound(p) for p in panel.points)
+                       + " |")
+        elif group.kind == "coupling":
+            head = ["radius", "coupling strength"]
+            for a in algos:
+                head += [f"{a} completion", f"{a} epoch ms"]
+            out += [f"**{panel.title}**", "", "| " + " | ".join([*head, "upper bound"]) + " |",
+                    "|" + "---|" * (len(head) + 1)]
+            for p in panel.points:
+                cs = vals(algos[0], p, "coupling_strength") if algos else []
+                cells = [p.x, f"{sum(cs) / len(cs):.3f}" if cs else "-"]
+                for a in algos:
+                    cells += [_cell(vals(a, p, "completion_rate")),
+                              _cell(vals(a, p, "epoch_wall_s_mean"), 1e3, "")]
+                out.append("| " + " | ".join([*cells, bound(p)]) + " |")
+        else:
+            p = panel.points[0]
+            out += [f"**{panel.title}**", "",
+                    "| algorithm | completion | agent decision ms | epoch ms | moved km/agent |",
+                    "|---|---|---|---|---|"]
+            for a in algos:
+                out.append(f"| {a} | {_cell(vals(a, p, 'completion_rate'))} | "
+                           f"{_cell(vals(a, p, 'agent_wall_s_mean'), 1e3, '')} | "
+                           f"{_cell(vals(a, p, 'epoch_wall_s_mean'), 1e3, '')} | "
+                           f"{_cell(vals(a, p, 'mean_moving_distance_km'), 1.0, '')} |")
+            out.append(f"| **upper bound** | {bound(p)} | | | |")
         out.append("")
     return "\n".join(out)

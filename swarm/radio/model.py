@@ -1,4 +1,4 @@
-"""The radio model (SPEC §6): who hears a frame, and when. A layer over any transport:
+"""The radio model (docs/spec.md §6): who hears a frame, and when. A layer over any transport:
 the transport moves bytes on keys, this decides which agent hears which frame.
 
 A frame from sender ``s`` reaches receiver ``r`` iff ``Dis(s, r) <= Radius_s``
