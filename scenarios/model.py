@@ -17,14 +17,21 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from swarm import limits as L
 from swarm.atomic import atomic_write_text
 from swarm.radio import RadioConfig
 
 SCHEMA_VERSION = 1
 
-PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Coord = Annotated[float, Field(allow_inf_nan=False)]
+# every number of the document is finite and bounded (swarm/limits.py, docs/model.md "Limits")
+Id = Annotated[int, Field(ge=0, le=L.MAX_ID)]
+Km = Annotated[float, Field(gt=0, le=L.MAX_KM, allow_inf_nan=False)]
+Coord = Annotated[float, Field(ge=-L.MAX_KM, le=L.MAX_KM, allow_inf_nan=False)]
+Minutes = Annotated[float, Field(ge=0, le=L.MAX_MINUTES, allow_inf_nan=False)]
+Speed = Annotated[float, Field(gt=0, le=L.MAX_SPEED_KM_PER_MIN, allow_inf_nan=False)]
+PositiveEnergy = Annotated[float, Field(gt=0, le=L.MAX_ENERGY_KM, allow_inf_nan=False)]
+Energy = Annotated[float, Field(ge=0, le=L.MAX_ENERGY_KM, allow_inf_nan=False)]
+Weight = Annotated[float, Field(gt=0, le=L.MAX_WEIGHT, allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
@@ -32,13 +39,13 @@ class _Strict(BaseModel):
 
 
 class _AgentBase(_Strict):
-    id: Annotated[int, Field(ge=0)]
+    id: Id
     x: Coord
     y: Coord
-    speed: PositiveFloat = Field(description="km per minute")
-    radius: PositiveFloat = Field(description="radio and sensing range, km")
-    uptime: NonNegFloat = Field(description="minute the agent comes online")
-    downtime: NonNegFloat = Field(description="minute the agent goes offline")
+    speed: Speed = Field(description="km per minute")
+    radius: Km = Field(description="radio and sensing range, km")
+    uptime: Minutes = Field(description="minute the agent comes online")
+    downtime: Minutes = Field(description="minute the agent goes offline")
 
     @model_validator(mode="after")
     def _window(self) -> _AgentBase:
@@ -53,8 +60,8 @@ class Uav(_AgentBase):
     """A UAV: carries the sensor, needs a worker to fly a task and a vehicle to charge."""
 
     kind: Literal["uav"] = "uav"
-    full_power: PositiveFloat = Field(description="Fullpower: km of flight when fully charged")
-    power: NonNegFloat = Field(description="uPow: km of flight left at the start")
+    full_power: PositiveEnergy = Field(description="Fullpower: km of flight when fully charged")
+    power: Energy = Field(description="uPow: km of flight left at the start")
 
     @model_validator(mode="after")
     def _power(self) -> Uav:
@@ -75,19 +82,19 @@ class Vehicle(_AgentBase):
     """A charging vehicle that recharges UAVs at charge points."""
 
     kind: Literal["vehicle"] = "vehicle"
-    charge_rate: PositiveFloat = Field(description="V_chargePow: km of range added per minute")
+    charge_rate: PositiveEnergy = Field(description="V_chargePow: km of range added per minute")
 
 
 class TaskPoint(_Strict):
-    id: Annotated[int, Field(ge=0)]
+    id: Id
     x: Coord
     y: Coord
-    cost: PositiveFloat = Field(description="T_costPow: km of flight the task uses")
-    weight: PositiveFloat = Field(1.0, description="importance, e.g. shaking intensity")
+    cost: PositiveEnergy = Field(description="T_costPow: km of flight the task uses")
+    weight: Weight = Field(1.0, description="importance, e.g. shaking intensity")
 
 
 class ChargePoint(_Strict):
-    id: Annotated[int, Field(ge=0)]
+    id: Id
     x: Coord
     y: Coord
 
@@ -97,8 +104,8 @@ class Scenario(_Strict):
 
     schema_version: Literal[1] = 1
     name: str
-    width: PositiveFloat = Field(description="area width, km")
-    height: PositiveFloat = Field(description="area height, km")
+    width: Km = Field(description="area width, km")
+    height: Km = Field(description="area height, km")
     uavs: list[Uav]
     workers: list[Worker]
     vehicles: list[Vehicle]
@@ -109,6 +116,7 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        L.check_radio(self.radio)
         seen: dict[int, str] = {}
         groups: tuple[tuple[str, Sequence[_AgentBase]], ...] = (
             ("uavs", self.uavs), ("workers", self.workers), ("vehicles", self.vehicles))
@@ -144,8 +152,8 @@ class Scenario(_Strict):
 
     def with_radius(self, radius: float) -> Scenario:
         """The same scenario with every agent's radius set to ``radius`` km."""
-        if not radius > 0:
-            raise ScenarioError(f"radius must be > 0 km, got {radius}")
+        if not 0 < radius <= L.MAX_KM:  # also NaN and infinity
+            raise ScenarioError(f"radius must be > 0 km and at most {L.MAX_KM:g} km, got {radius}")
         return self.model_copy(update={
             "uavs": [a.model_copy(update={"radius": radius}) for a in self.uavs],
             "workers": [a.model_copy(update={"radius": radius}) for a in self.workers],
@@ -205,20 +213,35 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         raise ScenarioError(_format_errors(source, err)) from None
 
 
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number (strict JSON has no NaN or Infinity)")
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
+    """Read and validate a scenario file; every failure is a :class:`ScenarioError` that
+    starts with the file name."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_bytes().decode("utf-8")
     except OSError as err:
         raise ScenarioError(f"{p}: cannot read scenario file ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{p}: not UTF-8 text (byte {err.start}: "
+                            f"{err.object[err.start:err.start + 1]!r})") from None
     try:
-        data = json.loads(text)
+        data = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as err:
         raise ScenarioError(
             f"{p}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}"
         ) from None
-    return parse_scenario(data, str(p))
+    except RecursionError:
+        raise ScenarioError(f"{p}: JSON nested too deeply to read") from None
+    except ValueError as err:  # e.g. an integer literal of more than 4300 digits
+        raise ScenarioError(f"{p}: unreadable JSON value: {err}") from None
+    try:
+        return parse_scenario(data, str(p))
+    except RecursionError:  # a deeply nested "meta" that pydantic cannot walk
+        raise ScenarioError(f"{p}: JSON nested too deeply to validate") from None
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> Path:

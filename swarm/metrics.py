@@ -8,6 +8,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from swarm.agent.actions import Action
 
@@ -30,8 +31,50 @@ def circle_intersection_area(d: NDArray[np.float64], r1: NDArray[np.float64],
     return out
 
 
+#: candidate pairs looked at per block of agents (bounds the memory of coupling_strength)
+_PAIRS_PER_BLOCK = 4_000_000
+
+
 def coupling_strength(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> float:
-    """Eq. 26: mean over agent pairs of |Cover_i ∩ Cover_j| / |Cover_i ∪ Cover_j|."""
+    """Eq. 26: mean over agent pairs of |Cover_i ∩ Cover_j| / |Cover_i ∪ Cover_j|.
+
+    Only pairs closer than ``r_i + r_j`` have a non-empty intersection, so the sum runs
+    over the pairs a k-d tree finds, a block of agents at a time: memory grows with the
+    pairs in range, never with n x n (100,000 agents fit), and the value is the one the
+    sum over all n (n - 1) / 2 pairs gives.
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    radius = np.asarray(radius, dtype=np.float64)
+    n = len(xy)
+    if n < 2:
+        return 0.0
+    tree = cKDTree(xy)
+    rmax = float(radius.max())
+    # rows per block so that a block holds about _PAIRS_PER_BLOCK candidates on average
+    candidates = int(tree.count_neighbors(tree, 2 * rmax))
+    block = int(min(n, max(1, n * _PAIRS_PER_BLOCK // max(candidates, 1))))
+    total = 0.0
+    for lo in range(0, n, block):
+        hi = min(n, lo + block)
+        near = cKDTree(xy[lo:hi]).sparse_distance_matrix(
+            tree, max_distance=float(radius[lo:hi].max()) + rmax, output_type="ndarray")
+        i = near["i"].astype(np.int64) + lo
+        j = near["j"].astype(np.int64)
+        d = near["v"]
+        keep = (j > i) & (d < radius[i] + radius[j])  # each unordered pair once, overlapping
+        i, j, d = i[keep], j[keep], d[keep]
+        if not len(i):
+            continue
+        r1, r2 = radius[i], radius[j]
+        inter = circle_intersection_area(d, r1, r2)
+        union = math.pi * (r1**2 + r2**2) - inter
+        total += float(np.sum(inter / union))
+    return total / (n * (n - 1) / 2)
+
+
+def coupling_strength_dense(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> float:
+    """Eq. 26 over every pair with n x n arrays: the reference :func:`coupling_strength`
+    is tested against (small n only)."""
     n = len(xy)
     if n < 2:
         return 0.0

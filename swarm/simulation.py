@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
+from swarm.limits import MAX_MINUTES, epoch_count
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
 from swarm.runtime.base import EpochOutcome, OnAir, Runtime
 from swarm.runtime.host import HostCounters
@@ -34,9 +35,18 @@ class RunConfig:
         if not (self.limit_time > 0 and math.isfinite(self.limit_time)):
             raise ValueError(f"limit_time must be a positive number of minutes, got "
                              f"{self.limit_time}")
+        if self.limit_time > MAX_MINUTES:
+            raise ValueError(f"limit_time {self.limit_time:g} min exceeds the limit of "
+                             f"{MAX_MINUTES:g} min")
+        epoch_count(self.interval, self.limit_time)  # refuses runs of too many epochs
+
+    @property
+    def epochs(self) -> int:
+        """How many decision epochs the run has (without building their times)."""
+        return epoch_count(self.interval, self.limit_time)
 
     def epoch_times(self) -> list[float]:
-        n = math.ceil(self.limit_time / self.interval - 1e-9)
+        n = self.epochs
         return [k * self.interval for k in range(n) if k * self.interval < self.limit_time]
 
 

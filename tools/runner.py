@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -19,6 +21,7 @@ from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
+from swarm import limits
 from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
@@ -113,6 +116,8 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     """Execute one run; return the result document (with the trajectory under '_trajectory')."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
+    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    check_spec(spec)
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scenario = resolve_scenario(spec.scenario, sseed)
     if spec.radius is not None:
@@ -123,8 +128,14 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         e = err.errors()[0]
         raise ValueError(f"radio setting {'.'.join(map(str, e['loc']))}: {e['msg']} "
                          f"(got {e.get('input')!r})") from None
+    limits.check_radio(radio, "radio setting")
     params = resolve_params(spec)
-    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    # refused before anything is built or spawned: the figure and the limit
+    limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
+    cores = os.cpu_count() or 1
+    if spec.processes > cores:
+        print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
+              f"machine; the hosts will share them", file=sys.stderr)
     runtime = make_runtime(spec, scenario, radio, params)
     t0 = time.perf_counter()
     try:
@@ -148,6 +159,25 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     return result
 
 
+def check_spec(spec: RunSpec) -> None:
+    """The run-level numbers a scenario does not check: finite and within the limits."""
+    if spec.seed > limits.MAX_ID or (spec.scenario_seed or 0) > limits.MAX_ID:
+        raise ValueError(f"seeds must be at most {limits.MAX_ID}")
+    if spec.scenario_seed is not None and spec.scenario_seed < 0:
+        raise ValueError(f"scenario seed must be >= 0, got {spec.scenario_seed}")
+    limits.check_finite("--phase-timeout-ms", spec.phase_timeout_ms, 1e-3, MAX_PHASE_TIMEOUT_MS)
+    if not 1 <= spec.max_phases <= MAX_PHASES:
+        raise ValueError(f"--max-phases {spec.max_phases} is outside [1, {MAX_PHASES}]")
+    if spec.processes < 0 or spec.remote_hosts < 0:
+        raise ValueError("--processes and --remote-hosts must be >= 0")
+
+
+#: a phase never waits longer than this for a frame (10 minutes of wall time)
+MAX_PHASE_TIMEOUT_MS = 600_000.0
+#: message phases per epoch
+MAX_PHASES = 100_000
+
+
 def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> dict[str, Any]:
     """Decision wall time against the messaging floor: an epoch of ``phases`` message
     phases cannot end before ``phases`` one-way frame latencies.
@@ -167,12 +197,37 @@ def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> di
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
 
 
+def finite_json(doc: Any, path: str = "") -> tuple[Any, list[str]]:
+    """``doc`` with every NaN or infinite float replaced by ``None`` (JSON null), and the
+    paths of the replaced values: strict JSON has no NaN or Infinity."""
+    bad: list[str] = []
+
+    def walk(v: Any, where: str) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            bad.append(where or "<document>")
+            return None
+        if isinstance(v, dict):
+            return {k: walk(x, f"{where}.{k}" if where else str(k)) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [walk(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        return v
+
+    return walk(doc, path), bad
+
+
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically."""
+    """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically.
+
+    ``result.json`` is strict JSON: a non-finite number (which the input limits should
+    never let through) is written as null, with a warning naming where it was.
+    """
     out.mkdir(parents=True, exist_ok=True)
     traj = result.get("_trajectory", [])
     scenario = result.get("_scenario")
-    doc = {k: v for k, v in result.items() if not k.startswith("_")}
+    doc, bad = finite_json({k: v for k, v in result.items() if not k.startswith("_")})
+    if bad:
+        print(f"warning: {len(bad)} non-finite value(s) written as null in result.json: "
+              f"{', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}", file=sys.stderr)
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(TRAJECTORY_COLUMNS)
@@ -183,7 +238,8 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     tpath = atomic_write_text(out / "trajectory.csv", buf.getvalue())
     if scenario is not None:
         save_scenario(scenario, out / "scenario.json")
-    rpath = atomic_write_text(out / "result.json", json.dumps(doc, indent=1) + "\n")
+    rpath = atomic_write_text(out / "result.json", json.dumps(doc, indent=1, allow_nan=False)
+                               + "\n")
     return rpath, tpath
 
 

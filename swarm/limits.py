@@ -1,0 +1,106 @@
+"""The input limits of the emulator, in one place (documented in ``docs/model.md``, "Limits").
+
+Every bound here keeps a value inside what the arrays, the msgpack wire format and
+the machine can hold: ids fit a signed 32-bit integer (and so every int64 array and
+msgpack int), lengths and times stay far from float overflow (a radius of ``1e308``
+squares to infinity and turns the coupling metric into NaN), and a run's size is
+refused up front when it would exhaust memory instead of being OOM-killed halfway.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+#: agent, task point and charge point ids: ``0 <= id < 2**31``
+MAX_ID = 2**31 - 1
+#: area width and height, coordinates, radii and distances: at most this many km
+#: (more than the Earth's circumference, 40,075 km)
+MAX_KM = 50_000.0
+#: uptime, downtime, interval and mission length: at most this many minutes (~19 years)
+MAX_MINUTES = 1e7
+#: agent speed: at most this many km per minute (orbital speed is ~470 km/min)
+MAX_SPEED_KM_PER_MIN = 1_000.0
+#: full power, power, task cost: km of flight; charge rate: km per minute
+MAX_ENERGY_KM = 1e7
+#: task weight (an importance factor)
+MAX_WEIGHT = 1e6
+#: radio latency and jitter, milliseconds (a phase waits at most its timeout anyway)
+MAX_LATENCY_MS = 60_000.0
+#: epochs of one run (decision times ``t * interval < limit_time``)
+MAX_EPOCHS = 100_000
+#: agents of one run: 100,000 agents' per-epoch state and metrics fit in a few GB
+MAX_AGENTS = 100_000
+#: agent-epochs of one run: the trajectory keeps one row per agent per epoch
+#: (about 150 bytes each in memory), so 10^7 rows are ~1.5 GB
+MAX_AGENT_EPOCHS = 10_000_000
+
+
+def check_finite(name: str, value: Any, lo: float, hi: float) -> float:
+    """``value`` as a float if it is finite and in ``[lo, hi]``; else a ValueError naming it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be a number, got {value!r:.40}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    if not lo <= v <= hi:
+        raise ValueError(f"{name} {v:g} is outside [{lo:g}, {hi:g}]")
+    return v
+
+
+def check_id(name: str, value: Any) -> int:
+    """``value`` if it is an int id in ``[0, MAX_ID]``; else a ValueError naming it."""
+    if type(value) is not int:
+        raise ValueError(f"{name} must be an integer, got {value!r:.40}")
+    if not 0 <= value <= MAX_ID:
+        raise ValueError(f"{name} {str(value)[:40]} is outside [0, {MAX_ID}]")
+    return value
+
+
+def check_radio(radio: Any, where: str = "radio") -> None:
+    """Check a :class:`~swarm.radio.RadioConfig`'s numbers against the limits above:
+    latency and jitter finite and at most ``MAX_LATENCY_MS``, every agent id and epoch of
+    its partitions and failures an id, every region coordinate finite and within
+    ``MAX_KM``. Raises ValueError naming the field."""
+    check_finite(f"{where}.latency_ms", radio.latency_ms, 0.0, MAX_LATENCY_MS)
+    check_finite(f"{where}.jitter_ms", radio.jitter_ms, 0.0, MAX_LATENCY_MS)
+    for k, p in enumerate(radio.partitions):
+        w = f"{where}.partitions[{k}]"
+        check_id(f"{w}.from_epoch", p.from_epoch)
+        check_id(f"{w}.to_epoch", p.to_epoch)
+        for j, a in enumerate(p.agents or ()):
+            check_id(f"{w}.agents[{j}]", a)
+        for j, c in enumerate(p.region or ()):
+            check_finite(f"{w}.region[{j}]", c, -MAX_KM, MAX_KM)
+    for k, f in enumerate(radio.failures):
+        w = f"{where}.failures[{k}]"
+        check_id(f"{w}.agent", f.agent)
+        check_id(f"{w}.from_epoch", f.from_epoch)
+        check_id(f"{w}.to_epoch", f.to_epoch)
+
+
+def epoch_count(interval: float, limit_time: float) -> int:
+    """How many decision epochs ``t * interval < limit_time`` has, computed without building
+    them; raises ValueError with the figure when it exceeds ``MAX_EPOCHS``."""
+    n = limit_time / interval
+    if not math.isfinite(n) or n > MAX_EPOCHS:
+        raise ValueError(
+            f"{limit_time:g} min at an interval of {interval:g} min is {n:.3g} epochs; "
+            f"the limit is {MAX_EPOCHS:,} (raise --interval or lower --limit-time)")
+    return max(1, math.ceil(n - 1e-9))
+
+
+def check_run_size(agents: int, epochs: int, processes: int) -> None:
+    """Refuse a run whose agent count, agent-epochs or host processes exceed the limits
+    (``processes`` at most the number of agents), with the figure and the limit."""
+    if agents > MAX_AGENTS:
+        raise ValueError(f"the scenario has {agents:,} agents; the limit is {MAX_AGENTS:,}")
+    if agents * epochs > MAX_AGENT_EPOCHS:
+        raise ValueError(
+            f"{agents:,} agents x {epochs:,} epochs is {agents * epochs:,} agent-epochs; the "
+            f"limit is {MAX_AGENT_EPOCHS:,} (fewer epochs: raise --interval or lower "
+            f"--limit-time)")
+    if processes > max(agents, 1):
+        raise ValueError(f"--processes {processes} exceeds the number of agents ({agents}): "
+                         f"at most one host process per agent")
