@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
-from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, write_results
+from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
 
 
 def _kv(text: str) -> tuple[str, Any]:
@@ -110,7 +110,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    max_phases=a.max_phases)
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
-    rpath, _ = write_results(res, a.out)
+    with signals_deferred():
+        rpath, _ = write_results(res, a.out)
     d = res["decision"]
     print(f"{res['algorithm']} on {res['scenario']} seed {res['seed']}: "
           f"completion {res['completion_rate']:.1%} ({res['tasks_completed']}/{res['tasks_total']}, "

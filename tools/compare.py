@@ -2,19 +2,25 @@
 
 Every run writes its own ``result.json`` atomically under ``DIR/runs/...`` as soon
 as it finishes, so an interrupted grid loses nothing and a re-run resumes: runs
-whose result already exists are read back, not repeated. ``runs.csv`` (one row
+whose result already exists *with the same run key* are read back, not repeated. The
+run key (:func:`run_key`) hashes everything that determines a run, so a rerun with
+other settings into the same folder runs again instead of reusing old results. ``runs.csv`` (one row
 per run) and ``summary.csv`` (mean and 95 % confidence interval per algorithm,
 scenario and setting) are written atomically at the end.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import dataclasses
+import hashlib
 import io
 import json
 import math
 import multiprocessing as mp
 import os
+import signal
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -26,7 +32,16 @@ from scipy import stats
 from tqdm import tqdm
 
 from swarm.atomic import atomic_write_text
-from tools.runner import RunSpec, run_once, write_results
+from swarm.children import stop_resource_tracker
+from tools.runner import (
+    RunSpec,
+    Terminated,
+    resolve_params,
+    resolve_scenario,
+    run_once,
+    signals_deferred,
+    write_results,
+)
 
 RUN_COLUMNS = (
     "algorithm", "scenario", "setting", "seed", "completion_rate", "weighted_completion_rate",
@@ -104,10 +119,56 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _execute(cell: Cell, root: str, transport: str) -> dict[str, Any]:
-    result = run_once(cell.spec(transport))
-    write_results(result, cell.folder(Path(root)))
+def run_key(spec: RunSpec) -> str:
+    """A hash of everything that determines a run: the scenario document it resolves to
+    (canonical JSON, after ``--radius``), every field of the run spec (algorithm, seed,
+    transport, radio overrides, interval, limit, processes, ...) and the algorithm's
+    resolved parameters. Floats enter by their exact repr, so 180.0000004 is not 180."""
+    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
+    scenario = resolve_scenario(spec.scenario, sseed)
+    if spec.radius is not None:
+        scenario = scenario.with_radius(spec.radius)
+    doc = {"scenario": scenario.model_dump(mode="json"), "spec": dataclasses.asdict(spec),
+           "params": resolve_params(spec).model_dump(mode="json")}
+    canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False,
+                           default=repr)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:20]
+
+
+def _cell_key(cell: Cell, transport: str) -> str | None:
+    try:
+        return run_key(cell.spec(transport))
+    except Exception:  # a cell that cannot resolve fails when it runs, with its message
+        return None
+
+
+_in_run = False  # in a grid worker: whether a run is executing (see _worker_init)
+
+
+def _execute(cell: Cell, root: str, transport: str, key: str | None = None) -> dict[str, Any]:
+    global _in_run
+    _in_run = True
+    try:
+        result = run_once(cell.spec(transport))
+        result["run_key"] = key
+        with signals_deferred():  # the run's files are written whole or not at all
+            write_results(result, cell.folder(Path(root)))
+    finally:
+        _in_run = False
     return row_of(cell, result)
+
+
+def _worker_init() -> None:
+    """A grid worker leaves Ctrl-C to the main process, which stops it with SIGTERM: a
+    run in progress unwinds (its runtime closes, no partial file); an idle worker ignores
+    it and leaves when the pool shuts down."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def on_term(_signum: int, _frame: Any) -> None:
+        if _in_run:
+            raise Terminated
+
+    signal.signal(signal.SIGTERM, on_term)
 
 
 @dataclass
@@ -123,14 +184,18 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
+    keys: dict[Cell, str | None] = {}
     for c in cells:
+        keys[c] = key = _cell_key(c, transport)
         f = c.folder(out) / "result.json"
-        if f.exists():
+        if f.exists() and key is not None:
             try:
-                outcome.rows.append(row_of(c, json.loads(f.read_text())))
-                outcome.resumed += 1
-                continue
-            except (json.JSONDecodeError, KeyError):
+                done = json.loads(f.read_text())
+                if done.get("run_key") == key:
+                    outcome.rows.append(row_of(c, done))
+                    outcome.resumed += 1
+                    continue
+            except (json.JSONDecodeError, KeyError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
     jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
@@ -138,14 +203,27 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
                disable=not progress, dynamic_ncols=True)
     if jobs == 1:
         for c in todo:
-            _collect(outcome, c, lambda c=c: _execute(c, str(out), transport))
+            _collect(outcome, c, lambda c=c: _execute(c, str(out), transport, keys[c]))
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(_execute, c, str(out), transport): c for c in todo}
-            for fut in as_completed(futs):
-                _collect(outcome, futs[fut], fut.result)
-                bar.update()
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init) as pool:
+            futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c for c in todo}
+            try:
+                for fut in as_completed(futs):
+                    _collect(outcome, futs[fut], fut.result)
+                    bar.update()
+            except KeyboardInterrupt:  # and Terminated: stop the runs in flight, keep the rest
+                for fut in futs:
+                    fut.cancel()
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    with contextlib.suppress(ProcessLookupError):
+                        proc.terminate()
+                bar.close()
+                raise
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+                stop_resource_tracker()  # else it outlives this process as a zombie
     bar.close()
     order = {(c.algorithm, c.scenario, c.setting, c.seed): k for k, c in enumerate(cells)}
     outcome.rows.sort(key=lambda r: order.get(

@@ -7,8 +7,12 @@ import io
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -32,6 +36,37 @@ from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
 
 DEFAULT_SCENARIO = "random_1"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds like Ctrl-C: runtimes close,
+    spawned processes are joined, temporary files are removed. A KeyboardInterrupt subclass
+    so that asyncio and every ``except Exception`` let it through, as they do Ctrl-C."""
+
+
+def raise_terminated(_signum: int, _frame: Any) -> None:
+    """A SIGTERM handler: raise :class:`Terminated`."""
+    raise Terminated
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while the block runs (writing a run's files), so an
+    interrupt never leaves a run folder with some of its files and not the others; a
+    signal that came meanwhile is raised again at the end of the block."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread runs Python signal handlers
+        return
+    held: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if held:
+            signal.raise_signal(held[0])
 
 
 @lru_cache(maxsize=16)

@@ -15,6 +15,11 @@ FrameHandler = Callable[[str, bytes], None]
 LivelinessHandler = Callable[[str, bool], None]
 
 
+class TransportError(RuntimeError):
+    """A transport that cannot open: a malformed endpoint, a port in use, no router at a
+    ``connect`` endpoint. The message is one line and names the endpoint."""
+
+
 @dataclass
 class TransportCounters:
     published: int = 0

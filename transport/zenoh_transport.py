@@ -17,6 +17,7 @@ import collections
 import contextlib
 import json
 import logging
+import re
 import socket
 import threading
 from collections.abc import Sequence
@@ -25,7 +26,14 @@ from typing import Any
 
 import zenoh
 
-from transport.base import FrameHandler, LivelinessHandler, Subscription, Transport, TransportCounters
+from transport.base import (
+    FrameHandler,
+    LivelinessHandler,
+    Subscription,
+    Transport,
+    TransportCounters,
+    TransportError,
+)
 
 log = logging.getLogger(__name__)
 _log_ready = False
@@ -64,6 +72,30 @@ class ZenohConfig:
         return conf
 
 
+def _open_error(config: ZenohConfig, err: Exception) -> TransportError:
+    """A one-line :class:`TransportError` for a session that failed to open: what went
+    wrong and at which endpoint, without zenoh's source locations."""
+    text = str(err)
+    m = re.search(r'msg: "(.*?)"', text)  # a JSON5 config error wraps the real message
+    if m:
+        text = m.group(1)
+    text = re.sub(r" at /\S+\.rs:\d+\.?", "", text).replace("\n", " ").strip(" .]")
+    text = text.replace("[", "", 1) if text.count("[") > text.count("]") else text
+    for ep in (*config.listen, *config.connect):
+        if ep.count("/") < 1 or ep.split("/", 1)[1] == "":
+            return TransportError(f"zenoh endpoint {ep!r} is not of the form "
+                                  f"<protocol>/<address>, e.g. tcp/127.0.0.1:7447")
+    if "Address already in use" in text:
+        return TransportError(f"cannot listen on {', '.join(config.listen)}: the address is "
+                              f"already in use")
+    if "Unable to connect" in text:
+        return TransportError(f"cannot connect to {', '.join(config.connect)}: no Zenoh "
+                              f"router answered ({text.rsplit('.', 1)[-1].strip() or 'timeout'})")
+    where = ", ".join([*(f"listen {e}" for e in config.listen),
+                       *(f"connect {e}" for e in config.connect)]) or "no endpoint"
+    return TransportError(f"zenoh {config.mode} session ({where}) failed to open: {text}")
+
+
 class _ZSub(Subscription):
     def __init__(self, inner: Any) -> None:
         self._inner: Any = inner
@@ -86,7 +118,10 @@ class ZenohTransport(Transport):
         self.config = config
         self.loop = loop
         self.counters = TransportCounters()
-        self.session: Any = zenoh.open(config.to_zenoh())
+        try:
+            self.session: Any = zenoh.open(config.to_zenoh())
+        except zenoh.ZError as err:  # one line naming the endpoint, not a Rust backtrace
+            raise _open_error(config, err) from None
         self._pubs: dict[str, Any] = {}
         self._inbox: collections.deque[tuple[FrameHandler, str, bytes]] = collections.deque()
         self._lock = threading.Lock()
@@ -119,13 +154,18 @@ class ZenohTransport(Transport):
         inbox, lock = self._inbox, self._lock
 
         def on_sample(sample: Any) -> None:  # Zenoh thread: copy out, queue, return
-            item = (handler, str(sample.key_expr), sample.payload.to_bytes())
-            with lock:
-                wake = not inbox
-                inbox.append(item)
-            if wake:  # one loop wake-up per burst of samples, not one per sample
-                with contextlib.suppress(RuntimeError):  # loop closed: shutting down
-                    self.loop.call_soon_threadsafe(self._drain)
+            try:
+                item = (handler, str(sample.key_expr), sample.payload.to_bytes())
+                with lock:
+                    wake = not inbox
+                    inbox.append(item)
+                if wake:  # one loop wake-up per burst of samples, not one per sample
+                    with contextlib.suppress(RuntimeError):  # loop closed: shutting down
+                        self.loop.call_soon_threadsafe(self._drain)
+            except KeyboardInterrupt as interrupt:
+                # Ctrl-C / SIGTERM landed here: a put of this process delivers to its own
+                # subscribers on the main thread, and Zenoh would swallow the exception
+                _reraise_on(self.loop, interrupt)
 
         sub = _ZSub(self.session.declare_subscriber(key_expr, on_sample))
         self._subs.append(sub)
@@ -133,6 +173,8 @@ class ZenohTransport(Transport):
 
     def _drain(self) -> None:
         """On the loop: run the handlers of everything queued since the last drain."""
+        if self._closed:  # samples still queued at close go nowhere
+            return
         with self._lock:
             items = list(self._inbox)
             self._inbox.clear()
@@ -153,9 +195,12 @@ class ZenohTransport(Transport):
         loop = self.loop
 
         def on_sample(sample: Any) -> None:
-            alive = sample.kind == zenoh.SampleKind.PUT
-            with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(handler, str(sample.key_expr), alive)
+            try:
+                alive = sample.kind == zenoh.SampleKind.PUT
+                with contextlib.suppress(RuntimeError):
+                    loop.call_soon_threadsafe(handler, str(sample.key_expr), alive)
+            except KeyboardInterrupt as interrupt:  # as in subscribe()
+                _reraise_on(loop, interrupt)
 
         sub = _ZSub(self.session.liveliness().declare_subscriber(key_expr, on_sample,
                                                                  history=True))
@@ -176,9 +221,24 @@ class ZenohTransport(Transport):
         self.session.close()
 
 
+def _reraise_on(loop: asyncio.AbstractEventLoop, interrupt: BaseException) -> None:
+    """Raise ``interrupt`` from ``loop`` (asyncio lets KeyboardInterrupt out of the loop)."""
+
+    def again() -> None:
+        raise interrupt
+
+    with contextlib.suppress(RuntimeError):  # the loop is closed: nothing left to stop
+        loop.call_soon_threadsafe(again)
+
+
 def run_router(listen: Sequence[str], stop: threading.Event) -> None:
     """Run a plain Zenoh router (no swarm code) until ``stop`` is set: a meeting point
     for ``swarm run --connect`` and ``swarm host --connect`` on several machines."""
     zenoh.init_log_from_env_or("error")
-    with zenoh.open(ZenohConfig(mode="router", listen=tuple(listen)).to_zenoh()):
+    config = ZenohConfig(mode="router", listen=tuple(listen))
+    try:
+        session = zenoh.open(config.to_zenoh())
+    except zenoh.ZError as err:
+        raise _open_error(config, err) from None
+    with session:
         stop.wait()

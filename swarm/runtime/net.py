@@ -26,6 +26,7 @@ import asyncio
 import contextlib
 import logging
 import multiprocessing as mp
+import signal
 import time
 import uuid
 from collections.abc import Sequence
@@ -40,6 +41,7 @@ from swarm.agent.messages import MessageError
 from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm
+from swarm.children import stop_resource_tracker
 from swarm.radio import RadioConfig, RadioModel
 from swarm.radio.cells import cell_of, cells_around, radio_key
 from swarm.runtime.backplane import (
@@ -405,6 +407,14 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
     asyncio.run(_host_main(ZenohConfig(mode=mode, connect=tuple(connect)), run, name))
 
 
+def _spawned_host_main(*args: Any) -> None:
+    """A host spawned by the world: Ctrl-C (SIGINT to the whole process group) is the
+    world's to handle: it stops its hosts over the backplane and joins them, so the host
+    prints nothing and leaves when told (or when the world's token goes away)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    host_process_main(*args)
+
+
 # ------------------------------------------------------------------ the world's side
 @dataclass
 class _EpochState:
@@ -496,7 +506,7 @@ class NetRuntime(Runtime):
             for k in range(processes):
                 name = f"h{k}"
                 names.append(name)
-                p = ctx.Process(target=host_process_main,
+                p = ctx.Process(target=_spawned_host_main,
                                 args=(host_conf.mode, tuple(host_conf.connect), self.run, name,
                                       logging.getLogger().level),
                                 name=f"swarm-host-{name}", daemon=True)
@@ -723,14 +733,28 @@ class NetRuntime(Runtime):
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=2.0)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        if self.procs:
+            stop_resource_tracker()  # else it outlives this process as a zombie
         for n in self.local:
             n.close()
         for s in self._subs:
             s.close()
         self._world_token.close()
         self.t.close()
-        loop.run_until_complete(asyncio.sleep(0))
+        # an interrupt leaves the epoch's task pending: cancel it rather than have the
+        # closed loop report "Task was destroyed but it is pending!"
+        loop.run_until_complete(_cancel_pending())
         loop.close()
+
+
+async def _cancel_pending() -> None:
+    tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+    for t in tasks:
+        t.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def _host_order(name: str) -> tuple[int, str]:
