@@ -2,6 +2,10 @@
 
 ``[version, epoch, phase, sender, body]``: the transport and the radio layer
 read the header; the body is the algorithm's message, opaque down here.
+
+Decoding raises only :class:`FrameError` (:func:`decode_frame`, :func:`frame_from_obj`)
+or nothing at all (:func:`decode_batch` counts what it drops). Header numbers are ints
+in ``[0, MAX_HEADER_INT]``, so every id and counter fits the int64 arrays downstream.
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from typing import Any, NamedTuple
 import msgpack
 
 FRAME_VERSION = 1
+#: epoch, phase and sender are at most this (the emulator's id bound, 2**31 - 1)
+MAX_HEADER_INT = 2**31 - 1
 
 
 class FrameError(ValueError):
@@ -25,8 +31,13 @@ class Frame(NamedTuple):
 
 
 def encode_frame(frame: Frame) -> bytes:
-    return msgpack.packb([FRAME_VERSION, frame.epoch, frame.phase, frame.sender, frame.body],
-                         use_bin_type=True)
+    """Pack a frame; raise :class:`FrameError` if its body is not msgpack data (an
+    object msgpack cannot pack, an int beyond 64 bits)."""
+    try:
+        return msgpack.packb([FRAME_VERSION, frame.epoch, frame.phase, frame.sender,
+                              frame.body], use_bin_type=True)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise FrameError(f"frame body cannot be packed: {err}") from None
 
 
 def decode_frame(data: bytes) -> Frame:
@@ -43,12 +54,18 @@ def frame_from_obj(obj: Any) -> Frame:
     if not isinstance(obj, list) or len(obj) != 5:
         raise FrameError("frame is not a 5-element array")
     version, epoch, phase, sender, body = obj
-    if version != FRAME_VERSION:
-        raise FrameError(f"frame version {version!r:.20} is not {FRAME_VERSION}")
+    if type(version) is not int or version != FRAME_VERSION:
+        raise FrameError(f"frame version {_short(version)} is not {FRAME_VERSION}")
     for name, v in (("epoch", epoch), ("phase", phase), ("sender", sender)):
-        if type(v) is not int or v < 0:
-            raise FrameError(f"frame {name} {v!r:.20} is not a non-negative integer")
+        if type(v) is not int or not 0 <= v <= MAX_HEADER_INT:
+            raise FrameError(f"frame {name} {_short(v)} is not an integer in "
+                             f"[0, {MAX_HEADER_INT}]")
     return Frame(epoch, phase, sender, body)
+
+
+def _short(v: Any) -> str:
+    """A bounded preview of a header value (a hostile frame may put anything there)."""
+    return str(v) if type(v) is int and abs(v) < 10**20 else f"<{type(v).__name__}>"
 
 
 def encode_batch(frames: list[bytes]) -> bytes:

@@ -14,6 +14,7 @@ committed the world sends ``end`` and each host answers ``report``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,6 +53,41 @@ def unpack(data: bytes) -> Any:
         raise BackplaneError(f"undecodable control message ({type(err).__name__})") from None
 
 
+def _i(v: Any, lo: int = 0, hi: int = 2**31 - 1) -> int:
+    """A wire int in ``[lo, hi]`` (ids, epochs, counters); not a bool, float or string."""
+    if type(v) is not int or not lo <= v <= hi:
+        raise ValueError(f"expected an integer in [{lo}, {hi}], got {type(v).__name__} "
+                         f"{str(v)[:24]}")
+    return v
+
+
+def _f(v: Any) -> float:
+    """A finite wire number (int or float, not a bool)."""
+    if type(v) not in (int, float) or not math.isfinite(v):
+        raise ValueError(f"expected a finite number, got {type(v).__name__} {str(v)[:24]}")
+    return float(v)
+
+
+def _b(v: Any) -> bool:
+    if type(v) is not bool:
+        raise ValueError(f"expected a boolean, got {type(v).__name__}")
+    return v
+
+
+def _plain(v: Any, depth: int = 0) -> None:
+    """Reject what no control message holds: non-finite floats, ints beyond 64 bits,
+    nesting deeper than 8 (so a caller's ``int(...)`` or ``float(...)`` cannot overflow)."""
+    if type(v) is float and not math.isfinite(v):
+        raise ValueError(f"non-finite number {v}")
+    if type(v) is int and not -(2**63) <= v < 2**63:
+        raise ValueError("integer beyond 64 bits")
+    if isinstance(v, list | dict):
+        if depth >= 8:
+            raise ValueError("nested too deeply")
+        for x in (v.values() if isinstance(v, dict) else v):
+            _plain(x, depth + 1)
+
+
 # ------------------------------------------------------------------ views
 def _point(p: SensedPoint) -> list[Any]:
     return [p.id, float(p.x), float(p.y), float(p.cost), float(p.weight)]
@@ -71,15 +107,15 @@ def view_from_wire(w: Any) -> EpochView:
     try:
         epoch, t_min, me, tasks, charges = w
         (aid, kind, x, y, speed, radius, up, down, full, power, rate, busy) = me
-        state = SelfState(id=int(aid), kind=Kind(int(kind)), x=float(x), y=float(y),
-                          speed=float(speed), radius=float(radius), uptime=float(up),
-                          downtime=float(down), full_power=float(full), power=float(power),
-                          charge_rate=float(rate), busy=bool(busy))
-        return EpochView(epoch=int(epoch), t_min=float(t_min), me=state,
-                         tasks=tuple(SensedPoint(int(i), float(a), float(b), float(c), float(d))
+        state = SelfState(id=_i(aid), kind=Kind(_i(kind)), x=_f(x), y=_f(y),
+                          speed=_f(speed), radius=_f(radius), uptime=_f(up),
+                          downtime=_f(down), full_power=_f(full), power=_f(power),
+                          charge_rate=_f(rate), busy=_b(busy))
+        return EpochView(epoch=_i(epoch), t_min=_f(t_min), me=state,
+                         tasks=tuple(SensedPoint(_i(i), _f(a), _f(b), _f(c), _f(d))
                                      for i, a, b, c, d in tasks),
-                         charges=tuple(SensedPoint(int(i), float(a), float(b), float(c),
-                                                   float(d)) for i, a, b, c, d in charges))
+                         charges=tuple(SensedPoint(_i(i), _f(a), _f(b), _f(c), _f(d))
+                                       for i, a, b, c, d in charges))
     except (TypeError, ValueError) as err:
         raise BackplaneError(f"bad view: {err}") from None
 
@@ -107,10 +143,13 @@ class HostConfig:
     def from_wire(data: bytes) -> HostConfig:
         d = unpack(data)
         try:
-            return HostConfig(str(d["algorithm"]), dict(d["params"]), int(d["seed"]),
-                              dict(d["radio"]), float(d["cell_km"]),
-                              tuple(int(a) for a in d["agents"]), float(d["phase_timeout_s"]),
-                              int(d["max_phases"]))
+            if not isinstance(d, dict) or not isinstance(d["algorithm"], str):
+                raise TypeError("not a map with an algorithm name")
+            _plain(d)
+            return HostConfig(d["algorithm"], dict(d["params"]), _i(d["seed"]),
+                              dict(d["radio"]), _f(d["cell_km"]),
+                              tuple(_i(a) for a in d["agents"]), _f(d["phase_timeout_s"]),
+                              _i(d["max_phases"]))
         except (KeyError, TypeError, ValueError) as err:
             raise BackplaneError(f"bad host config: {err}") from None
 
@@ -137,7 +176,11 @@ class EpochStart:
             r = np.frombuffer(radius, dtype="<f8").astype(np.float64)
             if not len(i) == len(p) == len(r):
                 raise ValueError("ids, positions and radii differ in length")
-            return EpochStart(int(epoch), i, p, r, tuple(view_from_wire(v) for v in views))
+            if len(i) and (i.min() < 0 or i.max() > 2**31 - 1):
+                raise ValueError("agent id out of range")
+            if not (np.isfinite(p).all() and np.isfinite(r).all()):
+                raise ValueError("non-finite position or radius")
+            return EpochStart(_i(epoch), i, p, r, tuple(view_from_wire(v) for v in views))
         except (TypeError, ValueError) as err:
             raise BackplaneError(f"bad epoch start: {err}") from None
 
@@ -159,8 +202,10 @@ def commits_to_wire(host: str, epoch: int, commits: list[CommitRecord]) -> bytes
 def commits_from_wire(data: bytes) -> tuple[str, int, list[CommitRecord]]:
     try:
         host, epoch, rows = unpack(data)
-        return str(host), int(epoch), [
-            CommitRecord(int(a), Action(ActionKind(int(k)), int(p)), float(w), int(ph), int(r))
+        if not isinstance(host, str):
+            raise TypeError("host name is not a string")
+        return host, _i(epoch), [
+            CommitRecord(_i(a), Action(ActionKind(_i(k)), _i(p, -1)), _f(w), _i(ph), _i(r))
             for a, k, p, w, ph, r in rows]
     except (TypeError, ValueError) as err:
         raise BackplaneError(f"bad commit message: {err}") from None
@@ -174,4 +219,8 @@ def small_from_wire(data: bytes, n: int) -> list[Any]:
     obj = unpack(data)
     if not isinstance(obj, list) or len(obj) != n:
         raise BackplaneError(f"control message is not a {n}-element array")
+    try:
+        _plain(obj)
+    except ValueError as err:
+        raise BackplaneError(f"bad control message: {err}") from None
     return obj
