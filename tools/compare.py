@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from swarm.atomic import atomic_write_text
 from swarm.children import stop_resource_tracker
+from swarm.radio import RadioConfig
 from tools.runner import (
     RunSpec,
     Terminated,
@@ -121,14 +122,19 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
 
 def run_key(spec: RunSpec) -> str:
     """A hash of everything that determines a run: the scenario document it resolves to
-    (canonical JSON, after ``--radius``), every field of the run spec (algorithm, seed,
-    transport, radio overrides, interval, limit, processes, ...) and the algorithm's
-    resolved parameters. Floats enter by their exact repr, so 180.0000004 is not 180."""
+    (canonical JSON, after ``--radius``), the resolved radio and algorithm parameters (so
+    an explicit default is the default), and every other field of the run spec (algorithm,
+    seed, transport, interval, limit, processes, ...). Floats enter by their exact repr, so
+    180.0000004 is not 180."""
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scenario = resolve_scenario(spec.scenario, sseed)
     if spec.radius is not None:
         scenario = scenario.with_radius(spec.radius)
-    doc = {"scenario": scenario.model_dump(mode="json"), "spec": dataclasses.asdict(spec),
+    radio = RadioConfig.model_validate({**scenario.radio.model_dump(), **spec.radio})
+    rest = {k: v for k, v in dataclasses.asdict(spec).items()
+            if k not in ("scenario", "scenario_seed", "radio", "algo_params")}
+    doc = {"scenario": scenario.model_dump(mode="json"), "spec": rest,
+           "radio": radio.model_dump(mode="json"),
            "params": resolve_params(spec).model_dump(mode="json")}
     canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False,
                            default=repr)

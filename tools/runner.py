@@ -163,7 +163,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         e = err.errors()[0]
         raise ValueError(f"radio setting {'.'.join(map(str, e['loc']))}: {e['msg']} "
                          f"(got {e.get('input')!r})") from None
-    limits.check_radio(radio, "radio setting")
+    limits.check_radio(radio, "radio")
     params = resolve_params(spec)
     # refused before anything is built or spawned: the figure and the limit
     limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)

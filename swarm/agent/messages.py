@@ -55,7 +55,7 @@ class Beacon(NamedTuple):
 
 
 _Int = Annotated[int, StrictMark(), Field(ge=-MAX_MESSAGE_INT, le=MAX_MESSAGE_INT)]
-_Float = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_MESSAGE_FLOAT,
+_Float = Annotated[float, StrictMark(), Field(allow_inf_nan=False, ge=-MAX_MESSAGE_FLOAT,
                                 le=MAX_MESSAGE_FLOAT)]
 _Str = Annotated[StrictStr, Field(max_length=MAX_MESSAGE_STR)]
 
