@@ -1,0 +1,134 @@
+"""Ctrl-C and SIGTERM of `swarm run` and `swarm compare`, to the main process or to the
+whole process group: one line on standard error, exit 130 / 143, no process left in the
+group, no partial file; a finished `--processes` run leaves nothing running either.
+
+Each test starts the command in its own process group and waits for a marker on its
+output (a progress line, a finished run's file) before signalling: no sleeps.
+"""
+
+from __future__ import annotations
+
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+SWARM = [sys.executable, "-c", "import sys; from tools.cli import main; sys.exit(main())"]
+DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
+
+
+def _start(*args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([*SWARM, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, cwd=Path(__file__).parent.parent)
+
+
+def _read_until(p: subprocess.Popen[bytes], marker: bytes) -> bytes:
+    """Standard error up to and including the first line that contains ``marker``."""
+    assert p.stderr is not None
+    sel = selectors.DefaultSelector()
+    sel.register(p.stderr, selectors.EVENT_READ)
+    buf = b""
+    end = time.monotonic() + DEADLINE_S
+    fd = p.stderr.fileno()
+    while marker not in buf:
+        if not sel.select(timeout=max(0.0, end - time.monotonic())):
+            raise AssertionError(f"no {marker!r} within {DEADLINE_S} s: {buf[-500:]!r}")
+        chunk = os.read(fd, 65536)
+        if not chunk:
+            raise AssertionError(f"ended before {marker!r}: {buf[-2000:]!r}")
+        buf += chunk
+    sel.close()
+    return buf
+
+
+def _finish(p: subprocess.Popen[bytes]) -> tuple[int, list[str]]:
+    """Wait for the process; its exit code and the rest of standard error, progress lines
+    (printed before the signal landed) left out."""
+    _out, err = p.communicate(timeout=DEADLINE_S)
+    lines = [ln for ln in err.decode().replace("\r", "\n").splitlines()
+             if ln.strip() and not ln.startswith(("  epoch", "runs: "))]
+    return p.returncode, lines
+
+
+def _group_is_empty(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)  # also finds zombies: they are still in the group
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def _no_partial_files(out: Path) -> None:
+    if not out.exists():
+        return
+    names = sorted(p.name for p in out.rglob("*") if p.is_file())
+    assert not [n for n in names if n.endswith(".tmp")], names
+    # a run folder has all of its files or none
+    for d in {p.parent for p in out.rglob("*") if p.is_file()}:
+        files = {p.name for p in d.iterdir() if p.is_file()}
+        if files & {"result.json", "trajectory.csv", "scenario.json"}:
+            assert {"result.json", "trajectory.csv", "scenario.json"} <= files, (d, files)
+
+
+EXPECT = {signal.SIGINT: (130, "swarm: interrupted (SIGINT)"),
+          signal.SIGTERM: (143, "swarm: terminated (SIGTERM)")}
+
+
+@pytest.mark.parametrize(("transport", "sig", "whole_group"), [
+    (["--transport", "memory"], signal.SIGINT, False),
+    (["--transport", "memory"], signal.SIGTERM, True),
+    (["--transport", "zenoh"], signal.SIGINT, True),
+    (["--transport", "zenoh"], signal.SIGTERM, False),
+    (["--transport", "zenoh", "--processes", "2"], signal.SIGINT, True),
+    (["--transport", "zenoh", "--processes", "2"], signal.SIGTERM, True),
+])
+def test_an_interrupted_run_prints_one_line_and_leaves_nothing(
+        tmp_path: Path, transport: list[str], sig: signal.Signals, whole_group: bool) -> None:
+    out = tmp_path / "out"
+    p = _start("run", "random_1", *transport, "--out", str(out))
+    _read_until(p, b"epoch   2/")
+    if whole_group:
+        os.killpg(p.pid, sig)
+    else:
+        os.kill(p.pid, sig)
+    code, lines = _finish(p)
+    assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
+    assert _group_is_empty(p.pid)
+    assert not (out / "result.json").exists()
+    _no_partial_files(out)
+
+
+def test_a_finished_multi_process_run_leaves_no_process_in_its_group(tmp_path: Path) -> None:
+    p = _start("run", "random_1", "--processes", "2", "--limit-time", "20", "--quiet",
+               "--out", str(tmp_path))
+    _out, err = p.communicate(timeout=DEADLINE_S)
+    assert p.returncode == 0, err.decode()[-2000:]
+    # the resource tracker multiprocessing starts, and the hosts, are reaped before exit
+    assert _group_is_empty(p.pid)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_compare_keeps_every_finished_run(tmp_path: Path,
+                                                        sig: signal.Signals) -> None:
+    args = ("compare", "--algos", "greedy,hoas-paln", "--scenarios", "random_10", "--seeds",
+            "0-2", "--jobs", "2", "--limit-time", "30", "--out", str(tmp_path))
+    p = _start(*args)
+    _read_until(p, b"1/6")  # the progress bar: one run finished and written
+    os.killpg(p.pid, sig)
+    code, lines = _finish(p)
+    assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
+    assert _group_is_empty(p.pid)
+    _no_partial_files(tmp_path)
+    kept = len(list(tmp_path.rglob("result.json")))
+    assert kept >= 1
+    again = subprocess.run([*SWARM, *args, "--quiet"], capture_output=True, text=True,
+                           timeout=DEADLINE_S, cwd=Path(__file__).parent.parent)
+    assert again.returncode == 0, again.stderr
+    assert f"6/6 runs ({kept} resumed)" in again.stdout
