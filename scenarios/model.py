@@ -207,6 +207,12 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
             f"{source}: schema_version {data.get('schema_version')!r} is not supported "
             f"(this build reads version {SCHEMA_VERSION})"
         )
+    if isinstance(data, dict):  # refuse a huge document before pydantic builds it
+        n = sum(len(v) for k in ("uavs", "workers", "vehicles")
+                if isinstance(v := data.get(k), list))
+        if n > L.MAX_AGENTS:
+            raise ScenarioError(f"{source}: the scenario has {n:,} agents; the limit is "
+                                f"{L.MAX_AGENTS:,}")
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:

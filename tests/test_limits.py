@@ -69,6 +69,8 @@ NESTED = b"[" * 100_000 + b"]" * 100_000
     (_edit("radio.failures", [{"agent": 10**30, "from_epoch": 0, "to_epoch": 1}]),
      "radio.failures[0].agent"),
     (b'{"name": ' + b"1" * 5000 + b"}", "unreadable JSON value"),
+    (json.dumps({"name": "big", "uavs": [{}] * 100_001}).encode(),
+     "the scenario has 100,001 agents; the limit is 100,000"),
 ])
 def test_a_bad_scenario_file_is_a_scenario_error_naming_the_file(
         tmp_path: Path, content: bytes, message: str) -> None:
