@@ -11,9 +11,13 @@ random msgpack/JSON structures and mutations of genuine inputs:
 - ``scenario``: :func:`scenarios.model.load_scenario` on a file (only ``ScenarioError``);
 - ``csv``: the importer's readers ``read_points`` / ``read_stations`` (only ``ScenarioError``).
 
-    python -m bench.fuzz [--examples 100000] [--targets frame message ...]
+    python -m bench.fuzz [--inputs 100000] [--mutants 9] [--targets frame message ...]
 
 prints, per target, the inputs tried, the crashes and the first crash of each kind.
+Hypothesis spends about 4 ms drawing one structured input, so for a large budget each
+example it draws is also the parent of ``--mutants`` children, made by a mutator seeded
+from the example (byte edits for byte inputs, edge values swapped into a message's
+fields): every child is one more input tried, at a fraction of the cost.
 ``tests/test_fuzz.py`` runs the same targets with a small budget.
 """
 
@@ -321,16 +325,61 @@ def check_csv(data: bytes) -> None:
             read(f)
 
 
+# ------------------------------------------------------------------ mutators
+EDGE_VALUES: tuple[Any, ...] = (None, True, False, 0, -1, 2**31, 2**63 - 1, -(2**63),
+                                2**64 - 1, 0.5, -0.0, 1e15, 1e16, 1e308, math.inf, -math.inf,
+                                math.nan, "", "x" * 2000, b"\x00", [], [None], {}, {0: None},
+                                {"a": [1, 2]}, [[[[[]]]]])
+
+
+def mutate_bytes(data: bytes, rng: np.random.Generator) -> bytes:
+    """One to four random byte edits: overwrite, insert, delete, cut, or repeat a span."""
+    buf = bytearray(data)
+    for _ in range(int(rng.integers(1, 5))):
+        if not buf:
+            buf.append(int(rng.integers(0, 256)))
+            continue
+        i = int(rng.integers(0, len(buf)))
+        op = int(rng.integers(0, 5))
+        if op == 0:
+            buf[i] = int(rng.integers(0, 256))
+        elif op == 1:
+            buf.insert(i, int(rng.choice([0x00, 0x7F, 0x80, 0xC0, 0xC1, 0xCF, 0xD3, 0xDC,
+                                          0xDD, 0xFF, int(rng.integers(0, 256))])))
+        elif op == 2:
+            del buf[i]
+        elif op == 3:
+            del buf[i:]
+        else:
+            j = min(len(buf), i + int(rng.integers(1, 16)))
+            buf[i:i] = buf[i:j] * int(rng.integers(1, 4))
+    return bytes(buf)
+
+
+def mutate_value(value: Any, rng: np.random.Generator) -> Any:
+    """``value`` with one node somewhere inside replaced by an edge value."""
+    pick = EDGE_VALUES[int(rng.integers(0, len(EDGE_VALUES)))]
+    if not isinstance(value, list | dict) or not value or rng.random() < 0.25:
+        return pick
+    if isinstance(value, dict):
+        keys = list(value)
+        k = keys[int(rng.integers(0, len(keys)))]
+        return {**value, k: mutate_value(value[k], rng)}
+    i = int(rng.integers(0, len(value)))
+    return [*value[:i], mutate_value(value[i], rng), *value[i + 1:]]
+
+
 @dataclass
 class Target:
     name: str
     inputs: st.SearchStrategy[Any]
     check: Callable[[Any], None]
+    mutate: Callable[[Any, np.random.Generator], Any] = mutate_bytes
 
 
 TARGETS = {t.name: t for t in (
     Target("frame", frame_inputs, check_frame),
-    Target("message", message_bodies, check_message),
+    Target("message", message_bodies, check_message, mutate_value),
     Target("backplane", backplane_inputs, check_backplane),
     Target("scenario", scenario_inputs, check_scenario),
     Target("csv", csv_inputs, check_csv),
@@ -339,21 +388,20 @@ TARGETS = {t.name: t for t in (
 
 @dataclass
 class Tally:
-    tried: int = 0
+    examples: int = 0  # drawn by hypothesis
+    tried: int = 0  # inputs checked: the examples and their mutants
     crashes: int = 0
     kinds: Counter[str] = field(default_factory=Counter)
     first: dict[str, str] = field(default_factory=dict)
 
 
-def fuzz(target: Target, examples: int, seed: int = 0) -> Tally:
-    """Feed ``examples`` inputs to ``target``; count the crashes instead of stopping at the
-    first one (so one run reports every kind)."""
+def fuzz(target: Target, examples: int, seed: int = 0, mutants: int = 0) -> Tally:
+    """Feed ``examples`` hypothesis inputs to ``target``, and ``mutants`` children of each
+    (see the module docstring); count the crashes instead of stopping at the first one
+    (so one run reports every kind)."""
     tally = Tally()
 
-    @settings(max_examples=examples, database=None, deadline=None, derandomize=False,
-              phases=(Phase.generate,), suppress_health_check=list(HealthCheck))
-    @given(target.inputs)
-    def run(value: Any) -> None:
+    def one(value: Any) -> None:
         tally.tried += 1
         try:
             target.check(value)
@@ -362,6 +410,16 @@ def fuzz(target: Target, examples: int, seed: int = 0) -> Tally:
             tally.crashes += 1
             tally.kinds[kind] += 1
             tally.first.setdefault(kind, f"{err!s:.200} <- {value!r:.200}")
+
+    @settings(max_examples=examples, database=None, deadline=None, derandomize=False,
+              phases=(Phase.generate,), suppress_health_check=list(HealthCheck))
+    @given(target.inputs, st.integers(0, 2**32 - 1))
+    def run(value: Any, child_seed: int) -> None:
+        tally.examples += 1
+        one(value)
+        rng = np.random.default_rng(child_seed)
+        for _ in range(mutants):
+            one(target.mutate(value, rng))
 
     seeded(seed)(run)()
     return tally
@@ -379,18 +437,21 @@ def _where(err: BaseException) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--examples", type=int, default=100_000, help="inputs per target")
+    ap.add_argument("--inputs", type=int, default=100_000, help="inputs per target")
+    ap.add_argument("--mutants", type=int, default=9,
+                    help="mutated children per hypothesis example (0: hypothesis only)")
     ap.add_argument("--targets", nargs="+", default=list(TARGETS), choices=list(TARGETS))
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    print(f"{'target':<10} {'tried':>8} {'crashes':>8} {'inputs/s':>9}")
+    examples = -(-a.inputs // (1 + a.mutants))
+    print(f"{'target':<10} {'examples':>9} {'tried':>8} {'crashes':>8} {'inputs/s':>9}")
     total = 0
     for name in a.targets:
         t0 = time.perf_counter()
-        tally = fuzz(TARGETS[name], a.examples, a.seed)
+        tally = fuzz(TARGETS[name], examples, a.seed, a.mutants)
         dt = time.perf_counter() - t0
-        print(f"{name:<10} {tally.tried:>8} {tally.crashes:>8} {tally.tried / dt:>9.0f}",
-              flush=True)
+        print(f"{name:<10} {tally.examples:>9} {tally.tried:>8} {tally.crashes:>8} "
+              f"{tally.tried / dt:>9.0f}", flush=True)
         for kind, n in tally.kinds.most_common():
             print(f"    {n} x {kind}: {tally.first[kind]}")
         total += tally.crashes
