@@ -20,8 +20,8 @@ CI = settings(max_examples=150, deadline=None, database=None,
 
 @pytest.mark.parametrize("name", sorted(TARGETS))
 def test_every_fuzzed_input_decodes_or_raises_the_documented_error(name: str) -> None:
-    tally = fuzz(TARGETS[name], examples=150, seed=1)
-    assert tally.tried == 150
+    tally = fuzz(TARGETS[name], examples=100, seed=1, mutants=4)
+    assert (tally.examples, tally.tried) == (100, 500)
     assert tally.crashes == 0, tally.first
 
 
