@@ -53,6 +53,7 @@ from swarm.runtime.backplane import (
     CommitRecord,
     EpochStart,
     HostConfig,
+    HostReport,
     commits_from_wire,
     commits_to_wire,
     small_from_wire,
@@ -168,6 +169,7 @@ frame_inputs = st.one_of(
 def _genuine_controls() -> list[bytes]:
     from swarm.agent.actions import Action
     from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+    from swarm.runtime.base import HostCounters
 
     me = SelfState(id=3, kind=Kind.UAV, x=1.0, y=2.0, speed=1.0, radius=8.0, uptime=0.0,
                    downtime=60.0, full_power=40.0, power=30.0, charge_rate=0.0, busy=False)
@@ -178,8 +180,9 @@ def _genuine_controls() -> list[bytes]:
     cfg = HostConfig("hoas-paln", {"tau": 1.0}, 0, {"loss": 0.1, "partitions": []}, 8.0,
                      (3, 4), 2.0, 1000)
     commits = commits_to_wire("h0", 2, [CommitRecord(3, Action.task(1), 0.01, 4, 2)])
+    report = HostReport("h0", 2, 5, HostCounters(), 0, 0)
     return [start.to_wire(), cfg.to_wire(), commits, small_to_wire("h0", 2),
-            small_to_wire("h0", 2, [1, 2, 3], 4, 0, 0, 0, 0, 0)]
+            small_to_wire("h0", 2, [1, 2, 3], 4, 0, 0, 0, 0, 0), report.to_wire()]
 
 
 backplane_inputs = st.one_of(
@@ -295,7 +298,8 @@ def check_message(body: Any) -> None:
 
 
 def check_backplane(data: bytes) -> None:
-    for decode in (HostConfig.from_wire, EpochStart.from_wire, commits_from_wire,
+    for decode in (HostConfig.from_wire, EpochStart.from_wire, HostReport.from_wire,
+                   commits_from_wire,
                    lambda d: small_from_wire(d, 2), lambda d: small_from_wire(d, 9)):
         with contextlib.suppress(BackplaneError):
             decode(data)

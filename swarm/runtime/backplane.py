@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.runtime.base import HostCounters
 
 
 class BackplaneError(ValueError):
@@ -224,3 +225,35 @@ def small_from_wire(data: bytes, n: int) -> list[Any]:
     except ValueError as err:
         raise BackplaneError(f"bad control message: {err}") from None
     return obj
+
+
+@dataclass(frozen=True)
+class HostReport:
+    """What a host tells the world at an epoch's end: its counters, by name."""
+
+    host: str
+    epoch: int
+    phase: int  # the phase it had reached
+    counters: HostCounters
+    transport_dropped: int  # frames its transport itself lost (never the radio)
+    control_invalid: int  # control messages it could not decode
+
+    def to_wire(self) -> bytes:
+        return pack({"host": self.host, "epoch": self.epoch, "phase": self.phase,
+                     "counters": self.counters.as_list(),
+                     "transport_dropped": self.transport_dropped,
+                     "control_invalid": self.control_invalid})
+
+    @staticmethod
+    def from_wire(data: bytes) -> HostReport:
+        d = unpack(data)
+        try:
+            if not isinstance(d, dict) or not isinstance(d["host"], str):
+                raise TypeError("not a map with a host name")
+            big = 2**63 - 1
+            return HostReport(d["host"], _i(d["epoch"]), _i(d["phase"]),
+                              HostCounters.from_list([_i(v, 0, big) for v in d["counters"]]),
+                              _i(d["transport_dropped"], 0, big),
+                              _i(d["control_invalid"], 0, big))
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
+            raise BackplaneError(f"bad host report: {err}") from None
