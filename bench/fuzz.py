@@ -213,13 +213,15 @@ def _replace_in(doc: Any, path: list[int], value: Any) -> Any:
     return [*doc[:i], _replace_in(doc[i], path[1:], value), *doc[i + 1:]]
 
 
+def _json_containers(inner: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
+    return st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+
+
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers(-(10**40), 10**40) | st.sampled_from(EDGE_INTS)
     | st.floats(allow_nan=False, allow_infinity=False) | st.sampled_from((1e308, -1e308, 5e4))
     | st.text(max_size=10),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
-                                                                max_size=4),
-    max_leaves=12)
+    _json_containers, max_leaves=12)
 
 
 def _scenario_doc(repl: list[tuple[list[int], Any]]) -> bytes:
