@@ -69,12 +69,12 @@ floats = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
     (0.0, -0.0, 1e308, -1e308, 1e-308, math.inf, -math.inf, math.nan, 1e15, 1e16))
 scalars = (st.none() | st.booleans() | ints | floats | st.text(max_size=12)
            | st.binary(max_size=24))
-wire_values = st.recursive(
-    scalars,
-    lambda inner: (st.lists(inner, max_size=6)
-                   | st.dictionaries(st.text(max_size=6) | st.integers(-3, 3), inner,
-                                     max_size=4)),
-    max_leaves=24)
+def _wire_containers(inner: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
+    keys = st.text(max_size=6) | st.integers(-3, 3)  # int keys: msgpack packs them
+    return st.lists(inner, max_size=6) | st.dictionaries(keys, inner, max_size=4)
+
+
+wire_values = st.recursive(scalars, _wire_containers, max_leaves=24)
 
 
 def _packb(obj: Any) -> bytes:
