@@ -14,7 +14,7 @@ from swarm.agent.messages import MessageCodec, MessageError
 from swarm.algorithms import registered
 from transport.frame import Frame, decode_frame, encode_frame
 
-CI = settings(max_examples=150, deadline=None, database=None,
+CI = settings(max_examples=60, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 

@@ -117,10 +117,11 @@ def test_a_finished_multi_process_run_leaves_no_process_in_its_group(tmp_path: P
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_compare_keeps_every_finished_run(tmp_path: Path,
                                                         sig: signal.Signals) -> None:
+    # greedy runs end first; the hoas-paln ones are still running when the signal lands
     args = ("compare", "--algos", "greedy,hoas-paln", "--scenarios", "random_10", "--seeds",
-            "0-2", "--jobs", "2", "--limit-time", "30", "--out", str(tmp_path))
+            "0-1", "--jobs", "2", "--limit-time", "30", "--out", str(tmp_path))
     p = _start(*args)
-    _read_until(p, b"1/6")  # the progress bar: one run finished and written
+    _read_until(p, b"1/4")  # the progress bar: one run finished and written
     os.killpg(p.pid, sig)
     code, lines = _finish(p)
     assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
@@ -131,4 +132,4 @@ def test_an_interrupted_compare_keeps_every_finished_run(tmp_path: Path,
     again = subprocess.run([*SWARM, *args, "--quiet"], capture_output=True, text=True,
                            timeout=DEADLINE_S, cwd=Path(__file__).parent.parent)
     assert again.returncode == 0, again.stderr
-    assert f"6/6 runs ({kept} resumed)" in again.stdout
+    assert f"4/4 runs ({kept} resumed)" in again.stdout

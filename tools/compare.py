@@ -21,6 +21,7 @@ import math
 import multiprocessing as mp
 import os
 import signal
+import threading
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -212,10 +213,21 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             _collect(outcome, c, lambda c=c: _execute(c, str(out), transport, keys[c]))
             bar.update()
     else:
+        # workers are born ignoring SIGINT (an ignored signal stays ignored across the
+        # spawn), so a Ctrl-C that lands while one starts up cannot print its traceback;
+        # this process ignores it only while the workers are being started
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        futs: dict[Any, Cell] = {}
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
                                  initializer=_worker_init) as pool:
-            futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c for c in todo}
             try:
+                try:
+                    futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c
+                            for c in todo}
+                finally:
+                    if main:
+                        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
                 for fut in as_completed(futs):
                     _collect(outcome, futs[fut], fut.result)
                     bar.update()

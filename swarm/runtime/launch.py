@@ -9,6 +9,7 @@ import logging
 import multiprocessing as mp
 import os
 import signal
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -51,7 +52,7 @@ def _spawned_host_main(*args: Any) -> None:
     """A host spawned by the world: Ctrl-C (SIGINT to the whole process group) is the
     world's to handle: it stops its hosts over the backplane and joins them, so the host
     prints nothing and leaves when told (or when the world's token goes away)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (and since birth: see spawn_hosts)
     host_process_main(*args)
 
 
@@ -60,13 +61,22 @@ def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str) -> list[Any
     that has a Zenoh session open would hang in its own ``zenoh.open``)."""
     ctx = mp.get_context("spawn")
     procs = []
-    for name in names:
-        p = ctx.Process(target=_spawned_host_main,
-                        args=(config.mode, tuple(config.connect), run, name,
-                              logging.getLogger().level),
-                        name=f"swarm-host-{name}", daemon=True)
-        p.start()
-        procs.append(p)
+    # hosts are born ignoring SIGINT (an ignored signal stays ignored across the spawn),
+    # so a Ctrl-C that lands while one starts up cannot print its traceback; this
+    # process ignores it only while they are being started (the main thread only)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        for name in names:
+            p = ctx.Process(target=_spawned_host_main,
+                            args=(config.mode, tuple(config.connect), run, name,
+                                  logging.getLogger().level),
+                            name=f"swarm-host-{name}", daemon=True)
+            p.start()
+            procs.append(p)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
     return procs
 
 
