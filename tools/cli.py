@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from importlib import metadata
 from typing import Any
 
@@ -20,6 +22,8 @@ from tools import (
     cmd_train,
     cmd_view,
 )
+from tools.runner import Terminated, raise_terminated
+from transport.base import TransportError
 
 COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound, cmd_schema, cmd_view, cmd_train)
 
@@ -94,8 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the process arguments), run the command, return its exit code.
 
     Bad input of any kind ends in one line on stderr and exit code 2, never a traceback; a
-    reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly."""
+    reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly;
+    Ctrl-C (SIGINT) exits 130 and SIGTERM 143, each with one line."""
     args = _parser().parse_args(argv)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:
         for module in getattr(args, "plugin", None) or ():
             add_plugin(module)
@@ -105,7 +112,13 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # what a shell reports for a process ended by SIGPIPE
-    except (ScenarioError, AlgorithmError, ValueError, KeyError) as err:
+    except Terminated:
+        print("swarm: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("swarm: interrupted (SIGINT)", file=sys.stderr)
+        return 130
+    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError) as err:
         return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
     except IsADirectoryError as err:
         return _error(f"{err.filename}: is a folder, expected a file")
@@ -114,9 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         where = f"{err.filename}: " if err.filename else ""
         return _error(f"{where}{err.strerror or err}")
-    except KeyboardInterrupt:
-        print("swarm: interrupted", file=sys.stderr)
-        return 130
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
-from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, write_results
+from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
 
 
 def _kv(text: str) -> tuple[str, Any]:
@@ -176,7 +176,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    auth_user=a.auth_user, auth_password_file=a.auth_password_file)
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
-    rpath, _ = write_results(res, a.out)
+    with signals_deferred():
+        rpath, _ = write_results(res, a.out)
     meta = getattr(res.get("_scenario"), "meta", {}) or {}
     for w in (meta.get("import") or {}).get("warnings", []):
         print(f"warning: scenario: {w}", file=sys.stderr)

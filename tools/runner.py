@@ -5,8 +5,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
+import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -19,6 +25,7 @@ from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
+from swarm import limits
 from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
@@ -32,6 +39,37 @@ from tools.results import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJE
 from transport.auth import new_key
 
 DEFAULT_SCENARIO = "random_1"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds like Ctrl-C: runtimes close,
+    spawned processes are joined, temporary files are removed. A KeyboardInterrupt subclass
+    so that asyncio and every ``except Exception`` let it through, as they do Ctrl-C."""
+
+
+def raise_terminated(_signum: int, _frame: Any) -> None:
+    """A SIGTERM handler: raise :class:`Terminated`."""
+    raise Terminated
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while the block runs (writing a run's files), so an
+    interrupt never leaves a run folder with some of its files and not the others; a
+    signal that came meanwhile is raised again at the end of the block."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread runs Python signal handlers
+        return
+    held: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if held:
+            signal.raise_signal(held[0])
 
 
 @lru_cache(maxsize=16)
@@ -154,6 +192,8 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     """Execute one run; return the result document (with the trajectory under '_trajectory')."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
+    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    check_spec(spec)
     if not (spec.agent_cpu_scale >= 0 and spec.agent_cpu_scale < 1e6):
         raise ValueError(f"--agent-cpu-scale must be in [0, 1e6), got {spec.agent_cpu_scale}")
     if spec.hop_us is not None and not (spec.hop_us >= 0 and spec.hop_us < 1e9):
@@ -168,8 +208,14 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         e = err.errors()[0]
         raise ValueError(f"radio setting {'.'.join(map(str, e['loc']))}: {e['msg']} "
                          f"(got {e.get('input')!r})") from None
+    limits.check_radio(radio, "radio")
     params = resolve_params(spec)
-    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    # refused before anything is built or spawned: the figure and the limit
+    limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
+    cores = os.cpu_count() or 1
+    if spec.processes > cores:
+        print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
+              f"machine; the hosts will share them", file=sys.stderr)
     runtime = make_runtime(spec, scenario, radio, params)
     t0 = time.perf_counter()
     try:
@@ -195,6 +241,25 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     return result
 
 
+def check_spec(spec: RunSpec) -> None:
+    """The run-level numbers a scenario does not check: finite and within the limits."""
+    if spec.seed > limits.MAX_ID or (spec.scenario_seed or 0) > limits.MAX_ID:
+        raise ValueError(f"seeds must be at most {limits.MAX_ID}")
+    if spec.scenario_seed is not None and spec.scenario_seed < 0:
+        raise ValueError(f"scenario seed must be >= 0, got {spec.scenario_seed}")
+    limits.check_finite("--phase-timeout-ms", spec.phase_timeout_ms, 1e-3, MAX_PHASE_TIMEOUT_MS)
+    if not 1 <= spec.max_phases <= MAX_PHASES:
+        raise ValueError(f"--max-phases {spec.max_phases} is outside [1, {MAX_PHASES}]")
+    if spec.processes < 0 or spec.remote_hosts < 0:
+        raise ValueError("--processes and --remote-hosts must be >= 0")
+
+
+#: a phase never waits longer than this for a frame (10 minutes of wall time)
+MAX_PHASE_TIMEOUT_MS = 600_000.0
+#: message phases per epoch
+MAX_PHASES = 100_000
+
+
 def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> dict[str, Any]:
     """Decision wall time against the messaging floor: an epoch of ``phases`` message
     phases cannot end before ``phases`` one-way frame latencies.
@@ -211,12 +276,37 @@ def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> di
                                   if floor_sum else 0.0)}
 
 
+def finite_json(doc: Any, path: str = "") -> tuple[Any, list[str]]:
+    """``doc`` with every NaN or infinite float replaced by ``None`` (JSON null), and the
+    paths of the replaced values: strict JSON has no NaN or Infinity."""
+    bad: list[str] = []
+
+    def walk(v: Any, where: str) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            bad.append(where or "<document>")
+            return None
+        if isinstance(v, dict):
+            return {k: walk(x, f"{where}.{k}" if where else str(k)) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [walk(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        return v
+
+    return walk(doc, path), bad
+
+
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically."""
+    """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically.
+
+    ``result.json`` is strict JSON: a non-finite number (which the input limits should
+    never let through) is written as null, with a warning naming where it was.
+    """
     out.mkdir(parents=True, exist_ok=True)
     traj = result.get("_trajectory", [])
     scenario = result.get("_scenario")
-    doc = {k: v for k, v in result.items() if not k.startswith("_")}
+    doc, bad = finite_json({k: v for k, v in result.items() if not k.startswith("_")})
+    if bad:
+        print(f"warning: {len(bad)} non-finite value(s) written as null in result.json: "
+              f"{', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}", file=sys.stderr)
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(TRAJECTORY_COLUMNS)
@@ -227,7 +317,8 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     tpath = atomic_write_text(out / "trajectory.csv", buf.getvalue())
     if scenario is not None:
         save_scenario(scenario, out / "scenario.json")
-    rpath = atomic_write_text(out / "result.json", json.dumps(doc, indent=1) + "\n")
+    rpath = atomic_write_text(out / "result.json", json.dumps(doc, indent=1, allow_nan=False)
+                               + "\n")
     return rpath, tpath
 
 

@@ -12,9 +12,12 @@ import asyncio
 import logging
 import multiprocessing as mp
 import os
+import signal
+import threading
 from collections.abc import Sequence
 from typing import Any
 
+from swarm.children import stop_resource_tracker
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
@@ -52,19 +55,36 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
+def _spawned_host_main(*args: Any) -> None:
+    """A host spawned by the world: Ctrl-C (SIGINT to the whole process group) is the
+    world's to handle: it stops its hosts over the backplane and joins them, so the host
+    prints nothing and leaves when told (or when the world's token goes away)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (and since birth: see spawn_hosts)
+    host_process_main(*args)
+
+
 def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
                 sec: Security) -> list[Any]:
     """Start one agent-host process per name (``spawn``: a forked child of a process
     that has a Zenoh session open would hang in its own ``zenoh.open``)."""
     ctx = mp.get_context("spawn")
     procs = []
-    for name in names:
-        p = ctx.Process(target=host_process_main,
-                        args=(config.mode, tuple(config.connect), run, name, sec,
-                              logging.getLogger().level),
-                        name=f"swarm-host-{name}", daemon=True)
-        p.start()
-        procs.append(p)
+    # hosts are born ignoring SIGINT (an ignored signal stays ignored across the spawn),
+    # so a Ctrl-C that lands while one starts up cannot print its traceback; this
+    # process ignores it only while they are being started (the main thread only)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        for name in names:
+            p = ctx.Process(target=_spawned_host_main,
+                            args=(config.mode, tuple(config.connect), run, name, sec,
+                                  logging.getLogger().level),
+                            name=f"swarm-host-{name}", daemon=True)
+            p.start()
+            procs.append(p)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
     return procs
 
 
@@ -75,3 +95,8 @@ def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:
         if p.is_alive():
             p.terminate()
             p.join(timeout=2.0)
+        if p.is_alive():
+            p.kill()
+            p.join()
+    if procs:
+        stop_resource_tracker()  # else it outlives this process as a zombie

@@ -491,14 +491,23 @@ class NetRuntime(Runtime):
         self._forget_dictionary()
         loop.run_until_complete(asyncio.sleep(0))
         if self._own_loop:
+            # an interrupt leaves the epoch's task pending: cancel it rather than have the
+            # closed loop report "Task was destroyed but it is pending!"
+            loop.run_until_complete(_cancel_pending())
             loop.close()
-
 
     def _forget_dictionary(self) -> None:
         if self._dictionary is not None:
             with contextlib.suppress(OSError):
                 os.unlink(self._dictionary)
             self._dictionary = None
+
+
+async def _cancel_pending() -> None:
+    tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+    for t in tasks:
+        t.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def shards(agent_ids: Sequence[int], positions: Mapping[int, tuple[float, float]] | None,
