@@ -4,11 +4,12 @@ links (files and section anchors) resolve."""
 from __future__ import annotations
 
 import re
+import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SKIP_DIRS = {".git", ".venv", "runs", "build", "dist", "__pycache__", ".mypy_cache",
-             ".ruff_cache", ".pytest_cache"}
+             ".ruff_cache", ".pytest_cache", ".hypothesis"}
 TEXT = {".py", ".md", ".toml", ".cfg", ".txt", ".in", ".html", ".js", ".sh", ""}
 # spelled in pieces so that this file does not match itself
 OUTSIDE = ("SPEC" + " §", "SPEC" + ".md", "STYLE" + ".md", ".." + "/shared", "/work" + "/")
@@ -17,8 +18,16 @@ PENDING: set[str] = set()
 
 
 def _files() -> list[Path]:
+    """The repository's files: what git tracks where there is a git checkout (tools and
+    tests leave caches such as .hypothesis/ beside it), else everything but caches."""
+    try:
+        listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
+                                check=True).stdout.decode().split("\0")
+        candidates = [ROOT / f for f in listed if f]
+    except (OSError, subprocess.CalledProcessError):
+        candidates = list(ROOT.rglob("*"))
     out = []
-    for p in ROOT.rglob("*"):
+    for p in candidates:
         rel = p.relative_to(ROOT)
         if (p.is_file() and not SKIP_DIRS.intersection(rel.parts) and p.suffix in TEXT
                 and not rel.parts[0].endswith(".egg-info") and p.stat().st_size < 2_000_000):
