@@ -43,6 +43,9 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from swarm.agent.views import Kind
 from swarm.world import WorldSetup
 
+#: the formulation's version: cached bounds (``bounds.json`` of a grid) of another
+#: version are solved again
+BOUND_VERSION = 1
 #: slack in every feasibility test and on every right-hand side, in the direction
 #: that admits more schedules (the world compares times and energies with 1e-9)
 TOL = 1e-6

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from tools.cli import main
-from tools.compare import Cell, ci95, parse_seeds, read_csv, run_grid
+from tools.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
 from tools.experiment import cells_of, groups, plot_experiment, run_experiment
 
 
@@ -41,6 +41,31 @@ def test_grid_writes_one_row_per_run_a_summary_and_resumes(tmp_path: Path) -> No
     assert again.resumed == 4
     assert [r["schedule_digest"] for r in read_csv(tmp_path / "runs.csv")] == [
         r["schedule_digest"] for r in rows]
+
+
+def test_a_grid_copies_an_identical_run_of_another_grid_instead_of_running_it(
+        tmp_path: Path) -> None:
+    # the same run under two settings' names (an explicit default is the default)
+    a = [Cell("hoas-paln", "random_10", 0, "limit_time=10", (("limit_time", 10.0),))]
+    b = [Cell("hoas-paln", "random_10", 0, "interval=5", (("limit_time", 10.0),
+                                                         ("interval", 5.0))),
+         Cell("hoas-paln", "random_10", 1, "interval=5", (("limit_time", 10.0),
+                                                         ("interval", 5.0)))]
+    first = run_grid(a, tmp_path / "g1", jobs=1, progress=False)
+    index = result_index([tmp_path / "g1"])
+    assert len(index) == 1
+    second = run_grid(b, tmp_path / "g2", jobs=1, progress=False, reuse=index)
+    assert not second.failures and second.reused == 1 and second.resumed == 1
+    assert second.rows[0]["schedule_digest"] == first.rows[0]["schedule_digest"]
+    copied = b[0].folder(tmp_path / "g2")
+    assert sorted(f.name for f in copied.iterdir()) == sorted(
+        f.name for f in a[0].folder(tmp_path / "g1").iterdir())
+    # a damaged source is not copied: the run is made again
+    (a[0].folder(tmp_path / "g1") / "result.json").write_text("{")
+    third = run_grid(b[:1], tmp_path / "g3", jobs=1, progress=False,
+                     reuse={k: v for k, v in index.items()})
+    assert third.reused == 0 and third.resumed == 0 and not third.failures
+    assert third.rows[0]["schedule_digest"] == first.rows[0]["schedule_digest"]
 
 
 def test_a_failing_run_is_reported_and_the_others_are_kept(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ from scenarios.convert import world_setup
 from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
-from swarm.bounds import upper_bound
+from swarm.bounds import BOUND_VERSION, upper_bound
 from swarm.radio import RadioConfig
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
@@ -84,7 +84,7 @@ def _key(spec: RunSpec) -> str:
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scen = spec.scenario
     name = (scen.model_dump_json() if isinstance(scen, Scenario) else str(scen))
-    return json.dumps([name, sseed, spec.limit_time, spec.interval])
+    return json.dumps([name, sseed, spec.limit_time, spec.interval, BOUND_VERSION])
 
 
 def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path) -> None:

@@ -109,8 +109,11 @@ def _compare(a: argparse.Namespace) -> int:
     return 1 if outcome.failures else 0
 
 
-def _report(failures: list[tuple[Cell, str]], total: int, resumed: int, out: Path) -> None:
-    print(f"{total - len(failures)}/{total} runs ({resumed} resumed) -> {out / 'runs.csv'}, "
+def _report(failures: list[tuple[Cell, str]], total: int, resumed: int, out: Path,
+            reused: int = 0) -> None:
+    copied = f", {reused} of them copied from another group's identical run" if reused else ""
+    print(f"{total - len(failures)}/{total} runs ({resumed} resumed{copied}) -> "
+          f"{out / 'runs.csv'}, "
           f"{out / 'summary.csv'}")
     for cell, msg in failures:
         print(f"  failed: {cell.algorithm} on {cell.scenario} [{cell.setting}] seed {cell.seed}: "
@@ -133,7 +136,8 @@ def _experiment(a: argparse.Namespace) -> int:
         skipped += len(run.skipped)
         total = len(run.outcome.rows) + len(run.outcome.failures)
         # failures first: a figure must never hide that some of its runs are missing
-        _report(run.outcome.failures, total, run.outcome.resumed, run.out)
+        _report(run.outcome.failures, total, run.outcome.resumed, run.out,
+                run.outcome.reused)
         failed += len(run.outcome.failures)
         if (png := plot_experiment(run)) is not None:
             print(f"wrote {png}")

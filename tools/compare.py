@@ -21,10 +21,12 @@ import json
 import math
 import multiprocessing as mp
 import os
+import shutil
 import signal
+import tempfile
 import threading
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -189,27 +191,81 @@ def _worker_init() -> None:
 class GridOutcome:
     rows: list[dict[str, Any]] = field(default_factory=list)
     failures: list[tuple[Cell, str]] = field(default_factory=list)
-    resumed: int = 0
+    resumed: int = 0  # finished before this call (in this grid, or copied: ``reused``)
+    reused: int = 0  # of those, copied from another grid's identical run
+
+
+def _finished(folder: Path, key: str | None) -> dict[str, Any] | None:
+    """The result in ``folder`` if it is the run ``key`` names, else None."""
+    f = folder / "result.json"
+    if key is None or not f.is_file():
+        return None
+    try:
+        done = json.loads(f.read_text())
+        return done if isinstance(done, dict) and done.get("run_key") == key else None
+    except (OSError, json.JSONDecodeError):
+        return None  # a result from an older format or a damaged file: run it again
+
+
+def result_index(roots: Iterable[Path]) -> dict[str, Path]:
+    """run key -> folder of every finished run under ``roots`` (``*/runs/**/result.json``
+    of earlier grids): the runs another grid can reuse instead of running them again."""
+    index: dict[str, Path] = {}
+    for root in roots:
+        for f in sorted(root.glob("runs/**/result.json")):
+            try:
+                key = json.loads(f.read_text()).get("run_key")
+            except (OSError, json.JSONDecodeError, AttributeError):
+                continue
+            if isinstance(key, str):
+                index.setdefault(key, f.parent)
+    return index
+
+
+def _adopt(src: Path, dst: Path) -> None:
+    """Copy a finished run's folder into this grid: into a fresh temporary folder first,
+    then renamed into place, so an interrupted copy leaves no half-written run."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=dst.parent))
+    try:
+        for f in src.iterdir():
+            if f.is_file():
+                shutil.copyfile(f, tmp / f.name)
+        if dst.exists():
+            shutil.rmtree(dst)
+        tmp.rename(dst)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
-             transport: str = "memory", progress: bool = True, desc: str = "runs") -> GridOutcome:
-    """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``."""
+             transport: str = "memory", progress: bool = True, desc: str = "runs",
+             reuse: Mapping[str, Path] | None = None) -> GridOutcome:
+    """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
+
+    ``reuse`` maps run keys to folders of runs finished elsewhere (:func:`result_index`):
+    a cell whose key is there is copied, not run again (the same key is the same run:
+    the same schedule digest; its timings are that run's)."""
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
     keys: dict[Cell, str | None] = {}
     for c in cells:
         keys[c] = key = _cell_key(c, transport)
-        f = c.folder(out) / "result.json"
-        if f.exists() and key is not None:
+        done = _finished(c.folder(out), key)
+        if done is None and key is not None and reuse and key in reuse:
+            src = reuse[key]
+            if src.resolve() != c.folder(out).resolve() and _finished(src, key) is not None:
+                _adopt(src, c.folder(out))
+                done = _finished(c.folder(out), key)
+                outcome.reused += done is not None
+        if done is not None:
             try:
-                done = json.loads(f.read_text())
-                if done.get("run_key") == key:
-                    outcome.rows.append(row_of(c, done))
-                    outcome.resumed += 1
-                    continue
-            except (json.JSONDecodeError, KeyError, AttributeError):
+                outcome.rows.append(row_of(c, done))
+                outcome.resumed += 1
+                continue
+            except (KeyError, TypeError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
     jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1

@@ -18,7 +18,7 @@ from scenarios.generate import GENERATOR_NAMES
 from scenarios.model import ScenarioError
 from swarm.algorithms import registered
 from swarm.algorithms.learned import learning_available
-from tools.compare import Cell, GridOutcome, run_grid
+from tools.compare import Cell, GridOutcome, result_index, run_grid
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)
 DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
@@ -195,8 +195,12 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         raise ValueError(f"experiment {name!r}: none of {', '.join(wanted)} is registered")
     gdir = out / name
     cells = cells_of(group, algos, seeds, limit_time)
-    outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name) if cells else (
-        GridOutcome())
+    # groups share settings (Random_1 at the defaults is in most of them): a run another
+    # group under ``out`` has finished with the same key is copied, not run again
+    reuse = result_index(d for d in sorted(out.iterdir()) if d.is_dir() and d.name != name) if (
+        cells and out.is_dir()) else {}
+    outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name,
+                       reuse=reuse) if cells else GridOutcome()
     return ExperimentRun(group, gdir, outcome, algos, skipped)
 
 
