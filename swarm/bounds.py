@@ -328,8 +328,12 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
             float(upow[a]) + TOL * (1 + nt))
     c = np.zeros(ncol)
     c[:ntr] = weights[ij]
-    a_mat = sparse.csr_matrix((np.concatenate(data), (np.concatenate(ri), np.concatenate(ci))),
-                              shape=(len(ub), ncol))
+    if data:
+        a_mat = sparse.csr_matrix((np.concatenate(data), (np.concatenate(ri),
+                                                          np.concatenate(ci))),
+                                  shape=(len(ub), ncol))
+    else:  # no agent can do anything before LimitTime: no rows
+        a_mat = sparse.csr_matrix((0, ncol))
     lo = np.zeros(ncol)
     hi = np.full(ncol, np.inf)
     hi[:ntr] = 1.0
@@ -406,6 +410,7 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
         mw = _build(setup, limit_time, interval, w, routes)
         lw, mwv, _, _ = _solve(mw, time_limit_s)
         weighted = min(lw, mwv if mwv is not None else lw) / total_w
-    return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt), min(1.0, weighted + 1e-12),
+    return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt),
+                 min(1.0, weighted + 1e-12) if weighted > 0 else 0.0,
                  m.reachable, lp_val, milp_val, status, m.n_triples, binding, limit_time,
                  interval)

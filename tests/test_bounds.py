@@ -79,6 +79,15 @@ def test_bound_counts_the_first_decision_not_the_uptime() -> None:
     assert upper_bound(s, limit_time=60.0, interval=1.0).upper_bound_tasks == 1
 
 
+def test_bound_is_zero_when_no_agent_comes_online_before_the_limit() -> None:
+    # no agent has a decision before LimitTime: the program has no rows at all
+    s = _setup([_uav(0, 0.0, up=50.0, down=90.0), _worker(1, 1.0, up=50.0, down=90.0)],
+               [PointSpec(0, 1.0, 0.0, cost=3.0)])
+    b = upper_bound(s, limit_time=40.0, interval=10.0)
+    assert (b.upper_bound_tasks, b.upper_bound, b.upper_bound_weighted) == (0, 0.0, 0.0)
+    assert exact_optimum(s, limit_time=40.0, interval=10.0).tasks == 0
+
+
 def test_bound_uses_uav_energy_and_charging() -> None:
     # 4 tasks of cost 4 next to each other, a UAV with 9 km: 2 tasks without a vehicle
     tasks = [PointSpec(k, 1.0 + 0.01 * k, 0.0, cost=4.0) for k in range(4)]

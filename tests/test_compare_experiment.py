@@ -9,7 +9,7 @@ import pytest
 
 from tools.cli import main
 from tools.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
-from tools.experiment import cells_of, groups, plot_experiment, run_experiment
+from tools.experiment import cells_of, groups, plot_experiment, run_experiment, write_group_markdown
 
 
 def test_seed_lists_and_ranges() -> None:
@@ -109,9 +109,20 @@ def test_a_tiny_experiment_writes_csvs_and_a_plot(tmp_path: Path) -> None:
     assert len(read_csv(run.out / "runs.csv")) == 6
     assert plot_experiment(run) == run.out / "radius.png"
     assert (run.out / "radius.png").stat().st_size > 10_000
+    md = write_group_markdown("radius", run.out)
+    assert md == run.out / "radius.md"
+    text = md.read_text()
+    assert "**random_10** (Radius (km)): completion" in text
+    assert "| hoas-paln | " in text and "| **upper bound** | " in text
+    gap = next(line for line in text.splitlines() if line.startswith("| gap, best row"))
+    assert len(gap.split("|")) == 6 and "-" not in gap.split("|")[2]  # 3 radii, numbers
     bars = run_experiment("paln-vs-raln", tmp_path, seeds=[0], datasets=["random_10"],
                           limit_time=10, jobs=1, progress=False)
     assert plot_experiment(bars) == bars.out / "paln-vs-raln.png"
+    table = write_group_markdown("paln-vs-raln", bars.out).read_text()  # type: ignore[union-attr]
+    row = next(line for line in table.splitlines() if line.startswith("| hoas-paln |"))
+    assert len(row.split("|")) == 10 and " - " not in row  # critical path, CPU, wall, km
+    assert write_group_markdown("limit", tmp_path / "none") is None
 
 
 def test_unknown_experiment_lists_the_groups(tmp_path: Path) -> None:

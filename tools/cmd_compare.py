@@ -9,7 +9,14 @@ from pathlib import Path
 from swarm.algorithms import get_algorithm
 from tools.cmd_run import add_plugin_option
 from tools.compare import Cell, parse_seeds, run_grid
-from tools.experiment import COMPARISON, DATASETS, groups, plot_experiment, run_experiment
+from tools.experiment import (
+    COMPARISON,
+    DATASETS,
+    groups,
+    plot_experiment,
+    run_experiment,
+    write_group_markdown,
+)
 from tools.plots import plot_completion, plot_trajectory
 from tools.report import markdown
 from tools.runner import DEFAULT_SCENARIO, emit_text
@@ -141,6 +148,8 @@ def _experiment(a: argparse.Namespace) -> int:
         failed += len(run.outcome.failures)
         if (png := plot_experiment(run)) is not None:
             print(f"wrote {png}")
+        if (md := write_group_markdown(name, run.out)) is not None:
+            print(f"wrote {md}")
     if failed or skipped:
         print(f"swarm experiment: {failed} run(s) failed, {skipped} panel(s) skipped",
               file=sys.stderr)

@@ -212,3 +212,24 @@ def plot_experiment(run: ExperimentRun) -> Path | None:
 
     run.plot = plot_group(run.group, run.outcome.rows, run.out / f"{run.group.name}.png")
     return run.plot
+
+
+def write_group_markdown(name: str, gdir: Path) -> Path | None:
+    """``gdir/NAME.md``: the group's tables (mean ± 95 % CI over seeds, the bound and the
+    best row's gap to it) over every panel ``gdir/runs.csv`` has runs of; None when it
+    has none."""
+    from swarm.atomic import atomic_write_text
+    from tools.compare import read_csv
+    from tools.report import group_markdown
+
+    path = gdir / "runs.csv"
+    rows = read_csv(path) if path.is_file() else []
+    if not rows:
+        return None
+    scen = [d for d in DATASETS] + sorted({r["scenario"] for r in rows} - set(DATASETS))
+    group = groups(scen)[name]
+    seeds = sorted({int(r["seed"]) for r in rows})
+    head = (f"{group.title}: {len(rows)} runs, seeds {', '.join(map(str, seeds))}; "
+            "mean ± 95 % CI (Student t) over seeds; the upper bound is the mean over seeds "
+            "of the sound bound of each run's setting.\n\n")
+    return atomic_write_text(gdir / f"{name}.md", head + group_markdown(rows, group) + "\n")

@@ -97,6 +97,13 @@ def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:
     return f"{m:.1f} ± {h:.1f}{unit}"
 
 
+def _present(by: dict[tuple[str, str, str], list[dict[str, str]]], a: str, p: Any,
+             key: str) -> list[float]:
+    """The ``key`` values of a setting's runs, leaving out rows from before the column."""
+    return [float(r[key]) for r in by.get((a, p.scenario, p.setting), [])
+            if r.get(key) not in (None, "")]
+
+
 def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
     """Tables of one experiment group (``runs.csv`` rows) for docs/experiments.md.
 
@@ -118,8 +125,18 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
                 for r in g if (b := _bound(r)) is not None}
         return _cell(list(seen.values())) if seen else "-"
 
+    def best_gap(p: Any) -> str:
+        means = [sum(v) / len(v) for a in algos if (v := vals(a, p, "completion_rate"))]
+        bs = {r["seed"]: b for (_, s, st), g in by.items() if (s, st) == (p.scenario, p.setting)
+              for r in g if (b := _bound(r)) is not None}
+        if not means or not bs:
+            return "-"
+        return f"{100 * (sum(bs.values()) / len(bs) - max(means)):.1f}"
+
     out: list[str] = []
     for panel in group.panels:
+        if not any((k[1], k[2]) == (p.scenario, p.setting) for p in panel.points for k in by):
+            continue  # a panel this folder has no runs of (a data set not run)
         if group.kind == "lines":
             out += [f"**{panel.title}** ({panel.xlabel}): completion", "",
                     "| algorithm | " + " | ".join(p.x for p in panel.points) + " |",
@@ -130,10 +147,12 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
                     _cell(vals(a, p, "completion_rate")) for p in panel.points) + " |")
             out.append("| **upper bound** | " + " | ".join(bound(p) for p in panel.points)
                        + " |")
+            out.append("| gap, best row to bound (points) | " + " | ".join(
+                best_gap(p) for p in panel.points) + " |")
         elif group.kind == "coupling":
             head = ["radius", "coupling strength"]
             for a in algos:
-                head += [f"{a} completion", f"{a} epoch ms"]
+                head += [f"{a} completion", f"{a} critical p50 ms", f"{a} epoch wall ms"]
             out += [f"**{panel.title}**", "", "| " + " | ".join([*head, "upper bound"]) + " |",
                     "|" + "---|" * (len(head) + 1)]
             for p in panel.points:
@@ -141,18 +160,23 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
                 cells = [p.x, f"{sum(cs) / len(cs):.3f}" if cs else "-"]
                 for a in algos:
                     cells += [_cell(vals(a, p, "completion_rate")),
+                              _cell(_present(by, a, p, "critical_s_p50"), 1e3, ""),
                               _cell(vals(a, p, "epoch_wall_s_mean"), 1e3, "")]
                 out.append("| " + " | ".join([*cells, bound(p)]) + " |")
         else:
             p = panel.points[0]
             out += [f"**{panel.title}**", "",
-                    "| algorithm | completion | agent decision ms | epoch ms | moved km/agent |",
-                    "|---|---|---|---|---|"]
+                    "| algorithm | completion | critical p50 ms | agent critical p50 ms | "
+                    "agents' CPU s | agent decision wall ms | epoch wall ms | moved km/agent |",
+                    "|---|---|---|---|---|---|---|---|"]
             for a in algos:
                 out.append(f"| {a} | {_cell(vals(a, p, 'completion_rate'))} | "
+                           f"{_cell(_present(by, a, p, 'critical_s_p50'), 1e3, '')} | "
+                           f"{_cell(_present(by, a, p, 'agent_critical_s_p50'), 1e3, '')} | "
+                           f"{_cell(_present(by, a, p, 'cpu_s_total'), 1.0, '')} | "
                            f"{_cell(vals(a, p, 'agent_wall_s_mean'), 1e3, '')} | "
                            f"{_cell(vals(a, p, 'epoch_wall_s_mean'), 1e3, '')} | "
                            f"{_cell(vals(a, p, 'mean_moving_distance_km'), 1.0, '')} |")
-            out.append(f"| **upper bound** | {bound(p)} | | | |")
+            out.append(f"| **upper bound** | {bound(p)} | | | | | | |")
         out.append("")
     return "\n".join(out)
