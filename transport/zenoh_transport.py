@@ -6,6 +6,11 @@ out of the sample and hand ``handler(key, data)`` to the asyncio loop with
 express (unbatched) sends, so the transport never drops a frame silently: a
 put that fails is counted in ``counters.dropped`` and never raised.
 
+Samples wait for the loop in an inbox with a bound (frames and bytes): a loop
+stalled for so long that the inbox fills loses the samples that do not fit, counted
+in ``counters.dropped`` and logged once, instead of growing without limit under a
+flood.
+
 Sessions are opened with multicast scouting off and explicit endpoints, so
 runs on one machine never find each other by accident.
 """
@@ -107,10 +112,22 @@ class _ZSub(Subscription):
             self._inner = None
 
 
+#: the inbox bound: samples received but not yet handed to the loop. A run drains it
+#: every loop iteration (a few hundred frames); a hostile flood of 10^5 frames kept
+#: about 22 MB queued at its peak
+MAX_INBOX_FRAMES = 200_000
+MAX_INBOX_BYTES = 64 * 1024 * 1024
+
+
 class ZenohTransport(Transport):
     """One Zenoh session (one per process); handlers run on ``loop``."""
 
-    def __init__(self, config: ZenohConfig, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(self, config: ZenohConfig, loop: asyncio.AbstractEventLoop, *,
+                 max_inbox_frames: int = MAX_INBOX_FRAMES,
+                 max_inbox_bytes: int = MAX_INBOX_BYTES) -> None:
+        if max_inbox_frames < 1 or max_inbox_bytes < 1:
+            raise ValueError(f"inbox bounds must be >= 1, got {max_inbox_frames} frames, "
+                             f"{max_inbox_bytes} bytes")
         global _log_ready
         if not _log_ready:
             zenoh.init_log_from_env_or("error")
@@ -124,6 +141,10 @@ class ZenohTransport(Transport):
             raise _open_error(config, err) from None
         self._pubs: dict[str, Any] = {}
         self._inbox: collections.deque[tuple[FrameHandler, str, bytes]] = collections.deque()
+        self._inbox_bytes = 0
+        self._overflow = 0  # samples the full inbox refused since the last drain
+        self._max_frames, self._max_bytes = max_inbox_frames, max_inbox_bytes
+        self._warned_overflow = False
         self._lock = threading.Lock()
         self._subs: list[_ZSub] = []
         self._closed = False
@@ -156,9 +177,15 @@ class ZenohTransport(Transport):
         def on_sample(sample: Any) -> None:  # Zenoh thread: copy out, queue, return
             try:
                 item = (handler, str(sample.key_expr), sample.payload.to_bytes())
+                size = len(item[2])
                 with lock:
-                    wake = not inbox
-                    inbox.append(item)
+                    wake = not inbox and not self._overflow
+                    if (len(inbox) >= self._max_frames
+                            or self._inbox_bytes + size > self._max_bytes):
+                        self._overflow += 1  # counted on the loop (see _drain)
+                    else:
+                        inbox.append(item)
+                        self._inbox_bytes += size
                 if wake:  # one loop wake-up per burst of samples, not one per sample
                     with contextlib.suppress(RuntimeError):  # loop closed: shutting down
                         self.loop.call_soon_threadsafe(self._drain)
@@ -178,6 +205,15 @@ class ZenohTransport(Transport):
         with self._lock:
             items = list(self._inbox)
             self._inbox.clear()
+            self._inbox_bytes = 0
+            overflow, self._overflow = self._overflow, 0
+        if overflow:
+            self.counters.dropped += overflow
+            if not self._warned_overflow:
+                self._warned_overflow = True
+                log.warning("zenoh inbox full (%d frames / %d bytes): %d sample(s) dropped; "
+                            "later drops are counted only", self._max_frames,
+                            self._max_bytes, overflow)
         self.counters.received += len(items)
         for handler, key, data in items:
             try:
