@@ -11,6 +11,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -326,11 +327,8 @@ def test_a_second_world_through_one_router_refuses_the_run_id(tmp_path: Path) ->
         first.communicate(timeout=30)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
-def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path) -> None:
-    from transport.zenoh_transport import free_tcp_endpoint
-
+def _certificates(tmp_path: Path) -> None:
+    """A test CA, a server certificate for 127.0.0.1 signed by it, and a password file."""
     def ssl(*args: str) -> None:
         subprocess.run(["openssl", *args], check=True, capture_output=True, cwd=tmp_path,
                        timeout=60)
@@ -344,6 +342,14 @@ def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path
     ssl("x509", "-req", "-in", "srv.csr", "-CA", "ca.crt", "-CAkey", "ca.key",
         "-CAcreateserial", "-out", "srv.crt", "-days", "1", "-extfile", "ext.cnf")
     (tmp_path / "pw").write_text("s3cret\n")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path) -> None:
+    from transport.zenoh_transport import free_tcp_endpoint
+
+    _certificates(tmp_path)
     port = free_tcp_endpoint().rsplit(":", 1)[1]
     ep = f"tls/127.0.0.1:{port}"
     key = tmp_path / "run.key"
@@ -365,6 +371,57 @@ def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path
             if p.poll() is None:
                 p.kill()
                 p.communicate(timeout=30)
+    res = json.loads((tmp_path / "out" / "result.json").read_text())
+    mem = run_once(RunSpec(scenario="random_10", seed=1, limit_time=30))
+    assert res["schedule_digest"] == mem["schedule_digest"]
+
+
+def test_a_router_refuses_a_tls_listen_without_a_certificate(tmp_path: Path) -> None:
+    r = subprocess.run([*SWARM, "router", "--listen", "tls/127.0.0.1:7447"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "needs --tls-cert and --tls-key" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+def test_a_run_through_a_tls_router_with_passwords_gets_the_memory_digest(
+        tmp_path: Path) -> None:
+    # the router alone listens (TLS, user/password); world and a remote host connect to it
+    from transport.zenoh_transport import free_tcp_endpoint
+
+    _certificates(tmp_path)
+    port = free_tcp_endpoint().rsplit(":", 1)[1]
+    ep = f"tls/127.0.0.1:{port}"
+    key = tmp_path / "run.key"
+    key_from_file(key)
+    sec = ["--tls-ca", str(tmp_path / "ca.crt"), "--auth-user", "swarm",
+           "--auth-password-file", str(tmp_path / "pw")]
+    dictionaries = set(Path(tempfile.gettempdir()).glob("swarm-usrpwd-*"))
+    router = subprocess.Popen([*SWARM, "router", "--listen", ep, "--tls-cert",
+                               str(tmp_path / "srv.crt"), "--tls-key", str(tmp_path / "srv.key"),
+                               *sec], text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    world = host = None
+    try:
+        world = _world(["--connect", ep, "--remote-hosts", "1", "--run-id", "via-router",
+                        "--key-file", str(key), *sec, "--out", str(tmp_path / "out")])
+        host = subprocess.Popen([*SWARM, "host", "--connect", ep, "--run-id", "via-router",
+                                 "--key-file", str(key), *sec], text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        _, err = world.communicate(timeout=240)
+        assert world.returncode == 0, err[-2000:]
+        host.wait(timeout=60)
+    finally:
+        for p in (world, host, router):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                try:
+                    p.communicate(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.communicate(timeout=30)
+    assert router.returncode == 0  # SIGTERM: a clean stop, the password file removed
+    assert set(Path(tempfile.gettempdir()).glob("swarm-usrpwd-*")) <= dictionaries
     res = json.loads((tmp_path / "out" / "result.json").read_text())
     mem = run_once(RunSpec(scenario="random_10", seed=1, limit_time=30))
     assert res["schedule_digest"] == mem["schedule_digest"]

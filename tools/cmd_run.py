@@ -110,7 +110,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h.set_defaults(func=_cmd_host)
     z = sub.add_parser("router", help="a plain Zenoh router for runs spanning machines")
     z.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT",
-                   help="where the router listens")
+                   help="where the router listens (default: tcp/0.0.0.0:7447; a tls/ "
+                        "endpoint needs --tls-cert and --tls-key)")
+    _link_security(z, listener=True)
     z.set_defaults(func=_cmd_router)
     a = sub.add_parser("algos", help="list the registered algorithms and their parameters")
     add_plugin_option(a)
@@ -221,16 +223,32 @@ def _cmd_host(a: argparse.Namespace) -> int:
 
 
 def _cmd_router(a: argparse.Namespace) -> int:
+    import os
     import signal
     import threading
 
+    from swarm.runtime.security import LinkSecurity, read_secret_file
     from transport.zenoh_transport import run_router
 
+    password = (None if a.auth_password_file is None
+                else read_secret_file(a.auth_password_file, "--auth-password-file"))
+    link = LinkSecurity(tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
+                        auth_user=a.auth_user, auth_password=password)
+    link.check_listen(a.listen)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    print(f"swarm router listening on {a.listen} (Ctrl-C to stop)", file=sys.stderr, flush=True)
-    run_router((a.listen,), stop)
+    dictionary = link.write_dictionary()
+    try:
+        secured = ", TLS" if link.tls_cert else ""
+        secured += ", user/password" if link.auth_user else ""
+        print(f"swarm router listening on {a.listen}{secured} (Ctrl-C to stop)",
+              file=sys.stderr, flush=True)
+        run_router((a.listen,), stop, link.zenoh_extra(listening=True,
+                                                       dictionary_file=dictionary))
+    finally:
+        if dictionary is not None:
+            os.unlink(dictionary)
     return 0
 
 

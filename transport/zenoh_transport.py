@@ -276,11 +276,13 @@ def _reraise_on(loop: asyncio.AbstractEventLoop, interrupt: BaseException) -> No
         loop.call_soon_threadsafe(again)
 
 
-def run_router(listen: Sequence[str], stop: threading.Event) -> None:
+def run_router(listen: Sequence[str], stop: threading.Event,
+               extra: dict[str, Any] | None = None) -> None:
     """Run a plain Zenoh router (no swarm code) until ``stop`` is set: a meeting point
-    for ``swarm run --connect`` and ``swarm host --connect`` on several machines."""
+    for ``swarm run --connect`` and ``swarm host --connect`` on several machines.
+    ``extra``: further Zenoh configuration entries (TLS, user/password)."""
     zenoh.init_log_from_env_or("error")
-    config = ZenohConfig(mode="router", listen=tuple(listen))
+    config = ZenohConfig(mode="router", listen=tuple(listen), extra=dict(extra or {}))
     try:
         session = zenoh.open(config.to_zenoh())
     except zenoh.ZError as err:

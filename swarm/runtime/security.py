@@ -13,7 +13,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,23 +25,18 @@ WORLD_SIGNER = "world"
 
 
 @dataclass(frozen=True)
-class Security:
-    """The run key and Zenoh's link security (all file paths; ``None``: not used).
+class LinkSecurity:
+    """Zenoh's own link security (all file paths; ``None``: not used): TLS certificates
+    and user/password authentication. A run's :class:`Security` has one; a plain
+    ``swarm router`` has only this (it holds no run key: it forwards signed frames)."""
 
-    ``authenticate=False`` switches the MAC off (the wire shape stays): only the bench
-    that measures what authentication costs uses it.
-    """
-
-    key: bytes
     tls_cert: str | None = None
     tls_key: str | None = None
     tls_ca: str | None = None
     auth_user: str | None = None
-    auth_password: str | None = None
-    authenticate: bool = True
+    auth_password: str | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        check_key(self.key)
         if (self.tls_cert is None) != (self.tls_key is None):
             raise ValueError("--tls-cert and --tls-key go together")
         if (self.auth_user is None) != (self.auth_password is None):
@@ -54,6 +49,11 @@ class Security:
     @property
     def links_secured(self) -> bool:
         return self.tls_cert is not None or self.tls_ca is not None
+
+    def check_listen(self, listen: str) -> None:
+        """A ``tls/`` endpoint to listen on needs a certificate and its key."""
+        if listen.startswith("tls/") and self.tls_cert is None:
+            raise ValueError(f"--listen {listen} needs --tls-cert and --tls-key")
 
     def zenoh_extra(self, *, listening: bool, dictionary_file: str | None = None
                     ) -> dict[str, Any]:
@@ -84,6 +84,32 @@ class Security:
         with os.fdopen(fd, "w") as f:
             f.write(f"{self.auth_user}:{self.auth_password}\n")
         return path
+
+
+@dataclass(frozen=True)
+class Security(LinkSecurity):
+    """The run key and Zenoh's link security (:class:`LinkSecurity`).
+
+    ``authenticate=False`` switches the MAC off (the wire shape stays): only the bench
+    that measures what authentication costs uses it.
+    """
+
+    key: bytes = field(default=b"", repr=False)  # never in a log line
+    authenticate: bool = True
+
+    def __init__(self, key: bytes, tls_cert: str | None = None, tls_key: str | None = None,
+                 tls_ca: str | None = None, auth_user: str | None = None,
+                 auth_password: str | None = None, authenticate: bool = True) -> None:
+        # the key first and positional, as before the link part was split out
+        for name, value in (("key", key), ("tls_cert", tls_cert), ("tls_key", tls_key),
+                            ("tls_ca", tls_ca), ("auth_user", auth_user),
+                            ("auth_password", auth_password), ("authenticate", authenticate)):
+            object.__setattr__(self, name, value)
+        self.__post_init__()
+
+    def __post_init__(self) -> None:
+        check_key(self.key)
+        super().__post_init__()
 
 
 def read_key_file(path: Path) -> bytes:

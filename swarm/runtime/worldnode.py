@@ -120,8 +120,7 @@ class NetRuntime(Runtime):
                 raise ValueError(f"--listen {listen} is not a loopback address: anyone who "
                                  f"reaches it joins the run; give --key-file FILE (and "
                                  f"--tls-cert/--tls-key for a tls/ endpoint)")
-            if listen.startswith("tls/") and sec.tls_cert is None:
-                raise ValueError(f"--listen {listen} needs --tls-cert and --tls-key")
+            sec.check_listen(listen)
         from transport.zenoh_transport import ZenohConfig, free_tcp_endpoint
 
         self._dictionary: str | None = None
