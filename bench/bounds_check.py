@@ -2,7 +2,8 @@
 
 For each seeded instance (:func:`swarm.exact.random_small_setup`, shapes cycling
 over a few agents and tasks): the exact optimum by exhaustive replay in the real
-world, the sound bound in both forms (per-task trips and route arcs), and every
+world, the sound bound in its three forms (without the decision grid, the default
+with it, and route arcs with it), and every
 registered method's completion (memory runtime). Prints how often each
 inequality holds (it must be always), how often the bound is tight, and each
 method's mean ratio to the optimum.
@@ -40,10 +41,10 @@ def main() -> None:
     a = ap.parse_args()
     names = sorted(registered())
     n = too_large = 0
-    ok_bound = ok_routes = ok_replay = tight = tight_routes = 0
+    ok_bound = ok_routes = ok_replay = tight = tight_routes = ok_plain = tight_plain = 0
     ok_method: dict[str, int] = defaultdict(int)
     ratio: dict[str, list[float]] = defaultdict(list)
-    sum_opt = sum_b = sum_br = 0.0
+    sum_opt = sum_b = sum_br = sum_bp = 0.0
     t0 = time.perf_counter()
     for seed in range(a.first_seed, a.first_seed + a.instances):
         shape = SHAPES[seed % len(SHAPES)]
@@ -57,9 +58,14 @@ def main() -> None:
         n += 1
         w = replay(s, ex.schedule, limit_time=a.limit_time, interval=a.interval)
         ok_replay += w.counters.tasks_done == ex.tasks
+        bp = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
+                         epochs=False).upper_bound_tasks
         b = upper_bound(s, limit_time=a.limit_time, interval=a.interval).upper_bound_tasks
         br = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
                          routes=True).upper_bound_tasks
+        ok_plain += bp >= ex.tasks
+        tight_plain += bp == ex.tasks
+        sum_bp += bp
         ok_bound += b >= ex.tasks
         ok_routes += br >= ex.tasks
         tight += b == ex.tasks
@@ -76,9 +82,13 @@ def main() -> None:
     print(f"instances: {n} solved exactly, {too_large} skipped (more than {a.max_states} "
           f"states); LimitTime {a.limit_time:g}, Interval {a.interval:g}; {wall:.0f} s")
     print(f"optimum replayed in a fresh world to the same count: {ok_replay}/{n}")
-    print(f"bound (per-task trips) >= optimum: {ok_bound}/{n}; tight: {tight}/{n}")
-    print(f"bound (route arcs)     >= optimum: {ok_routes}/{n}; tight: {tight_routes}/{n}")
-    print(f"tasks summed: optimum {sum_opt:.0f}, bound {sum_b:.0f}, route bound {sum_br:.0f}")
+    print(f"bound without the decision grid >= optimum: {ok_plain}/{n}; tight: {tight_plain}/{n}")
+    print(f"bound (default: per-task trips and the decision grid) >= optimum: {ok_bound}/{n}; "
+          f"tight: {tight}/{n}")
+    print(f"bound (route arcs and the decision grid) >= optimum: {ok_routes}/{n}; "
+          f"tight: {tight_routes}/{n}")
+    print(f"tasks summed: optimum {sum_opt:.0f}, bound without the grid {sum_bp:.0f}, "
+          f"bound {sum_b:.0f}, route bound {sum_br:.0f}")
     print("| method | completion <= optimum | mean ratio to optimum (instances with optimum > 0) |")
     print("|---|---|---|")
     for name in names:

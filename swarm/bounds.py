@@ -38,14 +38,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
-from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.optimize import Bounds, LinearConstraint, linprog, milp
 
 from swarm.agent.views import Kind
 from swarm.world import WorldSetup
 
 #: the formulation's version: cached bounds (``bounds.json`` of a grid) of another
 #: version are solved again
-BOUND_VERSION = 1
+BOUND_VERSION = 2
 #: slack in every feasibility test and on every right-hand side, in the direction
 #: that admits more schedules (the world compares times and energies with 1e-9)
 TOL = 1e-6
@@ -54,6 +54,9 @@ LP_TIME_LIMIT_S = 120.0
 #: above this many triples the LP is not tried (minutes on 2 cores): the count of
 #: reachable tasks is the bound
 MAX_TRIPLES = 60_000
+#: above this many (triple, finish epoch) columns the decision-grid rows are left out
+#: (the bound stays sound, only looser); Random_1 at LimitTime 180 has about 72,000
+MAX_EPOCH_COLUMNS = 400_000
 #: route arcs kept explicitly per task: from its nearest possible predecessors; the
 #: others share one arc (see docs/bounds.md)
 NEAREST = 4
@@ -93,6 +96,7 @@ class Bound:
     binding: dict[str, int] = field(default_factory=dict)  # tight rows at the LP optimum
     limit_time: float = 0.0
     interval: float = 0.0
+    epoch_columns: int = 0  # size of the decision-grid part (0: not used)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready summary."""
@@ -103,6 +107,7 @@ class Bound:
             "lp_value": self.lp_value, "milp_value": self.milp_value,
             "milp_status": self.milp_status, "triples": self.triples,
             "binding": self.binding, "limit_time": self.limit_time, "interval": self.interval,
+            "epoch_columns": self.epoch_columns,
         }
 
 
@@ -118,10 +123,12 @@ class _Model:
     integral: NDArray[np.int64]
     n_triples: int
     reachable: int
+    epoch_columns: int = 0  # (triple, finish epoch) columns; 0: no decision-grid rows
 
 
 def _build(setup: WorldSetup, limit_time: float, interval: float,
-           weights: NDArray[np.float64], routes: bool = False) -> _Model:
+           weights: NDArray[np.float64], routes: bool = False,
+           epochs: bool = False) -> _Model:
     times = epoch_times(interval, limit_time)
     ag = sorted(setup.agents, key=lambda a: a.id)
     first = np.array([first_decision(a.uptime, a.downtime, times) for a in ag])
@@ -326,6 +333,14 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
         row("uav_energy", np.concatenate([t_of, ac, q]),
             np.concatenate([cost[ij[t_of]] + own, al, -np.ones(len(q))]), -np.inf,
             float(upow[a]) + TOL * (1 + nt))
+    n_epoch_cols = 0
+    if epochs and ntr:
+        n_epoch_cols = _epoch_columns(fin[iu, iw, ij], pair_end[iu, iw], interval)
+    if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS:
+        _epoch_rows(ntr, iu, iw, ij, fin[iu, iw, ij], pair_end[iu, iw], dur[iu, ij],
+                    trip_u[iu, ij] / us[iu], trip_w[iw, ij] / ws[iw],
+                    first[uavs][iu] / interval, first[workers][iw] / interval, nu,
+                    interval, cols, row)
     c = np.zeros(ncol)
     c[:ntr] = weights[ij]
     if data:
@@ -342,7 +357,66 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
     integral = np.zeros(ncol, dtype=np.int64)
     integral[:ntr] = 1
     return _Model(c, a_mat, np.asarray(lb, dtype=float), np.asarray(ub, dtype=float), rows, lo,
-                  hi, integral, ntr, reachable)
+                  hi, integral, ntr, reachable,
+                  n_epoch_cols if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS else 0)
+
+
+def _slots(ef: NDArray[np.float64], lf: NDArray[np.float64],
+           h: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Per triple, the first and last epoch its task can finish in (see _epoch_rows)."""
+    # slot k holds finishes in (t_k + TOL, t_k+1 + TOL]: the world handles events up to
+    # 1e-9 past an epoch start before that epoch's commits, so an agent whose task ends
+    # in slot k can leave again at t_k+1 at the earliest
+    k_lo = np.maximum(0, np.ceil((ef - 2 * TOL) / h) - 1).astype(np.int64)
+    # the last slot with t_k < latest finish (a finish in it is > t_k + TOL)
+    k_hi = (np.ceil(lf / h) - 1).astype(np.int64)
+    return k_lo, k_hi
+
+
+def _epoch_columns(ef: NDArray[np.float64], lf: NDArray[np.float64], h: float) -> int:
+    k_lo, k_hi = _slots(ef, lf, h)
+    return int(np.maximum(0, k_hi - k_lo + 1).sum())
+
+
+def _epoch_rows(ntr: int, iu: NDArray[np.int64], iw: NDArray[np.int64], ij: NDArray[np.int64],
+                ef: NDArray[np.float64], lf: NDArray[np.float64], dur: NDArray[np.float64],
+                trip_u: NDArray[np.float64], trip_w: NDArray[np.float64],
+                k_u: NDArray[np.float64], k_w: NDArray[np.float64], nu: int, interval: float,
+                cols: Any, row: Any) -> None:
+    """The decision grid: columns ``z[t, k]`` (triple ``t`` finishes in ``(t_k, t_k+1]``),
+    ``p_t = sum_k z[t, k]``, and for every agent and epoch at most one task in progress.
+
+    An agent leaves for a task only at an epoch start (from where it finished its last
+    task, its start or a charge point) and is free again only at the first epoch start
+    after the task ends; the epochs from its departure to the one the task finishes in
+    are its own, disjoint across its tasks. A task that finishes in ``(t_k, t_k+1]`` left
+    no later than ``t_k+1 - duration - trip``: its epochs include those from that
+    departure's latest index to ``k``.
+    """
+    h = interval
+    k_lo, k_hi = _slots(ef, lf, h)
+    n_k = np.maximum(0, k_hi - k_lo + 1)
+    t_rep = np.repeat(np.arange(ntr, dtype=np.int64), n_k)
+    k_rep = np.repeat(k_lo, n_k) + (np.arange(len(t_rep)) - np.repeat(np.cumsum(n_k) - n_k, n_k))
+    zc = cols(len(t_rep))
+    # p_t - sum_k z[t, k] = 0 (t_rep is sorted: each triple's columns are one run)
+    starts = np.cumsum(n_k) - n_k
+    for t in range(ntr):
+        zs = zc[starts[t]:starts[t] + n_k[t]]
+        row("epoch_link", np.concatenate([np.array([t]), zs]),
+            np.concatenate([[1.0], -np.ones(len(zs))]), 0.0, 0.0)
+    occ: dict[tuple[int, int], list[int]] = {}
+    for side, agent, trip, k_first in (("u", iu, trip_u, k_u), ("w", iw, trip_w, k_w)):
+        off = 0 if side == "u" else nu
+        lo = np.floor(((k_rep + 1) * h + TOL - dur[t_rep] - trip[t_rep]) / h + 1e-6).astype(
+            np.int64)
+        lo = np.maximum(np.minimum(lo, k_rep), np.round(k_first[t_rep]).astype(np.int64))
+        for col, a, e0, e1 in zip(zc, agent[t_rep], lo, k_rep, strict=True):
+            for e in range(int(e0), int(e1) + 1):
+                occ.setdefault((off + int(a), e), []).append(int(col))
+    for (_, _), cs in occ.items():
+        if len(cs) > 1:
+            row("epoch_busy", np.array(cs, dtype=np.int64), np.ones(len(cs)), -np.inf, 1.0)
 
 
 def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, dict[str, int]]:
@@ -354,8 +428,14 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
                                           "reachable tasks used"), {}
     cons = LinearConstraint(m.a, m.lb, m.ub)
     bounds = Bounds(m.lo, m.hi)
-    lp = milp(-m.c, constraints=cons, bounds=bounds, integrality=np.zeros_like(m.integral),
-              options={"time_limit": max(LP_TIME_LIMIT_S, time_limit_s), "disp": False})
+    # the LP by HiGHS's interior point method (with crossover to a vertex): on the
+    # decision-grid form it is about 1.5x faster than the simplex milp() would use
+    eq = np.isfinite(m.lb) & (m.lb == m.ub)
+    le, ge = ~eq & np.isfinite(m.ub), ~eq & np.isfinite(m.lb)
+    lp = linprog(-m.c, A_ub=sparse.vstack([m.a[le], -m.a[ge]]).tocsr(),
+                 b_ub=np.concatenate([m.ub[le], -m.lb[ge]]), A_eq=m.a[eq], b_eq=m.ub[eq],
+                 bounds=np.column_stack([m.lo, m.hi]), method="highs-ipm",
+                 options={"time_limit": max(LP_TIME_LIMIT_S, time_limit_s), "disp": False})
     if lp.status != 0 or lp.x is None:
         # no LP optimum in time: the count of reachable tasks is still a bound
         return float(m.reachable), None, f"LP not solved ({lp.message}); reachable tasks used", {}
@@ -363,7 +443,7 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
     ax = m.a @ lp.x
     binding: dict[str, int] = {}
     for fam, v, lo, hi in zip(m.rows, ax, m.lb, m.ub, strict=True):
-        if fam.endswith("_in"):
+        if fam.endswith("_in") or fam == "epoch_link":
             continue  # equalities: always tight
         if hi - v <= 1e-7 or v - lo <= 1e-7:
             binding[fam] = binding.get(fam, 0) + 1
@@ -381,14 +461,19 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
 
 
 def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
-                time_limit_s: float = 20.0, routes: bool = False) -> Bound:
+                time_limit_s: float = 20.0, routes: bool = False,
+                epochs: bool = True) -> Bound:
     """The bound on completion (and weighted completion) of every run of ``setup``.
 
     Valid for every schedule of commits at the epoch starts ``k * interval`` and
     every sensing radius (the world accepts any point; the radius only limits what
     an algorithm sees). ``routes`` replaces each agent's per-task trip lower bound
     by route arcs (each task and the start precede at most one task): never looser,
-    much larger, rarely tighter in practice (docs/bounds.md).
+    much larger, rarely tighter in practice (docs/bounds.md). ``epochs`` adds the
+    decision grid (an agent leaves for a task only at an epoch start and is free again
+    only at the first one after the task ends; :func:`_epoch_rows`): much tighter where
+    agents are scarce, several times slower to solve; left out (``epoch_columns`` 0)
+    above ``MAX_EPOCH_COLUMNS``.
     """
     if not (interval > 0 and math.isfinite(interval)):
         raise ValueError(f"interval must be a positive number of minutes, got {interval}")
@@ -399,7 +484,7 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     total_w = float(w.sum())
     if nt == 0:
         return Bound(0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, "no tasks", 0, {}, limit_time, interval)
-    m = _build(setup, limit_time, interval, np.ones(nt), routes)
+    m = _build(setup, limit_time, interval, np.ones(nt), routes, epochs)
     lp_val, milp_val, status, binding = _solve(m, time_limit_s)
     # the count is an integer: any bound on it can be rounded down
     best = min(lp_val, milp_val if milp_val is not None else math.inf, float(m.reachable))
@@ -407,10 +492,10 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     if np.allclose(w, w[0]):
         weighted = tasks_ub / nt
     else:
-        mw = _build(setup, limit_time, interval, w, routes)
+        mw = _build(setup, limit_time, interval, w, routes, epochs)
         lw, mwv, _, _ = _solve(mw, time_limit_s)
         weighted = min(lw, mwv if mwv is not None else lw) / total_w
     return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt),
                  min(1.0, weighted + 1e-12) if weighted > 0 else 0.0,
                  m.reachable, lp_val, milp_val, status, m.n_triples, binding, limit_time,
-                 interval)
+                 interval, m.epoch_columns)

@@ -36,9 +36,10 @@ def test_methods_le_exact_le_bound(seed: int) -> None:
     # the optimum's schedule, replayed in a fresh world, completes what the search says
     assert replay(setup, ex.schedule, limit_time=LIMIT, interval=INTERVAL).counters.tasks_done \
         == ex.tasks
-    for routes in (False, True):
-        b = upper_bound(setup, limit_time=LIMIT, interval=INTERVAL, routes=routes)
-        assert b.upper_bound_tasks >= ex.tasks, (routes, b.as_dict())
+    for routes, epochs in ((False, False), (False, True), (True, True)):
+        b = upper_bound(setup, limit_time=LIMIT, interval=INTERVAL, routes=routes,
+                        epochs=epochs)
+        assert b.upper_bound_tasks >= ex.tasks, (routes, epochs, b.as_dict())
         assert b.upper_bound_weighted * b.total_weight >= ex.weight - 1e-9
     for name in registered():
         assert method_tasks(setup, name, LIMIT, INTERVAL) <= ex.tasks, name
@@ -86,6 +87,21 @@ def test_bound_is_zero_when_no_agent_comes_online_before_the_limit() -> None:
     b = upper_bound(s, limit_time=40.0, interval=10.0)
     assert (b.upper_bound_tasks, b.upper_bound, b.upper_bound_weighted) == (0, 0.0, 0.0)
     assert exact_optimum(s, limit_time=40.0, interval=10.0).tasks == 0
+
+
+def test_the_decision_grid_counts_one_task_per_epoch_and_agent_where_budgets_allow_more(
+        ) -> None:
+    # three 1-minute tasks 0.5 km apart; the pair could do all three in 6 minutes, but
+    # after each task both idle until the next epoch start: epochs at 0 and 10, so two
+    s = _setup([_uav(0, 0.0), _worker(1, 0.0)],
+               [PointSpec(k, 0.5 * (k + 1), 0.0, cost=1.0) for k in range(3)])
+    plain = upper_bound(s, limit_time=20.0, interval=10.0, epochs=False)
+    grid = upper_bound(s, limit_time=20.0, interval=10.0)
+    assert plain.upper_bound_tasks == 3 and plain.epoch_columns == 0
+    assert grid.upper_bound_tasks == 2 and grid.epoch_columns > 0
+    assert exact_optimum(s, limit_time=20.0, interval=10.0).tasks == 2
+    # with decisions every minute the grid allows all three again, and so does the world
+    assert upper_bound(s, limit_time=20.0, interval=1.0).upper_bound_tasks == 3
 
 
 def test_bound_uses_uav_energy_and_charging() -> None:

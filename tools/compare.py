@@ -268,6 +268,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             except (KeyError, TypeError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
+    bound_jobs = max(1, jobs or os.cpu_count() or 1)  # the bounds may be many when runs are not
     jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
     bar = tqdm(total=len(cells), initial=outcome.resumed, desc=desc, unit="run",
                disable=not progress, dynamic_ncols=True)
@@ -314,7 +315,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
 
     attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
                                               r["seed"])]].spec(transport)
-                                 for r in outcome.rows], out)
+                                 for r in outcome.rows], out, jobs=bound_jobs, progress=progress)
     # rows of earlier grids into the same folder stay: a rerun with another grid adds to
     # runs.csv instead of shrinking it (this grid's rows replace their own earlier ones)
     mine = set(order)
