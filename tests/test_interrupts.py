@@ -8,6 +8,7 @@ output (a progress line, a finished run's file) before signalling: no sleeps.
 
 from __future__ import annotations
 
+import json
 import os
 import selectors
 import signal
@@ -53,7 +54,7 @@ def _finish(p: subprocess.Popen[bytes]) -> tuple[int, list[str]]:
     (printed before the signal landed) left out."""
     _out, err = p.communicate(timeout=DEADLINE_S)
     lines = [ln for ln in err.decode().replace("\r", "\n").splitlines()
-             if ln.strip() and not ln.startswith(("  epoch", "runs: "))]
+             if ln.strip() and not ln.startswith(("  epoch", "runs: ", "bounds: "))]
     return p.returncode, lines
 
 
@@ -133,3 +134,28 @@ def test_an_interrupted_compare_keeps_every_finished_run(tmp_path: Path,
                            timeout=DEADLINE_S, cwd=Path(__file__).parent.parent)
     assert again.returncode == 0, again.stderr
     assert f"4/4 runs ({kept} resumed)" in again.stdout
+
+
+@pytest.mark.parametrize(("sig", "to_group"), [(signal.SIGINT, True), (signal.SIGTERM, True),
+                                               (signal.SIGTERM, False)])
+def test_a_compare_interrupted_while_it_solves_bounds_stops_at_once(
+        tmp_path: Path, sig: signal.Signals, to_group: bool) -> None:
+    # the runs are quick; the two bounds (Random_1, one per seed) take seconds each, in
+    # two worker processes. A signal to the main process alone (what `timeout` or a job
+    # scheduler sends) must stop them as a terminal's Ctrl-C to the group does.
+    args = ("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
+            "--jobs", "2", "--out", str(tmp_path))
+    p = _start(*args)
+    _read_until(p, b"bounds:")
+    if to_group:
+        os.killpg(p.pid, sig)
+    else:
+        os.kill(p.pid, sig)
+    code, lines = _finish(p)
+    assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
+    assert _group_is_empty(p.pid), subprocess.run(["ps", "-o", "pid,stat,cmd", "-g", str(p.pid)],
+                                                  capture_output=True, text=True).stdout
+    _no_partial_files(tmp_path)
+    assert len(list(tmp_path.rglob("result.json"))) == 2  # the runs were all kept
+    if (tmp_path / "bounds.json").exists():  # written whole, after each solve
+        json.loads((tmp_path / "bounds.json").read_text())

@@ -11,11 +11,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import multiprocessing as mp
+import subprocess
 import sys
 import time
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +25,17 @@ from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.bounds import BOUND_VERSION, upper_bound
-from swarm.children import stop_resource_tracker
 from swarm.radio import RadioConfig
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.world import WorldSetup
-from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_params, resolve_scenario
+from tools.runner import (
+    DEFAULT_SCENARIO,
+    RunSpec,
+    resolve_params,
+    resolve_scenario,
+    signals_deferred,
+)
 
 #: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)
 #: is used, which is still a bound
@@ -96,6 +100,88 @@ def _key(spec: RunSpec) -> str:
     return json.dumps([name, sseed, spec.limit_time, spec.interval, BOUND_VERSION])
 
 
+#: what a bound child process runs: the parent's import path and one setting as arguments
+#: (JSON), its bound document out on stdout (JSON)
+_CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
+          "from tools.cmd_bound import _child_main; _child_main(json.loads(sys.argv[2]))")
+
+
+def _child_main(spec: dict[str, Any]) -> None:
+    doc = bound_of(spec["scenario"], spec["seed"], spec["limit_time"], spec["interval"], None,
+                   time_limit_s=GRID_TIME_LIMIT_S)
+    sys.stdout.write(json.dumps(doc))
+
+
+def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
+                       done: Callable[[str, dict[str, Any] | None, BaseException | None], None],
+                       tick: Callable[[], object]) -> None:
+    """Solve the settings ``todo`` in up to ``jobs`` child processes at a time.
+
+    Plain child processes rather than a multiprocessing pool: a solve sits in HiGHS for
+    up to a minute and cannot be interrupted from inside, so on Ctrl-C or SIGTERM the
+    children are killed outright (they write nothing), with no pool state or semaphores
+    left half torn down. They run in their own session: the parent decides when they end.
+    """
+    queue = list(todo.items())
+    running: dict[subprocess.Popen[bytes], str] = {}
+    path = json.dumps([p for p in sys.path if p])
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                k, spec = queue.pop(0)
+                if not isinstance(spec.scenario, str | Path):  # a scenario object: here
+                    try:
+                        done(k, _solve_setting(spec), None)
+                    except Exception as err:
+                        done(k, None, err)
+                    tick()
+                    continue
+                sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
+                setting = json.dumps({"scenario": str(spec.scenario), "seed": sseed,
+                                      "limit_time": spec.limit_time, "interval": spec.interval})
+                # an interrupt waits until the child is started and known, so that the
+                # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
+                with signals_deferred():
+                    child = subprocess.Popen([sys.executable, "-c", _CHILD, path, setting],
+                                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, start_new_session=True)
+                    running[child] = k
+            if not running:
+                continue
+            finished = _wait_any(list(running))
+            k = running.pop(finished)
+            out, errout = finished.communicate()
+            if finished.returncode == 0:
+                try:
+                    done(k, json.loads(out), None)
+                except json.JSONDecodeError as bad:
+                    done(k, None, bad)
+            else:
+                if finished.returncode < 0:
+                    # killed by a signal: if it was the group's Ctrl-C or SIGTERM (the
+                    # child caught it before its own session began), this process has it
+                    # too, and its handler runs during this pause instead of a warning
+                    time.sleep(0.5)
+                last = errout.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+                done(k, None, RuntimeError(f"exit {finished.returncode}: {last[0]}"))
+            tick()
+    finally:  # interrupted (or done): no child outlives this call
+        for child in running:
+            with contextlib.suppress(ProcessLookupError):
+                child.kill()
+        for child in running:
+            child.communicate()
+
+
+def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes]:
+    """The first of ``children`` to exit (their outputs are small: no pipe fills up)."""
+    while True:
+        for child in children:
+            if child.poll() is not None:
+                return child
+        time.sleep(0.05)
+
+
 def _solve_setting(spec: RunSpec) -> dict[str, Any]:
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     return bound_of(spec.scenario, sseed, spec.limit_time, spec.interval, None,
@@ -145,28 +231,7 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
                 done(k, None, err)
             bar.update()
     else:
-        from tools.compare import _worker_init  # workers leave Ctrl-C to this process
-
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
-                                 mp_context=mp.get_context("spawn"),
-                                 initializer=_worker_init) as pool:
-            futs = {pool.submit(_solve_setting, spec): k for k, spec in todo.items()}
-            try:
-                for fut in as_completed(futs):
-                    try:
-                        done(futs[fut], fut.result(), None)
-                    except Exception as err:
-                        done(futs[fut], None, err)
-                    bar.update()
-            except BaseException:  # Ctrl-C: keep what was solved, drop the rest
-                for fut in futs:
-                    fut.cancel()
-                for proc in list(getattr(pool, "_processes", {}).values()):
-                    with contextlib.suppress(ProcessLookupError):
-                        proc.terminate()
-                raise
-            finally:
-                stop_resource_tracker()
+        _solve_in_children(todo, jobs, done, bar.update)
     bar.close()
     if not todo and any(_key(sp) in _MEMO for sp in specs):
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
