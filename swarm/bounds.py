@@ -457,6 +457,8 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
     dual = getattr(res, "mip_dual_bound", None)
     if dual is not None and math.isfinite(dual):
         return lp_val, min(lp_val, float(-dual)), "time limit: dual bound", binding
+    if res.status == 1:  # the time limit, before HiGHS had a dual bound below the LP's
+        return lp_val, None, "time limit: LP used", binding
     return lp_val, None, f"not solved ({res.message}); LP used", binding
 
 

@@ -25,9 +25,18 @@ SWARM = [sys.executable, "-c", "import sys; from tools.cli import main; sys.exit
 DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
 
 
+def _default_signals() -> None:
+    # a shell without job control starts background jobs with SIGINT ignored, and an
+    # ignored signal stays ignored across exec: whoever ran pytest, the child gets a
+    # terminal's defaults
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _start(*args: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen([*SWARM, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True, cwd=Path(__file__).parent.parent)
+                            start_new_session=True, cwd=Path(__file__).parent.parent,
+                            preexec_fn=_default_signals)
 
 
 def _read_until(p: subprocess.Popen[bytes], marker: bytes) -> bytes:
