@@ -125,6 +125,21 @@ def test_a_tiny_experiment_writes_csvs_and_a_plot(tmp_path: Path) -> None:
     assert write_group_markdown("limit", tmp_path / "none") is None
 
 
+def test_a_group_reuses_the_bounds_another_group_solved(tmp_path: Path) -> None:
+    first = run_experiment("radius", tmp_path, seeds=[0], algorithms=["greedy"],
+                           datasets=["random_10"], limit_time=10, jobs=1, progress=False)
+    cache = json.loads((first.out / "bounds.json").read_text())
+    assert len(cache) == 1
+    (key, doc), = cache.items()
+    doc["upper_bound"] = 0.5  # marked: a solve would give the real value instead
+    (first.out / "bounds.json").write_text(json.dumps({key: doc}))
+    second = run_experiment("interval", tmp_path, seeds=[0], algorithms=["greedy"],
+                            datasets=["random_10"], limit_time=10, jobs=1, progress=False)
+    rows = read_csv(second.out / "runs.csv")
+    at5 = [r for r in rows if r["setting"].startswith("interval=5")]
+    assert at5 and all(float(r["upper_bound"]) == 0.5 for r in at5)  # taken, not solved
+
+
 def test_unknown_experiment_lists_the_groups(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="valid: all, interval, limit"):
         run_experiment("nope", tmp_path, seeds=[0])

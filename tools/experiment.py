@@ -197,11 +197,45 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     cells = cells_of(group, algos, seeds, limit_time)
     # groups share settings (Random_1 at the defaults is in most of them): a run another
     # group under ``out`` has finished with the same key is copied, not run again
-    reuse = result_index(d for d in sorted(out.iterdir()) if d.is_dir() and d.name != name) if (
-        cells and out.is_dir()) else {}
+    others = [d for d in sorted(out.iterdir()) if d.is_dir() and d.name != name] if (
+        cells and out.is_dir()) else []
+    reuse = result_index(others)
+    _share_bounds(others, gdir)
     outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name,
                        reuse=reuse) if cells else GridOutcome()
     return ExperimentRun(group, gdir, outcome, algos, skipped)
+
+
+def _share_bounds(others: Sequence[Path], gdir: Path) -> None:
+    """Seed ``gdir/bounds.json`` with the bounds other groups under the same folder have
+    solved (the same key is the same setting and formulation), so no setting is solved
+    twice: Random_1 and the real data sets at their defaults are in most groups."""
+    import json
+
+    from swarm.atomic import atomic_write_text
+
+    path = gdir / "bounds.json"
+    try:
+        mine = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, json.JSONDecodeError):
+        mine = {}
+    if not isinstance(mine, dict):
+        mine = {}
+    added = 0
+    for d in others:
+        try:
+            theirs = json.loads((d / "bounds.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if not isinstance(theirs, dict):
+            continue
+        for k, v in theirs.items():
+            if k not in mine and isinstance(v, dict) and v.get("upper_bound") is not None:
+                mine[k] = v
+                added += 1
+    if added:
+        gdir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(mine, indent=1) + "\n")
 
 
 def plot_experiment(run: ExperimentRun) -> Path | None:
