@@ -91,13 +91,25 @@ def _bound(a: argparse.Namespace) -> int:
     return 0
 
 
+def _sseed(spec: RunSpec) -> int:
+    return spec.seed if spec.scenario_seed is None else spec.scenario_seed
+
+
 def _key(spec: RunSpec) -> str:
     # no radius: the bound holds for every radius (the world accepts any point), so one
     # solve serves every radius of a setting
-    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scen = spec.scenario
     name = (scen.model_dump_json() if isinstance(scen, Scenario) else str(scen))
-    return json.dumps([name, sseed, spec.limit_time, spec.interval, BOUND_VERSION])
+    return json.dumps([name, _sseed(spec), spec.limit_time, spec.interval, BOUND_VERSION])
+
+
+def read_bounds(path: Path) -> dict[str, Any]:
+    """A grid's ``bounds.json`` (empty when missing or unreadable: solved again)."""
+    try:
+        cache = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return cache if isinstance(cache, dict) else {}
 
 
 #: what a bound child process runs: the parent's import path and one setting as arguments
@@ -106,15 +118,13 @@ _CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
           "from tools.cmd_bound import _child_main; _child_main(json.loads(sys.argv[2]))")
 
 
-def _child_main(spec: dict[str, Any]) -> None:
-    doc = bound_of(spec["scenario"], spec["seed"], spec["limit_time"], spec["interval"], None,
-                   time_limit_s=GRID_TIME_LIMIT_S)
-    sys.stdout.write(json.dumps(doc))
+def _child_main(setting: dict[str, Any]) -> None:
+    sys.stdout.write(json.dumps(_grid_bound(**setting)))
 
 
 def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
                        done: Callable[[str, dict[str, Any] | None, BaseException | None], None],
-                       tick: Callable[[], object]) -> None:
+                       here: Callable[[str, RunSpec], None], tick: Callable[[], object]) -> None:
     """Solve the settings ``todo`` in up to ``jobs`` child processes at a time.
 
     Plain child processes rather than a multiprocessing pool: a solve sits in HiGHS for
@@ -130,14 +140,10 @@ def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
             while queue and len(running) < jobs:
                 k, spec = queue.pop(0)
                 if not isinstance(spec.scenario, str | Path):  # a scenario object: here
-                    try:
-                        done(k, _solve_setting(spec), None)
-                    except Exception as err:
-                        done(k, None, err)
+                    here(k, spec)
                     tick()
                     continue
-                sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-                setting = json.dumps({"scenario": str(spec.scenario), "seed": sseed,
+                setting = json.dumps({"scenario": str(spec.scenario), "seed": _sseed(spec),
                                       "limit_time": spec.limit_time, "interval": spec.interval})
                 # an interrupt waits until the child is started and known, so that the
                 # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
@@ -182,10 +188,10 @@ def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes
         time.sleep(0.05)
 
 
-def _solve_setting(spec: RunSpec) -> dict[str, Any]:
-    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-    return bound_of(spec.scenario, sseed, spec.limit_time, spec.interval, None,
-                    time_limit_s=GRID_TIME_LIMIT_S)
+def _grid_bound(scenario: str | Path | Scenario, seed: int, limit_time: float,
+                interval: float) -> dict[str, Any]:
+    """The bound of one grid setting (any radius), with the grid's time limit."""
+    return bound_of(scenario, seed, limit_time, interval, None, time_limit_s=GRID_TIME_LIMIT_S)
 
 
 def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path, *,
@@ -198,20 +204,18 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     be computed gets an empty cell and a warning (and is tried again on the next resume).
     """
     cache_path = out / "bounds.json"
-    try:
-        cache: dict[str, Any] = json.loads(cache_path.read_text()) if cache_path.exists() else {}
-    except json.JSONDecodeError:
-        cache = {}
-    if not isinstance(cache, dict):
-        cache = {}
+    cache = read_bounds(cache_path)
     todo: dict[str, RunSpec] = {}
+    dirty = False
     for spec in specs:
         k = _key(spec)
-        if cache.get(k, {}).get("upper_bound") is None:
-            if k in _MEMO:
-                cache[k] = _MEMO[k]  # solved for another grid in this process
-            else:
-                todo.setdefault(k, spec)
+        if cache.get(k, {}).get("upper_bound") is not None:
+            _MEMO.setdefault(k, cache[k])  # for later grids of this process
+        elif k in _MEMO:
+            cache[k] = _MEMO[k]  # solved for another grid in this process
+            dirty = True
+        else:
+            todo.setdefault(k, spec)
 
     def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
         if doc is not None:
@@ -221,19 +225,23 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
             print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
                   file=sys.stderr)
 
+    def here(k: str, spec: RunSpec) -> None:
+        try:
+            done(k, _grid_bound(spec.scenario, _sseed(spec), spec.limit_time, spec.interval),
+                 None)
+        except Exception as err:
+            done(k, None, err)
+
     bar = tqdm(total=len(todo), desc="bounds", unit="setting",
                disable=not progress or not todo, dynamic_ncols=True)
     if jobs <= 1 or len(todo) <= 1:
         for k, spec in todo.items():
-            try:
-                done(k, _solve_setting(spec), None)
-            except Exception as err:
-                done(k, None, err)
+            here(k, spec)
             bar.update()
     else:
-        _solve_in_children(todo, jobs, done, bar.update)
+        _solve_in_children(todo, jobs, done, here, bar.update)
     bar.close()
-    if not todo and any(_key(sp) in _MEMO for sp in specs):
+    if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
     for row, spec in zip(rows, specs, strict=True):
         row["upper_bound"] = cache.get(_key(spec), {}).get("upper_bound")

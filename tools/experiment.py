@@ -213,23 +213,13 @@ def _share_bounds(others: Sequence[Path], gdir: Path) -> None:
     import json
 
     from swarm.atomic import atomic_write_text
+    from tools.cmd_bound import read_bounds
 
     path = gdir / "bounds.json"
-    try:
-        mine = json.loads(path.read_text()) if path.is_file() else {}
-    except (OSError, json.JSONDecodeError):
-        mine = {}
-    if not isinstance(mine, dict):
-        mine = {}
+    mine = read_bounds(path)
     added = 0
     for d in others:
-        try:
-            theirs = json.loads((d / "bounds.json").read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        if not isinstance(theirs, dict):
-            continue
-        for k, v in theirs.items():
+        for k, v in read_bounds(d / "bounds.json").items():
             if k not in mine and isinstance(v, dict) and v.get("upper_bound") is not None:
                 mine[k] = v
                 added += 1
