@@ -13,13 +13,13 @@ pytest.importorskip("pettingzoo")
 
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from scenarios.env import parallel_env
 from scenarios.model import ScenarioError
+from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import ActionKind
 from swarm.agent.views import Kind
 from swarm.algorithms.common import ChargeMemory, charge_feasible, task_feasible
 from swarm.algorithms.observation import SLOTS, STAY
-from tools.runner import resolve_scenario
+from swarm.env import parallel_env
 
 
 def _api_and_seed(scenario: str, **kw: object) -> None:
@@ -34,6 +34,23 @@ def _api_and_seed(scenario: str, **kw: object) -> None:
 @pytest.mark.parametrize("knowledge", ["local", "global"])
 def test_random_1_passes_pettingzoo_api_and_seed_tests(knowledge: str) -> None:
     _api_and_seed("random_1", knowledge=knowledge)
+
+
+def test_the_environment_is_where_users_look() -> None:
+    """``swarm.env`` and PettingZoo's versioned module give the same environment; the old
+    path still works, and says it is deprecated."""
+    import importlib
+    import sys
+
+    from swarm.env import swarm_v0
+
+    a, b = parallel_env("random_1", seed=3), swarm_v0.parallel_env("random_1", seed=3)
+    assert type(a) is type(b) and a.metadata["name"] == "swarm_v0"
+    assert a.reset(seed=3)[0].keys() == b.reset(seed=3)[0].keys()
+    sys.modules.pop("scenarios.env", None)
+    with pytest.warns(DeprecationWarning, match="swarm.env"):
+        old = importlib.import_module("scenarios.env")
+    assert old.parallel_env is parallel_env
 
 
 def test_a_real_data_scenario_passes_pettingzoo_api_and_seed_tests() -> None:
@@ -113,7 +130,7 @@ def test_local_observation_ignores_what_the_agent_cannot_know() -> None:
     """Moving a task the agent does not sense (outside every radius) changes nothing."""
     from dataclasses import replace
 
-    from scenarios.env import scenario_source
+    from swarm.env import scenario_source
 
     fn, _ = scenario_source("random_1")
     base = fn(0)

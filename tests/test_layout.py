@@ -12,6 +12,10 @@ PACKAGES = ("swarm", "transport", "scenarios", "tools")
 #: in ``tools.api``; ``swarm/__init__.py`` imports it lazily, inside its PEP 562
 #: ``__getattr__``, so nothing above ``swarm`` is imported by ``import swarm`` itself.
 LAZY_UPWARD = {("swarm", "tools"), ("swarm", "tools.api")}
+#: And the same for the PettingZoo environment: ``swarm.env`` reaches its implementation,
+#: ``scenarios.learning_env``, lazily (it resolves scenario names).
+LAZY_UPWARD |= {("swarm.env", "scenarios"), ("swarm.env", "scenarios.learning_env"),
+                ("swarm.env.swarm_v0", "scenarios.learning_env")}
 
 
 def _module_name(path: Path) -> str:
@@ -64,7 +68,7 @@ def test_import_swarm_imports_nothing_above_it() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, swarm, swarm.agent.algorithm; "
+    code = ("import sys, swarm, swarm.agent.algorithm, swarm.env, swarm.env.swarm_v0; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('tools', 'scenarios', 'transport')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -39,8 +39,8 @@ def test_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
 torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl")
 
-from scenarios.env import parallel_env  # noqa: E402
 from swarm.algorithms import policy_net  # noqa: E402
+from swarm.env import parallel_env  # noqa: E402
 from swarm.learn import madl, qmix  # noqa: E402
 from swarm.learn.common import evaluate  # noqa: E402
 from swarm.rng import generator  # noqa: E402

@@ -48,7 +48,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
     import torch
     from tqdm import tqdm
 
-    from scenarios.env import parallel_env
+    from scenarios.learning_env import parallel_env
     from swarm.algorithms import policy_net
     from swarm.learn import madl, qmix
 

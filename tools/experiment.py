@@ -12,10 +12,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from scenarios.builders import BUILDER_NAMES, FILES
-from scenarios.datafiles import data_files
-from scenarios.generate import GENERATOR_NAMES
-from scenarios.model import ScenarioError
+from scenarios.resolve import unavailable
 from swarm.algorithms import registered
 from swarm.algorithms.learned import learning_available
 from tools.compare import Cell, GridOutcome, result_index, run_grid
@@ -124,20 +121,6 @@ class ExperimentRun:
     algorithms: tuple[str, ...] = field(default=())
     skipped: list[tuple[str, str]] = field(default_factory=list)
     plot: Path | None = None
-
-
-def unavailable(scenario: str) -> str | None:
-    """Why ``scenario`` cannot be had (a builder's data or a file missing), or None."""
-    key = scenario.lower()
-    if key in GENERATOR_NAMES:
-        return None
-    if key in BUILDER_NAMES:
-        try:
-            data_files(FILES[key])
-        except ScenarioError as err:
-            return str(err)
-        return None
-    return None if Path(scenario).is_file() else f"{scenario}: no such scenario file"
 
 
 def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:

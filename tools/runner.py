@@ -14,17 +14,15 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
 
-from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
-from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
+from scenarios.model import Scenario, save_scenario
+from scenarios.resolve import resolve_scenario as resolve_scenario
 from swarm import limits
 from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
@@ -70,35 +68,6 @@ def signals_deferred() -> Iterator[None]:
             signal.signal(s, h if h is not None else signal.SIG_DFL)
         if held:
             signal.raise_signal(held[0])
-
-
-@lru_cache(maxsize=16)
-def _built(name: str, seed: int) -> Scenario:
-    return build(name, seed).scenario  # reading the real data takes a second: once per process
-
-
-def resolve_scenario(spec: str | Path | Scenario, scenario_seed: int) -> Scenario:
-    """A generator name (``random_1`` ... ``random_27``), a real-world builder name
-    (``bicycle``, ``taxi``, ``ridehail``, ``napa``), a scenario file path, or a
-    :class:`Scenario` object (returned as it is)."""
-    if isinstance(spec, Scenario):
-        return spec
-    spec = str(spec)
-    key = spec.lower()
-    if key in GENERATOR_NAMES:
-        return generate(key, scenario_seed)
-    if key in BUILDER_NAMES:
-        return _built(key, scenario_seed)
-    path = Path(spec)
-    if path.is_dir():
-        raise ScenarioError(f"{spec}: is a folder; a scenario is a file (or a generator or "
-                            f"builder name)")
-    if not path.exists():
-        raise ScenarioError(
-            f"{spec}: no such scenario file, and not a generator name "
-            f"({GENERATOR_NAMES[0]} ... {GENERATOR_NAMES[-1]}) or builder "
-            f"({', '.join(BUILDER_NAMES)})")
-    return load_scenario(path)
 
 
 @dataclass
