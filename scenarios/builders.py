@@ -10,7 +10,6 @@ differ from the paper is recorded in ``scenario.meta`` and in docs/scenarios.md.
 
 from __future__ import annotations
 
-import json
 import xml.parsers.expat
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -34,6 +33,7 @@ from scenarios.importer import (
     parse_lat_lon,
     read_points,
     read_stations,
+    read_trajectories,
 )
 from scenarios.model import ScenarioError
 
@@ -170,54 +170,15 @@ def read_porto_trips(path: Path) -> Points:
     POLYLINE is a JSON list of ``[lon, lat]`` sampled every 15 s from TIMESTAMP
     (Unix seconds); the drop-off time is ``TIMESTAMP + 15 s * (points - 1)``.
     A trip with no points, a broken POLYLINE or MISSING_DATA true (its last
-    point is not its drop-off) is a bad row.
+    point is not its drop-off) is a bad row. The generic trajectory reader does the
+    reading; the report names the columns as this builder uses them.
     """
-    import csv
-
-    report = ReadReport(path.name, columns={"lat/lon": "POLYLINE", "time": "TIMESTAMP"})
-    lats: list[float] = []
-    lons: list[float] = []
-    mins: list[float] = []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read ({err.strerror})") from None
-    reader = csv.DictReader(text.splitlines(keepends=True))
-    need = {"POLYLINE", "TIMESTAMP", "MISSING_DATA"}
-    if reader.fieldnames is None or not need <= set(reader.fieldnames):
-        raise ScenarioError(f"{path}: expected columns {sorted(need)}, found {reader.fieldnames}")
-    prev = reader.line_num
-    for rec in reader:
-        line, prev = prev + 1, reader.line_num
-        report.rows += 1
-        try:
-            if rec["MISSING_DATA"].strip().lower() == "true":
-                raise ValueError("MISSING_DATA is True (the last GPS point is not the drop-off)")
-            try:
-                poly = json.loads(rec["POLYLINE"])
-            except (json.JSONDecodeError, TypeError):
-                raise ValueError("POLYLINE is not a JSON list") from None
-            if not isinstance(poly, list) or not poly:
-                raise ValueError("POLYLINE has no GPS points")
-            t0 = float(rec["TIMESTAMP"])
-            ends = [(poly[0], t0), (poly[-1], t0 + PORTO_SAMPLE_S * (len(poly) - 1))]
-            got = []
-            for pt, t in ends:
-                if not (isinstance(pt, list) and len(pt) == 2):
-                    raise ValueError(f"POLYLINE point {pt!r} is not [lon, lat]")
-                la, lo = parse_lat_lon(str(pt[1]), str(pt[0]))
-                got.append((la, lo, (t % 86400.0) / 60.0))
-        except (ValueError, KeyError) as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
-        for la, lo, mi in got:
-            lats.append(la)
-            lons.append(lo)
-            mins.append(mi)
-    report.used = report.rows - len(report.bad)
-    if not lats:
-        raise ScenarioError(f"{path}: no usable trips ({report.rows} rows, {len(report.bad)} bad)")
-    return Points(np.array(lats), np.array(lons), np.array(mins), None, None, (report,))
+    points = read_trajectories(path, column="POLYLINE", demand="ends", order="lonlat",
+                               time="TIMESTAMP", sample_s=PORTO_SAMPLE_S, header_row=True,
+                               incomplete="MISSING_DATA")
+    (report,) = points.reports
+    report.columns = {"lat/lon": "POLYLINE", "time": "TIMESTAMP"}
+    return points
 
 
 def taxi(seed: int, folder: Path | None = None) -> ImportResult:

@@ -408,7 +408,8 @@ def test_porto_reader_takes_trip_ends_and_reports_broken_trips_by_line(tmp_path:
     pts = read_porto_trips(path)
     (rep,) = pts.reports
     assert [(b.line, b.reason.split(" (")[0]) for b in rep.bad] == [
-        (3, "POLYLINE has no GPS points"), (4, "MISSING_DATA is True"), (5, "POLYLINE is not a JSON list")]
+        (3, "POLYLINE has no GPS points"), (4, "MISSING_DATA is True"),
+        (5, "POLYLINE '[[-8.61,41.14' is not a JSON list")]
     assert np.allclose(pts.lat, [41.14, 41.16, 41.10, 41.10])  # [lon, lat] order respected
     assert np.allclose(pts.lon, [-8.61, -8.63, -8.60, -8.60])
     assert pts.minute_of_day is not None

@@ -108,7 +108,7 @@ def test_trajectories_give_pickups_dropoffs_or_every_point(
         assert np.allclose(p.lon, lon)
     (report,) = p.reports
     assert report.columns["trajectory"] == "POLYLINE" and len(report.bad) == 2
-    assert "no points" in str(report.bad[0]) and "not a JSON list" in str(report.bad[1])
+    assert "no GPS points" in str(report.bad[0]) and "not a JSON list" in str(report.bad[1])
 
 
 def test_trajectory_point_times_follow_the_sampling_period(tmp_path: Path) -> None:

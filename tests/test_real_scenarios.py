@@ -155,3 +155,13 @@ def test_every_algorithm_runs_on_every_built_scenario(
     assert 0.0 <= res["completion_rate"] <= 1.0
     assert 0.0 <= res["weighted_completion_rate"] <= 1.0
     assert res["invalid_commits"] == 0 and res["agent_errors"] == 0
+
+
+def test_the_taxi_build_is_pinned() -> None:
+    """The taxi builder reads Porto's POLYLINE column with the generic trajectory reader;
+    the scenario it writes is byte for byte the one its own reader wrote before."""
+    import hashlib
+
+    text = build("taxi", 0).scenario.model_dump_json(indent=1) + "\n"
+    assert hashlib.sha256(text.encode()).hexdigest() == (
+        "05b4631f9cc784de09830b77264fd7acb5906faae037ded00432f097ffda0675")

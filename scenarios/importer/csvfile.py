@@ -21,7 +21,7 @@ from scenarios.importer.columns import (
     not_found,
     short,
 )
-from scenarios.importer.records import BadRow, Points, ReadReport, Stations
+from scenarios.importer.records import BadRow, Points, ReadReport, Stations, nothing_usable
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -168,9 +168,7 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
         ws.append(w)
     report.used = len(lats)
     if not lats:
-        detail = f"; first problems: {'; '.join(str(b) for b in report.bad[:3])}" if report.bad else ""
-        raise ScenarioError(f"{source}: no usable rows ({report.rows} data rows, "
-                            f"{len(report.bad)} bad){detail}")
+        raise nothing_usable(source, report)
     return Points(np.array(lats), np.array(lons),
                   np.array(mins) if itime is not None else None,
                   np.array(ws) if iweight is not None else None, None, (report,))
@@ -229,7 +227,6 @@ def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None =
         lons.append(lo)
     report.used = len(ids)
     if not ids:
-        raise ScenarioError(f"{source}: no usable station rows ({report.rows} data rows, "
-                            f"{len(report.bad)} bad)")
+        raise nothing_usable(source, report, "station rows")
     return Stations(tuple(ids), np.array(lats), np.array(lons), (report,))
 

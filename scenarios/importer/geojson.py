@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.importer.columns import short
-from scenarios.importer.records import BadRow, Points, ReadReport
+from scenarios.importer.records import BadRow, Points, ReadReport, nothing_usable
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -149,8 +149,6 @@ def read_geojson(path: str | Path, *, weight: str | None = None, time: str | Non
             mins.append(mi)
     report.used = report.rows - len(report.bad)
     if not lats:
-        detail = f"; first problems: {'; '.join(b.reason for b in report.bad[:3])}" if report.bad else ""
-        raise ScenarioError(f"{source}: no usable features ({report.rows} features, "
-                            f"{len(report.bad)} bad){detail}")
+        raise nothing_usable(source, report, "features", "features", quote=lambda b: b.reason)
     return Points(np.array(lats), np.array(lons), np.array(mins) if time else None,
                   np.array(ws) if weight else None, None, (report,))

@@ -3,12 +3,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from scenarios.model import ScenarioError
 
 FloatArray = NDArray[np.float64]
 WeightAgg = Literal["sum", "max", "mean"]
@@ -48,6 +50,16 @@ class ReadReport:
             "bad_rows": [str(b) for b in self.bad[:QUOTE_BAD]],
             "recovered": [str(r) for r in self.recovered], "notes": self.notes,
         }
+
+
+def nothing_usable(source: str, report: ReadReport, what: str = "rows",
+                   counted: str = "data rows", quote: Callable[[BadRow], str] = str
+                   ) -> ScenarioError:
+    """The one error of every reader that found nothing to use in ``source``: what it saw,
+    how much of it was bad, and the first problems (``quote`` renders a bad row)."""
+    detail = f"; first problems: {'; '.join(quote(b) for b in report.bad[:3])}" if report.bad else ""
+    return ScenarioError(f"{source}: no usable {what} ({report.rows} {counted}, "
+                         f"{len(report.bad)} bad){detail}")
 
 
 @dataclass(frozen=True)

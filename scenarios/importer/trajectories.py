@@ -4,12 +4,14 @@
 Each trip gives demand at its pick-up (first point), its drop-off (last point),
 both ends, or every point. Points are ``[lon, lat]`` (the GeoJSON order, and
 Porto's) unless ``order="latlon"``. With a start-time column and a sampling
-period, every point gets its time of day (start + period x its index).
+period, every point gets its time of day (start + period x its index). A column of
+incomplete-path flags (Porto's ``MISSING_DATA``) makes each flagged trip a bad row.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -17,7 +19,7 @@ import numpy as np
 
 from scenarios.importer.columns import TIME_NAMES, _find_column, describe_columns, short
 from scenarios.importer.csvfile import _open_rows, _sound_rows
-from scenarios.importer.records import BadRow, Points, ReadReport
+from scenarios.importer.records import BadRow, Points, ReadReport, nothing_usable
 from scenarios.importer.values import minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -29,9 +31,12 @@ PATH_NAMES = ("polyline", "trajectory", "path", "coordinates", "geometry", "rout
 
 def read_trajectories(path: str | Path, *, column: str | None = None, demand: Demand = "ends",
                       order: Literal["lonlat", "latlon"] = "lonlat", time: str | None = None,
-                      sample_s: float | None = None, header_row: bool | None = None) -> Points:
+                      sample_s: float | None = None, header_row: bool | None = None,
+                      incomplete: str | None = None) -> Points:
     """Demand events from trips (see the module docstring). ``time`` names the trip's
-    start-time column (e.g. Unix seconds); ``sample_s`` the seconds between points."""
+    start-time column (e.g. Unix seconds); ``sample_s`` the seconds between points;
+    ``incomplete`` a column whose ``true`` marks a trip whose path is incomplete (its last
+    point is not its drop-off): such a trip is a bad row."""
     if demand not in DEMANDS:
         raise ScenarioError(f"trajectories: demand must be one of {', '.join(DEMANDS)}, "
                             f"got {demand!r}")
@@ -47,6 +52,11 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
                             f"NUMBER); tried the names {', '.join(PATH_NAMES)}; columns are: "
                             f"{describe_columns(header)}")
     itime = _find_column(header, time, "start time", TIME_NAMES, source, "--time") if time else None
+    iflag = (_find_column(header, incomplete, "incomplete-path flag", (), source, "incomplete")
+             if incomplete else None)
+    if incomplete and iflag is None:
+        raise ScenarioError(f"{source}: no column {incomplete!r} (the incomplete-path flag); "
+                            f"columns are: {describe_columns(header)}")
     report = ReadReport(p.name, columns={"trajectory": header[icol], "demand": demand}
                         | ({"time": header[itime]} if itime is not None else {}))
     lats: list[float] = []
@@ -54,15 +64,17 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
     mins: list[float] = []
     for line, row in _sound_rows(rows, len(header), report):
         try:
+            if iflag is not None and row[iflag].strip().lower() == "true":
+                raise ValueError(f"{header[iflag]} is True (the last GPS point is not the drop-off)")
             try:
                 pts = json.loads(row[icol])
             except json.JSONDecodeError:
                 raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list") from None
             if not isinstance(pts, list) or not pts:
-                raise ValueError(f"{header[icol]} has no points")
+                raise ValueError(f"{header[icol]} has no GPS points")
             idx = {"pickup": [0], "dropoff": [len(pts) - 1],
                    "ends": [0, len(pts) - 1], "every": list(range(len(pts)))}[demand]
-            t0 = minute_of_day(row[itime]) if itime is not None else 0.0
+            at = _clock(row[itime]) if itime is not None else (None, 0.0)
             got = []
             for k in idx:
                 pt = pts[k]
@@ -70,8 +82,7 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
                     raise ValueError(f"point {short(json.dumps(pt))} is not a coordinate pair")
                 a, b = (pt[1], pt[0]) if order == "lonlat" else (pt[0], pt[1])
                 la, lo = parse_lat_lon(str(a), str(b))
-                mi = (t0 + (sample_s or 0.0) * k / 60.0) % 1440.0
-                got.append((la, lo, mi))
+                got.append((la, lo, _minute(at, (sample_s or 0.0) * k)))
         except ValueError as err:
             report.bad.append(BadRow(line, str(err)))
             continue
@@ -81,8 +92,26 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
             mins.append(mi)
     report.used = report.rows - len(report.bad)
     if not lats:
-        detail = f"; first problems: {'; '.join(str(b) for b in report.bad[:3])}" if report.bad else ""
-        raise ScenarioError(f"{source}: no usable trips ({report.rows} rows, "
-                            f"{len(report.bad)} bad){detail}")
+        raise nothing_usable(source, report, "trips", "rows")
     return Points(np.array(lats), np.array(lons), np.array(mins) if itime is not None else None,
                   None, None, (report,))
+
+
+def _clock(text: str) -> tuple[float | None, float]:
+    """A start time as (Unix seconds, 0) when it is a number, else (None, minute of day)."""
+    try:
+        seconds = float(text.strip())
+    except ValueError:
+        return None, minute_of_day(text)
+    if not math.isfinite(seconds):
+        return None, minute_of_day(text)  # raises: not a time
+    return seconds, 0.0
+
+
+def _minute(at: tuple[float | None, float], offset_s: float) -> float:
+    """The time of day, minutes, ``offset_s`` after the start ``at`` (:func:`_clock`); a
+    start in seconds is offset in seconds, so that the fold into a day is exact."""
+    seconds, minute = at
+    if seconds is not None:
+        return ((seconds + offset_s) % 86400.0) / 60.0
+    return (minute + offset_s / 60.0) % 1440.0
