@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import threading
+from importlib import resources
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -21,9 +22,18 @@ from swarm.agent.messages import Beacon
 from swarm.agent.views import EpochView
 from swarm.algorithms.common import BeaconFirst, neighbour_table
 from swarm.algorithms.observation import observe
+from swarm.learn import checkpoints
 
-#: shipped checkpoints (package data, see the README beside them)
-CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "learn" / "checkpoints"
+def _shipped_dir() -> Path:
+    """The folder of the shipped checkpoints, found through the package that holds them."""
+    folder = resources.files(checkpoints)
+    if not isinstance(folder, Path):  # a zipped install: torch.load needs a real file
+        raise RuntimeError(f"the shipped checkpoints are not on the file system ({folder})")
+    return folder
+
+
+#: shipped checkpoints (package data of :mod:`swarm.learn.checkpoints`)
+CHECKPOINT_DIR = _shipped_dir()
 
 
 class LearnedParams(Params):
