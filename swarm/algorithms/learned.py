@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import importlib.util
 import threading
-from importlib import resources
 from collections.abc import Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -23,6 +23,7 @@ from swarm.agent.views import EpochView
 from swarm.algorithms.common import BeaconFirst, neighbour_table
 from swarm.algorithms.observation import observe
 from swarm.learn import checkpoints
+
 
 def _shipped_dir() -> Path:
     """The folder of the shipped checkpoints, found through the package that holds them."""
