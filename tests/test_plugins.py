@@ -5,6 +5,7 @@ agent-host processes, and checked with the conformance kit."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import re
@@ -23,6 +24,9 @@ from swarm.testing import ConformanceError, check_algorithm
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "algorithms.md"
 SWARM = str(Path(sys.executable).with_name("swarm"))
+#: the docs' package is installed under a name of this test's own, so that a reader who
+#: installed ``nearpair`` itself, as the docs invite, does not change what these tests see
+NAME = "nearpair_under_test"
 
 
 def _blocks() -> dict[str, str]:
@@ -36,9 +40,9 @@ def _blocks() -> dict[str, str]:
 
 
 def _write_package(site: Path, *, dist_info: bool) -> None:
-    blocks = _blocks()
-    (site / "nearpair").mkdir(parents=True)
-    (site / "nearpair" / "__init__.py").write_text(blocks["nearpair/__init__.py"])
+    blocks = {k: v.replace("nearpair", NAME) for k, v in _blocks().items()}
+    (site / NAME).mkdir(parents=True)
+    (site / NAME / "__init__.py").write_text(blocks["nearpair/__init__.py"])
     if dist_info:  # what `pip install` leaves: metadata and the entry points
         meta = tomllib.loads(blocks["pyproject.toml"])["project"]
         info = site / f"{meta['name']}-{meta['version']}.dist-info"
@@ -67,11 +71,11 @@ def test_an_installed_entry_point_runs_over_zenoh_with_two_host_processes(tmp_pa
     _write_package(site, dist_info=True)
     algos = _swarm(site, "algos")
     assert algos.returncode == 0, algos.stderr
-    assert re.search(r"^nearpair\s+local\s+reserve_km=2\.0", algos.stdout, re.M)
-    z = _swarm(site, "run", "random_10", "--algo", "nearpair", "--processes", "2",
+    assert re.search(rf"^{NAME}\s+local\s+reserve_km=2\.0", algos.stdout, re.M)
+    z = _swarm(site, "run", "random_10", "--algo", NAME, "--processes", "2",
                "--limit-time", "30", "--quiet", "--out", str(tmp_path / "z"))
     assert z.returncode == 0, z.stderr[-3000:]
-    m = _swarm(site, "run", "random_10", "--algo", "nearpair", "--transport", "memory",
+    m = _swarm(site, "run", "random_10", "--algo", NAME, "--transport", "memory",
                "--limit-time", "30", "--quiet", "--out", str(tmp_path / "m"))
     assert m.returncode == 0, m.stderr[-3000:]
     rz = json.loads((tmp_path / "z" / "result.json").read_text())
@@ -85,14 +89,14 @@ def test_an_installed_entry_point_runs_over_zenoh_with_two_host_processes(tmp_pa
 def test_plugin_option_reaches_the_spawned_hosts(tmp_path: Path) -> None:
     site = tmp_path / "site"
     _write_package(site, dist_info=False)  # importable, but no entry point
-    plain = _swarm(site, "run", "random_10", "--algo", "nearpair", "--transport", "memory")
-    assert plain.returncode == 2 and "unknown algorithm 'nearpair'" in plain.stderr
-    z = _swarm(site, "run", "random_10", "--algo", "nearpair", "--plugin", "nearpair",
+    plain = _swarm(site, "run", "random_10", "--algo", NAME, "--transport", "memory")
+    assert plain.returncode == 2 and f"unknown algorithm '{NAME}'" in plain.stderr
+    z = _swarm(site, "run", "random_10", "--algo", NAME, "--plugin", NAME,
                "--processes", "2", "--limit-time", "20", "--quiet", "--out", str(tmp_path / "z"))
     assert z.returncode == 0, z.stderr[-3000:]
     assert json.loads((tmp_path / "z" / "result.json").read_text())["agent_errors"] == 0
-    bad = _swarm(site, "algos", "--plugin", "nearpair_missing")
-    assert bad.returncode == 2 and "plugin 'nearpair_missing' could not be loaded" in bad.stderr
+    bad = _swarm(site, "algos", "--plugin", f"{NAME}_missing")
+    assert bad.returncode == 2 and f"plugin '{NAME}_missing' could not be loaded" in bad.stderr
 
 
 @pytest.fixture
@@ -101,13 +105,13 @@ def imported(tmp_path: Path) -> Iterator[str]:
     _write_package(site, dist_info=False)
     sys.path.insert(0, str(site))
     try:
-        import nearpair  # noqa: F401  (registers the algorithm in this process)
+        importlib.import_module(NAME)  # registers the algorithm in this process
 
-        yield "nearpair"
+        yield NAME
     finally:  # leave this process's registry as the other tests expect it
         sys.path.remove(str(site))
-        sys.modules.pop("nearpair", None)
-        registry._REGISTRY.pop("nearpair", None)
+        sys.modules.pop(NAME, None)
+        registry._REGISTRY.pop(NAME, None)
 
 
 def test_the_outside_algorithm_passes_the_conformance_kit(imported: str) -> None:
@@ -115,7 +119,7 @@ def test_the_outside_algorithm_passes_the_conformance_kit(imported: str) -> None
 
 
 def test_the_kit_tells_the_author_what_is_wrong(imported: str) -> None:
-    from nearpair import NearPair
+    NearPair = importlib.import_module(imported).NearPair
 
     class Wanders(NearPair):  # commits a point it cannot know: outside its action set
         name = "nearpair-wanders"
