@@ -80,10 +80,9 @@ def test_winners_are_conflict_free_in_every_epoch_within_the_round_bound() -> No
     print("cbba rounds per epoch:", rounds, "least slack to 1 + N*D + 2D + 2:", min(slack))
 
 
-def test_smoke_run_is_deterministic() -> None:
-    a, b = (run_once(RunSpec(scenario="random_10", algorithm="cbba", limit_time=30, seed=0))
-            for _ in range(2))
-    assert a["schedule_digest"] == b["schedule_digest"]
+def test_a_full_run_is_clean() -> None:
+    # determinism under a seed: the conformance kit's check, for every registered algorithm
+    a = run_once(RunSpec(scenario="random_10", algorithm="cbba", limit_time=30, seed=0))
     assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0
 
 

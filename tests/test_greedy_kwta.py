@@ -99,13 +99,11 @@ def test_kwta_params_are_typed_and_unknown_ones_rejected() -> None:
 
 
 @pytest.mark.parametrize(("algo", "phases"), [("greedy", 6), ("kwta", 7)])
-def test_full_run_is_clean_bounded_and_deterministic(algo: str, phases: int) -> None:
+def test_full_run_is_clean_and_bounded(algo: str, phases: int) -> None:
     spec = RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0)
-    a, b = run_once(spec), run_once(spec)
+    a = run_once(spec)  # determinism under a seed: the conformance kit checks it
     assert a["agent_errors"] == 0 and a["invalid_commits"] == 0 and a["phase_timeouts"] == 0
     assert max(e["phases"] for e in a["epochs"]) == phases
-    assert a["schedule_digest"] == b["schedule_digest"]
-    assert a["tasks_completed"] == b["tasks_completed"]
 
 
 def test_greedy_judges_partner_reach_on_the_task_not_a_charge_with_the_same_id() -> None:

@@ -133,10 +133,9 @@ def test_every_epoch_ends_in_a_verified_local_nash_state() -> None:
     assert max(rounds) < HoasMgm.params_type().max_rounds  # type: ignore[attr-defined]
 
 
-def test_smoke_run_is_deterministic() -> None:
-    a, b = (run_once(RunSpec(scenario="random_10", algorithm="hoas-mgm", limit_time=30, seed=0))
-            for _ in range(2))
-    assert a["schedule_digest"] == b["schedule_digest"]
+def test_a_full_run_is_clean() -> None:
+    # determinism under a seed: the conformance kit's check, for every registered algorithm
+    a = run_once(RunSpec(scenario="random_10", algorithm="hoas-mgm", limit_time=30, seed=0))
     assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0
 
 

@@ -81,9 +81,8 @@ def test_kwta_paper_without_intersection_attempts_its_top_k_in_score_order() -> 
 
 
 @pytest.mark.parametrize(("algo", "phases"), [("greedy-paper", 6), ("kwta-paper", 7)])
-def test_paper_rows_run_clean_bounded_and_deterministic(algo: str, phases: int) -> None:
+def test_paper_rows_run_clean_and_bounded(algo: str, phases: int) -> None:
     spec = RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0)
-    a, b = run_once(spec), run_once(spec)
+    a = run_once(spec)  # determinism under a seed: the conformance kit checks it
     assert a["agent_errors"] == 0 and a["invalid_commits"] == 0 and a["phase_timeouts"] == 0
     assert max(e["phases"] for e in a["epochs"]) == phases
-    assert a["schedule_digest"] == b["schedule_digest"]

@@ -68,9 +68,8 @@ def test_5d_uav_action_set_holds_task_and_charge_points_without_a_mode() -> None
 
 
 @pytest.mark.parametrize("algo", ["global-nash", "hoas-5d"])
-def test_full_run_is_clean_bounded_and_deterministic(algo: str) -> None:
+def test_full_run_is_clean_and_bounded(algo: str) -> None:
     spec = RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0)
-    a, b = run_once(spec), run_once(spec)
+    a = run_once(spec)  # determinism under a seed: the conformance kit checks it
     assert a["agent_errors"] == 0 and a["invalid_commits"] == 0 and a["phase_timeouts"] == 0
     assert max(e["phases"] for e in a["epochs"]) <= 2 * HoasParams().max_rounds + 1
-    assert a["schedule_digest"] == b["schedule_digest"]
