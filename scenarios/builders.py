@@ -23,14 +23,15 @@ from scenarios.datafiles import DATA_ENV as DATA_ENV
 from scenarios.datafiles import data_dir as data_dir
 from scenarios.datafiles import data_files
 from scenarios.importer import (
-    BadRow,
     ImportResult,
     ImportSpec,
     Points,
     ReadReport,
     Stations,
     build_scenario,
+    nothing_usable,
     parse_lat_lon,
+    parsed_rows,
     read_points,
     read_stations,
     read_trajectories,
@@ -221,32 +222,23 @@ def read_dyfi(path: Path) -> Points:
     """USGS "Did You Feel It?" cells: position, intensity (weight) and responses (presence)."""
     report = ReadReport(path.name, columns={"lat": "lat", "lon": "lon", "weight": "intensity",
                                             "presence": "nresp"})
-    lats: list[float] = []
-    lons: list[float] = []
-    ws: list[float] = []
-    ns: list[float] = []
+    stations: list[tuple[int, dict[str, str]]] = []
     parser = xml.parsers.expat.ParserCreate()
 
     def start(tag: str, attrs: dict[str, str]) -> None:
-        if tag != "station":
-            return
-        line = parser.CurrentLineNumber
-        report.rows += 1
-        try:
-            la, lo = parse_lat_lon(attrs.get("lat", ""), attrs.get("lon", ""))
-            mmi = float(attrs.get("intensity", "nan"))
-            if not 1.0 <= mmi <= 12.0:
-                raise ValueError(f"intensity {attrs.get('intensity')!r} is not in [1, 12]")
-            nresp = float(attrs.get("nresp", "1"))
-            if not nresp > 0:
-                raise ValueError(f"nresp {attrs.get('nresp')!r} is not positive")
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            return
-        lats.append(la)
-        lons.append(lo)
-        ws.append(mmi)
-        ns.append(nresp)
+        if tag == "station":
+            report.rows += 1
+            stations.append((parser.CurrentLineNumber, dict(attrs)))
+
+    def cell(attrs: dict[str, str]) -> tuple[float, float, float, float]:
+        la, lo = parse_lat_lon(attrs.get("lat", ""), attrs.get("lon", ""))
+        mmi = float(attrs.get("intensity", "nan"))
+        if not 1.0 <= mmi <= 12.0:
+            raise ValueError(f"intensity {attrs.get('intensity')!r} is not in [1, 12]")
+        nresp = float(attrs.get("nresp", "1"))
+        if not nresp > 0:
+            raise ValueError(f"nresp {attrs.get('nresp')!r} is not positive")
+        return la, lo, mmi, nresp
 
     parser.StartElementHandler = start
     try:
@@ -256,9 +248,10 @@ def read_dyfi(path: Path) -> Points:
         raise ScenarioError(f"{path}: cannot read ({err.strerror})") from None
     except xml.parsers.expat.ExpatError as err:
         raise ScenarioError(f"{path}: not well-formed XML ({err})") from None
-    report.used = len(lats)
-    if not lats:
-        raise ScenarioError(f"{path}: no usable <station> elements ({report.rows} found)")
+    cells = parsed_rows(stations, cell, report)
+    if not cells:
+        raise nothing_usable(str(path), report, "<station> elements", "found")
+    lats, lons, ws, ns = (list(c) for c in zip(*cells, strict=True))
     return Points(np.array(lats), np.array(lons), None, np.array(ws), np.array(ns), (report,))
 
 

@@ -51,12 +51,20 @@ from scenarios.importer.build import build_scenario, coverage_warning
 from scenarios.importer.csvfile import read_points, read_stations
 from scenarios.importer.geojson import read_geojson
 from scenarios.importer.recipe import FORMATS, import_file, read_any
-from scenarios.importer.records import QUOTE_BAD, BadRow, Points, ReadReport, Stations
+from scenarios.importer.records import (
+    QUOTE_BAD,
+    BadRow,
+    Points,
+    ReadReport,
+    Stations,
+    nothing_usable,
+    parsed_rows,
+)
 from scenarios.importer.spec import ImportResult, ImportSpec
 from scenarios.importer.trajectories import DEMANDS, read_trajectories
 from scenarios.importer.values import minute_of_day, parse_lat_lon
 
 __all__ = ["DEMANDS", "FORMATS", "QUOTE_BAD", "BadRow", "ImportResult", "ImportSpec", "Points",
            "ReadReport", "Stations", "build_scenario", "coverage_warning", "import_file",
-           "minute_of_day", "parse_lat_lon", "read_any", "read_geojson", "read_points",
-           "read_stations", "read_trajectories"]
+           "minute_of_day", "nothing_usable", "parse_lat_lon", "parsed_rows", "read_any",
+           "read_geojson", "read_points", "read_stations", "read_trajectories"]

@@ -21,7 +21,14 @@ from scenarios.importer.columns import (
     not_found,
     short,
 )
-from scenarios.importer.records import BadRow, Points, ReadReport, Stations, nothing_usable
+from scenarios.importer.records import (
+    BadRow,
+    Points,
+    ReadReport,
+    Stations,
+    nothing_usable,
+    parsed_rows,
+)
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -145,30 +152,20 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
     if iweight is not None:
         report.columns["weight"] = header[iweight]
 
-    lats: list[float] = []
-    lons: list[float] = []
-    mins: list[float] = []
-    ws: list[float] = []
-    n = len(header)
-    for line, row in _sound_rows(rows, n, report):
-        try:
-            la, lo = parse_lat_lon(row[ilat], row[ilon])
-            mi = minute_of_day(row[itime]) if itime is not None else 0.0
-            w = 1.0
-            if iweight is not None:
-                w = _number(row[iweight], "weight")
-                if not w > 0:
-                    raise ValueError(f"weight {w:g} is not positive")
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
-        lats.append(la)
-        lons.append(lo)
-        mins.append(mi)
-        ws.append(w)
-    report.used = len(lats)
-    if not lats:
+    def event(row: list[str]) -> tuple[float, float, float, float]:
+        la, lo = parse_lat_lon(row[ilat], row[ilon])
+        mi = minute_of_day(row[itime]) if itime is not None else 0.0
+        w = 1.0
+        if iweight is not None:
+            w = _number(row[iweight], "weight")
+            if not w > 0:
+                raise ValueError(f"weight {w:g} is not positive")
+        return la, lo, mi, w
+
+    events = parsed_rows(_sound_rows(rows, len(header), report), event, report)
+    if not events:
         raise nothing_usable(source, report)
+    lats, lons, mins, ws = (list(c) for c in zip(*events, strict=True))
     return Points(np.array(lats), np.array(lons),
                   np.array(mins) if itime is not None else None,
                   np.array(ws) if iweight is not None else None, None, (report,))
@@ -208,25 +205,16 @@ def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None =
            next((i for i, h in enumerate(header) if _norm(h) == "id"), None))
     report = ReadReport(p.name, columns={"lat": header[ilat], "lon": header[ilon]}
                         | ({"id": header[iid]} if iid is not None else {}))
-    ids: list[str] = []
-    lats: list[float] = []
-    lons: list[float] = []
-    n = len(header)
-    for line, row in _sound_rows(rows, n, report):
-        try:
-            la, lo = parse_lat_lon(row[ilat], row[ilon])
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
+    def station(row: list[str]) -> tuple[str, float, float]:
+        la, lo = parse_lat_lon(row[ilat], row[ilon])
         sid = row[iid].strip() if iid is not None else str(report.rows)
         if not sid:
-            report.bad.append(BadRow(line, "empty station id"))
-            continue
-        ids.append(sid)
-        lats.append(la)
-        lons.append(lo)
-    report.used = len(ids)
-    if not ids:
+            raise ValueError("empty station id")
+        return sid, la, lo
+
+    found = parsed_rows(_sound_rows(rows, len(header), report), station, report)
+    if not found:
         raise nothing_usable(source, report, "station rows")
+    ids, lats, lons = zip(*found, strict=True)
     return Stations(tuple(ids), np.array(lats), np.array(lons), (report,))
 

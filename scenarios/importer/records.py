@@ -3,9 +3,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,24 @@ class ReadReport:
             "bad_rows": [str(b) for b in self.bad[:QUOTE_BAD]],
             "recovered": [str(r) for r in self.recovered], "notes": self.notes,
         }
+
+
+Row = TypeVar("Row")
+Value = TypeVar("Value")
+
+
+def parsed_rows(rows: Iterable[tuple[int, Row]], parse: Callable[[Row], Value],
+                report: ReadReport) -> list[Value]:
+    """``parse`` of every ``(line, row)``: a row it raises :class:`ValueError` on is a bad
+    row of ``report``, with its line and the reason. ``report.used`` counts the others."""
+    good: list[Value] = []
+    for line, row in rows:
+        try:
+            good.append(parse(row))
+        except ValueError as err:
+            report.bad.append(BadRow(line, str(err)))
+    report.used = len(good)
+    return good
 
 
 def nothing_usable(source: str, report: ReadReport, what: str = "rows",

@@ -19,7 +19,7 @@ import numpy as np
 
 from scenarios.importer.columns import TIME_NAMES, _find_column, describe_columns, short
 from scenarios.importer.csvfile import _open_rows, _sound_rows
-from scenarios.importer.records import BadRow, Points, ReadReport, nothing_usable
+from scenarios.importer.records import Points, ReadReport, nothing_usable, parsed_rows
 from scenarios.importer.values import minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -59,40 +59,33 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
                             f"columns are: {describe_columns(header)}")
     report = ReadReport(p.name, columns={"trajectory": header[icol], "demand": demand}
                         | ({"time": header[itime]} if itime is not None else {}))
-    lats: list[float] = []
-    lons: list[float] = []
-    mins: list[float] = []
-    for line, row in _sound_rows(rows, len(header), report):
+    def trip(row: list[str]) -> list[tuple[float, float, float]]:
+        if iflag is not None and row[iflag].strip().lower() == "true":
+            raise ValueError(f"{header[iflag]} is True (the last GPS point is not the drop-off)")
         try:
-            if iflag is not None and row[iflag].strip().lower() == "true":
-                raise ValueError(f"{header[iflag]} is True (the last GPS point is not the drop-off)")
-            try:
-                pts = json.loads(row[icol])
-            except json.JSONDecodeError:
-                raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list") from None
-            if not isinstance(pts, list) or not pts:
-                raise ValueError(f"{header[icol]} has no GPS points")
-            idx = {"pickup": [0], "dropoff": [len(pts) - 1],
-                   "ends": [0, len(pts) - 1], "every": list(range(len(pts)))}[demand]
-            at = _clock(row[itime]) if itime is not None else (None, 0.0)
-            got = []
-            for k in idx:
-                pt = pts[k]
-                if not (isinstance(pt, list) and len(pt) == 2):
-                    raise ValueError(f"point {short(json.dumps(pt))} is not a coordinate pair")
-                a, b = (pt[1], pt[0]) if order == "lonlat" else (pt[0], pt[1])
-                la, lo = parse_lat_lon(str(a), str(b))
-                got.append((la, lo, _minute(at, (sample_s or 0.0) * k)))
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
-        for la, lo, mi in got:
-            lats.append(la)
-            lons.append(lo)
-            mins.append(mi)
-    report.used = report.rows - len(report.bad)
-    if not lats:
+            pts = json.loads(row[icol])
+        except json.JSONDecodeError:
+            raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list") from None
+        if not isinstance(pts, list) or not pts:
+            raise ValueError(f"{header[icol]} has no GPS points")
+        idx = {"pickup": [0], "dropoff": [len(pts) - 1],
+               "ends": [0, len(pts) - 1], "every": list(range(len(pts)))}[demand]
+        at = _clock(row[itime]) if itime is not None else (None, 0.0)
+        got = []
+        for k in idx:
+            pt = pts[k]
+            if not (isinstance(pt, list) and len(pt) == 2):
+                raise ValueError(f"point {short(json.dumps(pt))} is not a coordinate pair")
+            a, b = (pt[1], pt[0]) if order == "lonlat" else (pt[0], pt[1])
+            la, lo = parse_lat_lon(str(a), str(b))
+            got.append((la, lo, _minute(at, (sample_s or 0.0) * k)))
+        return got
+
+    events = [e for t in parsed_rows(_sound_rows(rows, len(header), report), trip, report)
+              for e in t]
+    if not events:
         raise nothing_usable(source, report, "trips", "rows")
+    lats, lons, mins = (list(c) for c in zip(*events, strict=True))
     return Points(np.array(lats), np.array(lons), np.array(mins) if itime is not None else None,
                   None, None, (report,))
 
