@@ -129,12 +129,7 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
     if headerless and (lat is None or lon is None):
         raise ScenarioError(f"{source}: no header row (its first row is {len(header)} numbers); "
                             f"name the columns by number, e.g. --lat 1 --lon 2")
-    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--lat", LAT_AXIS)
-    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--lon", LON_AXIS)
-    if ilat is None:
-        raise not_found(source, "latitude", "--lat", LAT_NAMES, LAT_AXIS, header)
-    if ilon is None:
-        raise not_found(source, "longitude", "--lon", LON_NAMES, LON_AXIS, header)
+    ilat, ilon = _lat_lon_columns(header, lat, lon, source, "--")
     report = ReadReport(p.name)
     itime: int | None = None
     if time is not None:
@@ -171,6 +166,20 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
                   np.array(ws) if iweight is not None else None, None, (report,))
 
 
+def _lat_lon_columns(header: list[str], lat: str | None, lon: str | None, source: str,
+                     flag: str) -> tuple[int, int]:
+    """The latitude and longitude columns (given, or detected by name or by their values'
+    axis), or the error naming what was tried; ``flag`` prefixes the options' names."""
+    found = []
+    for given, role, names, axis, opt in ((lat, "latitude", LAT_NAMES, LAT_AXIS, "lat"),
+                                          (lon, "longitude", LON_NAMES, LON_AXIS, "lon")):
+        i = _find_column(header, given, role, names, source, flag + opt, axis)
+        if i is None:
+            raise not_found(source, role, flag + opt, names, axis, header)
+        found.append(i)
+    return found[0], found[1]
+
+
 def _sound_rows(rows: Iterable[tuple[int, list[str]]], n: int,
                 report: ReadReport) -> Iterator[tuple[int, list[str]]]:
     """The rows with ``n`` fields, or repaired to ``n`` (recorded as recovered); every other
@@ -194,12 +203,7 @@ def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None =
     (or a detected ``id`` column, or the row's position)."""
     p = Path(path)
     header, rows, source = _open_rows(p)
-    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--charges-lat", LAT_AXIS)
-    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--charges-lon", LON_AXIS)
-    if ilat is None:
-        raise not_found(source, "latitude", "--charges-lat", LAT_NAMES, LAT_AXIS, header)
-    if ilon is None:
-        raise not_found(source, "longitude", "--charges-lon", LON_NAMES, LON_AXIS, header)
+    ilat, ilon = _lat_lon_columns(header, lat, lon, source, "--charges-")
     iid = (_find_column(header, id_column, "station id", (), source, "id column")
            if id_column is not None else
            next((i for i, h in enumerate(header) if _norm(h) == "id"), None))
