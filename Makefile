@@ -1,6 +1,7 @@
 # Two commands do all the set-up on a fresh machine:
 #   make run    -> creates .venv, installs, runs the default scenario
 #   make test   -> creates .venv, installs, runs lint, types and the test suite
+#   (make test-fast: the tests not marked slow, for the edit-test loop)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -8,7 +9,7 @@ STAMP := $(VENV)/.installed
 
 LEARN_STAMP := $(VENV)/.installed-learn
 
-.PHONY: run test lint bench clean
+.PHONY: run test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -32,6 +33,11 @@ lint: $(LEARN_STAMP)
 
 test: $(LEARN_STAMP) lint
 	$(BIN)/pytest -q
+
+# the edit-test loop: every test not marked slow (no multi-process runs, no long grids);
+# `make test` (the README's test command, and CI's) still runs everything
+test-fast: $(LEARN_STAMP)
+	$(BIN)/pytest -q -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.runtimes

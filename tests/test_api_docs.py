@@ -17,6 +17,7 @@ def _blocks(md: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", md.read_text(), re.S)
 
 
+@pytest.mark.slow
 def test_every_example_of_the_api_page_runs(capsys: pytest.CaptureFixture[str]) -> None:
     blocks = _blocks(ROOT / "docs" / "api.md")
     assert len(blocks) >= 6
@@ -33,6 +34,7 @@ def test_every_example_of_the_api_page_runs(capsys: pytest.CaptureFixture[str]) 
     assert 0.0 <= r.completion_rate <= 1.0 and len(r.epochs) == 12  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow
 def test_the_readme_one_liner_works_as_written(tmp_path: Path) -> None:
     readme = (ROOT / "README.md").read_text()
     line = ('python -c "import swarm; r = swarm.run(\'random_1\', algo=\'hoas-paln\', seed=0); '

@@ -232,6 +232,7 @@ def _busy(body: Any) -> Any:
     return [*body[:-1], True] if isinstance(body, list) and body else body
 
 
+@pytest.mark.slow
 def test_a_hostile_publisher_on_the_bus_changes_nothing() -> None:
     clean, clean_totals, _ = _run()
     attacked, totals, spy = _run(Hostile)
@@ -376,6 +377,7 @@ def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path
     assert res["schedule_digest"] == mem["schedule_digest"]
 
 
+@pytest.mark.slow
 def test_a_router_refuses_a_tls_listen_without_a_certificate(tmp_path: Path) -> None:
     r = subprocess.run([*SWARM, "router", "--listen", "tls/127.0.0.1:7447"],
                        capture_output=True, text=True, timeout=60)

@@ -29,6 +29,7 @@ SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, 
 LIMIT, INTERVAL = 40.0, 10.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(8))
 def test_methods_le_exact_le_bound(seed: int) -> None:
     setup = random_small_setup(seed, limit_time=LIMIT, **SHAPES[seed % len(SHAPES)])

@@ -57,6 +57,7 @@ def test_top_level_help_describes_the_tool_and_version_prints(
     assert done.value.code == 0 and capsys.readouterr().out.startswith("swarm ")
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_ends_quietly() -> None:
     p = subprocess.Popen([SWARM, "schema", "scenario"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE)

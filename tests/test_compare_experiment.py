@@ -25,6 +25,7 @@ def test_confidence_interval_uses_student_t() -> None:
     assert ci95([5.0]) == (5.0, 0.0)
 
 
+@pytest.mark.slow
 def test_grid_writes_one_row_per_run_a_summary_and_resumes(tmp_path: Path) -> None:
     cells = [Cell(a, "random_10", s, "limit_time=10", (("limit_time", 10.0),))
              for a in ("hoas-paln", "hoas-raln") for s in (0, 1)]

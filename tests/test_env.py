@@ -53,6 +53,7 @@ def test_the_environment_is_where_users_look() -> None:
     assert old.parallel_env is parallel_env
 
 
+@pytest.mark.slow
 def test_a_real_data_scenario_passes_pettingzoo_api_and_seed_tests() -> None:
     try:
         resolve_scenario("ridehail", 0)

@@ -18,6 +18,7 @@ CI = settings(max_examples=60, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(TARGETS))
 def test_every_fuzzed_input_decodes_or_raises_the_documented_error(name: str) -> None:
     tally = fuzz(TARGETS[name], examples=100, seed=1, mutants=4)
@@ -25,6 +26,7 @@ def test_every_fuzzed_input_decodes_or_raises_the_documented_error(name: str) ->
     assert tally.crashes == 0, tally.first
 
 
+@pytest.mark.slow
 @CI
 @given(message_bodies)
 def test_a_body_the_codec_accepts_survives_the_wire_unchanged(body: Any) -> None:

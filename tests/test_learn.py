@@ -19,6 +19,7 @@ from tools.runner import RunSpec, run_once
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_registering_the_learned_rows_imports_no_torch() -> None:
     code = ("import sys, swarm.algorithms as a; assert {'madl', 'qmix'} <= set(a.registered()); "
             "import tools.cli; bad = [m for m in ('torch', 'torchrl', 'pettingzoo') "
@@ -48,6 +49,7 @@ from swarm.rng import generator  # noqa: E402
 EVAL_SEEDS = [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_a_ci_sized_madl_run_learns() -> None:
     """Eight short episodes: the loss on held-out decisions falls, and the greedy policy
     completes more tasks than the initial network on a fixed evaluation seed set."""
@@ -74,6 +76,7 @@ def test_qmix_mixer_is_monotone_in_every_agent_q() -> None:
     assert q.grad is not None and bool((q.grad >= 0).all())
 
 
+@pytest.mark.slow
 def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch() -> None:
     env = parallel_env("random_1", limit_time=60.0)
     trained, curve = qmix.train_qmix(env, 2, 0, config=qmix.QmixConfig(batch=8))

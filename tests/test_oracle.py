@@ -99,6 +99,7 @@ def test_oracle_full_run_is_clean_and_deterministic() -> None:
     assert a["schedule_digest"] == b["schedule_digest"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("limit_time", "seed"), [(60, 0), (60, 1), (60, 2), (90, 3), (120, 4)])
 def test_oracle_completion_is_never_below_any_decentralized_method(limit_time: int,
                                                                    seed: int) -> None:

@@ -139,6 +139,7 @@ def test_cli_build_then_show_prints_the_sizes_next_to_table_1(
     assert "paper Table 1 (DidiOrders)" in shown and "agents (34, 18, 24)" in shown
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", sorted(registered()))
 @pytest.mark.parametrize("name", BUILDER_NAMES)
 def test_every_algorithm_runs_on_every_built_scenario(

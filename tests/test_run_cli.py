@@ -40,6 +40,7 @@ def test_result_document_has_every_required_field(tmp_path: Path) -> None:
     assert len(traj) == 1 + 60 * 7  # 60 agents at t = 0, 5, ..., 25 and at the end
 
 
+@pytest.mark.slow
 def test_the_default_run_is_reproducible_and_the_seed_matters(tmp_path: Path) -> None:
     a = _run(tmp_path / "a", "--seed", "0")
     b = _run(tmp_path / "b", "--seed", "0")
