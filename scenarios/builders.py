@@ -10,7 +10,6 @@ differ from the paper is recorded in ``scenario.meta`` and in docs/scenarios.md.
 
 from __future__ import annotations
 
-import json
 import xml.parsers.expat
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -24,16 +23,18 @@ from scenarios.datafiles import DATA_ENV as DATA_ENV
 from scenarios.datafiles import data_dir as data_dir
 from scenarios.datafiles import data_files
 from scenarios.importer import (
-    BadRow,
     ImportResult,
     ImportSpec,
     Points,
     ReadReport,
     Stations,
     build_scenario,
+    nothing_usable,
     parse_lat_lon,
+    parsed_rows,
     read_points,
     read_stations,
+    read_trajectories,
 )
 from scenarios.model import ScenarioError
 
@@ -170,54 +171,15 @@ def read_porto_trips(path: Path) -> Points:
     POLYLINE is a JSON list of ``[lon, lat]`` sampled every 15 s from TIMESTAMP
     (Unix seconds); the drop-off time is ``TIMESTAMP + 15 s * (points - 1)``.
     A trip with no points, a broken POLYLINE or MISSING_DATA true (its last
-    point is not its drop-off) is a bad row.
+    point is not its drop-off) is a bad row. The generic trajectory reader does the
+    reading; the report names the columns as this builder uses them.
     """
-    import csv
-
-    report = ReadReport(path.name, columns={"lat/lon": "POLYLINE", "time": "TIMESTAMP"})
-    lats: list[float] = []
-    lons: list[float] = []
-    mins: list[float] = []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read ({err.strerror})") from None
-    reader = csv.DictReader(text.splitlines(keepends=True))
-    need = {"POLYLINE", "TIMESTAMP", "MISSING_DATA"}
-    if reader.fieldnames is None or not need <= set(reader.fieldnames):
-        raise ScenarioError(f"{path}: expected columns {sorted(need)}, found {reader.fieldnames}")
-    prev = reader.line_num
-    for rec in reader:
-        line, prev = prev + 1, reader.line_num
-        report.rows += 1
-        try:
-            if rec["MISSING_DATA"].strip().lower() == "true":
-                raise ValueError("MISSING_DATA is True (the last GPS point is not the drop-off)")
-            try:
-                poly = json.loads(rec["POLYLINE"])
-            except (json.JSONDecodeError, TypeError):
-                raise ValueError("POLYLINE is not a JSON list") from None
-            if not isinstance(poly, list) or not poly:
-                raise ValueError("POLYLINE has no GPS points")
-            t0 = float(rec["TIMESTAMP"])
-            ends = [(poly[0], t0), (poly[-1], t0 + PORTO_SAMPLE_S * (len(poly) - 1))]
-            got = []
-            for pt, t in ends:
-                if not (isinstance(pt, list) and len(pt) == 2):
-                    raise ValueError(f"POLYLINE point {pt!r} is not [lon, lat]")
-                la, lo = parse_lat_lon(str(pt[1]), str(pt[0]))
-                got.append((la, lo, (t % 86400.0) / 60.0))
-        except (ValueError, KeyError) as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
-        for la, lo, mi in got:
-            lats.append(la)
-            lons.append(lo)
-            mins.append(mi)
-    report.used = report.rows - len(report.bad)
-    if not lats:
-        raise ScenarioError(f"{path}: no usable trips ({report.rows} rows, {len(report.bad)} bad)")
-    return Points(np.array(lats), np.array(lons), np.array(mins), None, None, (report,))
+    points = read_trajectories(path, column="POLYLINE", demand="ends", order="lonlat",
+                               time="TIMESTAMP", sample_s=PORTO_SAMPLE_S, header_row=True,
+                               incomplete="MISSING_DATA")
+    (report,) = points.reports
+    report.columns = {"lat/lon": "POLYLINE", "time": "TIMESTAMP"}
+    return points
 
 
 def taxi(seed: int, folder: Path | None = None) -> ImportResult:
@@ -260,32 +222,23 @@ def read_dyfi(path: Path) -> Points:
     """USGS "Did You Feel It?" cells: position, intensity (weight) and responses (presence)."""
     report = ReadReport(path.name, columns={"lat": "lat", "lon": "lon", "weight": "intensity",
                                             "presence": "nresp"})
-    lats: list[float] = []
-    lons: list[float] = []
-    ws: list[float] = []
-    ns: list[float] = []
+    stations: list[tuple[int, dict[str, str]]] = []
     parser = xml.parsers.expat.ParserCreate()
 
     def start(tag: str, attrs: dict[str, str]) -> None:
-        if tag != "station":
-            return
-        line = parser.CurrentLineNumber
-        report.rows += 1
-        try:
-            la, lo = parse_lat_lon(attrs.get("lat", ""), attrs.get("lon", ""))
-            mmi = float(attrs.get("intensity", "nan"))
-            if not 1.0 <= mmi <= 12.0:
-                raise ValueError(f"intensity {attrs.get('intensity')!r} is not in [1, 12]")
-            nresp = float(attrs.get("nresp", "1"))
-            if not nresp > 0:
-                raise ValueError(f"nresp {attrs.get('nresp')!r} is not positive")
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            return
-        lats.append(la)
-        lons.append(lo)
-        ws.append(mmi)
-        ns.append(nresp)
+        if tag == "station":
+            report.rows += 1
+            stations.append((parser.CurrentLineNumber, dict(attrs)))
+
+    def cell(attrs: dict[str, str]) -> tuple[float, float, float, float]:
+        la, lo = parse_lat_lon(attrs.get("lat", ""), attrs.get("lon", ""))
+        mmi = float(attrs.get("intensity", "nan"))
+        if not 1.0 <= mmi <= 12.0:
+            raise ValueError(f"intensity {attrs.get('intensity')!r} is not in [1, 12]")
+        nresp = float(attrs.get("nresp", "1"))
+        if not nresp > 0:
+            raise ValueError(f"nresp {attrs.get('nresp')!r} is not positive")
+        return la, lo, mmi, nresp
 
     parser.StartElementHandler = start
     try:
@@ -295,9 +248,10 @@ def read_dyfi(path: Path) -> Points:
         raise ScenarioError(f"{path}: cannot read ({err.strerror})") from None
     except xml.parsers.expat.ExpatError as err:
         raise ScenarioError(f"{path}: not well-formed XML ({err})") from None
-    report.used = len(lats)
-    if not lats:
-        raise ScenarioError(f"{path}: no usable <station> elements ({report.rows} found)")
+    cells = parsed_rows(stations, cell, report)
+    if not cells:
+        raise nothing_usable(str(path), report, "<station> elements", "found")
+    lats, lons, ws, ns = (list(c) for c in zip(*cells, strict=True))
     return Points(np.array(lats), np.array(lons), None, np.array(ws), np.array(ns), (report,))
 
 
