@@ -16,11 +16,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# the learning extra (torch, torchrl, pettingzoo) for the tests of MADL / QMIX; `make run`
-# does not need it. torch is installed first, on its own, so nothing can pull another build.
+# the learning extra (torch, torchrl, pettingzoo) for the tests of MADL / QMIX and the llm
+# extra (the openai client) for the tests of the llm row; `make run` needs neither. torch is installed first, on its own, so nothing can pull another build.
 $(LEARN_STAMP): $(STAMP)
 	$(BIN)/pip install --quiet 'torch==2.13.0'
-	$(BIN)/pip install --quiet -e '.[dev,learn]'
+	$(BIN)/pip install --quiet -e '.[dev,learn,llm]'
 	touch $(LEARN_STAMP)
 
 run: $(STAMP)

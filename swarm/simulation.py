@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
+from swarm.figures import merge, summary
 from swarm.limits import MAX_MINUTES, epoch_count
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
 from swarm.runtime.base import EpochOutcome, HostCounters, OnAir, Runtime
@@ -63,6 +64,7 @@ class RunRecord:
     frames_stale: int = 0
     frames_rejected: int = 0  # outside a host's window, forged or unsigned (summed over hosts)
     agent_errors: int = 0
+    figures: dict[str, Any] = field(default_factory=dict)  # the agents' own, every epoch merged
 
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
@@ -95,6 +97,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.frames_stale += outcome.counters.frames_stale
         rec.frames_rejected += outcome.counters.frames_rejected
         rec.agent_errors += outcome.counters.agent_errors
+        merge(rec.figures, outcome.figures)
         if progress is not None:
             progress(epoch, len(times), entry)
     world.advance(config.limit_time)
@@ -115,7 +118,7 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
         "agents": len(o.commits), "frames_sent": c.frames_sent,
         "frames_delivered": c.frames_delivered, "frames_dropped": c.frames_dropped,
         "bytes": c.bytes_sent, "timeouts": o.timeouts, "tasks_done": world.counters.tasks_done,
-        **o.extra,
+        **o.extra, **summary(o.figures),
     }
 
 
@@ -164,6 +167,7 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "cpu_s_total": float(sum(e["cpu_s"] for e in rec.epochs)),
             "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
+            **summary(rec.figures),
         },
         "frames": totals | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
                                      "rejected": rec.frames_rejected},

@@ -32,12 +32,15 @@ class Step(NamedTuple):
     ``expect`` names the senders this agent waits for in the next phase (its
     neighbour table); ``None`` means "whoever is in range" (the beacon phase).
     Runtimes that run phases as barriers ignore it; asynchronous runtimes wait
-    for these senders up to the phase timeout.
+    for these senders up to the phase timeout. ``wait_s`` is time the call spent waiting
+    on an external service (a model's answer, seconds): the host adds it to the agent's
+    critical path beside the CPU time it measures.
     """
 
     send: Any | None = None
     commit: Action | None = None
     expect: frozenset[int] | None = None
+    wait_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,3 +82,9 @@ class Algorithm(ABC):
     @abstractmethod
     def on_phase(self, inbox: Sequence[Received]) -> Step:
         """Called once per phase with the messages delivered in the previous phase."""
+
+    def figures(self) -> dict[str, Any]:
+        """Optional measurements of this agent since its last ``on_epoch_start`` (nested
+        maps of numbers, which are summed over agents and hosts, and lists of samples,
+        which are joined); they reach ``result.json`` (:mod:`swarm.figures`)."""
+        return {}

@@ -33,6 +33,7 @@ from swarm.algorithms import (
     hoas_mgm,  # noqa: F401
     kwta,  # noqa: F401
     kwta_paper,  # noqa: F401
+    llm,  # noqa: F401
     madl,  # noqa: F401
     oracle,  # noqa: F401
     qmix,  # noqa: F401

@@ -15,13 +15,14 @@ committed the world sends ``end`` and each host answers ``report``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import msgpack
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm import figures
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.runtime.base import HostCounters
@@ -243,12 +244,13 @@ class HostReport:
     transport_dropped: int  # frames its transport itself lost (never the radio)
     control_invalid: int  # control messages it could not decode
     cpu_s: float = 0.0  # CPU time of its agents' calls
+    figures: dict[str, Any] = field(default_factory=dict)  # its agents' own (swarm.figures)
 
     def to_wire(self) -> bytes:
-        return pack({"host": self.host, "epoch": self.epoch, "phase": self.phase,
-                     "counters": self.counters.as_list(),
-                     "transport_dropped": self.transport_dropped,
-                     "control_invalid": self.control_invalid, "cpu_s": self.cpu_s})
+        d = {"host": self.host, "epoch": self.epoch, "phase": self.phase,
+             "counters": self.counters.as_list(), "transport_dropped": self.transport_dropped,
+             "control_invalid": self.control_invalid, "cpu_s": self.cpu_s}
+        return pack(d | {"figures": self.figures} if self.figures else d)
 
     @staticmethod
     def from_wire(data: bytes) -> HostReport:
@@ -260,6 +262,7 @@ class HostReport:
             return HostReport(d["host"], _i(d["epoch"]), _i(d["phase"]),
                               HostCounters.from_list([_i(v, 0, big) for v in d["counters"]]),
                               _i(d["transport_dropped"], 0, big),
-                              _i(d["control_invalid"], 0, big), _f(d["cpu_s"]))
+                              _i(d["control_invalid"], 0, big), _f(d["cpu_s"]),
+                              figures.check(d.get("figures", {})))
         except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise BackplaneError(f"bad host report: {err}") from None

@@ -8,6 +8,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +67,7 @@ class EpochOutcome:
     timeouts: int = 0  # agents forced to stay because the epoch hit its phase cap
     extra: dict[str, float] = field(default_factory=dict)
     cpu_s: float = 0.0  # CPU time of every agent's calls (unscaled)
+    figures: dict[str, Any] = field(default_factory=dict)  # the agents' own (swarm.figures)
 
     @property
     def critical_s(self) -> float:

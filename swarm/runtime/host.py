@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,7 @@ from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
+from swarm.figures import merge
 from swarm.radio import RadioModel, cell_of, radio_key
 from swarm.runtime.base import Commit, HostCounters, OnAir
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
@@ -167,6 +169,15 @@ class AgentHost:
         not yet arrived."""
         return frozenset(self._plan.need) if self._plan is not None else frozenset()
 
+    def figures(self) -> dict[str, Any]:
+        """The local online agents' own measurements this epoch, merged (swarm.figures)."""
+        out: dict[str, Any] = {}
+        for a in self._active:
+            fig = self._logic[a].figures()
+            if fig:
+                merge(out, fig)
+        return out
+
     def new_commits(self) -> list[tuple[int, Commit]]:
         """Commits not returned by an earlier call (what a networked host reports)."""
         new = [(a, c) for a, c in sorted(self._commits.items()) if a not in self._reported]
@@ -216,7 +227,7 @@ class AgentHost:
         out: list[tuple[int, bytes]] = []
         for v in self._views:
             step, cpu = self._call(v.me.id, partial(_epoch_start, v))
-            self._tick(v.me.id, 0.0, cpu)
+            self._tick(v.me.id, 0.0, cpu, step.wait_s)
             self._handle(v.me.id, step, out)
         self._plan_phase()
         return self._by_key(out)
@@ -338,7 +349,8 @@ class AgentHost:
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
         for a in self._active:
-            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1])
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
+                       steps[a].wait_s)
             self._handle(a, steps[a], out)
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
@@ -456,11 +468,13 @@ class AgentHost:
         self.cpu_s += cpu
         return step, cpu
 
-    def _tick(self, agent: int, reach: float, cpu: float) -> None:
+    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0) -> None:
         """Lamport-style: the agent's clock after a call is the later of its own clock and
-        the latest consumed frame's send clock + link delay, plus its own computation."""
+        the latest consumed frame's send clock + link delay, plus its own computation (CPU
+        time, scaled, and the time it waited on an external service, ``Step.wait_s``)."""
         clk = self._vclock
-        clk[agent] = max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
+        clk[agent] = (max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
+                      + max(float(wait), 0.0))
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
         self._expect[agent] = step.expect

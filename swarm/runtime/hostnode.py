@@ -183,7 +183,7 @@ class HostNode:
         self._rejected_reported = self.t.rejected
         self._send("report", HostReport(self.name, epoch, host.phase, counters,
                                         self.t.counters.dropped, self.control_invalid,
-                                        host.cpu_s).to_wire())
+                                        host.cpu_s, host.figures()).to_wire())
 
     def _stop_waiting(self) -> None:
         self.running = False

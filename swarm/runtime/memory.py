@@ -46,7 +46,8 @@ class MemoryRuntime(Runtime):
         commits = dict(host.commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
         return EpochOutcome(commits, host.counters, host.phase, wall,
-                            host.counters.phase_timeouts, cpu_s=host.cpu_s)
+                            host.counters.phase_timeouts, cpu_s=host.cpu_s,
+                            figures=host.figures())
 
     def close(self) -> None:
         self.cells.close()

@@ -40,6 +40,7 @@ from swarm.agent.algorithm import Knowledge
 from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm
+from swarm.figures import merge
 from swarm.radio import RadioConfig
 from swarm.runtime.backplane import (
     BackplaneError,
@@ -445,9 +446,11 @@ class NetRuntime(Runtime):
         counters = HostCounters()
         tdrop = tinv = 0
         cpu = 0.0
+        figs: dict[str, Any] = {}
         for rep in st.reports.values():
             counters += rep.counters
             cpu += rep.cpu_s
+            merge(figs, rep.figures)
             tdrop = max(tdrop, rep.transport_dropped)
             tinv += rep.control_invalid
         # what the world's own signed transport refused counts as rejected frames too
@@ -461,7 +464,7 @@ class NetRuntime(Runtime):
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
             st.commits, counters, phases, wall, timeouts=forced + counters.phase_timeouts,
-            cpu_s=cpu,
+            cpu_s=cpu, figures=figs,
             extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
                    "early_frames": counters.frames_early,
                    "rejected_frames": counters.frames_rejected,
