@@ -22,10 +22,12 @@ import hashlib
 import json
 import os
 import socket
+import subprocess
 import sys
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 from typing import Any
 
 FAULTS = ("none", "bad_json", "out_of_set", "http_500", "slow", "drop")
@@ -137,6 +139,41 @@ class Handler(BaseHTTPRequestHandler):
             "usage": {"prompt_tokens": prompt_tokens, "completion_tokens": done,
                       "total_tokens": prompt_tokens + done}})
         return None
+
+
+class Scripted:
+    """This server in a child process, for a test: ``url`` is its API base once it listens,
+    ``requests()`` what it was asked (its log, in ``folder``), ``stop()`` ends it."""
+
+    def __init__(self, folder: Path, *args: str, env: dict[str, str] | None = None) -> None:
+        self.log = folder / f"llm-server-{os.getpid()}-{id(self)}.jsonl"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tests.llm_server", "--port", "0", "--log", str(self.log),
+             *args], cwd=Path(__file__).resolve().parent.parent, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()  # blocks until it listens (or dies)
+        assert line.startswith("READY "), f"server did not start: {line!r} {self.stderr()}"
+        self.url = line.split()[1]
+
+    def stderr(self) -> str:
+        if self.proc.poll() is None:
+            return ""
+        assert self.proc.stderr is not None
+        return self.proc.stderr.read()
+
+    def requests(self) -> list[dict[str, Any]]:
+        if not self.log.exists():
+            return []
+        return [json.loads(x) for x in self.log.read_text().splitlines()]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait(timeout=30)
+        for f in (self.proc.stdout, self.proc.stderr):
+            if f is not None:
+                f.close()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -3,15 +3,17 @@ the kit catches what it is for: an agent that hears beyond its radius fails it."
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import ClassVar
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
 
 import pytest
 
 from scenarios.convert import world_setup
 from scenarios.generate import generate
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Knowledge, Received, Step
+from swarm.agent.algorithm import Knowledge, Params, Received, Step
+from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
@@ -26,8 +28,26 @@ from swarm.testing import (
     check_terminates,
 )
 from swarm.world import WorldSetup
+from tests.llm_server import Scripted
 
 ALGORITHMS = sorted(registered())
+#: algorithms that need a service, and the fixture giving their parameters (``llm``: the
+#: scripted chat-completions server, tests/llm_server.py)
+SERVICES = {"llm": "llm_params"}
+
+
+@pytest.fixture(scope="module")
+def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    folder: Path = tmp_path_factory.mktemp("llm")
+    server = Scripted(folder, "--seed", "0")
+    yield {"endpoint": server.url, "model": "scripted"}
+    server.stop()
+
+
+def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
+    if name not in SERVICES:
+        return None
+    return make_params(get_algorithm(name), request.getfixturevalue(SERVICES[name]))
 
 
 @pytest.fixture(scope="module")
@@ -36,29 +56,33 @@ def small() -> WorldSetup:
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup) -> None:
-    check_terminates(get_algorithm(name), small)
+def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_terminates(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup) -> None:
-    check_action_set(get_algorithm(name), small)
+def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_action_set(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_deterministic_under_a_seed(name: str, small: WorldSetup) -> None:
-    check_deterministic(get_algorithm(name), small)
+def test_deterministic_under_a_seed(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_deterministic(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup) -> None:
-    check_sends_every_phase(get_algorithm(name), small)
+def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_sends_every_phase(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS
                                   if get_algorithm(n).knowledge == Knowledge.LOCAL])
-def test_decisions_use_local_information_only(name: str) -> None:
-    check_local_only(get_algorithm(name))
+def test_decisions_use_local_information_only(name: str, request: pytest.FixtureRequest) -> None:
+    check_local_only(get_algorithm(name), params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)

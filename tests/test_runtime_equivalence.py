@@ -9,11 +9,14 @@ of the loop, the radio plan or a transport that alters any decision fails here.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from swarm.algorithms import registered
+from tests.llm_server import Scripted
 from tools.runner import RunSpec, run_once
 
 SETTINGS = {"random_1": 25.0, "random_10": 30.0}  # scenario -> LimitTime (seed 2)
@@ -40,6 +43,9 @@ PINNED = {
     "kwta|random_10": ("9f30abbe304e6efc", 0),
     "kwta-paper|random_1": ("682f68a62a68548f", 1),
     "kwta-paper|random_10": ("9f30abbe304e6efc", 0),
+    # the scripted server's answers (seed 0) to the shipped prompt: a new template re-pins
+    "llm|random_1": ("dac22948f2cf50e0", 0),
+    "llm|random_10": ("b9a6c8ca671c26f9", 0),
     "madl|random_1": ("4bf3a2021be9465f", 2),
     "madl|random_10": ("9f30abbe304e6efc", 0),
     "oracle|random_1": ("260157060be482e4", 2),
@@ -48,14 +54,30 @@ PINNED = {
     "qmix|random_10": ("7e965ea8ea5b5f20", 0),
 }
 CASES = [(a, s) for a in sorted(registered()) for s in SETTINGS]
+#: algorithms that need a service, and the fixture giving their parameters: ``llm`` asks the
+#: scripted chat-completions server (tests/llm_server.py, seed 0) once, in memory; its cache
+#: replays the answers and their times over Zenoh (same schedule, same critical path)
+SERVICES = {"llm": "llm_params"}
+
+
+@pytest.fixture(scope="module")
+def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    folder: Path = tmp_path_factory.mktemp("llm")
+    server = Scripted(folder, "--seed", "0")
+    yield {"endpoint": server.url, "model": "scripted", "cache": str(folder / "cache")}
+    server.stop()
+
+
+def _params(algo: str, request: pytest.FixtureRequest) -> dict[str, Any]:
+    return request.getfixturevalue(SERVICES[algo]) if algo in SERVICES else {}
 
 
 CAUSAL = {"radio": {"latency_ms": 2.0}, "agent_cpu_scale": 0.0, "hop_us": 50.0}
 _memory: dict[tuple[str, str], list[float]] = {}
 
 
-def _run(algo: str, scenario: str, **kw: Any) -> tuple[str, int]:
-    r = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2,
+def _run(algo: str, scenario: str, params: dict[str, Any], **kw: Any) -> tuple[str, int]:
+    r = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2, algo_params=params,
                          limit_time=SETTINGS[scenario], **CAUSAL, **kw))  # type: ignore[arg-type]
     assert r["phase_timeouts"] == 0 and r["agent_errors"] == 0
     critical = [e["critical_s"] for e in r["epochs"]]
@@ -63,7 +85,7 @@ def _run(algo: str, scenario: str, **kw: Any) -> tuple[str, int]:
         _memory[(algo, scenario)] = critical
     else:
         if (algo, scenario) not in _memory:
-            _run(algo, scenario, transport="memory")
+            _run(algo, scenario, params, transport="memory")
         assert critical == _memory[(algo, scenario)], "critical path differs from memory's"
     return r["schedule_digest"][:16], r["tasks_completed"]
 
@@ -73,17 +95,23 @@ def test_every_registered_algorithm_is_pinned() -> None:
 
 
 @pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
-def test_memory_runtime_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
-    assert _run(algo, scenario, transport="memory") == PINNED[f"{algo}|{scenario}"]
+def test_memory_runtime_gives_the_pinned_schedule(algo: str, scenario: str,
+                                                  request: pytest.FixtureRequest) -> None:
+    assert (_run(algo, scenario, _params(algo, request), transport="memory")
+            == PINNED[f"{algo}|{scenario}"])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
-def test_zenoh_in_one_process_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
-    assert _run(algo, scenario, transport="zenoh", local_hosts=2) == PINNED[f"{algo}|{scenario}"]
+def test_zenoh_in_one_process_gives_the_pinned_schedule(algo: str, scenario: str,
+                                                  request: pytest.FixtureRequest) -> None:
+    assert (_run(algo, scenario, _params(algo, request), transport="zenoh", local_hosts=2)
+            == PINNED[f"{algo}|{scenario}"])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
-def test_zenoh_with_four_processes_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
-    assert _run(algo, scenario, transport="zenoh", processes=4) == PINNED[f"{algo}|{scenario}"]
+def test_zenoh_with_four_processes_gives_the_pinned_schedule(algo: str, scenario: str,
+                                                  request: pytest.FixtureRequest) -> None:
+    assert (_run(algo, scenario, _params(algo, request), transport="zenoh", processes=4)
+            == PINNED[f"{algo}|{scenario}"])
