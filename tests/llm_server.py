@@ -149,8 +149,9 @@ class Scripted:
         self.log = folder / f"llm-server-{os.getpid()}-{id(self)}.jsonl"
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "tests.llm_server", "--port", "0", "--log", str(self.log),
-             *args], cwd=Path(__file__).resolve().parent.parent, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+             "--exit-on-eof", *args], cwd=Path(__file__).resolve().parent.parent,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, **(env or {})})
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()  # blocks until it listens (or dies)
         assert line.startswith("READY "), f"server did not start: {line!r} {self.stderr()}"
@@ -171,7 +172,7 @@ class Scripted:
         if self.proc.poll() is None:
             self.proc.terminate()
             self.proc.wait(timeout=30)
-        for f in (self.proc.stdout, self.proc.stderr):
+        for f in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
             if f is not None:
                 f.close()
 
@@ -189,6 +190,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--slow-s", type=float, default=5.0, help="the slow mode's answer time")
     ap.add_argument("--key-env", default=None, help="require this variable's value as the key")
     ap.add_argument("--log", default=None, help="append one JSON line per request")
+    ap.add_argument("--exit-on-eof", action="store_true",
+                    help="stop when stdin closes (a test's server dies with the test)")
     args = ap.parse_args(argv)
     if not 0 <= args.fault_rate <= 1 or args.delay_ms < 0 or args.slow_s < 0:
         ap.error("--fault-rate must be in [0, 1], --delay-ms and --slow-s >= 0")
@@ -197,6 +200,12 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as err:
         sys.exit(f"llm_server: cannot listen on {args.host}:{args.port}: {err}")
     print(f"READY http://{args.host}:{srv.server_address[1]}/v1", flush=True)
+    if args.exit_on_eof:
+        def watch() -> None:
+            sys.stdin.read()  # returns when the parent closes the pipe or dies
+            srv.shutdown()
+
+        threading.Thread(target=watch, daemon=True).start()
     try:
         srv.serve_forever(poll_interval=0.2)
     except KeyboardInterrupt:

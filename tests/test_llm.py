@@ -105,7 +105,7 @@ def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> No
     moved = [a for a in committed.values() if a.kind != ActionKind.STAY]
     assert moved, "the scripted policy moved nobody: the test would prove nothing"
     llm = figures.summary(rec.figures)["llm"]
-    assert llm["requests"] == len(asked) and "invalid" not in llm
+    assert llm["requests"] == len(asked) and llm["invalid"] == {}
     assert llm["tokens"] > 0 and 0 < llm["answer_s_p50"] <= llm["answer_s_p99"]
     assert rec.agent_errors == 0
 
@@ -197,7 +197,7 @@ def test_the_key_is_sent_but_never_written(tmp_path: Path) -> None:
     finally:
         s.stop()
     r = json.loads((out / "result.json").read_text())
-    assert "invalid" not in r["decision"]["llm"] and r["decision"]["llm"]["requests"] > 3
+    assert r["decision"]["llm"]["invalid"] == {} and r["decision"]["llm"]["requests"] > 3
     assert r["params"]["algorithm"]["api_key_env"] == "OPENAI_API_KEY"
     written = [f for d in (out, cache) for f in d.rglob("*") if f.is_file()]
     assert any(f.suffix == ".json" and f.parent.parent == cache for f in written)

@@ -44,8 +44,8 @@ PINNED = {
     "kwta-paper|random_1": ("682f68a62a68548f", 1),
     "kwta-paper|random_10": ("9f30abbe304e6efc", 0),
     # the scripted server's answers (seed 0) to the shipped prompt: a new template re-pins
-    "llm|random_1": ("dac22948f2cf50e0", 0),
-    "llm|random_10": ("b9a6c8ca671c26f9", 0),
+    "llm|random_1": ("a8f61d2ee6906527", 0),
+    "llm|random_10": ("103e684a81a6af56", 0),
     "madl|random_1": ("4bf3a2021be9465f", 2),
     "madl|random_10": ("9f30abbe304e6efc", 0),
     "oracle|random_1": ("260157060be482e4", 2),

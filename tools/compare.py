@@ -56,12 +56,14 @@ RUN_COLUMNS = (
     "frames_delivered",
     "frames_dropped", "bytes", "mean_moving_distance_km", "stranded_uavs", "charging_events",
     "coupling_strength", "phase_timeouts", "agent_errors", "schedule_digest", "wall_total_s",
-    "upper_bound",
+    "upper_bound", "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
+    "llm_answer_s_p99", "llm_tokens",
 )
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
                    "rounds_mean", "frames_sent", "mean_moving_distance_km",
-                   "coupling_strength", "charging_events", "upper_bound")
+                   "coupling_strength", "charging_events", "upper_bound", "llm_requests",
+                   "llm_invalid", "llm_answer_s_p50", "llm_answer_s_p99")
 
 
 @dataclass(frozen=True)
@@ -127,7 +129,20 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
         "coupling_strength": r["coupling_strength"], "phase_timeouts": r["phase_timeouts"],
         "agent_errors": r["agent_errors"],
         "schedule_digest": r["schedule_digest"], "wall_total_s": r["wall_total_s"],
+        **llm_columns(d.get("llm")),
     }
+
+
+def llm_columns(llm: dict[str, Any] | None) -> dict[str, Any]:
+    """The llm row's figures as runs.csv columns (None for the other rows)."""
+    if not llm:
+        return dict.fromkeys(("llm_requests", "llm_invalid", "llm_invalid_kinds",
+                              "llm_answer_s_p50", "llm_answer_s_p99", "llm_tokens"))
+    inv = llm.get("invalid", {})
+    return {"llm_requests": llm["requests"], "llm_invalid": sum(inv.values()),
+            "llm_invalid_kinds": " ".join(f"{k}={v}" for k, v in sorted(inv.items())),
+            "llm_answer_s_p50": llm["answer_s_p50"], "llm_answer_s_p99": llm["answer_s_p99"],
+            "llm_tokens": llm["tokens"]}
 
 
 def run_key(spec: RunSpec) -> str:
@@ -370,7 +385,7 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"algorithm": k[0], "scenario": k[1], "setting": k[2],
                                "runs": len(g)}
         for m in SUMMARY_METRICS:
-            if any(x.get(m) is None for x in g):  # e.g. a setting without its bound
+            if any(x.get(m) in (None, "") for x in g):  # e.g. a setting without its bound
                 row[f"{m}_mean"] = row[f"{m}_ci95"] = None
                 continue
             mean, half = ci95([float(x[m]) for x in g])

@@ -87,7 +87,33 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
             out.append(f"Best row: {best[1]}, {100 * best[0]:.1f} %; bound {100 * bmean:.1f} %; "
                        f"gap {100 * (bmean - best[0]):.1f} points.")
         out.append("")
+        out += _llm_table([(a, by[(scen, setting, a)]) for a in algos])
     return "\n".join(out)
+
+
+def _llm_table(groups: Sequence[tuple[str, Sequence[dict[str, str]]]]) -> list[str]:
+    """The model requests of the llm rows (docs/llm.md): per run means, invalid answers
+    summed over the seeds by kind."""
+    rows = [(a, g) for a, g in groups if all(r.get("llm_requests") not in (None, "") for r in g)]
+    if not rows:
+        return []
+    out = ["| llm row | requests/run | invalid/run | invalid by kind (all seeds) | "
+           "answer p50 | answer p99 | tokens/run |", "|---|---|---|---|---|---|---|"]
+    for a, g in rows:
+        kinds: dict[str, int] = defaultdict(int)
+        for r in g:
+            for part in (r.get("llm_invalid_kinds") or "").split():
+                k, _, n = part.partition("=")
+                kinds[k] += int(n or 0)
+
+        def m(key: str, scale: float = 1.0, g: Sequence[dict[str, str]] = g) -> float:
+            return sum(float(r[key]) for r in g) / len(g) * scale
+
+        out.append(f"| {a} | {m('llm_requests'):.1f} | {m('llm_invalid'):.1f} | "
+                   f"{', '.join(f'{k} {n}' for k, n in sorted(kinds.items())) or 'none'} | "
+                   f"{m('llm_answer_s_p50', 1e3):.1f} ms | {m('llm_answer_s_p99', 1e3):.1f} ms | "
+                   f"{m('llm_tokens'):.0f} |")
+    return [*out, ""]
 
 
 def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:

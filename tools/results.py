@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from swarm.world.engine import Status
 
 #: The version of the result document this code writes.
-RESULT_SCHEMA_VERSION = 1
+RESULT_SCHEMA_VERSION = 2  # 2: the llm row's figures (epochs[].llm, decision.llm)
 
 #: ``trajectory.csv``'s columns, in order.
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
@@ -40,6 +40,23 @@ class _Open(BaseModel):
     model_config = ConfigDict(extra="allow")
 
 
+class LlmFigures(_Open):
+    """The ``llm`` algorithm's model requests (docs/llm.md), for an epoch or the run."""
+
+    requests: int = Field(description="decisions put to the model (a retry is not a new one)")
+    invalid: dict[str, int] = Field(
+        default_factory=dict, description="missing or illegal answers by kind (bad_json, "
+        "out_of_set, empty, timeout, connection, http_error, bad_response, error); each fell "
+        "back to the declared default")
+    answer_s_p50: float = Field(description="model answer time, first attempt to answer "
+                                            "(retries included), seconds")
+    answer_s_p99: float
+    tokens: int = Field(description="total tokens as the server reported them (0: not reported)")
+    cache_hits: int = Field(0, description="answers replayed from the response cache")
+    retries: int = Field(0, description="extra attempts after timeouts, connection or 5xx/429 "
+                                        "errors")
+
+
 class EpochRow(_Open):
     """One decision epoch's figures."""
 
@@ -55,6 +72,7 @@ class EpochRow(_Open):
     bytes: int = Field(description="payload bytes sent")
     timeouts: int = Field(description="phases that ended on their timeout")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
+    llm: LlmFigures | None = Field(None, description="llm row only: this epoch's requests")
 
 
 class Decision(_Open):
@@ -69,6 +87,7 @@ class Decision(_Open):
     agent_wall_s_p99: float
     rounds_mean: float
     rounds_max: int
+    llm: LlmFigures | None = Field(None, description="llm row only: the run's model requests")
 
 
 class Frames(_Open):

@@ -71,8 +71,8 @@ from swarm.atomic import atomic_write_text
 log = logging.getLogger(__name__)
 
 #: the placeholders a prompt template may use (string.Template syntax: ``$name``)
-PLACEHOLDERS = ("id", "kind", "epoch", "t_min", "x", "y", "speed", "energy", "full_energy",
-                "online_left", "neighbours", "actions", "action_ids", "proposals")
+PLACEHOLDERS = ("id", "kind", "epoch", "t_min", "x", "y", "speed", "energy", "power",
+                "full_energy", "online_left", "neighbours", "actions", "action_ids", "proposals")
 #: a line holding only this splits a template into the system and the user message
 SYSTEM_SPLIT = "---"
 #: kinds of invalid or missing answers, as counted in ``decision.llm.invalid``
@@ -353,7 +353,7 @@ class Llm(BeaconFirst):
         self._legal: dict[str, Action] = {}
         self._table: dict[int, Beacon] = {}
         self._first: Action | None = None
-        self._figures: dict[str, Any] = {}
+        self._figures: dict[str, Any] = {"requests": 0, "invalid": {}, "answer_s": [], "tokens": 0}
 
     # -------------------------------------------------------------- per epoch
     def reset(self, view: EpochView) -> None:
@@ -361,11 +361,11 @@ class Llm(BeaconFirst):
         self._legal = {}
         self._table = {}
         self._first = None
-        self._figures = {}
+        self._figures = {"requests": 0, "invalid": {}, "answer_s": [], "tokens": 0}
 
     def figures(self) -> dict[str, Any]:
         """This epoch's measurements, under ``llm``: summed over agents and hosts."""
-        return {"llm": self._figures} if self._figures else {}
+        return {"llm": self._figures}
 
     def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
         ph = self._phase
@@ -456,7 +456,9 @@ class Llm(BeaconFirst):
         values = {
             "id": str(me.id), "kind": KIND_NAMES[me.kind], "epoch": str(view.epoch),
             "t_min": _f(view.t_min), "x": _f(me.x), "y": _f(me.y), "speed": _f(me.speed),
-            "energy": _f(me.power), "full_energy": _f(me.full_power),
+            "energy": (f"energy {_f(me.power)} of {_f(me.full_power)} km of flight"
+                       if me.kind == Kind.UAV else "no energy limit"),
+            "power": _f(me.power), "full_energy": _f(me.full_power),
             "online_left": _f(max(me.downtime - view.t_min, 0.0)),
             "neighbours": "\n".join(nb_lines) or "(none)",
             "actions": "\n".join(lines), "action_ids": ", ".join(legal),
@@ -486,9 +488,9 @@ class Llm(BeaconFirst):
             return Action.stay(), 0.0
         ans = fut.result()  # bounded: ask() gives up after its attempts
         fig = self._figures
-        fig["requests"] = fig.get("requests", 0) + 1
-        fig["answer_s"] = [*fig.get("answer_s", []), ans.answer_s]
-        fig["tokens"] = fig.get("tokens", 0) + ans.tokens
+        fig["requests"] += 1
+        fig["answer_s"].append(ans.answer_s)
+        fig["tokens"] += ans.tokens
         if ans.cached:
             fig["cache_hits"] = fig.get("cache_hits", 0) + 1
         if ans.retries:
@@ -498,7 +500,7 @@ class Llm(BeaconFirst):
         if chosen is not None:
             return self._legal[chosen], ans.answer_s
         assert failure is not None
-        inv = fig.setdefault("invalid", {})
+        inv = fig["invalid"]
         inv[failure] = inv.get(failure, 0) + 1
         return self._fallback(), ans.answer_s
 
