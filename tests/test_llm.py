@@ -291,3 +291,9 @@ def test_host_reports_carry_figures_and_refuse_bad_ones() -> None:
     assert figures.summary(merged) == {"llm": {"requests": 4, "invalid": {"timeout": 2},
                                                "answer_s_p50": pytest.approx(0.2),
                                                "answer_s_p99": pytest.approx(0.3)}}
+
+
+def test_docs_show_the_shipped_template_as_it_is() -> None:
+    doc = (ROOT / "docs" / "llm.md").read_text()
+    block = doc.split("The shipped template:\n\n```text\n", 1)[1].split("```", 1)[0]
+    assert block == DEFAULT_TEMPLATE
