@@ -12,7 +12,8 @@ hash): ``bad_json`` (content that is not JSON), ``out_of_set`` (an action outsid
 enum), ``http_500``, ``slow`` (answers after ``--slow-s``), ``drop`` (closes the
 connection without an answer). With ``--key-env NAME`` it refuses (401) any request whose
 bearer token is not the value of that variable. ``--log FILE`` appends one JSON line per
-request: the enum, the answer (or fault) and the user message.
+request: the enum, the answer (or fault), the user message, and when it came in and
+when the answer went out (``t_in``, ``t_out``: the server's monotonic clock, seconds).
 """
 
 from __future__ import annotations
@@ -109,14 +110,15 @@ class Handler(BaseHTTPRequestHandler):
         except (ValueError, KeyError, TypeError, AssertionError):
             return self._error(400, "need messages and a json_schema response_format whose "
                                     "schema has properties.action.enum")
+        t_in = time.monotonic()
         answer, draw = choose(args.seed, messages, enum)
         fault = args.fault if args.fault != "none" and draw < args.fault_rate else "none"
         user = next((m.get("content", "") for m in reversed(messages)
                      if isinstance(m, dict) and m.get("role") == "user"), "")
-        self.server.log({"enum": enum, "answer": answer, "fault": fault, "user": user,
-                         "model": req.get("model")})
         if args.delay_ms:
             time.sleep(args.delay_ms / 1000)
+        self.server.log({"enum": enum, "answer": answer, "fault": fault, "user": user,
+                         "model": req.get("model"), "t_in": t_in, "t_out": time.monotonic()})
         if fault == "drop":
             self.close_connection = True
             self.connection.shutdown(socket.SHUT_RDWR)

@@ -110,20 +110,25 @@ def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> No
     assert rec.agent_errors == 0
 
 
-def test_answer_time_is_on_the_critical_path(tmp_path: Path) -> None:
+def test_answer_time_is_on_the_critical_path_and_requests_overlap(tmp_path: Path) -> None:
     slow = Scripted(tmp_path, "--delay-ms", "150")
     try:
         r = _run_cli(tmp_path / "out", slow.url, "--agent-cpu-scale", "0")
+        asked = slow.requests()
     finally:
         slow.stop()
+    # the requests of a phase go out together: some came in while another was held
+    events = sorted([(q["t_in"], 1) for q in asked] + [(q["t_out"], -1) for q in asked])
+    in_flight = [sum(d for _, d in events[:k + 1]) for k in range(len(events))]
+    assert max(in_flight) >= 2
     llm = r["decision"]["llm"]
     assert llm["answer_s_p50"] >= 0.15
     for e in r["epochs"]:
         if e.get("llm"):
             # CPU left out: one model answer per agent, and the answers overlap
             assert e["llm"]["answer_s_p99"] <= e["critical_s"] < 3 * e["llm"]["answer_s_p99"]
-    asked = [e for e in r["epochs"] if e.get("llm")]
-    assert sum(e["llm"]["requests"] for e in asked) == llm["requests"] > 3
+    epochs = [e for e in r["epochs"] if e.get("llm")]
+    assert sum(e["llm"]["requests"] for e in epochs) == llm["requests"] == len(asked) > 3
 
 
 def test_rounds_1_shows_the_neighbours_proposals_before_the_second_answer(
