@@ -10,8 +10,9 @@ It prints ``READY <API base>`` on its first line once it listens. Fault modes ma
 misbehave on a share of the requests (``--fault-rate``, drawn per request from the same
 hash): ``bad_json`` (content that is not JSON), ``out_of_set`` (an action outside the
 enum), ``http_500``, ``slow`` (answers after ``--slow-s``), ``drop`` (closes the
-connection without an answer). With ``--key-env NAME`` it refuses (401) any request whose
-bearer token is not the value of that variable. ``--log FILE`` appends one JSON line per
+connection without an answer), ``bad_body`` (HTTP 200 with a body that is not JSON).
+With ``--key-env NAME`` it refuses (401) any request whose bearer token is not the value
+of that variable. ``--log FILE`` appends one JSON line per
 request: the enum, the answer (or fault), the user message, and when it came in and
 when the answer went out (``t_in``, ``t_out``: the server's monotonic clock, seconds).
 """
@@ -31,7 +32,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
-FAULTS = ("none", "bad_json", "out_of_set", "http_500", "slow", "drop")
+FAULTS = ("none", "bad_json", "out_of_set", "http_500", "slow", "drop", "bad_body")
 MAX_BODY = 1 << 20
 POLICY = "seeded uniform choice among the schema's enum (sha256 of seed, messages, enum)"
 
@@ -122,6 +123,14 @@ class Handler(BaseHTTPRequestHandler):
         if fault == "drop":
             self.close_connection = True
             self.connection.shutdown(socket.SHUT_RDWR)
+            return None
+        if fault == "bad_body":
+            data = b"<html>not a chat completion</html>"
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data)
             return None
         if fault == "http_500":
             return self._json(500, {"error": {"message": "scripted failure", "type": "server"}})

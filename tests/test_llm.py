@@ -152,7 +152,7 @@ def test_a_replaced_prompt_template_is_what_the_server_gets(server: Scripted,
 
 # ------------------------------------------------------------------- faults
 FAULTS = {"bad_json": "bad_json", "out_of_set": "out_of_set", "http_500": "http_error",
-          "slow": "timeout", "drop": "connection"}
+          "slow": "timeout", "drop": "connection", "bad_body": "bad_response"}
 
 
 @pytest.mark.parametrize("fault", sorted(FAULTS))

@@ -291,12 +291,8 @@ def ask(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]) ->
                 response_format={"type": "json_schema",
                                  "json_schema": {"name": "decision", "strict": True,
                                                  "schema": schema}})
-            choices = getattr(resp, "choices", None) or []
-            content = choices[0].message.content if choices else None
-            usage = getattr(resp, "usage", None)
-            tokens = int(getattr(usage, "total_tokens", 0) or 0) if usage is not None else 0
-            ans = Answer(content if isinstance(content, str) else "", None,
-                         time.perf_counter() - t0, tokens, retries=attempt)
+            content, tokens = _content(resp)
+            ans = Answer(content, None, time.perf_counter() - t0, tokens, retries=attempt)
             if p.cache:
                 _cache_put(p.cache, key, p.model, ans)
             return ans
@@ -308,6 +304,20 @@ def ask(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]) ->
                 break
             time.sleep(p.backoff_s * 2 ** attempt)
     return Answer(None, kind, time.perf_counter() - t0, retries=attempt)
+
+
+def _content(resp: Any) -> tuple[str, int]:
+    """The first choice's text ('' if there is none) and the tokens of a chat completion;
+    ValueError for a body of another shape (counted as bad_response)."""
+    choices = getattr(resp, "choices", None)
+    if not isinstance(choices, list):
+        raise ValueError("the response has no list of choices")
+    content = getattr(getattr(choices[0], "message", None), "content", None) if choices else None
+    usage = getattr(resp, "usage", None)
+    tokens = getattr(usage, "total_tokens", 0) if usage is not None else 0
+    if content is not None and not isinstance(content, str):
+        raise ValueError("the choice's content is not text")
+    return content or "", tokens if isinstance(tokens, int) and tokens > 0 else 0
 
 
 def parse(content: str | None, legal: Sequence[str]) -> tuple[str | None, str | None]:
