@@ -230,20 +230,21 @@ def test_the_whole_conformance_kit_passes_against_the_scripted_server(server: Sc
 
 # ------------------------------------------------------------------- cache
 @pytest.mark.slow
+@pytest.mark.parametrize("rounds", [0, 1])
 def test_same_digest_in_memory_and_over_zenoh_with_two_processes_from_the_cache(
-        tmp_path: Path) -> None:
+        rounds: int, tmp_path: Path) -> None:
     cache = tmp_path / "cache"
     s = Scripted(tmp_path, "--delay-ms", "5")
     try:
         first = _run_cli(tmp_path / "first", s.url, "--scenario-seed", "0",
-                         *CAUSAL, cache=cache)
+                         *CAUSAL, cache=cache, rounds=rounds)
     finally:
         s.stop()  # from here on there is no server: every answer comes from the cache
     runs = {"memory": _run_cli(tmp_path / "mem", s.url, "--scenario-seed", "0",
-                               *CAUSAL, cache=cache),
+                               *CAUSAL, cache=cache, rounds=rounds),
             "zenoh": _run_cli(tmp_path / "zen", s.url, "--scenario-seed", "0",
                               *CAUSAL, "--transport", "zenoh", "--processes", "2",
-                              cache=cache)}
+                              cache=cache, rounds=rounds)}
     n = first["decision"]["llm"]["requests"]
     assert n > 3 and "cache_hits" not in first["decision"]["llm"]
     for name, r in runs.items():

@@ -393,8 +393,13 @@ class Llm(BeaconFirst):
         if self.p.rounds == 1 and ph == 3:
             props = [(r.sender, r.msg) for r in inbox
                      if isinstance(r.msg, Proposal) and r.sender in self._table]
+            if not props:  # nothing new to show the model: the first answer stands
+                self._future = None
+                return Step(expect=frozenset())
             return self._submit(view, props)
         if self.p.rounds == 1 and ph == 4:
+            if self._future is None and self._first is not None:
+                return self._commit(self._first, 0.0)
             action, wait = self._collect()
             return self._commit(action, wait)
         return Step(expect=frozenset())
