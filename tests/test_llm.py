@@ -26,7 +26,15 @@ from swarm import figures
 from swarm.agent.actions import ActionKind
 from swarm.agent.registry import AlgorithmError, make_params
 from swarm.algorithms import get_algorithm
-from swarm.algorithms.llm import DEFAULT_TEMPLATE, Llm, LlmParams, check_template
+from swarm.algorithms.llm import (
+    DEFAULT_TEMPLATE,
+    Llm,
+    LlmParams,
+    ask,
+    cache_key,
+    check_template,
+    schema_of,
+)
 from swarm.radio import RadioConfig
 from swarm.runtime.backplane import BackplaneError, HostReport
 from swarm.runtime.base import HostCounters
@@ -256,6 +264,25 @@ def test_same_digest_in_memory_and_over_zenoh_with_two_processes_from_the_cache(
     # by epoch
     assert ([e["critical_s"] for e in runs["zenoh"]["epochs"]]
             == [e["critical_s"] for e in runs["memory"]["epochs"]])
+
+
+def test_a_cache_entry_is_one_atomic_file_and_a_broken_one_is_asked_again(
+        server: Scripted, tmp_path: Path) -> None:
+    p = LlmParams(endpoint=server.url, model="scripted", cache=str(tmp_path / "c"))
+    msgs, schema = [{"role": "user", "content": "pick"}], schema_of(["stay", "task:1"])
+    first = ask(p, msgs, schema)
+    assert first.failure is None and not first.cached
+    files = [f for f in (tmp_path / "c").rglob("*") if f.is_file()]
+    key = cache_key("scripted", msgs, schema)
+    assert [f.name for f in files] == [f"{key}.json"]  # no temporary file left behind
+    again = ask(p, msgs, schema)
+    assert again.cached and again.content == first.content
+    assert again.answer_s == first.answer_s and again.tokens == first.tokens
+    files[0].write_text("{not json")
+    fresh = ask(p, msgs, schema)  # a broken entry is ignored (a warning), asked, rewritten
+    assert not fresh.cached and fresh.content == first.content
+    assert ask(p, msgs, schema).cached
+    assert len(server.requests()) == 2
 
 
 # ------------------------------------------------------------ bad settings

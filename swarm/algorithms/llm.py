@@ -189,6 +189,7 @@ class Answer:
 _lock = threading.Lock()
 _pools: dict[int, ThreadPoolExecutor] = {}
 _clients: dict[tuple[str, str, float], Any] = {}
+MAX_CACHE_ENTRY_BYTES = 1 << 20
 
 
 def _pool(n: int) -> ThreadPoolExecutor:
@@ -200,17 +201,19 @@ def _pool(n: int) -> ThreadPoolExecutor:
 
 
 def _client(p: LlmParams) -> Any:
-    """One OpenAI client per (endpoint, key variable, timeout) and process; it keeps its
-    connections alive. Its own retries are off: ours count each kind."""
-    key = (p.endpoint, p.api_key_env, p.timeout_s)
+    """One OpenAI client per (endpoint, key, timeout) and process; it keeps its connections
+    alive. Its own retries are off: ours count each kind. The key is read here, from the
+    environment, each time (a changed variable gets a new client); it is kept only in the
+    client, and in this table only as a hash."""
+    secret = os.environ.get(p.api_key_env) or "none"
+    key = (p.endpoint, hashlib.sha256(secret.encode()).hexdigest(), p.timeout_s)
     with _lock:
         c = _clients.get(key)
         if c is None:
             import openai
 
-            c = _clients[key] = openai.OpenAI(
-                base_url=p.endpoint, api_key=os.environ.get(p.api_key_env) or "none",
-                timeout=p.timeout_s, max_retries=0)
+            c = _clients[key] = openai.OpenAI(base_url=p.endpoint, api_key=secret,
+                                              timeout=p.timeout_s, max_retries=0)
         return c
 
 
@@ -231,8 +234,11 @@ def _cache_path(folder: str, key: str) -> Path:
 
 
 def _cache_get(folder: str, key: str) -> Answer | None:
+    path = _cache_path(folder, key)
     try:
-        rec = json.loads(_cache_path(folder, key).read_text(encoding="utf-8"))
+        if path.stat().st_size > MAX_CACHE_ENTRY_BYTES:
+            raise ValueError(f"over {MAX_CACHE_ENTRY_BYTES} bytes")
+        rec = json.loads(path.read_text(encoding="utf-8"))
         content, answer_s, tokens = rec["content"], float(rec["answer_s"]), int(rec["tokens"])
         if not isinstance(content, str) or not (math.isfinite(answer_s) and answer_s >= 0):
             raise ValueError("bad entry")
