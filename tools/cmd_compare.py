@@ -89,12 +89,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.set_defaults(func=_plot_trajectory)
     o = ps.add_parser("completion", help="completion over simulated time, mean and 95 %% CI "
                                          "per algorithm",
-                      description="Task completion over simulated time: for each algorithm, "
-                                  "the mean over every run found (seeds, scenarios) with its "
-                                  "95 %% confidence band.")
+                      description="Task completion over simulated time: for each algorithm "
+                                  "(or each folder, with --label), the mean over every run "
+                                  "found (seeds, scenarios) with a 95 %% bootstrap band where "
+                                  "a line has 3 runs or more, each run drawn thin below that.")
     o.add_argument("run_dirs", type=Path, nargs="+", metavar="DIR",
                    help="run folders and/or compare/experiment folders")
     o.add_argument("--out", type=Path, required=True, help="PNG file to write")
+    o.add_argument("--label", action="append", default=None, metavar="NAME",
+                   help="a line's name, once per DIR in the same order: each folder becomes "
+                        "its own line (e.g. --label memory --label zenoh), even when both "
+                        "ran the same algorithm (default: one line per algorithm)")
     o.set_defaults(func=_plot_completion)
 
 
@@ -169,5 +174,5 @@ def _plot_trajectory(a: argparse.Namespace) -> int:
 
 
 def _plot_completion(a: argparse.Namespace) -> int:
-    print(f"wrote {plot_completion(a.run_dirs, a.out)}")
+    print(f"wrote {plot_completion(a.run_dirs, a.out, a.label)}")
     return 0

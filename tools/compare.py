@@ -6,8 +6,9 @@ whose result already exists *with the same run key* are read back, not repeated.
 run key (:func:`run_key`) hashes everything that determines a run, so a rerun with
 other settings into the same folder runs again instead of reusing old results. ``runs.csv`` (one row
 per run) and ``summary.csv`` (mean and 95 % confidence interval per algorithm,
-scenario and setting) are written atomically at the end; rows that an earlier
-grid wrote into the same folder are kept, so folders accumulate.
+scenario and setting: Student t for times and counts, a bootstrap interval ``_lo`` ..
+``_hi`` inside [0, 1] for rates, :func:`rate_interval`) are written atomically at the
+end; rows that an earlier grid wrote into the same folder are kept, so folders accumulate.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from scipy import stats
 from tqdm import tqdm
 
@@ -356,6 +358,28 @@ def ci95(values: Sequence[float]) -> tuple[float, float]:
     return m, float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
 
 
+#: metrics that are rates (a share in [0, 1]): their interval is a bootstrap one, clipped
+RATE_METRICS = ("completion_rate", "weighted_completion_rate")
+
+
+def rate_interval(values: Sequence[float], *, resamples: int = 2000) -> tuple[float, float, float]:
+    """Mean of rates and its 95 % percentile-bootstrap interval over the runs.
+
+    Every bootstrap mean lies between the smallest and the largest value, so the interval
+    never leaves [0, 1] for rates (a Student-t interval does: 0.9 and 1.0 give 0.95 ± 0.64).
+    The resampling is seeded by nothing but the values, so the same runs always give the
+    same interval. One run: the interval is the value itself (say "n = 1", not "± 0")."""
+    n = len(values)
+    arr = np.asarray(values, dtype=np.float64)
+    m = float(arr.mean())
+    if n < 2:
+        return m, m, m
+    rng = np.random.default_rng(int.from_bytes(hashlib.sha256(arr.tobytes()).digest()[:8], "big"))
+    means = arr[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    return m, max(0.0, min(float(lo), m)), min(1.0, max(float(hi), m))
+
+
 def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     order: list[tuple[str, str, str]] = []
@@ -372,8 +396,16 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         for m in SUMMARY_METRICS:
             if any(x.get(m) is None for x in g):  # e.g. a setting without its bound
                 row[f"{m}_mean"] = row[f"{m}_ci95"] = None
+                if m in RATE_METRICS:
+                    row[f"{m}_lo"] = row[f"{m}_hi"] = None
                 continue
-            mean, half = ci95([float(x[m]) for x in g])
+            vals = [float(x[m]) for x in g]
+            if m in RATE_METRICS:  # a rate: a bootstrap interval inside [0, 1], no ± half-width
+                mean, lo, hi = rate_interval(vals)
+                row[f"{m}_mean"], row[f"{m}_ci95"] = mean, None
+                row[f"{m}_lo"], row[f"{m}_hi"] = lo, hi
+                continue
+            mean, half = ci95(vals)
             row[f"{m}_mean"], row[f"{m}_ci95"] = mean, half
         out.append(row)
     return out

@@ -71,6 +71,9 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
                     cells.append("-")
                     continue
                 m, h = ci95([float(r[key]) * scale for r in g])
+                if len(g) == 1 and fmt.count("{") == 2:  # one seed has no interval
+                    cells.append(fmt.replace(" ± {:.1f}", "").format(m) + " (n = 1)")
+                    continue
                 cells.append(fmt.format(m, h) if fmt.count("{") == 2 else fmt.format(m))
             bs = [b for b in (_bound(r) for r in g) if b is not None]
             ratios = [float(r["completion_rate"]) / b for r in g
@@ -94,6 +97,8 @@ def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:
     if not vals:
         return "-"
     m, h = ci95([v * scale for v in vals])
+    if len(vals) == 1:  # one seed has no interval: say so rather than "± 0.0"
+        return f"{m:.1f}{unit} (n = 1)"
     return f"{m:.1f} ± {h:.1f}{unit}"
 
 
