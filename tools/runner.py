@@ -32,6 +32,7 @@ from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
+from swarm.runtime.host import TraceHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
@@ -146,7 +147,7 @@ def resolve_params(spec: RunSpec) -> Params:
 
 
 def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
-                 params: Params) -> Runtime:
+                 params: Params, trace: TraceHook | None = None) -> Runtime:
     algo = get_algorithm(spec.algorithm)
     ids = [a.id for a in scenario.agents]
     cell_km = max((a.radius for a in scenario.agents), default=1.0)
@@ -156,7 +157,9 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
                              "--transport zenoh")
         return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
                              max_phases=spec.max_phases, cpu_scale=spec.agent_cpu_scale,
-                             hop_s=(spec.hop_us or 0.0) * 1e-6)
+                             hop_s=(spec.hop_us or 0.0) * 1e-6, trace=trace)
+    if trace is not None:
+        raise ValueError("recording the negotiation needs --transport memory")
     if spec.transport == "zenoh":
         from swarm.runtime.worldnode import NetRuntime
 
@@ -188,7 +191,8 @@ def run_security(spec: RunSpec) -> Security | None:
                     authenticate=spec.authenticate)
 
 
-def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, Any]:
+def run_once(spec: RunSpec, *, progress: ProgressFn | None = None,
+             trace: TraceHook | None = None) -> dict[str, Any]:
     """Execute one run; return the result document (with the trajectory under '_trajectory')."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
@@ -216,7 +220,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     if spec.processes > cores:
         print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
               f"machine; the hosts will share them", file=sys.stderr)
-    runtime = make_runtime(spec, scenario, radio, params)
+    runtime = make_runtime(spec, scenario, radio, params, trace)
     t0 = time.perf_counter()
     try:
         world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)

@@ -1,12 +1,17 @@
-"""The replay page: one self-contained HTML file that plays a finished run.
+"""The replay page: one self-contained HTML file that plays one finished run, or two
+side by side on one timeline.
 
-Everything the page needs (the run's data, its script and style) is inside the file:
-no network at view time. The data come from the run folder's ``result.json``,
-``trajectory.csv`` and ``scenario.json``; the page (``tools/templates/replay.html``)
-draws agents by kind epoch by epoch, task points open and done, charge points,
-radio ranges (on hover, or all with a toggle), each epoch's negotiation figures and
-the completion curve, with play / pause / step and a time slider. ``#epoch=N`` in
-the URL opens it at decision epoch ``N`` (0-based); ``#t=MIN`` at a time.
+Everything the page needs (the runs' data, its script and style) is inside the file:
+no network at view time. The data come from each run folder's ``result.json``,
+``trajectory.csv`` and ``scenario.json``, and its ``negotiation.json`` where there is one
+(:mod:`tools.negotiation`); the page (``tools/templates/replay.html``) draws agents by
+kind epoch by epoch on a zoomable map in km, task points open and done, charge points,
+radio ranges (of the selected and hovered agents, or all), each epoch's negotiation
+figures (the critical-path decision latency, and the emulator's wall time labelled as
+such), who heard whom and what each agent proposed per round, and the completion curve,
+with play / pause / step, a speed control and a time slider. ``#epoch=N`` in the URL
+opens it at decision epoch ``N`` (0-based); ``#t=MIN`` at a time. The live view
+(:mod:`tools.live`) serves the same page and pushes epochs into it.
 """
 
 from __future__ import annotations
@@ -19,10 +24,15 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.atomic import atomic_write_text
+from tools.negotiation import read_negotiation
 from tools.results import STATUS_NAMES
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
 STATUSES = list(STATUS_NAMES.values())
+#: an epoch's figures on the page (``critical_s``: the decision latency; ``wall_s``: the
+#: emulator's wall time, docs/latency.md)
+EPOCH_FIELDS = ("epoch", "t_min", "rounds", "agents", "frames_sent", "frames_delivered",
+                "wall_s", "critical_s", "tasks_done")
 
 
 def _need(folder: Path, name: str) -> Path:
@@ -83,7 +93,9 @@ def replay_data(folder: Path) -> dict[str, Any]:
                  "seed": result["seed"], "completion_rate": result["completion_rate"],
                  "tasks_total": result["tasks_total"],
                  "limit_time": result["params"]["limit_time"],
-                 "interval": result["params"]["interval"]},
+                 "interval": result["params"]["interval"],
+                 "transport": result["params"].get("transport"),
+                 "schedule_digest": result.get("schedule_digest")},
         "area": {"w": scen["width"], "h": scen["height"]},
         "tasks": [[t["id"], t["x"], t["y"], t.get("weight", 1.0)] for t in scen["tasks"]],
         "charges": [[c["id"], c["x"], c["y"]] for c in scen["charges"]],
@@ -92,19 +104,41 @@ def replay_data(folder: Path) -> dict[str, Any]:
         "statuses": STATUSES,
         "times": times,
         "frames": [frames[t] for t in times],
-        "epochs": [{k: e[k] for k in ("epoch", "t_min", "rounds", "agents", "frames_sent",
-                                      "frames_delivered", "wall_s", "tasks_done")}
-                   for e in result["epochs"]],
+        "epochs": [{k: e.get(k) for k in EPOCH_FIELDS} for e in result["epochs"]],
+        "negotiation": read_negotiation(folder),
     }
 
 
-def render(data: dict[str, Any]) -> str:
-    """The page with ``data`` embedded (``</`` escaped so the data cannot end the script)."""
+def render(runs: list[dict[str, Any]], live: dict[str, Any] | None = None) -> str:
+    """The page with the runs' data embedded (``</`` escaped so the data cannot end the
+    script). ``live``: the live view's settings (where the page listens for epochs)."""
     template = (resources.files("tools") / "templates" / "replay.html").read_text("utf-8")
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
+    doc: dict[str, Any] = {"runs": runs}
+    if live is not None:
+        doc["live"] = live
+    payload = json.dumps(doc, separators=(",", ":")).replace("</", "<\\/")
     return template.replace(PLACEHOLDER, payload)
 
 
-def write_viewer(folder: Path, out: Path) -> Path:
-    """Write the replay page of the run in ``folder`` to ``out``."""
-    return atomic_write_text(Path(out), render(replay_data(folder)))
+def write_viewer(folders: Path | list[Path], out: Path, *, negotiation: bool = False,
+                 labels: list[str] | None = None) -> Path:
+    """Write the replay page of the run in ``folders`` (one folder, or two: side by side)
+    to ``out``. ``negotiation``: record the negotiation first where a folder has none
+    (:func:`tools.negotiation.record_negotiation`)."""
+    dirs = [Path(folders)] if isinstance(folders, str | Path) else [Path(f) for f in folders]
+    if not 1 <= len(dirs) <= 2:
+        raise ScenarioError(f"swarm view takes one run folder, or two to compare; got {len(dirs)}")
+    runs = []
+    for k, d in enumerate(dirs):
+        if negotiation and d.is_dir() and not (d / "negotiation.json").is_file():
+            from tools.negotiation import record_negotiation
+
+            _need(d, "result.json")
+            record_negotiation(d)
+        data = replay_data(d)
+        data["meta"]["label"] = labels[k] if labels else (d.name if len(dirs) > 1 else None)
+        runs.append(data)
+    if len(runs) == 2 and runs[0]["area"] != runs[1]["area"]:
+        raise ScenarioError(f"{dirs[0]} and {dirs[1]} are runs on areas of different sizes; "
+                            f"two runs side by side share one map")
+    return atomic_write_text(Path(out), render(runs))

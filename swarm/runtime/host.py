@@ -46,6 +46,12 @@ Clock = Callable[[], float]
 #: algorithms' calls of a phase and the handling of their steps (fault injection); no
 #: runtime sets it
 StepHook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]
+#: ``(epoch, phase, agent, message)``: an observer of the negotiation (the viewer's
+#: recorder). Called with a local agent's id and its message when it sends, and with
+#: ``agent=None`` and the phase's radio plan, a tuple of ``(receiver, sender)`` id pairs
+#: (the deliveries that happen if the sender speaks), when a phase's plan is drawn. It
+#: sees, never changes: the schedule is the same with and without it.
+TraceHook = Callable[[int, int, "int | None", object], None]
 
 
 @dataclass
@@ -73,7 +79,7 @@ class AgentHost:
                  cell_km: float = 1.0, max_phases: int = 1000,
                  clock: Clock = time.perf_counter, step_hook: StepHook | None = None,
                  cpu_scale: float = 1.0, hop_s: float = 0.0, phase_timeout_s: float = 0.0,
-                 cpu_meter: Clock = time.thread_time) -> None:
+                 cpu_meter: Clock = time.thread_time, trace: TraceHook | None = None) -> None:
         if max_phases < 1:
             raise ValueError(f"max_phases must be >= 1, got {max_phases}")
         self.algo_cls = algo_cls
@@ -83,6 +89,7 @@ class AgentHost:
         self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
         self._clock = clock
         self._hook = step_hook
+        self.trace = trace
         if not (cpu_scale >= 0 and hop_s >= 0 and phase_timeout_s >= 0):
             raise ValueError("cpu_scale, hop_s and phase_timeout_s must be >= 0")
         self.cpu_scale, self.hop_s, self.phase_timeout_s = cpu_scale, hop_s, phase_timeout_s
@@ -380,6 +387,10 @@ class AgentHost:
             delay = radio.pair_delays_s(send, np.array(self._active, dtype=np.int64)[recv], phase)
         else:
             delay = np.zeros(0)
+        if self.trace is not None:
+            act = self._active
+            self.trace(self._epoch, phase, None,
+                       tuple((act[r], s) for r, s in zip(recv.tolist(), send.tolist(), strict=True)))
         got = self._buf.get(phase, {})
         need = set(send.tolist()) - self._dead - set(got)
         self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
@@ -478,6 +489,8 @@ class AgentHost:
             data = encode_frame(Frame(self._epoch, self._phase, agent, body,
                                       self._vclock[agent]))
             self._own[agent] = (body, Received(agent, step.send))
+            if self.trace is not None:
+                self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
             out.append((agent, data))
