@@ -87,6 +87,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         world.apply({a: c.action for a, c in outcome.commits.items()})
         entry = _epoch_entry(epoch, t, outcome, world)
         rec.epochs.append(entry)
+        runtime.epoch_finished(entry, world)
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())
         rec.agent_critical_s.extend(c.critical_s for c in outcome.commits.values())

@@ -55,7 +55,11 @@ def _view(a: argparse.Namespace) -> int:
                              "not a run folder")
         if a.connect is None or a.run_id is None:
             raise ValueError("--live needs --connect ENDPOINT and --run-id ID")
-        from tools.live import serve_live
+        try:
+            from tools.live import serve_live
+        except ImportError as err:
+            raise ValueError(f"swarm view --live needs the 'live' extra ({err.name} is "
+                             f"missing): pip install -e '.[live]'") from None
 
         return serve_live(a.connect, a.run_id, key_file=a.key_file, port=a.port)
     if not a.run_dirs:

@@ -25,7 +25,7 @@ import logging
 import re
 import socket
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -242,6 +242,26 @@ class ZenohTransport(Transport):
                                                                  history=True))
         self._subs.append(sub)
         return sub
+
+    def declare_queryable(self, key: str, answer: Callable[[], bytes]) -> Subscription:
+        """Answer every query (``get``) on ``key`` with ``answer()``. It is called on a
+        Zenoh thread: it must be quick and safe to call from another thread."""
+        def on_query(query: Any) -> None:
+            try:
+                query.reply(key, answer())
+            except KeyboardInterrupt as interrupt:  # as in subscribe()
+                _reraise_on(self.loop, interrupt)
+            except Exception as err:  # a closed session: nobody to answer
+                log.warning("zenoh reply on %s failed: %s", key, err)
+
+        q = _ZSub(self.session.declare_queryable(key, on_query))
+        self._subs.append(q)
+        return q
+
+    def query(self, key: str, timeout_s: float = 1.0) -> list[bytes]:
+        """A ``get`` on ``key``: the payloads of the replies within ``timeout_s`` (blocks)."""
+        return [ok.payload.to_bytes() for reply in self.session.get(key, timeout=timeout_s)
+                if (ok := getattr(reply, "ok", None)) is not None]
 
     def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         """A liveliness query: blocks (at most ``timeout_s``) until the network answered."""

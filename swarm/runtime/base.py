@@ -8,6 +8,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -91,6 +92,12 @@ class Runtime(ABC):
 
     @abstractmethod
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome: ...
+
+    def epoch_finished(self, entry: dict[str, Any], world: Any) -> None:  # noqa: B027
+        """After each epoch: its ``result.json`` entry and the world once the epoch's
+        commits are applied (positions still those of the epoch start). An observer's
+        hook: the networked world publishes it for the live viewer (docs/viewer.md);
+        it must not change the world."""
 
     def close(self) -> None:  # noqa: B027  (optional hook)
         """Release sessions and processes."""

@@ -49,6 +49,7 @@ from swarm.runtime.backplane import (
     commits_from_wire,
     ctl_key,
     host_token_key,
+    pack,
     small_from_wire,
     small_to_wire,
     world_token_key,
@@ -56,10 +57,22 @@ from swarm.runtime.backplane import (
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
-from transport.auth import SignedTransport, new_key
+from transport.auth import SignedTransport, mac, new_key, signer_key
 from transport.base import Transport
 
 log = logging.getLogger(__name__)
+
+#: an epoch's figures in its live summary (as in ``result.json``'s ``epochs``)
+VIEW_FIELDS = ("epoch", "t_min", "rounds", "agents", "frames_sent", "frames_delivered",
+               "wall_s", "critical_s", "tasks_done")
+#: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
+MAX_VIEW_EPOCHS = 100_000
+
+
+def view_key(run: str, what: str) -> str:
+    """The live view's keys of a run: ``swarm/RUN/view/epoch`` (one summary per finished
+    epoch) and ``swarm/RUN/view/state`` (the queryable of every epoch so far)."""
+    return f"swarm/{run}/view/{what}"
 
 
 @dataclass
@@ -190,6 +203,15 @@ class NetRuntime(Runtime):
             sub(ctl_key(self.run, "pong", "*"), self._on_pong),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
+        # the live view (docs/viewer.md): each finished epoch's summary, signed as the
+        # world, on view_key(run, "epoch"); every epoch so far answers view_key(run, "state")
+        self._view_meta: dict[str, Any] | None = None
+        self._view_run = {"algorithm": algorithm, "seed": seed, "run": self.run}
+        self._view_epochs: list[dict[str, Any]] = []
+        self._view_done = 0  # task completions already in an epoch summary
+        answer = getattr(self.raw, "declare_queryable", None)
+        self._view_q = (answer(view_key(self.run, "state"), self._view_state)
+                        if answer is not None else None)
         # the token comes after the subscriptions: a host says hello when it sees it
         self._world_token = self.t.declare_token(world_token_key(self.run))
         self._closing = False
@@ -470,11 +492,48 @@ class NetRuntime(Runtime):
                    "control_forged": self.forged,
                    "hosts_alive": len(self.hosts_alive), "agents_lost_with_host": lost})
 
+    # ------------------------------------------------------------- live view
+    def epoch_finished(self, entry: dict[str, Any], world: Any) -> None:
+        """Publish the epoch's summary for live viewers and keep it for late joiners."""
+        if self._view_meta is None:
+            setup = world.setup
+            self._view_meta = {
+                "area": {"w": setup.width, "h": setup.height},
+                "agents": [{"id": a.id, "kind": a.kind.name.lower(), "radius": a.radius}
+                           for a in setup.agents],
+                "tasks": [[t.id, t.x, t.y, t.weight] for t in setup.tasks],
+                "charges": [[c.id, c.x, c.y] for c in setup.charges],
+                "limit_time": world.limit_time, "tasks_total": len(setup.tasks),
+                **self._view_run}
+        done = world.counters.completions
+        summary = {"epoch": entry["epoch"], "t_min": entry["t_min"],
+                   "agents": [[aid, round(x, 4), round(y, 4), round(e, 3), bool(on), st]
+                              for aid, _k, x, y, e, on, st in world.snapshot()],
+                   "completed": [[t, tid] for t, tid in sorted(done[self._view_done:])],
+                   "row": {k: entry.get(k) for k in VIEW_FIELDS}}
+        self._view_done = len(done)
+        if len(self._view_epochs) < MAX_VIEW_EPOCHS:
+            self._view_epochs.append(summary)
+        with contextlib.suppress(Exception):  # a viewer is never a reason to fail a run
+            self.t.publish(view_key(self.run, "epoch"), pack(summary))
+
+    def _view_state(self) -> bytes:
+        """The reply to a late joiner: the run's static part and every epoch so far,
+        sealed as the world (called on a Zenoh thread: a copy of the list, then packing)."""
+        doc = pack({"meta": self._view_meta, "epochs": list(self._view_epochs)})
+        key = view_key(self.run, "state")
+        sec = self.security
+        tag = (mac(signer_key(sec.key, WORLD_SIGNER), key, self.run, WORLD_SIGNER, doc)
+               if sec.authenticate else b"")
+        return pack([doc, WORLD_SIGNER, tag])  # as SignedTransport.publish wraps a payload
+
     def close(self) -> None:
         loop = self.loop
         if loop.is_closed():
             return
         self._closing = True
+        if self._view_q is not None:
+            self._view_q.close()
         with contextlib.suppress(Exception):
             self.t.publish(ctl_key(self.run, "stop"), small_to_wire())
         if self.procs:
