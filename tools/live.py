@@ -130,7 +130,7 @@ class LiveState:
         out: dict[str, Any] = {**self.status(), "epoch": None, "t_min": None, "agents": [],
                                "tasks_done": None,
                                "tasks_total": self.meta.get("tasks_total") if self.meta else None}
-        if not self.epochs:
+        if not self.epochs or self.meta is None:  # joined once the run's static part is in
             return out
         s = self.epochs[max(self.epochs)]
         kinds = {a["id"]: a["kind"] for a in (self.meta or {}).get("agents", [])}
@@ -297,8 +297,12 @@ def make_app(state: LiveState, stopping: asyncio.Event) -> web.Application:
             state.clients.discard(q)
         return resp
 
+    async def no_icon(_req: web.Request) -> web.Response:
+        return web.Response(status=204)  # no favicon, and no 404 in the page's console
+
     app = web.Application()
     app.add_routes([web.get("/", index), web.get("/state", get_state),
+                    web.get("/favicon.ico", no_icon),
                     web.get("/epochs", get_epochs), web.get("/events", events)])
     return app
 
