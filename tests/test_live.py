@@ -9,6 +9,7 @@ be watched. With SWARM_SCREENSHOTS=1 the live test writes docs/img/viewer-live.p
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import os
@@ -222,3 +223,47 @@ def test_a_late_viewer_gets_the_epochs_it_missed(stack: Stack, unwatched_digest:
     assert _digest(stack) == unwatched_digest
     assert stack.stop()[:2] == [0, 0]  # both viewers stop cleanly
     assert stack.leftovers() == []
+
+
+async def test_the_viewer_keeps_only_epochs_the_runs_world_signed() -> None:
+    """Over a real Zenoh router in this process: a summary signed with the run key as the
+    world is kept; one signed with another key, one signed by a host of the run, and
+    garbage are dropped (counted), and none of them stops the viewer."""
+    import msgpack
+
+    from swarm.runtime.worldnode import view_key
+    from tools.live import Follower, LiveState
+    from transport.auth import SignedTransport, new_key
+    from transport.zenoh_transport import ZenohConfig, ZenohTransport
+
+    loop = asyncio.get_running_loop()
+    endpoint = free_tcp_endpoint()
+    router = ZenohTransport(ZenohConfig(mode="router", listen=(endpoint,)), loop)
+    key, run = new_key(), "signed"
+    state = LiveState(run, verified=True)
+    follower = Follower(endpoint, run, key, state, loop)
+    try:
+        def summary(epoch: int) -> bytes:
+            return msgpack.packb({"epoch": epoch, "t_min": 5.0 * epoch,
+                                  "agents": [[1, 0.5, 0.5, 1.0, True, 0]], "completed": [],
+                                  "row": {"epoch": epoch, "tasks_done": 0}})
+        k = view_key(run, "epoch")
+        wrong = SignedTransport(router, run, new_key(), "world")
+        host = SignedTransport(router, run, key, "h0")
+        world = SignedTransport(router, run, key, "world")
+        end = loop.time() + 30
+        # again until the real one is in: the client's subscription reaches the router
+        # a moment after it is declared
+        while 0 not in state.epochs and loop.time() < end:
+            wrong.publish(k, summary(1))  # signed with another key
+            host.publish(k, summary(2))  # a host of the run is not the world
+            router.publish(k, b"\x93garbage")  # not a signed payload at all
+            world.publish(k, msgpack.packb([1, 2]))  # signed, but not a summary
+            world.publish(k, summary(0))  # the real one
+            await asyncio.sleep(0.1)
+        assert list(state.epochs) == [0]
+        assert follower.signed is not None and follower.signed.rejected >= 2
+        assert state.invalid >= 1
+    finally:
+        follower.close()
+        router.close()

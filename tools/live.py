@@ -30,6 +30,7 @@ import asyncio
 import contextlib
 import json
 import signal
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -183,6 +184,7 @@ class Follower:
         self._subs.append(self.raw.subscribe_liveliness(world_token_key(run), self._on_world))
         self.resync = asyncio.Event()
         self.resync.set()
+        self._warned = False
 
     def _open(self, key: str, wire: bytes) -> bytes | None:
         if self.signed is not None:
@@ -231,6 +233,11 @@ class Follower:
                 data = self._open(key, wire)
                 if data is None:
                     self.state.invalid += 1
+                    if not self._warned:
+                        self._warned = True
+                        print(f"warning: run {self.run}'s state does not verify"
+                              + (" with --key-file (is it this run's key?)" if self.signed
+                                 else ""), file=sys.stderr, flush=True)
                     continue
                 self.state.merge(self._decode(data))
             if self.state.meta is None or self.state.gap():
