@@ -182,9 +182,11 @@ def test_the_live_page_follows_a_running_run_and_outlives_it(
         ok = not s["ended"] and p.get("epoch") == s["epoch"] and s["epoch"] < LAST
         return ok and (s, p, page.eval("document.getElementById('f-epoch').textContent"))
     s, p, shown = _until("the page at /state's epoch", same_epoch, 60)
-    assert shown.startswith(f"{s['epoch'] + 1} of")
     assert {a: (x, y, on) for a, x, y, on in p["positions"]} == {
         a["id"]: (a["x_km"], a["y_km"], a["online"]) for a in s["agents"]}
+    assert shown == f"{s['epoch'] + 1} of {LAST + 1}"
+    # the picture: half-way through the run (the page keeps following it)
+    page.wait_for(f"JSON.parse(document.getElementById('state').textContent).epoch >= {LAST // 2}")
     screenshot(page, "viewer-live")
     assert run.wait(180) == 0, stack.log("run")
     # after the run: the last epoch, in /state and on the page, and on a reloaded page

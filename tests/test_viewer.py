@@ -51,7 +51,7 @@ def nego_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
-    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"))
+    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"), size=(1280, 1000))
     try:
         yield b
     finally:
@@ -139,10 +139,14 @@ def test_the_negotiation_view_shows_the_recorded_proposals_of_a_round(
     rec = read_negotiation(nego_dir)
     assert rec is not None and rec["schedule_digest"] == json.loads(
         (nego_dir / "result.json").read_text())["schedule_digest"]
-    # an epoch whose plan has links, a receiver in it, and a middle round
-    ep = next(e for e in rec["epochs"] if any(ph["links"] for ph in e["phases"])
-              and len(e["phases"]) > 4)
-    agent = next(r for ph in ep["phases"] for r, _s in ph["links"])
+    # the epoch with the most links, the agent that hears the most there, a middle round
+    ep = max(rec["epochs"], key=lambda e: (sum(len(ph["links"]) for ph in e["phases"]),
+                                           -e["epoch"]))
+    heard: dict[int, set[int]] = {}
+    for ph in ep["phases"]:
+        for r, s in ph["links"]:
+            heard.setdefault(r, set()).add(s)
+    agent = max(heard, key=lambda a: (len(heard[a]), -a))
     rnd = len(ep["phases"]) // 2
     page = browser.new_page(f"file://{nego_dir / 'replay.html'}"
                             f"#epoch={ep['epoch']}&agent={agent}&round={rnd}")
