@@ -269,3 +269,44 @@ async def test_the_viewer_keeps_only_epochs_the_runs_world_signed() -> None:
     finally:
         follower.close()
         router.close()
+
+
+def _summary(epoch: int) -> dict[str, Any]:
+    return {"epoch": epoch, "t_min": 5.0 * epoch, "agents": [[1, 0.5, 0.5, 1.0, True, 0]],
+            "completed": [[5.0 * epoch, epoch]], "row": {"epoch": epoch, "tasks_done": epoch}}
+
+
+def test_a_page_that_cannot_keep_up_loses_frames_of_its_view_only() -> None:
+    from tools.live import LiveState
+
+    state = LiveState("r", verified=True)
+    slow: asyncio.Queue[tuple[str, str] | None] = asyncio.Queue(2)  # a page that never reads
+    state.clients.add(slow)
+    for e in range(5):
+        assert state.add(_summary(e))
+    assert slow.qsize() == 2 and state.dropped == 3  # its queue is bounded: the rest dropped
+    assert sorted(state.epochs) == [0, 1, 2, 3, 4]  # the viewer itself keeps every epoch
+    assert not state.add(_summary(4)) and not state.add({"epoch": "x"}) and state.invalid == 1
+    assert state.state()["epoch"] is None  # nothing to show before the run's map is in
+    state.merge({"meta": {"agents": [{"id": 1, "kind": "uav", "radius": 1.0}],
+                          "tasks_total": 3}, "epochs": [_summary(5)]})
+    s = state.state()
+    assert s["epoch"] == 5 and s["tasks_done"] == 5 and s["agents"] == [
+        {"id": 1, "kind": "uav", "x_km": 0.5, "y_km": 0.5, "online": True, "status": "idle"}]
+
+
+@pytest.mark.parametrize(("args", "error"), [
+    (["--live"], "--live needs --connect ENDPOINT and --run-id ID"),
+    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "a/b"], "one key chunk"),
+    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--port", "70000"],
+     "not a TCP port"),
+    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--key-file", "/nonexistent"],
+     "--key-file /nonexistent"),
+])
+def test_bad_live_options_are_one_line_errors(
+        args: list[str], error: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from tools.cli import main
+
+    assert main(["view", *args]) == 2
+    err = capsys.readouterr().err
+    assert error in err and "Traceback" not in err
