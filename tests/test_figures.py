@@ -93,3 +93,28 @@ def test_one_seed_reads_n_1_not_plus_minus_zero(tmp_path: Path) -> None:
     doc = json.loads(next(tmp_path.rglob("result.json")).read_text())
     fig = completion_figure([doc])
     assert fig.axes[0].get_legend().get_texts()[0].get_text() == "greedy (n = 1)"
+
+
+def test_the_experiment_figures_plot_the_critical_path_and_the_wall_time_apart(
+        tmp_path: Path) -> None:
+    from tools.experiment import run_experiment
+    from tools.plots import group_figure
+
+    run = run_experiment("radius", tmp_path, seeds=[0, 1], algorithms=["hoas-paln"],
+                         datasets=["random_10"], limit_time=10, jobs=1, progress=False)
+    rows = run.outcome.rows
+    fig = group_figure(run.group, rows)
+    assert "1 scenario, 2 seeds" in fig.texts[0].get_text()  # the suptitle
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "decision latency (critical path, epoch median)" in labels
+    assert "emulator wall time (epoch mean)" in labels
+    lower = fig.axes[1]
+    means = [ln for ln in lower.lines
+             if ln.get_linestyle() in ("-", "--") and len(ln.get_xdata()) == 3]
+    crit = [float(r["critical_s_p50"]) * 1e3 for r in rows]
+    wall = [float(r["epoch_wall_s_mean"]) * 1e3 for r in rows]
+    solid = next(ln for ln in means if ln.get_linestyle() == "-")
+    dashed = next(ln for ln in means if ln.get_linestyle() == "--")
+    assert min(crit) - 1e-9 <= min(solid.get_ydata()) <= max(solid.get_ydata()) <= max(crit) + 1e-9
+    assert max(dashed.get_ydata()) <= max(wall) + 1e-9
+    assert not lower.containers  # n = 2: no error bars, each run drawn

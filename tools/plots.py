@@ -82,8 +82,8 @@ def _band_note(ns: Sequence[int]) -> str:
     if ns and min(ns) >= BAND_MIN:
         return "mean and 95 % interval"
     if ns and max(ns) >= BAND_MIN:
-        return f"mean and 95 % interval where n ≥ {BAND_MIN}, single runs thin below"
-    return "mean and single runs (thin); no interval below n = 3"
+        return f"mean and 95 % interval where n ≥ {BAND_MIN}, each run drawn below that"
+    return f"mean and each run; no interval below n = {BAND_MIN}"
 
 
 def _save(fig: Figure, out: Path) -> Path:
@@ -105,13 +105,14 @@ def _values(rows: Sequence[dict[str, Any]], metric: str) -> dict[tuple[str, str,
 
 def interval(values: Sequence[float], *, rate: bool) -> tuple[float, float, float] | None:
     """``(mean, lo, hi)`` of a point: a bootstrap interval inside [0, 1] for a rate, Student
-    t otherwise; ``None`` below :data:`BAND_MIN` runs (the runs are drawn instead)."""
+    t clipped at 0 otherwise (every figure drawn is a time, a distance or a count);
+    ``None`` below :data:`BAND_MIN` runs (the runs are drawn instead)."""
     if len(values) < BAND_MIN:
         return None
     if rate:
         return rate_interval(values)
     m, h = ci95(values)
-    return m, m - h, m + h
+    return m, max(0.0, m - h), m + h  # a time or a distance is never below 0
 
 
 def _mean(values: Sequence[float]) -> float:
@@ -161,11 +162,16 @@ def _series(ax: Any, xs: Sequence[Any], vals: Sequence[list[float]], *, rate: bo
 
 
 def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
+    """:func:`group_figure` as a PNG."""
+    return _save(group_figure(group, rows), out)
+
+
+def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
     """One column per panel with data; rows: completion rate and the decision latency
     (the critical path, with the emulator's wall time as a second, dashed series)."""
     algos = [a for a in group.algorithms if any(r["algorithm"] == a for r in rows)]
     if group.kind == "bars":
-        return _bars(group, rows, algos, out)
+        return _bars(group, rows, algos)
     comp = _values(rows, "completion_rate")
     lat = {m: _values(rows, m) for m, *_ in LATENCY_SERIES}
     coup = _values(rows, "coupling_strength")
@@ -211,10 +217,10 @@ def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
     ns = [len(v) for v in comp.values()]
     fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})", y=1.07)
     _legend(fig, axes)
-    return _save(fig, out)
+    return fig
 
 
-def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str], out: Path) -> Path:
+def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figure:
     metrics = [("completion_rate", "task completion rate", 1.0, True),
                ("agent_critical_s_p50", "decision latency: critical path,\n"
                                         "agent median (ms)", 1e3, False),
@@ -265,7 +271,7 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str], out: Pat
     fig.legend(list(seen.values()), list(seen), loc="outside lower center",
                ncol=max(1, len(seen)), frameon=False)
     fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})")
-    return _save(fig, out)
+    return fig
 
 
 KIND_STYLE = {"uav": ("tab:blue", "UAV"), "worker": ("tab:green", "worker"),
