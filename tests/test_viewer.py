@@ -129,6 +129,21 @@ def test_stepping_shows_each_epochs_positions_and_the_controls_work(
                        ".map(e => e.tagName)")
     assert shapes == ["circle", "rect", "path"]
     assert page.errors == []
+    # a click on an agent selects it (its radio range is drawn), a click on nothing clears
+    page.click("#first")
+    for _ in range(3):
+        page.key("ArrowRight")
+    a, x, y, _on = next(p for p in page.state()["positions"] if p[3])
+    px, py = page.eval(f"(() => {{ const b = document.getElementById('map')"
+                       f".getBoundingClientRect(); return [b.left + X({x}), b.top + Y({y})]; }})()")
+    for kind in ("mousePressed", "mouseReleased"):
+        page.call("Input.dispatchMouseEvent", type=kind, x=px, y=py, button="left",
+                  clickCount=1)
+    assert page.state()["selected"] == [a]
+    for kind in ("mousePressed", "mouseReleased"):
+        page.call("Input.dispatchMouseEvent", type=kind, x=px + 200, y=py + 200 if py < 400
+                  else py - 200, button="left", clickCount=1)
+    assert page.state()["selected"] == []
     page.eval("console.error('probe')")  # and the error collector does see errors
     page.wait_for("true")
     assert page.errors == ["console: probe"]
