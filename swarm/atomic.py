@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -27,9 +28,9 @@ def _umask() -> int:
     return old
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
+def _stage(path: Path, data: bytes) -> str:
+    """``data`` in a temporary file beside ``path``, flushed to disk; its name. A failed
+    write (a full disk) removes it and names ``path`` in the error."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -38,12 +39,48 @@ def atomic_write_bytes(path: Path, data: bytes) -> Path:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+    except BaseException as err:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if isinstance(err, OSError) and err.errno is not None:
+            raise OSError(err.errno, err.strerror, str(path)) from None  # name the file
+        raise
+    return tmp
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    tmp = _stage(path, data)
+    try:
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
     return path
+
+
+def atomic_write_set(folder: Path, files: Sequence[tuple[str, bytes]]) -> list[Path]:
+    """Write several files of one folder as a set: every file is staged (written and
+    flushed in full) before the first is renamed into place, in the order given (put the
+    one that names the others last). A write that fails, a full disk for one, leaves
+    the folder as it was: the earlier set whole. Only a kill between two renames (a few
+    microseconds) can mix two sets, and a reader finds that out from the last file's
+    checksums of the others (``tools.runfolder``)."""
+    folder = Path(folder)
+    staged: list[tuple[str, Path]] = []
+    try:
+        for name, data in files:
+            staged.append((_stage(folder / name, data), folder / name))
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    return [p for _, p in staged]
 
 
 def atomic_write_text(path: Path, text: str) -> Path:

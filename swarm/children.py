@@ -1,5 +1,8 @@
 """Child processes end with the run that started them.
 
+Every child a run starts (agent hosts, grid workers) arms :func:`die_with_parent` first:
+the kernel kills it when its parent dies, even by SIGKILL, which no handler sees.
+
 Starting a process with multiprocessing's ``spawn`` method also starts its resource
 tracker, a helper process that ignores SIGINT and SIGTERM and lives until its parent
 exits. Nobody waits for it, so it outlives the main process for a moment (a timer of the
@@ -10,8 +13,33 @@ the run's processes are joined leaves nothing behind; a later spawn starts a new
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import gc
+import os
+import signal
+import sys
+from collections.abc import Iterator
 from multiprocessing import resource_tracker
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int | None = None) -> bool:
+    """Have the kernel kill this process (SIGKILL) when the process that started it dies,
+    however it dies (kill -9 included), so no worker is left running under init. Linux
+    only (``prctl(PR_SET_PDEATHSIG)``); False where it is not available. ``parent_pid``:
+    the parent to expect; if it is already gone (it died before this call), exit now."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)  # the parent died before the death signal was armed
+    return True
 
 
 def stop_resource_tracker() -> None:
@@ -26,3 +54,26 @@ def stop_resource_tracker() -> None:
     if stop is not None:
         with contextlib.suppress(Exception):  # already gone or reaped elsewhere
             stop()
+
+
+@contextlib.contextmanager
+def main_hidden() -> Iterator[None]:
+    """Start ``spawn`` children inside this block: they do not import the caller's main
+    script. A spawned child normally runs the parent's ``__main__`` file again (as
+    ``__mp_main__``) before its target, which in a plain script without an
+    ``if __name__ == "__main__":`` guard starts the whole script again in every child.
+    The children here run functions of installed modules only, so the main module's file
+    and spec are hidden from multiprocessing while they start (and restored after)."""
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    saved: dict[str, object] = {k: main.__dict__[k] for k in ("__file__", "__spec__")
+                                if k in main.__dict__}
+    main.__dict__.pop("__file__", None)
+    main.__dict__["__spec__"] = None
+    try:
+        yield
+    finally:
+        main.__dict__.pop("__spec__", None)
+        main.__dict__.update(saved)

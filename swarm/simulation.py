@@ -61,22 +61,70 @@ class RunRecord:
     timeouts: int = 0
     frames_invalid: int = 0
     frames_stale: int = 0
-    frames_rejected: int = 0  # outside a host's window, forged or unsigned (summed over hosts)
+    frames_rejected: int = 0  # failed authentication or validation (summed over hosts)
+    frames_unheard: int = 0  # from senders in a heard cell but out of every local agent's range
+    frames_ahead: int = 0  # of a later epoch than the host's (it had not begun it yet)
     agent_errors: int = 0
 
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
 
 
+@dataclass
+class RunState:
+    """What :func:`simulate` has done so far, readable when it is interrupted: the world
+    and the record of every epoch decided (``rec.epochs``); ``finished`` once the world
+    has run to the end of the mission."""
+
+    world: World | None = None
+    rec: RunRecord | None = None
+    finished: bool = False
+
+
 def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
-             progress: ProgressFn | None = None) -> tuple[World, RunRecord]:
-    """Run every epoch of ``config`` on a fresh world; return the final world and the record."""
+             progress: ProgressFn | None = None, state: RunState | None = None,
+             replay: RunRecord | None = None) -> tuple[World, RunRecord]:
+    """Run every epoch of ``config`` on a fresh world; return the final world and the record.
+
+    ``state`` (optional) is kept up to date, so that a caller interrupted mid-run can
+    still report the epochs done. ``replay`` is the record of an interrupted run of the
+    same setting: its epochs are not negotiated again, the world applies their recorded
+    commits (deterministic, so the world is where it was), and the runtime takes over
+    from the first epoch it lacks."""
     world = World(setup, limit_time=config.limit_time)
     rec = RunRecord()
+    if state is not None:
+        state.world, state.rec, state.finished = world, rec, False
     times = config.epoch_times()
+    done = 0
+    if replay is not None:
+        done = len(replay.epochs)
+        if done > len(times):
+            raise ValueError(f"the run to resume has {done} epochs, this setting only "
+                             f"{len(times)}")
+        by_epoch: dict[int, dict[int, Action]] = {}
+        for e, a, act in replay.commits:
+            by_epoch.setdefault(e, {})[a] = act
+        for f in ("agent_wall_s", "agent_critical_s"):
+            getattr(rec, f).extend(getattr(replay, f))
+        for f in ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
+                  "frames_unheard", "frames_ahead", "agent_errors"):
+            setattr(rec, f, getattr(replay, f))
     for epoch, t in enumerate(times):
         world.advance(t)
         _log_positions(world, rec, t)
+        if epoch < done:
+            assert replay is not None
+            online = world.online_indices()
+            idx = np.asarray(online, dtype=np.int64)
+            if len(idx) >= 2:
+                rec.coupling.append(coupling_strength(world.positions()[idx],
+                                                      world.radius[idx]))
+            commits = by_epoch.get(epoch, {})
+            world.apply(commits)
+            rec.epochs.append(replay.epochs[epoch])
+            rec.commits.extend((epoch, a, act) for a, act in commits.items())
+            continue
         online = world.online_indices()
         views = world.views(epoch, online, sense_all=runtime.global_knowledge)
         idx = np.asarray(online, dtype=np.int64)
@@ -94,11 +142,15 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.frames_invalid += outcome.counters.frames_invalid
         rec.frames_stale += outcome.counters.frames_stale
         rec.frames_rejected += outcome.counters.frames_rejected
+        rec.frames_unheard += outcome.counters.frames_unheard
+        rec.frames_ahead += outcome.counters.frames_ahead
         rec.agent_errors += outcome.counters.agent_errors
         if progress is not None:
             progress(epoch, len(times), entry)
     world.advance(config.limit_time)
     _log_positions(world, rec, config.limit_time)
+    if state is not None:
+        state.finished = True
     return world, rec
 
 
@@ -166,7 +218,9 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
         },
         "frames": totals | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
-                                     "rejected": rec.frames_rejected},
+                                     "rejected": rec.frames_rejected,
+                                     "unheard": rec.frames_unheard,
+                                     "ahead": rec.frames_ahead},
         "mean_moving_distance_km": mean(world.moved),
         "stranded_uavs": int(stranded),
         "charging_events": world.counters.charging_events,

@@ -53,3 +53,42 @@ def test_a_bad_argument_is_a_clear_error_not_a_traceback_of_internals() -> None:
         swarm.run("random_10", algo="nope", transport="memory")
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         swarm.nothing  # noqa: B018
+
+
+def _script(tmp_path: Path, code: str) -> subprocess.CompletedProcess[str]:
+    """``code`` as a plain script file (no ``__main__`` guard), run with ``python``."""
+    script = tmp_path / "plain_script.py"
+    script.write_text(code)
+    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=900)
+
+
+@pytest.mark.slow
+def test_the_api_page_runs_as_one_plain_script_without_a_main_guard(tmp_path: Path) -> None:
+    # spawned workers that imported the caller's script would run it again in every
+    # worker: `Comparison(0 runs, 8 failed)`, or the script's output many times over
+    p = _script(tmp_path, "\n".join(_blocks(ROOT / "docs" / "api.md")))
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert p.stdout.count("Comparison(8 runs, 0 failed") == 1, p.stdout[-2000:]
+    assert p.stdout.count("Result(hoas-paln on random_1-s0 seed 0") == 1
+
+
+def test_a_plain_script_compares_two_rows_at_two_seeds_in_four_runs(tmp_path: Path) -> None:
+    p = _script(tmp_path, 'import swarm\n'
+                          'cmp = swarm.compare(["greedy", "hoas-paln"], "random_10", seeds=2, '
+                          'limit_time=20, jobs=2, out="cmp")\n'
+                          'print(cmp)\n'
+                          'r = swarm.run("random_10", algo="greedy", processes=2, limit_time=10)\n'
+                          'print(r)\n')
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "Comparison(4 runs, 0 failed" in p.stdout and p.stdout.count("Comparison(") == 1
+    assert p.stdout.count("Result(greedy on random_10") == 1, p.stdout
+
+
+def test_a_comparison_whose_runs_all_fail_raises_with_the_reason(tmp_path: Path) -> None:
+    import swarm
+
+    with pytest.raises(RuntimeError, match=r"every run of the comparison failed \(2\); the "
+                                           r"first, greedy on random_10 .*seed 0: "):
+        swarm.compare(["greedy"], "random_10", seeds=2, radius=-1.0, jobs=1,
+                      out=tmp_path / "cmp")

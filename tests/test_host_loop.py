@@ -102,7 +102,9 @@ def test_stale_foreign_and_unheard_frames_are_counted_not_buffered() -> None:
     host.receive(_frame(9, 0))  # not on the air at all
     host.receive(b"\x01garbage")
     c = host.counters
-    assert (c.frames_rejected, c.frames_invalid, c.frames_early) == (3, 1, 0)
+    # only the frame from nobody on the air is a rejection; the others are benign
+    assert (c.frames_rejected, c.frames_ahead, c.frames_unheard, c.frames_invalid,
+            c.frames_early) == (1, 1, 1, 1, 0)
     host.receive(_frame(2, 0))
     host.receive(_frame(2, 0))  # a replay overwrites, it does not grow the buffer
     assert host.waiting_for() == {0, 1}  # our own agents' frames, not yet looped back

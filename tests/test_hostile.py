@@ -193,6 +193,12 @@ def test_a_hostile_publisher_changes_nothing_and_memory_stays_bounded(tmp_path: 
     assert mallory.sent > 1000 and mallory.flooded == FLOOD, (mallory.sent, mallory.flooded)
     assert hit["schedule_digest"] == clean["schedule_digest"]
     assert hit["tasks_completed"] == clean["tasks_completed"]
-    assert hit["frames"]["rejected"] > clean["frames"]["rejected"] + FLOOD // 2
+    # rejected counts failed authentication and validation only: a clean run rejects
+    # nothing, so every rejection of the attacked run is the attacker's (each of its
+    # payloads reaches at most the world and the two hosts)
+    assert clean["frames"]["rejected"] == 0, clean["frames"]
+    assert FLOOD // 2 < hit["frames"]["rejected"] <= 3 * mallory.sent, (hit["frames"],
+                                                                         mallory.sent)
+    assert hit["frames"]["unheard"] == clean["frames"]["unheard"]  # benign, and untouched
     assert sum(e.get("control_forged", 0) for e in hit["epochs"]) == 0  # nobody held a key
     assert hit_kb - clean_kb < 50 * 1024, (hit_kb, clean_kb)

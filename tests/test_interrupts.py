@@ -19,9 +19,12 @@ from pathlib import Path
 
 import pytest
 
+from tools.results import RunResult
+
 pytestmark = pytest.mark.slow
 
 SWARM = [sys.executable, "-c", "import sys; from tools.cli import main; sys.exit(main())"]
+ROOT = Path(__file__).parent.parent
 DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
 
 
@@ -109,10 +112,122 @@ def test_an_interrupted_run_prints_one_line_and_leaves_nothing(
     else:
         os.kill(p.pid, sig)
     code, lines = _finish(p)
-    assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
+    assert code == EXPECT[sig][0] and len(lines) == 1, lines
+    assert lines[0].startswith(EXPECT[sig][1] + "; kept the epochs done in "), lines
     assert _group_is_empty(p.pid)
-    assert not (out / "result.json").exists()
+    # nothing lost: the epochs done are a valid result, marked interrupted
+    doc = RunResult.model_validate_json((out / "result.json").read_text())
+    assert doc.status == "interrupted" and doc.epochs_done >= 2
+    assert doc.epochs_done == len(doc.epochs) < doc.epochs_total == 36
     _no_partial_files(out)
+
+
+def _digest(out: Path) -> str:
+    return str(json.loads((out / "result.json").read_text())["schedule_digest"])
+
+
+@pytest.mark.parametrize("transport", [["--transport", "memory"],
+                                       ["--processes", "2", "--latency-ms", "20"]])
+def test_an_interrupted_run_resumes_to_the_uninterrupted_digest(tmp_path: Path,
+                                                                transport: list[str]) -> None:
+    args = ["run", "random_1", "--limit-time", "60", *transport]
+    # the uninterrupted digest (every runtime has the same one: test_runtime_equivalence)
+    whole = subprocess.run([*SWARM, "run", "random_1", "--limit-time", "60", "--transport",
+                            "memory", "--quiet", "--out", str(tmp_path / "whole")],
+                           capture_output=True, text=True, timeout=DEADLINE_S, cwd=ROOT)
+    assert whole.returncode == 0, whole.stderr
+    out = tmp_path / "cut"
+    p = _start(*args, "--out", str(out))
+    _read_until(p, b"epoch   4/")
+    os.killpg(p.pid, signal.SIGINT)
+    code, _lines = _finish(p)
+    assert code == 130 and _group_is_empty(p.pid)
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["status"] == "interrupted" and 4 <= doc["epochs_done"] < 12
+    again = subprocess.run([*SWARM, *args, "--quiet", "--resume", "--out", str(out)],
+                           capture_output=True, text=True, timeout=DEADLINE_S, cwd=ROOT)
+    assert again.returncode == 0, again.stderr
+    assert f"resuming after epoch {doc['epochs_done']}" in again.stderr
+    done = json.loads((out / "result.json").read_text())
+    assert done["status"] == "complete" and "resume" not in done
+    assert _digest(out) == _digest(tmp_path / "whole")
+    # a complete run is not run again; another setting is refused, naming the file
+    same = subprocess.run([*SWARM, *args, "--quiet", "--resume", "--out", str(out)],
+                          capture_output=True, text=True, timeout=DEADLINE_S, cwd=ROOT)
+    assert same.returncode == 0 and "nothing to resume" in same.stdout
+
+
+def test_resume_refuses_another_setting(tmp_path: Path) -> None:
+    out = tmp_path / "cut"
+    p = _start("run", "random_1", "--transport", "memory", "--out", str(out))
+    _read_until(p, b"epoch   2/")
+    os.kill(p.pid, signal.SIGTERM)
+    assert _finish(p)[0] == 143
+    other = subprocess.run([*SWARM, "run", "random_1", "--transport", "memory", "--seed", "1",
+                            "--resume", "--out", str(out)], capture_output=True, text=True,
+                           timeout=DEADLINE_S, cwd=ROOT)
+    assert other.returncode == 2
+    assert other.stderr.strip().splitlines()[-1].startswith(
+        f"swarm: error: {out / 'result.json'}: the interrupted run there is another setting")
+
+
+@pytest.mark.parametrize(("sig", "marker"), [
+    (signal.SIGINT, b"swarm run random_1"),  # start-up: imports done, hosts being spawned
+    (signal.SIGTERM, b"swarm run random_1"),
+    (signal.SIGTERM, b"epoch   4/4"),  # right after the last epoch (it used to hang)
+    (signal.SIGINT, b"epoch   4/4"),
+])
+def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
+        tmp_path: Path, sig: signal.Signals, marker: bytes) -> None:
+    p = _start("run", "random_1", "--processes", "2", "--limit-time", "20", "--out",
+               str(tmp_path))
+    _read_until(p, marker)
+    t = time.monotonic()
+    os.killpg(p.pid, sig)
+    code, lines = _finish(p)
+    took = time.monotonic() - t
+    assert code == EXPECT[sig][0] and len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (
+        lines)
+    assert took < 15.0, took
+    assert _group_is_empty(p.pid)
+    _no_partial_files(tmp_path)
+
+
+def test_a_signal_during_the_imports_prints_one_line(tmp_path: Path) -> None:
+    # the first bytes the interpreter writes are the header line; before that the
+    # imports are running: a signal then must not print a KeyboardInterrupt traceback
+    p = subprocess.Popen([*SWARM, "run", "random_1", "--transport", "memory", "--out",
+                          str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True, cwd=ROOT, preexec_fn=_default_signals,
+                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    os.killpg(p.pid, signal.SIGINT)  # at once: somewhere in start-up
+    code, lines = _finish(p)
+    assert code in (130, -signal.SIGINT), (code, lines)
+    assert not [ln for ln in lines if "Traceback" in ln], lines
+    assert _group_is_empty(p.pid)
+
+
+def test_kill_9_of_a_compare_leaves_no_worker(tmp_path: Path) -> None:
+    # SIGKILL reaches no handler: the workers must die with their parent by themselves
+    p = _start("compare", "--algos", "hoas-paln", "--scenarios", "random_10", "--seeds", "0-3",
+               "--jobs", "2", "--out", str(tmp_path))
+    _read_until(p, b"runs:")
+    end = time.monotonic() + DEADLINE_S
+    while time.monotonic() < end:  # until both workers (and the resource tracker) are up
+        kids = subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True,
+                              text=True).stdout.split()
+        if len(kids) >= 4:
+            break
+        time.sleep(0.05)
+    assert len(kids) >= 4, kids  # main, resource tracker, two workers
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=DEADLINE_S)
+    end = time.monotonic() + 10.0
+    while not _group_is_empty(p.pid) and time.monotonic() < end:
+        time.sleep(0.05)  # polling for the kernel to reap them, with a deadline
+    assert _group_is_empty(p.pid), subprocess.run(["ps", "-o", "pid,ppid,stat,cmd", "-g",
+                                                   str(p.pid)], capture_output=True,
+                                                  text=True).stdout
 
 
 def test_a_finished_multi_process_run_leaves_no_process_in_its_group(tmp_path: Path) -> None:

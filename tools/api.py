@@ -12,6 +12,7 @@ Scenarios are objects (:class:`Scenario`) or names/paths wherever one is taken:
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -221,6 +222,11 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress)
     fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)
              for c, why in outcome.failures]
+    if fails and not outcome.rows:
+        raise RuntimeError(f"every run of the comparison failed ({len(fails)}); the first, "
+                           f"{fails[0][0]}: {fails[0][1]}")
+    for run, why in fails:  # shown, not only counted: the reason is what the user needs
+        print(f"swarm.compare: failed: {run}: {why}", file=sys.stderr)
     return Comparison(root, read_csv(root / "runs.csv"), read_csv(root / "summary.csv"), fails)
 
 

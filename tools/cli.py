@@ -94,6 +94,11 @@ def _error(msg: object) -> int:
     return 2
 
 
+def _note(err: BaseException) -> str:
+    """What an interrupted command kept (a command puts it in the interrupt's args)."""
+    return f"; {err.args[0]}" if err.args and isinstance(err.args[0], str) else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the process arguments), run the command, return its exit code.
 
@@ -112,13 +117,14 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # what a shell reports for a process ended by SIGPIPE
-    except Terminated:
-        print("swarm: terminated (SIGTERM)", file=sys.stderr)
+    except Terminated as err:
+        print(f"swarm: terminated (SIGTERM){_note(err)}", file=sys.stderr)
         return 143
-    except KeyboardInterrupt:
-        print("swarm: interrupted (SIGINT)", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"swarm: interrupted (SIGINT){_note(err)}", file=sys.stderr)
         return 130
-    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError) as err:
+    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError,
+            RuntimeError) as err:
         return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
     except IsADirectoryError as err:
         return _error(f"{err.filename}: is a folder, expected a file")

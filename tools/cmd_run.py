@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from swarm import errorlog
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
+from tools.resume import load_interrupted, record_to_json, setting_key
 from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
 
 
@@ -37,7 +40,12 @@ def add_plugin_option(p: argparse.ArgumentParser) -> None:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r = sub.add_parser("run", help="run one scenario with one algorithm",
                        description="Run one scenario with one algorithm; write result.json, "
-                                   "trajectory.csv and scenario.json into --out.")
+                                   "trajectory.csv and scenario.json into --out. An "
+                                   "interrupted run (Ctrl-C, SIGTERM, a failed host) writes "
+                                   "the epochs done, status interrupted (--resume "
+                                   "continues it). Exit codes: 0 done, 2 bad input or a "
+                                   "failed run, 3 done but agents raised (their errors in "
+                                   "agent-errors.log), 130 SIGINT, 143 SIGTERM.")
     r.add_argument("scenario", nargs="?", default=None,
                    help=f"scenario file, generator (random_1..27) or builder (bicycle, taxi, ridehail, "
                         f"napa) name (default {DEFAULT_SCENARIO})")
@@ -96,6 +104,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "default: a fresh key kept in memory)")
     _link_security(r, listener=True)
     r.add_argument("--quiet", action="store_true", help="no per-epoch progress")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run in --out (its result.json, status "
+                        "interrupted) with the same options: the epochs done are replayed on "
+                        "the world, the rest negotiated; the digest is an uninterrupted run's")
     add_plugin_option(r)
     r.set_defaults(func=_cmd_run)
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
@@ -176,10 +188,46 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
                    auth_user=a.auth_user, auth_password_file=a.auth_password_file)
-    print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
-    res = run_once(spec, progress=None if a.quiet else _progress)
+    replay = None
+    if a.resume:
+        if (a.out / "result.json").is_file():
+            replay = load_interrupted(a.out / "result.json", spec)
+            if replay is None:
+                print(f"{a.out / 'result.json'}: the run there is complete; nothing to resume")
+                return 0
+        else:
+            print(f"note: no result.json in {a.out}: nothing to resume, running from the "
+                  f"start", file=sys.stderr)
+    key = setting_key(spec)
+    resumed = f" (resuming after epoch {len(replay.epochs)})" if replay is not None else ""
+    print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}{resumed}",
+          file=sys.stderr)
+    log_tmp = a.out.resolve() / ".agent-errors.log.tmp"  # made at the first error only
+    log_tmp.unlink(missing_ok=True)
+    os.environ[errorlog.ENV] = str(log_tmp)  # spawned hosts append there too
+    errorlog.install()
+
+    def on_interrupt(doc: dict[str, Any]) -> None:
+        doc["resume"] = record_to_json(doc["_record"], key)
+        with signals_deferred():
+            write_results(doc, a.out)
+            _keep_log(log_tmp, a.out)
+
+    try:
+        res = run_once(spec, progress=None if a.quiet else _progress, replay=replay,
+                       on_interrupt=on_interrupt)
+    except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
+        if (a.out / "result.json").is_file():
+            err.args = (f"kept the epochs done in {a.out / 'result.json'}; "
+                        f"`swarm run ... --out {a.out} --resume` continues",)
+        raise
+    finally:
+        errorlog.uninstall()
+        os.environ.pop(errorlog.ENV, None)
+        log_tmp.unlink(missing_ok=True)
     with signals_deferred():
         rpath, _ = write_results(res, a.out)
+        log = _keep_log(log_tmp, a.out)
     meta = getattr(res.get("_scenario"), "meta", {}) or {}
     for w in (meta.get("import") or {}).get("warnings", []):
         print(f"warning: scenario: {w}", file=sys.stderr)
@@ -199,11 +247,39 @@ def _cmd_run(a: argparse.Namespace) -> int:
               f"{d['epoch_wall_s_p99'] * 1e3:.1f} ms, floor {d['floor_one_way_s'] * 1e6:.0f} µs "
               f"one-way ({d['floor_path']}), floor ratio {d['floor_ratio']:.1f}, "
               f"phase timeouts {res['phase_timeouts']}, wall {res['wall_total_s']:.2f} s")
-    if res["agent_errors"] or res["phase_timeouts"]:
-        print(f"warning: {res['agent_errors']} agent errors (logged above) and "
-              f"{res['phase_timeouts']} phase timeouts", file=sys.stderr)
     print(f"wrote {rpath} and {rpath.parent / 'trajectory.csv'}")
-    return 0
+    return _health(res, log)
+
+
+#: the exit code of a run that finished but whose agents raised (docs/results.md)
+EXIT_AGENT_ERRORS = 3
+
+
+def _keep_log(tmp: Path, out: Path) -> Path | None:
+    """The run's agent error log, renamed into the run folder (an earlier run's removed)."""
+    final = out / "agent-errors.log"
+    if tmp.is_file() and tmp.stat().st_size:
+        os.replace(tmp, final)
+        return final
+    final.unlink(missing_ok=True)
+    return None
+
+
+def _health(res: dict[str, Any], log: Path | None) -> int:
+    """One line of what went wrong (agent errors, invalid commits, phase timeouts) and the
+    first agent error's traceback; exit :data:`EXIT_AGENT_ERRORS` when agents raised."""
+    errors, invalid, timeouts = (res["agent_errors"], res["invalid_commits"],
+                                 res["phase_timeouts"])
+    if not (errors or invalid or timeouts):
+        return 0
+    records = errorlog.records(log) if log is not None else []
+    if errors and records:
+        print(f"first agent error:\n{records[0].rstrip()}", file=sys.stderr)
+    where = (f"; every error in {log}" if log is not None and len(records) > 1 else "")
+    level = "error" if errors else "warning"
+    print(f"{level}: {errors} agent errors, {invalid} invalid commits, {timeouts} phase "
+          f"timeouts{where}", file=sys.stderr)
+    return EXIT_AGENT_ERRORS if errors else 0
 
 
 def _cmd_host(a: argparse.Namespace) -> int:

@@ -36,7 +36,7 @@ from scipy import stats
 from tqdm import tqdm
 
 from swarm.atomic import atomic_write_text
-from swarm.children import stop_resource_tracker
+from swarm.children import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.radio import RadioConfig
 from tools.runner import (
     RunSpec,
@@ -86,6 +86,12 @@ class Cell:
             f"seed{self.seed}")
 
 
+#: a grid has at most this many runs (and a seed list this many seeds): checked before
+#: anything is allocated, so a typo such as ``--seeds 0-1000000000`` is an error, not a
+#: machine out of memory
+MAX_GRID_RUNS = 100_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``0-4`` -> [0, 1, 2, 3, 4]; ``0,3,7`` -> [0, 3, 7]."""
     seeds: list[int] = []
@@ -98,11 +104,19 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = (int(x) for x in part.split("-", 1))
                 if hi < lo:
                     raise ValueError
+                if hi - lo + 1 + len(seeds) > MAX_GRID_RUNS:
+                    raise OverflowError(hi - lo + 1 + len(seeds))
                 seeds.extend(range(lo, hi + 1))
             else:
                 seeds.append(int(part))
+        except OverflowError as err:
+            raise ValueError(f"seeds {text!r}: {err.args[0]} seeds, more than the limit of "
+                             f"{MAX_GRID_RUNS} runs of a grid") from None
         except ValueError:
             raise ValueError(f"seeds {text!r}: expected e.g. '0-4' or '0,2,5'") from None
+        if len(seeds) > MAX_GRID_RUNS:
+            raise ValueError(f"seeds {text!r}: more than the limit of {MAX_GRID_RUNS} runs of "
+                             f"a grid")
     if not seeds or min(seeds) < 0:
         raise ValueError(f"seeds {text!r}: need at least one seed, all >= 0")
     return sorted(set(seeds))
@@ -158,6 +172,7 @@ def _cell_key(cell: Cell, transport: str) -> str | None:
         return None
 
 
+_PARENT_ENV = "SWARM_GRID_PARENT_PID"  # the grid's process, for its workers
 _in_run = False  # in a grid worker: whether a run is executing (see _worker_init)
 
 
@@ -171,7 +186,15 @@ def _execute(cell: Cell, root: str, transport: str, key: str | None = None) -> d
             write_results(result, cell.folder(Path(root)))
     finally:
         _in_run = False
+    if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead
+        raise AgentErrors(f"{result['agent_errors']} agent errors ({result['invalid_commits']} "
+                          f"invalid commits, {result['phase_timeouts']} phase timeouts); see "
+                          f"`swarm run` of this cell for the first traceback")
     return row_of(cell, result)
+
+
+class AgentErrors(RuntimeError):
+    """A run finished, but some of its agents raised: a failed row of a grid."""
 
 
 def _worker_init() -> None:
@@ -179,6 +202,7 @@ def _worker_init() -> None:
     run in progress unwinds (its runtime closes, no partial file); an idle worker ignores
     it and leaves when the pool shuts down."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
 
     def on_term(_signum: int, _frame: Any) -> None:
         if _in_run:
@@ -202,7 +226,10 @@ def _finished(folder: Path, key: str | None) -> dict[str, Any] | None:
         return None
     try:
         done = json.loads(f.read_text())
-        return done if isinstance(done, dict) and done.get("run_key") == key else None
+        if not isinstance(done, dict) or done.get("run_key") != key:
+            return None
+        # an interrupted run, or one whose agents raised, is run again
+        return done if done.get("status") == "complete" and not done.get("agent_errors") else None
     except (OSError, json.JSONDecodeError):
         return None  # a result from an older format or a damaged file: run it again
 
@@ -247,6 +274,15 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     ``reuse`` maps run keys to folders of runs finished elsewhere (:func:`result_index`):
     a cell whose key is there is copied, not run again (the same key is the same run:
     the same schedule digest; its timings are that run's)."""
+    if not cells:
+        raise ValueError("the grid is empty: no algorithm, scenario or seed to run (check "
+                         "--algos, --scenarios and --seeds)")
+    if len(cells) > MAX_GRID_RUNS:
+        raise ValueError(f"the grid has {len(cells)} runs, more than the limit of "
+                         f"{MAX_GRID_RUNS}")
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
+                         f"core)")
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
@@ -283,12 +319,14 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         futs: dict[Any, Cell] = {}
+        os.environ[_PARENT_ENV] = str(os.getpid())
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
                                  initializer=_worker_init) as pool:
             try:
                 try:
-                    futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c
-                            for c in todo}
+                    with main_hidden():  # workers never run a plain script's top level
+                        futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c
+                                for c in todo}
                 finally:
                     if main:
                         signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
@@ -391,3 +429,30 @@ def write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict[str, Any]]
 def read_csv(path: Path) -> list[dict[str, str]]:
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def read_table(path: Path, need: Sequence[str] = ()) -> list[dict[str, str]]:
+    """A CSV file this tool wrote (``runs.csv``, ``summary.csv``), read strictly: every
+    row has every column, and the file ends with a whole line; ValueError naming the file
+    and the line otherwise (a file cut short, or not one of ours)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    text = data.decode("utf-8", "replace")
+    if text and not text.endswith("\n"):
+        raise ValueError(f"{path}: cut short (line {text.count(chr(10)) + 1} does not end)")
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        raise ValueError(f"{path}: empty (no header)")
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise ValueError(f"{path}: line 1: no column {', '.join(missing)}")
+    rows = []
+    for n, row in enumerate(reader, start=2):
+        if len(row) != len(header):
+            raise ValueError(f"{path}: line {n}: {len(row)} fields, expected {len(header)} "
+                             f"(a damaged file)")
+        rows.append(dict(zip(header, row, strict=True)))
+    return rows

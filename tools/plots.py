@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from scenarios.model import ScenarioError
 from swarm.atomic import atomic_write_bytes
 from tools.compare import ci95
+from tools.runfolder import check_run_folder
 
 MARKERS = "osD^vP*Xh"
 
@@ -195,6 +196,7 @@ def plot_trajectory(run_dir: Path, out: Path) -> Path:
     for name in ("scenario.json", "trajectory.csv"):
         if not (run_dir / name).is_file():
             raise ScenarioError(f"{run_dir}: no {name} (written by `swarm run`)")
+    check_run_folder(run_dir)  # one run, whole: not a mix of two, nor a file cut short
     scen = json.loads((run_dir / "scenario.json").read_text())
     result = json.loads((run_dir / "result.json").read_text())
     done = set(result.get("tasks_done_ids", []))

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tools.compare import ci95, read_csv
+from tools.compare import ci95, read_table
 
 COLUMNS = (
     ("completion_rate", "completion", 100.0, "{:.1f} ± {:.1f} %"),
@@ -40,7 +40,15 @@ def _bound(r: dict[str, str]) -> float | None:
 
 
 def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
-    rows = read_csv(run_dir / "runs.csv")
+    rows = read_table(run_dir / "runs.csv", ("algorithm", "scenario", "setting", "seed",
+                                             "completion_rate"))
+    for n, r in enumerate(rows, start=2):
+        for key, *_ in COLUMNS:
+            try:
+                float(r.get(key) or 0.0)
+            except ValueError:
+                raise ValueError(f"{run_dir / 'runs.csv'}: line {n}: {key} {r[key]!r} is not "
+                                 f"a number") from None
     if not rows:
         raise ValueError(f"{run_dir / 'runs.csv'} has no runs")
     by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)

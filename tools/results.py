@@ -7,14 +7,14 @@ field keeps the version (readers must ignore fields they do not know).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from swarm.world.engine import Status
 
 #: The version of the result document this code writes.
-RESULT_SCHEMA_VERSION = 1
+RESULT_SCHEMA_VERSION = 2  # 2: status / epochs_done / epochs_total; a result may be partial
 
 #: ``trajectory.csv``'s columns, in order.
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
@@ -80,12 +80,25 @@ class Frames(_Open):
     bytes: int
     invalid: int
     stale: int
+    rejected: int = Field(0, description="frames that failed authentication or validation "
+                                         "(forged, unsigned, no such sender, phase beyond "
+                                         "the cap): 0 in a run nobody attacks")
+    unheard: int = Field(0, description="frames from a sender in a heard cell but out of "
+                                        "every local agent's range (benign)")
+    ahead: int = Field(0, description="frames of a later epoch than the receiving host's "
+                                      "(benign)")
 
 
 class RunResult(_Open):
     """The ``result.json`` document of one run."""
 
     schema_version: int = Field(RESULT_SCHEMA_VERSION, description="version of this document")
+    status: Literal["complete", "interrupted"] = Field(
+        "complete", description="complete: every epoch of the mission ran; interrupted: the "
+                                "run stopped early (a signal, a failed host) and every figure "
+                                "is over the epochs done (`swarm run --resume` continues it)")
+    epochs_done: int = Field(0, description="epochs decided (all of them when complete)")
+    epochs_total: int = Field(0, description="epochs of the whole mission")
     scenario: str = Field(description="scenario name")
     algorithm: str
     seed: int
@@ -116,6 +129,11 @@ class RunResult(_Open):
     schedule_digest: str = Field(description="sha256 of every committed action, in order")
     wall_total_s: float
     finished_utc: str
+    files: dict[str, str] = Field(default_factory=dict,
+                                  description="SHA-256 of the run folder's other files "
+                                              "(trajectory.csv, scenario.json) as written "
+                                              "with this document: a folder whose files "
+                                              "differ is not one run")
 
 
 def result_schema() -> dict[str, Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -11,7 +12,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -24,17 +25,18 @@ from pydantic import ValidationError
 from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
 from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
+from scenarios.model import Scenario, ScenarioError, load_scenario
 from swarm import limits
 from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
-from swarm.atomic import atomic_write_text
+from swarm.atomic import atomic_write_set, atomic_write_text
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
-from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
+from swarm.simulation import ProgressFn, RunConfig, RunRecord, RunState, build_result, simulate
+from swarm.world import World
 from tools.results import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJECTORY_COLUMNS
 from transport.auth import new_key
 
@@ -188,8 +190,15 @@ def run_security(spec: RunSpec) -> Security | None:
                     authenticate=spec.authenticate)
 
 
-def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, Any]:
-    """Execute one run; return the result document (with the trajectory under '_trajectory')."""
+def run_once(spec: RunSpec, *, progress: ProgressFn | None = None,
+             replay: RunRecord | None = None,
+             on_interrupt: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Execute one run; return the result document (with the trajectory under '_trajectory').
+
+    ``replay``: the record of an interrupted run of the same setting, continued from its
+    last epoch (:func:`swarm.simulation.simulate`). ``on_interrupt`` is called with the
+    document of the epochs done (``status`` "interrupted") when the run stops early: a
+    signal, a failed host, any error once the world has started."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
     config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
@@ -216,29 +225,49 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     if spec.processes > cores:
         print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
               f"machine; the hosts will share them", file=sys.stderr)
+    state = RunState()
     runtime = make_runtime(spec, scenario, radio, params)
     t0 = time.perf_counter()
+
+    def document(world: World, rec: RunRecord, status: str) -> dict[str, Any]:
+        head: dict[str, Any] = {"schema_version": RESULT_SCHEMA_VERSION, "status": status,
+                                "epochs_done": len(rec.epochs), "epochs_total": config.epochs}
+        result = head | build_result(
+            world, rec, scenario=scenario.name, algorithm=spec.algorithm, seed=spec.seed,
+            params={"interval": spec.interval, "limit_time": spec.limit_time,
+                    "radius": spec.radius, "scenario_seed": sseed, "transport": spec.transport,
+                    "algorithm": params.model_dump(), "radio": radio.model_dump()},
+            wall_total_s=time.perf_counter() - t0)
+        result["params"].update(processes=spec.processes,
+                                phase_timeout_ms=spec.phase_timeout_ms,
+                                hop_s=float(getattr(runtime, "hop_s",
+                                                    (spec.hop_us or 0.0) * 1e-6)),
+                                agent_cpu_scale=spec.agent_cpu_scale)
+        floor = getattr(runtime, "floor_one_way_s", None)
+        if floor:
+            result["decision"].update(floor_stats(result["epochs"], floor,
+                                                  "two processes" if spec.processes or
+                                                  spec.remote_hosts else "one process"))
+        result["_trajectory"] = rec.trajectory
+        result["_scenario"] = scenario
+        result["_record"] = rec
+        return result
+
     try:
-        world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)
-    finally:
-        runtime.close()
-    result = {"schema_version": RESULT_SCHEMA_VERSION} | build_result(
-        world, rec, scenario=scenario.name, algorithm=spec.algorithm, seed=spec.seed,
-        params={"interval": spec.interval, "limit_time": spec.limit_time,
-                "radius": spec.radius, "scenario_seed": sseed, "transport": spec.transport,
-                "algorithm": params.model_dump(), "radio": radio.model_dump()},
-        wall_total_s=time.perf_counter() - t0)
-    result["params"].update(processes=spec.processes, phase_timeout_ms=spec.phase_timeout_ms,
-                            hop_s=float(getattr(runtime, "hop_s", (spec.hop_us or 0.0) * 1e-6)),
-                            agent_cpu_scale=spec.agent_cpu_scale)
-    floor = getattr(runtime, "floor_one_way_s", None)
-    if floor:
-        result["decision"].update(floor_stats(result["epochs"], floor,
-                                              "two processes" if spec.processes or
-                                              spec.remote_hosts else "one process"))
-    result["_trajectory"] = rec.trajectory
-    result["_scenario"] = scenario
-    return result
+        try:
+            world, rec = simulate(world_setup(scenario), config, runtime, progress=progress,
+                                  state=state, replay=replay)
+        finally:
+            # a signal during the close is held to its end: an interrupted close would
+            # leave Zenoh's callback threads running, and the exit would wait on them
+            with signals_deferred():
+                runtime.close()
+    except BaseException:
+        # the epochs done are not lost: the caller writes them, marked interrupted
+        if on_interrupt is not None and state.world is not None and state.rec is not None:
+            on_interrupt(document(state.world, state.rec, "interrupted"))
+        raise
+    return document(world, rec, "complete")
 
 
 def check_spec(spec: RunSpec) -> None:
@@ -295,7 +324,10 @@ def finite_json(doc: Any, path: str = "") -> tuple[Any, list[str]]:
 
 
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    """Write ``result.json`` and ``trajectory.csv`` into ``out``, each atomically.
+    """Write ``result.json``, ``trajectory.csv`` and ``scenario.json`` into ``out`` as one
+    set (:func:`swarm.atomic.atomic_write_set`): ``result.json``, written last, holds the
+    SHA-256 of the other two (``files``), so a reader can tell a folder of one run from
+    a mix of two (``tools.runfolder``). A failed write leaves the earlier run whole.
 
     ``result.json`` is strict JSON: a non-finite number (which the input limits should
     never let through) is written as null, with a warning naming where it was.
@@ -314,12 +346,13 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     for t, aid, kind, x, y, e, online, status in traj:
         w.writerow((f"{t:g}", aid, KIND_NAMES[kind], f"{x:.4f}", f"{y:.4f}", f"{e:.4f}",
                     "true" if online else "false", STATUS_NAMES[int(status)]))
-    tpath = atomic_write_text(out / "trajectory.csv", buf.getvalue())
+    files = [("trajectory.csv", buf.getvalue().encode("utf-8"))]
     if scenario is not None:
-        save_scenario(scenario, out / "scenario.json")
-    rpath = atomic_write_text(out / "result.json", json.dumps(doc, indent=1, allow_nan=False)
-                               + "\n")
-    return rpath, tpath
+        files.append(("scenario.json", (scenario.model_dump_json(indent=1) + "\n").encode()))
+    doc["files"] = {name: hashlib.sha256(data).hexdigest() for name, data in files}
+    files.append(("result.json", (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode()))
+    written = atomic_write_set(out, files)
+    return written[-1], written[0]
 
 
 def emit_text(text: str, out: Path | None) -> None:

@@ -20,6 +20,7 @@ from typing import Any
 from scenarios.model import ScenarioError
 from swarm.atomic import atomic_write_text
 from tools.results import STATUS_NAMES
+from tools.runfolder import check_run_folder
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
 STATUSES = list(STATUS_NAMES.values())
@@ -52,6 +53,7 @@ def replay_data(folder: Path) -> dict[str, Any]:
         raise ScenarioError(f"{folder}: no such folder")
     result = _json(_need(folder, "result.json"))
     scen = _json(_need(folder, "scenario.json"))
+    check_run_folder(folder)  # one run, whole: not a mix of two, nor a file cut short
     agents: list[dict[str, Any]] = []
     for kind, key in (("uav", "uavs"), ("worker", "workers"), ("vehicle", "vehicles")):
         agents += [{"id": a["id"], "kind": kind, "radius": a["radius"]} for a in scen.get(key, [])]

@@ -27,10 +27,12 @@ class HostCounters:
     frames_invalid: int = 0  # undecodable frames or bodies
     frames_stale: int = 0  # frames of an earlier phase or epoch
     frames_early: int = 0  # frames of a later phase, buffered until their phase
-    frames_rejected: int = 0  # outside the window a host buffers (other epoch, unknown sender)
+    frames_rejected: int = 0  # failed authentication or validation (forged, phase beyond the cap)
     frames_late: int = 0  # arrived, but their emulated delay was not over at the phase timeout
     phase_timeouts: int = 0  # phases ended by the timeout, and agents forced at the phase cap
     agent_errors: int = 0
+    frames_unheard: int = 0  # from a sender in a heard cell but out of every local agent's range
+    frames_ahead: int = 0  # of a later epoch than the host's own (benign: it had not begun it)
 
     def as_list(self) -> list[int]:
         return [getattr(self, f.name) for f in fields(self)]

@@ -103,6 +103,7 @@ class AgentHost:
             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
+        self._on_air: set[int] = set()  # every agent on the air this epoch
         # phase -> sender -> (body, arrival time, sender's causal clock at the send)
         self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
@@ -188,6 +189,7 @@ class AgentHost:
         self._active_rows = self.radio.rows(act)
         self._pairs = self.radio.in_range_rows(act)
         self._audible = set(self.radio.ids[self._pairs[0]].tolist())
+        self._on_air = set(on_air.ids.tolist())
         self._expect = {}
         self._commits = {}
         self._reported = set()
@@ -241,13 +243,19 @@ class AgentHost:
                 if f.epoch < self._epoch:
                     c.frames_stale += 1
                 else:
-                    c.frames_rejected += 1
+                    c.frames_ahead += 1
                 continue
             if f.phase < self._phase:
                 c.frames_stale += 1
                 continue
-            if f.phase >= self.max_phases or f.sender not in self._audible:
-                c.frames_rejected += 1
+            if f.phase >= self.max_phases:
+                c.frames_rejected += 1  # no valid frame has a phase beyond the cap
+                continue
+            if f.sender not in self._audible:
+                if f.sender in self._on_air:
+                    c.frames_unheard += 1  # in a heard cell, out of every local agent's range
+                else:
+                    c.frames_rejected += 1  # no such agent on the air this epoch
                 continue
             if f.phase > self._phase:
                 c.frames_early += 1

@@ -17,13 +17,16 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
-from swarm.children import stop_resource_tracker
+from swarm import errorlog
+from swarm.children import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
+#: the pid of the world that spawned a host (a host whose world is gone exits at once)
+_PARENT_ENV = "SWARM_PARENT_PID"
 
 
 async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) -> None:
@@ -41,6 +44,7 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
                       sec: Security, log_level: int = logging.WARNING) -> None:
     """Entry point of a spawned (or standalone) agent-host process."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
+    errorlog.install()  # agents' errors into the run's log file, when it names one
     conf = ZenohConfig(mode=mode, connect=tuple(connect),
                        extra=sec.zenoh_extra(listening=False))
     main = _host_main(conf, run, name, sec)
@@ -60,6 +64,7 @@ def _spawned_host_main(*args: Any) -> None:
     world's to handle: it stops its hosts over the backplane and joins them, so the host
     prints nothing and leaves when told (or when the world's token goes away)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (and since birth: see spawn_hosts)
+    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
     host_process_main(*args)
 
 
@@ -74,13 +79,15 @@ def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
     # process ignores it only while they are being started (the main thread only)
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    os.environ[_PARENT_ENV] = str(os.getpid())
     try:
         for name in names:
             p = ctx.Process(target=_spawned_host_main,
                             args=(config.mode, tuple(config.connect), run, name, sec,
                                   logging.getLogger().level),
                             name=f"swarm-host-{name}", daemon=True)
-            p.start()
+            with main_hidden():  # a plain script calling swarm.run is not run again
+                p.start()
             procs.append(p)
     finally:
         if main:

@@ -465,6 +465,8 @@ class NetRuntime(Runtime):
             extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
                    "early_frames": counters.frames_early,
                    "rejected_frames": counters.frames_rejected,
+                   "unheard_frames": counters.frames_unheard,
+                   "ahead_frames": counters.frames_ahead,
                    "transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
                    "control_forged": self.forged,

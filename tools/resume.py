@@ -1,0 +1,93 @@
+"""Resuming an interrupted run: what ``result.json`` keeps of the epochs done, and the
+check that a resumed run is the same setting.
+
+An interrupted ``swarm run`` writes ``result.json`` with ``status: "interrupted"`` and a
+``resume`` object: the commits of every epoch done and the counters the epochs' rows do
+not carry. ``swarm run --resume`` replays those commits on a fresh world (the world is
+deterministic: it ends where the interrupted one stood, in milliseconds) and negotiates
+only the epochs that are missing, so the finished run has the digest of an uninterrupted
+one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from swarm.agent.actions import Action, ActionKind
+from swarm.simulation import RunRecord
+from tools.runner import RunSpec, resolve_params, resolve_scenario
+
+#: RunRecord counters kept in the ``resume`` object (the rest is in the epochs' rows)
+_COUNTERS = ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
+             "frames_unheard", "frames_ahead", "agent_errors")
+
+#: RunSpec fields that do not change the schedule (how the run is carried, not what it is)
+_CARRIAGE = ("transport", "processes", "local_hosts", "remote_hosts", "listen", "connect",
+             "run_id", "phase_timeout_ms", "hop_us", "agent_cpu_scale", "key_file", "tls_cert",
+             "tls_key", "tls_ca", "auth_user", "auth_password_file", "authenticate")
+
+
+def setting_key(spec: RunSpec) -> str:
+    """A hash of what decides a run's schedule: the scenario it resolves to, the
+    algorithm and its resolved parameters, the seed, the radio and the mission; not how
+    the run is carried (transport, processes, timeouts, security)."""
+    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
+    scenario = resolve_scenario(spec.scenario, sseed)
+    if spec.radius is not None:
+        scenario = scenario.with_radius(spec.radius)
+    rest = {k: v for k, v in dataclasses.asdict(spec).items()
+            if k not in _CARRIAGE and k not in ("scenario", "scenario_seed", "algo_params")}
+    doc = {"scenario": scenario.model_dump(mode="json"), "spec": rest,
+           "params": resolve_params(spec).model_dump(mode="json")}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
+    """The ``resume`` object of an interrupted run's ``result.json``."""
+    return {"setting_key": key,
+            "commits": [[e, a, int(act.kind), act.point] for e, a, act in rec.commits],
+            "agent_wall_s": list(rec.agent_wall_s),
+            "agent_critical_s": list(rec.agent_critical_s),
+            "counters": {k: getattr(rec, k) for k in _COUNTERS}}
+
+
+def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
+    """The record to continue from ``path`` (a ``result.json``), or None when the run
+    there is complete. Refuses (ValueError naming the file) a document that is not an
+    interrupted run of this setting."""
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not JSON ({err.msg}, line {err.lineno}): cannot "
+                         f"resume from it") from None
+    if not isinstance(doc, dict) or "status" not in doc:
+        raise ValueError(f"{path}: not a result document with a status (written by an "
+                         f"older version?): cannot resume from it")
+    if doc["status"] == "complete":
+        return None
+    res = doc.get("resume")
+    epochs = doc.get("epochs")
+    if doc["status"] != "interrupted" or not isinstance(res, dict) or not isinstance(epochs,
+                                                                                      list):
+        raise ValueError(f"{path}: status {doc['status']!r} without a resume record: "
+                         f"cannot resume from it")
+    if res.get("setting_key") != setting_key(spec):
+        raise ValueError(f"{path}: the interrupted run there is another setting (scenario, "
+                         f"algorithm, seed, parameters, radio or mission differ): run with "
+                         f"the same options, or another --out")
+    try:
+        rec = RunRecord(epochs=list(epochs),
+                        commits=[(int(e), int(a), Action(ActionKind(int(k)), int(p)))
+                                 for e, a, k, p in res["commits"]],
+                        agent_wall_s=[float(x) for x in res["agent_wall_s"]],
+                        agent_critical_s=[float(x) for x in res["agent_critical_s"]])
+        for k in _COUNTERS:
+            setattr(rec, k, int(res["counters"][k]))
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path}: damaged resume record ({type(err).__name__}: {err})") from None
+    return rec
