@@ -15,7 +15,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from swarm import limits as L
 from swarm.atomic import atomic_write_text
@@ -23,8 +30,18 @@ from swarm.radio import RadioConfig
 
 SCHEMA_VERSION = 1
 
+
+
+def _integer(v: Any) -> Any:
+    """An id is an integer as the schema says: not a string ("1000"), a float (1000.0)
+    or a boolean (true), which a lax reading would turn into one."""
+    if isinstance(v, bool | str | bytes | float):
+        raise ValueError(f"must be an integer, not a {type(v).__name__}")
+    return v
+
+
 # every number of the document is finite and bounded (swarm/limits.py, docs/model.md "Limits")
-Id = Annotated[int, Field(ge=0, le=L.MAX_ID)]
+Id = Annotated[int, BeforeValidator(_integer), Field(ge=0, le=L.MAX_ID)]
 Km = Annotated[float, Field(gt=0, le=L.MAX_KM, allow_inf_nan=False)]
 Coord = Annotated[float, Field(ge=-L.MAX_KM, le=L.MAX_KM, allow_inf_nan=False)]
 Minutes = Annotated[float, Field(ge=0, le=L.MAX_MINUTES, allow_inf_nan=False)]

@@ -117,6 +117,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
     h.add_argument("--key-file", type=Path, required=True, metavar="FILE",
                    help="the run key (the file `swarm run --key-file` wrote)")
+    h.add_argument("--join-timeout", dest="join_timeout_s", type=float, default=60.0,
+                   metavar="S", help="give up, naming the likely cause (a wrong --run-id or "
+                                     "--key-file), when no world admits this host within S "
+                                     "seconds")
     _link_security(h, listener=False)
     add_plugin_option(h)
     h.set_defaults(func=_cmd_host)
@@ -221,10 +225,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
             err.args = (f"kept the epochs done in {a.out / 'result.json'}; "
                         f"`swarm run ... --out {a.out} --resume` continues",)
         raise
+    except BaseException:
+        log_tmp.unlink(missing_ok=True)
+        raise
     finally:
         errorlog.uninstall()
         os.environ.pop(errorlog.ENV, None)
-        log_tmp.unlink(missing_ok=True)
     with signals_deferred():
         rpath, _ = write_results(res, a.out)
         log = _keep_log(log_tmp, a.out)
@@ -294,7 +300,10 @@ def _cmd_host(a: argparse.Namespace) -> int:
     sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,
                    auth_password=password)
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)
-    host_process_main("client", (a.connect,), a.run_id, name, sec)
+    if not a.join_timeout_s > 0:
+        raise ValueError(f"--join-timeout must be > 0 seconds, got {a.join_timeout_s}")
+    host_process_main("client", (a.connect,), a.run_id, name, sec,
+                      join_timeout_s=a.join_timeout_s)
     return 0
 
 

@@ -94,11 +94,42 @@ def _open_error(config: ZenohConfig, err: Exception) -> TransportError:
         return TransportError(f"cannot listen on {', '.join(config.listen)}: the address is "
                               f"already in use")
     if "Unable to connect" in text:
+        ca = config.extra.get("transport/link/tls/root_ca_certificate")
+        for ep in config.connect:
+            problem = tls_problem(ep, ca) if ep.startswith("tls/") else None
+            if problem:  # zenoh says only "timeout" for a certificate it refused
+                return TransportError(f"cannot connect to {ep}: {problem}")
         return TransportError(f"cannot connect to {', '.join(config.connect)}: no Zenoh "
                               f"router answered ({text.rsplit('.', 1)[-1].strip() or 'timeout'})")
     where = ", ".join([*(f"listen {e}" for e in config.listen),
                        *(f"connect {e}" for e in config.connect)]) or "no endpoint"
     return TransportError(f"zenoh {config.mode} session ({where}) failed to open: {text}")
+
+
+def tls_problem(endpoint: str, ca: str | None, timeout_s: float = 3.0) -> str | None:
+    """Why a TLS handshake with ``endpoint`` fails certificate checks against ``ca`` (the
+    certificate expired, names another host, or is not signed by that CA), or None if
+    the certificate is fine or the endpoint cannot be reached at all. Zenoh reports such
+    a failure as a connect timeout; this names it."""
+    import socket
+    import ssl
+
+    rest = endpoint.split("/", 1)[1]
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    try:
+        ctx = ssl.create_default_context(cafile=ca) if ca else ssl.create_default_context()
+    except (OSError, ssl.SSLError) as err:
+        return f"TLS CA certificate {ca}: unreadable ({err})"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s) as sock, \
+                ctx.wrap_socket(sock, server_hostname=host):
+            return None
+    except ssl.SSLCertVerificationError as err:
+        return (f"TLS certificate error: {err.verify_message} (the server's certificate, "
+                f"checked against --tls-ca {ca})")
+    except (OSError, ValueError, ssl.SSLError):
+        return None
 
 
 class _ZSub(Subscription):

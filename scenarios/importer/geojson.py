@@ -63,7 +63,11 @@ def polygon_centroid(polygons: list[list[list[Any]]]) -> tuple[float, float]:
     return sy / tot, sx / tot
 
 
-def _positions(geom: dict[str, Any]) -> list[tuple[float, float]]:
+#: GeometryCollections within GeometryCollections: GeoJSON discourages any nesting
+MAX_NESTING = 16
+
+
+def _positions(geom: dict[str, Any], depth: int = 0) -> list[tuple[float, float]]:
     """The ``(lat, lon)`` events of one geometry."""
     kind = geom.get("type")
     coords = geom.get("coordinates")
@@ -76,7 +80,10 @@ def _positions(geom: dict[str, Any]) -> list[tuple[float, float]]:
     if kind == "MultiPolygon":
         return [polygon_centroid(coords)]  # type: ignore[arg-type]
     if kind == "GeometryCollection":
-        return [p for g in geom.get("geometries", []) for p in _positions(g)]
+        if depth >= MAX_NESTING:
+            raise ValueError(f"GeometryCollections nested more than {MAX_NESTING} deep")
+        return [p for g in geom.get("geometries", []) if isinstance(g, dict)
+                for p in _positions(g, depth + 1)]
     raise ValueError(f"geometry {kind!r} is not a point or a polygon")
 
 
@@ -102,6 +109,11 @@ def read_geojson(path: str | Path, *, weight: str | None = None, time: str | Non
     except json.JSONDecodeError as err:
         raise ScenarioError(f"{source}: not valid JSON at line {err.lineno} column {err.colno}: "
                             f"{err.msg} (starts {short(text.lstrip()[:30])})") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: JSON nested too deeply to read (GeoJSON needs a few "
+                            f"levels only)") from None
+    except ValueError as err:  # e.g. an integer literal of more than 4300 digits
+        raise ScenarioError(f"{source}: unreadable JSON value: {err}") from None
     if not isinstance(doc, dict) or "type" not in doc:
         raise ScenarioError(f"{source}: not GeoJSON (no top-level object with a \"type\")")
     if doc["type"] == "FeatureCollection":

@@ -56,8 +56,9 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
         try:
             try:
                 pts = json.loads(row[icol])
-            except json.JSONDecodeError:
-                raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list") from None
+            except (json.JSONDecodeError, RecursionError):
+                raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list of "
+                                 f"points") from None
             if not isinstance(pts, list) or not pts:
                 raise ValueError(f"{header[icol]} has no points")
             idx = {"pickup": [0], "dropoff": [len(pts) - 1],

@@ -68,6 +68,7 @@ class HostNode:
         self._keys_used: set[str] = set()
         self.control_invalid = 0
         self._rejected_reported = 0  # of self.t.rejected, already in an earlier report
+        self.world_seen = False  # a world's token for this run id came up
 
         def sub(key: str, handler: FrameHandler) -> Subscription:  # the world's word only
             return self.t.subscribe_from(key, WORLD_SIGNER, handler)
@@ -91,6 +92,7 @@ class HostNode:
 
     def _on_world(self, _key: str, alive: bool) -> None:
         if alive:  # the world subscribes before it declares its token: it hears this
+            self.world_seen = True
             self._send("hello", small_to_wire(self.name))
             return
         log.warning("host %s: the world went away; stopping", self.name)

@@ -29,11 +29,35 @@ PROFILE_ENV = "SWARM_PROFILE_DIR"
 _PARENT_ENV = "SWARM_PARENT_PID"
 
 
-async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) -> None:
+class NotAdmitted(RuntimeError):
+    """A standalone host that no world admitted within its join timeout."""
+
+
+async def _admitted(node: HostNode, timeout_s: float, where: str) -> None:
+    """Wait until the world configured ``node`` (it admitted it), at most ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while node.cfg is None and not node.stopped.is_set():
+        if loop.time() >= end:
+            if node.world_seen:
+                raise NotAdmitted(
+                    f"host {node.name}: the world of run {node.run} at {where} did not admit "
+                    f"it within {timeout_s:g} s: its hello was refused, most likely a wrong "
+                    f"--key-file (not the key of that run)")
+            raise NotAdmitted(
+                f"host {node.name}: no world runs run id {node.run!r} at {where} (none seen "
+                f"within {timeout_s:g} s): check --run-id, and that the world was started")
+        await asyncio.sleep(0.05)
+
+
+async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security,
+                     join_timeout_s: float | None = None) -> None:
     loop = asyncio.get_running_loop()
     t = ZenohTransport(config, loop)
     node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate)
     try:
+        if join_timeout_s is not None:
+            await _admitted(node, join_timeout_s, ", ".join(config.connect))
         await node.stopped.wait()
     finally:
         node.close()
@@ -41,13 +65,15 @@ async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) ->
 
 
 def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
-                      sec: Security, log_level: int = logging.WARNING) -> None:
-    """Entry point of a spawned (or standalone) agent-host process."""
+                      sec: Security, log_level: int = logging.WARNING,
+                      join_timeout_s: float | None = None) -> None:
+    """Entry point of a spawned (or standalone) agent-host process. ``join_timeout_s``
+    (standalone hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
     errorlog.install()  # agents' errors into the run's log file, when it names one
     conf = ZenohConfig(mode=mode, connect=tuple(connect),
                        extra=sec.zenoh_extra(listening=False))
-    main = _host_main(conf, run, name, sec)
+    main = _host_main(conf, run, name, sec, join_timeout_s)
     prof_dir = os.environ.get(PROFILE_ENV)
     if not prof_dir:
         asyncio.run(main)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,7 +125,22 @@ def read_key_file(path: Path) -> bytes:
     if len(key) != KEY_BYTES:
         raise AuthError(f"--key-file {path}: a key is {2 * KEY_BYTES} hex digits, "
                         f"got {len(text)}")
+    warn_if_readable(path, "--key-file")
     return key
+
+
+def warn_if_readable(path: Path, flag: str) -> bool:
+    """Warn (one line on standard error) when a secret's file is readable or writable by
+    others than its owner: whoever can read the run key can join and speak in the run."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    if mode & 0o077:
+        print(f"warning: {flag} {path} is readable by others (mode {mode & 0o777:04o}); "
+              f"anyone who reads it can join the run: chmod 600 {path}", file=sys.stderr)
+        return True
+    return False
 
 
 def key_from_file(path: Path) -> bytes:
@@ -145,6 +161,7 @@ def read_secret_file(path: Path, flag: str) -> str:
         raise ValueError(f"{flag} {path}: {getattr(err, 'strerror', None) or err}") from None
     if not text:
         raise ValueError(f"{flag} {path}: the file is empty")
+    warn_if_readable(path, flag)
     return text
 
 
