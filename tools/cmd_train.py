@@ -2,6 +2,10 @@
 
 Writes the checkpoint (``--out FILE.pt``), its metadata with the exact command and the
 training curve (``FILE.json``) and the curve as a picture (``FILE.png``) beside it.
+While it trains, the whole training state (weights, optimizer, replay, curve) is kept in
+``FILE.pt.resume`` every ``--checkpoint-every`` episodes (default 10): an interrupted
+training loses at most that many, and ``--resume`` continues it to the weights of an
+uninterrupted one.
 ``--episodes 0`` writes the untrained network of the same shape (the comparison's
 floor). Needs the ``[learn]`` extra.
 """
@@ -34,8 +38,56 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="checkpoint to write; FILE.json and FILE.png go beside it")
     t.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
     t.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
+    t.add_argument("--checkpoint-every", type=int, default=CHECKPOINT_EVERY, metavar="N",
+                   help=f"write the whole training state to FILE.pt.resume every N episodes "
+                        f"(an interrupted training loses at most N; 0: never; default "
+                        f"{CHECKPOINT_EVERY})")
+    t.add_argument("--resume", action="store_true",
+                   help="continue from FILE.pt.resume (same method, scenario, seed, episodes "
+                        "and mission), to the weights an uninterrupted training ends with")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
+
+
+#: the default of --checkpoint-every, episodes
+CHECKPOINT_EVERY = 10
+
+
+def resume_path(out: Path) -> Path:
+    """Where the training state of ``--out FILE.pt`` is kept while it trains."""
+    return out.with_name(out.name + ".resume")
+
+
+def _identity(a: argparse.Namespace) -> dict[str, Any]:
+    return {"method": a.method, "scenario": a.scenario, "seed": a.seed,
+            "episodes": a.episodes, "limit_time": a.limit_time, "interval": a.interval}
+
+
+def _save_state(path: Path, identity: dict[str, Any], state: dict[str, Any]) -> None:
+    import torch
+
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"identity": identity, "state": state}, tmp)
+    tmp.replace(path)  # whole or not at all
+
+
+def _load_state(path: Path, identity: dict[str, Any]) -> dict[str, Any]:
+    import torch
+
+    try:
+        # our own file, written by _save_state: the replay holds numpy arrays (pickled)
+        doc = torch.load(path, map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable training state ({err})") from None
+    if not isinstance(doc, dict) or "identity" not in doc:
+        raise ValueError(f"{path}: not a training state of `swarm train`")
+    if doc["identity"] != identity:
+        diff = ", ".join(f"{k} {doc['identity'].get(k)!r} (now {v!r})"
+                         for k, v in identity.items() if doc["identity"].get(k) != v)
+        raise ValueError(f"{path}: a training of another setting ({diff}): train with the "
+                         f"same options to resume it")
+    state: dict[str, Any] = doc["state"]
+    return state
 
 
 def _cmd_train(a: argparse.Namespace) -> int:
@@ -63,13 +115,40 @@ def _cmd_train(a: argparse.Namespace) -> int:
         bar.set_postfix(loss=f"{row['loss']:.4f}", completion=f"{row['completion']:.1%}",
                         eps=f"{row['epsilon']:.2f}")
 
+    if a.checkpoint_every < 0:
+        raise ValueError(f"--checkpoint-every must be >= 0, got {a.checkpoint_every}")
+    identity = _identity(a)
+    state_file = resume_path(a.out)
+    resume = None
+    if a.resume:
+        if state_file.is_file():
+            resume = _load_state(state_file, identity)
+            bar.update(int(resume["episode"]))
+            print(f"resuming {a.method} after episode {resume['episode']} from {state_file}",
+                  file=sys.stderr)
+        else:
+            print(f"note: no {state_file}: nothing to resume, training from the start",
+                  file=sys.stderr)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+
+    def checkpoint(state: dict[str, Any]) -> None:
+        _save_state(state_file, identity, state)
+
+    keep = {"checkpoint": checkpoint, "checkpoint_every": a.checkpoint_every, "resume": resume}
     t0 = time.perf_counter()
-    if a.method == "madl":
-        net, curve = madl.train_madl(env, a.episodes, a.seed, progress=progress)
-        hyper = madl.describe()
-    else:
-        net, curve = qmix.train_qmix(env, a.episodes, a.seed, progress=progress)
-        hyper = qmix.describe()
+    try:
+        if a.method == "madl":
+            net, curve = madl.train_madl(env, a.episodes, a.seed, progress=progress, **keep)
+            hyper = madl.describe()
+        else:
+            net, curve = qmix.train_qmix(env, a.episodes, a.seed, progress=progress, **keep)
+            hyper = qmix.describe()
+    except KeyboardInterrupt as err:  # (and SIGTERM): say what is kept
+        bar.close()
+        if state_file.is_file():
+            err.args = (f"the training state of the last checkpoint is in {state_file}; "
+                        f"the same command with --resume continues it",)
+        raise
     bar.close()
     wall = time.perf_counter() - t0
     command = "swarm train " + shlex.join([a.method, a.scenario, "--episodes", str(a.episodes),
@@ -88,6 +167,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
     png = a.out.with_suffix(".png")
     if a.episodes:
         _plot(curve.as_dict(), png, f"{a.method} on {a.scenario}, seed {a.seed}")
+    state_file.unlink(missing_ok=True)  # the finished checkpoint replaces it
     print(f"trained {a.method} for {a.episodes} episodes in {wall:.0f} s -> {a.out}, {side}"
           + (f", {png}" if a.episodes else ""))
     return 0

@@ -119,3 +119,8 @@ def epsilon_at(episode: int, episodes: int, start: float = 1.0, end: float = 0.0
     """Linear exploration decay over the first ``share`` of the episodes."""
     span = max(1.0, share * episodes)
     return max(end, start - (start - end) * episode / span)
+
+
+#: ``(state) -> None``: called with the whole training state every few episodes (a
+#: checkpoint to resume from: :func:`swarm.learn.madl.train_madl` ``resume=``)
+CheckpointFn = Callable[[dict[str, Any]], None]

@@ -25,6 +25,7 @@ from swarm.learn.common import (
     HELD_OUT_SEED,
     TRAIN_SEED_BASE,
     Curve,
+    CheckpointFn,
     ProgressFn,
     act,
     completion,
@@ -101,9 +102,14 @@ def loss_on(net: PolicyNet, samples: list[Sample]) -> float:
 
 
 def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
-               config: MadlConfig = MadlConfig(), progress: ProgressFn | None = None
-               ) -> tuple[PolicyNet, Curve]:
-    """Train a MADL network for ``episodes`` episodes of ``env`` (global knowledge)."""
+               config: MadlConfig = MadlConfig(), progress: ProgressFn | None = None,
+               checkpoint: CheckpointFn | None = None, checkpoint_every: int = 0,
+               resume: dict[str, Any] | None = None) -> tuple[PolicyNet, Curve]:
+    """Train a MADL network for ``episodes`` episodes of ``env`` (global knowledge).
+
+    ``checkpoint`` is given the whole training state after every ``checkpoint_every``
+    episodes; ``resume`` (such a state) continues from it, to the weights an
+    uninterrupted training ends with (every draw is keyed by the episode)."""
     setup_inference()  # one thread: reproducible, and kind to a shared machine
     torch.manual_seed(seed)
     net = PolicyNet(config.hidden)
@@ -113,7 +119,13 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
     # decisions of a random policy on an instance training never sees: the loss on them
     # shows the fit improving while the training loss rises with the share of positives
     held = collect(env, net, HELD_OUT_SEED, 1.0, generator(seed, "madl-held-out"), config.gamma)
-    for ep in range(episodes):
+    start = 0
+    if resume is not None:
+        net.load_state_dict(resume["net"])
+        opt.load_state_dict(resume["opt"])
+        buffer, curve, start = resume["buffer"], resume["curve"], int(resume["episode"])
+        torch.set_rng_state(resume["torch_rng"])
+    for ep in range(start, episodes):
         eps = epsilon_at(ep, episodes)
         buffer.extend(collect(env, net, TRAIN_SEED_BASE + seed * 100_000 + ep, eps,
                               generator(seed, "madl-explore", ep), config.gamma))
@@ -134,6 +146,9 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
         curve.add(ep, row["loss"], row["completion"], eps, row["held_out"])
         if progress is not None:
             progress(ep, row)
+        if checkpoint is not None and checkpoint_every > 0 and (ep + 1) % checkpoint_every == 0:
+            checkpoint({"episode": ep + 1, "net": net.state_dict(), "opt": opt.state_dict(),
+                        "buffer": buffer, "curve": curve, "torch_rng": torch.get_rng_state()})
     net.eval()
     return net, curve
 

@@ -27,6 +27,7 @@ from swarm.algorithms.policy_net import PolicyNet, setup_inference
 from swarm.learn.common import (
     TRAIN_SEED_BASE,
     Curve,
+    CheckpointFn,
     ProgressFn,
     act,
     completion,
@@ -136,17 +137,27 @@ class _Learner:
 
 
 def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
-               config: QmixConfig = QmixConfig(), progress: ProgressFn | None = None
-               ) -> tuple[PolicyNet, Curve]:
+               config: QmixConfig = QmixConfig(), progress: ProgressFn | None = None,
+               checkpoint: CheckpointFn | None = None, checkpoint_every: int = 0,
+               resume: dict[str, Any] | None = None) -> tuple[PolicyNet, Curve]:
     """Train QMIX for ``episodes`` episodes of ``env`` (local knowledge); returns the
-    per-agent Q network (the mixer is for training only) and the curve."""
+    per-agent Q network (the mixer is for training only) and the curve. ``checkpoint``,
+    ``checkpoint_every`` and ``resume`` as in :func:`swarm.learn.madl.train_madl`."""
     setup_inference()  # one thread: reproducible, and kind to a shared machine
     torch.manual_seed(seed)
     index = {a: k for k, a in enumerate(env.possible_agents)}
     learner = _Learner(len(index), config)
     replay: list[list[_Epoch]] = []
     curve = Curve()
-    for ep in range(episodes):
+    nets = ("net", "mixer", "target_net", "target_mixer", "opt")
+    start = 0
+    if resume is not None:
+        for name in nets:
+            getattr(learner, name).load_state_dict(resume[name])
+        learner.updates = int(resume["updates"])
+        replay, curve, start = resume["replay"], resume["curve"], int(resume["episode"])
+        torch.set_rng_state(resume["torch_rng"])
+    for ep in range(start, episodes):
         rng = generator(seed, "qmix-explore", ep)
         brng = generator(seed, "qmix-batch", ep)
         eps = epsilon_at(ep, episodes)
@@ -177,6 +188,10 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
         curve.add(ep, row["loss"], row["completion"], eps)
         if progress is not None:
             progress(ep, row)
+        if checkpoint is not None and checkpoint_every > 0 and (ep + 1) % checkpoint_every == 0:
+            checkpoint({"episode": ep + 1, "updates": learner.updates, "replay": replay,
+                        "curve": curve, "torch_rng": torch.get_rng_state(),
+                        **{name: getattr(learner, name).state_dict() for name in nets}})
     learner.net.eval()
     return learner.net, curve
 
