@@ -24,8 +24,8 @@ from swarm.algorithms.policy_net import PolicyNet, setup_inference
 from swarm.learn.common import (
     HELD_OUT_SEED,
     TRAIN_SEED_BASE,
-    Curve,
     CheckpointFn,
+    Curve,
     ProgressFn,
     act,
     completion,

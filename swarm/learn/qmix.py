@@ -26,8 +26,8 @@ from torchrl.modules import QMixer
 from swarm.algorithms.policy_net import PolicyNet, setup_inference
 from swarm.learn.common import (
     TRAIN_SEED_BASE,
-    Curve,
     CheckpointFn,
+    Curve,
     ProgressFn,
     act,
     completion,
