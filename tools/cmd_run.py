@@ -180,8 +180,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
             raise ValueError(f"--radio {a.radio}: {err.strerror}") from None
         except ValidationError as err:
             e = err.errors()[0]
-            raise ValueError(f"--radio {a.radio}: {'.'.join(map(str, e['loc']))}: "
-                             f"{e['msg']}") from None
+            where = ".".join(map(str, e["loc"])) or "the document"
+            raise ValueError(f"--radio {a.radio}: {where}: {e['msg']} (swarm schema radio "
+                             f"gives every field)") from None
     radio |= {k: v for k, v in (("loss", a.loss), ("latency_ms", a.latency_ms),
                                 ("jitter_ms", a.jitter_ms)) if v is not None}
     spec = RunSpec(scenario=a.scenario, algorithm=a.algo, seed=a.seed,

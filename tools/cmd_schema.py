@@ -11,19 +11,65 @@ from scenarios.model import json_schema
 from tools.results import result_schema, trajectory_schema
 from tools.runner import emit_text
 
+#: what each field of a radio document means (the model lives in swarm.radio)
+RADIO_FIELDS = {
+    "loss": "probability that the radio drops a frame on its way to one receiver, 0..1 "
+            "(drawn per sender, receiver, epoch and phase from the run seed)",
+    "latency_ms": "emulated radio delay of every frame, milliseconds of wall time",
+    "jitter_ms": "extra uniform random delay of a frame, up to this many milliseconds",
+    "range_rule": "sender: a frame reaches everyone within the sender's radius; min: within "
+                  "the smaller of the two radii (both must reach each other)",
+    "partitions": "network splits: during epochs [from_epoch, to_epoch) the agents listed "
+                  "(or inside region) hear only each other, the rest only the rest",
+    "failures": "radio failures: agent's radio neither sends nor receives during epochs "
+                "[from_epoch, to_epoch)",
+    "from_epoch": "first epoch it applies to (0-based)",
+    "to_epoch": "the epoch it ends before (exclusive; greater than from_epoch)",
+    "agents": "agent ids on one side of the split (give agents or region, not both)",
+    "region": "[x0, y0, x1, y1] in km: the agents whose true position lies inside",
+    "agent": "the agent id whose radio fails",
+}
+
+
+def radio_schema() -> dict[str, Any]:
+    """The JSON Schema of a radio document (``swarm run --radio FILE.json``, a scenario's
+    ``radio``), every field described."""
+    from swarm.radio import RadioConfig
+
+    schema = RadioConfig.model_json_schema()
+
+    def describe(node: dict[str, Any]) -> None:
+        for name, prop in node.get("properties", {}).items():
+            if name in RADIO_FIELDS:
+                prop.setdefault("description", RADIO_FIELDS[name])
+    describe(schema)
+    for sub in schema.get("$defs", {}).values():
+        describe(sub)
+    schema["$id"] = "swarm-radio-v1"
+    schema["title"] = "swarm radio settings"
+    schema["description"] = ("Radio settings of a run (swarm run --radio FILE.json; "
+                             "--loss, --latency-ms and --jitter-ms override its fields) or "
+                             "of a scenario (its radio). Every field may be left out. "
+                             "docs/inputs.md has an example.")
+    return schema
+
+
 SCHEMAS = {
     "result": result_schema,
     "trajectory": trajectory_schema,
     "scenario": json_schema,
+    "radio": radio_schema,
 }
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s = sub.add_parser("schema", help="print (or write) the JSON Schema of result.json, "
-                                      "trajectory.csv or a scenario file",
-                       description="The JSON Schema of a file swarm writes: result.json "
-                                   "(versioned by its schema_version field), trajectory.csv's "
-                                   "columns and values, or the scenario document.")
+                                      "trajectory.csv, a scenario or a radio file",
+                       description="The JSON Schema of a file swarm writes or reads: "
+                                   "result.json (versioned by its schema_version field), "
+                                   "trajectory.csv's columns and values, the scenario "
+                                   "document, or a radio document (--radio FILE.json). "
+                                   "docs/inputs.md shows every hand-written input.")
     s.add_argument("what", choices=tuple(SCHEMAS), help="which file's schema")
     s.add_argument("--out", type=Path, default=None, help="file to write (default: print)")
     s.set_defaults(func=_schema)
