@@ -196,15 +196,17 @@ def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
 def test_a_signal_during_the_imports_prints_one_line(tmp_path: Path) -> None:
     # the first bytes the interpreter writes are the header line; before that the
     # imports are running: a signal then must not print a KeyboardInterrupt traceback
-    p = subprocess.Popen([*SWARM, "run", "random_1", "--transport", "memory", "--out",
-                          str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         start_new_session=True, cwd=ROOT, preexec_fn=_default_signals,
-                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
-    os.killpg(p.pid, signal.SIGINT)  # at once: somewhere in start-up
-    code, lines = _finish(p)
-    assert code in (130, -signal.SIGINT), (code, lines)
-    assert not [ln for ln in lines if "Traceback" in ln], lines
-    assert _group_is_empty(p.pid)
+    entry = [sys.executable, "-c", "import sys; from tools.entry import main; sys.exit(main())"]
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        p = subprocess.Popen([*entry, "run", "random_1", "--transport", "memory", "--out",
+                              str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             start_new_session=True, cwd=ROOT, preexec_fn=_default_signals)
+        os.killpg(p.pid, sig)  # at once: somewhere in start-up, most likely the imports
+        code, lines = _finish(p)
+        # (-sig: it landed before the interpreter had set any handler: no output at all)
+        assert code in (EXPECT[sig][0], -sig), (code, lines)
+        assert lines == ([EXPECT[sig][1]] if code > 0 else []), lines
+        assert _group_is_empty(p.pid)
 
 
 def test_kill_9_of_a_compare_leaves_no_worker(tmp_path: Path) -> None:
