@@ -171,15 +171,21 @@ def test_resume_refuses_another_setting(tmp_path: Path) -> None:
         f"swarm: error: {out / 'result.json'}: the interrupted run there is another setting")
 
 
-@pytest.mark.parametrize(("sig", "marker"), [
-    (signal.SIGINT, b"swarm run random_1"),  # start-up: imports done, hosts being spawned
-    (signal.SIGTERM, b"swarm run random_1"),
-    (signal.SIGTERM, b"epoch   4/4"),  # right after the last epoch (it used to hang)
-    (signal.SIGINT, b"epoch   4/4"),
+@pytest.mark.parametrize(("sig", "marker", "procs"), [
+    (signal.SIGINT, b"swarm run random_1", "2"),  # start-up: imports done, hosts spawning
+    (signal.SIGTERM, b"swarm run random_1", "2"),
+    # the hosts joining (the warning comes just before they are spawned): it used to add
+    # "Task exception was never retrieved" and two tracebacks, and wait 5 s per host
+    (signal.SIGINT, b"the hosts will share them", "4"),
+    (signal.SIGTERM, b"the hosts will share them", "4"),
+    (signal.SIGTERM, b"epoch   4/4", "2"),  # right after the last epoch (it used to hang)
+    (signal.SIGINT, b"epoch   4/4", "2"),
 ])
 def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
-        tmp_path: Path, sig: signal.Signals, marker: bytes) -> None:
-    p = _start("run", "random_1", "--processes", "2", "--limit-time", "20", "--out",
+        tmp_path: Path, sig: signal.Signals, marker: bytes, procs: str) -> None:
+    if procs == "4" and (os.cpu_count() or 1) >= 4:
+        pytest.skip("the marker is the more-processes-than-cores warning")
+    p = _start("run", "random_1", "--processes", procs, "--limit-time", "20", "--out",
                str(tmp_path))
     _read_until(p, marker)
     t = time.monotonic()

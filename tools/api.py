@@ -165,6 +165,10 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
 
         progress_fn = _progress
     raw = run_once(spec, progress=progress_fn)
+    if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
+        print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "
+              f"{raw['invalid_commits']} invalid commits, {raw['phase_timeouts']} phase "
+              f"timeouts", file=sys.stderr)
     res = _result(raw, None)
     if out is not None:
         res.save(out)

@@ -14,6 +14,7 @@ import multiprocessing as mp
 import os
 import signal
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -122,9 +123,11 @@ def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
 
 
 def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:
-    """Wait for spawned hosts to leave (they were told to stop), then end the rest."""
+    """Wait for spawned hosts to leave (they were told to stop), ``grace_s`` in all (not
+    per host), then end the rest."""
+    deadline = time.monotonic() + grace_s
     for p in procs:
-        p.join(timeout=grace_s)
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
         if p.is_alive():
             p.terminate()
             p.join(timeout=2.0)

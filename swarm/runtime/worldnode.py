@@ -244,7 +244,10 @@ class NetRuntime(Runtime):
 
         def on_exit(proc: Any) -> None:  # a spawned host died before joining: fail fast
             self.loop.remove_reader(proc.sentinel)
-            exited.append(f"{proc.name} (exit code {proc.exitcode})")
+            code = proc.exitcode
+            why = (f"killed by signal {-code}; it printed nothing" if code is not None
+                   and code < 0 else f"exit code {code}; see its error above")
+            exited.append(f"{proc.name} ({why})")
             self._joined.set()
 
         for proc in self.procs:
@@ -256,7 +259,7 @@ class NetRuntime(Runtime):
                 await self._joined.wait()
                 if exited:
                     raise RuntimeError(f"agent host process {exited[0]} ended before joining "
-                                       f"run {self.run}; see its error above")
+                                       f"run {self.run}")
         try:
             await asyncio.wait_for(joined(), self.t_timeout)
         except TimeoutError:
@@ -477,12 +480,18 @@ class NetRuntime(Runtime):
         if loop.is_closed():
             return
         self._closing = True
+        joining = self._joining
+        if joining and self._own_loop:
+            # interrupted while the hosts joined: end the join task now, or a host ended
+            # below makes it fail later with "Task exception was never retrieved"
+            loop.run_until_complete(_cancel_pending())
         with contextlib.suppress(Exception):
             self.t.publish(ctl_key(self.run, "stop"), small_to_wire())
         if self.procs:
             from swarm.runtime.launch import stop_hosts
 
-            stop_hosts(self.procs)
+            # hosts still joining have nothing to finish: a short grace, not 5 s
+            stop_hosts(self.procs, grace_s=1.0 if joining else 5.0)
         for n in self.local:
             n.close()
         for s in self._subs:
