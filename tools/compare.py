@@ -228,8 +228,10 @@ def _finished(folder: Path, key: str | None) -> dict[str, Any] | None:
         done = json.loads(f.read_text())
         if not isinstance(done, dict) or done.get("run_key") != key:
             return None
-        # an interrupted run, or one whose agents raised, is run again
-        return done if done.get("status") == "complete" and not done.get("agent_errors") else None
+        # an interrupted run, or one whose agents raised, is run again (a result written
+        # before results had a status is a finished run: only those were written)
+        complete = done.get("status", "complete") == "complete"
+        return done if complete and not done.get("agent_errors") else None
     except (OSError, json.JSONDecodeError):
         return None  # a result from an older format or a damaged file: run it again
 
