@@ -1,6 +1,9 @@
 """Ctrl-C and SIGTERM of `swarm run` and `swarm compare`, to the main process or to the
-whole process group: one line on standard error, exit 130 / 143, no process left in the
-group, no partial file; a finished `--processes` run leaves nothing running either.
+whole process group, at any moment (the imports, the hosts joining, mid-run, right after
+the last epoch): one line on standard error, exit 130 / 143, no process left in the
+group, no partial file, and nothing lost: the epochs done are in result.json, marked
+interrupted, and `--resume` continues them to the uninterrupted digest. A finished
+`--processes` run leaves nothing running either, nor does a kill -9 of a compare.
 
 Each test starts the command in its own process group and waits for a marker on its
 output (a progress line, a finished run's file) before signalling: no sleeps.
