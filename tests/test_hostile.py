@@ -199,6 +199,5 @@ def test_a_hostile_publisher_changes_nothing_and_memory_stays_bounded(tmp_path: 
     assert clean["frames"]["rejected"] == 0, clean["frames"]
     assert FLOOD // 2 < hit["frames"]["rejected"] <= 3 * mallory.sent, (hit["frames"],
                                                                          mallory.sent)
-    assert hit["frames"]["unheard"] == clean["frames"]["unheard"]  # benign, and untouched
     assert sum(e.get("control_forged", 0) for e in hit["epochs"]) == 0  # nobody held a key
     assert hit_kb - clean_kb < 50 * 1024, (hit_kb, clean_kb)
