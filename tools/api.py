@@ -12,6 +12,7 @@ Scenarios are objects (:class:`Scenario`) or names/paths wherever one is taken:
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -164,6 +165,10 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
 
         progress_fn = _progress
     raw = run_once(spec, progress=progress_fn)
+    if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
+        print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "
+              f"{raw['invalid_commits']} invalid commits, {raw['phase_timeouts']} phase "
+              f"timeouts", file=sys.stderr)
     res = _result(raw, None)
     if out is not None:
         res.save(out)
@@ -221,6 +226,11 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress)
     fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)
              for c, why in outcome.failures]
+    if fails and not outcome.rows:
+        raise RuntimeError(f"every run of the comparison failed ({len(fails)}); the first, "
+                           f"{fails[0][0]}: {fails[0][1]}")
+    for run, why in fails:  # shown, not only counted: the reason is what the user needs
+        print(f"swarm.compare: failed: {run}: {why}", file=sys.stderr)
     return Comparison(root, read_csv(root / "runs.csv"), read_csv(root / "summary.csv"), fails)
 
 

@@ -64,7 +64,7 @@ def read_trajectories(path: str | Path, *, column: str | None = None, demand: De
             raise ValueError(f"{header[iflag]} is True (the last GPS point is not the drop-off)")
         try:
             pts = json.loads(row[icol])
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):  # a deeply nested list is not a path
             raise ValueError(f"{header[icol]} {short(row[icol])} is not a JSON list") from None
         if not isinstance(pts, list) or not pts:
             raise ValueError(f"{header[icol]} has no GPS points")

@@ -14,23 +14,51 @@ import multiprocessing as mp
 import os
 import signal
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
-from swarm.children import stop_resource_tracker
+from swarm import errorlog
+from swarm.children import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
+#: the pid of the world that spawned a host (a host whose world is gone exits at once)
+_PARENT_ENV = "SWARM_PARENT_PID"
 
 
-async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) -> None:
+class NotAdmitted(RuntimeError):
+    """A standalone host that no world admitted within its join timeout."""
+
+
+async def _admitted(node: HostNode, timeout_s: float, where: str) -> None:
+    """Wait until the world configured ``node`` (it admitted it), at most ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while node.cfg is None and not node.stopped.is_set():
+        if loop.time() >= end:
+            if node.world_seen:
+                raise NotAdmitted(
+                    f"host {node.name}: the world of run {node.run} at {where} did not admit "
+                    f"it within {timeout_s:g} s: its hello was refused, most likely a wrong "
+                    f"--key-file (not the key of that run)")
+            raise NotAdmitted(
+                f"host {node.name}: no world runs run id {node.run!r} at {where} (none seen "
+                f"within {timeout_s:g} s): check --run-id, and that the world was started")
+        await asyncio.sleep(0.05)
+
+
+async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security,
+                     join_timeout_s: float | None = None) -> None:
     loop = asyncio.get_running_loop()
     t = ZenohTransport(config, loop)
     node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate)
     try:
+        if join_timeout_s is not None:
+            await _admitted(node, join_timeout_s, ", ".join(config.connect))
         await node.stopped.wait()
     finally:
         node.close()
@@ -38,12 +66,15 @@ async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security) ->
 
 
 def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
-                      sec: Security, log_level: int = logging.WARNING) -> None:
-    """Entry point of a spawned (or standalone) agent-host process."""
+                      sec: Security, log_level: int = logging.WARNING,
+                      join_timeout_s: float | None = None) -> None:
+    """Entry point of a spawned (or standalone) agent-host process. ``join_timeout_s``
+    (standalone hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
+    errorlog.install()  # agents' errors into the run's log file, when it names one
     conf = ZenohConfig(mode=mode, connect=tuple(connect),
                        extra=sec.zenoh_extra(listening=False))
-    main = _host_main(conf, run, name, sec)
+    main = _host_main(conf, run, name, sec, join_timeout_s)
     prof_dir = os.environ.get(PROFILE_ENV)
     if not prof_dir:
         asyncio.run(main)
@@ -60,6 +91,7 @@ def _spawned_host_main(*args: Any) -> None:
     world's to handle: it stops its hosts over the backplane and joins them, so the host
     prints nothing and leaves when told (or when the world's token goes away)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (and since birth: see spawn_hosts)
+    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
     host_process_main(*args)
 
 
@@ -74,13 +106,15 @@ def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
     # process ignores it only while they are being started (the main thread only)
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    os.environ[_PARENT_ENV] = str(os.getpid())
     try:
         for name in names:
             p = ctx.Process(target=_spawned_host_main,
                             args=(config.mode, tuple(config.connect), run, name, sec,
                                   logging.getLogger().level),
                             name=f"swarm-host-{name}", daemon=True)
-            p.start()
+            with main_hidden():  # a plain script calling swarm.run is not run again
+                p.start()
             procs.append(p)
     finally:
         if main:
@@ -89,9 +123,11 @@ def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
 
 
 def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:
-    """Wait for spawned hosts to leave (they were told to stop), then end the rest."""
+    """Wait for spawned hosts to leave (they were told to stop), ``grace_s`` in all (not
+    per host), then end the rest."""
+    deadline = time.monotonic() + grace_s
     for p in procs:
-        p.join(timeout=grace_s)
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
         if p.is_alive():
             p.terminate()
             p.join(timeout=2.0)

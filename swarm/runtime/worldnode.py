@@ -267,7 +267,10 @@ class NetRuntime(Runtime):
 
         def on_exit(proc: Any) -> None:  # a spawned host died before joining: fail fast
             self.loop.remove_reader(proc.sentinel)
-            exited.append(f"{proc.name} (exit code {proc.exitcode})")
+            code = proc.exitcode
+            why = (f"killed by signal {-code}; it printed nothing" if code is not None
+                   and code < 0 else f"exit code {code}; see its error above")
+            exited.append(f"{proc.name} ({why})")
             self._joined.set()
 
         for proc in self.procs:
@@ -279,7 +282,7 @@ class NetRuntime(Runtime):
                 await self._joined.wait()
                 if exited:
                     raise RuntimeError(f"agent host process {exited[0]} ended before joining "
-                                       f"run {self.run}; see its error above")
+                                       f"run {self.run}")
         try:
             await asyncio.wait_for(joined(), self.t_timeout)
         except TimeoutError:
@@ -490,6 +493,8 @@ class NetRuntime(Runtime):
             extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
                    "early_frames": counters.frames_early,
                    "rejected_frames": counters.frames_rejected,
+                   "unheard_frames": counters.frames_unheard,
+                   "ahead_frames": counters.frames_ahead,
                    "transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
                    "control_forged": self.forged,
@@ -537,12 +542,18 @@ class NetRuntime(Runtime):
         self._closing = True
         if self._view_q is not None:
             self._view_q.close()
+        joining = self._joining
+        if joining and self._own_loop:
+            # interrupted while the hosts joined: end the join task now, or a host ended
+            # below makes it fail later with "Task exception was never retrieved"
+            loop.run_until_complete(_cancel_pending())
         with contextlib.suppress(Exception):
             self.t.publish(ctl_key(self.run, "stop"), small_to_wire())
         if self.procs:
             from swarm.runtime.launch import stop_hosts
 
-            stop_hosts(self.procs)
+            # hosts still joining have nothing to finish: a short grace, not 5 s
+            stop_hosts(self.procs, grace_s=1.0 if joining else 5.0)
         for n in self.local:
             n.close()
         for s in self._subs:
