@@ -254,6 +254,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
               f"{d['epoch_wall_s_p99'] * 1e3:.1f} ms, floor {d['floor_one_way_s'] * 1e6:.0f} µs "
               f"one-way ({d['floor_path']}), floor ratio {d['floor_ratio']:.1f}, "
               f"phase timeouts {res['phase_timeouts']}, wall {res['wall_total_s']:.2f} s")
+    llm = d.get("llm")
+    if llm and llm.get("invalid"):
+        kinds = ", ".join(f"{k} {n}" for k, n in sorted(llm["invalid"].items()))
+        print(f"warning: llm: {sum(llm['invalid'].values())} of {llm['requests']} answers "
+              f"invalid or missing ({kinds}); those agents took the fallback action "
+              f"(is the endpoint up? docs/llm.md)", file=sys.stderr)
     print(f"wrote {rpath} and {rpath.parent / 'trajectory.csv'}")
     return _health(res, log)
 
