@@ -113,6 +113,7 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
         "epoch": epoch, "t_min": t, "wall_s": o.wall_s, "critical_s": o.critical_s,
         "cpu_s": o.cpu_s, "rounds": rounds, "phases": o.phases,
         "agents": len(o.commits), "frames_sent": c.frames_sent,
+        "wire_frames": c.wire_frames, "deliveries": c.deliveries, "agent_calls": c.agent_calls,
         "frames_delivered": c.frames_delivered, "frames_dropped": c.frames_dropped,
         "bytes": c.bytes_sent, "timeouts": o.timeouts, "tasks_done": world.counters.tasks_done,
         **o.extra,
@@ -136,7 +137,8 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
     # epochs in which somebody decided (the others have no decision to time)
     critical = [e["critical_s"] for e in rec.epochs if e["agents"]]
     totals = {k: int(sum(e[k] for e in rec.epochs))
-              for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes")}
+              for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes",
+                        "wire_frames", "deliveries", "agent_calls")}
     done = world.counters.tasks_done
     return {
         "scenario": scenario, "algorithm": algorithm, "seed": seed, "params": params,
@@ -164,9 +166,14 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "cpu_s_total": float(sum(e["cpu_s"] for e in rec.epochs)),
             "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
+            # the swarm's message cost (the radio's frames) beside the emulator's (what
+            # crossed its transport) and the work: inbox deliveries and algorithm calls
+            **{f"{k}_total": totals[k] for k in ("frames_sent", "wire_frames", "deliveries",
+                                                 "agent_calls")},
         },
-        "frames": totals | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
-                                     "rejected": rec.frames_rejected},
+        "frames": {k: v for k, v in totals.items() if k != "agent_calls"}
+        | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
+           "rejected": rec.frames_rejected},
         "mean_moving_distance_km": mean(world.moved),
         "stranded_uavs": int(stranded),
         "charging_events": world.counters.charging_events,

@@ -23,6 +23,7 @@ from swarm.testing import (
     check_imports,
     check_local_only,
     check_sends_every_phase,
+    check_standing,
     check_terminates,
 )
 from swarm.world import WorldSetup
@@ -53,6 +54,27 @@ def test_deterministic_under_a_seed(name: str, small: WorldSetup) -> None:
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup) -> None:
     check_sends_every_phase(get_algorithm(name), small)
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_standing_declarations_are_true(name: str, small: WorldSetup) -> None:
+    check_standing(get_algorithm(name), small)
+
+
+class _Impatient(Greedy):
+    """Greedy, but every agent declares after its first claim that the claim stands: it
+    would have moved on, so the declaration is false."""
+
+    name = "impatient-test"
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        step = super().on_phase(inbox)
+        return step._replace(standing=1) if self._phase == 2 else step
+
+
+def test_the_kit_catches_a_false_standing_declaration() -> None:
+    with pytest.raises(ConformanceError, match="declares standing truly"):
+        check_standing(_Impatient, world_setup(generate("random_10", 2)))
 
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS

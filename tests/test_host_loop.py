@@ -58,9 +58,11 @@ class Clock:
 
 
 def _host(radio: RadioConfig, clock: Clock | None = None, *,
-          positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0))) -> AgentHost:
+          positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
+          seed: int = 3) -> AgentHost:
     """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    host = AgentHost(Echo, Params(), 0, [0, 1], RadioModel(radio, 3), clock=clock or Clock())
+    host = AgentHost(Echo, Params(), 0, [0, 1], RadioModel(radio, seed),
+                     clock=clock or Clock())
     ids = np.arange(len(positions), dtype=np.int64)
     views = [view(me(int(a), Kind.WORKER, x, y), [], []) for a, (x, y) in zip(ids, positions,
                                                                                strict=True)]
@@ -232,3 +234,87 @@ def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() ->
     for e in timed:
         # virtual time: the epoch lasted a whole number of timeouts (nothing else takes time)
         assert e["wall_s"] == pytest.approx(0.5 * round(e["wall_s"] / 0.5), abs=1e-9)
+
+
+class Steady(Algorithm):
+    """Says Ping(phase) until phase 2; agents 1 and 2 then commit at phase 3 and say Ping(3)
+    and Ping(2) in turn whatever they hear, declaring the pair standing (``standing=2``);
+    agent 0 goes on saying its phase until it commits at phase 6. Records every inbox."""
+
+    name: ClassVar[str] = "steady-test"
+    messages: ClassVar[tuple[type, ...]] = (Ping,)
+
+    def on_epoch_start(self, view: EpochView) -> Step:
+        self.heard: list[list[tuple[int, int]]] = []
+        return Step(send=Ping(0))
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        self.heard.append([(r.sender, r.msg.phase) for r in inbox])
+        n = len(self.heard)
+        if self.agent_id == 0 or n < 3:
+            return Step(send=Ping(n), commit=Action.stay() if n == 6 else None)
+        return Step(send=Ping(3 if n % 2 else 2), commit=Action.stay() if n == 3 else None,
+                    standing=2 if n == 3 else 0)
+
+
+def _steady_run(standing: bool, loss: float) -> tuple[AgentHost, list[int]]:
+    """Three agents in one host, lockstep; the wire frames of each phase."""
+    host = AgentHost(Steady, Params(), 0, [0, 1, 2], RadioModel(RadioConfig(loss=loss), 5),
+                     standing=standing)
+    ids = np.arange(3, dtype=np.int64)
+    views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in range(3)]
+    host.begin_epoch(0, OnAir(ids, np.array([[0.0, 0], [1, 0], [2, 0]]), np.full(3, 8.0)),
+                     views)
+    out = host.start()
+    wire = []
+    while host.pending and not host.capped:
+        wire.append(sum(len(v) for v in out.values()))
+        _feed(host, out)
+        out = host.step()
+    return host, wire
+
+
+@pytest.mark.parametrize("loss", [0.0, 0.4])
+def test_a_standing_frame_crosses_once_and_every_inbox_is_as_if_it_were_resent(
+        loss: float) -> None:
+    on, wire_on = _steady_run(True, loss)
+    off, wire_off = _steady_run(False, loss)
+    # agent 0 heard the same in every phase, through each phase's own loss draw
+    assert on.logic[0].heard == off.logic[0].heard  # type: ignore[attr-defined]
+    assert len(on.logic[0].heard) == 6  # type: ignore[attr-defined]
+    if loss == 0:
+        heard = on.logic[0].heard  # type: ignore[attr-defined]
+        assert heard[3:] == [[(1, 3), (2, 3)], [(1, 2), (2, 2)], [(1, 3), (2, 3)]]
+    c_on, c_off = on.counters, off.counters
+    for name in ("frames_sent", "bytes_sent", "frames_delivered", "frames_dropped"):
+        assert getattr(c_on, name) == getattr(c_off, name), name
+    assert wire_off == [3] * 6 and wire_on == [3, 3, 3, 3, 1, 1]  # 1 and 2 stand from 3
+    assert (c_on.wire_frames, c_off.wire_frames) == (3 * 4 + 1 * 3, 3 * 7)
+    assert (c_on.agent_calls, c_off.agent_calls) == (3 * 4 + 3, 3 * 7)
+    assert on.commits.keys() == off.commits.keys() == {0, 1, 2}
+
+
+def test_the_deliveries_of_a_standing_sender_follow_each_phase_s_loss_draw() -> None:
+    # agent 2 is someone else's and stands from phase 1: the host delivers its frame to
+    # agents 0 and 1 in every later phase exactly when that phase's draw lets it through
+    host = _host(RadioConfig(loss=0.5), seed=5)
+    out = host.start()
+    _feed(host, out)
+    host.receive(_frame(2, 0))
+    out = host.step()
+    host.receive(encode_batch([encode_frame(Frame(0, 1, 2, ["Ping", 1], 0.0, ()))]))
+    assert host.stands(2)
+    radio = host.radio
+    seen: list[tuple[bool, bool]] = []
+    for phase in (1, 2, 3):
+        assert 2 not in host.waiting_for()
+        _feed(host, out)
+        out = host.step()
+        for r in (0, 1):
+            heard = host.logic[r].heard[phase]  # type: ignore[attr-defined]
+            lost = bool(radio.hear(np.array([2]), np.array([r]), phase).lost[0])
+            waits = 2 in host.logic[r].table  # type: ignore[attr-defined]
+            assert (2 in heard) == (waits and not lost)
+            seen.append((waits, lost))
+    assert (True, False) in seen and (True, True) in seen  # the draw decided both ways
+    assert host.counters.frames_early == 0

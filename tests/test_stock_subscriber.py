@@ -1,5 +1,6 @@
 """A stock Zenoh subscriber (plain eclipse-zenoh + msgpack, as in docs/transport.md) can
-watch a run's radio traffic: it sees every frame the run sent, in the documented format."""
+watch a run's radio traffic: it sees every frame the run put on the transport (a standing
+frame once), in the documented format."""
 
 from __future__ import annotations
 
@@ -27,8 +28,10 @@ def test_a_plain_zenoh_subscriber_sees_every_radio_frame_of_a_run() -> None:
     def show(sample: zenoh.Sample) -> None:  # the documented few lines, counting instead
         batch, host, _tag = msgpack.unpackb(sample.payload.to_bytes())  # signed by `host`
         assert isinstance(host, str) and host
-        for version, epoch, phase, sender, _clock, body in msgpack.unpackb(batch):
-            assert version == 2 and isinstance(body, list) and isinstance(body[0], str)
+        for version, epoch, phase, sender, _clock, body, *standing in msgpack.unpackb(batch):
+            assert version == 2 and len(standing) <= 1
+            assert (isinstance(body, list) and isinstance(body[0], str)) or (
+                standing and body is None)
             with changed:
                 seen.append((epoch, phase, sender))
                 changed.notify_all()
@@ -37,9 +40,9 @@ def test_a_plain_zenoh_subscriber_sees_every_radio_frame_of_a_run() -> None:
         sub = session.declare_subscriber("swarm/stock/radio/**", show)
         res = run_once(RunSpec(scenario="random_10", seed=1, limit_time=20, transport="zenoh",
                                connect=endpoint, run_id="stock"))
-        sent = res["frames"]["frames_sent"]
+        sent = res["frames"]["wire_frames"]
         with changed:  # delivery to this subscriber may trail the run's own end a little
             changed.wait_for(lambda: len(seen) >= sent, timeout=20)
         sub.undeclare()
-    assert sent > 0 and len(seen) == sent
+    assert sent > 0 and len(seen) == sent < res["frames"]["frames_sent"]
     assert len(set(seen)) == sent  # one frame per sender and phase

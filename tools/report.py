@@ -26,6 +26,8 @@ COLUMNS = (
     ("cpu_s_total", "agents' CPU", 1.0, "{:.2f} s"),
     ("rounds_mean", "rounds", 1.0, "{:.1f}"),
     ("frames_sent", "frames sent", 1.0, "{:.0f}"),
+    ("wire_frames", "wire frames", 1.0, "{:.0f}"),
+    ("agent_calls", "agent calls", 1.0, "{:.0f}"),
     ("mean_moving_distance_km", "moved km/agent", 1.0, "{:.2f}"),
     ("charging_events", "charges", 1.0, "{:.1f}"),
 )
@@ -67,7 +69,7 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
             name = f"{a} ({DESCRIPTIONS[a]})" if a in DESCRIPTIONS else a
             cells = [name]
             for key, _, scale, fmt in COLUMNS:
-                if key not in g[0]:  # a grid run before the column existed
+                if any(r.get(key) in (None, "") for r in g):  # run before the column existed
                     cells.append("-")
                     continue
                 m, h = ci95([float(r[key]) * scale for r in g])

@@ -2,7 +2,11 @@
 JSON Schema is ``swarm schema result``) and ``trajectory.csv``'s self-describing values.
 
 ``schema_version`` is raised whenever a field is removed or changes meaning; adding a
-field keeps the version (readers must ignore fields they do not know).
+field keeps the version (readers must ignore fields they do not know). Version 2 names
+each count: ``frames_sent`` is what the radio transmits under the protocol (the swarm's
+message cost), ``wire_frames`` what the emulator put on its transport (its own cost: a
+standing frame counts once), ``deliveries`` what reached inboxes, ``agent_calls`` the
+algorithm calls.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from swarm.world.engine import Status
 
 #: The version of the result document this code writes.
-RESULT_SCHEMA_VERSION = 1
+RESULT_SCHEMA_VERSION = 2
 
 #: ``trajectory.csv``'s columns, in order.
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
@@ -49,10 +53,16 @@ class EpochRow(_Open):
     rounds: int = Field(description="negotiation rounds the epoch took")
     phases: int = Field(description="message phases (beacon, proposals, checks, ...)")
     agents: int = Field(description="agents that decided in this epoch")
-    frames_sent: int
+    frames_sent: int = Field(description="frames the radio transmitted under the protocol "
+                                         "(the swarm's message cost; a standing frame counts "
+                                         "in every phase it is repeated)")
+    wire_frames: int = Field(0, description="frames the emulator put on its transport (its "
+                                            "own cost; a standing frame counts once)")
+    deliveries: int = Field(0, description="messages handed to the agents' inboxes")
+    agent_calls: int = Field(0, description="calls of the agents' algorithm")
     frames_delivered: int
     frames_dropped: int
-    bytes: int = Field(description="payload bytes sent")
+    bytes: int = Field(description="payload bytes the radio transmitted")
     timeouts: int = Field(description="phases that ended on their timeout")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
 
@@ -69,12 +79,18 @@ class Decision(_Open):
     agent_wall_s_p99: float
     rounds_mean: float
     rounds_max: int
+    frames_sent_total: int = Field(0, description="the radio's frames: the swarm's message cost")
+    wire_frames_total: int = Field(0, description="frames on the emulator's transport")
+    deliveries_total: int = Field(0, description="messages handed to inboxes")
+    agent_calls_total: int = Field(0, description="algorithm calls")
 
 
 class Frames(_Open):
     """Radio frame totals over the run."""
 
     frames_sent: int
+    wire_frames: int = 0
+    deliveries: int = 0
     frames_delivered: int
     frames_dropped: int
     bytes: int

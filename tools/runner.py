@@ -132,6 +132,7 @@ class RunSpec:
     auth_user: str | None = None  # zenoh: user/password authentication of the links
     auth_password_file: Path | None = None
     authenticate: bool = True  # sign frames (False only to measure what the MAC costs)
+    standing: bool = True  # honour standing frames (False: call every agent every phase)
 
 
 def resolve_params(spec: RunSpec) -> Params:
@@ -156,7 +157,7 @@ def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
                              "--transport zenoh")
         return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
                              max_phases=spec.max_phases, cpu_scale=spec.agent_cpu_scale,
-                             hop_s=(spec.hop_us or 0.0) * 1e-6)
+                             hop_s=(spec.hop_us or 0.0) * 1e-6, standing=spec.standing)
     if spec.transport == "zenoh":
         from swarm.runtime.worldnode import NetRuntime
 

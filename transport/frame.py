@@ -5,6 +5,12 @@ read the header; the body is the algorithm's message, opaque down here. ``clock`
 the sender's causal decision clock at the send (seconds of virtual time since the
 epoch start: the critical path of computation and radio hops that led to this frame).
 
+A *standing* frame has a seventh element, ``standing``: a list of the bodies of the
+phases after this one (``[]``: this body stands for every later phase of the epoch;
+``[b1]``: this body and ``b1`` alternate, ``b1`` in the next phase). The sender's
+messages repeat that cycle until the epoch ends, and the frame crosses the transport
+once; a body of a standing cycle may be ``nil`` (the sender is silent in those phases).
+
 Decoding raises only :class:`FrameError` (:func:`decode_frame`, :func:`frame_from_obj`)
 or nothing at all (:func:`decode_batch` counts what it drops). Header numbers are ints
 in ``[0, MAX_HEADER_INT]``, so every id and counter fits the int64 arrays downstream.
@@ -21,6 +27,8 @@ FRAME_VERSION = 2
 MAX_HEADER_INT = 2**31 - 1
 #: the largest clock a frame may carry (seconds; far beyond any epoch)
 MAX_CLOCK_S = 1e9
+#: the longest cycle a standing frame may declare (its own body and the ones after it)
+MAX_STANDING_PERIOD = 2
 
 
 class FrameError(ValueError):
@@ -33,14 +41,19 @@ class Frame(NamedTuple):
     sender: int
     body: Any
     clock: float = 0.0
+    #: ``None``: an ordinary frame; else the bodies of the later phases of a standing cycle
+    standing: tuple[Any, ...] | None = None
 
 
 def encode_frame(frame: Frame) -> bytes:
     """Pack a frame; raise :class:`FrameError` if its body is not msgpack data (an
     object msgpack cannot pack, an int beyond 64 bits)."""
+    head = [FRAME_VERSION, frame.epoch, frame.phase, frame.sender, float(frame.clock),
+            frame.body]
+    if frame.standing is not None:
+        head.append(list(frame.standing))
     try:
-        return msgpack.packb([FRAME_VERSION, frame.epoch, frame.phase, frame.sender,
-                              float(frame.clock), frame.body], use_bin_type=True)
+        return msgpack.packb(head, use_bin_type=True)
     except (TypeError, ValueError, OverflowError) as err:
         raise FrameError(f"frame body cannot be packed: {err}") from None
 
@@ -56,9 +69,9 @@ def decode_frame(data: bytes) -> Frame:
 
 def frame_from_obj(obj: Any) -> Frame:
     """Check an already unpacked frame (an element of a batch); raise :class:`FrameError`."""
-    if not isinstance(obj, list) or len(obj) != 6:
-        raise FrameError("frame is not a 6-element array")
-    version, epoch, phase, sender, clock, body = obj
+    if not isinstance(obj, list) or len(obj) not in (6, 7):
+        raise FrameError("frame is not a 6-element (or, standing, 7-element) array")
+    version, epoch, phase, sender, clock, body = obj[:6]
     if type(version) is not int or version != FRAME_VERSION:
         raise FrameError(f"frame version {_short(version)} is not {FRAME_VERSION}")
     for name, v in (("epoch", epoch), ("phase", phase), ("sender", sender)):
@@ -68,7 +81,13 @@ def frame_from_obj(obj: Any) -> Frame:
     if type(clock) is not float or not 0.0 <= clock <= MAX_CLOCK_S:
         raise FrameError(f"frame clock {_short(clock)} is not a number of seconds in "
                          f"[0, {MAX_CLOCK_S:g}]")
-    return Frame(epoch, phase, sender, body, clock)
+    if len(obj) == 6:
+        return Frame(epoch, phase, sender, body, clock)
+    later = obj[6]
+    if not isinstance(later, list) or len(later) >= MAX_STANDING_PERIOD:
+        raise FrameError(f"frame standing cycle is not a list of at most "
+                         f"{MAX_STANDING_PERIOD - 1} bodies")
+    return Frame(epoch, phase, sender, body, clock, tuple(later))
 
 
 def _short(v: Any) -> str:

@@ -7,7 +7,9 @@ with the messages the radio delivered in the previous phase, sorted by sender
 id. Each call returns a :class:`Step`: at most one message to broadcast, and,
 once per epoch, the action to commit. After committing, an agent keeps being
 called (and may keep answering) until the epoch ends, which happens when every
-online agent has committed.
+online agent has committed, unless its step declares that its message *stands*
+(``Step.standing``): then it is not called again this epoch, and the radio repeats
+its message (or its cycle of two messages) in every later phase.
 
 The algorithm never sees the transport, the world or another agent's object.
 """
@@ -33,11 +35,22 @@ class Step(NamedTuple):
     neighbour table); ``None`` means "whoever is in range" (the beacon phase).
     Runtimes that run phases as barriers ignore it; asynchronous runtimes wait
     for these senders up to the phase timeout.
+
+    ``standing`` declares that the agent is done talking for this epoch: what it sends
+    from this phase on no longer depends on anything it receives, and it ignores its
+    inbox. ``1``: this step's message (or silence) stands for every later phase;
+    ``2``: this step's message and the previous phase's one alternate. The host then
+    stops calling the agent, sends the standing frame once, and every receiver's host
+    delivers it in each later phase through the same radio plan (range, partitions,
+    failures, loss), so every agent sees what it would have seen had the agent been
+    called. ``0`` (default): an ordinary step. A declaration that is not true changes
+    the schedule: the conformance kit checks it (same digest with ``--standing off``).
     """
 
     send: Any | None = None
     commit: Action | None = None
     expect: frozenset[int] | None = None
+    standing: int = 0
 
 
 @dataclass(frozen=True, slots=True)

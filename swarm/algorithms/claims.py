@@ -100,7 +100,7 @@ class ClaimAlgorithm(BeaconFirst):
             if self.preamble:
                 return Step(send=self._preamble_message(), expect=self.expect)
         if self.committed is not None:  # everyone commits in the same phase; defensive only
-            return Step(send=self._claim(), expect=self.expect)
+            return Step(send=self._claim(), expect=self.expect, standing=1)
         if self._phase == 1 + self.preamble:
             if self.preamble:
                 self._read_preamble(inbox)
@@ -114,7 +114,9 @@ class ClaimAlgorithm(BeaconFirst):
         commit = None
         if self.rounds >= self.cp.max_rounds:
             commit = self.committed = self._action(self.current)
-        return Step(send=self._claim(), commit=commit, expect=self.expect)
+        # a committed agent repeats its last claim whatever it hears: it stands
+        return Step(send=self._claim(), commit=commit, expect=self.expect,
+                    standing=int(commit is not None))
 
     # -- hooks ---------------------------------------------------------------
     def _preamble_message(self) -> object:

@@ -245,8 +245,8 @@ class BeaconFirst(Algorithm):
         view = self._view
         assert view is not None, "on_phase before on_epoch_start"
         self._phase += 1
-        if view.me.busy:
-            return Step(expect=frozenset())
+        if view.me.busy:  # silent and deaf for the rest of the epoch: it stands
+            return Step(expect=frozenset(), standing=1)
         return self.step(view, inbox)
 
     @property

@@ -10,7 +10,9 @@ One epoch, as message phases:
   reported 1; otherwise resample; at ``max_rounds`` commit the action of the
   round with the highest local reward; broadcast the (next) proposal.
 
-Frozen agents keep answering with their action and S = 1 until the epoch ends.
+Frozen agents keep answering with their action and S = 1 until the epoch ends: from
+the first S = 1 after the commit that pair of messages stands (``Step.standing``), so
+the host stops calling them and the radio repeats the pair.
 """
 
 from __future__ import annotations
@@ -210,8 +212,10 @@ class HoasPaln(BeaconFirst):
                    if r.sender in self.table and isinstance(r.msg, Proposal)}
         self._choices = choices
         if self.committed is not None:
+            # frozen: from here on it alternates S = 1 and its frozen proposal (sent in
+            # the previous phase) whatever it hears, so both stand for the epoch
             self._stable = True
-            return Step(send=Stability(True), expect=self.expect)
+            return Step(send=Stability(True), expect=self.expect, standing=2)
         self._stable, reward = self.game.stable(self.current, choices)
         if reward > self._best[0]:
             self._best = (reward, self.current)

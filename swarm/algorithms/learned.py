@@ -89,10 +89,10 @@ class LearnedPolicy(BeaconFirst):
 
     def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
         if self.committed is not None:
-            return Step(expect=frozenset())
+            return Step(expect=frozenset(), standing=1)
         obs = observe(view, neighbour_table(self.agent_id, inbox))
         from swarm.algorithms import policy_net
 
         self.committed = obs.action(policy_net.greedy(self.net, obs.vector, obs.mask))
         self.rounds = 1
-        return Step(commit=self.committed, expect=frozenset())
+        return Step(commit=self.committed, expect=frozenset(), standing=1)  # silent from here

@@ -327,8 +327,9 @@ class Oracle(Algorithm):
         view = self._view
         assert view is not None, "on_phase before on_epoch_start"
         if self._done:
-            return Step(expect=frozenset())
+            return Step(expect=frozenset(), standing=1)
         self._done = True
         self.rounds = 1
         sol = solve(problem_of(view, inbox, self.p.limit_time), self.p.time_limit_s)
-        return Step(commit=sol.action(view.me.id), expect=frozenset())
+        # committed and silent for the rest of the epoch: it stands
+        return Step(commit=sol.action(view.me.id), expect=frozenset(), standing=1)

@@ -18,7 +18,13 @@ from swarm.agent.views import EpochView
 
 @dataclass
 class HostCounters:
-    """What one host counted in one epoch (summed over hosts by the world)."""
+    """What one host counted in one epoch (summed over hosts by the world).
+
+    ``frames_sent`` is the swarm's message cost: what the radio transmits under the
+    protocol (a standing frame counts in every phase the radio repeats it);
+    ``wire_frames`` is the emulator's: what the host put on its transport (a standing
+    frame counts once). ``deliveries`` are the messages that reached inboxes,
+    ``agent_calls`` the algorithm calls."""
 
     frames_sent: int = 0
     bytes_sent: int = 0
@@ -31,6 +37,9 @@ class HostCounters:
     frames_late: int = 0  # arrived, but their emulated delay was not over at the phase timeout
     phase_timeouts: int = 0  # phases ended by the timeout, and agents forced at the phase cap
     agent_errors: int = 0
+    wire_frames: int = 0  # frames put on the transport (a standing frame once)
+    deliveries: int = 0  # messages handed to the algorithms' inboxes
+    agent_calls: int = 0  # on_epoch_start and on_phase calls
 
     def as_list(self) -> list[int]:
         return [getattr(self, f.name) for f in fields(self)]

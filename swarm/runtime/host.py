@@ -15,6 +15,16 @@ calls :meth:`AgentHost.step` once the host is ready (:meth:`AgentHost.ready_at`)
 phase has timed out. ``start`` and ``step`` return the frames to publish, grouped by
 cell key. Time comes from the injectable ``clock`` (seconds); a lockstep driver may
 ignore it.
+
+Standing frames (``Step.standing``): an agent that declares its message stands is not
+called again this epoch; its frame crosses the transport once, marked standing, and
+every host that hears it keeps it and hands its message (or its cycle of two) to the
+receivers in each later phase through that phase's radio plan, as if the agent had
+sent it again: the same range, partitions, failures and keyed loss draw. The radio's
+counts (``frames_sent``, ``frames_delivered``, ``frames_dropped``, ``bytes_sent``) count
+it in every phase; ``wire_frames`` once. Nobody waits for a new frame from a standing
+sender, and the standing agent's clock stays at its value when it declared (it ignores
+what it receives, so nothing it hears later is on its causal chain).
 """
 
 from __future__ import annotations
@@ -34,11 +44,18 @@ from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.radio import RadioModel, cell_of, radio_key
 from swarm.runtime.base import Commit, HostCounters, OnAir
-from transport.frame import Frame, decode_batch, encode_batch, encode_frame
+from transport.frame import (
+    MAX_STANDING_PERIOD,
+    Frame,
+    decode_batch,
+    encode_batch,
+    encode_frame,
+)
 
 log = logging.getLogger(__name__)
 
 _NONE: tuple[Received, ...] = ()
+_NOBODY: frozenset[int] = frozenset()
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
 Clock = Callable[[], float]
@@ -65,6 +82,22 @@ class _Plan:
     lost: NDArray[np.bool_]  # and whether the radio drops it
 
 
+@dataclass(frozen=True)
+class _Standing:
+    """A sender's standing frame: from ``phase`` on, in phase ``p`` it says
+    ``cycle[(p - phase) % len(cycle)]`` (``None``: silent in that phase; a message that
+    did not validate is ``(None,)``: it spoke, nothing reached an inbox)."""
+
+    phase: int
+    cycle: tuple[tuple[Received | None] | None, ...]
+    clock: float  # the sender's causal clock when it declared
+    arrival: float  # when the frame came in (the host clock)
+    sizes: tuple[int, ...] = ()  # local senders: bytes of each cycle frame sent at ``phase``
+
+    def at(self, phase: int) -> tuple[Received | None] | None:
+        return self.cycle[(phase - self.phase) % len(self.cycle)]
+
+
 class AgentHost:
     """The logic of the agents ``agent_ids`` with one algorithm, and their radio."""
 
@@ -73,7 +106,7 @@ class AgentHost:
                  cell_km: float = 1.0, max_phases: int = 1000,
                  clock: Clock = time.perf_counter, step_hook: StepHook | None = None,
                  cpu_scale: float = 1.0, hop_s: float = 0.0, phase_timeout_s: float = 0.0,
-                 cpu_meter: Clock = time.thread_time) -> None:
+                 cpu_meter: Clock = time.thread_time, standing: bool = True) -> None:
         if max_phases < 1:
             raise ValueError(f"max_phases must be >= 1, got {max_phases}")
         self.algo_cls = algo_cls
@@ -87,6 +120,10 @@ class AgentHost:
             raise ValueError("cpu_scale, hop_s and phase_timeout_s must be >= 0")
         self.cpu_scale, self.hop_s, self.phase_timeout_s = cpu_scale, hop_s, phase_timeout_s
         self._meter = cpu_meter
+        self.standing = standing  # honour Step.standing (False: call every agent every phase)
+        self._stand: dict[int, _Standing] = {}  # sender -> its standing frame, this epoch
+        self._local_stand: list[int] = []  # local agents that stand, in the order they declared
+        self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
         self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
         self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
@@ -162,6 +199,10 @@ class AgentHost:
         return not self.pending and not any(
             self._expect.get(a) is None or self._expect.get(a) for a in self._active)
 
+    def stands(self, sender: int) -> bool:
+        """Whether ``sender``'s frame stands (this host has its standing frame) this epoch."""
+        return sender in self._stand
+
     def waiting_for(self) -> frozenset[int]:
         """Senders whose frame of the current phase some local agent will receive and has
         not yet arrived."""
@@ -196,6 +237,9 @@ class AgentHost:
         self._dead = set()
         self._buf = {}
         self._own = {}
+        self._stand = {}
+        self._local_stand = []
+        self._last = {}
         self._vclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
 
@@ -243,6 +287,9 @@ class AgentHost:
                 else:
                     c.frames_rejected += 1
                 continue
+            if f.standing is not None:
+                self._take_standing(f, now)
+                continue
             if f.phase < self._phase:
                 c.frames_stale += 1
                 continue
@@ -255,6 +302,35 @@ class AgentHost:
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
 
+    def _take_standing(self, f: Frame, now: float) -> None:
+        """Keep a standing frame for the rest of the epoch (the first one of its sender: a
+        repeat, or this host's own frame coming back, changes nothing)."""
+        c = self.counters
+        if f.phase >= self.max_phases or f.sender not in self._audible:
+            c.frames_rejected += 1
+            return
+        if f.sender in self._stand:
+            return
+        if f.phase > self._phase:
+            c.frames_early += 1
+        cycle = tuple(None if b is None else (self._message(f.sender, b, None),)
+                      for b in (f.body, *(f.standing or ())))
+        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now)
+        plan = self._plan
+        if plan is not None and f.phase <= plan.phase:
+            plan.need.discard(f.sender)
+
+    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
+        """The standing senders that speak in ``phase``: (message, arrival, clock)."""
+        out: dict[int, tuple[Received | None, float, float]] = {}
+        dead = self._dead
+        for s, st in self._stand.items():
+            if st.phase <= phase and s not in dead:
+                said = st.at(phase)
+                if said is not None:
+                    out[s] = (said[0], st.arrival, st.clock)
+        return out
+
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
         missing, else the clock time by which every frame has its emulated delay behind
@@ -265,7 +341,10 @@ class AgentHost:
         if not len(plan.delay):
             return 0.0
         got = self._buf.get(plan.phase, {})
-        arrival = np.array([got[s][1] if s in got else -np.inf for s in plan.send.tolist()])
+        stand = self._stand
+        arrival = np.array([got[s][1] if s in got else
+                            stand[s].arrival if s in stand and stand[s].phase <= plan.phase
+                            else -np.inf for s in plan.send.tolist()])
         return float(np.max(arrival + plan.delay, initial=0.0))
 
     def step(self, *, timed_out: bool = False) -> dict[str, list[bytes]]:
@@ -284,6 +363,11 @@ class AgentHost:
         if timed_out:
             c.phase_timeouts += 1
         got = self._buf.pop(plan.phase, {})
+        # standing senders speak in this phase without a frame of it: their message, the
+        # time their frame came in and their clock then
+        said = self._standing_now(plan.phase) if self._stand else {}
+        for s in said:
+            got.pop(s, None)
         own, self._own = self._own, {}
         inbox: dict[int, list[Received]] = {}
         reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
@@ -291,12 +375,13 @@ class AgentHost:
         if timed_out and len(plan.recv):
             # a receiver that waited for a frame that never came (or came too late) waited
             # the whole timeout: that wait is on its causal chain
-            missing = ~np.isin(plan.send, np.fromiter(got, dtype=np.int64, count=len(got)))
+            have = [*got, *said]
+            missing = ~np.isin(plan.send, np.fromiter(have, dtype=np.int64, count=len(have)))
             for ri in np.unique(plan.recv[missing]).tolist():
                 a = self._active[ri]
                 floor[a] = self._vclock[a] + self.phase_timeout_s
-        if got:
-            got_ids = np.fromiter(got, dtype=np.int64, count=len(got))
+        if got or said:
+            got_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
             if len(plan.heard):
                 # radio deliveries and drops of the senders that spoke, before the expect filter
                 heard = np.isin(plan.heard, got_ids)
@@ -306,7 +391,8 @@ class AgentHost:
                 spoke = np.isin(plan.send, got_ids)
                 if timed_out and len(plan.delay):
                     now = self._clock()
-                    arrived = np.array([got[s][1] if s in got else 0.0
+                    arrived = np.array([got[s][1] if s in got else
+                                        said[s][1] if s in said else 0.0
                                         for s in plan.send.tolist()])
                     late = spoke & (arrived + plan.delay > now + 1e-9)
                     c.frames_late += int(late.sum())
@@ -316,7 +402,7 @@ class AgentHost:
                         floor[a] = self._vclock[a] + self.phase_timeout_s
                 recv, send = plan.recv[spoke], plan.send[spoke]
                 link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
-                msgs = {s: self._message(s, got[s][0], own.get(s))
+                msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
                         for s in np.unique(send).tolist()}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
                 cut = np.flatnonzero(np.diff(recv)) + 1
@@ -325,21 +411,29 @@ class AgentHost:
                 send_l = send.tolist()
                 recv_l = recv.tolist()
                 active = self._active
-                arrive = np.array([got[x][2] for x in send_l], dtype=np.float64) + link
+                arrive = np.array([said[x][2] if x in said else got[x][2] for x in send_l],
+                                  dtype=np.float64) + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                n_box = 0
                 for a, b, t in zip(starts, ends, latest, strict=True):
                     box = [m for m in (msgs[x] for x in send_l[a:b]) if m is not None]
                     inbox[active[recv_l[a]]] = box
                     reach[active[recv_l[a]]] = t
+                    n_box += len(box)
+                c.deliveries += n_box
         self._phase += 1
         out: list[tuple[int, bytes]] = []
-        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in self._active}
+        stand = self._stand
+        callers = [a for a in self._active if a not in stand] if stand else self._active
+        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
         steps = {a: st for a, (st, _cpu) in calls.items()}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
-        for a in self._active:
+        for a in callers:
             self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1])
             self._handle(a, steps[a], out)
+        if self._local_stand:
+            self._repeat_standing()
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
@@ -358,6 +452,20 @@ class AgentHost:
         return n
 
     # ---------------------------------------------------------------- internals
+    def _repeat_standing(self) -> None:
+        """Count what the radio transmits for the local standing agents in this phase
+        (their frames do not cross the transport again)."""
+        c, phase = self.counters, self._phase
+        grow = _uint_size(phase)
+        for a in self._local_stand:
+            st = self._stand[a]
+            if st.phase == phase:  # declared in this phase: counted when it was sent
+                continue
+            k = (phase - st.phase) % len(st.cycle)
+            if st.cycle[k] is not None:
+                c.frames_sent += 1
+                c.bytes_sent += st.sizes[k] - _uint_size(st.phase) + grow
+
     def _plan_phase(self) -> None:
         """Draw the fate of every in-range pair for the frames of the current phase,
         keep the deliveries to receivers that wait for the sender, and the senders still
@@ -382,6 +490,9 @@ class AgentHost:
             delay = np.zeros(0)
         got = self._buf.get(phase, {})
         need = set(send.tolist()) - self._dead - set(got)
+        stand = self._stand
+        if stand and need:
+            need = {s for s in need if s not in stand or stand[s].phase > phase}
         self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
 
     def _message(self, sender: int, body: object,
@@ -444,6 +555,7 @@ class AgentHost:
     def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
         """The agent's step and the CPU time (the calling thread's) it took."""
         meter = self._meter
+        self.counters.agent_calls += 1
         t0 = meter()
         try:
             step = fn(self._logic[agent])
@@ -468,25 +580,69 @@ class AgentHost:
             rounds = getattr(self._logic[agent], "rounds", 0)
             self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
                                           int(rounds), self._vclock[agent])
+        sent: tuple[object, Received] | None = None
         if step.send is not None:
             try:
-                body = self._codec.pack(step.send)
+                sent = (self._codec.pack(step.send), Received(agent, step.send))
             except MessageError:
                 self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
                 return
-            data = encode_frame(Frame(self._epoch, self._phase, agent, body,
+        if step.standing and self.standing and self._stand_local(agent, step.standing, sent,
+                                                                 out):
+            return
+        last = self._last
+        if self.standing:
+            last[agent] = sent
+        if sent is not None:
+            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0],
                                       self._vclock[agent]))
-            self._own[agent] = (body, Received(agent, step.send))
+            self._own[agent] = sent
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
+            self.counters.wire_frames += 1
             out.append((agent, data))
+
+    def _stand_local(self, agent: int, period: int, sent: tuple[object, Received] | None,
+                     out: list[tuple[int, bytes]]) -> bool:
+        """A local agent declared its message stands: keep it, send it once (marked).
+        False (an agent error, the step taken as an ordinary one) for a bad period."""
+        if period not in range(1, MAX_STANDING_PERIOD + 1) or type(period) is not int:
+            self.counters.agent_errors += 1
+            log.error("agent %d declared a standing period of %r (valid: 1 to %d)", agent,
+                      period, MAX_STANDING_PERIOD)
+            return False
+        cycle = [sent] if period == 1 else [sent, self._last.get(agent)]
+        epoch, phase, clock = self._epoch, self._phase, self._vclock[agent]
+        sizes = tuple(0 if x is None else len(encode_frame(Frame(epoch, phase, agent, x[0],
+                                                                 clock)))
+                      for x in cycle)
+        self._stand[agent] = _Standing(phase, tuple(None if x is None else (x[1],)
+                                                    for x in cycle),
+                                       clock, self._clock(), sizes)
+        self._local_stand.append(agent)
+        self._expect[agent] = _NOBODY  # it ignores its inbox from here on
+        if sent is not None:
+            self.counters.frames_sent += 1
+            self.counters.bytes_sent += sizes[0]
+        if any(x is not None for x in cycle):
+            data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
+                                      clock, tuple(None if x is None else x[0]
+                                                   for x in cycle[1:])))
+            self.counters.wire_frames += 1
+            out.append((agent, data))
+        return True
 
     def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:
         by: dict[str, list[bytes]] = {}
         for agent, data in out:
             by.setdefault(self._keys[agent], []).append(data)
         return by
+
+
+def _uint_size(v: int) -> int:
+    """Bytes of a non-negative int in msgpack (a frame header's phase)."""
+    return 1 if v < 128 else 2 if v < 256 else 3 if v < 65536 else 5 if v < 2**32 else 9
 
 
 def _epoch_start(view: EpochView, logic: Algorithm) -> Step:

@@ -22,13 +22,13 @@ class MemoryRuntime(Runtime):
                  agent_ids: Sequence[int], radio: RadioConfig, *, cell_km: float,
                  run_id: str = "local", max_phases: int = 1000,
                  clock: Clock = time.perf_counter, cpu_scale: float = 1.0,
-                 hop_s: float = 0.0) -> None:
+                 hop_s: float = 0.0, standing: bool = True) -> None:
         self.transport = MemoryTransport()
         self.global_knowledge = algo_cls.knowledge == Knowledge.GLOBAL
         self.radio = RadioModel(radio, seed, global_range=self.global_knowledge)
         self.host = AgentHost(algo_cls, params, seed, agent_ids, self.radio, run=run_id,
                               cell_km=cell_km, max_phases=max_phases, clock=clock,
-                              cpu_scale=cpu_scale, hop_s=hop_s)
+                              cpu_scale=cpu_scale, hop_s=hop_s, standing=standing)
         self.cells = CellListener(self.transport, run_id, cell_km,
                                   lambda _k, d: self.host.receive(d),
                                   everything=self.global_knowledge)

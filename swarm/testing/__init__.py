@@ -17,6 +17,7 @@ from swarm.testing.conformance import (
     check_imports,
     check_local_only,
     check_sends_every_phase,
+    check_standing,
     check_terminates,
     record,
     small_world,
@@ -25,5 +26,5 @@ from swarm.testing.fakes import Lockstep, charge, drive, lockstep, me, task, vie
 
 __all__ = ["ConformanceError", "Lockstep", "VirtualClockLoop", "charge", "check_action_set",
            "check_algorithm", "check_deterministic", "check_imports", "check_local_only",
-           "check_sends_every_phase", "check_terminates", "drive", "lockstep", "me", "record",
-           "small_world", "task", "view"]
+           "check_sends_every_phase", "check_standing", "check_terminates", "drive", "lockstep",
+           "me", "record", "small_world", "task", "view"]

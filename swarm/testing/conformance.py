@@ -12,7 +12,9 @@ An algorithm must
   (workers tasks, vehicles charge points), and stay while busy;
 * **be deterministic** under a seed: the same run twice gives the same commits;
 * **keep the send-every-phase contract**: every neighbour an agent waits for
-  (``Step.expect``) sends in that phase;
+  (``Step.expect``) sends in that phase (a standing frame counts: it stands for it);
+* **declare standing truly** (``Step.standing``): the same commits with standing frames
+  honoured and with every agent called in every phase (``--standing off``);
 * **use local information only** (unless it declares ``Knowledge.GLOBAL``): a second
   cluster far out of radio and sensing range changes no decision of the first;
 * **stay off the wire and out of the world**: its modules import neither a runtime, the
@@ -72,7 +74,7 @@ class RecordingRuntime(MemoryRuntime):
             senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
             for a in host.active:
                 for s in host.expects.get(a) or ():
-                    if s not in senders:
+                    if s not in senders and not host.stands(s):
                         self.silent.append((epoch, host.phase, a, s))
             for key, data in batches(out):
                 self.transport.publish(key, data)
@@ -94,12 +96,14 @@ class Recording:
 
 
 def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = None,
-           seed: int = 0, limit: float = 40.0, interval: float = 5.0) -> Recording:
-    """Run ``algo`` on ``setup`` in the recording memory runtime."""
+           seed: int = 0, limit: float = 40.0, interval: float = 5.0,
+           standing: bool = True, radio: RadioConfig | None = None) -> Recording:
+    """Run ``algo`` on ``setup`` in the recording memory runtime (``standing`` False: every
+    agent is called in every phase, whatever it declares)."""
     p = params if params is not None else make_params(algo, {})
     cell_km = max((a.radius for a in setup.agents), default=1.0)
-    rt = RecordingRuntime(algo, p, seed, [a.id for a in setup.agents], RadioConfig(),
-                          cell_km=cell_km, max_phases=MAX_PHASES)
+    rt = RecordingRuntime(algo, p, seed, [a.id for a in setup.agents], radio or RadioConfig(),
+                          cell_km=cell_km, max_phases=MAX_PHASES, standing=standing)
     try:
         world, rec = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
     finally:
@@ -237,6 +241,24 @@ def check_sends_every_phase(algo: type[Algorithm], setup: WorldSetup, *,
     _raise(algo, "keeps the send-every-phase contract", errors)
 
 
+def check_standing(algo: type[Algorithm], setup: WorldSetup, *,
+                   params: Params | None = None) -> None:
+    """A standing declaration is true: honouring it changes no commit and no radio count,
+    lossless and with a lossy radio (where what a receiver hears differs by phase)."""
+    errors = []
+    for radio in (RadioConfig(), RadioConfig(loss=0.3)):
+        on = record(algo, setup, params=params, radio=radio)
+        off = record(algo, setup, params=params, radio=radio, standing=False)
+        where = f"with loss {radio.loss:g}"
+        if on.record.commits != off.record.commits:
+            errors.append(f"{where}: the commits differ with standing frames honoured and "
+                          f"with every agent called every phase (a declaration is not true)")
+        sent = [(e["frames_sent"], e["frames_delivered"]) for e in on.record.epochs]
+        if sent != [(e["frames_sent"], e["frames_delivered"]) for e in off.record.epochs]:
+            errors.append(f"{where}: the radio's frames differ with and without standing")
+    _raise(algo, "declares standing truly", errors)
+
+
 def check_local_only(algo: type[Algorithm], *, params: Params | None = None) -> None:
     if algo.knowledge != Knowledge.LOCAL:
         return
@@ -278,6 +300,7 @@ CHECKS: dict[str, Callable[..., None]] = {
     "action_set": check_action_set,
     "deterministic": check_deterministic,
     "sends_every_phase": check_sends_every_phase,
+    "standing": check_standing,
 }
 
 
