@@ -48,18 +48,21 @@ from scenarios.importer import read_points, read_stations
 from scenarios.model import ScenarioError, load_scenario
 from swarm.agent.messages import Beacon, MessageCodec, MessageError
 from swarm.algorithms import registered
+from swarm.radio import RadioConfig
 from swarm.runtime.backplane import (
     BackplaneError,
     CommitRecord,
     EpochStart,
-    HostConfig,
     HostReport,
     commits_from_wire,
     commits_to_wire,
+    host_config_from_wire,
+    host_config_to_wire,
     small_from_wire,
     small_to_wire,
     view_from_wire,
 )
+from swarm.runtime.spec import HostSpec
 from transport.frame import Frame, FrameError, decode_batch, decode_frame, encode_batch, encode_frame
 
 # ------------------------------------------------------------------ strategies
@@ -177,11 +180,11 @@ def _genuine_controls() -> list[bytes]:
                      charges=(SensedPoint(0, 1.0, 1.0, 0.0, 0.0),))
     start = EpochStart(2, np.array([3, 4], dtype=np.int64), np.array([[1.0, 2.0], [3.0, 4.0]]),
                        np.array([8.0, 8.0]), (view,))
-    cfg = HostConfig("hoas-paln", {"tau": 1.0}, 0, {"loss": 0.1, "partitions": []}, 8.0,
-                     (3, 4), 2.0, 1000)
+    cfg = host_config_to_wire(HostSpec.of("hoas-paln", {"tau": 1.0}, 0,
+                                          radio=RadioConfig(loss=0.1), cell_km=8.0), (3, 4))
     commits = commits_to_wire("h0", 2, [CommitRecord(3, Action.task(1), 0.01, 4, 2)])
     report = HostReport("h0", 2, 5, HostCounters(), 0, 0)
-    return [start.to_wire(), cfg.to_wire(), commits, small_to_wire("h0", 2),
+    return [start.to_wire(), cfg, commits, small_to_wire("h0", 2),
             small_to_wire("h0", 2, [1, 2, 3], 4, 0, 0, 0, 0, 0), report.to_wire()]
 
 
@@ -300,7 +303,7 @@ def check_message(body: Any) -> None:
 
 
 def check_backplane(data: bytes) -> None:
-    for decode in (HostConfig.from_wire, EpochStart.from_wire, HostReport.from_wire,
+    for decode in (host_config_from_wire, EpochStart.from_wire, HostReport.from_wire,
                    commits_from_wire,
                    lambda d: small_from_wire(d, 2), lambda d: small_from_wire(d, 9)):
         with contextlib.suppress(BackplaneError):

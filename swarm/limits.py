@@ -31,6 +31,17 @@ MAX_LATENCY_MS = 60_000.0
 MAX_EPOCHS = 100_000
 #: agents of one run: 100,000 agents' per-epoch state and metrics fit in a few GB
 MAX_AGENTS = 100_000
+#: message phases per epoch: the default cap of an epoch, and the most a run may set
+DEFAULT_MAX_PHASES = 1000
+MAX_PHASES = 100_000
+#: how long a phase waits for a missing frame (seconds of wall time): the default, and at
+#: most (10 minutes)
+DEFAULT_PHASE_TIMEOUT_S = 2.0
+MAX_PHASE_TIMEOUT_S = 600.0
+#: --agent-cpu-scale: below this factor
+MAX_CPU_SCALE = 1e6
+#: --hop-us: the causal clock's per-hop cost, below this many seconds
+MAX_HOP_S = 1e3
 #: agent-epochs of one run: the trajectory keeps one row per agent per epoch
 #: (about 150 bytes each in memory), so 10^7 rows are ~1.5 GB
 MAX_AGENT_EPOCHS = 10_000_000

@@ -84,6 +84,8 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         if len(idx) >= 2:
             rec.coupling.append(coupling_strength(on_air.xy, on_air.radius))
         outcome = runtime.run_epoch(epoch, views, on_air) if views else _empty()
+        if views:
+            runtime.notify(epoch, views, outcome)
         world.apply({a: c.action for a, c in outcome.commits.items()})
         entry = _epoch_entry(epoch, t, outcome, world)
         rec.epochs.append(entry)

@@ -19,10 +19,10 @@ from swarm.agent.algorithm import Algorithm
 from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.algorithms import get_algorithm
-from swarm.radio import RadioConfig
-from swarm.runtime.base import EpochOutcome, OnAir
+from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import Commit, StepHook
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, simulate
 from swarm.testing.fakes import lockstep
 from tools.runner import resolve_scenario
@@ -67,16 +67,10 @@ def run_checked(algorithm: str, check: Check, *, scenario: str = "random_1", see
     """Simulate and call ``check(epoch, outcome, logic)`` after every epoch; returns the epoch log."""
     scen = resolve_scenario(scenario, seed)
     cls = get_algorithm(algorithm)
-    rt = MemoryRuntime(cls, make_params(cls, {}), seed, [a.id for a in scen.agents], RadioConfig(),
-                       cell_km=max(a.radius for a in scen.agents))
-    inner = rt.run_epoch
-
-    def run_epoch(epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
-        out = inner(epoch, views, on_air)
-        check(epoch, out, rt.host.logic)
-        return out
-
-    rt.run_epoch = run_epoch  # type: ignore[method-assign]
+    rt = MemoryRuntime(HostSpec(cls, make_params(cls, {}), seed,
+                                cell_km=max(a.radius for a in scen.agents)),
+                       [a.id for a in scen.agents])
+    rt.observe(lambda epoch, _views, out: check(epoch, out, rt.host.logic))
     try:
         _, rec = simulate(world_setup(scen), RunConfig(limit_time=limit_time), rt)
     finally:

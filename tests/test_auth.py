@@ -20,7 +20,6 @@ import pytest
 
 from scenarios.convert import world_setup
 from swarm.agent.actions import Action
-from swarm.radio import RadioConfig
 from swarm.runtime.backplane import (
     CommitRecord,
     commits_to_wire,
@@ -29,6 +28,7 @@ from swarm.runtime.backplane import (
     world_token_key,
 )
 from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
+from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop
@@ -147,9 +147,8 @@ def test_tls_listen_needs_a_certificate(tmp_path: Path) -> None:
 def _net(bus: MemoryTransport, loop: VirtualClockLoop, *, key: bytes, run: str = RUN,
          hosts: int = 3) -> NetRuntime:
     scen = resolve_scenario("random_10", 1)
-    return NetRuntime("hoas-paln", resolve_params(RunSpec()).model_dump(), 1,
-                      [a.id for a in scen.agents], RadioConfig(), cell_km=8.0,
-                      local_hosts=hosts, transport=bus, loop=loop, run_id=run,
+    return NetRuntime(HostSpec.of("hoas-paln", resolve_params(RunSpec()), 1, cell_km=8.0),
+                      [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop, run_id=run,
                       security=Security(key), positions={a.id: (a.x, a.y) for a in scen.agents})
 
 

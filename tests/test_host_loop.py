@@ -18,6 +18,7 @@ from swarm.radio import RadioConfig, RadioModel
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop, me, view
@@ -61,7 +62,7 @@ def _host(radio: RadioConfig, clock: Clock | None = None, *,
           positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
           seed: int = 3) -> AgentHost:
     """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    host = AgentHost(Echo, Params(), 0, [0, 1], RadioModel(radio, seed),
+    host = AgentHost(HostSpec(Echo, Params(), 0), [0, 1], RadioModel(radio, seed),
                      clock=clock or Clock())
     ids = np.arange(len(positions), dtype=np.int64)
     views = [view(me(int(a), Kind.WORKER, x, y), [], []) for a, (x, y) in zip(ids, positions,
@@ -157,7 +158,8 @@ def test_at_the_timeout_a_frame_still_in_flight_is_late_and_withheld() -> None:
 
 
 def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
-    host = AgentHost(Echo, Params(), 0, [0, 1], RadioModel(RadioConfig(), 3), max_phases=2)
+    host = AgentHost(HostSpec(Echo, Params(), 0, max_phases=2), [0, 1],
+                     RadioModel(RadioConfig(), 3))
     views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in (0, 1)]
     host.begin_epoch(0, OnAir(np.array([0, 1]), np.array([[0.0, 0.0], [1.0, 0.0]]),
                               np.full(2, 8.0)), views)
@@ -177,10 +179,10 @@ def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
     spec = RunSpec(scenario="random_10", seed=1)
     loop = VirtualClockLoop()
     bus = MemoryTransport(loop=loop, drop=drop)
-    rt = NetRuntime("hoas-paln", resolve_params(spec).model_dump(), 1,
-                    [a.id for a in scen.agents], RadioConfig.model_validate(radio),
-                    cell_km=8.0, local_hosts=hosts, transport=bus, loop=loop,
-                    phase_timeout_s=timeout_s)
+    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params(spec), 1,
+                                radio=RadioConfig.model_validate(radio), cell_km=8.0,
+                                phase_timeout_s=timeout_s),
+                    [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop)
     try:
         _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
     finally:
@@ -191,11 +193,9 @@ def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
 
 def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
     scen = resolve_scenario("random_10", 1)
-    from swarm.algorithms import get_algorithm
-
-    rt = MemoryRuntime(get_algorithm("hoas-paln"), resolve_params(RunSpec()), 1,
-                       [a.id for a in scen.agents], RadioConfig.model_validate(radio),
-                       cell_km=8.0)
+    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params(RunSpec()), 1,
+                                   radio=RadioConfig.model_validate(radio), cell_km=8.0),
+                       [a.id for a in scen.agents])
     _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
     return rec.commits
 
@@ -259,8 +259,8 @@ class Steady(Algorithm):
 
 def _steady_run(standing: bool, loss: float) -> tuple[AgentHost, list[int]]:
     """Three agents in one host, lockstep; the wire frames of each phase."""
-    host = AgentHost(Steady, Params(), 0, [0, 1, 2], RadioModel(RadioConfig(loss=loss), 5),
-                     standing=standing)
+    host = AgentHost(HostSpec(Steady, Params(), 0, standing=standing), [0, 1, 2],
+                     RadioModel(RadioConfig(loss=loss), 5))
     ids = np.arange(3, dtype=np.int64)
     views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in range(3)]
     host.begin_epoch(0, OnAir(ids, np.array([[0.0, 0], [1, 0], [2, 0]]), np.full(3, 8.0)),

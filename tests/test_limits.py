@@ -20,12 +20,14 @@ from swarm.metrics import coupling_strength, coupling_strength_dense
 from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
-    HostConfig,
     HostReport,
     commits_from_wire,
+    host_config_from_wire,
+    host_config_to_wire,
     pack,
     small_from_wire,
 )
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig
 from tools.cli import main
 from tools.compare import Cell, run_grid, run_key
@@ -238,19 +240,30 @@ def test_an_unreachable_router_is_one_line_naming_it(
 
 
 # ------------------------------------------------------------------ decoders
+_SPEC = HostSpec.of("hoas-paln", {}, 0, cell_km=8.0).to_wire()
+
+
+def test_a_host_spec_survives_its_wire_form() -> None:
+    spec = HostSpec.of("hoas-paln", {"tau": 0.5}, 3, cell_km=8.0, hop_s=1e-4, standing=False)
+    back, agents = host_config_from_wire(host_config_to_wire(spec, [4, 2]))
+    assert back == spec and agents == (4, 2)
+
+
 def test_backplane_decoders_raise_only_backplane_errors() -> None:
     bad = [
         (commits_from_wire, pack(["", float("inf"), []])),
         (commits_from_wire, pack(["h", 1, [[1, 1, 2, float("nan"), 1, 1]]])),
         (commits_from_wire, pack(["h", 1, [[2**64 - 1, 1, 2, 0.0, 1, 1]]])),
         (commits_from_wire, pack(["h", 1, [[1, 9, 2, 0.0, 1, 1]]])),
-        (HostConfig.from_wire, pack({"algorithm": "x", "params": {}, "seed": float("inf"),
-                                     "radio": {}, "cell_km": 1.0, "agents": [],
-                                     "phase_timeout_s": 1.0, "max_phases": 1})),
-        (HostConfig.from_wire, pack({"algorithm": "x", "params": {}, "seed": 0, "radio": {},
-                                     "cell_km": 1.0, "agents": [2**64 - 1],
-                                     "phase_timeout_s": 1.0, "max_phases": 1})),
-        (HostConfig.from_wire, pack([1, 2])),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "seed": float("inf")}, "agents": []})),
+        (host_config_from_wire, pack({"spec": _SPEC, "agents": [2**64 - 1]})),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "algorithm": "x"}, "agents": [1]})),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "max_phases": 0}, "agents": [1]})),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "cell_km": "1"}, "agents": [1]})),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "extra": 1}, "agents": [1]})),
+        (host_config_from_wire, pack({"spec": {**_SPEC, "params": {"tau": -1}},
+                                      "agents": [1]})),
+        (host_config_from_wire, pack([1, 2])),
         (EpochStart.from_wire, pack([float("inf"), b"", b"", b"", []])),
         (EpochStart.from_wire, pack([0, b"\0" * 8, np.array([np.nan, 0.0]).tobytes(),
                                      b"\0" * 8, []])),

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
-from swarm.radio import RadioConfig
+from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, build_result, simulate
 from tools.runner import RunSpec, resolve_scenario, run_once, write_results
@@ -52,8 +52,8 @@ def test_four_host_processes_match_lockstep_memory() -> None:
 def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Path) -> None:
     scenario = resolve_scenario("random_10", 1)
     ids = [a.id for a in scenario.agents]
-    rt = NetRuntime("hoas-paln", {}, 1, ids, RadioConfig(), cell_km=8.0, processes=2,
-                    phase_timeout_s=1.0)
+    rt = NetRuntime(HostSpec.of("hoas-paln", {}, 1, cell_km=8.0, phase_timeout_s=1.0), ids,
+                    processes=2)
     killed: list[int] = []
 
     def kill_after_epoch(epoch: int, _total: int, _entry: dict[str, Any]) -> None:

@@ -25,8 +25,8 @@ from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.bounds import BOUND_VERSION, upper_bound
-from swarm.radio import RadioConfig
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, simulate
 from swarm.world import WorldSetup
 from tools.runner import (
@@ -251,8 +251,8 @@ def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) ->
     """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
     algo = get_algorithm(name)
     params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
-    runtime = MemoryRuntime(algo, params, 0, [a.id for a in setup.agents], RadioConfig(),
-                            cell_km=max(a.radius for a in setup.agents))
+    runtime = MemoryRuntime(HostSpec(algo, params, 0, cell_km=max(a.radius for a in setup.agents)),
+                            [a.id for a in setup.agents])
     try:
         world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
     finally:

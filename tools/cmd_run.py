@@ -90,6 +90,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--agent-cpu-scale", type=float, default=1.0,
                    help="an agent's CPU time counts this many times on the causal clock (4: "
                         "an onboard computer 4x slower than this core; 0: messaging only)")
+    r.add_argument("--standing", choices=("on", "off"), default="on",
+                   help="on (default): an agent whose message stands is not called again "
+                        "in the epoch and its frame crosses the transport once; off: call "
+                        "every agent every phase (the schedule must not change)")
     r.add_argument("--key-file", type=Path, default=None, metavar="FILE",
                    help="zenoh: the run key for `swarm host --key-file` (written there, mode "
                         "0600, if FILE does not exist; needed to --listen beyond loopback; "
@@ -175,7 +179,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    connect=a.connect, run_id=a.run_id, phase_timeout_ms=a.phase_timeout_ms,
                    max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
-                   auth_user=a.auth_user, auth_password_file=a.auth_password_file)
+                   auth_user=a.auth_user, auth_password_file=a.auth_password_file,
+                   standing=a.standing == "on")
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}", file=sys.stderr)
     res = run_once(spec, progress=None if a.quiet else _progress)
     with signals_deferred():

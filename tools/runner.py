@@ -13,7 +13,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -34,6 +34,7 @@ from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import ProgressFn, RunConfig, build_result, simulate
 from tools.results import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJECTORY_COLUMNS
 from transport.auth import new_key
@@ -115,14 +116,14 @@ class RunSpec:
     algo_params: dict[str, Any] = field(default_factory=dict)
     radio: dict[str, Any] = field(default_factory=dict)
     transport: str = "memory"  # the CLI defaults to "zenoh"; sweeps in code stay in memory
-    max_phases: int = 1000
+    max_phases: int = limits.DEFAULT_MAX_PHASES
     processes: int = 0  # zenoh: spawned agent-host processes (0: hosts in this process)
     local_hosts: int = 1  # zenoh, processes == 0: hosts as objects in this process
     remote_hosts: int = 0  # zenoh: hosts to wait for from elsewhere (`swarm host`)
     listen: str | None = None  # zenoh: where this process's router listens
     connect: str | None = None  # zenoh: join an existing router instead
     run_id: str | None = None  # zenoh key-space name (default: random)
-    phase_timeout_ms: float = 2000.0
+    phase_timeout_ms: float = limits.DEFAULT_PHASE_TIMEOUT_S * 1e3
     hop_us: float | None = None  # causal clock's per-hop cost (None: zenoh floor; memory 0)
     agent_cpu_scale: float = 1.0  # agents' CPU time on the causal clock, times this
     key_file: Path | None = None  # zenoh: the run key (read, or written there if missing)
@@ -146,30 +147,34 @@ def resolve_params(spec: RunSpec) -> Params:
     return make_params(algo, values)
 
 
-def make_runtime(spec: RunSpec, scenario: Scenario, radio: RadioConfig,
-                 params: Params) -> Runtime:
-    algo = get_algorithm(spec.algorithm)
+#: RunSpec fields that are HostSpec fields by the same name and meaning: copied as they are
+_SAME = frozenset(f.name for f in fields(HostSpec)) - {"algorithm", "params", "radio"}
+
+
+def host_spec(spec: RunSpec, scenario: Scenario, radio: RadioConfig, params: Params) -> HostSpec:
+    """The run's one host spec (validated here, once): what every host of the run runs."""
+    same = {k: getattr(spec, k) for k in _SAME if hasattr(spec, k)}
+    return HostSpec(get_algorithm(spec.algorithm), params, radio=radio,
+                    cell_km=max((a.radius for a in scenario.agents), default=1.0),
+                    phase_timeout_s=spec.phase_timeout_ms / 1000.0,
+                    cpu_scale=spec.agent_cpu_scale,
+                    hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6, **same)
+
+
+def make_runtime(spec: RunSpec, scenario: Scenario, host: HostSpec) -> Runtime:
     ids = [a.id for a in scenario.agents]
-    cell_km = max((a.radius for a in scenario.agents), default=1.0)
     if spec.transport == "memory":
         if spec.processes or spec.remote_hosts or spec.listen or spec.connect:
             raise ValueError("--processes, --remote-hosts, --listen and --connect need "
                              "--transport zenoh")
-        return MemoryRuntime(algo, params, spec.seed, ids, radio, cell_km=cell_km,
-                             max_phases=spec.max_phases, cpu_scale=spec.agent_cpu_scale,
-                             hop_s=(spec.hop_us or 0.0) * 1e-6, standing=spec.standing)
+        return MemoryRuntime(host, ids)
     if spec.transport == "zenoh":
         from swarm.runtime.worldnode import NetRuntime
 
-        return NetRuntime(spec.algorithm, params.model_dump(), spec.seed, ids, radio,
-                          cell_km=cell_km, processes=spec.processes,
+        return NetRuntime(host, ids, processes=spec.processes,
                           local_hosts=spec.local_hosts, remote_hosts=spec.remote_hosts,
                           listen=spec.listen, connect=spec.connect, run_id=spec.run_id,
-                          phase_timeout_s=spec.phase_timeout_ms / 1000.0,
-                          max_phases=spec.max_phases,
                           positions={a.id: (a.x, a.y) for a in scenario.agents},
-                          cpu_scale=spec.agent_cpu_scale,
-                          hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6,
                           security=run_security(spec))
     raise ValueError(f"unknown transport {spec.transport!r}; valid: memory, zenoh")
 
@@ -195,10 +200,6 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
     config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
     check_spec(spec)
-    if not (spec.agent_cpu_scale >= 0 and spec.agent_cpu_scale < 1e6):
-        raise ValueError(f"--agent-cpu-scale must be in [0, 1e6), got {spec.agent_cpu_scale}")
-    if spec.hop_us is not None and not (spec.hop_us >= 0 and spec.hop_us < 1e9):
-        raise ValueError(f"--hop-us must be in [0, 1e9), got {spec.hop_us}")
     sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
     scenario = resolve_scenario(spec.scenario, sseed)
     if spec.radius is not None:
@@ -211,13 +212,14 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
                          f"(got {e.get('input')!r})") from None
     limits.check_radio(radio, "radio")
     params = resolve_params(spec)
+    host = host_spec(spec, scenario, radio, params)
     # refused before anything is built or spawned: the figure and the limit
     limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
     cores = os.cpu_count() or 1
     if spec.processes > cores:
         print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
               f"machine; the hosts will share them", file=sys.stderr)
-    runtime = make_runtime(spec, scenario, radio, params)
+    runtime = make_runtime(spec, scenario, host)
     t0 = time.perf_counter()
     try:
         world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)
@@ -231,7 +233,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
         wall_total_s=time.perf_counter() - t0)
     result["params"].update(processes=spec.processes, phase_timeout_ms=spec.phase_timeout_ms,
                             hop_s=float(getattr(runtime, "hop_s", (spec.hop_us or 0.0) * 1e-6)),
-                            agent_cpu_scale=spec.agent_cpu_scale)
+                            agent_cpu_scale=spec.agent_cpu_scale, standing=spec.standing)
     floor = getattr(runtime, "floor_one_way_s", None)
     if floor:
         result["decision"].update(floor_stats(result["epochs"], floor,
@@ -248,17 +250,9 @@ def check_spec(spec: RunSpec) -> None:
         raise ValueError(f"seeds must be at most {limits.MAX_ID}")
     if spec.scenario_seed is not None and spec.scenario_seed < 0:
         raise ValueError(f"scenario seed must be >= 0, got {spec.scenario_seed}")
-    limits.check_finite("--phase-timeout-ms", spec.phase_timeout_ms, 1e-3, MAX_PHASE_TIMEOUT_MS)
-    if not 1 <= spec.max_phases <= MAX_PHASES:
-        raise ValueError(f"--max-phases {spec.max_phases} is outside [1, {MAX_PHASES}]")
     if spec.processes < 0 or spec.remote_hosts < 0:
         raise ValueError("--processes and --remote-hosts must be >= 0")
 
-
-#: a phase never waits longer than this for a frame (10 minutes of wall time)
-MAX_PHASE_TIMEOUT_MS = 600_000.0
-#: message phases per epoch
-MAX_PHASES = 100_000
 
 
 def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> dict[str, Any]:

@@ -15,6 +15,7 @@ committed the world sends ``end`` and each host answers ``report``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,6 +26,7 @@ from numpy.typing import NDArray
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.runtime.base import HostCounters
+from swarm.runtime.spec import HostSpec
 
 
 class BackplaneError(ValueError):
@@ -122,40 +124,21 @@ def view_from_wire(w: Any) -> EpochView:
 
 
 # ------------------------------------------------------------------ messages
-@dataclass(frozen=True)
-class HostConfig:
-    """What a host needs to run its shard of agents (sent once, at join)."""
+def host_config_to_wire(spec: HostSpec, agents: Sequence[int]) -> bytes:
+    """What a host needs to run its shard of agents (sent once, at join): the run's one
+    :class:`HostSpec` and the host's agent ids."""
+    return pack({"spec": spec.to_wire(), "agents": [int(a) for a in agents]})
 
-    algorithm: str
-    params: dict[str, Any]
-    seed: int
-    radio: dict[str, Any]
-    cell_km: float
-    agents: tuple[int, ...]
-    phase_timeout_s: float
-    max_phases: int
-    cpu_scale: float = 1.0  # --agent-cpu-scale: how much slower an agent's processor is
-    hop_s: float = 0.0  # per-hop transmission cost on the causal clock
 
-    def to_wire(self) -> bytes:
-        return pack({"algorithm": self.algorithm, "params": self.params, "seed": self.seed,
-                     "radio": self.radio, "cell_km": self.cell_km, "agents": list(self.agents),
-                     "phase_timeout_s": self.phase_timeout_s, "max_phases": self.max_phases,
-                     "cpu_scale": self.cpu_scale, "hop_s": self.hop_s})
-
-    @staticmethod
-    def from_wire(data: bytes) -> HostConfig:
-        d = unpack(data)
-        try:
-            if not isinstance(d, dict) or not isinstance(d["algorithm"], str):
-                raise TypeError("not a map with an algorithm name")
-            _plain(d)
-            return HostConfig(d["algorithm"], dict(d["params"]), _i(d["seed"]),
-                              dict(d["radio"]), _f(d["cell_km"]),
-                              tuple(_i(a) for a in d["agents"]), _f(d["phase_timeout_s"]),
-                              _i(d["max_phases"]), _f(d["cpu_scale"]), _f(d["hop_s"]))
-        except (KeyError, TypeError, ValueError) as err:
-            raise BackplaneError(f"bad host config: {err}") from None
+def host_config_from_wire(data: bytes) -> tuple[HostSpec, tuple[int, ...]]:
+    d = unpack(data)
+    try:
+        if not isinstance(d, dict) or set(d) != {"spec", "agents"}:
+            raise TypeError("not a map of a spec and agents")
+        _plain(d)
+        return HostSpec.from_wire(d["spec"]), tuple(_i(a) for a in d["agents"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise BackplaneError(f"bad host config: {err}") from None
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ Runtimes move frames between agent hosts; they never look inside messages.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -92,14 +92,30 @@ class OnAir:
     radius: NDArray[np.float64]
 
 
+#: ``(epoch, views, outcome)``: called after every epoch a run negotiated (the views of
+#: its online agents and what came of it), before the world applies the commits
+EpochObserver = Callable[[int, Sequence[EpochView], EpochOutcome], None]
+
+
 class Runtime(ABC):
     """Runs one decision epoch for the given online agents and returns their commits."""
 
     #: True for reference methods whose agents know everything (global sensing, no range rule)
     global_knowledge: bool = False
+    _observers: tuple[EpochObserver, ...] = ()
 
     @abstractmethod
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome: ...
+
+    def observe(self, observer: EpochObserver) -> None:
+        """Call ``observer(epoch, views, outcome)`` after every epoch :func:`simulate` runs
+        (a test's checks, a recorder, a live view); observers run in the order added."""
+        self._observers = (*self._observers, observer)
+
+    def notify(self, epoch: int, views: Sequence[EpochView], outcome: EpochOutcome) -> None:
+        """Hand an epoch to the observers (the simulation loop calls it)."""
+        for fn in self._observers:
+            fn(epoch, views, outcome)
 
     def close(self) -> None:  # noqa: B027  (optional hook)
         """Release sessions and processes."""

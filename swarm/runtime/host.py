@@ -39,11 +39,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Params, Received, Step
+from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
-from swarm.radio import RadioModel, cell_of, radio_key
-from swarm.runtime.base import Commit, HostCounters, OnAir
+from swarm.radio import CellListener, RadioModel, cell_of, radio_key
+from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
+from swarm.runtime.spec import HostSpec
+from transport.base import FrameHandler, Transport
 from transport.frame import (
     MAX_STANDING_PERIOD,
     Frame,
@@ -101,26 +103,22 @@ class _Standing:
 class AgentHost:
     """The logic of the agents ``agent_ids`` with one algorithm, and their radio."""
 
-    def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
-                 agent_ids: Iterable[int], radio: RadioModel, *, run: str = "local",
-                 cell_km: float = 1.0, max_phases: int = 1000,
-                 clock: Clock = time.perf_counter, step_hook: StepHook | None = None,
-                 cpu_scale: float = 1.0, hop_s: float = 0.0, phase_timeout_s: float = 0.0,
-                 cpu_meter: Clock = time.thread_time, standing: bool = True) -> None:
-        if max_phases < 1:
-            raise ValueError(f"max_phases must be >= 1, got {max_phases}")
-        self.algo_cls = algo_cls
-        self._logic = {a: algo_cls(a, params, seed) for a in sorted(agent_ids)}
+    def __init__(self, spec: HostSpec, agent_ids: Iterable[int], radio: RadioModel, *,
+                 run: str = "local", clock: Clock = time.perf_counter,
+                 step_hook: StepHook | None = None,
+                 cpu_meter: Clock = time.thread_time) -> None:
+        self.spec = spec  # validated when it was made: nothing here checks it again
+        algo_cls = self.algo_cls = spec.algorithm
+        self._logic = {a: algo_cls(a, spec.params, spec.seed) for a in sorted(agent_ids)}
         self._codec = MessageCodec(algo_cls.messages)
         self.radio = radio
-        self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
+        self.run, self.cell_km, self.max_phases = run, spec.cell_km, spec.max_phases
         self._clock = clock
         self._hook = step_hook
-        if not (cpu_scale >= 0 and hop_s >= 0 and phase_timeout_s >= 0):
-            raise ValueError("cpu_scale, hop_s and phase_timeout_s must be >= 0")
-        self.cpu_scale, self.hop_s, self.phase_timeout_s = cpu_scale, hop_s, phase_timeout_s
+        self.cpu_scale, self.hop_s = spec.cpu_scale, spec.hop
+        self.phase_timeout_s = spec.phase_timeout_s
         self._meter = cpu_meter
-        self.standing = standing  # honour Step.standing (False: call every agent every phase)
+        self.standing = spec.standing  # honour Step.standing (False: call every agent)
         self._stand: dict[int, _Standing] = {}  # sender -> its standing frame, this epoch
         self._local_stand: list[int] = []  # local agents that stand, in the order they declared
         self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
@@ -441,6 +439,13 @@ class AgentHost:
         self._plan_phase()
         return self._by_key(out)
 
+    def outcome(self) -> EpochOutcome:
+        """The epoch as this host saw it: its commits, counters, phases and CPU time."""
+        commits = dict(self._commits)
+        wall = max((c.wall_s for c in commits.values()), default=0.0)
+        return EpochOutcome(commits, self.counters, self._phase, wall,
+                            self.counters.phase_timeouts, cpu_s=self.cpu_s)
+
     def force_commit_pending(self) -> int:
         """Agents still undecided when the epoch is given up stay; returns how many."""
         n = 0
@@ -656,3 +661,52 @@ def _phase(inbox: Sequence[Received], logic: Algorithm) -> Step:
 def batches(out: Mapping[str, list[bytes]]) -> list[tuple[str, bytes]]:
     """One batch per key, in key order: what a driver publishes."""
     return [(k, encode_batch(v)) for k, v in sorted(out.items())]
+
+
+# ------------------------------------------------------------ the one factory
+def make_host(spec: HostSpec, agent_ids: Iterable[int], transport: Transport | None = None, *,
+              run: str = "local", clock: Clock = time.perf_counter,
+              on_batch: FrameHandler | None = None, step_hook: StepHook | None = None,
+              hear_everyone: bool | None = None) -> tuple[AgentHost, CellListener | None]:
+    """The host of ``agent_ids`` and, given a transport, the cell listener that feeds it
+    (``on_batch``, default :meth:`AgentHost.receive`). The one place where a method's
+    global knowledge becomes "hear everyone", for the radio's range rule and for the
+    cells listened to (``hear_everyone`` overrides it: a test driver's choice)."""
+    everyone = spec.global_knowledge if hear_everyone is None else hear_everyone
+    host = AgentHost(spec, agent_ids, RadioModel(spec.radio, spec.seed, global_range=everyone),
+                     run=run, clock=clock, step_hook=step_hook)
+    if transport is None:
+        return host, None
+    cells = CellListener(transport, run, spec.cell_km,
+                         on_batch if on_batch is not None else lambda _k, d: host.receive(d),
+                         everything=everyone)
+    return host, cells
+
+
+# ------------------------------------------------------------ the one lockstep driver
+#: ``(host, out)``: the frames one phase produced (``out`` by cell key, after
+#: :meth:`AgentHost.start` and after every :meth:`AgentHost.step`), seen before they are
+#: delivered; the last call of an epoch (no agent pending, or the cap reached) is never
+#: delivered
+PhaseObserver = Callable[[AgentHost, Mapping[str, list[bytes]]], None]
+
+
+def lockstep_epoch(host: AgentHost, epoch: int, on_air: OnAir, views: Sequence[EpochView],
+                   deliver: Callable[[Mapping[str, list[bytes]]], None], *,
+                   listen: Callable[[AgentHost], None] | None = None,
+                   on_phase: PhaseObserver | None = None) -> EpochOutcome:
+    """One epoch with phases as barriers: every frame a phase produced is handed to
+    ``deliver`` (which must bring each back to the host that hears it) before the next
+    phase is stepped, until every local agent has committed or the cap is reached.
+    ``listen`` runs after the epoch began (the memory runtime moves its cells there)."""
+    host.begin_epoch(epoch, on_air, views)
+    if listen is not None:
+        listen(host)
+    out = host.start()
+    while True:
+        if on_phase is not None:
+            on_phase(host, out)
+        if not host.pending or host.capped:
+            return host.outcome()
+        deliver(out)
+        out = host.step()

@@ -23,26 +23,24 @@ import asyncio
 import dataclasses
 import logging
 
-from swarm.agent.algorithm import Knowledge
-from swarm.agent.registry import make_params
-from swarm.algorithms import get_algorithm
-from swarm.radio import CellListener, RadioConfig, RadioModel
+from swarm.radio import CellListener
 from swarm.runtime.backplane import (
     BackplaneError,
     CommitRecord,
     EpochStart,
-    HostConfig,
     HostReport,
     commits_to_wire,
     ctl_key,
+    host_config_from_wire,
     host_token_key,
     small_from_wire,
     small_to_wire,
     world_token_key,
 )
 from swarm.runtime.base import OnAir
-from swarm.runtime.host import AgentHost, batches
+from swarm.runtime.host import AgentHost, batches, make_host
 from swarm.runtime.security import WORLD_SIGNER
+from swarm.runtime.spec import HostSpec
 from transport.auth import SignedTransport
 from transport.base import FrameHandler, Subscription, Transport
 
@@ -60,7 +58,7 @@ class HostNode:
         self.loop, self.run, self.name = loop, run, name
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
-        self.cfg: HostConfig | None = None
+        self.cfg: HostSpec | None = None
         self._cells: CellListener | None = None
         self.running = False  # between go and end
         self._timer: asyncio.TimerHandle | None = None
@@ -103,22 +101,13 @@ class HostNode:
         if self.cfg is not None:  # configured once per run: a repeat is a replay
             return
         try:
-            cfg = HostConfig.from_wire(data)
-            algo = get_algorithm(cfg.algorithm)
-            params = make_params(algo, cfg.params)
-            radio = RadioConfig.model_validate(cfg.radio)
+            spec, agents = host_config_from_wire(data)  # the run's one spec, validated
         except Exception as err:  # a bad config is the world's bug: say so, do not die
             log.error("host %s: bad config: %s", self.name, err)
             return
-        self.cfg = cfg
-        global_range = algo.knowledge == Knowledge.GLOBAL
-        self.host = AgentHost(algo, params, cfg.seed, cfg.agents,
-                              RadioModel(radio, cfg.seed, global_range=global_range),
-                              run=self.run, cell_km=cfg.cell_km, max_phases=cfg.max_phases,
-                              clock=self.loop.time, cpu_scale=cfg.cpu_scale, hop_s=cfg.hop_s,
-                              phase_timeout_s=cfg.phase_timeout_s)
-        self._cells = CellListener(self.t, self.run, cfg.cell_km, self._on_radio,
-                                   everything=global_range)
+        self.cfg = spec
+        self.host, self._cells = make_host(spec, agents, self.t, run=self.run,
+                                           clock=self.loop.time, on_batch=self._on_radio)
         self._send("ready", small_to_wire(self.name, -1))
 
     def _on_start(self, _key: str, data: bytes) -> None:

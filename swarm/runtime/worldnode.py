@@ -36,18 +36,14 @@ from typing import Any
 import numpy as np
 
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Knowledge
-from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
-from swarm.algorithms import get_algorithm
-from swarm.radio import RadioConfig
 from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
-    HostConfig,
     HostReport,
     commits_from_wire,
     ctl_key,
+    host_config_to_wire,
     host_token_key,
     small_from_wire,
     small_to_wire,
@@ -56,6 +52,7 @@ from swarm.runtime.backplane import (
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
+from swarm.runtime.spec import HostSpec
 from transport.auth import SignedTransport, new_key
 from transport.base import Transport
 
@@ -88,24 +85,17 @@ class NetRuntime(Runtime):
     hosts may join from elsewhere (``swarm host --connect ENDPOINT --run RUN``).
     """
 
-    def __init__(self, algorithm: str, params: dict[str, Any], seed: int,
-                 agent_ids: Sequence[int], radio: RadioConfig, *, cell_km: float,
+    def __init__(self, spec: HostSpec, agent_ids: Sequence[int], *,
                  processes: int = 0, local_hosts: int = 1, remote_hosts: int = 0,
                  listen: str | None = None, connect: str | None = None,
-                 run_id: str | None = None, phase_timeout_s: float = 2.0,
-                 max_phases: int = 1000, join_timeout_s: float = 60.0,
+                 run_id: str | None = None, join_timeout_s: float = 60.0,
                  floor_samples: int = 200, transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
-                 cpu_scale: float = 1.0, hop_s: float | None = None,
                  loop: asyncio.AbstractEventLoop | None = None,
                  security: Security | None = None) -> None:
-        algo = get_algorithm(algorithm)
-        make_params(algo, params)  # validate here, where errors reach the user
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
-        if phase_timeout_s <= 0:
-            raise ValueError(f"phase_timeout_s must be > 0, got {phase_timeout_s}")
-        self.global_knowledge = algo.knowledge == Knowledge.GLOBAL
+        self.global_knowledge = spec.global_knowledge
         self.run = run_id or uuid.uuid4().hex[:10]
         self._own_loop = loop is None
         self.loop = loop or asyncio.new_event_loop()
@@ -213,19 +203,18 @@ class NetRuntime(Runtime):
             hosts = sorted(self.hosts_alive, key=_host_order)
             # the floor first: by default it is the per-hop cost of the causal clock
             self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
-            self.hop_s = self.floor_one_way_s if hop_s is None else hop_s
+            self.hop_s = self.floor_one_way_s if spec.hop_s is None else spec.hop_s
+            self.spec = spec.with_hop(self.hop_s)  # what every host runs, the floor resolved
             for h, shard in zip(hosts, shards(agent_ids, positions, len(hosts)), strict=True):
                 self.agents_of[h] = shard
-                cfg = HostConfig(algorithm, dict(params), seed, radio.model_dump(mode="json"),
-                                 cell_km, self.agents_of[h], phase_timeout_s, max_phases,
-                                 cpu_scale, self.hop_s)
-                self.t.publish(ctl_key(self.run, "config", h), cfg.to_wire())
+                self.t.publish(ctl_key(self.run, "config", h),
+                               host_config_to_wire(self.spec, shard))
             self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
         except BaseException:
             self.close()
             raise
-        self.phase_timeout_s = phase_timeout_s
-        self.max_phases = max_phases
+        self.phase_timeout_s = spec.phase_timeout_s
+        self.max_phases = spec.max_phases
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:

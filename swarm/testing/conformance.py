@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import ast
 import inspect
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from swarm.agent.actions import ActionKind
@@ -38,9 +38,10 @@ from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView, Kind
 from swarm.radio import RadioConfig
 from swarm.rng import generator
-from swarm.runtime.base import EpochOutcome, OnAir
-from swarm.runtime.host import batches
+from swarm.runtime.base import EpochOutcome
+from swarm.runtime.host import AgentHost, batches
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, RunRecord, simulate
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from transport.frame import decode_batch
@@ -54,43 +55,34 @@ class ConformanceError(AssertionError):
     """One or more conformance checks failed; the message lists each failure."""
 
 
-class RecordingRuntime(MemoryRuntime):
-    """The memory runtime, recording views, outcomes and the send/expect contract."""
+@dataclass
+class Recorder:
+    """What a recorded run saw: every view and outcome by epoch, and every breach of the
+    send/expect contract as (epoch, phase, waiter, silent sender). Fed by the memory
+    runtime's epoch observer and phase observer (no runtime subclass)."""
 
-    def __init__(self, *args: Any, **kw: Any) -> None:
-        super().__init__(*args, **kw)
-        self.views: dict[tuple[int, int], EpochView] = {}
-        self.outcomes: dict[int, EpochOutcome] = {}
-        self.silent: list[tuple[int, int, int, int]] = []  # (epoch, phase, waiter, silent sender)
+    views: dict[tuple[int, int], EpochView] = field(default_factory=dict)
+    outcomes: dict[int, EpochOutcome] = field(default_factory=dict)
+    silent: list[tuple[int, int, int, int]] = field(default_factory=list)
 
-    def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
+    def epoch(self, epoch: int, views: Sequence[EpochView], outcome: EpochOutcome) -> None:
         for v in views:
             self.views[(epoch, v.me.id)] = v
-        host = self.host
-        host.begin_epoch(epoch, on_air, views)
-        self.cells.move(host.positions, float(on_air.radius.max(initial=0.0)))
-        out = host.start()
-        while host.pending and not host.capped:
-            senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
-            for a in host.active:
-                for s in host.expects.get(a) or ():
-                    if s not in senders and not host.stands(s):
-                        self.silent.append((epoch, host.phase, a, s))
-            for key, data in batches(out):
-                self.transport.publish(key, data)
-            self.transport.flush()
-            out = host.step()
-        commits = dict(host.commits)
-        outcome = EpochOutcome(commits, host.counters, host.phase,
-                               max((c.wall_s for c in commits.values()), default=0.0),
-                               host.counters.phase_timeouts, cpu_s=host.cpu_s)
         self.outcomes[epoch] = outcome
-        return outcome
+
+    def phase(self, host: AgentHost, out: Mapping[str, list[bytes]]) -> None:
+        if not host.pending or host.capped:
+            return  # the epoch is over: these frames are never delivered
+        senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
+        for a in host.active:
+            for s in host.expects.get(a) or ():
+                if s not in senders and not host.stands(s):
+                    self.silent.append((host.epoch, host.phase, a, s))
 
 
 @dataclass
 class Recording:
-    runtime: RecordingRuntime
+    runtime: Recorder
     world: World
     record: RunRecord
 
@@ -98,17 +90,20 @@ class Recording:
 def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = None,
            seed: int = 0, limit: float = 40.0, interval: float = 5.0,
            standing: bool = True, radio: RadioConfig | None = None) -> Recording:
-    """Run ``algo`` on ``setup`` in the recording memory runtime (``standing`` False: every
-    agent is called in every phase, whatever it declares)."""
+    """Run ``algo`` on ``setup`` in the memory runtime, recording what it saw (``standing``
+    False: every agent is called in every phase, whatever it declares)."""
     p = params if params is not None else make_params(algo, {})
-    cell_km = max((a.radius for a in setup.agents), default=1.0)
-    rt = RecordingRuntime(algo, p, seed, [a.id for a in setup.agents], radio or RadioConfig(),
-                          cell_km=cell_km, max_phases=MAX_PHASES, standing=standing)
+    spec = HostSpec(algo, p, seed, radio=radio or RadioConfig(),
+                    cell_km=max((a.radius for a in setup.agents), default=1.0),
+                    max_phases=MAX_PHASES, standing=standing)
+    rec = Recorder()
+    rt = MemoryRuntime(spec, [a.id for a in setup.agents], on_phase=rec.phase)
+    rt.observe(rec.epoch)
     try:
-        world, rec = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
+        world, run = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
     finally:
         rt.close()
-    return Recording(rt, world, rec)
+    return Recording(rec, world, run)
 
 
 # ------------------------------------------------------------------ worlds

@@ -1,8 +1,9 @@
 """Hand-built views and a lockstep driver for algorithm tests: no world, no transport.
 
 :func:`lockstep` runs one epoch of an algorithm for hand-built views through the same
-host loop every runtime uses (:class:`~swarm.runtime.host.AgentHost`): it feeds the
-host's own batches back to it, phase by phase. Who hears whom: ``"everyone"`` (every
+host loop and the same lockstep driver the memory runtime uses
+(:func:`~swarm.runtime.host.lockstep_epoch`): it feeds the host's own batches back to it,
+phase by phase. Who hears whom: ``"everyone"`` (every
 agent hears every other) or ``"radius"`` (the sender's radius on the views' positions);
 either way an agent's inbox holds only the senders its ``expect`` set names.
 """
@@ -18,9 +19,9 @@ from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params
 from swarm.agent.messages import MessageCodec
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
-from swarm.radio import RadioConfig, RadioModel
 from swarm.runtime.base import OnAir
-from swarm.runtime.host import AgentHost, StepHook
+from swarm.runtime.host import StepHook, lockstep_epoch, make_host
+from swarm.runtime.spec import HostSpec
 from transport.frame import decode_batch, encode_batch
 
 
@@ -69,22 +70,20 @@ def lockstep(algo: type[Algorithm], params: Params, views: Sequence[EpochView], 
     """Run one epoch of ``algo`` for the agents of ``views`` until all have committed
     (agents still undecided at ``max_phases`` stay, as in every runtime)."""
     ids = np.array([v.me.id for v in views], dtype=np.int64)
-    radio = RadioModel(RadioConfig(), seed, global_range=hearing == "everyone")
-    host = AgentHost(algo, params, seed, ids.tolist(), radio, max_phases=max_phases,
-                     step_hook=hook)
-    host.begin_epoch(views[0].epoch if views else 0,
-                     OnAir(ids, np.array([[v.me.x, v.me.y] for v in views]).reshape(-1, 2),
-                           np.array([v.me.radius for v in views], dtype=np.float64)), views)
+    host, _ = make_host(HostSpec(algo, params, seed, max_phases=max_phases), ids.tolist(),
+                        step_hook=hook, hear_everyone=hearing == "everyone")
     codec = MessageCodec(algo.messages)
-    out = host.start()
-    sent = [_messages(out, codec)]
-    while host.pending and not host.capped:
+    sent: list[dict[int, Any]] = []
+
+    def feed(out: Mapping[str, list[bytes]]) -> None:  # the host hears its own frames
         for data in (encode_batch(v) for _, v in sorted(out.items())):
             host.receive(data)
-        out = host.step()
-        sent.append(_messages(out, codec))
-    return Lockstep({a: c.action for a, c in host.commits.items()}, host.logic, host.phase,
-                    sent)
+
+    on_air = OnAir(ids, np.array([[v.me.x, v.me.y] for v in views]).reshape(-1, 2),
+                   np.array([v.me.radius for v in views], dtype=np.float64))
+    o = lockstep_epoch(host, views[0].epoch if views else 0, on_air, views, feed,
+                       on_phase=lambda _h, out: sent.append(_messages(out, codec)))
+    return Lockstep({a: c.action for a, c in o.commits.items()}, host.logic, o.phases, sent)
 
 
 def _messages(out: Mapping[str, list[bytes]], codec: MessageCodec) -> dict[int, Any]:
