@@ -4,7 +4,10 @@ with the CPU left out of the causal clock (``agent_cpu_scale`` 0) and a 2 ms rad
 latency, exactly the same critical-path decision latency of every epoch.
 
 The digests are pinned: they were recorded before the host loop was unified, so a change
-of the loop, the radio plan or a transport that alters any decision fails here.
+of the loop, the radio plan or a transport that alters any decision fails here. Two of
+them are pinned at a loss of 0.3 as well (recorded before standing frames), and in memory
+every setting gives the same digest, radio counts and critical paths with standing frames
+honoured and with every agent called every phase (``standing`` off).
 """
 
 from __future__ import annotations
@@ -48,23 +51,36 @@ PINNED = {
     "qmix|random_10": ("7e965ea8ea5b5f20", 0),
 }
 CASES = [(a, s) for a in sorted(registered()) for s in SETTINGS]
+#: (algorithm, scenario) -> (digest, tasks) at radio loss 0.3
+LOSSY = {("hoas-paln", "random_1"): ("79e6220bdabbf3f7", 1),
+         ("greedy", "random_1"): ("5736806bf213030a", 1)}
 
 
 CAUSAL = {"radio": {"latency_ms": 2.0}, "agent_cpu_scale": 0.0, "hop_us": 50.0}
-_memory: dict[tuple[str, str], list[float]] = {}
+_memory: dict[tuple[str, str, float], list[float]] = {}
 
 
-def _run(algo: str, scenario: str, **kw: Any) -> tuple[str, int]:
+def _run(algo: str, scenario: str, loss: float = 0.0, **kw: Any) -> tuple[str, int]:
+    causal = {**CAUSAL, "radio": {**CAUSAL["radio"], "loss": loss}}  # type: ignore[dict-item]
     r = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2,
-                         limit_time=SETTINGS[scenario], **CAUSAL, **kw))  # type: ignore[arg-type]
+                         limit_time=SETTINGS[scenario], **causal, **kw))  # type: ignore[arg-type]
     assert r["phase_timeouts"] == 0 and r["agent_errors"] == 0
     critical = [e["critical_s"] for e in r["epochs"]]
     if kw.get("transport") == "memory":
-        _memory[(algo, scenario)] = critical
+        _memory[(algo, scenario, loss)] = critical
+        if kw.get("standing", True):  # every agent called anyway: the very same run
+            off = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=2, standing=False,
+                                   limit_time=SETTINGS[scenario], **causal,  # type: ignore[arg-type]
+                                   **kw))
+            assert off["schedule_digest"] == r["schedule_digest"]
+            assert [e["critical_s"] for e in off["epochs"]] == critical
+            for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes"):
+                assert off["frames"][k] == r["frames"][k], k
+            assert off["frames"]["wire_frames"] >= r["frames"]["wire_frames"]
     else:
-        if (algo, scenario) not in _memory:
-            _run(algo, scenario, transport="memory")
-        assert critical == _memory[(algo, scenario)], "critical path differs from memory's"
+        if (algo, scenario, loss) not in _memory:
+            _run(algo, scenario, loss, transport="memory")
+        assert critical == _memory[(algo, scenario, loss)], "critical path differs from memory's"
     return r["schedule_digest"][:16], r["tasks_completed"]
 
 
@@ -87,3 +103,15 @@ def test_zenoh_in_one_process_gives_the_pinned_schedule(algo: str, scenario: str
 @pytest.mark.parametrize(("algo", "scenario"), [c for c in CASES if f"{c[0]}|{c[1]}" in PINNED])
 def test_zenoh_with_four_processes_gives_the_pinned_schedule(algo: str, scenario: str) -> None:
     assert _run(algo, scenario, transport="zenoh", processes=4) == PINNED[f"{algo}|{scenario}"]
+
+
+@pytest.mark.parametrize(("algo", "scenario"), sorted(LOSSY))
+def test_memory_runtime_gives_the_pinned_schedule_at_loss_0_3(algo: str, scenario: str) -> None:
+    assert _run(algo, scenario, 0.3, transport="memory") == LOSSY[(algo, scenario)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("algo", "scenario"), sorted(LOSSY))
+def test_zenoh_gives_the_pinned_schedule_at_loss_0_3(algo: str, scenario: str) -> None:
+    assert _run(algo, scenario, 0.3, transport="zenoh", local_hosts=2) == LOSSY[(algo, scenario)]
+    assert _run(algo, scenario, 0.3, transport="zenoh", processes=4) == LOSSY[(algo, scenario)]

@@ -10,6 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from swarm import limits
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
@@ -81,9 +82,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--connect", default=None, metavar="ENDPOINT",
                    help="zenoh: join an existing router instead of being one (default: be one)")
     r.add_argument("--run-id", default=None, help="zenoh key space name (default: random)")
-    r.add_argument("--phase-timeout-ms", type=float, default=2000.0,
+    r.add_argument("--phase-timeout-ms", type=float, default=limits.DEFAULT_PHASE_TIMEOUT_S * 1e3,
                    help="zenoh: how long a phase waits for a missing frame")
-    r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
+    r.add_argument("--max-phases", type=int, default=limits.DEFAULT_MAX_PHASES,
+                   help="phase cap per epoch")
     r.add_argument("--hop-us", type=float, default=None,
                    help="per-hop transmission cost on the causal decision clock, µs (default: "
                         "zenoh, the one-way floor measured at the start of the run; memory, 0)")
