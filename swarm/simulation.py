@@ -83,11 +83,16 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         on_air = OnAir(world.ids[idx], world.positions()[idx], world.radius[idx])
         if len(idx) >= 2:
             rec.coupling.append(coupling_strength(on_air.xy, on_air.radius))
+        cpu0 = time.process_time()
         outcome = runtime.run_epoch(epoch, views, on_air) if views else _empty()
+        cpu = time.process_time() - cpu0
         if views:
             runtime.notify(epoch, views, outcome)
         world.apply({a: c.action for a, c in outcome.commits.items()})
         entry = _epoch_entry(epoch, t, outcome, world)
+        # this process's CPU time for the epoch's negotiation (all of it in memory; the
+        # world's side only over Zenoh): the emulator's cost, whatever the machine's load
+        entry["emulator_cpu_s"] = cpu
         rec.epochs.append(entry)
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())

@@ -63,6 +63,8 @@ class EpochRow(_Open):
     frames_delivered: int
     frames_dropped: int
     bytes: int = Field(description="payload bytes the radio transmitted")
+    emulator_cpu_s: float = Field(0.0, description="CPU time of this process for the "
+                                                   "epoch's negotiation (memory: all of it)")
     timeouts: int = Field(description="phases that ended on their timeout")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
 

@@ -58,6 +58,7 @@ log = logging.getLogger(__name__)
 
 _NONE: tuple[Received, ...] = ()
 _NOBODY: frozenset[int] = frozenset()
+_PACKED_MAX = 4096  # bodies a host remembers, by message
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
 Clock = Callable[[], float]
@@ -122,6 +123,15 @@ class AgentHost:
         self._stand: dict[int, _Standing] = {}  # sender -> its standing frame, this epoch
         self._local_stand: list[int] = []  # local agents that stand, in the order they declared
         self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
+        # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
+        # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
+        self._said: dict[int, dict[int, tuple[Received | None, float, float]]] = {}
+        self._stand_top = -1  # the latest phase a standing frame of this epoch starts at
+        self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
+        self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
+        self._callers: list[int] | None = None  # active agents that do not stand
+        self._keys_dirty = True
+        self._packed: dict[tuple[type, object], object] = {}  # message -> body (bounded)
         self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
         self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
@@ -238,6 +248,12 @@ class AgentHost:
         self._stand = {}
         self._local_stand = []
         self._last = {}
+        self._said = {}
+        self._stand_top = -1
+        self._stand_sum = [[0, 0], [0, 0]]
+        self._stand_new = []
+        self._callers = None
+        self._keys_dirty = True
         self._vclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
 
@@ -266,6 +282,7 @@ class AgentHost:
     def mark_dead(self, agents: Iterable[int]) -> None:
         """These agents went offline with their host: nobody waits for them any more."""
         self._dead.update(agents)
+        self._said = {}
         if self._plan is not None:
             self._plan.need -= self._dead
 
@@ -314,12 +331,19 @@ class AgentHost:
         cycle = tuple(None if b is None else (self._message(f.sender, b, None),)
                       for b in (f.body, *(f.standing or ())))
         self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now)
+        self._said = {}
+        self._stand_top = max(self._stand_top, f.phase)
         plan = self._plan
         if plan is not None and f.phase <= plan.phase:
             plan.need.discard(f.sender)
 
     def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
-        """The standing senders that speak in ``phase``: (message, arrival, clock)."""
+        """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
+        are at most two long, so once every standing frame has begun this depends on the
+        phase's parity only: kept until a standing frame comes or a sender dies."""
+        settled = phase >= self._stand_top
+        if settled and (phase & 1) in self._said:
+            return self._said[phase & 1]
         out: dict[int, tuple[Received | None, float, float]] = {}
         dead = self._dead
         for s, st in self._stand.items():
@@ -327,6 +351,8 @@ class AgentHost:
                 said = st.at(phase)
                 if said is not None:
                     out[s] = (said[0], st.arrival, st.clock)
+        if settled:
+            self._said[phase & 1] = out
         return out
 
     def ready_at(self) -> float | None:
@@ -364,8 +390,6 @@ class AgentHost:
         # standing senders speak in this phase without a frame of it: their message, the
         # time their frame came in and their clock then
         said = self._standing_now(plan.phase) if self._stand else {}
-        for s in said:
-            got.pop(s, None)
         own, self._own = self._own, {}
         inbox: dict[int, list[Received]] = {}
         reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
@@ -409,20 +433,27 @@ class AgentHost:
                 send_l = send.tolist()
                 recv_l = recv.tolist()
                 active = self._active
-                arrive = np.array([said[x][2] if x in said else got[x][2] for x in send_l],
-                                  dtype=np.float64) + link
+                # each sender's clock once, spread over its deliveries
+                uniq, inv = np.unique(send, return_inverse=True)
+                clocks = np.array([said[x][2] if x in said else got[x][2]
+                                   for x in uniq.tolist()], dtype=np.float64)
+                arrive = clocks[inv] + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                clean = None not in msgs.values()
                 n_box = 0
                 for a, b, t in zip(starts, ends, latest, strict=True):
-                    box = [m for m in (msgs[x] for x in send_l[a:b]) if m is not None]
-                    inbox[active[recv_l[a]]] = box
+                    box = ([msgs[x] for x in send_l[a:b]] if clean else
+                           [m for m in (msgs[x] for x in send_l[a:b]) if m is not None])
+                    inbox[active[recv_l[a]]] = box  # type: ignore[assignment]
                     reach[active[recv_l[a]]] = t
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
         out: list[tuple[int, bytes]] = []
-        stand = self._stand
-        callers = [a for a in self._active if a not in stand] if stand else self._active
+        callers = self._callers
+        if callers is None:
+            stand = self._stand
+            callers = self._callers = [a for a in self._active if a not in stand]
         calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
         steps = {a: st for a, (st, _cpu) in calls.items()}
         if self._hook is not None:
@@ -431,7 +462,7 @@ class AgentHost:
             self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1])
             self._handle(a, steps[a], out)
         if self._local_stand:
-            self._repeat_standing()
+            self._count_standing()
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
@@ -457,19 +488,27 @@ class AgentHost:
         return n
 
     # ---------------------------------------------------------------- internals
-    def _repeat_standing(self) -> None:
+    def _count_standing(self) -> None:
         """Count what the radio transmits for the local standing agents in this phase
-        (their frames do not cross the transport again)."""
-        c, phase = self.counters, self._phase
-        grow = _uint_size(phase)
-        for a in self._local_stand:
+        (their frames do not cross the transport again): sums by phase parity, so the
+        cost does not grow with the agents that stand."""
+        phase, sums = self._phase, self._stand_sum
+        keep = []
+        for a in self._stand_new:  # stood up in an earlier phase: into the sums
             st = self._stand[a]
-            if st.phase == phase:  # declared in this phase: counted when it was sent
+            if st.phase == phase:  # in this very phase: counted when it was sent
+                keep.append(a)
                 continue
-            k = (phase - st.phase) % len(st.cycle)
-            if st.cycle[k] is not None:
-                c.frames_sent += 1
-                c.bytes_sent += st.sizes[k] - _uint_size(st.phase) + grow
+            for q in (0, 1):
+                said = st.cycle[(q - st.phase) % len(st.cycle)]
+                if said is not None:
+                    k = (q - st.phase) % len(st.cycle)
+                    sums[q][0] += 1
+                    sums[q][1] += st.sizes[k] - _uint_size(st.phase)
+        self._stand_new = keep
+        n, base = sums[phase & 1]
+        self.counters.frames_sent += n
+        self.counters.bytes_sent += base + n * _uint_size(phase)
 
     def _plan_phase(self) -> None:
         """Draw the fate of every in-range pair for the frames of the current phase,
@@ -533,10 +572,13 @@ class AgentHost:
         """Sorted (receiver row, sender) keys of the declared senders, and a mask of the
         receivers that take anyone; rebuilt only when an expect set changes (in most
         algorithms it is fixed for the epoch after the first phase)."""
-        objs = tuple(self._expect.get(a) for a in self._active)
         c = self._keys_cache
+        if c is not None and not self._keys_dirty:
+            return c[2], c[3]
+        objs = tuple(self._expect.get(a) for a in self._active)
         if (c is not None and c[0] == self._active and len(c[1]) == len(objs)
                 and all(x is y for x, y in zip(c[1], objs, strict=True))):
+            self._keys_dirty = False
             return c[2], c[3]
         keys: list[NDArray[np.int64]] = []
         open_rows = np.zeros(len(self._active), dtype=bool)
@@ -555,6 +597,7 @@ class AgentHost:
         mask = open_rows if open_rows.any() else np.zeros(0, dtype=bool)
         # the cache holds the expect objects themselves, so identity cannot be recycled
         self._keys_cache = (list(self._active), objs, flat, mask)
+        self._keys_dirty = False
         return flat, mask
 
     def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
@@ -580,6 +623,8 @@ class AgentHost:
         clk[agent] = max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
+        if self._expect.get(agent, _NOBODY) is not step.expect:
+            self._keys_dirty = True
         self._expect[agent] = step.expect
         if step.commit is not None and agent not in self._commits:
             rounds = getattr(self._logic[agent], "rounds", 0)
@@ -588,7 +633,7 @@ class AgentHost:
         sent: tuple[object, Received] | None = None
         if step.send is not None:
             try:
-                sent = (self._codec.pack(step.send), Received(agent, step.send))
+                sent = (self._pack(step.send), Received(agent, step.send))
             except MessageError:
                 self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
@@ -608,6 +653,21 @@ class AgentHost:
             self.counters.wire_frames += 1
             out.append((agent, data))
 
+    def _pack(self, msg: object) -> object:
+        """The validated body of a message; the same message (type and fields) is checked
+        and packed once per host (agents repeat theirs: proposals, S = 1, claims)."""
+        try:
+            key = (type(msg), msg)
+            body = self._packed.get(key)
+        except TypeError:  # an unhashable message: no memo
+            return self._codec.pack(msg)
+        if body is None:
+            body = self._codec.pack(msg)
+            if len(self._packed) >= _PACKED_MAX:
+                self._packed.clear()
+            self._packed[key] = body
+        return body
+
     def _stand_local(self, agent: int, period: int, sent: tuple[object, Received] | None,
                      out: list[tuple[int, bytes]]) -> bool:
         """A local agent declared its message stands: keep it, send it once (marked).
@@ -626,6 +686,11 @@ class AgentHost:
                                                     for x in cycle),
                                        clock, self._clock(), sizes)
         self._local_stand.append(agent)
+        self._stand_new.append(agent)
+        self._said = {}
+        self._stand_top = max(self._stand_top, phase)
+        self._callers = None
+        self._keys_dirty = True
         self._expect[agent] = _NOBODY  # it ignores its inbox from here on
         if sent is not None:
             self.counters.frames_sent += 1
