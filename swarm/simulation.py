@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
+from swarm.figures import merge, summary
 from swarm.limits import MAX_MINUTES, epoch_count
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
 from swarm.runtime.base import EpochOutcome, HostCounters, OnAir, Runtime
@@ -63,6 +64,7 @@ class RunRecord:
     frames_stale: int = 0
     frames_rejected: int = 0  # outside a host's window, forged or unsigned (summed over hosts)
     agent_errors: int = 0
+    figures: dict[str, Any] = field(default_factory=dict)  # the agents' own, every epoch merged
 
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
@@ -94,6 +96,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         # world's side only over Zenoh): the emulator's cost, whatever the machine's load
         entry["emulator_cpu_s"] = cpu
         rec.epochs.append(entry)
+        runtime.epoch_finished(entry, world)
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())
         rec.agent_critical_s.extend(c.critical_s for c in outcome.commits.values())
@@ -102,6 +105,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.frames_stale += outcome.counters.frames_stale
         rec.frames_rejected += outcome.counters.frames_rejected
         rec.agent_errors += outcome.counters.agent_errors
+        merge(rec.figures, outcome.figures)
         if progress is not None:
             progress(epoch, len(times), entry)
     world.advance(config.limit_time)
@@ -123,7 +127,7 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
         "wire_frames": c.wire_frames, "deliveries": c.deliveries, "agent_calls": c.agent_calls,
         "frames_delivered": c.frames_delivered, "frames_dropped": c.frames_dropped,
         "bytes": c.bytes_sent, "timeouts": o.timeouts, "tasks_done": world.counters.tasks_done,
-        **o.extra,
+        **o.extra, **summary(o.figures),
     }
 
 
@@ -177,6 +181,7 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             # crossed its transport) and the work: inbox deliveries and algorithm calls
             **{f"{k}_total": totals[k] for k in ("frames_sent", "wire_frames", "deliveries",
                                                  "agent_calls")},
+            **summary(rec.figures),
         },
         "frames": {k: v for k, v in totals.items() if k != "agent_calls"}
         | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,

@@ -2,7 +2,7 @@
 JSON Schema is ``swarm schema result``) and ``trajectory.csv``'s self-describing values.
 
 ``schema_version`` is raised whenever a field is removed or changes meaning; adding a
-field keeps the version (readers must ignore fields they do not know). Version 2 names
+field keeps the version (readers must ignore fields they do not know). Version 3 names
 each count: ``frames_sent`` is what the radio transmits under the protocol (the swarm's
 message cost), ``wire_frames`` what the emulator put on its transport (its own cost: a
 standing frame counts once), ``deliveries`` what reached inboxes, ``agent_calls`` the
@@ -18,7 +18,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from swarm.world.engine import Status
 
 #: The version of the result document this code writes.
-RESULT_SCHEMA_VERSION = 2
+#: 2: the llm row's figures; 3: the named counts (frames_sent, wire_frames, deliveries,
+#: agent_calls) and emulator_cpu_s
+RESULT_SCHEMA_VERSION = 3
 
 #: ``trajectory.csv``'s columns, in order.
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
@@ -44,6 +46,23 @@ class _Open(BaseModel):
     model_config = ConfigDict(extra="allow")
 
 
+class LlmFigures(_Open):
+    """The ``llm`` algorithm's model requests (docs/llm.md), for an epoch or the run."""
+
+    requests: int = Field(description="decisions put to the model (a retry is not a new one)")
+    invalid: dict[str, int] = Field(
+        default_factory=dict, description="missing or illegal answers by kind (bad_json, "
+        "out_of_set, empty, timeout, connection, http_error, bad_response, error); each fell "
+        "back to the declared default")
+    answer_s_p50: float = Field(description="model answer time, first attempt to answer "
+                                            "(retries included), seconds")
+    answer_s_p99: float
+    tokens: int = Field(description="total tokens as the server reported them (0: not reported)")
+    cache_hits: int = Field(0, description="answers replayed from the response cache")
+    retries: int = Field(0, description="extra attempts after timeouts, connection or 5xx/429 "
+                                        "errors")
+
+
 class EpochRow(_Open):
     """One decision epoch's figures."""
 
@@ -67,6 +86,7 @@ class EpochRow(_Open):
                                                    "epoch's negotiation (memory: all of it)")
     timeouts: int = Field(description="phases that ended on their timeout")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
+    llm: LlmFigures | None = Field(None, description="llm row only: this epoch's requests")
 
 
 class Decision(_Open):
@@ -85,6 +105,7 @@ class Decision(_Open):
     wire_frames_total: int = Field(0, description="frames on the emulator's transport")
     deliveries_total: int = Field(0, description="messages handed to inboxes")
     agent_calls_total: int = Field(0, description="algorithm calls")
+    llm: LlmFigures | None = Field(None, description="llm row only: the run's model requests")
 
 
 class Frames(_Open):

@@ -14,17 +14,15 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
 
-from scenarios.builders import BUILDER_NAMES, build
 from scenarios.convert import world_setup
-from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.model import Scenario, ScenarioError, load_scenario, save_scenario
+from scenarios.model import Scenario, save_scenario
+from scenarios.resolve import resolve_scenario as resolve_scenario
 from swarm import limits
 from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
@@ -32,6 +30,7 @@ from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
+from swarm.runtime.host import TraceHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
 from swarm.runtime.spec import HostSpec
@@ -71,35 +70,6 @@ def signals_deferred() -> Iterator[None]:
             signal.signal(s, h if h is not None else signal.SIG_DFL)
         if held:
             signal.raise_signal(held[0])
-
-
-@lru_cache(maxsize=16)
-def _built(name: str, seed: int) -> Scenario:
-    return build(name, seed).scenario  # reading the real data takes a second: once per process
-
-
-def resolve_scenario(spec: str | Path | Scenario, scenario_seed: int) -> Scenario:
-    """A generator name (``random_1`` ... ``random_27``), a real-world builder name
-    (``bicycle``, ``taxi``, ``ridehail``, ``napa``), a scenario file path, or a
-    :class:`Scenario` object (returned as it is)."""
-    if isinstance(spec, Scenario):
-        return spec
-    spec = str(spec)
-    key = spec.lower()
-    if key in GENERATOR_NAMES:
-        return generate(key, scenario_seed)
-    if key in BUILDER_NAMES:
-        return _built(key, scenario_seed)
-    path = Path(spec)
-    if path.is_dir():
-        raise ScenarioError(f"{spec}: is a folder; a scenario is a file (or a generator or "
-                            f"builder name)")
-    if not path.exists():
-        raise ScenarioError(
-            f"{spec}: no such scenario file, and not a generator name "
-            f"({GENERATOR_NAMES[0]} ... {GENERATOR_NAMES[-1]}) or builder "
-            f"({', '.join(BUILDER_NAMES)})")
-    return load_scenario(path)
 
 
 @dataclass
@@ -161,13 +131,16 @@ def host_spec(spec: RunSpec, scenario: Scenario, radio: RadioConfig, params: Par
                     hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6, **same)
 
 
-def make_runtime(spec: RunSpec, scenario: Scenario, host: HostSpec) -> Runtime:
+def make_runtime(spec: RunSpec, scenario: Scenario, host: HostSpec,
+                 trace: TraceHook | None = None) -> Runtime:
     ids = [a.id for a in scenario.agents]
     if spec.transport == "memory":
         if spec.processes or spec.remote_hosts or spec.listen or spec.connect:
             raise ValueError("--processes, --remote-hosts, --listen and --connect need "
                              "--transport zenoh")
-        return MemoryRuntime(host, ids)
+        return MemoryRuntime(host, ids, trace=trace)
+    if trace is not None:
+        raise ValueError("recording the negotiation needs --transport memory")
     if spec.transport == "zenoh":
         from swarm.runtime.worldnode import NetRuntime
 
@@ -194,7 +167,8 @@ def run_security(spec: RunSpec) -> Security | None:
                     authenticate=spec.authenticate)
 
 
-def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, Any]:
+def run_once(spec: RunSpec, *, progress: ProgressFn | None = None,
+             trace: TraceHook | None = None) -> dict[str, Any]:
     """Execute one run; return the result document (with the trajectory under '_trajectory')."""
     if spec.seed < 0:
         raise ValueError(f"seed must be >= 0, got {spec.seed}")
@@ -219,7 +193,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     if spec.processes > cores:
         print(f"warning: --processes {spec.processes} is more than the {cores} cores of this "
               f"machine; the hosts will share them", file=sys.stderr)
-    runtime = make_runtime(spec, scenario, host)
+    runtime = make_runtime(spec, scenario, host, trace)
     t0 = time.perf_counter()
     try:
         world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)

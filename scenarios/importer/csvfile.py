@@ -21,7 +21,14 @@ from scenarios.importer.columns import (
     not_found,
     short,
 )
-from scenarios.importer.records import BadRow, Points, ReadReport, Stations
+from scenarios.importer.records import (
+    BadRow,
+    Points,
+    ReadReport,
+    Stations,
+    nothing_usable,
+    parsed_rows,
+)
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
@@ -122,12 +129,7 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
     if headerless and (lat is None or lon is None):
         raise ScenarioError(f"{source}: no header row (its first row is {len(header)} numbers); "
                             f"name the columns by number, e.g. --lat 1 --lon 2")
-    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--lat", LAT_AXIS)
-    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--lon", LON_AXIS)
-    if ilat is None:
-        raise not_found(source, "latitude", "--lat", LAT_NAMES, LAT_AXIS, header)
-    if ilon is None:
-        raise not_found(source, "longitude", "--lon", LON_NAMES, LON_AXIS, header)
+    ilat, ilon = _lat_lon_columns(header, lat, lon, source, "--")
     report = ReadReport(p.name)
     itime: int | None = None
     if time is not None:
@@ -145,35 +147,37 @@ def read_points(path: str | Path, *, lat: str | None = None, lon: str | None = N
     if iweight is not None:
         report.columns["weight"] = header[iweight]
 
-    lats: list[float] = []
-    lons: list[float] = []
-    mins: list[float] = []
-    ws: list[float] = []
-    n = len(header)
-    for line, row in _sound_rows(rows, n, report):
-        try:
-            la, lo = parse_lat_lon(row[ilat], row[ilon])
-            mi = minute_of_day(row[itime]) if itime is not None else 0.0
-            w = 1.0
-            if iweight is not None:
-                w = _number(row[iweight], "weight")
-                if not w > 0:
-                    raise ValueError(f"weight {w:g} is not positive")
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
-        lats.append(la)
-        lons.append(lo)
-        mins.append(mi)
-        ws.append(w)
-    report.used = len(lats)
-    if not lats:
-        detail = f"; first problems: {'; '.join(str(b) for b in report.bad[:3])}" if report.bad else ""
-        raise ScenarioError(f"{source}: no usable rows ({report.rows} data rows, "
-                            f"{len(report.bad)} bad){detail}")
+    def event(row: list[str]) -> tuple[float, float, float, float]:
+        la, lo = parse_lat_lon(row[ilat], row[ilon])
+        mi = minute_of_day(row[itime]) if itime is not None else 0.0
+        w = 1.0
+        if iweight is not None:
+            w = _number(row[iweight], "weight")
+            if not w > 0:
+                raise ValueError(f"weight {w:g} is not positive")
+        return la, lo, mi, w
+
+    events = parsed_rows(_sound_rows(rows, len(header), report), event, report)
+    if not events:
+        raise nothing_usable(source, report)
+    lats, lons, mins, ws = (list(c) for c in zip(*events, strict=True))
     return Points(np.array(lats), np.array(lons),
                   np.array(mins) if itime is not None else None,
                   np.array(ws) if iweight is not None else None, None, (report,))
+
+
+def _lat_lon_columns(header: list[str], lat: str | None, lon: str | None, source: str,
+                     flag: str) -> tuple[int, int]:
+    """The latitude and longitude columns (given, or detected by name or by their values'
+    axis), or the error naming what was tried; ``flag`` prefixes the options' names."""
+    found = []
+    for given, role, names, axis, opt in ((lat, "latitude", LAT_NAMES, LAT_AXIS, "lat"),
+                                          (lon, "longitude", LON_NAMES, LON_AXIS, "lon")):
+        i = _find_column(header, given, role, names, source, flag + opt, axis)
+        if i is None:
+            raise not_found(source, role, flag + opt, names, axis, header)
+        found.append(i)
+    return found[0], found[1]
 
 
 def _sound_rows(rows: Iterable[tuple[int, list[str]]], n: int,
@@ -199,37 +203,22 @@ def read_stations(path: str | Path, *, lat: str | None = None, lon: str | None =
     (or a detected ``id`` column, or the row's position)."""
     p = Path(path)
     header, rows, source = _open_rows(p)
-    ilat = _find_column(header, lat, "latitude", LAT_NAMES, source, "--charges-lat", LAT_AXIS)
-    ilon = _find_column(header, lon, "longitude", LON_NAMES, source, "--charges-lon", LON_AXIS)
-    if ilat is None:
-        raise not_found(source, "latitude", "--charges-lat", LAT_NAMES, LAT_AXIS, header)
-    if ilon is None:
-        raise not_found(source, "longitude", "--charges-lon", LON_NAMES, LON_AXIS, header)
+    ilat, ilon = _lat_lon_columns(header, lat, lon, source, "--charges-")
     iid = (_find_column(header, id_column, "station id", (), source, "id column")
            if id_column is not None else
            next((i for i, h in enumerate(header) if _norm(h) == "id"), None))
     report = ReadReport(p.name, columns={"lat": header[ilat], "lon": header[ilon]}
                         | ({"id": header[iid]} if iid is not None else {}))
-    ids: list[str] = []
-    lats: list[float] = []
-    lons: list[float] = []
-    n = len(header)
-    for line, row in _sound_rows(rows, n, report):
-        try:
-            la, lo = parse_lat_lon(row[ilat], row[ilon])
-        except ValueError as err:
-            report.bad.append(BadRow(line, str(err)))
-            continue
+    def station(row: list[str]) -> tuple[str, float, float]:
+        la, lo = parse_lat_lon(row[ilat], row[ilon])
         sid = row[iid].strip() if iid is not None else str(report.rows)
         if not sid:
-            report.bad.append(BadRow(line, "empty station id"))
-            continue
-        ids.append(sid)
-        lats.append(la)
-        lons.append(lo)
-    report.used = len(ids)
-    if not ids:
-        raise ScenarioError(f"{source}: no usable station rows ({report.rows} data rows, "
-                            f"{len(report.bad)} bad)")
+            raise ValueError("empty station id")
+        return sid, la, lo
+
+    found = parsed_rows(_sound_rows(rows, len(header), report), station, report)
+    if not found:
+        raise nothing_usable(source, report, "station rows")
+    ids, lats, lons = zip(*found, strict=True)
     return Stations(tuple(ids), np.array(lats), np.array(lons), (report,))
 

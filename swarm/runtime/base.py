@@ -8,6 +8,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,6 +76,7 @@ class EpochOutcome:
     timeouts: int = 0  # agents forced to stay because the epoch hit its phase cap
     extra: dict[str, float] = field(default_factory=dict)
     cpu_s: float = 0.0  # CPU time of every agent's calls (unscaled)
+    figures: dict[str, Any] = field(default_factory=dict)  # the agents' own (swarm.figures)
 
     @property
     def critical_s(self) -> float:
@@ -116,6 +118,12 @@ class Runtime(ABC):
         """Hand an epoch to the observers (the simulation loop calls it)."""
         for fn in self._observers:
             fn(epoch, views, outcome)
+
+    def epoch_finished(self, entry: dict[str, Any], world: Any) -> None:  # noqa: B027
+        """After each epoch: its ``result.json`` entry and the world once the epoch's
+        commits are applied (positions still those of the epoch start). An observer's
+        hook: the networked world publishes it for the live viewer (docs/viewer.md);
+        it must not change the world."""
 
     def close(self) -> None:  # noqa: B027  (optional hook)
         """Release sessions and processes."""

@@ -34,6 +34,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +43,7 @@ from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
+from swarm.figures import merge
 from swarm.radio import CellListener, RadioModel, cell_of, radio_key
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
 from swarm.runtime.spec import HostSpec
@@ -66,6 +68,13 @@ Clock = Callable[[], float]
 #: algorithms' calls of a phase and the handling of their steps (fault injection); no
 #: runtime sets it
 StepHook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]
+#: ``(epoch, phase, agent, message)``: an observer of the negotiation (the viewer's
+#: recorder). Called with a local agent's id and its message when it sends (a standing
+#: agent's message in every phase the radio repeats it), and with ``agent=None`` and the
+#: phase's radio plan, a tuple of ``(receiver, sender)`` id pairs (the deliveries that
+#: happen if the sender speaks), when a phase's plan is drawn. It sees, never changes:
+#: the schedule is the same with and without it.
+TraceHook = Callable[[int, int, "int | None", object], None]
 
 
 @dataclass
@@ -107,7 +116,7 @@ class AgentHost:
     def __init__(self, spec: HostSpec, agent_ids: Iterable[int], radio: RadioModel, *,
                  run: str = "local", clock: Clock = time.perf_counter,
                  step_hook: StepHook | None = None,
-                 cpu_meter: Clock = time.thread_time) -> None:
+                 cpu_meter: Clock = time.thread_time, trace: TraceHook | None = None) -> None:
         self.spec = spec  # validated when it was made: nothing here checks it again
         algo_cls = self.algo_cls = spec.algorithm
         self._logic = {a: algo_cls(a, spec.params, spec.seed) for a in sorted(agent_ids)}
@@ -116,6 +125,7 @@ class AgentHost:
         self.run, self.cell_km, self.max_phases = run, spec.cell_km, spec.max_phases
         self._clock = clock
         self._hook = step_hook
+        self.trace = trace
         self.cpu_scale, self.hop_s = spec.cpu_scale, spec.hop
         self.phase_timeout_s = spec.phase_timeout_s
         self._meter = cpu_meter
@@ -216,6 +226,15 @@ class AgentHost:
         not yet arrived."""
         return frozenset(self._plan.need) if self._plan is not None else frozenset()
 
+    def figures(self) -> dict[str, Any]:
+        """The local online agents' own measurements this epoch, merged (swarm.figures)."""
+        out: dict[str, Any] = {}
+        for a in self._active:
+            fig = self._logic[a].figures()
+            if fig:
+                merge(out, fig)
+        return out
+
     def new_commits(self) -> list[tuple[int, Commit]]:
         """Commits not returned by an earlier call (what a networked host reports)."""
         new = [(a, c) for a, c in sorted(self._commits.items()) if a not in self._reported]
@@ -274,7 +293,7 @@ class AgentHost:
         out: list[tuple[int, bytes]] = []
         for v in self._views:
             step, cpu = self._call(v.me.id, partial(_epoch_start, v))
-            self._tick(v.me.id, 0.0, cpu)
+            self._tick(v.me.id, 0.0, cpu, step.wait_s)
             self._handle(v.me.id, step, out)
         self._plan_phase()
         return self._by_key(out)
@@ -459,7 +478,8 @@ class AgentHost:
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
         for a in callers:
-            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1])
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
+                       steps[a].wait_s)
             self._handle(a, steps[a], out)
         if self._local_stand:
             self._count_standing()
@@ -475,7 +495,8 @@ class AgentHost:
         commits = dict(self._commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
         return EpochOutcome(commits, self.counters, self._phase, wall,
-                            self.counters.phase_timeouts, cpu_s=self.cpu_s)
+                            self.counters.phase_timeouts, cpu_s=self.cpu_s,
+                            figures=self.figures())
 
     def force_commit_pending(self) -> int:
         """Agents still undecided when the epoch is given up stay; returns how many."""
@@ -509,6 +530,12 @@ class AgentHost:
         n, base = sums[phase & 1]
         self.counters.frames_sent += n
         self.counters.bytes_sent += base + n * _uint_size(phase)
+        if self.trace is not None:  # what the radio repeats, as if the agents said it again
+            for a in self._local_stand:
+                st = self._stand[a]
+                said = st.at(phase)
+                if st.phase < phase and said is not None and said[0] is not None:
+                    self.trace(self._epoch, phase, a, said[0].msg)
 
     def _plan_phase(self) -> None:
         """Draw the fate of every in-range pair for the frames of the current phase,
@@ -532,6 +559,10 @@ class AgentHost:
             delay = radio.pair_delays_s(send, np.array(self._active, dtype=np.int64)[recv], phase)
         else:
             delay = np.zeros(0)
+        if self.trace is not None:
+            act = self._active
+            self.trace(self._epoch, phase, None,
+                       tuple((act[r], s) for r, s in zip(recv.tolist(), send.tolist(), strict=True)))
         got = self._buf.get(phase, {})
         need = set(send.tolist()) - self._dead - set(got)
         stand = self._stand
@@ -616,11 +647,13 @@ class AgentHost:
         self.cpu_s += cpu
         return step, cpu
 
-    def _tick(self, agent: int, reach: float, cpu: float) -> None:
+    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0) -> None:
         """Lamport-style: the agent's clock after a call is the later of its own clock and
-        the latest consumed frame's send clock + link delay, plus its own computation."""
+        the latest consumed frame's send clock + link delay, plus its own computation (CPU
+        time, scaled, and the time it waited on an external service, ``Step.wait_s``)."""
         clk = self._vclock
-        clk[agent] = max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
+        clk[agent] = (max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
+                      + max(float(wait), 0.0))
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
         if self._expect.get(agent, _NOBODY) is not step.expect:
@@ -648,6 +681,8 @@ class AgentHost:
             data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0],
                                       self._vclock[agent]))
             self._own[agent] = sent
+            if self.trace is not None:
+                self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
             self.counters.wire_frames += 1
@@ -693,6 +728,8 @@ class AgentHost:
         self._keys_dirty = True
         self._expect[agent] = _NOBODY  # it ignores its inbox from here on
         if sent is not None:
+            if self.trace is not None:
+                self.trace(epoch, phase, agent, sent[1].msg)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += sizes[0]
         if any(x is not None for x in cycle):
@@ -732,14 +769,15 @@ def batches(out: Mapping[str, list[bytes]]) -> list[tuple[str, bytes]]:
 def make_host(spec: HostSpec, agent_ids: Iterable[int], transport: Transport | None = None, *,
               run: str = "local", clock: Clock = time.perf_counter,
               on_batch: FrameHandler | None = None, step_hook: StepHook | None = None,
-              hear_everyone: bool | None = None) -> tuple[AgentHost, CellListener | None]:
+              hear_everyone: bool | None = None,
+              trace: TraceHook | None = None) -> tuple[AgentHost, CellListener | None]:
     """The host of ``agent_ids`` and, given a transport, the cell listener that feeds it
     (``on_batch``, default :meth:`AgentHost.receive`). The one place where a method's
     global knowledge becomes "hear everyone", for the radio's range rule and for the
     cells listened to (``hear_everyone`` overrides it: a test driver's choice)."""
     everyone = spec.global_knowledge if hear_everyone is None else hear_everyone
     host = AgentHost(spec, agent_ids, RadioModel(spec.radio, spec.seed, global_range=everyone),
-                     run=run, clock=clock, step_hook=step_hook)
+                     run=run, clock=clock, step_hook=step_hook, trace=trace)
     if transport is None:
         return host, None
     cells = CellListener(transport, run, spec.cell_km,

@@ -10,7 +10,15 @@ from collections.abc import Mapping, Sequence
 
 from swarm.agent.views import EpochView
 from swarm.runtime.base import EpochOutcome, OnAir, Runtime
-from swarm.runtime.host import AgentHost, Clock, PhaseObserver, batches, lockstep_epoch, make_host
+from swarm.runtime.host import (
+    AgentHost,
+    Clock,
+    PhaseObserver,
+    TraceHook,
+    batches,
+    lockstep_epoch,
+    make_host,
+)
 from swarm.runtime.spec import HostSpec
 from transport.memory import MemoryTransport
 
@@ -22,11 +30,13 @@ class MemoryRuntime(Runtime):
     kit's send-every-phase check)."""
 
     def __init__(self, spec: HostSpec, agent_ids: Sequence[int], *, run_id: str = "local",
-                 clock: Clock = time.perf_counter, on_phase: PhaseObserver | None = None) -> None:
+                 clock: Clock = time.perf_counter, on_phase: PhaseObserver | None = None,
+                 trace: TraceHook | None = None) -> None:
         self.spec = spec
         self.transport = MemoryTransport()
         self.global_knowledge = spec.global_knowledge
-        host, cells = make_host(spec, agent_ids, self.transport, run=run_id, clock=clock)
+        host, cells = make_host(spec, agent_ids, self.transport, run=run_id, clock=clock,
+                                trace=trace)
         assert cells is not None
         self.host: AgentHost = host
         self.radio = host.radio
