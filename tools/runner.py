@@ -13,7 +13,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -138,6 +138,10 @@ def make_runtime(spec: RunSpec, scenario: Scenario, host: HostSpec,
         if spec.processes or spec.remote_hosts or spec.listen or spec.connect:
             raise ValueError("--processes, --remote-hosts, --listen and --connect need "
                              "--transport zenoh")
+        if trace is not None:
+            # a recorded negotiation shows the whole protocol: every agent called in every
+            # phase and every link it listens on (the schedule is the same either way)
+            host = replace(host, standing=False)
         return MemoryRuntime(host, ids, trace=trace)
     if trace is not None:
         raise ValueError("recording the negotiation needs --transport memory")
