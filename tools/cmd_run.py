@@ -11,7 +11,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from swarm import errorlog
+from swarm import errorlog, limits
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from tools.resume import load_interrupted, record_to_json, setting_key
@@ -89,15 +89,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--connect", default=None, metavar="ENDPOINT",
                    help="zenoh: join an existing router instead of being one (default: be one)")
     r.add_argument("--run-id", default=None, help="zenoh key space name (default: random)")
-    r.add_argument("--phase-timeout-ms", type=float, default=2000.0,
+    r.add_argument("--phase-timeout-ms", type=float, default=limits.DEFAULT_PHASE_TIMEOUT_S * 1e3,
                    help="zenoh: how long a phase waits for a missing frame")
-    r.add_argument("--max-phases", type=int, default=1000, help="phase cap per epoch")
+    r.add_argument("--max-phases", type=int, default=limits.DEFAULT_MAX_PHASES,
+                   help="phase cap per epoch")
     r.add_argument("--hop-us", type=float, default=None,
                    help="per-hop transmission cost on the causal decision clock, µs (default: "
                         "zenoh, the one-way floor measured at the start of the run; memory, 0)")
     r.add_argument("--agent-cpu-scale", type=float, default=1.0,
                    help="an agent's CPU time counts this many times on the causal clock (4: "
                         "an onboard computer 4x slower than this core; 0: messaging only)")
+    r.add_argument("--standing", choices=("on", "off"), default="on",
+                   help="on (default): an agent whose message stands is not called again "
+                        "in the epoch and its frame crosses the transport once; off: call "
+                        "every agent every phase (the schedule must not change)")
     r.add_argument("--key-file", type=Path, default=None, metavar="FILE",
                    help="zenoh: the run key for `swarm host --key-file` (written there, mode "
                         "0600, if FILE does not exist; needed to --listen beyond loopback; "
@@ -192,7 +197,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    connect=a.connect, run_id=a.run_id, phase_timeout_ms=a.phase_timeout_ms,
                    max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
-                   auth_user=a.auth_user, auth_password_file=a.auth_password_file)
+                   auth_user=a.auth_user, auth_password_file=a.auth_password_file,
+                   standing=a.standing == "on")
     replay = None
     if a.resume:
         if (a.out / "result.json").is_file():

@@ -6,7 +6,7 @@ Runtimes move frames between agent hosts; they never look inside messages.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -19,7 +19,13 @@ from swarm.agent.views import EpochView
 
 @dataclass
 class HostCounters:
-    """What one host counted in one epoch (summed over hosts by the world)."""
+    """What one host counted in one epoch (summed over hosts by the world).
+
+    ``frames_sent`` is the swarm's message cost: what the radio transmits under the
+    protocol (a standing frame counts in every phase the radio repeats it);
+    ``wire_frames`` is the emulator's: what the host put on its transport (a standing
+    frame counts once). ``deliveries`` are the messages that reached inboxes,
+    ``agent_calls`` the algorithm calls."""
 
     frames_sent: int = 0
     bytes_sent: int = 0
@@ -34,6 +40,9 @@ class HostCounters:
     agent_errors: int = 0
     frames_unheard: int = 0  # from a sender in a heard cell but out of every local agent's range
     frames_ahead: int = 0  # of a later epoch than the host's own (benign: it had not begun it)
+    wire_frames: int = 0  # frames put on the transport (a standing frame once)
+    deliveries: int = 0  # messages handed to the algorithms' inboxes
+    agent_calls: int = 0  # on_epoch_start and on_phase calls
 
     def as_list(self) -> list[int]:
         return [getattr(self, f.name) for f in fields(self)]
@@ -87,14 +96,30 @@ class OnAir:
     radius: NDArray[np.float64]
 
 
+#: ``(epoch, views, outcome)``: called after every epoch a run negotiated (the views of
+#: its online agents and what came of it), before the world applies the commits
+EpochObserver = Callable[[int, Sequence[EpochView], EpochOutcome], None]
+
+
 class Runtime(ABC):
     """Runs one decision epoch for the given online agents and returns their commits."""
 
     #: True for reference methods whose agents know everything (global sensing, no range rule)
     global_knowledge: bool = False
+    _observers: tuple[EpochObserver, ...] = ()
 
     @abstractmethod
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome: ...
+
+    def observe(self, observer: EpochObserver) -> None:
+        """Call ``observer(epoch, views, outcome)`` after every epoch :func:`simulate` runs
+        (a test's checks, a recorder, a live view); observers run in the order added."""
+        self._observers = (*self._observers, observer)
+
+    def notify(self, epoch: int, views: Sequence[EpochView], outcome: EpochOutcome) -> None:
+        """Hand an epoch to the observers (the simulation loop calls it)."""
+        for fn in self._observers:
+            fn(epoch, views, outcome)
 
     def epoch_finished(self, entry: dict[str, Any], world: Any) -> None:  # noqa: B027
         """After each epoch: its ``result.json`` entry and the world once the epoch's

@@ -15,6 +15,16 @@ calls :meth:`AgentHost.step` once the host is ready (:meth:`AgentHost.ready_at`)
 phase has timed out. ``start`` and ``step`` return the frames to publish, grouped by
 cell key. Time comes from the injectable ``clock`` (seconds); a lockstep driver may
 ignore it.
+
+Standing frames (``Step.standing``): an agent that declares its message stands is not
+called again this epoch; its frame crosses the transport once, marked standing, and
+every host that hears it keeps it and hands its message (or its cycle of two) to the
+receivers in each later phase through that phase's radio plan, as if the agent had
+sent it again: the same range, partitions, failures and keyed loss draw. The radio's
+counts (``frames_sent``, ``frames_delivered``, ``frames_dropped``, ``bytes_sent``) count
+it in every phase; ``wire_frames`` once. Nobody waits for a new frame from a standing
+sender, and the standing agent's clock stays at its value when it declared (it ignores
+what it receives, so nothing it hears later is on its causal chain).
 """
 
 from __future__ import annotations
@@ -30,17 +40,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Params, Received, Step
+from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.figures import merge
-from swarm.radio import RadioModel, cell_of, radio_key
-from swarm.runtime.base import Commit, HostCounters, OnAir
-from transport.frame import Frame, decode_batch, encode_batch, encode_frame
+from swarm.radio import CellListener, RadioModel, cell_of, radio_key
+from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
+from swarm.runtime.spec import HostSpec
+from transport.base import FrameHandler, Transport
+from transport.frame import (
+    MAX_STANDING_PERIOD,
+    Frame,
+    decode_batch,
+    encode_batch,
+    encode_frame,
+)
 
 log = logging.getLogger(__name__)
 
 _NONE: tuple[Received, ...] = ()
+_NOBODY: frozenset[int] = frozenset()
+_PACKED_MAX = 4096  # bodies a host remembers, by message
 _KEY = 1 << 32  # (receiver index, sender id) packed into one int64 for vectorized lookups
 
 Clock = Callable[[], float]
@@ -49,10 +69,11 @@ Clock = Callable[[], float]
 #: runtime sets it
 StepHook = Callable[[int, Mapping[int, Algorithm], dict[int, Step]], dict[int, Step]]
 #: ``(epoch, phase, agent, message)``: an observer of the negotiation (the viewer's
-#: recorder). Called with a local agent's id and its message when it sends, and with
-#: ``agent=None`` and the phase's radio plan, a tuple of ``(receiver, sender)`` id pairs
-#: (the deliveries that happen if the sender speaks), when a phase's plan is drawn. It
-#: sees, never changes: the schedule is the same with and without it.
+#: recorder). Called with a local agent's id and its message when it sends (a standing
+#: agent's message in every phase the radio repeats it), and with ``agent=None`` and the
+#: phase's radio plan, a tuple of ``(receiver, sender)`` id pairs (the deliveries that
+#: happen if the sender speaks), when a phase's plan is drawn. It sees, never changes:
+#: the schedule is the same with and without it.
 TraceHook = Callable[[int, int, "int | None", object], None]
 
 
@@ -73,29 +94,54 @@ class _Plan:
     lost: NDArray[np.bool_]  # and whether the radio drops it
 
 
+@dataclass(frozen=True)
+class _Standing:
+    """A sender's standing frame: from ``phase`` on, in phase ``p`` it says
+    ``cycle[(p - phase) % len(cycle)]`` (``None``: silent in that phase; a message that
+    did not validate is ``(None,)``: it spoke, nothing reached an inbox)."""
+
+    phase: int
+    cycle: tuple[tuple[Received | None] | None, ...]
+    clock: float  # the sender's causal clock when it declared
+    arrival: float  # when the frame came in (the host clock)
+    sizes: tuple[int, ...] = ()  # local senders: bytes of each cycle frame sent at ``phase``
+
+    def at(self, phase: int) -> tuple[Received | None] | None:
+        return self.cycle[(phase - self.phase) % len(self.cycle)]
+
+
 class AgentHost:
     """The logic of the agents ``agent_ids`` with one algorithm, and their radio."""
 
-    def __init__(self, algo_cls: type[Algorithm], params: Params, seed: int,
-                 agent_ids: Iterable[int], radio: RadioModel, *, run: str = "local",
-                 cell_km: float = 1.0, max_phases: int = 1000,
-                 clock: Clock = time.perf_counter, step_hook: StepHook | None = None,
-                 cpu_scale: float = 1.0, hop_s: float = 0.0, phase_timeout_s: float = 0.0,
+    def __init__(self, spec: HostSpec, agent_ids: Iterable[int], radio: RadioModel, *,
+                 run: str = "local", clock: Clock = time.perf_counter,
+                 step_hook: StepHook | None = None,
                  cpu_meter: Clock = time.thread_time, trace: TraceHook | None = None) -> None:
-        if max_phases < 1:
-            raise ValueError(f"max_phases must be >= 1, got {max_phases}")
-        self.algo_cls = algo_cls
-        self._logic = {a: algo_cls(a, params, seed) for a in sorted(agent_ids)}
+        self.spec = spec  # validated when it was made: nothing here checks it again
+        algo_cls = self.algo_cls = spec.algorithm
+        self._logic = {a: algo_cls(a, spec.params, spec.seed) for a in sorted(agent_ids)}
         self._codec = MessageCodec(algo_cls.messages)
         self.radio = radio
-        self.run, self.cell_km, self.max_phases = run, cell_km, max_phases
+        self.run, self.cell_km, self.max_phases = run, spec.cell_km, spec.max_phases
         self._clock = clock
         self._hook = step_hook
         self.trace = trace
-        if not (cpu_scale >= 0 and hop_s >= 0 and phase_timeout_s >= 0):
-            raise ValueError("cpu_scale, hop_s and phase_timeout_s must be >= 0")
-        self.cpu_scale, self.hop_s, self.phase_timeout_s = cpu_scale, hop_s, phase_timeout_s
+        self.cpu_scale, self.hop_s = spec.cpu_scale, spec.hop
+        self.phase_timeout_s = spec.phase_timeout_s
         self._meter = cpu_meter
+        self.standing = spec.standing  # honour Step.standing (False: call every agent)
+        self._stand: dict[int, _Standing] = {}  # sender -> its standing frame, this epoch
+        self._local_stand: list[int] = []  # local agents that stand, in the order they declared
+        self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
+        # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
+        # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
+        self._said: dict[int, dict[int, tuple[Received | None, float, float]]] = {}
+        self._stand_top = -1  # the latest phase a standing frame of this epoch starts at
+        self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
+        self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
+        self._callers: list[int] | None = None  # active agents that do not stand
+        self._keys_dirty = True
+        self._packed: dict[tuple[type, object], object] = {}  # message -> body (bounded)
         self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
         self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
@@ -172,6 +218,10 @@ class AgentHost:
         return not self.pending and not any(
             self._expect.get(a) is None or self._expect.get(a) for a in self._active)
 
+    def stands(self, sender: int) -> bool:
+        """Whether ``sender``'s frame stands (this host has its standing frame) this epoch."""
+        return sender in self._stand
+
     def waiting_for(self) -> frozenset[int]:
         """Senders whose frame of the current phase some local agent will receive and has
         not yet arrived."""
@@ -216,6 +266,15 @@ class AgentHost:
         self._dead = set()
         self._buf = {}
         self._own = {}
+        self._stand = {}
+        self._local_stand = []
+        self._last = {}
+        self._said = {}
+        self._stand_top = -1
+        self._stand_sum = [[0, 0], [0, 0]]
+        self._stand_new = []
+        self._callers = None
+        self._keys_dirty = True
         self._vclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
 
@@ -244,6 +303,7 @@ class AgentHost:
     def mark_dead(self, agents: Iterable[int]) -> None:
         """These agents went offline with their host: nobody waits for them any more."""
         self._dead.update(agents)
+        self._said = {}
         if self._plan is not None:
             self._plan.need -= self._dead
 
@@ -263,6 +323,9 @@ class AgentHost:
                 else:
                     c.frames_ahead += 1
                 continue
+            if f.standing is not None:
+                self._take_standing(f, now)
+                continue
             if f.phase < self._phase:
                 c.frames_stale += 1
                 continue
@@ -281,6 +344,44 @@ class AgentHost:
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
 
+    def _take_standing(self, f: Frame, now: float) -> None:
+        """Keep a standing frame for the rest of the epoch (the first one of its sender: a
+        repeat, or this host's own frame coming back, changes nothing)."""
+        c = self.counters
+        if f.phase >= self.max_phases or f.sender not in self._audible:
+            c.frames_rejected += 1
+            return
+        if f.sender in self._stand:
+            return
+        if f.phase > self._phase:
+            c.frames_early += 1
+        cycle = tuple(None if b is None else (self._message(f.sender, b, None),)
+                      for b in (f.body, *(f.standing or ())))
+        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now)
+        self._said = {}
+        self._stand_top = max(self._stand_top, f.phase)
+        plan = self._plan
+        if plan is not None and f.phase <= plan.phase:
+            plan.need.discard(f.sender)
+
+    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
+        """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
+        are at most two long, so once every standing frame has begun this depends on the
+        phase's parity only: kept until a standing frame comes or a sender dies."""
+        settled = phase >= self._stand_top
+        if settled and (phase & 1) in self._said:
+            return self._said[phase & 1]
+        out: dict[int, tuple[Received | None, float, float]] = {}
+        dead = self._dead
+        for s, st in self._stand.items():
+            if st.phase <= phase and s not in dead:
+                said = st.at(phase)
+                if said is not None:
+                    out[s] = (said[0], st.arrival, st.clock)
+        if settled:
+            self._said[phase & 1] = out
+        return out
+
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
         missing, else the clock time by which every frame has its emulated delay behind
@@ -291,7 +392,10 @@ class AgentHost:
         if not len(plan.delay):
             return 0.0
         got = self._buf.get(plan.phase, {})
-        arrival = np.array([got[s][1] if s in got else -np.inf for s in plan.send.tolist()])
+        stand = self._stand
+        arrival = np.array([got[s][1] if s in got else
+                            stand[s].arrival if s in stand and stand[s].phase <= plan.phase
+                            else -np.inf for s in plan.send.tolist()])
         return float(np.max(arrival + plan.delay, initial=0.0))
 
     def step(self, *, timed_out: bool = False) -> dict[str, list[bytes]]:
@@ -310,6 +414,9 @@ class AgentHost:
         if timed_out:
             c.phase_timeouts += 1
         got = self._buf.pop(plan.phase, {})
+        # standing senders speak in this phase without a frame of it: their message, the
+        # time their frame came in and their clock then
+        said = self._standing_now(plan.phase) if self._stand else {}
         own, self._own = self._own, {}
         inbox: dict[int, list[Received]] = {}
         reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
@@ -317,12 +424,13 @@ class AgentHost:
         if timed_out and len(plan.recv):
             # a receiver that waited for a frame that never came (or came too late) waited
             # the whole timeout: that wait is on its causal chain
-            missing = ~np.isin(plan.send, np.fromiter(got, dtype=np.int64, count=len(got)))
+            have = [*got, *said]
+            missing = ~np.isin(plan.send, np.fromiter(have, dtype=np.int64, count=len(have)))
             for ri in np.unique(plan.recv[missing]).tolist():
                 a = self._active[ri]
                 floor[a] = self._vclock[a] + self.phase_timeout_s
-        if got:
-            got_ids = np.fromiter(got, dtype=np.int64, count=len(got))
+        if got or said:
+            got_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
             if len(plan.heard):
                 # radio deliveries and drops of the senders that spoke, before the expect filter
                 heard = np.isin(plan.heard, got_ids)
@@ -332,7 +440,8 @@ class AgentHost:
                 spoke = np.isin(plan.send, got_ids)
                 if timed_out and len(plan.delay):
                     now = self._clock()
-                    arrived = np.array([got[s][1] if s in got else 0.0
+                    arrived = np.array([got[s][1] if s in got else
+                                        said[s][1] if s in said else 0.0
                                         for s in plan.send.tolist()])
                     late = spoke & (arrived + plan.delay > now + 1e-9)
                     c.frames_late += int(late.sum())
@@ -342,7 +451,7 @@ class AgentHost:
                         floor[a] = self._vclock[a] + self.phase_timeout_s
                 recv, send = plan.recv[spoke], plan.send[spoke]
                 link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
-                msgs = {s: self._message(s, got[s][0], own.get(s))
+                msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
                         for s in np.unique(send).tolist()}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
                 cut = np.flatnonzero(np.diff(recv)) + 1
@@ -351,28 +460,51 @@ class AgentHost:
                 send_l = send.tolist()
                 recv_l = recv.tolist()
                 active = self._active
-                arrive = np.array([got[x][2] for x in send_l], dtype=np.float64) + link
+                # each sender's clock once, spread over its deliveries
+                uniq, inv = np.unique(send, return_inverse=True)
+                clocks = np.array([said[x][2] if x in said else got[x][2]
+                                   for x in uniq.tolist()], dtype=np.float64)
+                arrive = clocks[inv] + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                clean = None not in msgs.values()
+                n_box = 0
                 for a, b, t in zip(starts, ends, latest, strict=True):
-                    box = [m for m in (msgs[x] for x in send_l[a:b]) if m is not None]
-                    inbox[active[recv_l[a]]] = box
+                    box = ([msgs[x] for x in send_l[a:b]] if clean else
+                           [m for m in (msgs[x] for x in send_l[a:b]) if m is not None])
+                    inbox[active[recv_l[a]]] = box  # type: ignore[assignment]
                     reach[active[recv_l[a]]] = t
+                    n_box += len(box)
+                c.deliveries += n_box
         self._phase += 1
         out: list[tuple[int, bytes]] = []
-        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in self._active}
+        callers = self._callers
+        if callers is None:
+            stand = self._stand
+            callers = self._callers = [a for a in self._active if a not in stand]
+        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
         steps = {a: st for a, (st, _cpu) in calls.items()}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
-        for a in self._active:
+        for a in callers:
             self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
                        steps[a].wait_s)
             self._handle(a, steps[a], out)
+        if self._local_stand:
+            self._count_standing()
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
             return {}
         self._plan_phase()
         return self._by_key(out)
+
+    def outcome(self) -> EpochOutcome:
+        """The epoch as this host saw it: its commits, counters, phases and CPU time."""
+        commits = dict(self._commits)
+        wall = max((c.wall_s for c in commits.values()), default=0.0)
+        return EpochOutcome(commits, self.counters, self._phase, wall,
+                            self.counters.phase_timeouts, cpu_s=self.cpu_s,
+                            figures=self.figures())
 
     def force_commit_pending(self) -> int:
         """Agents still undecided when the epoch is given up stay; returns how many."""
@@ -385,6 +517,34 @@ class AgentHost:
         return n
 
     # ---------------------------------------------------------------- internals
+    def _count_standing(self) -> None:
+        """Count what the radio transmits for the local standing agents in this phase
+        (their frames do not cross the transport again): sums by phase parity, so the
+        cost does not grow with the agents that stand."""
+        phase, sums = self._phase, self._stand_sum
+        keep = []
+        for a in self._stand_new:  # stood up in an earlier phase: into the sums
+            st = self._stand[a]
+            if st.phase == phase:  # in this very phase: counted when it was sent
+                keep.append(a)
+                continue
+            for q in (0, 1):
+                said = st.cycle[(q - st.phase) % len(st.cycle)]
+                if said is not None:
+                    k = (q - st.phase) % len(st.cycle)
+                    sums[q][0] += 1
+                    sums[q][1] += st.sizes[k] - _uint_size(st.phase)
+        self._stand_new = keep
+        n, base = sums[phase & 1]
+        self.counters.frames_sent += n
+        self.counters.bytes_sent += base + n * _uint_size(phase)
+        if self.trace is not None:  # what the radio repeats, as if the agents said it again
+            for a in self._local_stand:
+                st = self._stand[a]
+                said = st.at(phase)
+                if st.phase < phase and said is not None and said[0] is not None:
+                    self.trace(self._epoch, phase, a, said[0].msg)
+
     def _plan_phase(self) -> None:
         """Draw the fate of every in-range pair for the frames of the current phase,
         keep the deliveries to receivers that wait for the sender, and the senders still
@@ -413,6 +573,9 @@ class AgentHost:
                        tuple((act[r], s) for r, s in zip(recv.tolist(), send.tolist(), strict=True)))
         got = self._buf.get(phase, {})
         need = set(send.tolist()) - self._dead - set(got)
+        stand = self._stand
+        if stand and need:
+            need = {s for s in need if s not in stand or stand[s].phase > phase}
         self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
 
     def _message(self, sender: int, body: object,
@@ -448,10 +611,13 @@ class AgentHost:
         """Sorted (receiver row, sender) keys of the declared senders, and a mask of the
         receivers that take anyone; rebuilt only when an expect set changes (in most
         algorithms it is fixed for the epoch after the first phase)."""
-        objs = tuple(self._expect.get(a) for a in self._active)
         c = self._keys_cache
+        if c is not None and not self._keys_dirty:
+            return c[2], c[3]
+        objs = tuple(self._expect.get(a) for a in self._active)
         if (c is not None and c[0] == self._active and len(c[1]) == len(objs)
                 and all(x is y for x, y in zip(c[1], objs, strict=True))):
+            self._keys_dirty = False
             return c[2], c[3]
         keys: list[NDArray[np.int64]] = []
         open_rows = np.zeros(len(self._active), dtype=bool)
@@ -470,11 +636,13 @@ class AgentHost:
         mask = open_rows if open_rows.any() else np.zeros(0, dtype=bool)
         # the cache holds the expect objects themselves, so identity cannot be recycled
         self._keys_cache = (list(self._active), objs, flat, mask)
+        self._keys_dirty = False
         return flat, mask
 
     def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
         """The agent's step and the CPU time (the calling thread's) it took."""
         meter = self._meter
+        self.counters.agent_calls += 1
         t0 = meter()
         try:
             step = fn(self._logic[agent])
@@ -496,32 +664,100 @@ class AgentHost:
                       + max(float(wait), 0.0))
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
+        if self._expect.get(agent, _NOBODY) is not step.expect:
+            self._keys_dirty = True
         self._expect[agent] = step.expect
         if step.commit is not None and agent not in self._commits:
             rounds = getattr(self._logic[agent], "rounds", 0)
             self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
                                           int(rounds), self._vclock[agent])
+        sent: tuple[object, Received] | None = None
         if step.send is not None:
             try:
-                body = self._codec.pack(step.send)
+                sent = (self._pack(step.send), Received(agent, step.send))
             except MessageError:
                 self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
                 return
-            data = encode_frame(Frame(self._epoch, self._phase, agent, body,
+        if step.standing and self.standing and self._stand_local(agent, step.standing, sent,
+                                                                 out):
+            return
+        last = self._last
+        if self.standing:
+            last[agent] = sent
+        if sent is not None:
+            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0],
                                       self._vclock[agent]))
-            self._own[agent] = (body, Received(agent, step.send))
+            self._own[agent] = sent
             if self.trace is not None:
                 self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
+            self.counters.wire_frames += 1
             out.append((agent, data))
+
+    def _pack(self, msg: object) -> object:
+        """The validated body of a message; the same message (type and fields) is checked
+        and packed once per host (agents repeat theirs: proposals, S = 1, claims)."""
+        try:
+            key = (type(msg), msg)
+            body = self._packed.get(key)
+        except TypeError:  # an unhashable message: no memo
+            return self._codec.pack(msg)
+        if body is None:
+            body = self._codec.pack(msg)
+            if len(self._packed) >= _PACKED_MAX:
+                self._packed.clear()
+            self._packed[key] = body
+        return body
+
+    def _stand_local(self, agent: int, period: int, sent: tuple[object, Received] | None,
+                     out: list[tuple[int, bytes]]) -> bool:
+        """A local agent declared its message stands: keep it, send it once (marked).
+        False (an agent error, the step taken as an ordinary one) for a bad period."""
+        if period not in range(1, MAX_STANDING_PERIOD + 1) or type(period) is not int:
+            self.counters.agent_errors += 1
+            log.error("agent %d declared a standing period of %r (valid: 1 to %d)", agent,
+                      period, MAX_STANDING_PERIOD)
+            return False
+        cycle = [sent] if period == 1 else [sent, self._last.get(agent)]
+        epoch, phase, clock = self._epoch, self._phase, self._vclock[agent]
+        sizes = tuple(0 if x is None else len(encode_frame(Frame(epoch, phase, agent, x[0],
+                                                                 clock)))
+                      for x in cycle)
+        self._stand[agent] = _Standing(phase, tuple(None if x is None else (x[1],)
+                                                    for x in cycle),
+                                       clock, self._clock(), sizes)
+        self._local_stand.append(agent)
+        self._stand_new.append(agent)
+        self._said = {}
+        self._stand_top = max(self._stand_top, phase)
+        self._callers = None
+        self._keys_dirty = True
+        self._expect[agent] = _NOBODY  # it ignores its inbox from here on
+        if sent is not None:
+            if self.trace is not None:
+                self.trace(epoch, phase, agent, sent[1].msg)
+            self.counters.frames_sent += 1
+            self.counters.bytes_sent += sizes[0]
+        if any(x is not None for x in cycle):
+            data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
+                                      clock, tuple(None if x is None else x[0]
+                                                   for x in cycle[1:])))
+            self.counters.wire_frames += 1
+            out.append((agent, data))
+        return True
 
     def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:
         by: dict[str, list[bytes]] = {}
         for agent, data in out:
             by.setdefault(self._keys[agent], []).append(data)
         return by
+
+
+def _uint_size(v: int) -> int:
+    """Bytes of a non-negative int in msgpack (a frame header's phase)."""
+    return 1 if v < 128 else 2 if v < 256 else 3 if v < 65536 else 5 if v < 2**32 else 9
 
 
 def _epoch_start(view: EpochView, logic: Algorithm) -> Step:
@@ -535,3 +771,53 @@ def _phase(inbox: Sequence[Received], logic: Algorithm) -> Step:
 def batches(out: Mapping[str, list[bytes]]) -> list[tuple[str, bytes]]:
     """One batch per key, in key order: what a driver publishes."""
     return [(k, encode_batch(v)) for k, v in sorted(out.items())]
+
+
+# ------------------------------------------------------------ the one factory
+def make_host(spec: HostSpec, agent_ids: Iterable[int], transport: Transport | None = None, *,
+              run: str = "local", clock: Clock = time.perf_counter,
+              on_batch: FrameHandler | None = None, step_hook: StepHook | None = None,
+              hear_everyone: bool | None = None,
+              trace: TraceHook | None = None) -> tuple[AgentHost, CellListener | None]:
+    """The host of ``agent_ids`` and, given a transport, the cell listener that feeds it
+    (``on_batch``, default :meth:`AgentHost.receive`). The one place where a method's
+    global knowledge becomes "hear everyone", for the radio's range rule and for the
+    cells listened to (``hear_everyone`` overrides it: a test driver's choice)."""
+    everyone = spec.global_knowledge if hear_everyone is None else hear_everyone
+    host = AgentHost(spec, agent_ids, RadioModel(spec.radio, spec.seed, global_range=everyone),
+                     run=run, clock=clock, step_hook=step_hook, trace=trace)
+    if transport is None:
+        return host, None
+    cells = CellListener(transport, run, spec.cell_km,
+                         on_batch if on_batch is not None else lambda _k, d: host.receive(d),
+                         everything=everyone)
+    return host, cells
+
+
+# ------------------------------------------------------------ the one lockstep driver
+#: ``(host, out)``: the frames one phase produced (``out`` by cell key, after
+#: :meth:`AgentHost.start` and after every :meth:`AgentHost.step`), seen before they are
+#: delivered; the last call of an epoch (no agent pending, or the cap reached) is never
+#: delivered
+PhaseObserver = Callable[[AgentHost, Mapping[str, list[bytes]]], None]
+
+
+def lockstep_epoch(host: AgentHost, epoch: int, on_air: OnAir, views: Sequence[EpochView],
+                   deliver: Callable[[Mapping[str, list[bytes]]], None], *,
+                   listen: Callable[[AgentHost], None] | None = None,
+                   on_phase: PhaseObserver | None = None) -> EpochOutcome:
+    """One epoch with phases as barriers: every frame a phase produced is handed to
+    ``deliver`` (which must bring each back to the host that hears it) before the next
+    phase is stepped, until every local agent has committed or the cap is reached.
+    ``listen`` runs after the epoch began (the memory runtime moves its cells there)."""
+    host.begin_epoch(epoch, on_air, views)
+    if listen is not None:
+        listen(host)
+    out = host.start()
+    while True:
+        if on_phase is not None:
+            on_phase(host, out)
+        if not host.pending or host.capped:
+            return host.outcome()
+        deliver(out)
+        out = host.step()

@@ -12,7 +12,9 @@ An algorithm must
   (workers tasks, vehicles charge points), and stay while busy;
 * **be deterministic** under a seed: the same run twice gives the same commits;
 * **keep the send-every-phase contract**: every neighbour an agent waits for
-  (``Step.expect``) sends in that phase;
+  (``Step.expect``) sends in that phase (a standing frame counts: it stands for it);
+* **declare standing truly** (``Step.standing``): the same commits with standing frames
+  honoured and with every agent called in every phase (``--standing off``);
 * **use local information only** (unless it declares ``Knowledge.GLOBAL``): a second
   cluster far out of radio and sensing range changes no decision of the first;
 * **stay off the wire and out of the world**: its modules import neither a runtime, the
@@ -26,8 +28,8 @@ from __future__ import annotations
 
 import ast
 import inspect
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from swarm.agent.actions import ActionKind
@@ -36,9 +38,10 @@ from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView, Kind
 from swarm.radio import RadioConfig
 from swarm.rng import generator
-from swarm.runtime.base import EpochOutcome, OnAir
-from swarm.runtime.host import batches
+from swarm.runtime.base import EpochOutcome
+from swarm.runtime.host import AgentHost, batches
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, RunRecord, simulate
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from transport.frame import decode_batch
@@ -52,59 +55,55 @@ class ConformanceError(AssertionError):
     """One or more conformance checks failed; the message lists each failure."""
 
 
-class RecordingRuntime(MemoryRuntime):
-    """The memory runtime, recording views, outcomes and the send/expect contract."""
+@dataclass
+class Recorder:
+    """What a recorded run saw: every view and outcome by epoch, and every breach of the
+    send/expect contract as (epoch, phase, waiter, silent sender). Fed by the memory
+    runtime's epoch observer and phase observer (no runtime subclass)."""
 
-    def __init__(self, *args: Any, **kw: Any) -> None:
-        super().__init__(*args, **kw)
-        self.views: dict[tuple[int, int], EpochView] = {}
-        self.outcomes: dict[int, EpochOutcome] = {}
-        self.silent: list[tuple[int, int, int, int]] = []  # (epoch, phase, waiter, silent sender)
+    views: dict[tuple[int, int], EpochView] = field(default_factory=dict)
+    outcomes: dict[int, EpochOutcome] = field(default_factory=dict)
+    silent: list[tuple[int, int, int, int]] = field(default_factory=list)
 
-    def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
+    def epoch(self, epoch: int, views: Sequence[EpochView], outcome: EpochOutcome) -> None:
         for v in views:
             self.views[(epoch, v.me.id)] = v
-        host = self.host
-        host.begin_epoch(epoch, on_air, views)
-        self.cells.move(host.positions, float(on_air.radius.max(initial=0.0)))
-        out = host.start()
-        while host.pending and not host.capped:
-            senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
-            for a in host.active:
-                for s in host.expects.get(a) or ():
-                    if s not in senders:
-                        self.silent.append((epoch, host.phase, a, s))
-            for key, data in batches(out):
-                self.transport.publish(key, data)
-            self.transport.flush()
-            out = host.step()
-        commits = dict(host.commits)
-        outcome = EpochOutcome(commits, host.counters, host.phase,
-                               max((c.wall_s for c in commits.values()), default=0.0),
-                               host.counters.phase_timeouts, cpu_s=host.cpu_s)
         self.outcomes[epoch] = outcome
-        return outcome
+
+    def phase(self, host: AgentHost, out: Mapping[str, list[bytes]]) -> None:
+        if not host.pending or host.capped:
+            return  # the epoch is over: these frames are never delivered
+        senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
+        for a in host.active:
+            for s in host.expects.get(a) or ():
+                if s not in senders and not host.stands(s):
+                    self.silent.append((host.epoch, host.phase, a, s))
 
 
 @dataclass
 class Recording:
-    runtime: RecordingRuntime
+    runtime: Recorder
     world: World
     record: RunRecord
 
 
 def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = None,
-           seed: int = 0, limit: float = 40.0, interval: float = 5.0) -> Recording:
-    """Run ``algo`` on ``setup`` in the recording memory runtime."""
+           seed: int = 0, limit: float = 40.0, interval: float = 5.0,
+           standing: bool = True, radio: RadioConfig | None = None) -> Recording:
+    """Run ``algo`` on ``setup`` in the memory runtime, recording what it saw (``standing``
+    False: every agent is called in every phase, whatever it declares)."""
     p = params if params is not None else make_params(algo, {})
-    cell_km = max((a.radius for a in setup.agents), default=1.0)
-    rt = RecordingRuntime(algo, p, seed, [a.id for a in setup.agents], RadioConfig(),
-                          cell_km=cell_km, max_phases=MAX_PHASES)
+    spec = HostSpec(algo, p, seed, radio=radio or RadioConfig(),
+                    cell_km=max((a.radius for a in setup.agents), default=1.0),
+                    max_phases=MAX_PHASES, standing=standing)
+    rec = Recorder()
+    rt = MemoryRuntime(spec, [a.id for a in setup.agents], on_phase=rec.phase)
+    rt.observe(rec.epoch)
     try:
-        world, rec = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
+        world, run = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
     finally:
         rt.close()
-    return Recording(rt, world, rec)
+    return Recording(rec, world, run)
 
 
 # ------------------------------------------------------------------ worlds
@@ -237,6 +236,24 @@ def check_sends_every_phase(algo: type[Algorithm], setup: WorldSetup, *,
     _raise(algo, "keeps the send-every-phase contract", errors)
 
 
+def check_standing(algo: type[Algorithm], setup: WorldSetup, *,
+                   params: Params | None = None) -> None:
+    """A standing declaration is true: honouring it changes no commit and no radio count,
+    lossless and with a lossy radio (where what a receiver hears differs by phase)."""
+    errors = []
+    for radio in (RadioConfig(), RadioConfig(loss=0.3)):
+        on = record(algo, setup, params=params, radio=radio)
+        off = record(algo, setup, params=params, radio=radio, standing=False)
+        where = f"with loss {radio.loss:g}"
+        if on.record.commits != off.record.commits:
+            errors.append(f"{where}: the commits differ with standing frames honoured and "
+                          f"with every agent called every phase (a declaration is not true)")
+        sent = [(e["frames_sent"], e["frames_delivered"]) for e in on.record.epochs]
+        if sent != [(e["frames_sent"], e["frames_delivered"]) for e in off.record.epochs]:
+            errors.append(f"{where}: the radio's frames differ with and without standing")
+    _raise(algo, "declares standing truly", errors)
+
+
 def check_local_only(algo: type[Algorithm], *, params: Params | None = None) -> None:
     if algo.knowledge != Knowledge.LOCAL:
         return
@@ -278,6 +295,7 @@ CHECKS: dict[str, Callable[..., None]] = {
     "action_set": check_action_set,
     "deterministic": check_deterministic,
     "sends_every_phase": check_sends_every_phase,
+    "standing": check_standing,
 }
 
 
