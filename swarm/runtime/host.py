@@ -348,8 +348,14 @@ class AgentHost:
         """Keep a standing frame for the rest of the epoch (the first one of its sender: a
         repeat, or this host's own frame coming back, changes nothing)."""
         c = self.counters
-        if f.phase >= self.max_phases or f.sender not in self._audible:
-            c.frames_rejected += 1
+        if f.phase >= self.max_phases:
+            c.frames_rejected += 1  # no valid frame has a phase beyond the cap
+            return
+        if f.sender not in self._audible:
+            if f.sender in self._on_air:
+                c.frames_unheard += 1  # in a heard cell, out of every local agent's range
+            else:
+                c.frames_rejected += 1  # no such agent on the air this epoch
             return
         if f.sender in self._stand:
             return
