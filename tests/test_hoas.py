@@ -271,3 +271,77 @@ def test_the_game_evaluates_exactly_the_defined_rewards() -> None:
                      table[j].full_power - table[j].power if table[j].kind == Kind.UAV else 0.0)
                     for j, p in choices.items() if p.side == side])
             assert game.reward(a, choices) == pytest.approx(expect)
+
+
+def test_sequential_order_resamples_only_the_lowest_unstable_id_among_neighbours() -> None:
+    def after(order: str, agent_id: int, stabilities: list[Received]) -> tuple[int, int]:
+        agent = HoasPaln(agent_id, make_params(HoasPaln, {"order": order}), seed=3)
+        _started(agent, view(me(Kind.WORKER, speed=0.5, id=agent_id),
+                             tasks=[(1, 0), (1.1, 0), (1.2, 0), (1.3, 0)]),
+                 [Received(1, beacon(1, Kind.UAV, 0, 0)), Received(9, beacon(9, Kind.UAV, 0, 0))])
+        agent.current = 0
+        agent.on_phase([Received(1, Proposal(1, 2)), Received(9, Proposal(1, 2))])
+        assert agent._stable is False  # no UAV on its point: moving to the UAVs' raises it
+        before = agent.rounds
+        step = agent.on_phase(stabilities)
+        assert step.commit is None and agent.rounds == before + 1
+        return before, agent._draws
+
+    # the draws are counted by wrapping _sample (the proposal itself may repeat a point)
+    orig = HoasPaln._sample
+
+    def counting(self: HoasPaln) -> int:
+        self._draws = getattr(self, "_draws", 0) + 1
+        return orig(self)
+
+    HoasPaln._sample = counting  # type: ignore[method-assign]
+    try:
+        both = [Received(1, Stability(False)), Received(9, Stability(False))]
+        # agent 5 with unstable neighbours 1 and 9: 1 is lower, so 5 waits
+        assert after("sequential", 5, both) == (1, 1)
+        assert after("simultaneous", 5, both) == (1, 2)
+        # agent 0 is the lowest unstable id of its neighbourhood: it resamples
+        assert after("sequential", 0, both) == (1, 2)
+        # unstable neighbours with higher ids only (1 is stable): 5 resamples
+        assert after("sequential", 5, [Received(1, Stability(True)),
+                                       Received(9, Stability(False))]) == (1, 2)
+    finally:
+        HoasPaln._sample = orig  # type: ignore[method-assign]
+
+
+def test_sequential_order_never_moves_two_neighbours_in_one_round() -> None:
+    """A whole run on a real scenario: in every round, no two agents that hear each other
+    both resample; the run differs from the simultaneous one and is reproducible."""
+    from scenarios.convert import world_setup
+    from swarm.radio import RadioConfig
+    from swarm.runtime.memory import MemoryRuntime
+    from swarm.simulation import RunConfig, simulate
+    from tools.runner import resolve_scenario
+
+    moves: dict[tuple[int, int, int], set[int]] = {}
+    tables: dict[tuple[int, int], frozenset[int]] = {}
+
+    class Watched(HoasPaln):
+        def _sample(self) -> int:
+            assert self._view is not None
+            if self.rounds > 1:
+                moves.setdefault((self._view.epoch, self.rounds, 0), set()).add(self.agent_id)
+                tables[(self._view.epoch, self.agent_id)] = self.expect
+            return super()._sample()
+
+    setup = world_setup(resolve_scenario("random_1", 0))
+    digests = []
+    for order in ("sequential", "sequential", "simultaneous"):
+        moves.clear()
+        runtime = MemoryRuntime(Watched, make_params(HoasPaln, {"order": order}), 0,
+                                [a.id for a in setup.agents], RadioConfig(), cell_km=8.0)
+        try:
+            world, rec = simulate(setup, RunConfig(interval=5.0, limit_time=40.0), runtime)
+        finally:
+            runtime.close()
+        digests.append((world.counters.completions, rec.trajectory[-1]))
+        clash = [(k, a, b) for k, ids in moves.items() for a in ids for b in ids
+                 if a < b and b in tables[(k[0], a)]]
+        assert bool(clash) == (order == "simultaneous")
+        assert any(len(ids) > 1 for ids in moves.values())  # non-neighbours move together
+    assert digests[0] == digests[1] and digests[0] != digests[2]

@@ -10,6 +10,14 @@ One epoch, as message phases:
   reported 1; otherwise resample; at ``max_rounds`` commit the action of the
   round with the highest local reward; broadcast the (next) proposal.
 
+Who resamples (``order``): ``simultaneous`` (the default) -- every agent that is not
+done, i.e. S_i = 0 or some neighbour reported 0, resamples at once; ``sequential`` --
+Algorithm 1's loop over agents ("for each agent i: repeat ... until"), in which one
+agent at a time resamples against fixed neighbours, in distributed form: in a round
+only an agent with S_i = 0 whose id is lower than that of every neighbour that
+reported S_j = 0 resamples, so that two neighbours never move at once (the lowest
+unstable id of the swarm always moves: every round makes progress).
+
 Frozen agents keep answering with their action and S = 1 until the epoch ends.
 """
 
@@ -17,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Annotated, ClassVar, NamedTuple
+from typing import Annotated, ClassVar, Literal, NamedTuple
 
 from pydantic import Field
 
@@ -100,6 +108,14 @@ class HoasParams(ActionSetParams):
     tau: Annotated[float, Field(gt=0)] = 1.0
 
 
+class PalnParams(HoasParams):
+    order: Literal["simultaneous", "sequential"] = Field(
+        "simultaneous", description="who resamples in a round: every agent not done at once "
+                                    "(simultaneous), or only an unstable agent whose id is "
+                                    "lowest among its unstable neighbours (sequential: "
+                                    "Algorithm 1's loop over agents, distributed)")
+
+
 class _Game:
     """The local game one agent sees: its side, its action set and its neighbours' choices.
 
@@ -160,7 +176,7 @@ class HoasPaln(BeaconFirst):
     """HoAs-PALN: softmax proposals and a local Nash commit rule."""
 
     name: ClassVar[str] = "hoas-paln"
-    params_type: ClassVar[type[Params]] = HoasParams
+    params_type: ClassVar[type[Params]] = PalnParams
     messages: ClassVar[tuple[type, ...]] = (Beacon, Proposal, Stability)
     uniform_choice: ClassVar[bool] = False
 
@@ -168,6 +184,8 @@ class HoasPaln(BeaconFirst):
         super().__init__(agent_id, params, seed)
         assert isinstance(params, HoasParams)
         self.p: HoasParams = params
+        # subclasses with their own parameters (no ``order``) keep the simultaneous rule
+        self.sequential = getattr(params, "order", "simultaneous") == "sequential"
 
     def reset(self, view: EpochView) -> None:
         self._choices: dict[int, Proposal] = {}
@@ -229,7 +247,11 @@ class HoasPaln(BeaconFirst):
                 commit = self._action(self.current)
             else:
                 self.rounds += 1
-                self.current = self._sample()
+                if not self.sequential or (not self._stable and all(
+                        self.agent_id < r.sender for r in inbox
+                        if r.sender in self.table and isinstance(r.msg, Stability)
+                        and not r.msg.stable)):
+                    self.current = self._sample()
             self.committed = commit
         return Step(send=self._proposal(), commit=commit, expect=self.expect)
 
