@@ -32,6 +32,8 @@ relaxation (or the solver's dual bound) is used, which is still a bound.
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -419,8 +421,17 @@ def _epoch_rows(ntr: int, iu: NDArray[np.int64], iw: NDArray[np.int64], ij: NDAr
             row("epoch_busy", np.array(cs, dtype=np.int64), np.ones(len(cs)), -np.inf, 1.0)
 
 
-def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, dict[str, int]]:
-    """(LP value, MILP bound or None, status, tight rows per family at the LP optimum)."""
+def _solve(m: _Model, time_limit_s: float, say: Callable[[str], None] | None = None,
+           ) -> tuple[float, float | None, str, dict[str, int]]:
+    """(LP value, MILP bound or None, status, tight rows per family at the LP optimum).
+
+    ``say`` hears each stage as it starts and ends (HiGHS's interior point method and
+    SciPy's ``milp`` report nothing while they run; each stage's result is already a bound).
+    """
+    def tell(msg: str) -> None:
+        if say is not None:
+            say(msg)
+
     if m.n_triples == 0:
         return 0.0, 0.0, "no feasible triple", {}
     if m.n_triples > MAX_TRIPLES:
@@ -432,6 +443,10 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
     # decision-grid form it is about 1.5x faster than the simplex milp() would use
     eq = np.isfinite(m.lb) & (m.lb == m.ub)
     le, ge = ~eq & np.isfinite(m.ub), ~eq & np.isfinite(m.lb)
+    tell(f"LP relaxation: {m.a.shape[0]} rows x {m.a.shape[1]} columns ({m.n_triples} "
+         f"triples, {m.epoch_columns} decision-grid columns), HiGHS interior point "
+         f"(up to {max(LP_TIME_LIMIT_S, time_limit_s):g} s) ...")
+    t0 = time.perf_counter()
     lp = linprog(-m.c, A_ub=sparse.vstack([m.a[le], -m.a[ge]]).tocsr(),
                  b_ub=np.concatenate([m.ub[le], -m.lb[ge]]), A_eq=m.a[eq], b_eq=m.ub[eq],
                  bounds=np.column_stack([m.lo, m.hi]), method="highs-ipm",
@@ -440,6 +455,8 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
         # no LP optimum in time: the count of reachable tasks is still a bound
         return float(m.reachable), None, f"LP not solved ({lp.message}); reachable tasks used", {}
     lp_val = float(-lp.fun)
+    tell(f"LP relaxation: {lp_val:.3f} tasks (a bound already) in "
+         f"{time.perf_counter() - t0:.1f} s")
     ax = m.a @ lp.x
     binding: dict[str, int] = {}
     for fam, v, lo, hi in zip(m.rows, ax, m.lb, m.ub, strict=True):
@@ -449,12 +466,20 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
             binding[fam] = binding.get(fam, 0) + 1
     p = lp.x[m.integral == 1]
     if np.all(np.minimum(p, 1.0 - p) <= 1e-9):
+        tell("LP solution integral: no branch and bound needed")
         return lp_val, lp_val, "optimal (LP integral)", binding
+    tell(f"integral solve (HiGHS branch and cut, up to {time_limit_s:g} s): LP value "
+         f"{lp_val:.3f} rounds down to {math.floor(lp_val + 1e-6)} ...")
+    t0 = time.perf_counter()
     res = milp(-m.c, constraints=cons, bounds=bounds, integrality=m.integral,
                options={"time_limit": time_limit_s, "mip_rel_gap": 1e-9, "disp": False})
+    dual = getattr(res, "mip_dual_bound", None)
+    inc = None if res.fun is None else float(-res.fun)
+    tell(f"integral solve: {res.message.strip()} after {time.perf_counter() - t0:.1f} s "
+         f"(incumbent {inc if inc is None else round(inc, 3)}, dual bound "
+         f"{dual if dual is None else round(-float(dual), 3)})")
     if res.status == 0 and res.fun is not None:
         return lp_val, float(-res.fun), "optimal", binding
-    dual = getattr(res, "mip_dual_bound", None)
     if dual is not None and math.isfinite(dual):
         return lp_val, min(lp_val, float(-dual)), "time limit: dual bound", binding
     if res.status == 1:  # the time limit, before HiGHS had a dual bound below the LP's
@@ -464,7 +489,7 @@ def _solve(m: _Model, time_limit_s: float) -> tuple[float, float | None, str, di
 
 def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
                 time_limit_s: float = 20.0, routes: bool = False,
-                epochs: bool = True) -> Bound:
+                epochs: bool = True, progress: Callable[[str], None] | None = None) -> Bound:
     """The bound on completion (and weighted completion) of every run of ``setup``.
 
     Valid for every schedule of commits at the epoch starts ``k * interval`` and
@@ -475,7 +500,7 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     decision grid (an agent leaves for a task only at an epoch start and is free again
     only at the first one after the task ends; :func:`_epoch_rows`): much tighter where
     agents are scarce, several times slower to solve; left out (``epoch_columns`` 0)
-    above ``MAX_EPOCH_COLUMNS``.
+    above ``MAX_EPOCH_COLUMNS``. ``progress`` hears each stage (model, LP, integral solve).
     """
     if not (interval > 0 and math.isfinite(interval)):
         raise ValueError(f"interval must be a positive number of minutes, got {interval}")
@@ -486,16 +511,24 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     total_w = float(w.sum())
     if nt == 0:
         return Bound(0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, "no tasks", 0, {}, limit_time, interval)
+    if progress is not None:
+        progress(f"building the model: {nt} tasks, {len(setup.agents)} agents, "
+                 f"{len(epoch_times(interval, limit_time))} epochs ...")
     m = _build(setup, limit_time, interval, np.ones(nt), routes, epochs)
-    lp_val, milp_val, status, binding = _solve(m, time_limit_s)
+    if progress is not None:
+        progress(f"model built: {m.n_triples} feasible triples, {m.reachable} reachable tasks "
+                 f"(a first bound)")
+    lp_val, milp_val, status, binding = _solve(m, time_limit_s, progress)
     # the count is an integer: any bound on it can be rounded down
     best = min(lp_val, milp_val if milp_val is not None else math.inf, float(m.reachable))
     tasks_ub = float(math.floor(best + 1e-6))
     if np.allclose(w, w[0]):
         weighted = tasks_ub / nt
     else:
+        if progress is not None:
+            progress(f"tasks: at most {tasks_ub:g}; now the weighted bound ...")
         mw = _build(setup, limit_time, interval, w, routes, epochs)
-        lw, mwv, _, _ = _solve(mw, time_limit_s)
+        lw, mwv, _, _ = _solve(mw, time_limit_s, progress)
         weighted = min(lw, mwv if mwv is not None else lw) / total_w
     return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt),
                  min(1.0, weighted + 1e-12) if weighted > 0 else 0.0,

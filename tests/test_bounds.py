@@ -167,3 +167,61 @@ def test_bound_command_prints_json_and_rejects_bad_input(
     err = capsys.readouterr().err
     assert "no such scenario file" in err and "interval must be" in err
     assert "Traceback" not in err
+
+
+def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
+    from tools import cmd_bound
+    from tools.compare import Cell, run_grid
+
+    cells = [Cell("greedy", "random_10", 0, "limit_time=20", (("limit_time", 20.0),))]
+    off = run_grid(cells, tmp_path / "off", jobs=1, progress=False, bound="off")
+    assert off.bounds_solved == 0 and off.bound_s == 0.0
+    assert not (tmp_path / "off" / "bounds.json").exists()
+    assert read_csv(tmp_path / "off" / "runs.csv")[0]["upper_bound"] == ""
+    cmd_bound._MEMO.clear()
+    cached = run_grid(cells, tmp_path / "cached", jobs=1, progress=False, bound="cached")
+    assert cached.bounds_solved == 0 and cached.bounds_missing == 1  # nothing cached: empty
+    solved = run_grid(cells, tmp_path / "cached", jobs=1, progress=False)
+    assert solved.bounds_solved == 1 and solved.bound_s > 0
+    assert float(read_csv(tmp_path / "cached" / "runs.csv")[0]["upper_bound"]) >= 0
+    again = run_grid(cells, tmp_path / "cached", jobs=1, progress=False, bound="cached")
+    assert again.bounds_solved == 0 and again.bounds_missing == 0  # the grid's bounds.json
+    with pytest.raises(ValueError, match="valid: solve, cached, off"):
+        run_grid(cells, tmp_path / "bad", jobs=1, progress=False, bound="nope")
+
+
+def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    from tools import cmd_bound
+    from tools.compare import Cell, run_grid
+
+    cells = [Cell("greedy", "random_10", 0, "limit_time=15", (("limit_time", 15.0),))]
+    key = cmd_bound._key(cells[0].spec("memory"))
+    cmd_bound._MEMO.pop(key, None)
+    # marked: a solve would give the real value instead
+    monkeypatch.setattr(cmd_bound, "_shipped", {key: {"upper_bound": 0.5}})
+    out = run_grid(cells, tmp_path, jobs=1, progress=False)
+    assert out.bounds_solved == 0 and float(read_csv(tmp_path / "runs.csv")[0]["upper_bound"]) == 0.5
+    cmd_bound._MEMO.pop(key, None)
+
+
+def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> None:
+    """A fresh clone solves no bound of the default scenario's grids or of the quick set."""
+    from swarm.bounds import BOUND_VERSION
+    from tools.cmd_bound import _key, shipped_bounds, shipped_specs
+
+    table = shipped_bounds()
+    keys = {_key(s) for s in shipped_specs()}
+    assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.cmd_bound"
+    assert all(json.loads(k)[-1] == BOUND_VERSION for k in keys)
+    assert all(0 <= v["upper_bound"] <= 1 for v in table.values())
+
+
+def test_bound_command_reports_its_stages_on_stderr(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bound", "random_10", "--limit-time", "40"]) == 0
+    cap = capsys.readouterr()
+    assert "model built" in cap.err and "LP relaxation: 6.667" in cap.err
+    assert "integral solve" in cap.err and "incumbent 6.0, dual bound 6.0" in cap.err
+    assert json.loads(cap.out)["upper_bound"] >= 0
+    assert main(["bound", "random_10", "--limit-time", "20", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

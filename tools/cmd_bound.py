@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.resources
 import json
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +46,31 @@ GRID_TIME_LIMIT_S = 5.0
 #: bounds solved in this process, shared by the grids it runs (``swarm experiment all``)
 _MEMO: dict[str, dict[str, Any]] = {}
 
+#: what ``--bound`` of ``swarm compare`` / ``swarm experiment`` may do: ``solve`` (the
+#: default) takes every bound it has (the grid's ``bounds.json``, the shipped table, this
+#: process's) and solves only the settings still missing; ``cached`` never solves (a
+#: missing setting gets an empty cell); ``off`` leaves the column empty
+BOUND_MODES = ("solve", "cached", "off")
+
+#: the shipped table: bounds of the shipped scenarios' default grids, solved once (keys
+#: as in a grid's ``bounds.json``, so they carry the formulation's version)
+SHIPPED_FILE = "bounds.json"
+_shipped: dict[str, dict[str, Any]] | None = None
+
+
+def shipped_bounds() -> dict[str, dict[str, Any]]:
+    """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
+    global _shipped
+    if _shipped is None:
+        try:
+            text = (importlib.resources.files("swarm") / "data" / SHIPPED_FILE).read_text()
+            doc = json.loads(text)
+        except (OSError, json.JSONDecodeError, ModuleNotFoundError):
+            doc = {}
+        _shipped = {k: v for k, v in doc.items() if isinstance(v, dict)
+                    and v.get("upper_bound") is not None} if isinstance(doc, dict) else {}
+    return _shipped
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b = sub.add_parser("bound", help="sound upper bound on completion (LP/MILP relaxation)")
@@ -63,12 +90,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="leave out the decision-grid rows (faster, looser; default: with them)")
     b.add_argument("--time-limit", type=float, default=20.0,
                    help="seconds for the integral solve; past it the LP or dual bound is used")
+    b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.set_defaults(func=_bound)
 
 
 def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,
              radius: float | None, *, routes: bool = False, epochs: bool = True,
-             time_limit_s: float = 20.0) -> dict[str, Any]:
+             time_limit_s: float = 20.0,
+             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The bound document of one setting (what ``swarm bound`` prints)."""
     if scenario_seed < 0:
         raise ValueError(f"seed must be >= 0, got {scenario_seed}")
@@ -77,7 +106,7 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
         scen = scen.with_radius(radius)
     t0 = time.perf_counter()
     b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
-                    time_limit_s=time_limit_s, routes=routes, epochs=epochs)
+                    time_limit_s=time_limit_s, routes=routes, epochs=epochs, progress=progress)
     return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
             "routes": routes, "epochs": epochs, **b.as_dict(),
             "wall_s": time.perf_counter() - t0}
@@ -85,8 +114,15 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
 
 def _bound(a: argparse.Namespace) -> int:
     sseed = a.seed if a.scenario_seed is None else a.scenario_seed
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        print(f"swarm bound: {time.perf_counter() - t0:6.1f} s  {msg}", file=sys.stderr,
+              flush=True)
+
     doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
-                   epochs=a.epochs, time_limit_s=a.time_limit)
+                   epochs=a.epochs, time_limit_s=a.time_limit,
+                   progress=None if a.quiet else say)
     print(json.dumps(doc, indent=1))
     return 0
 
@@ -194,17 +230,37 @@ def _grid_bound(scenario: str | Path | Scenario, seed: int, limit_time: float,
     return bound_of(scenario, seed, limit_time, interval, None, time_limit_s=GRID_TIME_LIMIT_S)
 
 
+@dataclass
+class BoundStats:
+    """What attaching the bounds cost: settings solved here, their seconds, and the
+    settings left without a bound (``--bound cached`` or a failed solve)."""
+
+    solved: int = 0
+    seconds: float = 0.0
+    missing: int = 0
+
+
 def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path, *,
-                  jobs: int = 1, progress: bool = False) -> None:
+                  jobs: int = 1, progress: bool = False, mode: str = "solve") -> BoundStats:
     """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
 
     ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``
-    (written after each solve, so an interrupted grid keeps the ones it has); the
-    settings still missing are solved in ``jobs`` processes. A setting whose bound cannot
+    (written after each solve, so an interrupted grid keeps the ones it has), taken from
+    the shipped table (:func:`shipped_bounds`) or from this process's earlier grids; with
+    ``mode`` ``solve`` the settings still missing are solved in ``jobs`` processes, with
+    ``cached`` they stay empty, and ``off`` attaches nothing. A setting whose bound cannot
     be computed gets an empty cell and a warning (and is tried again on the next resume).
     """
+    if mode not in BOUND_MODES:
+        raise ValueError(f"--bound {mode!r}: valid: {', '.join(BOUND_MODES)}")
+    stats = BoundStats()
+    if mode == "off":
+        for row in rows:
+            row["upper_bound"] = None
+        return stats
     cache_path = out / "bounds.json"
     cache = read_bounds(cache_path)
+    shipped = shipped_bounds()
     todo: dict[str, RunSpec] = {}
     dirty = False
     for spec in specs:
@@ -214,11 +270,15 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
         elif k in _MEMO:
             cache[k] = _MEMO[k]  # solved for another grid in this process
             dirty = True
-        else:
+        elif k in shipped:
+            cache[k] = _MEMO[k] = shipped[k]  # solved once, shipped with the package
+            dirty = True
+        elif mode == "solve":
             todo.setdefault(k, spec)
 
     def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
         if doc is not None:
+            stats.solved += 1
             cache[k] = _MEMO[k] = doc
             atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
         else:  # the grid's runs stay usable without their bound; a resume tries again
@@ -232,6 +292,7 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
         except Exception as err:
             done(k, None, err)
 
+    t0 = time.perf_counter()
     bar = tqdm(total=len(todo), desc="bounds", unit="setting",
                disable=not progress or not todo, dynamic_ncols=True)
     if jobs <= 1 or len(todo) <= 1:
@@ -241,10 +302,17 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     else:
         _solve_in_children(todo, jobs, done, here, bar.update)
     bar.close()
+    stats.seconds = time.perf_counter() - t0 if todo else 0.0
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
+    missing: set[str] = set()
     for row, spec in zip(rows, specs, strict=True):
-        row["upper_bound"] = cache.get(_key(spec), {}).get("upper_bound")
+        k = _key(spec)
+        row["upper_bound"] = cache.get(k, {}).get("upper_bound")
+        if row["upper_bound"] is None:
+            missing.add(k)
+    stats.missing = len(missing)
+    return stats
 
 
 def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
@@ -258,3 +326,45 @@ def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) ->
     finally:
         runtime.close()
     return world.counters.tasks_done
+
+
+def shipped_specs() -> list[RunSpec]:
+    """The settings whose bounds ship (:func:`shipped_bounds`): every setting of
+    ``swarm experiment all --quick`` (seed 0; the real data sets that are there), and the
+    default scenario at seeds 0-4 at LimitTime 180 and 120 with Random_10 at 60 (the
+    settings of docs/results.md and of a default ``swarm compare``)."""
+    from tools.experiment import QUICK_ALGOS, available_panels, cells_of, groups
+
+    specs: list[RunSpec] = []
+    for g in groups().values():
+        group, _ = available_panels(g)
+        specs += [c.spec("memory") for c in cells_of(group, QUICK_ALGOS[:1], [0])]
+    for seed in range(5):
+        specs += [RunSpec(scenario=DEFAULT_SCENARIO, seed=seed, limit_time=lt)
+                  for lt in (180.0, 120.0)]
+        specs.append(RunSpec(scenario="random_10", seed=seed, limit_time=60.0))
+    return specs
+
+
+def ship(path: Path, *, time_limit_s: float = 20.0) -> None:
+    """Solve the shipped settings missing from ``path`` (one at a time, each written at
+    once) and drop the entries no shipped setting has: ``python -m tools.cmd_bound``."""
+    have = read_bounds(path)
+    todo: dict[str, RunSpec] = {}
+    for spec in shipped_specs():
+        todo.setdefault(_key(spec), spec)
+    table = {k: have[k] for k in todo if k in have}
+    for n, (k, spec) in enumerate(todo.items(), 1):
+        if k in table:
+            continue
+        t0 = time.perf_counter()
+        table[k] = bound_of(spec.scenario, _sseed(spec), spec.limit_time, spec.interval, None,
+                            time_limit_s=time_limit_s)
+        atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
+        print(f"{n}/{len(todo)} {k}: {table[k]['upper_bound']:.4f} "
+              f"({time.perf_counter() - t0:.1f} s)", flush=True)
+    atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    ship(Path(__file__).resolve().parent.parent / "swarm" / "data" / SHIPPED_FILE)

@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 from swarm.algorithms import get_algorithm
+from tools.cmd_bound import BOUND_MODES
 from tools.cmd_run import add_plugin_option
-from tools.compare import Cell, parse_seeds, run_grid
+from tools.compare import Cell, GridOutcome, parse_seeds, run_grid
 from tools.experiment import (
     COMPARISON,
     DATASETS,
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    _bound_option(c)
     add_plugin_option(c)
     c.set_defaults(func=_compare)
 
@@ -72,6 +74,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--jobs", type=int, default=None,
                    help="parallel processes (default: cores)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    _bound_option(e)
     add_plugin_option(e)
     e.set_defaults(func=_experiment)
 
@@ -98,6 +101,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     o.set_defaults(func=_plot_completion)
 
 
+def _bound_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bound", choices=BOUND_MODES, default="solve",
+                   help="the upper_bound column: solve (default: cached and shipped bounds "
+                        "first, solve only the settings missing), cached (never solve; a "
+                        "missing setting stays empty), off (no bound)")
+
+
 def _split(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
 
@@ -112,8 +122,10 @@ def _compare(a: argparse.Namespace) -> int:
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
     cells = [Cell(al, sc, s, setting, overrides) for sc in _split(a.scenarios) for al in algos
              for s in seeds]
-    outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet)
+    outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
+                       bound=a.bound)
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
+    _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
 
 
@@ -128,6 +140,16 @@ def _report(failures: list[tuple[Cell, str]], total: int, resumed: int, out: Pat
               f"{msg}", file=sys.stderr)
 
 
+def _report_bounds(outcome: GridOutcome, mode: str) -> None:
+    if mode == "off":
+        print("  bounds: off (no upper_bound column)")
+        return
+    print(f"  bounds: {outcome.bounds_solved} setting(s) solved in {outcome.bound_s:.1f} s, "
+          "the rest cached or shipped"
+          + (f"; {outcome.bounds_missing} setting(s) without a bound (--bound solve solves them)"
+             if outcome.bounds_missing else ""))
+
+
 def _experiment(a: argparse.Namespace) -> int:
     names = list(groups()) if a.group == "all" else [a.group]
     if a.group != "all" and a.group not in groups():
@@ -138,7 +160,7 @@ def _experiment(a: argparse.Namespace) -> int:
         run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
                              algorithms=_split(a.algos) if a.algos else None,
                              datasets=_split(a.datasets), limit_time=a.limit_time, jobs=a.jobs,
-                             progress=not a.quiet)
+                             progress=not a.quiet, bound=a.bound)
         for title, why in run.skipped:
             print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
         skipped += len(run.skipped)
@@ -146,6 +168,7 @@ def _experiment(a: argparse.Namespace) -> int:
         # failures first: a figure must never hide that some of its runs are missing
         _report(run.outcome.failures, total, run.outcome.resumed, run.out,
                 run.outcome.reused)
+        _report_bounds(run.outcome, a.bound)
         failed += len(run.outcome.failures)
         if (png := plot_experiment(run)) is not None:
             print(f"wrote {png}")

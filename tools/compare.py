@@ -193,6 +193,9 @@ class GridOutcome:
     failures: list[tuple[Cell, str]] = field(default_factory=list)
     resumed: int = 0  # finished before this call (in this grid, or copied: ``reused``)
     reused: int = 0  # of those, copied from another grid's identical run
+    bounds_solved: int = 0  # settings whose bound this call solved (the rest were cached)
+    bound_s: float = 0.0  # wall seconds spent solving them
+    bounds_missing: int = 0  # settings left without a bound (``--bound cached``/``off``)
 
 
 def _finished(folder: Path, key: str | None) -> dict[str, Any] | None:
@@ -241,8 +244,11 @@ def _adopt(src: Path, dst: Path) -> None:
 
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
              transport: str = "memory", progress: bool = True, desc: str = "runs",
-             reuse: Mapping[str, Path] | None = None) -> GridOutcome:
+             reuse: Mapping[str, Path] | None = None, bound: str = "solve") -> GridOutcome:
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
+
+    ``bound`` says where the ``upper_bound`` column comes from
+    (:data:`tools.cmd_bound.BOUND_MODES`: ``solve`` solves only what no cache has).
 
     ``reuse`` maps run keys to folders of runs finished elsewhere (:func:`result_index`):
     a cell whose key is there is copied, not run again (the same key is the same run:
@@ -313,9 +319,12 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # the sound bound of each run's setting (docs/bounds.md), solved once and cached
     from tools.cmd_bound import attach_bounds
 
-    attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
-                                              r["seed"])]].spec(transport)
-                                 for r in outcome.rows], out, jobs=bound_jobs, progress=progress)
+    bst = attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
+                                                    r["seed"])]].spec(transport)
+                                       for r in outcome.rows], out, jobs=bound_jobs,
+                        progress=progress, mode=bound)
+    outcome.bounds_solved, outcome.bound_s, outcome.bounds_missing = (
+        bst.solved, bst.seconds, bst.missing)
     # rows of earlier grids into the same folder stay: a rerun with another grid adds to
     # runs.csv instead of shrinking it (this grid's rows replace their own earlier ones)
     mine = set(order)

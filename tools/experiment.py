@@ -174,7 +174,7 @@ def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
 def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = False,
                    algorithms: Sequence[str] | None = None, datasets: Sequence[str] = DATASETS,
                    limit_time: float | None = None, jobs: int | None = None,
-                   progress: bool = True) -> ExperimentRun:
+                   progress: bool = True, bound: str = "solve") -> ExperimentRun:
     """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
@@ -202,7 +202,7 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     reuse = result_index(others)
     _share_bounds(others, gdir)
     outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name,
-                       reuse=reuse) if cells else GridOutcome()
+                       reuse=reuse, bound=bound) if cells else GridOutcome()
     return ExperimentRun(group, gdir, outcome, algos, skipped)
 
 
