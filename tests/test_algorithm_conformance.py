@@ -11,10 +11,12 @@ import pytest
 from scenarios.convert import world_setup
 from scenarios.generate import generate
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Knowledge, Received, Step
+from swarm.agent.algorithm import Knowledge, Params, Received, Step
+from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
+from swarm.hindsight import planned_params
 from swarm.testing import (
     ConformanceError,
     check_action_set,
@@ -30,6 +32,16 @@ from swarm.world import WorldSetup
 ALGORITHMS = sorted(registered())
 
 
+def _params(name: str, setup: WorldSetup) -> Params | None:
+    """The defaults, but a row that plans offline (hindsight) gets its plan of ``setup`` at the
+    kit's settings (LimitTime 40, Interval 5), as the runner gives it before a run."""
+    algo = get_algorithm(name)
+    if not getattr(algo, "plans_offline", False):
+        return None
+    return planned_params(algo, make_params(algo, {"moves": 1}), setup, limit_time=40.0,
+                          interval=5.0, seed=0)
+
+
 @pytest.fixture(scope="module")
 def small() -> WorldSetup:
     return world_setup(generate("random_10", 2))
@@ -37,22 +49,22 @@ def small() -> WorldSetup:
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup) -> None:
-    check_terminates(get_algorithm(name), small)
+    check_terminates(get_algorithm(name), small, params=_params(name, small))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup) -> None:
-    check_action_set(get_algorithm(name), small)
+    check_action_set(get_algorithm(name), small, params=_params(name, small))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_deterministic_under_a_seed(name: str, small: WorldSetup) -> None:
-    check_deterministic(get_algorithm(name), small)
+    check_deterministic(get_algorithm(name), small, params=_params(name, small))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup) -> None:
-    check_sends_every_phase(get_algorithm(name), small)
+    check_sends_every_phase(get_algorithm(name), small, params=_params(name, small))
 
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS

@@ -109,7 +109,8 @@ def test_oracle_completion_is_never_below_any_decentralized_method(limit_time: i
         return int(run_once(spec)["tasks_completed"])
 
     best = done("oracle")
-    others = {name: done(name) for name in registered() if name != "oracle"}
+    # hindsight plans with the future known (and starts from this planner's schedule)
+    others = {name: done(name) for name in registered() if name not in ("oracle", "hindsight")}
     assert others, "no decentralized method registered"
     beaten = {n: c for n, c in others.items() if c > best}
     assert not beaten, f"oracle {best} < {beaten} (random_10, limit {limit_time}, seed {seed})"

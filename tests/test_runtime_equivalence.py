@@ -28,6 +28,9 @@ PINNED = {
     "greedy|random_10": ("9f30abbe304e6efc", 0),
     "greedy-paper|random_1": ("682f68a62a68548f", 1),
     "greedy-paper|random_10": ("9f30abbe304e6efc", 0),
+    # the myopic planner's schedule is the best start of these short plans: its digests
+    "hindsight|random_1": ("260157060be482e4", 2),
+    "hindsight|random_10": ("0ca50d9947049849", 0),
     "hoas-5d|random_1": ("7c47a8b204c542b0", 1),
     "hoas-5d|random_10": ("9f30abbe304e6efc", 0),
     "hoas-mgm|random_1": ("3a2b759ef6dbc756", 1),

@@ -25,8 +25,10 @@ from tqdm import tqdm
 from scenarios.convert import world_setup
 from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
+from swarm.algorithms.hindsight import HindsightParams
 from swarm.atomic import atomic_write_text
 from swarm.bounds import BOUND_VERSION, upper_bound
+from swarm.hindsight import plan_key, planned, planned_params, shipped_plans
 from swarm.radio import RadioConfig
 from swarm.runtime.memory import MemoryRuntime
 from swarm.simulation import RunConfig, simulate
@@ -91,6 +93,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("--time-limit", type=float, default=20.0,
                    help="seconds for the integral solve; past it the LP or dual bound is used")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.add_argument("--no-hindsight", dest="hindsight", action="store_false",
+                   help="leave out the hindsight optimum (an achieved schedule, planned offline "
+                        "with everything known; shipped for the default scenario's grids)")
     b.set_defaults(func=_bound)
 
 
@@ -112,6 +117,36 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
             "wall_s": time.perf_counter() - t0}
 
 
+def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
+                 limit_time: float, interval: float, radius: float | None,
+                 bound: dict[str, Any], *,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The hindsight optimum of a setting (the ``hindsight`` row's plan for run seed
+    ``seed``) beside its bound: the interval that holds the optimum, and whether the
+    bound is proven tight (the plan reaches it)."""
+    scen = resolve_scenario(scenario, scenario_seed)
+    if radius is not None:
+        scen = scen.with_radius(radius)
+    setup = world_setup(scen)
+    params = HindsightParams()
+    key = plan_key(setup, limit_time, interval, seed, params.moves)
+    if progress is not None:
+        progress("hindsight: " + ("shipped plan" if key in shipped_plans() else
+                                  "planning (exact search on small instances, else rollouts "
+                                  "and large-neighbourhood search, HiGHS per epoch) ..."))
+    t0 = time.perf_counter()
+    p = planned(setup, limit_time=limit_time, interval=interval, seed=seed,
+                moves=params.moves, time_limit_s=params.time_limit_s)
+    n = bound["n_tasks"]
+    rate = p.tasks / n if n else 0.0
+    if progress is not None:
+        progress(f"hindsight: {p.tasks} tasks achieved ({p.method}, {time.perf_counter() - t0:.1f} s)")
+    return {"hindsight": rate, "hindsight_tasks": p.tasks,
+            "hindsight_plan": {k: v for k, v in p.as_dict().items() if k != "entries"},
+            "optimum_in": [rate, bound["upper_bound"]],
+            "proven_tight": p.tasks >= bound["upper_bound_tasks"]}
+
+
 def _bound(a: argparse.Namespace) -> int:
     sseed = a.seed if a.scenario_seed is None else a.scenario_seed
     t0 = time.perf_counter()
@@ -123,6 +158,9 @@ def _bound(a: argparse.Namespace) -> int:
     doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
                    epochs=a.epochs, time_limit_s=a.time_limit,
                    progress=None if a.quiet else say)
+    if a.hindsight:
+        doc.update(hindsight_of(a.scenario, sseed, a.seed, a.limit_time, a.interval, a.radius,
+                                doc, progress=None if a.quiet else say))
     print(json.dumps(doc, indent=1))
     return 0
 
@@ -318,7 +356,9 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
 def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
     """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
     algo = get_algorithm(name)
-    params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
+    params = planned_params(algo, resolve_params(RunSpec(algorithm=name, limit_time=limit,
+                                                         interval=interval)),
+                            setup, limit_time=limit, interval=interval, seed=0)
     runtime = MemoryRuntime(algo, params, 0, [a.id for a in setup.agents], RadioConfig(),
                             cell_km=max(a.radius for a in setup.agents))
     try:
@@ -366,5 +406,41 @@ def ship(path: Path, *, time_limit_s: float = 20.0) -> None:
     atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
 
 
+def hindsight_specs() -> list[RunSpec]:
+    """The settings whose hindsight plans ship: the default scenario at seeds 0-4 at
+    LimitTime 180 and 120, Random_10 at 60 (docs/results.md)."""
+    return [RunSpec(scenario=sc, seed=seed, limit_time=lt) for sc, lt in
+            ((DEFAULT_SCENARIO, 180.0), (DEFAULT_SCENARIO, 120.0), ("random_10", 60.0))
+            for seed in range(5)]
+
+
+def ship_hindsight(path: Path) -> None:
+    """Plan the shipped hindsight settings missing from ``path`` (each written at once)."""
+    from swarm.hindsight import HINDSIGHT_VERSION
+
+    try:
+        table = json.loads(path.read_text()) if path.is_file() else {}
+    except json.JSONDecodeError:
+        table = {}
+    params = HindsightParams()
+    for n, spec in enumerate(hindsight_specs(), 1):
+        setup = world_setup(resolve_scenario(spec.scenario, _sseed(spec)))
+        key = plan_key(setup, spec.limit_time, spec.interval, spec.seed, params.moves)
+        if table.get(key, {}).get("version") == HINDSIGHT_VERSION:
+            continue
+        p = planned(setup, limit_time=spec.limit_time, interval=spec.interval, seed=spec.seed,
+                    moves=params.moves, time_limit_s=params.time_limit_s)
+        table[key] = {"setting": [str(spec.scenario), spec.seed, spec.limit_time,
+                                  spec.interval], **p.as_dict()}
+        atomic_write_text(path, json.dumps(table, separators=(",", ":")) + "\n")
+        print(f"{n}/15 {spec.scenario} seed {spec.seed} LT {spec.limit_time:g}: {p.tasks} tasks "
+              f"({p.method}, start {p.start}, {p.improved}/{p.moves} moves kept, "
+              f"{p.seconds:.0f} s)", flush=True)
+
+
 if __name__ == "__main__":
-    ship(Path(__file__).resolve().parent.parent / "swarm" / "data" / SHIPPED_FILE)
+    data = Path(__file__).resolve().parent.parent / "swarm" / "data"
+    if sys.argv[1:] == ["hindsight"]:
+        ship_hindsight(data / "hindsight.json")
+    else:
+        ship(data / SHIPPED_FILE)

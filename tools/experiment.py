@@ -26,7 +26,7 @@ DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
 #: the comparison rows, in the order the plots list them (those registered are used); the
 #: learning rows only where the ``[learn]`` extra is installed
 COMPARISON: tuple[str, ...] = ("greedy-paper", "kwta-paper", "greedy", "kwta", "hoas-raln",
-                               "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle") + (
+                               "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle", "hindsight") + (
     ("madl", "qmix") if learning_available() else ())
 QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
 

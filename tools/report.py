@@ -31,7 +31,10 @@ COLUMNS = (
 )
 
 #: what a row name means where it is not obvious
-DESCRIPTIONS = {"oracle": "myopic centralized planner (global knowledge, per epoch)"}
+DESCRIPTIONS = {"oracle": "myopic centralized planner (global knowledge, per epoch)",
+                "hindsight": "offline whole-run plan (global knowledge of the future), achieved"}
+#: the reference row whose completion is achieved with everything known (docs/bounds.md)
+HINDSIGHT = "hindsight"
 
 
 def _bound(r: dict[str, str]) -> float | None:
@@ -57,7 +60,10 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
         seeds = len(by[(scen, setting, algos[0])])
         out.append(f"### {scen} ({setting}, {seeds} seeds)")
         out.append("")
-        head = ["algorithm", *[c[1] for c in COLUMNS], "bound", "ratio to bound"]
+        # per seed, the hindsight row's completion: each row's ratio to it, when it ran
+        hs = {r["seed"]: float(r["completion_rate"]) for r in by.get((scen, setting, HINDSIGHT), [])}
+        head = ["algorithm", *[c[1] for c in COLUMNS], "bound", "ratio to bound",
+                *(["ratio to hindsight"] if hs else [])]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
         best: tuple[float, str] = (-1.0, "")
@@ -77,15 +83,26 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
                       if (b := _bound(r)) is not None and b > 0]
             cells.append(f"{100 * sum(bs) / len(bs):.1f} %" if bs else "-")
             cells.append(f"{sum(ratios) / len(ratios):.3f}" if ratios else "-")
+            if hs:
+                hr = [float(r["completion_rate"]) / hs[r["seed"]] for r in g
+                      if hs.get(r["seed"], 0) > 0]
+                cells.append(f"{sum(hr) / len(hr):.3f}" if hr else "-")
             out.append("| " + " | ".join(cells) + " |")
             comp = sum(float(r["completion_rate"]) for r in g) / len(g)
-            best = max(best, (comp, a))
+            if a != HINDSIGHT:
+                best = max(best, (comp, a))
             bounds = bounds or bs
         if bounds:
             bmean = sum(bounds) / len(bounds)
             out.append("")
             out.append(f"Best row: {best[1]}, {100 * best[0]:.1f} %; bound {100 * bmean:.1f} %; "
                        f"gap {100 * (bmean - best[0]):.1f} points.")
+            if hs:
+                hmean = sum(hs.values()) / len(hs)
+                out.append(f"The optimum lies in [hindsight, bound] = [{100 * hmean:.1f} %, "
+                           f"{100 * bmean:.1f} %] (gap {100 * (bmean - hmean):.1f} points); the "
+                           f"best online row is {100 * (hmean - best[0]):.1f} points below "
+                           "hindsight.")
         out.append("")
     return "\n".join(out)
 

@@ -30,6 +30,7 @@ from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
 from swarm.atomic import atomic_write_text
+from swarm.hindsight import planned_params
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.memory import MemoryRuntime
@@ -210,6 +211,10 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
                          f"(got {e.get('input')!r})") from None
     limits.check_radio(radio, "radio")
     params = resolve_params(spec)
+    setup = world_setup(scenario)
+    # a reference row that plans the whole run offline (hindsight) is planned here
+    params = planned_params(get_algorithm(spec.algorithm), params, setup,
+                            limit_time=spec.limit_time, interval=spec.interval, seed=spec.seed)
     # refused before anything is built or spawned: the figure and the limit
     limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
     cores = os.cpu_count() or 1
@@ -219,7 +224,7 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None) -> dict[str, 
     runtime = make_runtime(spec, scenario, radio, params)
     t0 = time.perf_counter()
     try:
-        world, rec = simulate(world_setup(scenario), config, runtime, progress=progress)
+        world, rec = simulate(setup, config, runtime, progress=progress)
     finally:
         runtime.close()
     result = {"schema_version": RESULT_SCHEMA_VERSION} | build_result(

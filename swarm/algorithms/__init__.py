@@ -29,6 +29,7 @@ from swarm.algorithms import (
     grape,  # noqa: F401
     greedy,  # noqa: F401
     greedy_paper,  # noqa: F401
+    hindsight,  # noqa: F401
     hoas,  # noqa: F401
     hoas_mgm,  # noqa: F401
     kwta,  # noqa: F401
