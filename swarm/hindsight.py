@@ -295,16 +295,17 @@ def _better(a: _Roll, b: _Roll) -> bool:
 
 
 def plan(setup: WorldSetup, *, limit_time: float, interval: float, seed: int = 0,
-         moves: int = 24, time_limit_s: float = 600.0,
+         moves: int = 8, time_limit_s: float = 900.0, exact: bool = True,
          progress: Callable[[str], None] | None = None) -> Plan:
     """The hindsight schedule of ``setup`` (see the module doc); ``seed`` draws the LNS
-    moves, ``moves`` is their number, ``time_limit_s`` a wall-clock stop."""
+    moves, ``moves`` is their number, ``time_limit_s`` a wall-clock stop; ``exact`` False
+    skips the exact search (to measure the rollout planner alone)."""
     t0 = time.perf_counter()
     times = epoch_times(interval, limit_time)
     say = progress or (lambda _m: None)
     if not times:
         return Plan((), 0, 0.0, "exact")
-    if len(setup.agents) * max(1, len(setup.tasks)) * len(times) <= EXACT_SIZE:
+    if exact and len(setup.agents) * max(1, len(setup.tasks)) * len(times) <= EXACT_SIZE:
         try:
             ex = exact_optimum(setup, limit_time=limit_time, interval=interval,
                                max_states=EXACT_STATES)

@@ -6,6 +6,7 @@ search fits, and never exceed the sound bound."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -71,3 +72,23 @@ def test_bound_prints_the_interval_that_holds_the_optimum(
     assert doc["proven_tight"] == (doc["hindsight_tasks"] >= doc["upper_bound_tasks"])
     assert main(["bound", "random_10", "--limit-time", "40", "--quiet", "--no-hindsight"]) == 0
     assert "hindsight" not in json.loads(capsys.readouterr().out)
+
+
+def test_the_report_gives_each_rows_ratio_to_hindsight_and_the_interval(tmp_path: Path) -> None:
+    from tools.compare import RUN_COLUMNS, write_csv
+    from tools.report import markdown
+
+    rows = [{"algorithm": a, "scenario": "random_1", "setting": "default", "seed": s,
+             "completion_rate": c, "upper_bound": 1.0, **{k: 0.0 for k in (
+                 "weighted_completion_rate", "epoch_wall_s_mean", "agent_wall_s_p99",
+                 "critical_s_p50", "critical_s_p99", "cpu_s_total", "rounds_mean",
+                 "frames_sent", "mean_moving_distance_km", "charging_events")}}
+            for a, cs in (("greedy", (0.4, 0.6)), ("hindsight", (0.8, 0.75)))
+            for s, c in enumerate(cs)]
+    write_csv(tmp_path / "runs.csv", RUN_COLUMNS, rows)
+    md = markdown(tmp_path, "swarm compare ...", ("greedy", "hindsight"))
+    assert "ratio to hindsight" in md
+    greedy = next(line for line in md.splitlines() if line.startswith("| greedy |"))
+    assert greedy.rstrip(" |").endswith("0.650")  # (0.4 / 0.8 + 0.6 / 0.75) / 2
+    assert "Best row: greedy, 50.0 %" in md  # the reference row is not an online row
+    assert "[hindsight, bound] = [77.5 %, 100.0 %]" in md
