@@ -208,11 +208,12 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
 def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> None:
     """A fresh clone solves no bound of the default scenario's grids or of the quick set."""
     from swarm.bounds import BOUND_VERSION
-    from tools.cmd_bound import _key, shipped_bounds, shipped_specs
+    from tools.cmd_bound import _key, shipped_bounds
+    from tools.ship_tables import shipped_specs
 
     table = shipped_bounds()
     keys = {_key(s) for s in shipped_specs()}
-    assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.cmd_bound"
+    assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.ship_tables"
     assert all(json.loads(k)[-1] == BOUND_VERSION for k in keys)
     assert all(0 <= v["upper_bound"] <= 1 for v in table.values())
 
