@@ -178,6 +178,10 @@ def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
     assert off.bounds_solved == 0 and off.bound_s == 0.0
     assert not (tmp_path / "off" / "bounds.json").exists()
     assert read_csv(tmp_path / "off" / "runs.csv")[0]["upper_bound"] == ""
+    # another grid into the same folder reads those empty cells back: no crash, no mean
+    more = [Cell("kwta", "random_10", 0, "limit_time=20", (("limit_time", 20.0),))]
+    run_grid(more, tmp_path / "off", jobs=1, progress=False, bound="off")
+    assert all(r["upper_bound_mean"] == "" for r in read_csv(tmp_path / "off" / "summary.csv"))
     cmd_bound._MEMO.clear()
     cached = run_grid(cells, tmp_path / "cached", jobs=1, progress=False, bound="cached")
     assert cached.bounds_solved == 0 and cached.bounds_missing == 1  # nothing cached: empty

@@ -379,7 +379,7 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"algorithm": k[0], "scenario": k[1], "setting": k[2],
                                "runs": len(g)}
         for m in SUMMARY_METRICS:
-            if any(x.get(m) is None for x in g):  # e.g. a setting without its bound
+            if any(x.get(m) in (None, "") for x in g):  # e.g. a setting without its bound
                 row[f"{m}_mean"] = row[f"{m}_ci95"] = None
                 continue
             mean, half = ci95([float(x[m]) for x in g])
