@@ -143,7 +143,9 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
         return _cell(list(seen.values())) if seen else "-"
 
     def best_gap(p: Any) -> str:
-        means = [sum(v) / len(v) for a in algos if (v := vals(a, p, "completion_rate"))]
+        # the best online row: the hindsight reference row is not one
+        means = [sum(v) / len(v) for a in algos
+                 if a != HINDSIGHT and (v := vals(a, p, "completion_rate"))]
         bs = {r["seed"]: b for (_, s, st), g in by.items() if (s, st) == (p.scenario, p.setting)
               for r in g if (b := _bound(r)) is not None}
         if not means or not bs:
