@@ -153,3 +153,10 @@ def test_trajectory_and_completion_plots(tmp_path: Path) -> None:
     assert (run / "trajectory.png").stat().st_size > 10_000
     assert main(["plot", "completion", str(run), "--out", str(tmp_path / "c.png")]) == 0
     assert (tmp_path / "c.png").exists()
+
+
+def test_quick_leaves_out_taxi_unless_asked() -> None:
+    from tools.experiment import DATASETS, QUICK_DATASETS
+
+    assert "taxi" in DATASETS and "taxi" not in QUICK_DATASETS
+    assert set(QUICK_DATASETS) == set(DATASETS) - {"taxi"}

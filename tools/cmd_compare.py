@@ -57,8 +57,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                    "skipped with a message; the exit code is 1 if any run failed.")
     e.add_argument("group", metavar="GROUP", help=names)
     e.add_argument("--quick", action="store_true",
-                   help="1 seed and the core rows (greedy, hoas-raln, hoas-paln); the bounds of "
-                        "its settings ship with the package, so none is solved")
+                   help="1 seed, the core rows (greedy, hoas-raln, hoas-paln) and, unless "
+                        "--scenarios says otherwise, the datasets but taxi; the bounds of its "
+                        "settings ship with the package, so none is solved")
     e.add_argument("--seeds", default=None, help="seeds (default: 0-4; with --quick: 0)")
     e.add_argument("--algos", default=None,
                    help="comma-separated algorithms instead of the group's rows (default: the "

@@ -29,6 +29,9 @@ COMPARISON: tuple[str, ...] = ("greedy-paper", "kwta-paper", "greedy", "kwta", "
                                "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle", "hindsight") + (
     ("madl", "qmix") if learning_available() else ())
 QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
+#: ``--quick`` without ``--scenarios``: the default datasets but taxi, whose runs were
+#: half of the quick set's time (its 223,000 triples; it stays in the full set)
+QUICK_DATASETS: tuple[str, ...] = tuple(d for d in DATASETS if d != "taxi")
 
 
 @dataclass(frozen=True)
@@ -179,6 +182,8 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
+    if quick and tuple(datasets) == DATASETS:
+        datasets = QUICK_DATASETS
     table = groups(datasets)
     if name not in table:
         raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
