@@ -17,6 +17,7 @@ from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
+from swarm.hindsight import planned_params
 from swarm.testing import (
     ConformanceError,
     check_action_set,
@@ -46,9 +47,16 @@ def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
 
 
 def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
-    if name not in SERVICES:
+    """The defaults, but a row that needs a service (llm) gets its fixture's parameters, and
+    a row that plans offline (hindsight) its plan of the small world at the kit's settings
+    (LimitTime 40, Interval 5), as the runner gives it before a run."""
+    algo = get_algorithm(name)
+    if name in SERVICES:
+        return make_params(algo, request.getfixturevalue(SERVICES[name]))
+    if not getattr(algo, "plans_offline", False):
         return None
-    return make_params(get_algorithm(name), request.getfixturevalue(SERVICES[name]))
+    return planned_params(algo, make_params(algo, {"moves": 1}), request.getfixturevalue("small"),
+                          limit_time=40.0, interval=5.0, seed=0)
 
 
 @pytest.fixture(scope="module")

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.resources
 import json
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +25,10 @@ from tqdm import tqdm
 from scenarios.convert import world_setup
 from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
+from swarm.algorithms.hindsight import HindsightParams
 from swarm.atomic import atomic_write_text
 from swarm.bounds import BOUND_VERSION, upper_bound
+from swarm.hindsight import plan_key, planned, planned_params, shipped_plans
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, simulate
@@ -43,6 +47,31 @@ GRID_TIME_LIMIT_S = 5.0
 
 #: bounds solved in this process, shared by the grids it runs (``swarm experiment all``)
 _MEMO: dict[str, dict[str, Any]] = {}
+
+#: what ``--bound`` of ``swarm compare`` / ``swarm experiment`` may do: ``solve`` (the
+#: default) takes every bound it has (the grid's ``bounds.json``, the shipped table, this
+#: process's) and solves only the settings still missing; ``cached`` never solves (a
+#: missing setting gets an empty cell); ``off`` leaves the column empty
+BOUND_MODES = ("solve", "cached", "off")
+
+#: the shipped table: bounds of the shipped scenarios' default grids, solved once (keys
+#: as in a grid's ``bounds.json``, so they carry the formulation's version)
+SHIPPED_FILE = "bounds.json"
+_shipped: dict[str, dict[str, Any]] | None = None
+
+
+def shipped_bounds() -> dict[str, dict[str, Any]]:
+    """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
+    global _shipped
+    if _shipped is None:
+        try:
+            text = (importlib.resources.files("swarm") / "data" / SHIPPED_FILE).read_text()
+            doc = json.loads(text)
+        except (OSError, json.JSONDecodeError, ModuleNotFoundError):
+            doc = {}
+        _shipped = {k: v for k, v in doc.items() if isinstance(v, dict)
+                    and v.get("upper_bound") is not None} if isinstance(doc, dict) else {}
+    return _shipped
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -63,12 +92,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="leave out the decision-grid rows (faster, looser; default: with them)")
     b.add_argument("--time-limit", type=float, default=20.0,
                    help="seconds for the integral solve; past it the LP or dual bound is used")
+    b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.add_argument("--no-hindsight", dest="hindsight", action="store_false",
+                   help="leave out the hindsight optimum (an achieved schedule, planned offline "
+                        "with everything known; shipped for the default scenario's grids)")
     b.set_defaults(func=_bound)
 
 
 def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,
              radius: float | None, *, routes: bool = False, epochs: bool = True,
-             time_limit_s: float = 20.0) -> dict[str, Any]:
+             time_limit_s: float = 20.0,
+             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The bound document of one setting (what ``swarm bound`` prints)."""
     if scenario_seed < 0:
         raise ValueError(f"seed must be >= 0, got {scenario_seed}")
@@ -77,16 +111,56 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
         scen = scen.with_radius(radius)
     t0 = time.perf_counter()
     b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
-                    time_limit_s=time_limit_s, routes=routes, epochs=epochs)
+                    time_limit_s=time_limit_s, routes=routes, epochs=epochs, progress=progress)
     return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
             "routes": routes, "epochs": epochs, **b.as_dict(),
             "wall_s": time.perf_counter() - t0}
 
 
+def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
+                 limit_time: float, interval: float, radius: float | None,
+                 bound: dict[str, Any], *,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The hindsight optimum of a setting (the ``hindsight`` row's plan for run seed
+    ``seed``) beside its bound: the interval that holds the optimum, and whether the
+    bound is proven tight (the plan reaches it)."""
+    scen = resolve_scenario(scenario, scenario_seed)
+    if radius is not None:
+        scen = scen.with_radius(radius)
+    setup = world_setup(scen)
+    params = HindsightParams()
+    key = plan_key(setup, limit_time, interval, seed, params.moves)
+    if progress is not None:
+        progress("hindsight: " + ("shipped plan" if key in shipped_plans() else
+                                  "planning (exact search on small instances, else rollouts "
+                                  "and large-neighbourhood search, HiGHS per epoch) ..."))
+    t0 = time.perf_counter()
+    p = planned(setup, limit_time=limit_time, interval=interval, seed=seed,
+                moves=params.moves, time_limit_s=params.time_limit_s)
+    n = bound["n_tasks"]
+    rate = p.tasks / n if n else 0.0
+    if progress is not None:
+        progress(f"hindsight: {p.tasks} tasks achieved ({p.method}, {time.perf_counter() - t0:.1f} s)")
+    return {"hindsight": rate, "hindsight_tasks": p.tasks,
+            "hindsight_plan": {k: v for k, v in p.as_dict().items() if k != "entries"},
+            "optimum_in": [rate, bound["upper_bound"]],
+            "proven_tight": p.tasks >= bound["upper_bound_tasks"]}
+
+
 def _bound(a: argparse.Namespace) -> int:
     sseed = a.seed if a.scenario_seed is None else a.scenario_seed
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        print(f"swarm bound: {time.perf_counter() - t0:6.1f} s  {msg}", file=sys.stderr,
+              flush=True)
+
     doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
-                   epochs=a.epochs, time_limit_s=a.time_limit)
+                   epochs=a.epochs, time_limit_s=a.time_limit,
+                   progress=None if a.quiet else say)
+    if a.hindsight:
+        doc.update(hindsight_of(a.scenario, sseed, a.seed, a.limit_time, a.interval, a.radius,
+                                doc, progress=None if a.quiet else say))
     print(json.dumps(doc, indent=1))
     return 0
 
@@ -194,17 +268,37 @@ def _grid_bound(scenario: str | Path | Scenario, seed: int, limit_time: float,
     return bound_of(scenario, seed, limit_time, interval, None, time_limit_s=GRID_TIME_LIMIT_S)
 
 
+@dataclass
+class BoundStats:
+    """What attaching the bounds cost: settings solved here, their seconds, and the
+    settings left without a bound (``--bound cached`` or a failed solve)."""
+
+    solved: int = 0
+    seconds: float = 0.0
+    missing: int = 0
+
+
 def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path, *,
-                  jobs: int = 1, progress: bool = False) -> None:
+                  jobs: int = 1, progress: bool = False, mode: str = "solve") -> BoundStats:
     """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
 
     ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``
-    (written after each solve, so an interrupted grid keeps the ones it has); the
-    settings still missing are solved in ``jobs`` processes. A setting whose bound cannot
+    (written after each solve, so an interrupted grid keeps the ones it has), taken from
+    the shipped table (:func:`shipped_bounds`) or from this process's earlier grids; with
+    ``mode`` ``solve`` the settings still missing are solved in ``jobs`` processes, with
+    ``cached`` they stay empty, and ``off`` attaches nothing. A setting whose bound cannot
     be computed gets an empty cell and a warning (and is tried again on the next resume).
     """
+    if mode not in BOUND_MODES:
+        raise ValueError(f"--bound {mode!r}: valid: {', '.join(BOUND_MODES)}")
+    stats = BoundStats()
+    if mode == "off":
+        for row in rows:
+            row["upper_bound"] = None
+        return stats
     cache_path = out / "bounds.json"
     cache = read_bounds(cache_path)
+    shipped = shipped_bounds()
     todo: dict[str, RunSpec] = {}
     dirty = False
     for spec in specs:
@@ -214,11 +308,15 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
         elif k in _MEMO:
             cache[k] = _MEMO[k]  # solved for another grid in this process
             dirty = True
-        else:
+        elif k in shipped:
+            cache[k] = _MEMO[k] = shipped[k]  # solved once, shipped with the package
+            dirty = True
+        elif mode == "solve":
             todo.setdefault(k, spec)
 
     def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
         if doc is not None:
+            stats.solved += 1
             cache[k] = _MEMO[k] = doc
             atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
         else:  # the grid's runs stay usable without their bound; a resume tries again
@@ -232,6 +330,7 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
         except Exception as err:
             done(k, None, err)
 
+    t0 = time.perf_counter()
     bar = tqdm(total=len(todo), desc="bounds", unit="setting",
                disable=not progress or not todo, dynamic_ncols=True)
     if jobs <= 1 or len(todo) <= 1:
@@ -241,16 +340,25 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     else:
         _solve_in_children(todo, jobs, done, here, bar.update)
     bar.close()
+    stats.seconds = time.perf_counter() - t0 if todo else 0.0
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
+    missing: set[str] = set()
     for row, spec in zip(rows, specs, strict=True):
-        row["upper_bound"] = cache.get(_key(spec), {}).get("upper_bound")
+        k = _key(spec)
+        row["upper_bound"] = cache.get(k, {}).get("upper_bound")
+        if row["upper_bound"] is None:
+            missing.add(k)
+    stats.missing = len(missing)
+    return stats
 
 
 def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
     """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
     algo = get_algorithm(name)
-    params = resolve_params(RunSpec(algorithm=name, limit_time=limit, interval=interval))
+    params = planned_params(algo, resolve_params(RunSpec(algorithm=name, limit_time=limit,
+                                                         interval=interval)),
+                            setup, limit_time=limit, interval=interval, seed=0)
     runtime = MemoryRuntime(HostSpec(algo, params, 0, cell_km=max(a.radius for a in setup.agents)),
                             [a.id for a in setup.agents])
     try:
@@ -258,3 +366,4 @@ def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) ->
     finally:
         runtime.close()
     return world.counters.tasks_done
+

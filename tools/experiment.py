@@ -23,9 +23,12 @@ DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
 #: the comparison rows, in the order the plots list them (those registered are used); the
 #: learning rows only where the ``[learn]`` extra is installed
 COMPARISON: tuple[str, ...] = ("greedy-paper", "kwta-paper", "greedy", "kwta", "hoas-raln",
-                               "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle") + (
+                               "hoas-paln", "hoas-mgm", "cbba", "grape", "oracle", "hindsight") + (
     ("madl", "qmix") if learning_available() else ())
 QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
+#: ``--quick`` without ``--scenarios``: the default datasets but taxi, whose runs were
+#: half of the quick set's time (its 223,000 triples; it stays in the full set)
+QUICK_DATASETS: tuple[str, ...] = tuple(d for d in DATASETS if d != "taxi")
 
 
 @dataclass(frozen=True)
@@ -157,11 +160,13 @@ def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
 def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = False,
                    algorithms: Sequence[str] | None = None, datasets: Sequence[str] = DATASETS,
                    limit_time: float | None = None, jobs: int | None = None,
-                   progress: bool = True) -> ExperimentRun:
+                   progress: bool = True, bound: str = "solve") -> ExperimentRun:
     """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
+    if quick and tuple(datasets) == DATASETS:
+        datasets = QUICK_DATASETS
     table = groups(datasets)
     if name not in table:
         raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
@@ -185,7 +190,7 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     reuse = result_index(others)
     _share_bounds(others, gdir)
     outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name,
-                       reuse=reuse) if cells else GridOutcome()
+                       reuse=reuse, bound=bound) if cells else GridOutcome()
     return ExperimentRun(group, gdir, outcome, algos, skipped)
 
 
