@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from tools.runner import RunSpec, run_once
+from tools.single_run import RunSpec, run_once
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Bound >= exact optimum >= every method, counted over many small random instances.
 
-For each seeded instance (:func:`swarm.exact.random_small_setup`, shapes cycling
+For each seeded instance (:func:`swarm.analysis.exact.random_small_setup`, shapes cycling
 over a few agents and tasks): the exact optimum by exhaustive replay in the real
 world, the sound bound in its three forms (without the decision grid, the default
 with it, and route arcs with it), and every
@@ -18,8 +18,8 @@ import time
 from collections import defaultdict
 
 from swarm.algorithms import registered
-from swarm.bounds import upper_bound
-from swarm.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
+from swarm.analysis.bounds import upper_bound
+from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
 from tools.cmd_bound import method_tasks
 
 SHAPES = (

@@ -18,7 +18,7 @@ Hypothesis spends about 4 ms drawing one structured input, so for a large budget
 example it draws is also the parent of ``--mutants`` children, made by a mutator seeded
 from the example (byte edits for byte inputs, edge values swapped into a message's
 fields): every child is one more input tried, at a fraction of the cost.
-``tests/test_fuzz.py`` runs the same targets with a small budget.
+``tests/transport/test_fuzz.py`` runs the same targets with a small budget.
 """
 
 from __future__ import annotations

@@ -16,9 +16,9 @@ import argparse
 import time
 
 from bench.bounds_check import SHAPES
-from swarm.bounds import upper_bound
-from swarm.exact import SearchTooLarge, exact_optimum, random_small_setup
-from swarm.hindsight import plan
+from swarm.analysis.bounds import upper_bound
+from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup
+from swarm.analysis.hindsight import plan
 
 
 def main() -> None:

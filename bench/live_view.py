@@ -16,7 +16,7 @@ from typing import Any
 
 from swarm.runtime.backplane import pack
 from swarm.world.engine import World
-from tools.runner import resolve_scenario, world_setup
+from tools.single_run import resolve_scenario, world_setup
 
 
 def summary(world: World, epoch: int) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from swarm import limits as L
-from swarm.atomic import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text
 from swarm.radio import RadioConfig
 
 SCHEMA_VERSION = 1

@@ -25,7 +25,7 @@ from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, simulate
 from swarm.testing.fakes import lockstep
-from tools.runner import resolve_scenario
+from tools.single_run import resolve_scenario
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,

@@ -1,9 +1,14 @@
-"""Small hand-built worlds and views for focused tests."""
+"""Small hand-built worlds and views for focused tests, and where the repository is."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.world import AgentSpec, PointSpec, WorldSetup
+
+#: the repository's root, for tests that read its files or run its commands
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def uav(i: int, x: float, y: float, *, power: float = 40.0, full: float = 40.0, speed: float = 1.0,

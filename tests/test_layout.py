@@ -139,3 +139,20 @@ def test_algorithms_and_the_agent_side_import_neither_world_runtime_nor_transpor
         if mod.startswith(("swarm.algorithms", "swarm.agent")):
             bad = {d for d in deps if d.startswith(forbidden)}
             assert not bad, f"{mod} imports {sorted(bad)}"
+
+
+def test_offline_analysis_is_imported_by_nothing_below_tools() -> None:
+    # the bound and the exact search read the world's setup with full knowledge: the
+    # swarm, its runtimes and the scenario layer never lean on them
+    for mod, deps in _graph().items():
+        if mod.split(".")[0] in ("transport", "swarm", "scenarios") and not mod.startswith(
+                "swarm.analysis"):
+            bad = {d for d in deps if d.startswith("swarm.analysis")}
+            assert not bad, f"{mod} imports {sorted(bad)}"
+
+
+def test_infrastructure_imports_nothing_of_ours() -> None:
+    for mod, deps in _graph().items():
+        if mod.startswith("swarm.infra"):
+            bad = {d for d in deps if not d.startswith("swarm.infra") and d != "swarm"}
+            assert not bad, f"{mod} imports {sorted(bad)}"

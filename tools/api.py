@@ -27,8 +27,8 @@ from scenarios.model import load_scenario as _load
 from swarm.algorithms import registered
 from swarm.simulation import ProgressFn
 from tools.compare import Cell, read_csv, run_grid
-from tools.results import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario, run_once, write_results
+from tools.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
+from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario, run_once, write_results
 
 ScenarioLike = str | Path | Scenario
 

@@ -22,7 +22,7 @@ from tools import (
     cmd_train,
     cmd_view,
 )
-from tools.runner import Terminated, raise_terminated
+from tools.single_run import Terminated, raise_terminated
 from transport.base import TransportError
 
 COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound, cmd_schema, cmd_view, cmd_train)

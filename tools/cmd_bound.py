@@ -26,14 +26,14 @@ from scenarios.convert import world_setup
 from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
 from swarm.algorithms.hindsight import HindsightParams
-from swarm.atomic import atomic_write_text
-from swarm.bounds import BOUND_VERSION, upper_bound
-from swarm.hindsight import plan_key, planned, planned_params, shipped_plans
+from swarm.analysis.bounds import BOUND_VERSION, upper_bound
+from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
+from swarm.infra.atomic_files import atomic_write_text
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig, simulate
 from swarm.world import WorldSetup
-from tools.runner import (
+from tools.single_run import (
     DEFAULT_SCENARIO,
     RunSpec,
     resolve_params,

@@ -18,9 +18,9 @@ from tools.experiment import (
     run_experiment,
     write_group_markdown,
 )
-from tools.plots import plot_completion, plot_trajectory
-from tools.report import markdown
-from tools.runner import DEFAULT_SCENARIO, emit_text
+from tools.result_figures import plot_completion, plot_trajectory
+from tools.single_run import DEFAULT_SCENARIO, emit_text
+from tools.tables import markdown
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

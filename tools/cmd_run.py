@@ -15,7 +15,7 @@ from swarm import errorlog, limits
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from tools.resume import load_interrupted, record_to_json, setting_key
-from tools.runner import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
+from tools.single_run import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
 
 
 def _kv(text: str) -> tuple[str, Any]:

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from swarm.algorithms.learned import learning_available
-from swarm.atomic import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text
 
 METHODS = ("madl", "qmix")
 

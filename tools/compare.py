@@ -37,10 +37,10 @@ import numpy as np
 from scipy import stats
 from tqdm import tqdm
 
-from swarm.atomic import atomic_write_text
-from swarm.children import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.radio import RadioConfig
-from tools.runner import (
+from tools.single_run import (
     RunSpec,
     Terminated,
     resolve_params,

@@ -2,7 +2,7 @@
 
 An experiment is data: panels of settings (x label, scenario, run overrides) × the
 comparison algorithms × seeds. Each group writes ``DIR/GROUP/runs.csv``,
-``summary.csv`` and ``GROUP.png`` (plotted by :mod:`tools.plots`).
+``summary.csv`` and ``GROUP.png`` (plotted by :mod:`tools.result_figures`).
 """
 
 from __future__ import annotations
@@ -200,7 +200,7 @@ def _share_bounds(others: Sequence[Path], gdir: Path) -> None:
     twice: Random_1 and the real data sets at their defaults are in most groups."""
     import json
 
-    from swarm.atomic import atomic_write_text
+    from swarm.infra.atomic_files import atomic_write_text
     from tools.cmd_bound import read_bounds
 
     path = gdir / "bounds.json"
@@ -220,7 +220,7 @@ def plot_experiment(run: ExperimentRun) -> Path | None:
     """Draw a finished group's figure from its rows (None when no run succeeded)."""
     if not run.outcome.rows:
         return None
-    from tools.plots import plot_group
+    from tools.result_figures import plot_group
 
     run.plot = plot_group(run.group, run.outcome.rows, run.out / f"{run.group.name}.png")
     return run.plot
@@ -230,9 +230,9 @@ def write_group_markdown(name: str, gdir: Path) -> Path | None:
     """``gdir/NAME.md``: the group's tables (mean ± 95 % CI over seeds, the bound and the
     best row's gap to it) over every panel ``gdir/runs.csv`` has runs of; None when it
     has none."""
-    from swarm.atomic import atomic_write_text
+    from swarm.infra.atomic_files import atomic_write_text
     from tools.compare import read_csv
-    from tools.report import group_markdown
+    from tools.tables import group_markdown
 
     path = gdir / "runs.csv"
     rows = read_csv(path) if path.is_file() else []

@@ -40,7 +40,7 @@ from aiohttp import web
 from swarm.runtime.backplane import world_token_key
 from swarm.runtime.security import WORLD_SIGNER, read_key_file
 from swarm.runtime.worldnode import MAX_VIEW_EPOCHS, view_key
-from tools.results import STATUS_NAMES
+from tools.result_schema import STATUS_NAMES
 from tools.viewer import STATUSES, render
 from transport.auth import SignedTransport
 from transport.zenoh_transport import ZenohConfig, ZenohTransport

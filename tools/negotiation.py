@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.model import ScenarioError
-from swarm.atomic import atomic_write_text
-from tools.runner import RunSpec, run_once
+from swarm.infra.atomic_files import atomic_write_text
+from tools.single_run import RunSpec, run_once
 
 FORMAT = "swarm-negotiation/1"
 FILE = "negotiation.json"

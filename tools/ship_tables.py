@@ -15,10 +15,10 @@ from pathlib import Path
 
 from scenarios.convert import world_setup
 from swarm.algorithms.hindsight import HindsightParams
-from swarm.atomic import atomic_write_text
-from swarm.hindsight import plan_key, planned
+from swarm.analysis.hindsight import plan_key, planned
+from swarm.infra.atomic_files import atomic_write_text
 from tools.cmd_bound import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
-from tools.runner import DEFAULT_SCENARIO, RunSpec, resolve_scenario
+from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario
 
 
 def shipped_specs() -> list[RunSpec]:
@@ -69,7 +69,7 @@ def hindsight_specs() -> list[RunSpec]:
 
 def ship_hindsight(path: Path) -> None:
     """Plan the shipped hindsight settings missing from ``path`` (each written at once)."""
-    from swarm.hindsight import HINDSIGHT_VERSION
+    from swarm.analysis.hindsight import HINDSIGHT_VERSION
 
     try:
         table = json.loads(path.read_text()) if path.is_file() else {}

@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.model import ScenarioError
-from swarm.atomic import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text
 from tools.negotiation import read_negotiation
-from tools.results import STATUS_NAMES
+from tools.result_schema import STATUS_NAMES
 from tools.runfolder import check_run_folder
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"

@@ -1,7 +1,7 @@
 """``hindsight``: the replay of a whole-run schedule planned with everything known.
 
 A reference row with global knowledge, like ``oracle``, but *offline*: before the run,
-:mod:`swarm.hindsight` plans the commits of every agent at every epoch start from the
+:mod:`swarm.analysis.hindsight` plans the commits of every agent at every epoch start from the
 whole scenario (every online window, also of agents not online yet, every task and
 charge point; docs/bounds.md, "The hindsight optimum"). The plan reaches the agents as
 their parameter ``plan``; at each epoch start an agent commits its entry (or *stay*) and
@@ -9,7 +9,7 @@ sends nothing. So the row's completion is achieved by the real world engine, a l
 bound on the best any schedule can do; ``swarm bound`` prints it beside the upper bound.
 
 ``plan`` empty (the default) means "plan it": the runner fills it in
-(:func:`swarm.hindsight.planned_params`) before the run starts, from the run's scenario, LimitTime,
+(:func:`swarm.analysis.hindsight.planned_params`) before the run starts, from the run's scenario, LimitTime,
 Interval and seed; the other parameters say how the planner searches.
 """
 
@@ -48,7 +48,7 @@ class Hindsight(Algorithm):
     params_type: ClassVar[type[Params]] = HindsightParams
     messages: ClassVar[tuple[type, ...]] = ()
     knowledge: ClassVar[Knowledge] = Knowledge.GLOBAL
-    #: the runner plans the run before it starts (:func:`swarm.hindsight.planned_params`)
+    #: the runner plans the run before it starts (:func:`swarm.analysis.hindsight.planned_params`)
     plans_offline: ClassVar[bool] = True
 
     def __init__(self, agent_id: int, params: Params, seed: int) -> None:

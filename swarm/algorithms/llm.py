@@ -66,7 +66,7 @@ from swarm.algorithms.common import (
     task_feasible,
     worker_task_ok,
 )
-from swarm.atomic import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text
 
 log = logging.getLogger(__name__)
 

@@ -3,9 +3,9 @@
 Registered as ``oracle`` for compatibility; it is **not** a ceiling. Each epoch it
 solves that epoch's assignment exactly, blind to agents not yet online and to
 later epochs, so decentralized methods can beat it; the sound ceiling of a run
-is :mod:`swarm.bounds` (and on small instances the exact optimum of
-:mod:`swarm.exact`). A reference method with global knowledge (docs/spec.md §3, §7). It runs inside the
-per-agent interface: every agent broadcasts its beacon, every online agent
+is :mod:`swarm.analysis.bounds` (and on small instances the exact optimum of
+:mod:`swarm.analysis.exact`). A reference method with global knowledge (docs/spec.md
+§3, §7). It runs inside the per-agent interface: every agent broadcasts its beacon, every online agent
 hears every beacon (``Knowledge.GLOBAL``) and senses every open task and every
 charge point, so every agent builds the *same* :class:`Problem`, solves it with
 ``scipy.optimize.milp`` (HiGHS branch and cut, an established exact solver) and

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarm import errorlog
-from swarm.children import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport

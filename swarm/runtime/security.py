@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarm.atomic import atomic_write_bytes
+from swarm.infra.atomic_files import atomic_write_bytes
 from transport.auth import KEY_BYTES, AuthError, check_key, new_key
 
 #: the name the world signs with (a host may not take it)

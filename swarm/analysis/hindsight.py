@@ -1,0 +1,421 @@
+"""The hindsight planner: a whole-run schedule made with everything known in advance.
+
+An analysis tool on the world side, like :mod:`swarm.analysis.bounds` and :mod:`swarm.analysis.exact`: it
+knows every agent's online window (also of the agents not online yet), every task and
+every charge point, and plans the commits of every agent at every epoch start. The
+schedule is driven through copies of the real :class:`swarm.world.World` while it is
+made, so its completion is *achieved* (a lower bound on the optimum, as
+:func:`swarm.analysis.bounds.upper_bound` is an upper one); the ``hindsight`` row
+(:mod:`swarm.algorithms.hindsight`) replays it in a real run.
+
+How (docs/bounds.md, "The hindsight optimum"):
+
+* small instances (few agents, tasks and epochs): the exact optimum of
+  :func:`swarm.analysis.exact.exact_optimum`, when its search fits in ``EXACT_STATES`` states;
+* otherwise a rollout planner with large-neighbourhood search (LNS). Each epoch's
+  decision is a mixed-integer program solved by HiGHS (:func:`scipy.optimize.milp`): the
+  (UAV, worker, task) and (UAV, vehicle, charge point) triples, each agent and task in at
+  most one, the most tasks first. Unlike the myopic planner (``oracle``) the triples also
+  hold the agents that become free or come online within a look-ahead ``horizon`` (at the
+  epoch start after their task ends, or their first decision), so that agents free now go
+  where a partner will be; only the agents free now commit. The first schedules are the
+  myopic planner's (replicated exactly: the hindsight row is never below it) and the
+  look-ahead policy's; then each LNS move destroys the incumbent from a random epoch on
+  and repairs it by a rollout with randomly drawn look-ahead, time weight, noise and
+  staging, kept if it completes more (the world decides: every candidate is a real
+  replay). The moves are seeded (``swarm.rng``, purpose ``hindsight``) and counted, not
+  timed, so a plan is reproducible; the wall-clock ``time_limit_s`` only stops a search
+  early (the plan says so).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix
+
+from swarm import rng
+from swarm.agent.actions import Action, ActionKind
+from swarm.agent.algorithm import Algorithm, Params
+from swarm.agent.views import Kind
+from swarm.algorithms import oracle
+from swarm.algorithms.common import beacon_of
+from swarm.algorithms.hindsight import PLANNER_VERSION
+from swarm.analysis.bounds import epoch_times
+from swarm.analysis.exact import SearchTooLarge, clone, exact_optimum
+from swarm.world import World, WorldSetup
+from swarm.world.engine import Status
+
+#: the planner's version (the row's ``planner_version`` parameter: in every run key)
+HINDSIGHT_VERSION = PLANNER_VERSION
+#: the exact search is tried below this many agents x tasks x epochs, up to this many states
+EXACT_SIZE, EXACT_STATES = 400, 30_000
+EPS = 1e-6
+#: partners kept per (UAV, task) and per (worker, task) in an epoch's program
+PARTNERS = 4
+
+#: (epoch, agent id, action kind, point id) of every commit that is not *stay*
+PlanEntry = tuple[int, int, int, int]
+Commits = list[dict[int, Action]]  # per epoch: agent id -> action (every online agent)
+
+
+@dataclass(frozen=True)
+class Knobs:
+    """One repair policy: the myopic planner, or the look-ahead one with its settings."""
+
+    myopic: bool = False
+    horizon: float = 20.0  # minutes of look-ahead for agents that become free later
+    alpha: float = 0.0  # weight of the finish time against one task (per hour)
+    noise: float = 0.0  # relative noise on the triples' values
+    stage: bool = True  # unassigned free workers walk to open tasks
+    salt: int = 0  # the noise's draw
+
+
+@dataclass
+class Plan:
+    """A schedule, what it completes (replayed in the real world) and how it was found."""
+
+    entries: tuple[PlanEntry, ...]
+    tasks: int
+    weight: float
+    method: str  # "exact" or "lns"
+    moves: int = 0  # LNS moves tried
+    improved: int = 0  # of those, kept
+    seconds: float = 0.0
+    stopped_early: bool = False  # the wall-clock limit ended the search
+    start: str = ""  # the first schedule the search improved on
+    history: list[tuple[int, int]] = field(default_factory=list)  # (move, tasks) when improved
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"tasks": self.tasks, "weight": self.weight, "method": self.method,
+                "moves": self.moves, "improved": self.improved, "seconds": self.seconds,
+                "stopped_early": self.stopped_early, "start": self.start,
+                "history": self.history, "version": HINDSIGHT_VERSION,
+                "entries": [list(e) for e in self.entries]}
+
+
+def entries_of(commits: Commits) -> tuple[PlanEntry, ...]:
+    return tuple((e, a, int(act.kind), int(act.point)) for e, c in enumerate(commits)
+                 for a, act in sorted(c.items()) if act.kind != ActionKind.STAY)
+
+
+def replay_entries(setup: WorldSetup, entries: tuple[PlanEntry, ...], *, limit_time: float,
+                   interval: float) -> World:
+    """A fresh world driven as a run of the ``hindsight`` row drives it: at each epoch
+    start every online agent commits its entry, or *stay*."""
+    plan = {(e, a): Action(ActionKind(k), p) for e, a, k, p in entries}
+    world = World(setup, limit_time=limit_time)
+    for e, t in enumerate(epoch_times(interval, limit_time)):
+        world.advance(t)
+        world.apply({int(world.ids[i]): plan.get((e, int(world.ids[i])), Action.stay())
+                     for i in world.online_indices()})
+    world.advance(limit_time)
+    return world
+
+
+# ------------------------------------------------------------------ policies
+def _myopic(world: World, e: int, limit_time: float) -> dict[int, Action]:
+    """The ``oracle`` row's commits at this epoch, exactly as its agents make them."""
+    online = world.online_indices()
+    views = [v for v in world.views(e, online, sense_all=True) if not v.me.busy]
+    if not views:
+        return {}
+    v0 = views[0]
+    pb = oracle.Problem(t=v0.t_min, agents=tuple(sorted((beacon_of(v.me) for v in views),
+                                                        key=lambda b: b.id)),
+                        tasks=tuple(sorted(v0.tasks, key=lambda p: p.id)),
+                        charges=tuple(sorted(v0.charges, key=lambda p: p.id)),
+                        limit_time=limit_time)
+    sol = oracle.solve(pb, oracle.OracleParams().time_limit_s)
+    return {v.me.id: sol.action(v.me.id) for v in views}
+
+
+def _lookahead(world: World, e: int, times: list[float], limit_time: float, knobs: Knobs,
+               seed: int) -> dict[int, Action]:
+    """One epoch's decision with the agents that become free within the horizon."""
+    t = world.now
+    n = len(world.specs)
+    avail = np.full(n, np.inf)
+    px, py = np.array(world.x, dtype=float), np.array(world.y, dtype=float)
+    energy = np.array(world.energy, dtype=float)
+    now = np.zeros(n, dtype=bool)
+    nxt = [tt for tt in times if tt > t + EPS]
+    open_t = world.open_tasks()
+    for i in range(n):
+        if world.stranded[i] or world.speed[i] <= 0:
+            continue
+        if world.online[i] and not world.busy(i):
+            avail[i], now[i] = t, True
+        elif world.online[i] and world.status[i] == Status.TASKING:
+            k = world.tgt[i]
+            pair = world.task_exec[k]
+            if pair is None:
+                continue
+            end = world.work_start[i] + float(world.tcost[k]) / float(world.speed[pair[0]])
+            later = [tt for tt in nxt if tt > end + 1e-9]
+            if later:
+                avail[i] = later[0]
+                px[i], py[i] = float(world.tx[k]), float(world.ty[k])
+                if world.kind[i] == Kind.UAV:
+                    energy[i] = max(0.0, energy[i] - float(world.tcost[k]))
+        elif not world.online[i] and world.uptime[i] > t:
+            first = [tt for tt in nxt if world.uptime[i] <= tt + EPS and tt < world.downtime[i]]
+            if first:
+                avail[i] = first[0]
+    end = np.minimum(world.downtime, limit_time)
+    ok_a = np.isfinite(avail) & (avail <= t + knobs.horizon + EPS) & (avail < end)
+    uav = np.flatnonzero(ok_a & (world.kind == Kind.UAV))
+    wrk = np.flatnonzero(ok_a & (world.kind == Kind.WORKER))
+    veh = np.flatnonzero(ok_a & (world.kind == Kind.VEHICLE) & (world.rate > 0))
+    tasks = np.flatnonzero(open_t)
+    cols: list[tuple[int, int, int, int, float]] = []  # (kind, uav, partner, point, value)
+    if len(uav) and len(wrk) and len(tasks):
+        du = np.hypot(px[uav][:, None] - world.tx[tasks][None, :],
+                      py[uav][:, None] - world.ty[tasks][None, :])
+        dw = np.hypot(px[wrk][:, None] - world.tx[tasks][None, :],
+                      py[wrk][:, None] - world.ty[tasks][None, :])
+        su, sw = world.speed[uav], world.speed[wrk]
+        arr_u = avail[uav][:, None] + du / su[:, None]
+        arr_w = avail[wrk][:, None] + dw / sw[:, None]
+        dur = world.tcost[tasks][None, :] / su[:, None]
+        fin = np.maximum(arr_u[:, None, :], arr_w[None, :, :]) + dur[:, None, :]
+        ok = fin <= np.minimum(end[uav][:, None, None], end[wrk][None, :, None]) - EPS
+        ok &= (energy[uav][:, None] + EPS >= du + world.tcost[tasks][None, :])[:, None, :]
+        ok &= (now[uav][:, None, None] | now[wrk][None, :, None])
+        # keep, per (UAV, task) and per (worker, task), the partners that finish first: the
+        # program stays small (HiGHS time is most of a rollout) and loses little
+        f_ok = np.where(ok, fin, np.inf)
+        rank_w = np.argsort(np.argsort(f_ok, axis=1, kind="stable"), axis=1, kind="stable")
+        rank_u = np.argsort(np.argsort(f_ok, axis=0, kind="stable"), axis=0, kind="stable")
+        ok &= (rank_w < PARTNERS) | (rank_u < PARTNERS)
+        a, b, c = np.nonzero(ok)
+        val = 1.0 - knobs.alpha * (fin[a, b, c] - t) / 60.0
+        val -= 1e-3 * (fin[a, b, c] - t) / max(limit_time, 1.0)  # earlier first (ties)
+        if knobs.noise > 0:
+            z = rng.uniform_array(seed, "hindsight-noise", knobs.salt, e,
+                                  np.arange(len(a), dtype=np.int64))
+            val = val * (1.0 + knobs.noise * (z - 0.5))
+        cols += [(0, int(uav[x]), int(wrk[y]), int(tasks[z]), float(v))
+                 for x, y, z, v in zip(a, b, c, val, strict=True) if v > 0]
+    if len(uav) and len(veh) and len(world.cx):
+        du = np.hypot(px[uav][:, None] - world.cx[None, :], py[uav][:, None] - world.cy[None, :])
+        dv = np.hypot(px[veh][:, None] - world.cx[None, :], py[veh][:, None] - world.cy[None, :])
+        deficit = world.full[uav] - energy[uav]
+        st = np.maximum((avail[uav][:, None] + du / world.speed[uav][:, None])[:, None, :],
+                        (avail[veh][:, None] + dv / world.speed[veh][:, None])[None, :, :])
+        ok = ((du <= energy[uav][:, None] + EPS)[:, None, :] & (deficit > 1e-6)[:, None, None]
+              & (st < np.minimum(end[uav][:, None, None], end[veh][None, :, None]) - EPS)
+              & (now[uav][:, None, None] | now[veh][None, :, None]))
+        a, b, c = np.nonzero(ok)
+        beta = 0.5 / (float(world.full[uav].sum()) + 1.0)
+        cols += [(1, int(uav[x]), int(veh[y]), int(z), float(beta * deficit[x]
+                                                              - 1e-4 * (st[x, y, z] - t) / 60.0))
+                 for x, y, z in zip(a, b, c, strict=True)]
+    commits: dict[int, Action] = {}
+    taken_tasks: set[int] = set()
+    if cols:
+        m = len(cols)
+        rows_a = np.array([r[1] for r in cols] + [r[2] for r in cols])
+        rows_t = np.array([n + r[3] for r in cols if r[0] == 0], dtype=np.int64)
+        ri = np.concatenate([rows_a, rows_t])
+        ci = np.concatenate([np.arange(m), np.arange(m),
+                             np.array([j for j, r in enumerate(cols) if r[0] == 0], dtype=np.int64)])
+        amat = coo_matrix((np.ones(len(ri)), (ri, ci)), shape=(n + len(world.tx), m)).tocsr()
+        res = milp(-np.array([r[4] for r in cols]), integrality=np.ones(m), bounds=Bounds(0, 1),
+                   constraints=LinearConstraint(amat, -np.inf, 1),
+                   options={"time_limit": 10.0, "mip_rel_gap": 1e-4})
+        if res.x is not None:
+            for j in np.flatnonzero(res.x > 0.5):
+                kind, u, p, k, _ = cols[j]
+                act = (Action.task(int(world.task_ids[k])) if kind == 0
+                       else Action.charge(int(world.charge_ids[k])))
+                if kind == 0:
+                    taken_tasks.add(k)
+                for i in (u, p):
+                    if now[i]:
+                        commits[int(world.ids[i])] = act
+    if knobs.stage:  # free workers no triple took walk to the nearest open task left
+        free = [int(i) for i in np.flatnonzero(now & (world.kind == Kind.WORKER))
+                if int(world.ids[i]) not in commits]
+        left = [k for k in tasks if k not in taken_tasks]
+        ustar = float(world.speed[world.kind == Kind.UAV].max(initial=1.0))
+        for i in free:
+            if not left:
+                break
+            d = np.hypot(world.tx[left] - px[i], world.ty[left] - py[i])
+            okk = t + d / world.speed[i] + world.tcost[left] / ustar < end[i] - EPS
+            if okk.any():
+                best = int(np.argmin(np.where(okk, d, np.inf)))
+                commits[int(world.ids[i])] = Action.task(int(world.task_ids[left[best]]))
+                left.pop(best)
+    return {int(world.ids[i]): commits.get(int(world.ids[i]), Action.stay())
+            for i in world.online_indices() if not world.busy(i)}
+
+
+# ------------------------------------------------------------------ rollouts
+@dataclass
+class _Roll:
+    tasks: int
+    weight: float
+    commits: Commits
+    worlds: list[World]  # the world at each epoch start, before its commits
+
+
+def _rollout(setup: WorldSetup, times: list[float], limit_time: float, knobs: Knobs, seed: int,
+             base: _Roll | None = None, k0: int = 0) -> _Roll:
+    if base is None or k0 == 0:
+        world = World(setup, limit_time=limit_time)
+        commits: Commits = []
+        worlds: list[World] = []
+        k0 = 0
+    else:
+        world = clone(base.worlds[k0])
+        commits, worlds = list(base.commits[:k0]), list(base.worlds[:k0])
+    for e in range(k0, len(times)):
+        world.advance(times[e])
+        worlds.append(clone(world))
+        c = (_myopic(world, e, limit_time) if knobs.myopic
+             else _lookahead(world, e, times, limit_time, knobs, seed))
+        commits.append(c)
+        world.apply(c)
+    world.advance(limit_time)
+    return _Roll(world.counters.tasks_done, world.counters.weight_done, commits, worlds)
+
+
+def _better(a: _Roll, b: _Roll) -> bool:
+    return a.tasks > b.tasks or (a.tasks == b.tasks and a.weight > b.weight + 1e-9)
+
+
+def plan(setup: WorldSetup, *, limit_time: float, interval: float, seed: int = 0,
+         moves: int = 8, time_limit_s: float = 900.0, exact: bool = True,
+         progress: Callable[[str], None] | None = None) -> Plan:
+    """The hindsight schedule of ``setup`` (see the module doc); ``seed`` draws the LNS
+    moves, ``moves`` is their number, ``time_limit_s`` a wall-clock stop; ``exact`` False
+    skips the exact search (to measure the rollout planner alone)."""
+    t0 = time.perf_counter()
+    times = epoch_times(interval, limit_time)
+    say = progress or (lambda _m: None)
+    if not times:
+        return Plan((), 0, 0.0, "exact")
+    if exact and len(setup.agents) * max(1, len(setup.tasks)) * len(times) <= EXACT_SIZE:
+        try:
+            ex = exact_optimum(setup, limit_time=limit_time, interval=interval,
+                               max_states=EXACT_STATES)
+        except SearchTooLarge:
+            pass
+        else:
+            # the search applies *stay* to every online agent it lists no commit for: the
+            # same rule as the row's replay
+            entries = tuple((e, a, int(act.kind), int(act.point))
+                            for e, ep in enumerate(ex.schedule) for a, act in sorted(ep))
+            w = replay_entries(setup, entries, limit_time=limit_time, interval=interval)
+            return Plan(entries, w.counters.tasks_done, w.counters.weight_done, "exact",
+                        seconds=time.perf_counter() - t0)
+    starts = {"myopic": Knobs(myopic=True), "look-ahead 0": Knobs(horizon=0.0),
+              "look-ahead 20": Knobs(horizon=20.0), "look-ahead 40": Knobs(horizon=40.0)}
+    best: _Roll | None = None
+    start = ""
+    for name, kn in starts.items():
+        r = _rollout(setup, times, limit_time, kn, seed)
+        say(f"start {name}: {r.tasks} tasks")
+        if best is None or _better(r, best):
+            best, start = r, name
+    assert best is not None
+    history: list[tuple[int, int]] = [(0, best.tasks)]
+    improved = tried = 0
+    stopped = False
+    active = [e for e, c in enumerate(best.commits) if c] or [0]
+    for mv in range(moves):
+        if time.perf_counter() - t0 > time_limit_s:
+            stopped = True
+            break
+        tried += 1
+
+        def u(what: str, mv: int = mv) -> float:
+            return rng.uniform(seed, "hindsight", mv, rng.purpose_code(what))
+
+        k0 = active[min(len(active) - 1, int(u("epoch") * len(active)))]
+        kn = Knobs(horizon=(0.0, 10.0, 20.0, 30.0, 45.0)[int(u("horizon") * 5)],
+                   alpha=(0.0, 0.0, 0.1, 0.3)[int(u("alpha") * 4)],
+                   noise=(0.0, 0.1, 0.3)[int(u("noise") * 3)], stage=u("stage") < 0.7,
+                   salt=mv + 1)
+        r = _rollout(setup, times, limit_time, kn, seed, best, k0)
+        if _better(r, best):
+            best = r
+            improved += 1
+            history.append((mv + 1, r.tasks))
+            active = [e for e, c in enumerate(best.commits) if c] or [0]
+            say(f"move {mv + 1}/{moves}: {r.tasks} tasks (from epoch {k0}, {kn})")
+    entries = entries_of(best.commits)
+    w = replay_entries(setup, entries, limit_time=limit_time, interval=interval)
+    assert w.counters.tasks_done == best.tasks, "a plan must replay to what it was found with"
+    return Plan(entries, best.tasks, best.weight, "lns", tried, improved,
+                time.perf_counter() - t0, stopped, start, history)
+
+
+_PLANS: dict[str, Plan] = {}  # plans made in this process, by what they depend on
+#: the plans that ship with the package (``swarm/data/hindsight.json``, by :func:`plan_key`):
+#: the default scenario's grids, so that neither ``swarm bound`` nor the row plans them again
+SHIPPED_FILE = "hindsight.json"
+_shipped: dict[str, dict[str, Any]] | None = None
+
+
+def shipped_plans() -> dict[str, dict[str, Any]]:
+    global _shipped
+    if _shipped is None:
+        try:
+            doc = json.loads((importlib.resources.files("swarm") / "data" / SHIPPED_FILE)
+                             .read_text())
+        except (OSError, json.JSONDecodeError):
+            doc = {}
+        _shipped = ({k: v for k, v in doc.items() if isinstance(v, dict)
+                     and v.get("version") == HINDSIGHT_VERSION} if isinstance(doc, dict) else {})
+    return _shipped
+
+
+def plan_of(doc: dict[str, Any]) -> Plan:
+    """A :class:`Plan` from its :meth:`Plan.as_dict` document."""
+    return Plan(tuple((int(e), int(a), int(k), int(p)) for e, a, k, p in doc["entries"]),
+                int(doc["tasks"]), float(doc["weight"]), str(doc["method"]),
+                int(doc.get("moves", 0)), int(doc.get("improved", 0)),
+                float(doc.get("seconds", 0.0)), bool(doc.get("stopped_early", False)),
+                str(doc.get("start", "")), [(int(a), int(b)) for a, b in doc.get("history", [])])
+
+
+def plan_key(setup: WorldSetup, limit_time: float, interval: float, seed: int, moves: int) -> str:
+    """What a plan depends on, hashed (``repr`` of the setup's floats is exact)."""
+    text = repr((setup, float(limit_time), float(interval), int(seed), int(moves),
+                 HINDSIGHT_VERSION))
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def planned(setup: WorldSetup, *, limit_time: float, interval: float, seed: int, moves: int,
+            time_limit_s: float) -> Plan:
+    """:func:`plan`, memoized in this process (a run key and its run plan once)."""
+    key = plan_key(setup, limit_time, interval, seed, moves)
+    if key not in _PLANS and key in shipped_plans():
+        _PLANS[key] = plan_of(shipped_plans()[key])
+    if key not in _PLANS:
+        _PLANS[key] = plan(setup, limit_time=limit_time, interval=interval, seed=seed,
+                           moves=moves, time_limit_s=time_limit_s)
+    return _PLANS[key]
+
+
+def planned_params(algo: type[Algorithm], params: Params, setup: WorldSetup, *,
+                   limit_time: float, interval: float, seed: int) -> Params:
+    """``params`` with the offline plan filled in, for an algorithm that plans offline
+    (``plans_offline``, the ``hindsight`` row) and has none yet; else ``params``."""
+    if not getattr(algo, "plans_offline", False) or getattr(params, "plan", None):
+        return params
+    p = planned(setup, limit_time=limit_time, interval=interval, seed=seed,
+                moves=int(getattr(params, "moves", 8)),
+                time_limit_s=float(getattr(params, "time_limit_s", 900.0)))
+    return params.model_copy(update={"plan": p.entries})

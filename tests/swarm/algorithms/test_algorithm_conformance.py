@@ -1,0 +1,149 @@
+"""Every registered algorithm passes the public conformance kit (:mod:`swarm.testing`), and
+the kit catches what it is for: an agent that hears beyond its radius fails it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import pytest
+
+from scenarios.convert import world_setup
+from scenarios.generate import generate
+from swarm.agent.actions import Action
+from swarm.agent.algorithm import Knowledge, Params, Received, Step
+from swarm.agent.registry import make_params
+from swarm.agent.views import EpochView
+from swarm.algorithms import get_algorithm, registered
+from swarm.algorithms.greedy import Greedy
+from swarm.analysis.hindsight import planned_params
+from swarm.testing import (
+    ConformanceError,
+    check_action_set,
+    check_algorithm,
+    check_deterministic,
+    check_imports,
+    check_local_only,
+    check_sends_every_phase,
+    check_standing,
+    check_terminates,
+)
+from swarm.world import WorldSetup
+from tests.llm_server import Scripted
+
+ALGORITHMS = sorted(registered())
+#: algorithms that need a service, and the fixture giving their parameters (``llm``: the
+#: scripted chat-completions server, tests/llm_server.py)
+SERVICES = {"llm": "llm_params"}
+
+
+@pytest.fixture(scope="module")
+def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    folder: Path = tmp_path_factory.mktemp("llm")
+    server = Scripted(folder, "--seed", "0")
+    yield {"endpoint": server.url, "model": "scripted"}
+    server.stop()
+
+
+def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
+    """The defaults, but a row that needs a service (llm) gets its fixture's parameters, and
+    a row that plans offline (hindsight) its plan of the small world at the kit's settings
+    (LimitTime 40, Interval 5), as the runner gives it before a run."""
+    algo = get_algorithm(name)
+    if name in SERVICES:
+        return make_params(algo, request.getfixturevalue(SERVICES[name]))
+    if not getattr(algo, "plans_offline", False):
+        return None
+    return planned_params(algo, make_params(algo, {"moves": 1}), request.getfixturevalue("small"),
+                          limit_time=40.0, interval=5.0, seed=0)
+
+
+@pytest.fixture(scope="module")
+def small() -> WorldSetup:
+    return world_setup(generate("random_10", 2))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_terminates(get_algorithm(name), small, params=_params(name, request))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_action_set(get_algorithm(name), small, params=_params(name, request))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_deterministic_under_a_seed(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_deterministic(get_algorithm(name), small, params=_params(name, request))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup,
+        request: pytest.FixtureRequest) -> None:
+    check_sends_every_phase(get_algorithm(name), small, params=_params(name, request))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_standing_declarations_are_true(name: str, small: WorldSetup,
+                                        request: pytest.FixtureRequest) -> None:
+    check_standing(get_algorithm(name), small, params=_params(name, request))
+
+
+class _Impatient(Greedy):
+    """Greedy, but every agent declares after its first claim that the claim stands: it
+    would have moved on, so the declaration is false."""
+
+    name = "impatient-test"
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        step = super().on_phase(inbox)
+        return step._replace(standing=1) if self._phase == 2 else step
+
+
+def test_the_kit_catches_a_false_standing_declaration() -> None:
+    with pytest.raises(ConformanceError, match="declares standing truly"):
+        check_standing(_Impatient, world_setup(generate("random_10", 2)))
+
+
+@pytest.mark.parametrize("name", [n for n in ALGORITHMS
+                                  if get_algorithm(n).knowledge == Knowledge.LOCAL])
+def test_decisions_use_local_information_only(name: str, request: pytest.FixtureRequest) -> None:
+    check_local_only(get_algorithm(name), params=_params(name, request))
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_algorithm_modules_import_no_runtime_transport_or_world_internals(name: str) -> None:
+    check_imports(get_algorithm(name))
+
+
+def test_the_whole_kit_passes_on_its_own_small_world() -> None:
+    check_algorithm("hoas-paln")
+
+
+class _Eavesdropper(Greedy):
+    """Greedy, but every agent peeks at a table shared by all agents' objects (global
+    knowledge by the back door) and stays once it sees more agents than its cluster has."""
+
+    name = "eavesdropper-test"
+    everyone: ClassVar[set[int]] = set()
+
+    def on_epoch_start(self, view: EpochView) -> Step:
+        _Eavesdropper.everyone.add(self.agent_id)
+        return super().on_epoch_start(view)
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        step = super().on_phase(inbox)
+        if len(_Eavesdropper.everyone) > 9:
+            return step._replace(commit=Action.stay())
+        return step
+
+
+def test_the_kit_catches_an_agent_that_knows_beyond_its_radius() -> None:
+    _Eavesdropper.everyone.clear()
+    with pytest.raises(ConformanceError, match="local information only"):
+        check_local_only(_Eavesdropper)

@@ -1,0 +1,138 @@
+"""MADL and QMIX: a CI-sized training run learns, QMIX's mixer is monotone and its TD
+update fits, the shipped checkpoints load and run the same in memory and over Zenoh,
+and nothing of torch is imported until a learned policy is used."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm.algorithms.learned import CHECKPOINT_DIR
+from tests.helpers import REPO_ROOT
+from tools.cli import main
+from tools.single_run import RunSpec, run_once
+
+ROOT = REPO_ROOT
+
+
+@pytest.mark.slow
+def test_registering_the_learned_rows_imports_no_torch() -> None:
+    code = ("import sys, swarm.algorithms as a; assert {'madl', 'qmix'} <= set(a.registered()); "
+            "import tools.cli; bad = [m for m in ('torch', 'torchrl', 'pettingzoo') "
+            "if m in sys.modules]; assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["run", "--algo", "qmix", "--transport", "memory", "--quiet", "--out",
+               str(tmp_path / "r"), "--param", f"weights={tmp_path / 'nope.pt'}"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("swarm: error: algorithm 'qmix': parameter weights")
+    assert not (tmp_path / "r" / "result.json").exists()
+
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from swarm.algorithms import policy_net  # noqa: E402
+from swarm.env import parallel_env  # noqa: E402
+from swarm.learn import madl, qmix  # noqa: E402
+from swarm.learn.common import evaluate  # noqa: E402
+from swarm.rng import generator  # noqa: E402
+
+EVAL_SEEDS = [0, 1, 2]
+
+
+@pytest.mark.slow
+def test_a_ci_sized_madl_run_learns() -> None:
+    """Eight short episodes: the loss on held-out decisions falls, and the greedy policy
+    completes more tasks than the initial network on a fixed evaluation seed set."""
+    env = parallel_env("random_1", limit_time=90.0, knowledge="global")
+    policy_net.setup_inference()
+    torch.manual_seed(0)
+    initial = policy_net.PolicyNet()  # the same initial weights train_madl starts from
+    held_out = [s for k in (0, 1) for s in madl.collect(env, initial, k, 1.0,
+                                                         generator(0, "held-out", k), 0.8)]
+    trained, curve = madl.train_madl(env, 8, 0)
+    assert len(curve.loss) == 8 and all(np.isfinite(curve.loss))
+    assert madl.loss_on(trained, held_out) < 0.8 * madl.loss_on(initial, held_out)
+    before, after = evaluate(initial, env, EVAL_SEEDS), evaluate(trained, env, EVAL_SEEDS)
+    assert np.mean(after) > np.mean(before) + 0.1, (before, after)
+
+
+def test_qmix_mixer_is_monotone_in_every_agent_q() -> None:
+    from torchrl.modules import QMixer
+
+    torch.manual_seed(0)
+    mixer = QMixer(state_shape=(7,), mixing_embed_dim=8, n_agents=5, device="cpu")
+    q = torch.randn(64, 5, 1, requires_grad=True)
+    mixer(q, torch.randn(64, 7)).sum().backward()
+    assert q.grad is not None and bool((q.grad >= 0).all())
+
+
+@pytest.mark.slow
+def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch() -> None:
+    env = parallel_env("random_1", limit_time=60.0)
+    trained, curve = qmix.train_qmix(env, 2, 0, config=qmix.QmixConfig(batch=8))
+    assert len(curve.loss) == 2 and np.isfinite(curve.loss[-1])
+    assert sum(p.numel() for p in trained.parameters()) > 0
+    # the TD update itself: repeated updates on one batch fit it
+    learner = qmix._Learner(len(env.possible_agents), qmix.QmixConfig(target_every=10_000))
+    index = {a: k for k, a in enumerate(env.possible_agents)}
+    obs, infos = env.reset(seed=7)
+    rng = generator(0, "test")
+    recs = []
+    from swarm.learn.common import act, free_agents
+
+    while env.agents:
+        free = free_agents(env, infos)
+        chosen = act(learner.net, obs, free, 1.0, rng)
+        rec = qmix._epoch_of(env, obs, free, chosen, index)
+        obs, rewards, _te, _tr, infos = env.step(chosen)
+        rec.reward = next(iter(rewards.values()), 0.0)
+        recs.append(rec)
+    batch = [(recs[t], recs[t + 1] if t + 1 < len(recs) else None) for t in range(len(recs))]
+    losses = [learner.update(batch) for _ in range(40)]
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_swarm_train_writes_checkpoint_curve_and_command(tmp_path: Path) -> None:
+    out = tmp_path / "m.pt"
+    assert main(["train", "madl", "random_1", "--episodes", "1", "--limit-time", "30",
+                 "--out", str(out), "--quiet"]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["command"] == (f"swarm train madl random_1 --episodes 1 --seed 0 --out {out} "
+                               f"--limit-time 30")
+    assert len(meta["curve"]["loss"]) == 1
+    assert out.with_suffix(".png").stat().st_size > 1000
+    res = run_once(RunSpec(algorithm="madl", limit_time=30.0, algo_params={"weights": str(out)}))
+    assert res["agent_errors"] == 0
+
+
+@pytest.mark.parametrize("algo", ["madl", "qmix"])
+def test_shipped_checkpoints_are_small_and_documented(algo: str) -> None:
+    pt = CHECKPOINT_DIR / f"{algo}.pt"
+    assert pt.stat().st_size < 1_000_000
+    meta = policy_net.meta_of(pt)
+    assert meta["command"].startswith(f"swarm train {algo} random_1 ")
+    assert (CHECKPOINT_DIR / "README.md").read_text().count(meta["command"]) == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["madl", "qmix"])
+def test_same_schedule_in_memory_and_over_zenoh_with_two_processes(algo: str) -> None:
+    common = dict(scenario="random_1", seed=0, limit_time=40.0, algorithm=algo)
+    mem = run_once(RunSpec(transport="memory", **common))  # type: ignore[arg-type]
+    net = run_once(RunSpec(transport="zenoh", processes=2, **common))  # type: ignore[arg-type]
+    assert mem["phase_timeouts"] == net["phase_timeouts"] == 0
+    assert mem["agent_errors"] == net["agent_errors"] == 0
+    assert (mem["schedule_digest"], mem["tasks_completed"]) == (
+        net["schedule_digest"], net["tasks_completed"])
+    assert mem["tasks_completed"] > 0

@@ -1,0 +1,96 @@
+"""The networked runtime over Zenoh reproduces the lockstep schedule and survives a lost host
+(the protocol itself is pinned deterministically in virtual time in test_host_loop.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from scenarios.convert import world_setup
+from swarm.runtime.spec import HostSpec
+from swarm.runtime.worldnode import NetRuntime
+from swarm.simulation import RunConfig, build_result, simulate
+from tools.single_run import RunSpec, resolve_scenario, run_once, write_results
+
+SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
+
+
+def _summary(res: dict[str, Any]) -> tuple[str, int, int]:
+    return res["schedule_digest"], res["tasks_completed"], res["phase_timeouts"]
+
+
+def test_one_process_zenoh_matches_lockstep_memory() -> None:
+    mem = run_once(RunSpec(**SMALL, transport="memory"))
+    net = run_once(RunSpec(**SMALL, transport="zenoh", local_hosts=2))
+    assert _summary(net) == _summary(mem)
+    assert mem["phase_timeouts"] == 0
+    assert net["decision"]["floor_one_way_s"] > 0
+
+
+def test_equivalence_holds_under_loss_latency_and_jitter() -> None:
+    radio = {"loss": 0.2, "latency_ms": 1.0, "jitter_ms": 1.0}
+    mem = run_once(RunSpec(**SMALL, transport="memory", radio=radio))
+    net = run_once(RunSpec(**SMALL, transport="zenoh", local_hosts=3, radio=radio))
+    assert _summary(net) == _summary(mem)
+    assert sum(e["frames_dropped"] for e in net["epochs"]) > 0
+
+
+@pytest.mark.slow
+def test_four_host_processes_match_lockstep_memory() -> None:
+    mem = run_once(RunSpec(**SMALL, transport="memory"))
+    net = run_once(RunSpec(**SMALL, transport="zenoh", processes=4))
+    assert _summary(net) == _summary(mem)
+    assert net["epochs"][-1]["hosts_alive"] == 4
+
+
+@pytest.mark.slow
+def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Path) -> None:
+    scenario = resolve_scenario("random_10", 1)
+    ids = [a.id for a in scenario.agents]
+    rt = NetRuntime(HostSpec.of("hoas-paln", {}, 1, cell_km=8.0, phase_timeout_s=1.0), ids,
+                    processes=2)
+    killed: list[int] = []
+
+    def kill_after_epoch(epoch: int, _total: int, _entry: dict[str, Any]) -> None:
+        if epoch == 1:
+            os.kill(rt.procs[0].pid, signal.SIGKILL)
+            killed.extend(rt.agents_of["h0"])
+
+    try:
+        world, rec = simulate(world_setup(scenario), RunConfig(limit_time=40.0), rt,
+                              progress=kill_after_epoch)
+    finally:
+        rt.close()
+    doc = build_result(world, rec, scenario=scenario.name, algorithm="hoas-paln", seed=1,
+                       params={}, wall_total_s=0.0)
+    write_results(doc, tmp_path)
+    doc = json.loads((tmp_path / "result.json").read_text())  # whole, and valid JSON
+    assert len(doc["epochs"]) == 8 and doc["schedule_digest"]
+    late = {a for e, a, _ in rec.commits if e >= 2}
+    assert late and not late & set(killed)  # h0's agents never decide again
+    assert {a for e, a, _ in rec.commits if e <= 1} & set(killed)  # they did before
+    assert all(e["hosts_alive"] == 1 for e in doc["epochs"][2:] if "hosts_alive" in e)
+
+
+def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() -> None:
+    spec = RunSpec(scenario="random_10", seed=1, limit_time=40.0, transport="zenoh",
+                   radio={"latency_ms": 30.0}, phase_timeout_ms=5.0,
+                   algo_params={"max_rounds": 3})
+    res = run_once(spec)
+    assert res["phase_timeouts"] > 0
+    assert sum(e.get("late_frames", 0) for e in res["epochs"]) > 0
+    assert all(e["agents"] == 0 or e["phases"] > 0 for e in res["epochs"])
+
+
+def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
+    from tools.single_run import RunSpec, run_once
+
+    got = {t: run_once(RunSpec(scenario="random_10", limit_time=30, seed=1, transport=t,
+                               max_phases=3)) for t in ("memory", "zenoh")}
+    assert got["memory"]["phase_timeouts"] == got["zenoh"]["phase_timeouts"] > 0
+    assert got["memory"]["schedule_digest"] == got["zenoh"]["schedule_digest"]

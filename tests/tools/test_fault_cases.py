@@ -1,0 +1,195 @@
+"""Fault and bad-input cases, each tried as a hostile or unlucky user would: every one
+ends in a clear error (one line naming the file, the field, the figure and its limit,
+or the likely cause) or a warning, never a traceback, a hang or a silent success.
+
+Runs that fail are failures: a plugin whose agents raise makes ``swarm run`` exit 3 with
+one summary line and one traceback (the rest in the run folder's agent-errors.log),
+and makes its compare row a failed row with the reason."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios.model import ScenarioError, load_scenario, save_scenario
+from swarm.runtime.security import key_from_file
+from tests.helpers import REPO_ROOT
+from tools.compare import MAX_GRID_RUNS, Cell, parse_seeds, run_grid
+from tools.single_run import resolve_scenario
+
+ROOT = REPO_ROOT
+SWARM = [sys.executable, "-m", "tools.cli"]
+
+RAISER = '''
+from typing import ClassVar
+
+from swarm.agent.registry import register
+from swarm.algorithms.greedy import Greedy
+
+
+@register
+class Raiser(Greedy):
+    """Greedy whose agents raise in every phase after the first."""
+
+    name: ClassVar[str] = "raiser"
+
+    def on_phase(self, inbox):
+        raise RuntimeError(f"raiser agent {self.agent_id} fails on purpose")
+'''
+
+
+def _swarm(*args: str, cwd: Path = ROOT, extra_path: Path | None = None
+           ) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ)
+    if extra_path is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(extra_path), str(ROOT)])
+    return subprocess.run([*SWARM, *args], capture_output=True, text=True, timeout=600,
+                          cwd=cwd, env=env)
+
+
+def _one_error_line(p: subprocess.CompletedProcess[str], text: str) -> None:
+    assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
+    assert "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert p.stderr.strip().splitlines()[-1] == f"swarm: error: {text}", p.stderr[-2000:]
+
+
+# -------------------------------------------------------------- errors that fail
+@pytest.fixture
+def raiser(tmp_path: Path) -> Path:
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "raiser.py").write_text(RAISER)
+    return site
+
+
+@pytest.mark.parametrize("runtime", [["--transport", "memory"],
+                                     pytest.param(["--processes", "2"],
+                                                  marks=pytest.mark.slow)])
+def test_a_plugin_that_raises_fails_the_run_with_one_traceback(
+        tmp_path: Path, raiser: Path, runtime: list[str]) -> None:
+    out = tmp_path / "out"
+    p = _swarm("run", "random_10", "--algo", "raiser", "--plugin", "raiser", "--limit-time",
+               "20", "--quiet", "--out", str(out), *runtime, extra_path=raiser)
+    assert p.returncode == 3, p.stderr[-3000:]
+    assert p.stderr.count("Traceback") == 1, p.stderr[-3000:]
+    assert "raiser agent" in p.stderr and "fails on purpose" in p.stderr
+    doc = json.loads((out / "result.json").read_text())
+    last = p.stderr.strip().splitlines()[-1]
+    assert last == (f"error: {doc['agent_errors']} agent errors, {doc['invalid_commits']} "
+                    f"invalid commits, {doc['phase_timeouts']} phase timeouts; every error "
+                    f"in {out / 'agent-errors.log'}"), last
+    assert doc["agent_errors"] >= 4
+    log = (out / "agent-errors.log").read_text()
+    assert log.count("RuntimeError: raiser agent") == doc["agent_errors"]
+
+
+def test_a_compare_reports_a_run_whose_agents_raised_as_a_failed_row(tmp_path: Path,
+                                                                     raiser: Path) -> None:
+    p = _swarm("compare", "--algos", "greedy,raiser", "--plugin", "raiser", "--scenarios",
+               "random_10", "--seeds", "0", "--limit-time", "20", "--jobs", "1", "--quiet",
+               "--out", str(tmp_path / "cmp"), extra_path=raiser)
+    assert p.returncode == 1, p.stderr[-2000:]
+    assert "1/2 runs" in p.stdout
+    assert "raiser" in p.stderr and "AgentErrors: " in p.stderr and " agent errors (" in (
+        p.stderr), p.stderr[-2000:]
+    rows = (tmp_path / "cmp" / "runs.csv").read_text()
+    assert "greedy" in rows and "raiser" not in rows
+
+
+# -------------------------------------------------------------- grids
+def test_grids_are_limited_before_anything_is_allocated() -> None:
+    with pytest.raises(ValueError, match=rf"seeds '0-1000000000': 1000000001 seeds, more "
+                                         rf"than the limit of {MAX_GRID_RUNS} runs"):
+        parse_seeds("0-1000000000")
+    with pytest.raises(ValueError, match="the grid is empty"):
+        run_grid([], Path("/nonexistent/never/made"))
+    with pytest.raises(ValueError, match="--jobs must be at least 1, got 0"):
+        run_grid([Cell("greedy", "random_10", 0)], Path("/nonexistent/never/made"), jobs=0)
+
+
+def test_the_cli_refuses_an_empty_or_huge_grid_and_no_jobs(tmp_path: Path) -> None:
+    base = ["compare", "--scenarios", "random_10", "--out", str(tmp_path / "c")]
+    _one_error_line(_swarm(*base, "--algos", "greedy", "--seeds", "0-1000000000"),
+                    f"seeds '0-1000000000': 1000000001 seeds, more than the limit of "
+                    f"{MAX_GRID_RUNS} runs of a grid")
+    _one_error_line(_swarm(*base, "--algos", ""),
+                    "the grid is empty: no algorithm, scenario or seed to run (check --algos, "
+                    "--scenarios and --seeds)")
+    _one_error_line(_swarm(*base, "--algos", "greedy", "--jobs", "0"),
+                    "--jobs must be at least 1, got 0 (leave it out for one per core)")
+    assert not (tmp_path / "c").exists()
+
+
+# -------------------------------------------------------------- input files
+def test_a_deep_geojson_is_a_clear_error(tmp_path: Path) -> None:
+    f = tmp_path / "deep.geojson"
+    f.write_text("[" * 100_000)
+    _one_error_line(_swarm("scenario", "import", str(f), "--out", str(tmp_path / "s.json")),
+                    f"{f}: JSON nested too deeply to read (GeoJSON needs a few levels only)")
+
+
+@pytest.mark.parametrize("bad", ['"1000"', "1000.0", "true"])
+def test_scenario_ids_are_strict_integers(tmp_path: Path, bad: str) -> None:
+    path = save_scenario(resolve_scenario("random_10", 0), tmp_path / "s.json")
+    doc = json.loads(path.read_text())
+    first = doc["tasks"][0]["id"]
+    text = path.read_text().replace(f'"id": {first},', f'"id": {bad},', 1)
+    assert text != path.read_text()
+    path.write_text(text)
+    kind = {'"1000"': "str", "1000.0": "float", "true": "bool"}[bad]
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{path}: invalid scenario")
+    assert f"uavs[0].id: must be an integer, not a {kind} (got {bad})" in str(err.value)
+
+
+def test_a_key_file_readable_by_others_is_warned_about(tmp_path: Path) -> None:
+    key = tmp_path / "run.key"
+    key_from_file(key)
+    os.chmod(key, 0o644)
+    p = subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; "
+                        "from swarm.runtime.security import read_key_file; "
+                        "read_key_file(Path(sys.argv[1]))", str(key)],
+                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert p.returncode == 0
+    assert p.stderr.strip() == (f"warning: --key-file {key} is readable by others (mode 0644); "
+                                f"anyone who reads it can join the run: chmod 600 {key}")
+    os.chmod(key, 0o600)
+    p = subprocess.run(p.args, capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert p.stderr == ""
+
+
+# -------------------------------------------------------------- a host no world admits
+@pytest.mark.slow
+def test_a_host_no_world_admits_gives_up_naming_the_cause(tmp_path: Path) -> None:
+    from transport.zenoh_transport import free_tcp_endpoint
+
+    ep = free_tcp_endpoint()
+    key, wrong = tmp_path / "k", tmp_path / "wrong"
+    key_from_file(key)
+    key_from_file(wrong)
+    world = subprocess.Popen([*SWARM, "run", "random_10", "--remote-hosts", "1", "--listen", ep,
+                              "--run-id", "admit", "--key-file", str(key), "--quiet", "--out",
+                              str(tmp_path / "w")], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, cwd=ROOT)
+    try:
+        # a wrong key: the world is there, but refuses the host's hello
+        p = _swarm("host", "--connect", ep, "--run-id", "admit", "--key-file", str(wrong),
+                   "--join-timeout", "20")
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+        assert ("the world of run admit at " + ep + " did not admit it within 20 s: its hello "
+                "was refused, most likely a wrong --key-file") in p.stderr, p.stderr
+        # a wrong run id: no world runs it there
+        p = _swarm("host", "--connect", ep, "--run-id", "nobody", "--key-file", str(key),
+                   "--join-timeout", "5")
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+        assert (f"no world runs run id 'nobody' at {ep} (none seen within 5 s): check "
+                f"--run-id") in p.stderr, p.stderr
+    finally:
+        world.kill()
+        world.communicate(timeout=30)

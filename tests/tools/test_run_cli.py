@@ -1,0 +1,115 @@
+"""`swarm run` end to end: the result document, determinism, errors, atomic output."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from swarm.infra.atomic_files import atomic_write_text
+from tools.cli import main
+
+REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks_completed",
+            "tasks_total", "epochs", "decision", "mean_moving_distance_km", "stranded_uavs",
+            "charging_events", "coupling_strength", "schedule_digest",
+            "weighted_completion_rate")
+EPOCH_KEYS = ("t_min", "wall_s", "rounds", "frames_sent", "frames_delivered", "frames_dropped",
+              "bytes", "tasks_done")
+
+
+def _run(tmp: Path, *args: str) -> dict:
+    out = tmp / "out"
+    assert main(["run", *args, "--quiet", "--out", str(out)]) == 0
+    return json.loads((out / "result.json").read_text())
+
+
+def test_result_document_has_every_required_field(tmp_path: Path) -> None:
+    r = _run(tmp_path, "random_10", "--seed", "1", "--limit-time", "30")
+    for k in REQUIRED:
+        assert k in r, k
+    assert len(r["epochs"]) == 6
+    for k in EPOCH_KEYS:
+        assert all(k in e for e in r["epochs"]), k
+    for k in ("epoch_wall_s_mean", "epoch_wall_s_max", "agent_wall_s_mean", "agent_wall_s_p99"):
+        assert r["decision"][k] >= 0
+    assert r["tasks_total"] == 80 and r["params"]["scenario_seed"] == 1
+    assert r["completion_rate"] == r["tasks_completed"] / 80
+    traj = (tmp_path / "out" / "trajectory.csv").read_text().splitlines()
+    assert traj[0] == "t_min,agent,kind,x,y,energy,online,status"
+    assert len(traj) == 1 + 60 * 7  # 60 agents at t = 0, 5, ..., 25 and at the end
+
+
+@pytest.mark.slow
+def test_the_default_run_is_reproducible_and_the_seed_matters(tmp_path: Path) -> None:
+    a = _run(tmp_path / "a", "--seed", "0")
+    b = _run(tmp_path / "b", "--seed", "0")
+    c = _run(tmp_path / "c", "--seed", "0", "--scenario-seed", "0", "--tau", "1.0")
+    d = _run(tmp_path / "d", "--seed", "1", "--scenario-seed", "0")
+    assert a["schedule_digest"] == b["schedule_digest"] == c["schedule_digest"]
+    assert a["tasks_completed"] == b["tasks_completed"]
+    assert d["schedule_digest"] != a["schedule_digest"]
+    assert a["scenario"] == "random_1-s0"
+
+
+def test_run_options_reach_the_run(tmp_path: Path) -> None:
+    r = _run(tmp_path, "random_10", "--limit-time", "20", "--interval", "10", "--radius", "3",
+             "--max-rounds", "4", "--tau", "2", "--algo", "hoas-raln")
+    assert [e["t_min"] for e in r["epochs"]] == [0, 10]
+    assert r["params"]["algorithm"]["max_rounds"] == 4 and r["params"]["radius"] == 3
+    assert r["algorithm"] == "hoas-raln"
+    assert all(e["rounds"] <= 4 for e in r["epochs"])
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["run", "--algo", "nope"], "unknown algorithm 'nope'; valid: "),
+    (["run", "--param", "colour=1"], "has no parameter 'colour'; valid: assumed_charge_rate (float), "
+                                   "nominal_uav_speed (float), max_rounds (int)"),
+    (["run", "--max-rounds", "0"], "parameter max_rounds: Input should be greater than or equal"),
+    (["run", "no-such-file.json"], "no such scenario file, and not a generator name"),
+    (["run", "--interval", "0"], "interval must be a positive number of minutes"),
+    (["run", "--radius", "-1"], "radius must be > 0 km"),
+    (["run", "--loss", "2"], "radio setting loss: Input should be less than or equal to 1 (got 2.0)"),
+])
+def test_bad_input_is_a_clear_error_and_writes_no_result(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
+    assert main([*args, "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o" / "result.json").exists()
+
+
+def test_malformed_scenario_file_names_the_field(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "s.json"
+    assert main(["scenario", "generate", "random_10", "--out", str(f)]) == 0
+    doc = json.loads(f.read_text())
+    doc["uavs"][3]["speed"] = "fast"
+    f.write_text(json.dumps(doc))
+    assert main(["run", str(f), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert "uavs[3].speed: Input should be a valid number" in capsys.readouterr().err
+
+
+def test_an_interrupted_write_leaves_the_old_file_and_no_partial_one(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch
+                                                                     ) -> None:
+    target = tmp_path / "result.json"
+    atomic_write_text(target, "old")
+
+    def boom(*_a: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("os.replace", boom)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_text(target, "new")
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+def test_scenario_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "r.json"
+    assert main(["scenario", "generate", "random_7", "--seed", "3", "--out", str(f)]) == 0
+    assert main(["scenario", "show", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert "charges                            25" in out
+    assert main(["scenario", "schema", "--out", str(tmp_path / "schema.json")]) == 0
+    assert json.loads((tmp_path / "schema.json").read_text())["title"] == "Scenario"

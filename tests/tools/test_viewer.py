@@ -1,0 +1,239 @@
+"""The replay page: self-contained, and right in a real headless browser (Debian's
+chromium over the DevTools protocol, tests/browser.py; skipped where chromium is absent).
+
+With SWARM_SCREENSHOTS=1 the tests also write the screenshots of docs/viewer.md
+(docs/img/viewer-*.png) from the runs they make; a normal test run writes nothing there.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.browser import Browser, Page, chromium_or_skip
+from tests.helpers import REPO_ROOT
+from tools.cli import main
+from tools.negotiation import read_negotiation
+from tools.viewer import replay_data
+
+DOCS_IMG = REPO_ROOT / "docs" / "img"
+
+
+def screenshot(page: Page, name: str) -> None:
+    """docs/img/NAME.png from this test's page, only when SWARM_SCREENSHOTS=1."""
+    if os.environ.get("SWARM_SCREENSHOTS") == "1":
+        page.screenshot(DOCS_IMG / f"{name}.png")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    assert main(["run", "random_10", "--transport", "memory", "--limit-time", "40", "--quiet",
+                 "--out", str(out)]) == 0
+    assert main(["view", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def nego_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Random_1 for 30 minutes: neighbourhoods that talk, recorded with --negotiation."""
+    out = tmp_path_factory.mktemp("nego")
+    assert main(["run", "random_1", "--transport", "memory", "--limit-time", "30", "--quiet",
+                 "--out", str(out)]) == 0
+    assert main(["view", str(out), "--negotiation"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
+    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"), size=(1280, 1000))
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+def _positions_at(run_dir: Path, t: float) -> dict[int, tuple[float, float, bool]]:
+    with (run_dir / "trajectory.csv").open(newline="") as f:
+        return {int(r["agent"]): (float(r["x"]), float(r["y"]), r["online"] == "true")
+                for r in csv.DictReader(f) if float(r["t_min"]) == t}
+
+
+def _same_positions(got: list[list[object]], want: dict[int, tuple[float, float, bool]]) -> None:
+    have = {a: (x, y, on) for a, x, y, on in got}  # type: ignore[misc]
+    assert have.keys() == want.keys()
+    for a, (x, y, on) in want.items():
+        assert have[a][0] == pytest.approx(x, abs=1e-4) and have[a][1] == pytest.approx(y, abs=1e-4)
+        assert have[a][2] == on
+
+
+def test_the_page_is_one_file_that_needs_no_network(run_dir: Path) -> None:
+    page = (run_dir / "replay.html").read_text()
+    assert "http:" not in page and "https:" not in page
+    assert not re.search(r"<(script|link|img)[^>]+(src|href)=", page)
+    data = replay_data(run_dir)
+    assert len(data["frames"]) == len(data["times"]) == 9  # epochs at 0, 5, ..., 35 and the end
+    assert len(data["epochs"]) == 8 and len(data["agents"]) == 60
+
+
+@pytest.mark.parametrize("epoch", [0, 5])
+def test_the_url_opens_the_epoch_asked_for_with_its_positions(
+        run_dir: Path, browser: Browser, epoch: int) -> None:
+    page = browser.new_page(f"file://{run_dir / 'replay.html'}#epoch={epoch}")
+    state = page.state()
+    result = json.loads((run_dir / "result.json").read_text())
+    t = result["epochs"][epoch]["t_min"]
+    assert state["epoch"] == epoch and state["t_min"] == t
+    _same_positions(state["positions"], _positions_at(run_dir, t))
+    assert page.eval("document.getElementById('f-epoch').textContent") == f"{epoch + 1} of 8"
+    # the decision latency is the critical path; the wall time is labelled the emulator's
+    labels = page.eval("[...document.querySelectorAll('td')].map(td => td.textContent)")
+    assert "decision latency (critical path)" in labels and "emulator wall time" in labels
+    crit = result["epochs"][epoch]["critical_s"]
+    assert f"{1000 * crit:.2f} ms" in labels
+    assert page.eval("document.getElementById('errors').textContent") == ""
+    assert page.errors == []
+
+
+def test_stepping_shows_each_epochs_positions_and_the_controls_work(
+        run_dir: Path, browser: Browser) -> None:
+    page = browser.new_page(f"file://{run_dir / 'replay.html'}")
+    result = json.loads((run_dir / "result.json").read_text())
+    assert page.state()["epoch"] == 0
+    page.click("#fwd")
+    page.key("ArrowRight")
+    page.key("ArrowRight")
+    state = page.state()
+    assert state["epoch"] == 3
+    _same_positions(state["positions"], _positions_at(run_dir, result["epochs"][3]["t_min"]))
+    page.key("ArrowLeft")
+    assert page.state()["epoch"] == 2
+    # speed: at 16 epochs/s the play reaches the end frame (no fixed sleep: a condition)
+    page.eval("document.getElementById('speed').value = '16'")
+    page.click("#play")
+    page.wait_for("JSON.parse(document.getElementById('state').textContent).index === 8", 10)
+    # zoom in around the map's centre: the scale grows, every position stays the same
+    before = page.state()["view"]["s"]
+    page.eval("document.getElementById('map').dispatchEvent(new WheelEvent('wheel', "
+              "{deltaY: -400, clientX: 300, clientY: 300, bubbles: true, cancelable: true}))")
+    assert page.state()["view"]["s"] > 1.5 * before
+    page.click("#reset")
+    assert page.state()["view"]["s"] == pytest.approx(before)
+    # the legend's swatches are the markers' shapes: a disc, a square, a diamond
+    shapes = page.eval("[...document.querySelectorAll('#legend svg > *')].slice(0, 3)"
+                       ".map(e => e.tagName)")
+    assert shapes == ["circle", "rect", "path"]
+    assert page.errors == []
+    # a click on an agent selects it (its radio range is drawn), a click on nothing clears
+    page.click("#first")
+    for _ in range(3):
+        page.key("ArrowRight")
+    a, x, y, _on = next(p for p in page.state()["positions"] if p[3])
+    px, py = page.eval(f"(() => {{ const b = document.getElementById('map')"
+                       f".getBoundingClientRect(); return [b.left + X({x}), b.top + Y({y})]; }})()")
+    for kind in ("mousePressed", "mouseReleased"):
+        page.call("Input.dispatchMouseEvent", type=kind, x=px, y=py, button="left",
+                  clickCount=1)
+    assert page.state()["selected"] == [a]
+    for kind in ("mousePressed", "mouseReleased"):
+        page.call("Input.dispatchMouseEvent", type=kind, x=px + 200, y=py + 200 if py < 400
+                  else py - 200, button="left", clickCount=1)
+    assert page.state()["selected"] == []
+    page.eval("console.error('probe')")  # and the error collector does see errors
+    page.wait_for("true")
+    assert page.errors == ["console: probe"]
+
+
+def test_the_negotiation_view_shows_the_recorded_proposals_of_a_round(
+        nego_dir: Path, browser: Browser) -> None:
+    rec = read_negotiation(nego_dir)
+    assert rec is not None and rec["schedule_digest"] == json.loads(
+        (nego_dir / "result.json").read_text())["schedule_digest"]
+    # the epoch with the most links, the agent that hears the most there, a middle round
+    ep = max(rec["epochs"], key=lambda e: (sum(len(ph["links"]) for ph in e["phases"]),
+                                           -e["epoch"]))
+    heard: dict[int, set[int]] = {}
+    for ph in ep["phases"]:
+        for r, s in ph["links"]:
+            heard.setdefault(r, set()).add(s)
+    agent = max(heard, key=lambda a: (len(heard[a]), -a))
+    rnd = len(ep["phases"]) // 2
+    page = browser.new_page(f"file://{nego_dir / 'replay.html'}"
+                            f"#epoch={ep['epoch']}&agent={agent}&round={rnd}")
+    nego = page.state()["negotiation"]
+    assert nego["epoch"] == ep["epoch"] and nego["agent"] == agent and nego["round"] == rnd
+    hood = {agent} | {s for ph in ep["phases"] for r, s in ph["links"] if r == agent} \
+        | {r for ph in ep["phases"] for r, s in ph["links"] if s == agent}
+    assert set(nego["neighbourhood"]) == hood and len(hood) > 1
+    sent = {a: [t, body] for a, t, body in ep["phases"][rnd]["sent"]}
+    for a, typ, body in nego["proposals"]:
+        assert [typ, body] == sent.get(a, [None, None])
+    # and the page shows them: one table row per neighbour, with that round's message
+    rows = page.eval("[...document.querySelectorAll('#nego-body tr[data-agent]')]"
+                     ".map(r => [Number(r.dataset.agent), r.children[1].textContent])")
+    assert [a for a, _ in rows] == sorted(hood)
+    for a, text in rows:
+        if a in sent:
+            assert text.startswith(sent[a][0]) and json.dumps(sent[a][1],
+                                                              separators=(",", ":")) in text
+    # stepping the round slider moves to the next round's proposals
+    page.eval(f"const r = document.getElementById('round'); r.value = '{rnd + 1}'; "
+              f"r.dispatchEvent(new Event('input'))")
+    assert page.state()["negotiation"]["round"] == rnd + 1
+    page.eval(f"const r2 = document.getElementById('round'); r2.value = '{rnd}'; "
+              f"r2.dispatchEvent(new Event('input'))")
+    assert page.errors == []
+    screenshot(page, "viewer-negotiation")
+
+
+def test_two_runs_play_side_by_side_at_the_same_epoch(
+        run_dir: Path, nego_dir: Path, browser: Browser, tmp_path: Path) -> None:
+    other = tmp_path / "lossy"
+    assert main(["run", "random_10", "--transport", "memory", "--limit-time", "40", "--quiet",
+                 "--loss", "0.3", "--out", str(other)]) == 0
+    out = tmp_path / "two.html"
+    assert main(["view", str(run_dir), str(other), "--label", "loss 0", "--label", "loss 0.3",
+                 "--out", str(out)]) == 0
+    page = browser.new_page(f"file://{out}#epoch=4")
+    state = page.state()
+    assert [r["epoch"] for r in state["runs"]] == [4, 4]
+    t = state["runs"][0]["t_min"]
+    assert state["runs"][1]["t_min"] == t
+    _same_positions(state["runs"][0]["positions"], _positions_at(run_dir, t))
+    _same_positions(state["runs"][1]["positions"], _positions_at(other, t))
+    page.key("ArrowRight")
+    assert [r["epoch"] for r in page.state()["runs"]] == [5, 5]
+    assert page.eval("document.querySelectorAll('canvas.map').length") == 2
+    assert page.errors == []
+    screenshot(page, "viewer-two-runs")
+    # and the plain replay's picture, at a busy epoch with the negotiation recorded
+    solo = browser.new_page(f"file://{nego_dir / 'replay.html'}#epoch=4")
+    assert solo.errors == []
+    screenshot(solo, "viewer")
+
+
+def test_view_of_a_folder_without_a_run_is_a_clear_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["view", str(tmp_path)]) == 2
+    assert "no result.json" in capsys.readouterr().err
+    assert main(["view", str(tmp_path), str(tmp_path), str(tmp_path)]) == 2
+    assert "one run folder, or two" in capsys.readouterr().err
+    assert main(["view"]) == 2
+    assert "give a run folder" in capsys.readouterr().err
+
+
+def test_a_negotiation_record_that_is_not_one_is_a_clear_error(
+        run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for name in ("result.json", "scenario.json", "trajectory.csv"):
+        (bad / name).write_bytes((run_dir / name).read_bytes())
+    (bad / "negotiation.json").write_text('{"format": "something else"}')
+    assert main(["view", str(bad)]) == 2
+    assert "not a negotiation record" in capsys.readouterr().err

@@ -1,0 +1,437 @@
+"""Pictures from result files (matplotlib, Agg): experiment groups, trajectories, completion.
+
+Every figure has a title and says how many seeds it shows; an algorithm has one colour
+in every figure (:func:`colour`), whatever else is drawn beside it.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
+
+from scenarios.model import ScenarioError
+from swarm.infra.atomic_files import atomic_write_bytes
+from tools.compare import ci95, rate_interval
+from tools.runfolder import check_run_folder
+
+MARKERS = "osD^vP*Xh"
+
+#: The built-in algorithms' colours (tab10), fixed so a method looks the same everywhere.
+PALETTE: dict[str, str] = {
+    "greedy": "#7f7f7f", "kwta": "#8c564b", "hoas-raln": "#ff7f0e", "hoas-paln": "#1f77b4",
+    "hoas-mgm": "#2ca02c", "cbba": "#9467bd", "grape": "#e377c2", "oracle": "#000000",
+    "global-nash": "#d62728", "hoas-5d": "#17becf", "madl": "#bcbd22", "qmix": "#aec7e8",
+}
+_EXTRA = ("#98df8a", "#ff9896", "#c5b0d5", "#c49c94", "#f7b6d2", "#dbdb8d", "#9edae5",
+          "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173")
+
+
+def colour(algorithm: str) -> str:
+    """The algorithm's colour: fixed for the built-in ones; for any other name a colour
+    picked by a hash of the name (stable across figures, runs and machines)."""
+    if algorithm in PALETTE:
+        return PALETTE[algorithm]
+    k = int.from_bytes(hashlib.sha256(algorithm.encode()).digest()[:4], "big")
+    return _EXTRA[k % len(_EXTRA)]
+
+
+def marker(algorithm: str) -> str:
+    """A marker per algorithm, stable like :func:`colour`."""
+    k = int.from_bytes(hashlib.sha256(algorithm.encode()).digest()[:4], "big")
+    return MARKERS[k % len(MARKERS)]
+
+
+#: the fewest runs behind a point that get a band or an error bar; below it every run is
+#: drawn on its own (thin), since a 95 % interval of two values covers almost anything
+BAND_MIN = 3
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _scenario_name(r: dict[str, Any]) -> str:
+    """A run's scenario, without the ``-sN`` its generator adds for scenario seed N
+    (``random_10-s1`` is Random_10 at seed 1: the same scenario, another seed)."""
+    name = str(r["scenario"])
+    sseed = (r.get("params") or {}).get("scenario_seed")
+    suffix = f"-s{sseed}"
+    return name[:-len(suffix)] if sseed is not None and name.endswith(suffix) else name
+
+
+def count_note(rows: Sequence[dict[str, Any]]) -> str:
+    """``1 scenario, 2 seeds``: what a figure's data are made of (seeds as distinct seed
+    numbers, scenarios as distinct scenario names)."""
+    scen = {_scenario_name(r) for r in rows}
+    seeds = {str(r["seed"]) for r in rows}
+    return f"{_plural(len(scen), 'scenario')}, {_plural(len(seeds), 'seed')}"
+
+
+def _band_note(ns: Sequence[int]) -> str:
+    if ns and min(ns) >= BAND_MIN:
+        return "mean and 95 % interval"
+    if ns and max(ns) >= BAND_MIN:
+        return f"mean and 95 % interval where n ≥ {BAND_MIN}, each run drawn below that"
+    return f"mean and each run; no interval below n = {BAND_MIN}"
+
+
+def _save(fig: Figure, out: Path) -> Path:
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+    return atomic_write_bytes(Path(out), buf.getvalue())
+
+
+def _values(rows: Sequence[dict[str, Any]], metric: str) -> dict[tuple[str, str, str], list[float]]:
+    acc: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for r in rows:
+        if r.get(metric) not in (None, ""):
+            acc[(r["algorithm"], r["scenario"], r["setting"])].append(float(r[metric]))
+    return dict(acc)
+
+
+def interval(values: Sequence[float], *, rate: bool) -> tuple[float, float, float] | None:
+    """``(mean, lo, hi)`` of a point: a bootstrap interval inside [0, 1] for a rate, Student
+    t clipped at 0 otherwise (every figure drawn is a time, a distance or a count);
+    ``None`` below :data:`BAND_MIN` runs (the runs are drawn instead)."""
+    if len(values) < BAND_MIN:
+        return None
+    if rate:
+        return rate_interval(values)
+    m, h = ci95(values)
+    return m, max(0.0, m - h), m + h  # a time or a distance is never below 0
+
+
+def _mean(values: Sequence[float]) -> float:
+    return sum(values) / len(values)
+
+
+def _legend(fig: Figure, axes: Any) -> None:
+    """One legend for the whole figure, from every panel (the first may be empty)."""
+    seen: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, h)
+    if seen:
+        fig.legend(list(seen.values()), list(seen), loc="lower center",
+                   bbox_to_anchor=(0.5, 0.97), ncol=min(len(seen), 8), frameon=False)
+
+
+def _bound_of(rows: Sequence[dict[str, Any]], point: Any) -> float | None:
+    """Mean over seeds of the ``upper_bound`` column at one point (None if absent)."""
+    seen: dict[Any, float] = {}
+    for r in rows:
+        if r["scenario"] == point.scenario and r["setting"] == point.setting \
+                and r.get("upper_bound") not in (None, ""):
+            seen[r["seed"]] = float(r["upper_bound"])
+    return sum(seen.values()) / len(seen) if seen else None
+
+
+#: the latency panel's two series: what a real swarm would wait, and the emulator's clock
+LATENCY_SERIES = (("critical_s_p50", "decision latency (critical path, epoch median)", "-", "o"),
+                  ("epoch_wall_s_mean", "emulator wall time (epoch mean)", "--", "x"))
+
+
+def _series(ax: Any, xs: Sequence[Any], vals: Sequence[list[float]], *, rate: bool,
+            scale: float, **style: Any) -> None:
+    """One line through the points' means, with an error bar where a point has n >= 3
+    runs and every run's value as a small faint marker where it has fewer."""
+    ax.plot(xs, [_mean(v) * scale for v in vals], **style)
+    for x, v in zip(xs, vals, strict=True):
+        iv = interval(v, rate=rate)
+        if iv is None:
+            ax.plot([x] * len(v), [y * scale for y in v], linestyle="none", marker=".",
+                    ms=4, alpha=0.45, color=style["color"])
+        else:
+            m, lo, hi = iv
+            ax.errorbar([x], [m * scale], yerr=[[(m - lo) * scale], [(hi - m) * scale]],
+                        capsize=3, color=style["color"], linestyle="none")
+
+
+def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
+    """:func:`group_figure` as a PNG."""
+    return _save(group_figure(group, rows), out)
+
+
+def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
+    """One column per panel with data; rows: completion rate and the decision latency
+    (the critical path, with the emulator's wall time as a second, dashed series)."""
+    algos = [a for a in group.algorithms if any(r["algorithm"] == a for r in rows)]
+    if group.kind == "bars":
+        return _bars(group, rows, algos)
+    comp = _values(rows, "completion_rate")
+    lat = {m: _values(rows, m) for m, *_ in LATENCY_SERIES}
+    coup = _values(rows, "coupling_strength")
+    panels = [pn for pn in group.panels
+              if any((a, p.scenario, p.setting) in comp for a in algos for p in pn.points)]
+    if not panels:
+        raise ValueError(f"experiment {group.name}: no panel has a finished run to draw")
+    n = len(panels)
+    fig, axes = plt.subplots(2, n, figsize=(3.6 * n, 6.2), squeeze=False)
+    for j, panel in enumerate(panels):
+        for a in algos:
+            keys = [key for p in panel.points if (key := (a, p.scenario, p.setting)) in comp]
+            if not keys:
+                continue
+            if group.kind == "coupling":
+                xs: list[Any] = [_mean(coup[k]) for k in keys]
+            else:
+                xs = [p.x for p in panel.points if (a, p.scenario, p.setting) in comp]
+            col = colour(a)
+            _series(axes[0][j], xs, [comp[k] for k in keys], rate=True, scale=1.0,
+                    marker=marker(a), label=a, color=col)
+            for metric, _label, ls, mk in LATENCY_SERIES:
+                have = [(x, lat[metric][k]) for x, k in zip(xs, keys, strict=True)
+                        if k in lat[metric]]
+                if have:
+                    _series(axes[1][j], [x for x, _ in have], [v for _, v in have], rate=False,
+                            scale=1e3, marker=mk, linestyle=ls, color=col,
+                            alpha=1.0 if ls == "-" else 0.7)
+        if group.kind == "lines":  # the sound upper bound of each setting (docs/bounds.md)
+            bpts = [(p.x, b) for p in panel.points if (b := _bound_of(rows, p)) is not None]
+            if bpts:
+                axes[0][j].plot([x for x, _ in bpts], [b for _, b in bpts], "k--", lw=1.2,
+                                label="upper bound")
+        axes[0][j].set_title(panel.title)
+        axes[1][j].set_xlabel(panel.xlabel)
+        axes[0][j].set_ylim(0, 1.02)
+        axes[0][j].grid(alpha=0.3)
+        axes[1][j].grid(alpha=0.3)
+    for _metric, label, ls, mk in LATENCY_SERIES:  # the line styles, in the shared legend
+        axes[1][0].plot([], [], color="0.3", linestyle=ls, marker=mk, label=label)
+    axes[0][0].set_ylabel("task completion rate")
+    axes[1][0].set_ylabel("per epoch (ms)")
+    ns = [len(v) for v in comp.values()]
+    fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})", y=1.07)
+    _legend(fig, axes)
+    return fig
+
+
+def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figure:
+    metrics = [("completion_rate", "task completion rate", 1.0, True),
+               ("agent_critical_s_p50", "decision latency: critical path,\n"
+                                        "agent median (ms)", 1e3, False),
+               ("mean_moving_distance_km", "moving distance per agent (km)", 1.0, False)]
+    have = {(r["scenario"], r["setting"]) for r in rows}
+    panels = [p.points[0] for p in group.panels if (p.points[0].scenario, p.points[0].setting)
+              in have]
+    # constrained layout keeps each y-label clear of its neighbour's tick labels
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.6 * len(metrics), 3.8), squeeze=False,
+                             layout="constrained")
+    width = 0.8 / max(1, len(algos))
+    wall = _values(rows, "agent_wall_s_mean")
+    ns: list[int] = []
+    for m, (metric, label, scale, rate) in enumerate(metrics):
+        st = _values(rows, metric)
+        ax = axes[0][m]
+        for k, a in enumerate(algos):
+            for i, p in enumerate(panels):
+                v = st.get((a, p.scenario, p.setting))
+                if not v:
+                    continue
+                ns.append(len(v))
+                x = i + k * width
+                ax.bar([x], [_mean(v) * scale], width, color=colour(a),
+                       label=a if i == 0 else None)
+                iv = interval(v, rate=rate)
+                if iv is None:  # every run on its own
+                    ax.plot([x] * len(v), [y * scale for y in v], "k.", ms=3, alpha=0.6)
+                else:
+                    ax.errorbar([x], [iv[0] * scale], yerr=[[(iv[0] - iv[1]) * scale],
+                                                            [(iv[2] - iv[0]) * scale]],
+                                capsize=3, color="k", linestyle="none")
+                w = wall.get((a, p.scenario, p.setting))
+                if metric == "agent_critical_s_p50" and w:
+                    ax.plot([x], [_mean(w) * scale], marker="x", color="0.25", linestyle="none",
+                            label="emulator wall time (agent mean)" if (i, k) == (0, 0) else None)
+        ax.set_xticks([i + width * (len(algos) - 1) / 2 for i in range(len(panels))],
+                      [p.x for p in panels])
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+        if metric == "completion_rate":
+            ax.set_ylim(0, 1.02)
+    # below the panels, outside them: a legend inside would cover bars
+    seen: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center",
+               ncol=max(1, len(seen)), frameon=False)
+    fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})")
+    return fig
+
+
+KIND_STYLE = {"uav": ("tab:blue", "UAV"), "worker": ("tab:green", "worker"),
+              "vehicle": ("tab:orange", "vehicle")}
+
+
+def _run_folder(run_dir: Path, what: str) -> Path:
+    """``run_dir`` if it holds one run's files; otherwise a clear error naming what it is."""
+    if not run_dir.is_dir():
+        raise ScenarioError(f"{run_dir}: no such folder")
+    if (run_dir / "result.json").is_file():
+        return run_dir
+    if (run_dir / "runs.csv").is_file() or (run_dir / "runs").is_dir():
+        raise ScenarioError(f"{run_dir} is a compare/experiment folder; {what} needs one run's "
+                            f"folder, e.g. one of {run_dir / 'runs'}/.../seed0")
+    raise ScenarioError(f"{run_dir}: no result.json (not the folder of a finished run)")
+
+
+def plot_trajectory(run_dir: Path, out: Path) -> Path:
+    """Agents' paths, task points (completed filled) and charge points of one run (2-D Fig. 13)."""
+    run_dir = _run_folder(run_dir, "plot trajectory")
+    for name in ("scenario.json", "trajectory.csv"):
+        if not (run_dir / name).is_file():
+            raise ScenarioError(f"{run_dir}: no {name} (written by `swarm run`)")
+    check_run_folder(run_dir)  # one run, whole: not a mix of two, nor a file cut short
+    scen = json.loads((run_dir / "scenario.json").read_text())
+    result = json.loads((run_dir / "result.json").read_text())
+    done = set(result.get("tasks_done_ids", []))
+    paths: dict[int, tuple[str, list[tuple[float, float]]]] = {}
+    with (run_dir / "trajectory.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            if r["online"] in ("1", "true", "True"):
+                aid = int(r["agent"])
+                paths.setdefault(aid, (r["kind"], []))[1].append((float(r["x"]), float(r["y"])))
+    fig, ax = plt.subplots(figsize=(7, 7 * scen["height"] / max(scen["width"], 1e-9)))
+    for kind, pts in paths.values():
+        col, _ = KIND_STYLE[kind]
+        xs, ys = zip(*pts, strict=True)
+        ax.plot(xs, ys, "-", color=col, lw=0.8, alpha=0.6)
+        ax.plot(xs[-1:], ys[-1:], ".", color=col, ms=4)
+    tx = [(t["x"], t["y"], t["id"] in done) for t in scen["tasks"]]
+    ax.scatter([x for x, _, d in tx if d], [y for _, y, d in tx if d], marker="s", s=30,
+               color="black", label="task point (completed)")
+    ax.scatter([x for x, _, d in tx if not d], [y for _, y, d in tx if not d], marker="s", s=30,
+               facecolor="none", edgecolor="black", label="task point (open)")
+    ax.scatter([c["x"] for c in scen["charges"]], [c["y"] for c in scen["charges"]], marker="^",
+               s=50, color="tab:red", label="charge point")
+    for col, label in KIND_STYLE.values():
+        ax.plot([], [], "-", color=col, label=f"{label} path")
+    ax.set_xlim(0, scen["width"])
+    ax.set_ylim(0, scen["height"])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), frameon=False, fontsize=8)
+    ax.set_title(f"{result['algorithm']} on {result['scenario']} (1 seed: {result['seed']}): "
+                 f"{result['tasks_completed']}/{result['tasks_total']} tasks")
+    return _save(fig, out)
+
+
+def collect_results(dirs: Sequence[Path], labels: Sequence[str] | None = None
+                    ) -> list[dict[str, Any]]:
+    """The result documents under ``dirs``: a run folder gives its own, a compare or
+    experiment folder every run below it. A folder with none is a clear error. With
+    ``labels`` (one per folder) each document carries its folder's label as ``_label``."""
+    if labels is not None and len(labels) != len(dirs):
+        raise ScenarioError(f"--label: {len(labels)} labels for {len(dirs)} folders (give one "
+                            f"--label per folder, in the same order)")
+    found: list[dict[str, Any]] = []
+    for k, d in enumerate(dirs):
+        if not d.is_dir():
+            raise ScenarioError(f"{d}: no such folder")
+        files = [d / "result.json"] if (d / "result.json").is_file() else sorted(
+            d.rglob("result.json"))
+        if not files:
+            raise ScenarioError(f"{d}: no result.json in it or below it (give a run folder or "
+                                f"a compare folder)")
+        for f in files:
+            try:
+                doc = json.loads(f.read_text())
+            except json.JSONDecodeError as err:
+                raise ScenarioError(f"{f}: not a result document ({err.msg})") from None
+            if labels is not None:
+                doc["_label"] = labels[k]
+            found.append(doc)
+    return found
+
+
+def completion_curves(results: Sequence[dict[str, Any]], step_min: float = 1.0
+                      ) -> dict[str, dict[str, Any]]:
+    """Per line (the folder's ``_label`` where given, else the algorithm): the completion
+    rate of every run over a common time grid, the mean, its 95 % Student-t half-width
+    (``ci95``) and a bootstrap interval inside [0, 1] (``lo``, ``hi``), and what went in."""
+    by_line: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in results:
+        by_line[r.get("_label") or r["algorithm"]].append(r)
+    limit = max(float(r["params"]["limit_time"]) for r in results)
+    grid = [k * step_min for k in range(int(limit / step_min) + 1)]
+    curves: dict[str, dict[str, Any]] = {}
+    for line, rs in by_line.items():
+        per_run = []
+        for r in rs:
+            times = sorted(r["task_completion_times_min"])
+            total = max(int(r["tasks_total"]), 1)
+            per_run.append([sum(1 for c in times if c <= t) / total for t in grid])
+        cols = [[run[i] for run in per_run] for i in range(len(grid))]
+        stats_ = [ci95(c) for c in cols]
+        boot = [rate_interval(c) for c in cols]
+        curves[line] = {"t": grid, "mean": [m for m, _ in stats_], "ci95": [h for _, h in stats_],
+                        "lo": [b[1] for b in boot], "hi": [b[2] for b in boot],
+                        "per_run": per_run, "runs": len(rs),
+                        "algorithms": sorted({r["algorithm"] for r in rs}),
+                        "seeds": sorted({r["seed"] for r in rs}),
+                        "scenarios": sorted({r["scenario"] for r in rs})}
+    return curves
+
+
+def _line_order(name: str) -> tuple[bool, int, str]:
+    return (name not in PALETTE, list(PALETTE).index(name) if name in PALETTE else 0, name)
+
+
+def completion_figure(results: Sequence[dict[str, Any]], *, labelled: bool = False) -> Figure:
+    """Completion over simulated time, one line per algorithm (or per folder label): the
+    mean over its runs, with a 95 % bootstrap band (inside [0, 1]) where a line has at
+    least :data:`BAND_MIN` runs, and every run drawn thin where it has fewer."""
+    curves = completion_curves(results)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    order = (list(dict.fromkeys(r["_label"] for r in results)) if labelled
+             else sorted(curves, key=_line_order))
+    for k, name in enumerate(order):
+        c = curves[name]
+        algo = c["algorithms"][0]
+        # a labelled line of an algorithm shown twice gets its own colour
+        twice = labelled and sum(curves[o]["algorithms"][0] == algo for o in curves) > 1
+        col = _EXTRA[k % len(_EXTRA)] if twice else colour(algo if labelled else name)
+        n = c["runs"]
+        ax.plot(c["t"], c["mean"], color=col, lw=1.8,
+                label=f"{name} (n = {n})" if n != 1 else f"{name} (n = 1)")
+        if n >= BAND_MIN:
+            ax.fill_between(c["t"], c["lo"], c["hi"], color=col, alpha=0.2, linewidth=0)
+        elif n > 1:
+            for run in c["per_run"]:
+                ax.plot(c["t"], run, color=col, lw=0.6, alpha=0.5)
+    scen = sorted({_scenario_name(r) for r in results})
+    where = f" on {scen[0]}" if len(scen) == 1 else ""
+    ns = [c["runs"] for c in curves.values()]
+    ax.set_title(f"Task completion over time{where}: {count_note(results)}\n"
+                 f"({_band_note(ns)})", fontsize=10)
+    ax.set_xlabel("simulated time (min)")
+    ax.set_ylabel("task completion rate")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(frameon=False, fontsize=8, loc="upper left")
+    return fig
+
+
+def plot_completion(run_dirs: Sequence[Path], out: Path, labels: Sequence[str] | None = None
+                    ) -> Path:
+    """:func:`completion_figure` of the runs under ``run_dirs`` (run and/or compare
+    folders; ``labels``: one per folder, each folder its own line), as a PNG."""
+    return _save(completion_figure(collect_results(run_dirs, labels), labelled=labels is not None),
+                 out)
