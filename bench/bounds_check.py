@@ -20,7 +20,7 @@ from collections import defaultdict
 from swarm.algorithms import registered
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
-from tools.cmd_bound import method_tasks
+from tools.bound_cache import method_tasks
 
 SHAPES = (
     dict(uavs=1, workers=1, vehicles=0, tasks=2),

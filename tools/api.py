@@ -161,9 +161,9 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
                    processes=processes, **options)
     progress_fn: ProgressFn | None = None
     if progress:
-        from tools.cmd_run import _progress
+        from tools.single_run import print_epoch
 
-        progress_fn = _progress
+        progress_fn = print_epoch
     raw = run_once(spec, progress=progress_fn)
     if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
         print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "

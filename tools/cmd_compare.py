@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from swarm.algorithms import get_algorithm
-from tools.cmd_bound import BOUND_MODES
+from tools.bound_cache import BOUND_MODES
 from tools.cmd_run import add_plugin_option
 from tools.compare import Cell, GridOutcome, parse_seeds, run_grid
 from tools.experiment import (

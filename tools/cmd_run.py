@@ -15,7 +15,14 @@ from swarm import errorlog, limits
 from swarm.algorithms import registered
 from swarm.radio import RadioConfig
 from tools.resume import load_interrupted, record_to_json, setting_key
-from tools.single_run import DEFAULT_SCENARIO, RunSpec, run_once, signals_deferred, write_results
+from tools.single_run import (
+    DEFAULT_SCENARIO,
+    RunSpec,
+    print_epoch,
+    run_once,
+    signals_deferred,
+    write_results,
+)
 
 
 def _kv(text: str) -> tuple[str, Any]:
@@ -157,13 +164,6 @@ def _link_security(p: argparse.ArgumentParser, *, listener: bool) -> None:
                    help="zenoh: a file holding the password of --auth-user (default: none)")
 
 
-def _progress(epoch: int, total: int, e: dict[str, Any]) -> None:
-    print(f"  epoch {epoch + 1:3d}/{total} t={e['t_min']:6.1f} min  agents={e['agents']:3d} "
-          f"rounds={e['rounds']:3d} frames={e['frames_sent']:6d} wall={e['wall_s'] * 1e3:7.1f} ms "
-          f"critical={e['critical_s'] * 1e3:7.1f} ms "
-          f"done={e['tasks_done']}", file=sys.stderr, flush=True)
-
-
 def _scenario_of(a: argparse.Namespace) -> str:
     if a.scenario and a.scenario_opt and a.scenario != a.scenario_opt:
         raise ValueError(f"two scenarios given: {a.scenario!r} and --scenario {a.scenario_opt!r}")
@@ -225,7 +225,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
             _keep_log(log_tmp, a.out)
 
     try:
-        res = run_once(spec, progress=None if a.quiet else _progress, replay=replay,
+        res = run_once(spec, progress=None if a.quiet else print_epoch, replay=replay,
                        on_interrupt=on_interrupt)
     except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
         if (a.out / "result.json").is_file():

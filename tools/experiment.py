@@ -201,7 +201,7 @@ def _share_bounds(others: Sequence[Path], gdir: Path) -> None:
     import json
 
     from swarm.infra.atomic_files import atomic_write_text
-    from tools.cmd_bound import read_bounds
+    from tools.bound_cache import read_bounds
 
     path = gdir / "bounds.json"
     mine = read_bounds(path)

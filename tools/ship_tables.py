@@ -17,7 +17,7 @@ from scenarios.convert import world_setup
 from swarm.algorithms.hindsight import HindsightParams
 from swarm.analysis.hindsight import plan_key, planned
 from swarm.infra.atomic_files import atomic_write_text
-from tools.cmd_bound import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
+from tools.bound_cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
 from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario
 
 

@@ -340,3 +340,12 @@ def emit_text(text: str, out: Path | None) -> None:
         print(f"wrote {out}")
     else:
         sys.stdout.write(text)
+
+
+def print_epoch(epoch: int, total: int, e: dict[str, Any]) -> None:
+    """A run's progress line for one finished epoch, on standard error (``swarm run`` and
+    ``swarm.run(progress=True)`` print it)."""
+    print(f"  epoch {epoch + 1:3d}/{total} t={e['t_min']:6.1f} min  agents={e['agents']:3d} "
+          f"rounds={e['rounds']:3d} frames={e['frames_sent']:6d} wall={e['wall_s'] * 1e3:7.1f} ms "
+          f"critical={e['critical_s'] * 1e3:7.1f} ms "
+          f"done={e['tasks_done']}", file=sys.stderr, flush=True)

@@ -20,8 +20,8 @@ from swarm.algorithms import registered
 from swarm.analysis.bounds import epoch_times, first_decision, upper_bound
 from swarm.analysis.exact import clone, exact_optimum, random_small_setup, replay, state_key
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
+from tools.bound_cache import method_tasks
 from tools.cli import main
-from tools.cmd_bound import method_tasks
 from tools.compare import read_csv
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
@@ -171,7 +171,7 @@ def test_bound_command_prints_json_and_rejects_bad_input(
 
 
 def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
-    from tools import cmd_bound
+    from tools import bound_cache as cmd_bound
     from tools.compare import Cell, run_grid
 
     cells = [Cell("greedy", "random_10", 0, "limit_time=20", (("limit_time", 20.0),))]
@@ -197,7 +197,7 @@ def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
 
 def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    from tools import cmd_bound
+    from tools import bound_cache as cmd_bound
     from tools.compare import Cell, run_grid
 
     cells = [Cell("greedy", "random_10", 0, "limit_time=15", (("limit_time", 15.0),))]
@@ -213,7 +213,7 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
 def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> None:
     """A fresh clone solves no bound of the default scenario's grids or of the quick set."""
     from swarm.analysis.bounds import BOUND_VERSION
-    from tools.cmd_bound import _key, shipped_bounds
+    from tools.bound_cache import _key, shipped_bounds
     from tools.ship_tables import shipped_specs
 
     table = shipped_bounds()

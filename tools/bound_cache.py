@@ -1,0 +1,324 @@
+"""Bounds and hindsight values as a library: one setting's (:func:`bound_of`,
+:func:`hindsight_of`, what ``swarm bound`` prints) and a grid's cached ones, for the
+``upper_bound`` column of ``swarm compare`` / ``swarm experiment`` (docs/bounds.md): one
+bound per (scenario, scenario seed, LimitTime, Interval) -- it does not depend on the
+radius --, kept in ``DIR/bounds.json`` so that a resumed grid does not solve them again,
+beside the table that ships with the package.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.resources
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from scenarios.convert import world_setup
+from scenarios.model import Scenario
+from swarm.algorithms import get_algorithm
+from swarm.algorithms.hindsight import HindsightParams
+from swarm.analysis.bounds import BOUND_VERSION, upper_bound
+from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
+from swarm.infra.atomic_files import atomic_write_text
+from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.spec import HostSpec
+from swarm.simulation import RunConfig, simulate
+from swarm.world import WorldSetup
+from tools.single_run import (
+    RunSpec,
+    resolve_params,
+    resolve_scenario,
+    signals_deferred,
+)
+
+#: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)
+#: is used, which is still a bound
+GRID_TIME_LIMIT_S = 5.0
+
+#: bounds solved in this process, shared by the grids it runs (``swarm experiment all``)
+_MEMO: dict[str, dict[str, Any]] = {}
+
+#: what ``--bound`` of ``swarm compare`` / ``swarm experiment`` may do: ``solve`` (the
+#: default) takes every bound it has (the grid's ``bounds.json``, the shipped table, this
+#: process's) and solves only the settings still missing; ``cached`` never solves (a
+#: missing setting gets an empty cell); ``off`` leaves the column empty
+BOUND_MODES = ("solve", "cached", "off")
+
+#: the shipped table: bounds of the shipped scenarios' default grids, solved once (keys
+#: as in a grid's ``bounds.json``, so they carry the formulation's version)
+SHIPPED_FILE = "bounds.json"
+_shipped: dict[str, dict[str, Any]] | None = None
+
+
+def shipped_bounds() -> dict[str, dict[str, Any]]:
+    """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
+    global _shipped
+    if _shipped is None:
+        try:
+            text = (importlib.resources.files("swarm") / "data" / SHIPPED_FILE).read_text()
+            doc = json.loads(text)
+        except (OSError, json.JSONDecodeError, ModuleNotFoundError):
+            doc = {}
+        _shipped = {k: v for k, v in doc.items() if isinstance(v, dict)
+                    and v.get("upper_bound") is not None} if isinstance(doc, dict) else {}
+    return _shipped
+
+
+def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,
+             radius: float | None, *, routes: bool = False, epochs: bool = True,
+             time_limit_s: float = 20.0,
+             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The bound document of one setting (what ``swarm bound`` prints)."""
+    if scenario_seed < 0:
+        raise ValueError(f"seed must be >= 0, got {scenario_seed}")
+    scen = resolve_scenario(scenario, scenario_seed)
+    if radius is not None:
+        scen = scen.with_radius(radius)
+    t0 = time.perf_counter()
+    b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
+                    time_limit_s=time_limit_s, routes=routes, epochs=epochs, progress=progress)
+    return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
+            "routes": routes, "epochs": epochs, **b.as_dict(),
+            "wall_s": time.perf_counter() - t0}
+
+
+def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
+                 limit_time: float, interval: float, radius: float | None,
+                 bound: dict[str, Any], *,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The hindsight optimum of a setting (the ``hindsight`` row's plan for run seed
+    ``seed``) beside its bound: the interval that holds the optimum, and whether the
+    bound is proven tight (the plan reaches it)."""
+    scen = resolve_scenario(scenario, scenario_seed)
+    if radius is not None:
+        scen = scen.with_radius(radius)
+    setup = world_setup(scen)
+    params = HindsightParams()
+    key = plan_key(setup, limit_time, interval, seed, params.moves)
+    if progress is not None:
+        progress("hindsight: " + ("shipped plan" if key in shipped_plans() else
+                                  "planning (exact search on small instances, else rollouts "
+                                  "and large-neighbourhood search, HiGHS per epoch) ..."))
+    t0 = time.perf_counter()
+    p = planned(setup, limit_time=limit_time, interval=interval, seed=seed,
+                moves=params.moves, time_limit_s=params.time_limit_s)
+    n = bound["n_tasks"]
+    rate = p.tasks / n if n else 0.0
+    if progress is not None:
+        progress(f"hindsight: {p.tasks} tasks achieved ({p.method}, {time.perf_counter() - t0:.1f} s)")
+    return {"hindsight": rate, "hindsight_tasks": p.tasks,
+            "hindsight_plan": {k: v for k, v in p.as_dict().items() if k != "entries"},
+            "optimum_in": [rate, bound["upper_bound"]],
+            "proven_tight": p.tasks >= bound["upper_bound_tasks"]}
+
+
+def _sseed(spec: RunSpec) -> int:
+    return spec.seed if spec.scenario_seed is None else spec.scenario_seed
+
+
+def _key(spec: RunSpec) -> str:
+    # no radius: the bound holds for every radius (the world accepts any point), so one
+    # solve serves every radius of a setting
+    scen = spec.scenario
+    name = (scen.model_dump_json() if isinstance(scen, Scenario) else str(scen))
+    return json.dumps([name, _sseed(spec), spec.limit_time, spec.interval, BOUND_VERSION])
+
+
+def read_bounds(path: Path) -> dict[str, Any]:
+    """A grid's ``bounds.json`` (empty when missing or unreadable: solved again)."""
+    try:
+        cache = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return cache if isinstance(cache, dict) else {}
+
+
+#: what a bound child process runs: the parent's import path and one setting as arguments
+#: (JSON), its bound document out on stdout (JSON)
+_CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
+          "from tools.bound_cache import _child_main; _child_main(json.loads(sys.argv[2]))")
+
+
+def _child_main(setting: dict[str, Any]) -> None:
+    sys.stdout.write(json.dumps(_grid_bound(**setting)))
+
+
+def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
+                       done: Callable[[str, dict[str, Any] | None, BaseException | None], None],
+                       here: Callable[[str, RunSpec], None], tick: Callable[[], object]) -> None:
+    """Solve the settings ``todo`` in up to ``jobs`` child processes at a time.
+
+    Plain child processes rather than a multiprocessing pool: a solve sits in HiGHS for
+    up to a minute and cannot be interrupted from inside, so on Ctrl-C or SIGTERM the
+    children are killed outright (they write nothing), with no pool state or semaphores
+    left half torn down. They run in their own session: the parent decides when they end.
+    """
+    queue = list(todo.items())
+    running: dict[subprocess.Popen[bytes], str] = {}
+    path = json.dumps([p for p in sys.path if p])
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                k, spec = queue.pop(0)
+                if not isinstance(spec.scenario, str | Path):  # a scenario object: here
+                    here(k, spec)
+                    tick()
+                    continue
+                setting = json.dumps({"scenario": str(spec.scenario), "seed": _sseed(spec),
+                                      "limit_time": spec.limit_time, "interval": spec.interval})
+                # an interrupt waits until the child is started and known, so that the
+                # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
+                with signals_deferred():
+                    child = subprocess.Popen([sys.executable, "-c", _CHILD, path, setting],
+                                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, start_new_session=True)
+                    running[child] = k
+            if not running:
+                continue
+            finished = _wait_any(list(running))
+            k = running.pop(finished)
+            out, errout = finished.communicate()
+            if finished.returncode == 0:
+                try:
+                    done(k, json.loads(out), None)
+                except json.JSONDecodeError as bad:
+                    done(k, None, bad)
+            else:
+                if finished.returncode < 0:
+                    # killed by a signal: if it was the group's Ctrl-C or SIGTERM (the
+                    # child caught it before its own session began), this process has it
+                    # too, and its handler runs during this pause instead of a warning
+                    time.sleep(0.5)
+                last = errout.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+                done(k, None, RuntimeError(f"exit {finished.returncode}: {last[0]}"))
+            tick()
+    finally:  # interrupted (or done): no child outlives this call
+        for child in running:
+            with contextlib.suppress(ProcessLookupError):
+                child.kill()
+        for child in running:
+            child.communicate()
+
+
+def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes]:
+    """The first of ``children`` to exit (their outputs are small: no pipe fills up)."""
+    while True:
+        for child in children:
+            if child.poll() is not None:
+                return child
+        time.sleep(0.05)
+
+
+def _grid_bound(scenario: str | Path | Scenario, seed: int, limit_time: float,
+                interval: float) -> dict[str, Any]:
+    """The bound of one grid setting (any radius), with the grid's time limit."""
+    return bound_of(scenario, seed, limit_time, interval, None, time_limit_s=GRID_TIME_LIMIT_S)
+
+
+@dataclass
+class BoundStats:
+    """What attaching the bounds cost: settings solved here, their seconds, and the
+    settings left without a bound (``--bound cached`` or a failed solve)."""
+
+    solved: int = 0
+    seconds: float = 0.0
+    missing: int = 0
+
+
+def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path, *,
+                  jobs: int = 1, progress: bool = False, mode: str = "solve") -> BoundStats:
+    """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
+
+    ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``
+    (written after each solve, so an interrupted grid keeps the ones it has), taken from
+    the shipped table (:func:`shipped_bounds`) or from this process's earlier grids; with
+    ``mode`` ``solve`` the settings still missing are solved in ``jobs`` processes, with
+    ``cached`` they stay empty, and ``off`` attaches nothing. A setting whose bound cannot
+    be computed gets an empty cell and a warning (and is tried again on the next resume).
+    """
+    if mode not in BOUND_MODES:
+        raise ValueError(f"--bound {mode!r}: valid: {', '.join(BOUND_MODES)}")
+    stats = BoundStats()
+    if mode == "off":
+        for row in rows:
+            row["upper_bound"] = None
+        return stats
+    cache_path = out / "bounds.json"
+    cache = read_bounds(cache_path)
+    shipped = shipped_bounds()
+    todo: dict[str, RunSpec] = {}
+    dirty = False
+    for spec in specs:
+        k = _key(spec)
+        if cache.get(k, {}).get("upper_bound") is not None:
+            _MEMO.setdefault(k, cache[k])  # for later grids of this process
+        elif k in _MEMO:
+            cache[k] = _MEMO[k]  # solved for another grid in this process
+            dirty = True
+        elif k in shipped:
+            cache[k] = _MEMO[k] = shipped[k]  # solved once, shipped with the package
+            dirty = True
+        elif mode == "solve":
+            todo.setdefault(k, spec)
+
+    def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
+        if doc is not None:
+            stats.solved += 1
+            cache[k] = _MEMO[k] = doc
+            atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
+        else:  # the grid's runs stay usable without their bound; a resume tries again
+            print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
+                  file=sys.stderr)
+
+    def here(k: str, spec: RunSpec) -> None:
+        try:
+            done(k, _grid_bound(spec.scenario, _sseed(spec), spec.limit_time, spec.interval),
+                 None)
+        except Exception as err:
+            done(k, None, err)
+
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(todo), desc="bounds", unit="setting",
+               disable=not progress or not todo, dynamic_ncols=True)
+    if jobs <= 1 or len(todo) <= 1:
+        for k, spec in todo.items():
+            here(k, spec)
+            bar.update()
+    else:
+        _solve_in_children(todo, jobs, done, here, bar.update)
+    bar.close()
+    stats.seconds = time.perf_counter() - t0 if todo else 0.0
+    if dirty:
+        atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
+    missing: set[str] = set()
+    for row, spec in zip(rows, specs, strict=True):
+        k = _key(spec)
+        row["upper_bound"] = cache.get(k, {}).get("upper_bound")
+        if row["upper_bound"] is None:
+            missing.add(k)
+    stats.missing = len(missing)
+    return stats
+
+
+def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
+    """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
+    algo = get_algorithm(name)
+    params = planned_params(algo, resolve_params(RunSpec(algorithm=name, limit_time=limit,
+                                                         interval=interval)),
+                            setup, limit_time=limit, interval=interval, seed=0)
+    runtime = MemoryRuntime(HostSpec(algo, params, 0, cell_km=max(a.radius for a in setup.agents)),
+                            [a.id for a in setup.agents])
+    try:
+        world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
+    finally:
+        runtime.close()
+    return world.counters.tasks_done
+
