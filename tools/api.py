@@ -28,7 +28,15 @@ from swarm.algorithms import registered
 from swarm.simulation import ProgressFn
 from tools.compare import Cell, read_csv, run_grid
 from tools.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario, run_once, write_results
+from tools.single_run import (
+    DEFAULT_SCENARIO,
+    GRID_TRANSPORT,
+    RUN_TRANSPORT,
+    RunSpec,
+    resolve_scenario,
+    run_once,
+    write_results,
+)
 
 ScenarioLike = str | Path | Scenario
 
@@ -143,7 +151,7 @@ def _result(raw: dict[str, Any], out: Path | None) -> Result:
 
 
 def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed: int = 0, *,
-        transport: str = "zenoh", scenario_seed: int | None = None, interval: float = 5.0,
+        transport: str = RUN_TRANSPORT, scenario_seed: int | None = None, interval: float = 5.0,
         limit_time: float = 180.0, radius: float | None = None,
         params: dict[str, Any] | None = None, radio: dict[str, Any] | None = None,
         processes: int = 0, out: str | Path | None = None, progress: bool = False,
@@ -202,7 +210,7 @@ def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
 
 def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLike] = DEFAULT_SCENARIO,
             seeds: int | Iterable[int] | str = 5, *, out: str | Path | None = None,
-            jobs: int | None = None, transport: str = "memory", limit_time: float | None = None,
+            jobs: int | None = None, transport: str = GRID_TRANSPORT, limit_time: float | None = None,
             interval: float | None = None, radius: float | None = None,
             progress: bool = False) -> Comparison:
     """Every algorithm on every scenario at every seed (``seeds``: a count, a list or

@@ -19,7 +19,7 @@ from tools.experiment import (
     write_group_markdown,
 )
 from tools.result_figures import plot_completion, plot_trajectory
-from tools.single_run import DEFAULT_SCENARIO, emit_text
+from tools.single_run import DEFAULT_SCENARIO, GRID_TRANSPORT, emit_text
 from tools.tables import markdown
 
 
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="minutes between decisions (default: 5)")
     c.add_argument("--radius", type=float, default=None,
                    help="every agent's radius, km (default: the scenario's)")
-    c.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
+    c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     _bound_option(c)

@@ -17,6 +17,7 @@ from swarm.radio import RadioConfig
 from tools.resume import load_interrupted, record_to_json, setting_key
 from tools.single_run import (
     DEFAULT_SCENARIO,
+    RUN_TRANSPORT,
     RunSpec,
     print_epoch,
     run_once,
@@ -85,7 +86,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a RadioConfig document (loss, latency, partitions, failures); "
                         "--loss/--latency-ms/--jitter-ms override its fields (default: the "
                         "scenario's radio)")
-    r.add_argument("--transport", default="zenoh", choices=("zenoh", "memory"),
+    r.add_argument("--transport", default=RUN_TRANSPORT, choices=("zenoh", "memory"),
                    help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
     r.add_argument("--processes", type=int, default=0,
                    help="zenoh: agent-host processes to spawn (0: agents in this process)")

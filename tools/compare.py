@@ -41,6 +41,7 @@ from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.radio import RadioConfig
 from tools.single_run import (
+    GRID_TRANSPORT,
     RunSpec,
     Terminated,
     resolve_params,
@@ -290,7 +291,7 @@ def _adopt(src: Path, dst: Path) -> None:
 
 
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
-             transport: str = "memory", progress: bool = True, desc: str = "runs",
+             transport: str = GRID_TRANSPORT, progress: bool = True, desc: str = "runs",
              reuse: Mapping[str, Path] | None = None, bound: str = "solve") -> GridOutcome:
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
 

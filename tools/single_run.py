@@ -75,6 +75,15 @@ def signals_deferred() -> Iterator[None]:
             signal.raise_signal(held[0])
 
 
+#: The one rule for the default transport, the same in the CLI and the API: a single run
+#: (``swarm run``, ``swarm.run``) moves its frames over Zenoh, real messaging in one
+#: process with nothing else to start; a grid of runs (``swarm compare``, ``swarm
+#: experiment``, ``swarm.compare``) runs in memory, the same schedule and faster sweeps.
+#: A :class:`RunSpec` is also a grid's cell, so it takes the grid's default.
+RUN_TRANSPORT = "zenoh"
+GRID_TRANSPORT = "memory"
+
+
 @dataclass
 class RunSpec:
     """Everything that defines one run (the CLI's options; :func:`run_once` executes it)."""
@@ -88,7 +97,7 @@ class RunSpec:
     radius: float | None = None
     algo_params: dict[str, Any] = field(default_factory=dict)
     radio: dict[str, Any] = field(default_factory=dict)
-    transport: str = "memory"  # the CLI defaults to "zenoh"; sweeps in code stay in memory
+    transport: str = GRID_TRANSPORT  # a single run's entry points pass RUN_TRANSPORT
     max_phases: int = limits.DEFAULT_MAX_PHASES
     processes: int = 0  # zenoh: spawned agent-host processes (0: hosts in this process)
     local_hosts: int = 1  # zenoh, processes == 0: hosts as objects in this process

@@ -21,14 +21,7 @@ from scenarios.importer.columns import (
     not_found,
     short,
 )
-from scenarios.importer.records import (
-    BadRow,
-    Points,
-    ReadReport,
-    Stations,
-    nothing_usable,
-    parsed_rows,
-)
+from scenarios.importer.records import BadRow, Points, ReadReport, Stations, nothing_usable, parsed_rows
 from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 

@@ -329,14 +329,7 @@ class AgentHost:
             if f.phase < self._phase:
                 c.frames_stale += 1
                 continue
-            if f.phase >= self.max_phases:
-                c.frames_rejected += 1  # no valid frame has a phase beyond the cap
-                continue
-            if f.sender not in self._audible:
-                if f.sender in self._on_air:
-                    c.frames_unheard += 1  # in a heard cell, out of every local agent's range
-                else:
-                    c.frames_rejected += 1  # no such agent on the air this epoch
+            if not self._admissible(f):
                 continue
             if f.phase > self._phase:
                 c.frames_early += 1
@@ -344,18 +337,27 @@ class AgentHost:
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
 
+    def _admissible(self, f: Frame) -> bool:
+        """A frame of this epoch some local agent can hear; the others are counted: a phase
+        beyond the cap or a sender not on the air is rejected (no valid frame has either),
+        a sender on the air but out of every local agent's range is unheard (benign)."""
+        c = self.counters
+        if f.phase >= self.max_phases:
+            c.frames_rejected += 1
+            return False
+        if f.sender not in self._audible:
+            if f.sender in self._on_air:
+                c.frames_unheard += 1
+            else:
+                c.frames_rejected += 1
+            return False
+        return True
+
     def _take_standing(self, f: Frame, now: float) -> None:
         """Keep a standing frame for the rest of the epoch (the first one of its sender: a
         repeat, or this host's own frame coming back, changes nothing)."""
         c = self.counters
-        if f.phase >= self.max_phases:
-            c.frames_rejected += 1  # no valid frame has a phase beyond the cap
-            return
-        if f.sender not in self._audible:
-            if f.sender in self._on_air:
-                c.frames_unheard += 1  # in a heard cell, out of every local agent's range
-            else:
-                c.frames_rejected += 1  # no such agent on the air this epoch
+        if not self._admissible(f):
             return
         if f.sender in self._stand:
             return

@@ -11,12 +11,12 @@ either way an agent's inbox holds only the senders its ``expect`` set names.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal, NamedTuple
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
 from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Params
+from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.messages import MessageCodec
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 from swarm.runtime.base import OnAir
@@ -51,6 +51,33 @@ def view(s: SelfState, tasks: Sequence[SensedPoint], charges: Sequence[SensedPoi
         return sense_all or ((p.x - s.x) ** 2 + (p.y - s.y) ** 2) ** 0.5 <= s.radius
     return EpochView(epoch=epoch, t_min=t, me=s, tasks=tuple(p for p in tasks if near(p)),
                      charges=tuple(p for p in charges if near(p)))
+
+
+class Ping(NamedTuple):
+    """:class:`Echo`'s message: the phase it is said in."""
+
+    phase: int
+
+
+class Echo(Algorithm):
+    """A fake agent for runtime tests: says its phase every phase, waits for whoever it
+    heard first (its neighbour table), commits ``stay`` at phase 3; ``heard`` keeps the
+    senders of every phase's inbox."""
+
+    name: ClassVar[str] = "echo-test"
+    messages: ClassVar[tuple[type, ...]] = (Ping,)
+
+    def on_epoch_start(self, view: EpochView) -> Step:
+        self.heard: list[list[int]] = []
+        self.table: frozenset[int] | None = None
+        return Step(send=Ping(0))
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        self.heard.append([r.sender for r in inbox])
+        if self.table is None:
+            self.table = frozenset(r.sender for r in inbox)
+        n = len(self.heard)
+        return Step(send=Ping(n), expect=self.table, commit=Action.stay() if n == 3 else None)
 
 
 class Lockstep(NamedTuple):

@@ -11,6 +11,7 @@ import pytest
 
 from scenarios.convert import world_setup
 from scenarios.generate import generate
+from swarm import testing as kit
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Knowledge, Params, Received, Step
 from swarm.agent.registry import make_params
@@ -18,17 +19,6 @@ from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
 from swarm.analysis.hindsight import planned_params
-from swarm.testing import (
-    ConformanceError,
-    check_action_set,
-    check_algorithm,
-    check_deterministic,
-    check_imports,
-    check_local_only,
-    check_sends_every_phase,
-    check_standing,
-    check_terminates,
-)
 from swarm.world import WorldSetup
 from tests.llm_server import Scripted
 
@@ -67,31 +57,31 @@ def small() -> WorldSetup:
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup,
         request: pytest.FixtureRequest) -> None:
-    check_terminates(get_algorithm(name), small, params=_params(name, request))
+    kit.check_terminates(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup,
         request: pytest.FixtureRequest) -> None:
-    check_action_set(get_algorithm(name), small, params=_params(name, request))
+    kit.check_action_set(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_deterministic_under_a_seed(name: str, small: WorldSetup,
         request: pytest.FixtureRequest) -> None:
-    check_deterministic(get_algorithm(name), small, params=_params(name, request))
+    kit.check_deterministic(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup,
         request: pytest.FixtureRequest) -> None:
-    check_sends_every_phase(get_algorithm(name), small, params=_params(name, request))
+    kit.check_sends_every_phase(get_algorithm(name), small, params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_standing_declarations_are_true(name: str, small: WorldSetup,
                                         request: pytest.FixtureRequest) -> None:
-    check_standing(get_algorithm(name), small, params=_params(name, request))
+    kit.check_standing(get_algorithm(name), small, params=_params(name, request))
 
 
 class _Impatient(Greedy):
@@ -106,23 +96,23 @@ class _Impatient(Greedy):
 
 
 def test_the_kit_catches_a_false_standing_declaration() -> None:
-    with pytest.raises(ConformanceError, match="declares standing truly"):
-        check_standing(_Impatient, world_setup(generate("random_10", 2)))
+    with pytest.raises(kit.ConformanceError, match="declares standing truly"):
+        kit.check_standing(_Impatient, world_setup(generate("random_10", 2)))
 
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS
                                   if get_algorithm(n).knowledge == Knowledge.LOCAL])
 def test_decisions_use_local_information_only(name: str, request: pytest.FixtureRequest) -> None:
-    check_local_only(get_algorithm(name), params=_params(name, request))
+    kit.check_local_only(get_algorithm(name), params=_params(name, request))
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_algorithm_modules_import_no_runtime_transport_or_world_internals(name: str) -> None:
-    check_imports(get_algorithm(name))
+    kit.check_imports(get_algorithm(name))
 
 
 def test_the_whole_kit_passes_on_its_own_small_world() -> None:
-    check_algorithm("hoas-paln")
+    kit.check_algorithm("hoas-paln")
 
 
 class _Eavesdropper(Greedy):
@@ -145,5 +135,5 @@ class _Eavesdropper(Greedy):
 
 def test_the_kit_catches_an_agent_that_knows_beyond_its_radius() -> None:
     _Eavesdropper.everyone.clear()
-    with pytest.raises(ConformanceError, match="local information only"):
-        check_local_only(_Eavesdropper)
+    with pytest.raises(kit.ConformanceError, match="local information only"):
+        kit.check_local_only(_Eavesdropper)

@@ -4,48 +4,22 @@ latest commit. Hand-computed on a three-agent chain with a fake CPU meter."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import ClassVar, NamedTuple
-
 import numpy as np
 import pytest
 
-from swarm.agent.actions import Action
-from swarm.agent.algorithm import Algorithm, Params, Received, Step
-from swarm.agent.views import EpochView, Kind
+from swarm.agent.algorithm import Params
+from swarm.agent.views import Kind
 from swarm.radio import Partition, RadioConfig, RadioModel
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.spec import HostSpec
 from swarm.testing import me, view
+from swarm.testing.fakes import Echo
 from transport.frame import decode_batch, encode_batch
 
 MS = 1e-3
 COST = {0: 1 * MS, 1: 2 * MS, 2: 3 * MS}  # CPU per call of agents 0, 1, 2
 LAT, HOP = 10 * MS, 0.5 * MS
-
-
-class Ping(NamedTuple):
-    n: int
-
-
-class Chain(Algorithm):
-    """Speaks every phase, listens to whoever it heard first, commits after three phases."""
-
-    name: ClassVar[str] = "chain-test"
-    messages: ClassVar[tuple[type, ...]] = (Ping,)
-
-    def on_epoch_start(self, view: EpochView) -> Step:
-        self.n = 0
-        self.table: frozenset[int] | None = None
-        return Step(send=Ping(0))
-
-    def on_phase(self, inbox: Sequence[Received]) -> Step:
-        if self.table is None:
-            self.table = frozenset(r.sender for r in inbox)
-        self.n += 1
-        return Step(send=Ping(self.n), expect=self.table,
-                    commit=Action.stay() if self.n == 3 else None)
 
 
 class FakeMeter:
@@ -74,7 +48,7 @@ class Wall:
 
 
 def _chain(radio: RadioConfig, timeout_s: float = 0.0) -> AgentHost:
-    spec = HostSpec(Chain, Params(), 0, cpu_scale=1.0, hop_s=HOP,
+    spec = HostSpec(Echo, Params(), 0, cpu_scale=1.0, hop_s=HOP,
                     phase_timeout_s=timeout_s or 2.0)
     host = AgentHost(spec, [0, 1, 2], RadioModel(radio, 1), cpu_meter=FakeMeter(), clock=Wall())
     xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]  # radius 6: 0 - 1 - 2, 0 and 2 apart
@@ -122,7 +96,7 @@ def test_a_phase_timeout_counts_its_timeout_in_the_chain() -> None:
 
 
 def test_with_cpu_scale_zero_the_clock_is_the_messaging_chain_alone() -> None:
-    host = AgentHost(HostSpec(Chain, Params(), 0, cpu_scale=0.0, hop_s=0.0), [0, 1, 2],
+    host = AgentHost(HostSpec(Echo, Params(), 0, cpu_scale=0.0, hop_s=0.0), [0, 1, 2],
                      RadioModel(RadioConfig(latency_ms=2), 1))
     xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
     views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]

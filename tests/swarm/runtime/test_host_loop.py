@@ -5,7 +5,7 @@ virtual time (deterministic: no Zenoh, no wall clock)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -22,32 +22,10 @@ from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop, me, view
+from swarm.testing.fakes import Echo, Ping
 from tools.single_run import RunSpec, resolve_params, resolve_scenario
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
-
-
-class Ping(NamedTuple):
-    phase: int
-
-
-class Echo(Algorithm):
-    """Says its phase every phase, waits for whoever it heard first, commits at phase 3."""
-
-    name: ClassVar[str] = "echo-test"
-    messages: ClassVar[tuple[type, ...]] = (Ping,)
-
-    def on_epoch_start(self, view: EpochView) -> Step:
-        self.heard: list[list[int]] = []
-        self.table: frozenset[int] | None = None
-        return Step(send=Ping(0))
-
-    def on_phase(self, inbox: Sequence[Received]) -> Step:
-        self.heard.append([r.sender for r in inbox])
-        if self.table is None:
-            self.table = frozenset(r.sender for r in inbox)
-        n = len(self.heard)
-        return Step(send=Ping(n), expect=self.table, commit=Action.stay() if n == 3 else None)
 
 
 class Clock:
