@@ -102,6 +102,14 @@ def epoch_count(interval: float, limit_time: float) -> int:
     return max(1, math.ceil(n - 1e-9))
 
 
+def epoch_times(interval: float, limit_time: float) -> list[float]:
+    """The decision times of a run, ``k * interval`` below LimitTime: the one rule the run,
+    the learning environment, the bound, the exact search and the hindsight planner share
+    (raises as :func:`epoch_count` for too many)."""
+    n = epoch_count(interval, limit_time)
+    return [k * interval for k in range(n) if k * interval < limit_time]
+
+
 def check_run_size(agents: int, epochs: int, processes: int) -> None:
     """Refuse a run whose agent count, agent-epochs or host processes exceed the limits
     (``processes`` at most the number of agents), with the figure and the limit."""

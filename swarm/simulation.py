@@ -18,7 +18,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
 from swarm.figures import merge, summary
-from swarm.limits import MAX_MINUTES, epoch_count
+from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
 from swarm.runtime.base import EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import World, WorldSetup
@@ -46,8 +46,7 @@ class RunConfig:
         return epoch_count(self.interval, self.limit_time)
 
     def epoch_times(self) -> list[float]:
-        n = self.epochs
-        return [k * self.interval for k in range(n) if k * self.interval < self.limit_time]
+        return epoch_times(self.interval, self.limit_time)
 
 
 @dataclass

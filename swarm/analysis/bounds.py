@@ -43,6 +43,7 @@ from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, linprog, milp
 
 from swarm.agent.views import Kind
+from swarm.limits import epoch_times
 from swarm.world import WorldSetup
 
 #: the formulation's version: cached bounds (``bounds.json`` of a grid) of another
@@ -62,12 +63,6 @@ MAX_EPOCH_COLUMNS = 400_000
 #: route arcs kept explicitly per task: from its nearest possible predecessors; the
 #: others share one arc (see docs/bounds.md)
 NEAREST = 4
-
-
-def epoch_times(interval: float, limit_time: float) -> list[float]:
-    """The decision times of a run (the same rule as ``RunConfig.epoch_times``)."""
-    n = math.ceil(limit_time / interval - 1e-9)
-    return [k * interval for k in range(n) if k * interval < limit_time]
 
 
 def first_decision(uptime: float, downtime: float, times: list[float]) -> float:

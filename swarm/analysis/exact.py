@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import copy
 import itertools
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -37,6 +36,7 @@ import numpy as np
 from swarm import rng
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import Kind
+from swarm.limits import epoch_times
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from swarm.world.engine import Status, WorldCounters
 
@@ -119,8 +119,7 @@ def exact_optimum(setup: WorldSetup, *, limit_time: float, interval: float,
 
     Raises :class:`SearchTooLarge` past ``max_states`` distinct world states.
     """
-    n = math.ceil(limit_time / interval - 1e-9)
-    times = [k * interval for k in range(n) if k * interval < limit_time]
+    times = epoch_times(interval, limit_time)
     memo: dict[tuple[Any, ...], tuple[int, float, Schedule]] = {}
     stats = {"branches": 0}
 
@@ -172,8 +171,7 @@ def exact_optimum(setup: WorldSetup, *, limit_time: float, interval: float,
 def replay(setup: WorldSetup, schedule: Schedule, *, limit_time: float,
            interval: float) -> World:
     """A fresh world driven by ``schedule`` (epoch by epoch), advanced to LimitTime."""
-    n = math.ceil(limit_time / interval - 1e-9)
-    times = [k * interval for k in range(n) if k * interval < limit_time]
+    times = epoch_times(interval, limit_time)
     world = World(setup, limit_time=limit_time)
     for e, t in enumerate(times):
         world.advance(t)

@@ -49,8 +49,8 @@ from swarm.agent.views import Kind
 from swarm.algorithms import oracle
 from swarm.algorithms.common import beacon_of
 from swarm.algorithms.hindsight import PLANNER_VERSION
-from swarm.analysis.bounds import epoch_times
 from swarm.analysis.exact import SearchTooLarge, clone, exact_optimum
+from swarm.limits import epoch_times
 from swarm.world import World, WorldSetup
 from swarm.world.engine import Status
 

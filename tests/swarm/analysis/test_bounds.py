@@ -17,8 +17,9 @@ import pytest
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
 from swarm.algorithms import registered
-from swarm.analysis.bounds import epoch_times, first_decision, upper_bound
+from swarm.analysis.bounds import first_decision, upper_bound
 from swarm.analysis.exact import clone, exact_optimum, random_small_setup, replay, state_key
+from swarm.limits import epoch_times
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from tools.bound_cache import method_tasks
 from tools.cli import main
