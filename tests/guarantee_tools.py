@@ -22,7 +22,7 @@ from swarm.algorithms import get_algorithm
 from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import Commit, StepHook
 from swarm.runtime.memory import MemoryRuntime
-from swarm.runtime.spec import HostSpec
+from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
 from swarm.testing.fakes import lockstep
 from tools.single_run import resolve_scenario
@@ -68,7 +68,7 @@ def run_checked(algorithm: str, check: Check, *, scenario: str = "random_1", see
     scen = resolve_scenario(scenario, seed)
     cls = get_algorithm(algorithm)
     rt = MemoryRuntime(HostSpec(cls, make_params(cls, {}), seed,
-                                cell_km=max(a.radius for a in scen.agents)),
+                                cell_km=cell_km_of(scen.agents)),
                        [a.id for a in scen.agents])
     rt.observe(lambda epoch, _views, out: check(epoch, out, rt.host.logic))
     try:

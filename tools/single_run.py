@@ -35,7 +35,7 @@ from swarm.runtime.base import Runtime
 from swarm.runtime.host import TraceHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
-from swarm.runtime.spec import HostSpec
+from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import ProgressFn, RunConfig, RunRecord, RunState, build_result, simulate
 from swarm.world import World
 from tools.result_schema import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJECTORY_COLUMNS
@@ -137,7 +137,7 @@ def host_spec(spec: RunSpec, scenario: Scenario, radio: RadioConfig, params: Par
     """The run's one host spec (validated here, once): what every host of the run runs."""
     same = {k: getattr(spec, k) for k in _SAME if hasattr(spec, k)}
     return HostSpec(get_algorithm(spec.algorithm), params, radio=radio,
-                    cell_km=max((a.radius for a in scenario.agents), default=1.0),
+                    cell_km=cell_km_of(scenario.agents),
                     phase_timeout_s=spec.phase_timeout_ms / 1000.0,
                     cpu_scale=spec.agent_cpu_scale,
                     hop_s=None if spec.hop_us is None else spec.hop_us * 1e-6, **same)

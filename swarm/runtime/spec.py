@@ -17,12 +17,21 @@ option; the host reads ``spec.<name>``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from swarm import limits
 from swarm.agent.algorithm import Algorithm, Knowledge, Params
 from swarm.radio import RadioConfig
+
+
+def cell_km_of(agents: Iterable[Any]) -> float:
+    """The radio cell size of a run: its largest radius (1 km with no agents), so that a
+    receiver hears every sender in range from its own cell and the eight around it. The one
+    place this default is written (the runner, the bound, the conformance kit and the
+    tests call it)."""
+    return max((float(a.radius) for a in agents), default=1.0)
 
 
 @dataclass(frozen=True)

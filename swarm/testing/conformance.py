@@ -41,7 +41,7 @@ from swarm.rng import generator
 from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import AgentHost, batches
 from swarm.runtime.memory import MemoryRuntime
-from swarm.runtime.spec import HostSpec
+from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, RunRecord, simulate
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from transport.frame import decode_batch
@@ -94,7 +94,7 @@ def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = 
     False: every agent is called in every phase, whatever it declares)."""
     p = params if params is not None else make_params(algo, {})
     spec = HostSpec(algo, p, seed, radio=radio or RadioConfig(),
-                    cell_km=max((a.radius for a in setup.agents), default=1.0),
+                    cell_km=cell_km_of(setup.agents),
                     max_phases=MAX_PHASES, standing=standing)
     rec = Recorder()
     rt = MemoryRuntime(spec, [a.id for a in setup.agents], on_phase=rec.phase)

@@ -38,7 +38,7 @@ from swarm.algorithms.llm import (
 from swarm.runtime.backplane import BackplaneError, HostReport
 from swarm.runtime.base import HostCounters
 from swarm.runtime.memory import MemoryRuntime
-from swarm.runtime.spec import HostSpec
+from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import check_algorithm
 from tests.helpers import REPO_ROOT
@@ -94,7 +94,7 @@ def _run_cli(out: Path, url: str, *extra: str, **kw: Any) -> dict[str, Any]:
 def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> None:
     params = make_params(Llm, {"endpoint": server.url, "model": "scripted", "retries": 0})
     setup = world_setup(generate("random_1", 0))
-    rt = MemoryRuntime(HostSpec(Llm, params, 0, cell_km=max(a.radius for a in setup.agents)),
+    rt = MemoryRuntime(HostSpec(Llm, params, 0, cell_km=cell_km_of(setup.agents)),
                        [a.id for a in setup.agents])
     try:
         _world, rec = simulate(setup, RunConfig(limit_time=40.0), rt)
