@@ -11,7 +11,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,8 +20,12 @@ from swarm.agent.views import Kind
 from swarm.figures import merge, summary
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
-from swarm.runtime.base import EpochOutcome, HostCounters, OnAir, Runtime
+from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import World, WorldSetup
+
+if TYPE_CHECKING:
+    from swarm.runtime.host import PhaseObserver
+    from swarm.runtime.spec import HostSpec
 
 
 @dataclass(frozen=True)
@@ -252,3 +256,21 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
         "wall_total_s": wall_total_s,
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+
+
+def simulate_in_memory(setup: WorldSetup, spec: HostSpec, config: RunConfig, *,
+                       observe: EpochObserver | None = None,
+                       on_phase: PhaseObserver | None = None) -> tuple[World, RunRecord]:
+    """:func:`simulate` in the lockstep memory runtime, every agent of ``setup`` in one host
+    running ``spec``, closed whatever happens: what the bound, the conformance kit and the
+    tests run. ``observe`` is called after every epoch (:meth:`Runtime.observe`),
+    ``on_phase`` after every phase."""
+    from swarm.runtime.memory import MemoryRuntime
+
+    runtime = MemoryRuntime(spec, [a.id for a in setup.agents], on_phase=on_phase)
+    if observe is not None:
+        runtime.observe(observe)
+    try:
+        return simulate(setup, config, runtime)
+    finally:
+        runtime.close()

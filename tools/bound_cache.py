@@ -28,9 +28,8 @@ from swarm.algorithms.hindsight import HindsightParams
 from swarm.analysis.bounds import BOUND_VERSION, upper_bound
 from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
 from swarm.infra.atomic_files import atomic_write_text
-from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec, cell_km_of
-from swarm.simulation import RunConfig, simulate
+from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.world import WorldSetup
 from tools.single_run import (
     RunSpec,
@@ -314,11 +313,7 @@ def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) ->
     params = planned_params(algo, resolve_params(RunSpec(algorithm=name, limit_time=limit,
                                                          interval=interval)),
                             setup, limit_time=limit, interval=interval, seed=0)
-    runtime = MemoryRuntime(HostSpec(algo, params, 0, cell_km=cell_km_of(setup.agents)),
-                            [a.id for a in setup.agents])
-    try:
-        world, _ = simulate(setup, RunConfig(interval=interval, limit_time=limit), runtime)
-    finally:
-        runtime.close()
+    world, _ = simulate_in_memory(setup, HostSpec(algo, params, 0, cell_km=cell_km_of(setup.agents)),
+                                  RunConfig(interval=interval, limit_time=limit))
     return world.counters.tasks_done
 

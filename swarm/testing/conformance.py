@@ -40,9 +40,8 @@ from swarm.radio import RadioConfig
 from swarm.rng import generator
 from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import AgentHost, batches
-from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec, cell_km_of
-from swarm.simulation import RunConfig, RunRecord, simulate
+from swarm.simulation import RunConfig, RunRecord, simulate_in_memory
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from transport.frame import decode_batch
 
@@ -97,12 +96,8 @@ def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = 
                     cell_km=cell_km_of(setup.agents),
                     max_phases=MAX_PHASES, standing=standing)
     rec = Recorder()
-    rt = MemoryRuntime(spec, [a.id for a in setup.agents], on_phase=rec.phase)
-    rt.observe(rec.epoch)
-    try:
-        world, run = simulate(setup, RunConfig(interval=interval, limit_time=limit), rt)
-    finally:
-        rt.close()
+    world, run = simulate_in_memory(setup, spec, RunConfig(interval=interval, limit_time=limit),
+                                    observe=rec.epoch, on_phase=rec.phase)
     return Recording(rec, world, run)
 
 

@@ -37,9 +37,8 @@ from swarm.algorithms.llm import (
 )
 from swarm.runtime.backplane import BackplaneError, HostReport
 from swarm.runtime.base import HostCounters
-from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec, cell_km_of
-from swarm.simulation import RunConfig, simulate
+from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.testing import check_algorithm
 from tests.helpers import REPO_ROOT
 from tests.llm_server import Scripted
@@ -94,12 +93,8 @@ def _run_cli(out: Path, url: str, *extra: str, **kw: Any) -> dict[str, Any]:
 def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> None:
     params = make_params(Llm, {"endpoint": server.url, "model": "scripted", "retries": 0})
     setup = world_setup(generate("random_1", 0))
-    rt = MemoryRuntime(HostSpec(Llm, params, 0, cell_km=cell_km_of(setup.agents)),
-                       [a.id for a in setup.agents])
-    try:
-        _world, rec = simulate(setup, RunConfig(limit_time=40.0), rt)
-    finally:
-        rt.close()
+    _world, rec = simulate_in_memory(setup, HostSpec(Llm, params, 0, cell_km=cell_km_of(setup.agents)),
+                                     RunConfig(limit_time=40.0))
     asked = server.requests()
     assert len(asked) > 20
     answer = {}
