@@ -280,6 +280,7 @@ def test_a_compare_interrupted_while_it_solves_bounds_stops_at_once(
     # two worker processes. A signal to the main process alone (what `timeout` or a job
     # scheduler sends) must stop them as a terminal's Ctrl-C to the group does.
     args = ("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
+            "--limit-time", "150",  # a setting the shipped bounds do not hold: it is solved
             "--jobs", "2", "--out", str(tmp_path))
     p = _start(*args)
     _read_until(p, b"bounds:")

@@ -37,7 +37,7 @@ def test_global_nash_hears_everyone_but_keeps_its_action_set_local() -> None:
     assert [t.id for t in local_view(full).tasks] == [0]
     assert [c.id for c in local_view(full).charges] == [0]
     worker = view(me(2, Kind.WORKER, 20.0, 1.0), tasks, cs, sense_all=True)
-    commits, _, _ = drive(GlobalNash, HoasParams(), [full, worker])
+    commits, _, _ = drive(GlobalNash, GlobalNash.params_type(), [full, worker])
     assert commits[1].point == 0  # task 1 is out of the UAV's radius however global its view
     assert commits[2].point == 1
 
