@@ -196,8 +196,13 @@ def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
     os.killpg(p.pid, sig)
     code, lines = _finish(p)
     took = time.monotonic() - t
-    assert code == EXPECT[sig][0] and len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (
-        lines)
+    finished = (tmp_path / "result.json").is_file() and json.loads(
+        (tmp_path / "result.json").read_text()).get("status") == "complete"
+    if not (code == 0 and finished and marker == b"epoch   4/4"):
+        # (after the last epoch the signal may land once the run has written its results
+        # and is leaving: then it ends as a finished run, which is as good)
+        assert code == EXPECT[sig][0] and len(lines) == 1 and lines[0].startswith(
+            EXPECT[sig][1]), (code, lines)
     assert took < 15.0, took
     assert _group_is_empty(p.pid)
     _no_partial_files(tmp_path)
