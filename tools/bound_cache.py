@@ -9,7 +9,6 @@ beside the table that ships with the package.
 from __future__ import annotations
 
 import contextlib
-import importlib.resources
 import json
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from swarm.algorithms import get_algorithm
 from swarm.algorithms.hindsight import HindsightParams
 from swarm.analysis.bounds import BOUND_VERSION, upper_bound
 from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
+from swarm.analysis.shipped import read_shipped
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
@@ -61,13 +61,8 @@ def shipped_bounds() -> dict[str, dict[str, Any]]:
     """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
     global _shipped
     if _shipped is None:
-        try:
-            text = (importlib.resources.files("swarm") / "data" / SHIPPED_FILE).read_text()
-            doc = json.loads(text)
-        except (OSError, json.JSONDecodeError, ModuleNotFoundError):
-            doc = {}
-        _shipped = {k: v for k, v in doc.items() if isinstance(v, dict)
-                    and v.get("upper_bound") is not None} if isinstance(doc, dict) else {}
+        _shipped = {k: v for k, v in read_shipped(SHIPPED_FILE).items()
+                    if v.get("upper_bound") is not None}
     return _shipped
 
 

@@ -31,8 +31,6 @@ How (docs/bounds.md, "The hindsight optimum"):
 from __future__ import annotations
 
 import hashlib
-import importlib.resources
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -50,6 +48,7 @@ from swarm.algorithms import oracle
 from swarm.algorithms.common import beacon_of
 from swarm.algorithms.hindsight import PLANNER_VERSION
 from swarm.analysis.exact import SearchTooLarge, clone, exact_optimum
+from swarm.analysis.shipped import read_shipped
 from swarm.limits import epoch_times
 from swarm.world import World, WorldSetup
 from swarm.world.engine import Status
@@ -371,13 +370,8 @@ _shipped: dict[str, dict[str, Any]] | None = None
 def shipped_plans() -> dict[str, dict[str, Any]]:
     global _shipped
     if _shipped is None:
-        try:
-            doc = json.loads((importlib.resources.files("swarm") / "data" / SHIPPED_FILE)
-                             .read_text())
-        except (OSError, json.JSONDecodeError):
-            doc = {}
-        _shipped = ({k: v for k, v in doc.items() if isinstance(v, dict)
-                     and v.get("version") == HINDSIGHT_VERSION} if isinstance(doc, dict) else {})
+        _shipped = {k: v for k, v in read_shipped(SHIPPED_FILE).items()
+                    if v.get("version") == HINDSIGHT_VERSION}
     return _shipped
 
 
