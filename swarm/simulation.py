@@ -18,6 +18,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
 from swarm.figures import merge, summary
+from swarm.infra import interrupts
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
 from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
@@ -116,6 +117,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
                   "frames_unheard", "frames_ahead", "agent_errors"):
             setattr(rec, f, getattr(replay, f))
     for epoch, t in enumerate(times):
+        interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends the run here
         world.advance(t)
         _log_positions(world, rec, t)
         if epoch < done:

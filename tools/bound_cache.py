@@ -28,6 +28,7 @@ from swarm.analysis.bounds import BOUND_VERSION, upper_bound
 from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
 from swarm.analysis.shipped import read_shipped
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.interrupts import signals_deferred
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.world import WorldSetup
@@ -35,7 +36,6 @@ from tools.single_run import (
     RunSpec,
     resolve_params,
     resolve_scenario,
-    signals_deferred,
 )
 
 #: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)

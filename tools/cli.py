@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
-import threading
 from importlib import metadata
 from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
 from swarm.algorithms import add_plugin
+from swarm.infra import interrupts
 from tools import (
     cmd_bound,
     cmd_compare,
@@ -22,7 +21,6 @@ from tools import (
     cmd_train,
     cmd_view,
 )
-from tools.single_run import Terminated, raise_terminated
 from transport.base import TransportError
 
 COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound, cmd_schema, cmd_view, cmd_train)
@@ -106,8 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly;
     Ctrl-C (SIGINT) exits 130 and SIGTERM 143, each with one line."""
     args = _parser().parse_args(argv)
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
+    with interrupts.installed():  # Ctrl-C and SIGTERM raise, and cannot be lost
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         for module in getattr(args, "plugin", None) or ():
             add_plugin(module)
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # what a shell reports for a process ended by SIGPIPE
-    except Terminated as err:
+    except interrupts.Terminated as err:
         print(f"swarm: terminated (SIGTERM){_note(err)}", file=sys.stderr)
         return 143
     except KeyboardInterrupt as err:
@@ -133,9 +134,6 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         where = f"{err.filename}: " if err.filename else ""
         return _error(f"{where}{err.strerror or err}")
-    finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,10 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from swarm import errorlog, limits
+from swarm import limits
 from swarm.algorithms import registered
+from swarm.infra import errorlog
+from swarm.infra.interrupts import signals_deferred
 from swarm.radio import RadioConfig
 from tools.resume import load_interrupted, record_to_json, setting_key
 from tools.single_run import (
@@ -21,7 +23,6 @@ from tools.single_run import (
     RunSpec,
     print_epoch,
     run_once,
-    signals_deferred,
     write_results,
 )
 

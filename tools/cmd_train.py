@@ -22,6 +22,7 @@ from typing import Any, Literal
 
 from swarm.algorithms.learned import learning_available
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.interrupts import signals_deferred
 
 METHODS = ("madl", "qmix")
 
@@ -97,11 +98,9 @@ def _cmd_train(a: argparse.Namespace) -> int:
         raise ValueError(f"--seed must be >= 0, got {a.seed}")
     if not learning_available():
         raise ValueError("swarm train needs the learning extra: pip install -e '.[learn]'")
-    import torch
     from tqdm import tqdm
 
     from scenarios.learning_env import parallel_env
-    from swarm.algorithms import policy_net
     from swarm.learn import madl, qmix
 
     knowledge: Literal["local", "global"] = "global" if a.method == "madl" else "local"
@@ -136,6 +135,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
 
     keep = {"checkpoint": checkpoint, "checkpoint_every": a.checkpoint_every, "resume": resume}
     t0 = time.perf_counter()
+    finished = False
     try:
         if a.method == "madl":
             net, curve = madl.train_madl(env, a.episodes, a.seed, progress=progress, **keep)
@@ -143,14 +143,33 @@ def _cmd_train(a: argparse.Namespace) -> int:
         else:
             net, curve = qmix.train_qmix(env, a.episodes, a.seed, progress=progress, **keep)
             hyper = qmix.describe()
+        bar.close()
+        wall = time.perf_counter() - t0
+        side, png = _write_outputs(a, net, curve, hyper, knowledge, wall)
+        with signals_deferred():  # the finished weights replace the checkpoint, at once
+            state_file.unlink(missing_ok=True)
+            finished = True
     except KeyboardInterrupt as err:  # (and SIGTERM): say what is kept
         bar.close()
-        if state_file.is_file():
+        if finished:
+            err.args = (f"the training had finished: {a.out} holds its weights",)
+        elif state_file.is_file():
             err.args = (f"the training state of the last checkpoint is in {state_file}; "
                         f"the same command with --resume continues it",)
         raise
-    bar.close()
-    wall = time.perf_counter() - t0
+    print(f"trained {a.method} for {a.episodes} episodes in {wall:.0f} s -> {a.out}, {side}"
+          + (f", {png}" if a.episodes else ""))
+    return 0
+
+
+def _write_outputs(a: argparse.Namespace, net: Any, curve: Any, hyper: dict[str, Any],
+                   knowledge: str, wall: float) -> tuple[Path, Path]:
+    """The trained weights (``--out``), their side file (meta and learning curve) and the
+    curve's figure; each written whole (:mod:`swarm.infra.atomic_files`)."""
+    import torch
+
+    from swarm.algorithms import policy_net
+
     command = "swarm train " + shlex.join([a.method, a.scenario, "--episodes", str(a.episodes),
                                            "--seed", str(a.seed), "--out", str(a.out)]
                                           + (["--limit-time", f"{a.limit_time:g}"]
@@ -167,10 +186,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
     png = a.out.with_suffix(".png")
     if a.episodes:
         _plot(curve.as_dict(), png, f"{a.method} on {a.scenario}, seed {a.seed}")
-    state_file.unlink(missing_ok=True)  # the finished checkpoint replaces it
-    print(f"trained {a.method} for {a.episodes} episodes in {wall:.0f} s -> {a.out}, {side}"
-          + (f", {png}" if a.episodes else ""))
-    return 0
+    return side, png
 
 
 def _plot(curve: dict[str, list[Any]], path: Path, title: str) -> None:

@@ -37,17 +37,17 @@ import numpy as np
 from scipy import stats
 from tqdm import tqdm
 
+from swarm.infra import interrupts
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.interrupts import signals_deferred
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.radio import RadioConfig
 from tools.single_run import (
     GRID_TRANSPORT,
     RunSpec,
-    Terminated,
     resolve_params,
     resolve_scenario,
     run_once,
-    signals_deferred,
     write_results,
 )
 
@@ -198,6 +198,7 @@ _in_run = False  # in a grid worker: whether a run is executing (see _worker_ini
 def _execute(cell: Cell, root: str, transport: str, key: str | None = None) -> dict[str, Any]:
     global _in_run
     _in_run = True
+    interrupts.forget()  # a fresh run: nothing of an earlier one is pending
     try:
         result = run_once(cell.spec(transport))
         result["run_key"] = key
@@ -223,9 +224,9 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
 
-    def on_term(_signum: int, _frame: Any) -> None:
+    def on_term(signum: int, frame: Any) -> None:
         if _in_run:
-            raise Terminated
+            interrupts.on_sigterm(signum, frame)  # raised, and raised again if swallowed
 
     signal.signal(signal.SIGTERM, on_term)
 

@@ -8,12 +8,9 @@ import io
 import json
 import math
 import os
-import signal
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -30,6 +27,7 @@ from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
 from swarm.analysis.hindsight import planned_params
 from swarm.infra.atomic_files import atomic_write_set, atomic_write_text
+from swarm.infra.interrupts import signals_deferred
 from swarm.radio import RadioConfig
 from swarm.runtime.base import Runtime
 from swarm.runtime.host import TraceHook
@@ -42,37 +40,6 @@ from tools.result_schema import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES,
 from transport.auth import new_key
 
 DEFAULT_SCENARIO = "random_1"
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the process is, so that it unwinds like Ctrl-C: runtimes close,
-    spawned processes are joined, temporary files are removed. A KeyboardInterrupt subclass
-    so that asyncio and every ``except Exception`` let it through, as they do Ctrl-C."""
-
-
-def raise_terminated(_signum: int, _frame: Any) -> None:
-    """A SIGTERM handler: raise :class:`Terminated`."""
-    raise Terminated
-
-
-@contextmanager
-def signals_deferred() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back while the block runs (writing a run's files), so an
-    interrupt never leaves a run folder with some of its files and not the others; a
-    signal that came meanwhile is raised again at the end of the block."""
-    if threading.current_thread() is not threading.main_thread():
-        yield  # only the main thread runs Python signal handlers
-        return
-    held: list[int] = []
-    sigs = (signal.SIGINT, signal.SIGTERM)
-    old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h if h is not None else signal.SIG_DFL)
-        if held:
-            signal.raise_signal(held[0])
 
 
 #: The one rule for the default transport, the same in the CLI and the API: a single run
@@ -258,6 +225,9 @@ def run_once(spec: RunSpec, *, progress: ProgressFn | None = None,
             with signals_deferred():
                 runtime.close()
     except BaseException:
+        # (again: an interrupt can land before the close above began; closing is idempotent)
+        with signals_deferred():
+            runtime.close()
         # the epochs done are not lost: the caller writes them, marked interrupted
         if on_interrupt is not None and state.world is not None and state.rec is not None:
             on_interrupt(document(state.world, state.rec, "interrupted"))

@@ -18,6 +18,7 @@ runs on one machine never find each other by accident.
 from __future__ import annotations
 
 import asyncio
+import atexit
 import collections
 import contextlib
 import json
@@ -25,6 +26,7 @@ import logging
 import re
 import socket
 import threading
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -179,6 +181,7 @@ class ZenohTransport(Transport):
         self._lock = threading.Lock()
         self._subs: list[_ZSub] = []
         self._closed = False
+        _still_open.add(self)
 
     # ------------------------------------------------------------ publishing
     def publish(self, key: str, data: bytes) -> None:
@@ -307,6 +310,7 @@ class ZenohTransport(Transport):
         if self._closed:
             return
         self._closed = True
+        _still_open.discard(self)
         for s in reversed(self._subs):
             s.close()
         self._subs.clear()
@@ -315,6 +319,25 @@ class ZenohTransport(Transport):
                 p.undeclare()
         self._pubs.clear()
         self.session.close()
+
+
+#: every session not closed yet. An interrupt can land between the end of a run and the
+#: ``finally`` that closes its runtime (a signal handler runs at any bytecode); a session
+#: left open keeps Zenoh's callback threads, which are not daemons, and the interpreter
+#: would wait for them forever at exit. So whatever is still open is closed just before
+#: the exit joins the threads.
+_still_open: weakref.WeakSet[ZenohTransport] = weakref.WeakSet()
+
+
+def _close_still_open() -> None:
+    for t in list(_still_open):
+        with contextlib.suppress(Exception):
+            t.close()
+
+
+# threading's own hook runs before the exit joins the non-daemon threads (atexit runs
+# after, too late); where it is missing, atexit is the best there is
+getattr(threading, "_register_atexit", atexit.register)(_close_still_open)
 
 
 def _reraise_on(loop: asyncio.AbstractEventLoop, interrupt: BaseException) -> None:

@@ -21,6 +21,7 @@ from torch import nn
 
 from swarm.agent.actions import Action
 from swarm.algorithms.policy_net import PolicyNet, setup_inference
+from swarm.infra import interrupts
 from swarm.learn.common import (
     HELD_OUT_SEED,
     TRAIN_SEED_BASE,
@@ -126,6 +127,7 @@ def train_madl(env: SwarmParallelEnv, episodes: int, seed: int, *,
         buffer, curve, start = resume["buffer"], resume["curve"], int(resume["episode"])
         torch.set_rng_state(resume["torch_rng"])
     for ep in range(start, episodes):
+        interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends it here
         eps = epsilon_at(ep, episodes)
         buffer.extend(collect(env, net, TRAIN_SEED_BASE + seed * 100_000 + ep, eps,
                               generator(seed, "madl-explore", ep), config.gamma))

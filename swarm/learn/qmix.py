@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from torchrl.modules import QMixer
 
 from swarm.algorithms.policy_net import PolicyNet, setup_inference
+from swarm.infra import interrupts
 from swarm.learn.common import (
     TRAIN_SEED_BASE,
     CheckpointFn,
@@ -158,6 +159,7 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
         replay, curve, start = resume["replay"], resume["curve"], int(resume["episode"])
         torch.set_rng_state(resume["torch_rng"])
     for ep in range(start, episodes):
+        interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends it here
         rng = generator(seed, "qmix-explore", ep)
         brng = generator(seed, "qmix-batch", ep)
         eps = epsilon_at(ep, episodes)

@@ -53,10 +53,11 @@ def test_an_interrupted_training_resumes_to_the_uninterrupted_weights(tmp_path: 
     assert state.exists(), p.communicate()[1][-2000:]
     os.killpg(p.pid, signal.SIGINT)
     _out, err = p.communicate(timeout=120)
-    if p.returncode == 0:  # it finished before the signal: nothing was interrupted
-        pytest.skip("the training ended before the signal landed")
+    last = err.decode().strip().splitlines()[-1]
+    if p.returncode == 0 or last.endswith(f"the training had finished: {cut} holds its weights"):
+        pytest.skip("the training ended before the signal landed")  # nothing was interrupted
     assert p.returncode == 130, err[-2000:]
-    assert err.decode().strip().splitlines()[-1] == (
+    assert last == (
         f"swarm: interrupted (SIGINT); the training state of the last checkpoint is in "
         f"{state}; the same command with --resume continues it")
     other = subprocess.run([*_train(method, cut, "--resume"), "--seed", "1"],

@@ -1,0 +1,109 @@
+"""Ctrl-C and SIGTERM that cannot be lost.
+
+A Python signal handler runs at the next bytecode boundary of the main thread, wherever
+that is, and the exception it raises unwinds from there. Most of the time that is what we
+want: the run unwinds, its runtime closes, the epochs done are written. But the boundary
+can be inside Python code that C code called and whose error it then clears: numpy, when
+it compares one of its scalars with an ``IntEnum`` member, looks up ``__array_ufunc__``
+and friends on the enum class; Python 3.11's ``EnumType.__getattr__`` runs, the handler
+fires in it, and numpy clears the error as if the attribute were missing. The signal is
+gone and the run goes on to its end (seen in about one interrupted run in ten).
+
+So the handlers installed here remember the signal as well as raise it, and the loops
+that run for long (:func:`swarm.simulation.simulate`, once per epoch) call
+:func:`raise_pending`: a swallowed interrupt is raised again there, at most one epoch
+late. Only the command line installs these handlers (:func:`installed`); a library user's
+own handlers are left alone, and :func:`raise_pending` is then a no-op.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds like Ctrl-C: runtimes close,
+    spawned processes are joined, temporary files are removed. A KeyboardInterrupt subclass
+    so that asyncio and every ``except Exception`` let it through, as they do Ctrl-C."""
+
+
+#: the interrupt raised by the last signal while :func:`installed` holds (or None)
+_pending: type[KeyboardInterrupt] | None = None
+
+
+def _remember(kind: type[KeyboardInterrupt]) -> None:
+    global _pending
+    _pending = kind
+    raise kind
+
+
+def on_sigint(_signum: int, _frame: Any) -> None:
+    """The SIGINT handler: raise KeyboardInterrupt, and remember it."""
+    _remember(KeyboardInterrupt)
+
+
+def on_sigterm(_signum: int, _frame: Any) -> None:
+    """The SIGTERM handler: raise :class:`Terminated`, and remember it."""
+    _remember(Terminated)
+
+
+def pending() -> type[KeyboardInterrupt] | None:
+    """The interrupt a signal raised since :func:`installed` began, if any."""
+    return _pending
+
+
+def raise_pending() -> None:
+    """Raise again an interrupt whose exception was swallowed (see the module's note); a
+    no-op when no signal came. Called between the steps of a long loop, never while an
+    exception unwinds."""
+    if _pending is not None:
+        raise _pending
+
+
+def forget() -> None:
+    """Clear the remembered interrupt (a command that handled it and goes on)."""
+    global _pending
+    _pending = None
+
+
+@contextmanager
+def installed() -> Iterator[None]:
+    """SIGINT and SIGTERM raise (and remember) for the duration of the block; the handlers
+    before it come back after it. Outside the main thread (where Python runs no signal
+    handler) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    forget()
+    old = {signal.SIGINT: signal.signal(signal.SIGINT, on_sigint),
+           signal.SIGTERM: signal.signal(signal.SIGTERM, on_sigterm)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        forget()
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while the block runs (writing a run's files), so an
+    interrupt never leaves a run folder with some of its files and not the others; a
+    signal that came meanwhile is raised again at the end of the block."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread runs Python signal handlers
+        return
+    held: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if held:
+            signal.raise_signal(held[0])

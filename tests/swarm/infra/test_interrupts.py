@@ -1,0 +1,71 @@
+"""A Ctrl-C or SIGTERM is never lost (swarm.infra.interrupts): numpy swallows an interrupt
+raised inside an attribute lookup it makes for itself, and the run loop raises it again."""
+
+from __future__ import annotations
+
+import signal
+from typing import Any
+
+import numpy as np
+import pytest
+
+from scenarios.convert import world_setup
+from scenarios.generate import generate
+from swarm.agent.registry import make_params
+from swarm.algorithms import get_algorithm
+from swarm.infra import interrupts
+from swarm.runtime.spec import HostSpec, cell_km_of
+from swarm.simulation import RunConfig, simulate_in_memory
+
+
+class _Lookup(type):
+    """A class whose missing attributes are looked up in Python, as Python 3.11's
+    ``EnumType.__getattr__`` is: numpy looks up ``__array_ufunc__`` and friends on it."""
+
+    def __getattr__(cls, name: str) -> Any:
+        if name.startswith("__array"):
+            signal.raise_signal(signal.SIGTERM)  # the signal lands in this lookup
+        raise AttributeError(name)
+
+
+class _Odd(metaclass=_Lookup):
+    pass
+
+
+def _swallowed_sigterm() -> None:
+    """SIGTERM's exception, raised where numpy clears it: nothing propagates."""
+    assert (np.int8(1) == _Odd()) is not None
+
+
+def test_numpy_swallows_the_interrupt_and_raise_pending_raises_it_again() -> None:
+    with interrupts.installed():
+        _swallowed_sigterm()  # the exception is gone ...
+        assert interrupts.pending() is interrupts.Terminated  # ... but remembered
+        with pytest.raises(interrupts.Terminated):
+            interrupts.raise_pending()
+    assert interrupts.pending() is None  # the block's end forgets it
+    interrupts.raise_pending()  # and outside the block it is a no-op
+
+
+def test_a_run_ends_at_the_epoch_after_a_swallowed_interrupt() -> None:
+    setup = world_setup(generate("random_1", 0))
+    algo = get_algorithm("hoas-paln")
+    spec = HostSpec(algo, make_params(algo, {}), 0, cell_km=cell_km_of(setup.agents))
+    seen: list[int] = []
+
+    def observe(epoch: int, _views: Any, _outcome: Any) -> None:
+        seen.append(epoch)
+        if epoch == 2:
+            _swallowed_sigterm()
+
+    with interrupts.installed(), pytest.raises(interrupts.Terminated):
+        simulate_in_memory(setup, spec, RunConfig(limit_time=60.0), observe=observe)
+    assert seen[-1] == 2  # not one epoch more
+
+
+def test_the_handlers_before_come_back() -> None:
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    with interrupts.installed():
+        assert signal.getsignal(signal.SIGTERM) is interrupts.on_sigterm
+        assert signal.getsignal(signal.SIGINT) is interrupts.on_sigint
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
