@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from swarm import errorlog
+from swarm.infra import errorlog
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
