@@ -163,7 +163,7 @@ def _lookahead(world: World, e: int, times: list[float], limit_time: float, knob
             if later:
                 avail[i] = later[0]
                 px[i], py[i] = float(world.tx[k]), float(world.ty[k])
-                if world.kind[i] == Kind.UAV:
+                if world.kind[i] == int(Kind.UAV):
                     energy[i] = max(0.0, energy[i] - float(world.tcost[k]))
         elif not world.online[i] and world.uptime[i] > t:
             first = [tt for tt in nxt if world.uptime[i] <= tt + EPS and tt < world.downtime[i]]

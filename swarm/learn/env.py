@@ -207,7 +207,7 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
                 s[5, ci, cj] += 1.0 / 3.0
             else:
                 s[2 + int(w.kind[i]), ci, cj] += 1.0 / 3.0
-            if w.kind[i] == Kind.UAV and w.full[i] > 0:
+            if w.kind[i] == int(Kind.UAV) and w.full[i] > 0:
                 s[6, ci, cj] += w.energy[i] / float(w.full[i]) / 3.0
         frac = w.now / self.config.limit_time
         return np.concatenate([s.ravel(), [frac]]).astype(np.float32)

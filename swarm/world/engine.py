@@ -27,6 +27,10 @@ from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
 
 EPS = 1e-9
 
+# the kinds as plain ints: a numpy scalar compared with an IntEnum member looks up the
+# array protocol on the enum class in Python (EnumType.__getattr__), 5 us a comparison
+_UAV, _WORKER, _VEHICLE = int(Kind.UAV), int(Kind.WORKER), int(Kind.VEHICLE)
+
 
 class Status(IntEnum):
     IDLE = 0  # online, no target (or target reached and served)
@@ -259,7 +263,7 @@ class World:
         dx, dy = px - self.x[i], py - self.y[i]
         d = math.hypot(dx, dy)
         step = min(d, float(self.speed[i]) * dt)
-        if self.kind[i] == Kind.UAV:
+        if self.kind[i] == _UAV:
             step = min(step, self.energy[i])
             self.energy[i] = max(0.0, self.energy[i] - step)
         if d > 0:
@@ -294,8 +298,8 @@ class World:
             return
         cost = float(self.tcost[k])
         queue = self._fcfs(self.waiting_task[k])
-        uavs = [a for a in queue if self.kind[a] == Kind.UAV and self.energy[a] >= cost - EPS]
-        workers = [a for a in queue if self.kind[a] == Kind.WORKER]
+        uavs = [a for a in queue if self.kind[a] == _UAV and self.energy[a] >= cost - EPS]
+        workers = [a for a in queue if self.kind[a] == _WORKER]
         if not uavs or not workers:
             return
         u, w = uavs[0], workers[0]
@@ -310,8 +314,8 @@ class World:
 
     def _match_charge(self, y: int, t: float) -> None:
         queue = self._fcfs(self.waiting_charge[y])
-        vehicles = [a for a in queue if self.kind[a] == Kind.VEHICLE]
-        uavs = [a for a in queue if self.kind[a] == Kind.UAV and self.energy[a] < self.full[a] - EPS]
+        vehicles = [a for a in queue if self.kind[a] == _VEHICLE]
+        uavs = [a for a in queue if self.kind[a] == _UAV and self.energy[a] < self.full[a] - EPS]
         for v, u in zip(vehicles, uavs, strict=False):
             self.waiting_charge[y] -= {u, v}
             for a, b in ((u, v), (v, u)):
@@ -340,7 +344,7 @@ class World:
         self._match_task(k, t)
 
     def _abort_charge(self, i: int, t: float) -> None:
-        u, v = (i, self.partner[i]) if self.kind[i] == Kind.UAV else (self.partner[i], i)
+        u, v = (i, self.partner[i]) if self.kind[i] == _UAV else (self.partner[i], i)
         y = self.tgt[u]
         self.counters.aborted_charges += 1
         added = min(float(self.full[u]) - self.energy[u], float(self.rate[v]) * (t - self.work_start[u]))
@@ -426,9 +430,9 @@ class World:
         """The point index ``act`` names for agent ``i`` (-1 for stay); None if invalid."""
         if act.kind == ActionKind.STAY:
             return -1
-        if act.kind == ActionKind.TASK and self.kind[i] != Kind.VEHICLE:
+        if act.kind == ActionKind.TASK and self.kind[i] != _VEHICLE:
             return self.task_index.get(act.point)
-        if act.kind == ActionKind.CHARGE and self.kind[i] != Kind.WORKER:
+        if act.kind == ActionKind.CHARGE and self.kind[i] != _WORKER:
             return self.charge_index.get(act.point)
         return None
 
@@ -462,7 +466,7 @@ class World:
         self.status[i] = Status.MOVING
         self._mt0[i] = t
         v = float(self.speed[i])
-        if self.kind[i] == Kind.UAV and d > self.energy[i] + EPS:
+        if self.kind[i] == _UAV and d > self.energy[i] + EPS:
             self._push(t + self.energy[i] / v, _P_ARRIVE, "strand", (i, self._version[i]))
         else:
             self._push(t + d / v, _P_ARRIVE, "arrive", (i, self._version[i]))
