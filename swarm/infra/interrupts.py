@@ -19,6 +19,7 @@ own handlers are left alone, and :func:`raise_pending` is then a no-op.
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -81,9 +82,19 @@ def installed() -> Iterator[None]:
     forget()
     old = {signal.SIGINT: signal.signal(signal.SIGINT, on_sigint),
            signal.SIGTERM: signal.signal(signal.SIGTERM, on_sigterm)}
+    hook = sys.unraisablehook
+
+    def quiet(u: Any) -> None:
+        # an interrupt raised in a finalizer (__del__, a weakref callback) is "ignored" with
+        # a traceback on stderr; it is remembered and raised again, so it needs no word
+        if not (isinstance(u.exc_value, KeyboardInterrupt) and _pending is not None):
+            hook(u)
+
+    sys.unraisablehook = quiet
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, h in old.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
         forget()

@@ -116,7 +116,7 @@ def test_an_interrupted_run_prints_one_line_and_leaves_nothing(
     else:
         os.kill(p.pid, sig)
     code, lines = _finish(p)
-    assert code == EXPECT[sig][0] and len(lines) == 1, lines
+    assert code == EXPECT[sig][0] and len(lines) == 1, (code, lines)
     assert lines[0].startswith(EXPECT[sig][1] + "; kept the epochs done in "), lines
     assert _group_is_empty(p.pid)
     # nothing lost: the epochs done are a valid result, marked interrupted

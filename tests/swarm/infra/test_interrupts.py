@@ -69,3 +69,17 @@ def test_the_handlers_before_come_back() -> None:
         assert signal.getsignal(signal.SIGTERM) is interrupts.on_sigterm
         assert signal.getsignal(signal.SIGINT) is interrupts.on_sigint
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+
+
+def test_an_interrupt_in_a_finalizer_is_raised_again_without_a_word(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    class Finalized:
+        def __del__(self) -> None:
+            signal.raise_signal(signal.SIGINT)  # the signal lands in a finalizer
+
+    with interrupts.installed():
+        Finalized()  # (collected at once: "Exception ignored in ..." without the hook)
+        assert interrupts.pending() is KeyboardInterrupt
+        with pytest.raises(KeyboardInterrupt):
+            interrupts.raise_pending()
+    assert capsys.readouterr().err == ""
