@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -101,6 +102,29 @@ def record(algo: type[Algorithm], setup: WorldSetup, *, params: Params | None = 
     return Recording(rec, world, run)
 
 
+#: The recordings the read-only checks share (terminates, action set, sends every phase):
+#: they look at the same default run of an algorithm on a world, so it runs once for them.
+#: check_deterministic never uses it (it must run twice), nor do the checks that run with
+#: other settings. Bounded: the few most recent (algorithm, world, parameters).
+_SHARED: OrderedDict[tuple[Any, ...], tuple[WorldSetup, Recording]] = OrderedDict()
+_SHARED_MAX = 4
+
+
+def _observed(algo: type[Algorithm], setup: WorldSetup, params: Params | None) -> Recording:
+    """:func:`record` with the defaults, shared by the read-only checks (see ``_SHARED``)."""
+    p = params if params is not None else make_params(algo, {})
+    key = (algo, id(setup), p.model_dump_json())
+    hit = _SHARED.get(key)
+    if hit is not None and hit[0] is setup:  # (the world itself: an id can be reused)
+        _SHARED.move_to_end(key)
+        return hit[1]
+    r = record(algo, setup, params=p)
+    _SHARED[key] = (setup, r)
+    while len(_SHARED) > _SHARED_MAX:
+        _SHARED.popitem(last=False)
+    return r
+
+
 # ------------------------------------------------------------------ worlds
 def small_world(seed: int = 0, *, size: float = 12.0, uavs: int = 8, workers: int = 10,
                 vehicles: int = 5, tasks: int = 16, charges: int = 6) -> WorldSetup:
@@ -157,7 +181,7 @@ def two_clusters(far: bool = True) -> tuple[WorldSetup, WorldSetup, set[int]]:
 # ------------------------------------------------------------------ checks
 def check_terminates(algo: type[Algorithm], setup: WorldSetup, *,
                      params: Params | None = None) -> None:
-    r = record(algo, setup, params=params)
+    r = _observed(algo, setup, params)
     errors = []
     if r.record.timeouts or r.record.agent_errors:
         errors.append(f"{r.record.timeouts} agents forced at the phase cap, "
@@ -174,7 +198,7 @@ def check_terminates(algo: type[Algorithm], setup: WorldSetup, *,
 
 def check_action_set(algo: type[Algorithm], setup: WorldSetup, *,
                      params: Params | None = None) -> None:
-    r = record(algo, setup, params=params)
+    r = _observed(algo, setup, params)
     local = algo.knowledge == Knowledge.LOCAL
     errors = []
     if r.world.counters.invalid_commits:
@@ -223,7 +247,7 @@ def check_deterministic(algo: type[Algorithm], setup: WorldSetup, *,
 
 def check_sends_every_phase(algo: type[Algorithm], setup: WorldSetup, *,
                             params: Params | None = None) -> None:
-    r = record(algo, setup, params=params)
+    r = _observed(algo, setup, params)
     errors = [f"epoch {e} phase {p}: agent {a} waits for {s}, which sent nothing"
               for e, p, a, s in r.runtime.silent[:5]]
     if len(r.runtime.silent) > 5:

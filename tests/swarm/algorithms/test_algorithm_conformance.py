@@ -54,34 +54,21 @@ def small() -> WorldSetup:
     return world_setup(generate("random_10", 2))
 
 
+#: the kit's checks every algorithm passes on the small world
+CHECKS = {
+    "terminates": kit.check_terminates,  # every epoch, without errors
+    "action-set": kit.check_action_set,  # commits stay in the agent's action set
+    "deterministic": kit.check_deterministic,  # under a seed
+    "sends-every-phase": kit.check_sends_every_phase,  # every awaited neighbour sends
+    "standing": kit.check_standing,  # standing declarations are true
+}
+
+
+@pytest.mark.parametrize("check", CHECKS)
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_terminates_every_epoch_without_errors(name: str, small: WorldSetup,
-        request: pytest.FixtureRequest) -> None:
-    kit.check_terminates(get_algorithm(name), small, params=_params(name, request))
-
-
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_commits_stay_in_the_agents_action_set(name: str, small: WorldSetup,
-        request: pytest.FixtureRequest) -> None:
-    kit.check_action_set(get_algorithm(name), small, params=_params(name, request))
-
-
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_deterministic_under_a_seed(name: str, small: WorldSetup,
-        request: pytest.FixtureRequest) -> None:
-    kit.check_deterministic(get_algorithm(name), small, params=_params(name, request))
-
-
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_every_awaited_neighbour_sends_each_phase(name: str, small: WorldSetup,
-        request: pytest.FixtureRequest) -> None:
-    kit.check_sends_every_phase(get_algorithm(name), small, params=_params(name, request))
-
-
-@pytest.mark.parametrize("name", ALGORITHMS)
-def test_standing_declarations_are_true(name: str, small: WorldSetup,
-                                        request: pytest.FixtureRequest) -> None:
-    kit.check_standing(get_algorithm(name), small, params=_params(name, request))
+def test_the_kit_passes(name: str, check: str, small: WorldSetup,
+                        request: pytest.FixtureRequest) -> None:
+    CHECKS[check](get_algorithm(name), small, params=_params(name, request))
 
 
 class _Impatient(Greedy):
