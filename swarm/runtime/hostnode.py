@@ -134,14 +134,19 @@ class HostNode:
         self._keys_used = set(keys)
         self._send("ready", small_to_wire(self.name, st.epoch))
 
-    def _on_go(self, _key: str, data: bytes) -> None:
+    def _host_of_epoch(self, data: bytes) -> AgentHost | None:
+        """The host, if ``data`` is a valid one-field control frame naming its epoch."""
         try:
             (epoch,) = small_from_wire(data, 1)
         except BackplaneError:
             self.control_invalid += 1
-            return
+            return None
         host = self.host
-        if host is None or epoch != host.epoch or self.running:
+        return host if host is not None and epoch == host.epoch else None
+
+    def _on_go(self, _key: str, data: bytes) -> None:
+        host = self._host_of_epoch(data)
+        if host is None or self.running:
             return
         self.running = True
         self._after_step(host.start())
@@ -159,14 +164,10 @@ class HostNode:
             self._poke()
 
     def _on_end(self, _key: str, data: bytes) -> None:
-        try:
-            (epoch,) = small_from_wire(data, 1)
-        except BackplaneError:
-            self.control_invalid += 1
+        host = self._host_of_epoch(data)
+        if host is None:
             return
-        host = self.host
-        if host is None or epoch != host.epoch:
-            return
+        epoch = host.epoch
         self._stop_waiting()
         # what the signed transport refused (forged or foreign frames) counts as rejected
         counters = dataclasses.replace(host.counters, frames_rejected=(
