@@ -54,16 +54,11 @@ BOUND_MODES = ("solve", "cached", "off")
 #: the shipped table: bounds of the shipped scenarios' default grids, solved once (keys
 #: as in a grid's ``bounds.json``, so they carry the formulation's version)
 SHIPPED_FILE = "bounds.json"
-_shipped: dict[str, dict[str, Any]] | None = None
 
 
 def shipped_bounds() -> dict[str, dict[str, Any]]:
     """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
-    global _shipped
-    if _shipped is None:
-        _shipped = {k: v for k, v in read_shipped(SHIPPED_FILE).items()
-                    if v.get("upper_bound") is not None}
-    return _shipped
+    return read_shipped(SHIPPED_FILE, lambda v: v.get("upper_bound") is not None)
 
 
 def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,

@@ -364,15 +364,10 @@ _PLANS: dict[str, Plan] = {}  # plans made in this process, by what they depend 
 #: the plans that ship with the package (``swarm/data/hindsight.json``, by :func:`plan_key`):
 #: the default scenario's grids, so that neither ``swarm bound`` nor the row plans them again
 SHIPPED_FILE = "hindsight.json"
-_shipped: dict[str, dict[str, Any]] | None = None
 
 
 def shipped_plans() -> dict[str, dict[str, Any]]:
-    global _shipped
-    if _shipped is None:
-        _shipped = {k: v for k, v in read_shipped(SHIPPED_FILE).items()
-                    if v.get("version") == HINDSIGHT_VERSION}
-    return _shipped
+    return read_shipped(SHIPPED_FILE, lambda v: v.get("version") == HINDSIGHT_VERSION)
 
 
 def plan_of(doc: dict[str, Any]) -> Plan:

@@ -6,11 +6,26 @@ from __future__ import annotations
 
 import importlib.resources
 import json
+from collections.abc import Callable
 from typing import Any
 
+Entry = dict[str, Any]
 
-def read_shipped(name: str) -> dict[str, dict[str, Any]]:
-    """The entries of the shipped table ``name`` (``swarm/data/NAME``) that are objects."""
+_TABLES: dict[str, dict[str, Entry]] = {}  # read once per process, by file name
+
+
+def read_shipped(name: str, keep: Callable[[Entry], bool] = lambda _e: True
+                 ) -> dict[str, Entry]:
+    """The entries of the shipped table ``name`` (``swarm/data/NAME``) that are objects and
+    that ``keep`` accepts (each table has one reader, so one filter: its first call's); read
+    once per process."""
+    table = _TABLES.get(name)
+    if table is None:
+        table = _TABLES[name] = {k: v for k, v in _read(name).items() if keep(v)}
+    return table
+
+
+def _read(name: str) -> dict[str, Entry]:
     try:
         doc = json.loads((importlib.resources.files("swarm") / "data" / name).read_text())
     except (OSError, json.JSONDecodeError, ModuleNotFoundError):

@@ -205,7 +205,7 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
     key = cmd_bound._key(cells[0].spec("memory"))
     cmd_bound._MEMO.pop(key, None)
     # marked: a solve would give the real value instead
-    monkeypatch.setattr(cmd_bound, "_shipped", {key: {"upper_bound": 0.5}})
+    monkeypatch.setattr(cmd_bound, "shipped_bounds", lambda: {key: {"upper_bound": 0.5}})
     out = run_grid(cells, tmp_path, jobs=1, progress=False)
     assert out.bounds_solved == 0 and float(read_csv(tmp_path / "runs.csv")[0]["upper_bound"]) == 0.5
     cmd_bound._MEMO.pop(key, None)
