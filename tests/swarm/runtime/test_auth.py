@@ -344,18 +344,24 @@ def _certificates(tmp_path: Path) -> None:
     (tmp_path / "pw").write_text("s3cret\n")
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
-def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path) -> None:
+def _tls_run(tmp_path: Path) -> tuple[str, Path, list[str]]:
+    """Certificates and a password in ``tmp_path``, a free tls/ endpoint, the run's key
+    file, and the options a connecting side gives (CA, user, password file)."""
     from transport.zenoh_transport import free_tcp_endpoint
 
     _certificates(tmp_path)
     port = free_tcp_endpoint().rsplit(":", 1)[1]
-    ep = f"tls/127.0.0.1:{port}"
     key = tmp_path / "run.key"
     key_from_file(key)
-    sec = ["--tls-ca", str(tmp_path / "ca.crt"), "--auth-user", "swarm",
-           "--auth-password-file", str(tmp_path / "pw")]
+    return (f"tls/127.0.0.1:{port}", key,
+            ["--tls-ca", str(tmp_path / "ca.crt"), "--auth-user", "swarm",
+             "--auth-password-file", str(tmp_path / "pw")])
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+def test_a_run_over_tls_with_a_remote_host_gets_the_memory_digest(tmp_path: Path) -> None:
+    ep, key, sec = _tls_run(tmp_path)
     world = _world(["--listen", ep, "--remote-hosts", "1", "--run-id", "tls", "--key-file",
                     str(key), "--tls-cert", str(tmp_path / "srv.crt"), "--tls-key",
                     str(tmp_path / "srv.key"), *sec, "--out", str(tmp_path / "out")])
@@ -389,15 +395,7 @@ def test_a_router_refuses_a_tls_listen_without_a_certificate(tmp_path: Path) -> 
 def test_a_run_through_a_tls_router_with_passwords_gets_the_memory_digest(
         tmp_path: Path) -> None:
     # the router alone listens (TLS, user/password); world and a remote host connect to it
-    from transport.zenoh_transport import free_tcp_endpoint
-
-    _certificates(tmp_path)
-    port = free_tcp_endpoint().rsplit(":", 1)[1]
-    ep = f"tls/127.0.0.1:{port}"
-    key = tmp_path / "run.key"
-    key_from_file(key)
-    sec = ["--tls-ca", str(tmp_path / "ca.crt"), "--auth-user", "swarm",
-           "--auth-password-file", str(tmp_path / "pw")]
+    ep, key, sec = _tls_run(tmp_path)
     dictionaries = set(Path(tempfile.gettempdir()).glob("swarm-usrpwd-*"))
     router = subprocess.Popen([*SWARM, "router", "--listen", ep, "--tls-cert",
                                str(tmp_path / "srv.crt"), "--tls-key", str(tmp_path / "srv.key"),
