@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import subprocess
 from pathlib import Path
 
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
@@ -9,6 +12,22 @@ from swarm.world import AgentSpec, PointSpec, WorldSetup
 
 #: the repository's root, for tests that read its files or run its commands
 REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def swarm_here(*args: str) -> subprocess.CompletedProcess[str]:
+    """``swarm ARGS`` run in this process (``tools.cli.main``): its exit code and output as
+    ``subprocess.run`` gives them, without the second of imports a new interpreter costs.
+    What only a process of its own shows (signals, the interpreter's exit, what the imports
+    do, another working folder) runs the real command instead."""
+    from tools.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exit_:  # argparse: usage errors (2), --help and --version (0)
+            code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    return subprocess.CompletedProcess(["swarm", *args], code, out.getvalue(), err.getvalue())
 
 
 def uav(i: int, x: float, y: float, *, power: float = 40.0, full: float = 40.0, speed: float = 1.0,

@@ -77,6 +77,7 @@ def test_the_api_page_runs_as_one_plain_script_without_a_main_guard(tmp_path: Pa
     assert p.stdout.count("Result(hoas-paln on random_1-s0 seed 0") == 1
 
 
+@pytest.mark.slow  # a script process, a pool of two workers and two host processes
 def test_a_plain_script_compares_two_rows_at_two_seeds_in_four_runs(tmp_path: Path) -> None:
     p = _script(tmp_path, 'import swarm\n'
                           'cmp = swarm.compare(["greedy", "hoas-paln"], "random_10", seeds=2, '

@@ -18,7 +18,7 @@ import pytest
 
 from scenarios.model import ScenarioError, load_scenario, save_scenario
 from swarm.runtime.security import key_from_file
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, swarm_here
 from tools.compare import MAX_GRID_RUNS, Cell, parse_seeds, run_grid
 from tools.single_run import resolve_scenario
 
@@ -45,6 +45,8 @@ class Raiser(Greedy):
 
 def _swarm(*args: str, cwd: Path = ROOT, extra_path: Path | None = None
            ) -> subprocess.CompletedProcess[str]:
+    if cwd == ROOT and extra_path is None:
+        return swarm_here(*args)
     env = dict(os.environ)
     if extra_path is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(extra_path), str(ROOT)])

@@ -5,14 +5,11 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, swarm_here
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.cli"]
 
 
 def _example() -> dict[str, object]:
@@ -35,17 +32,15 @@ def test_the_radio_schema_describes_every_field() -> None:
 def test_the_docs_radio_file_runs_and_a_bad_field_is_named(tmp_path: Path) -> None:
     radio = tmp_path / "radio.json"
     radio.write_text(json.dumps(_example()))
-    p = subprocess.run([*SWARM, "run", "random_10", "--radio", str(radio), "--transport",
-                        "memory", "--limit-time", "40", "--quiet", "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    p = swarm_here("run", "random_10", "--radio", str(radio), "--transport", "memory",
+                   "--limit-time", "40", "--quiet", "--out", str(tmp_path / "o"))
     assert p.returncode == 0, p.stderr
     used = json.loads((tmp_path / "o" / "result.json").read_text())["params"]["radio"]
     assert used["loss"] == 0.05 and used["failures"][0]["agent"] == 7
     bad = {**_example(), "partitions": [{"from_epoch": 3, "to_epoch": 3, "agents": [1]}]}
     radio.write_text(json.dumps(bad))
-    p = subprocess.run([*SWARM, "run", "random_10", "--radio", str(radio), "--transport",
-                        "memory", "--out", str(tmp_path / "o2")], capture_output=True,
-                       text=True, timeout=300, cwd=ROOT)
+    p = swarm_here("run", "random_10", "--radio", str(radio), "--transport", "memory",
+                   "--out", str(tmp_path / "o2"))
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip() == (f"swarm: error: --radio {radio}: partitions.0: Value error, "
                                 f"to_epoch (3) must exceed from_epoch (3) (swarm schema radio "

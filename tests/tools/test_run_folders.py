@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from scenarios.model import ScenarioError
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, swarm_here
 from tools.runfolder import check_run_folder
 from tools.single_run import RunSpec, run_once, write_results
 
@@ -24,8 +24,7 @@ SWARM = [sys.executable, "-m", "tools.cli"]
 
 
 def _swarm(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*SWARM, *args], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT)
+    return swarm_here(*args)
 
 
 @pytest.fixture(scope="module")

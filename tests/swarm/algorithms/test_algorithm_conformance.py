@@ -98,6 +98,7 @@ def test_algorithm_modules_import_no_runtime_transport_or_world_internals(name: 
     kit.check_imports(get_algorithm(name))
 
 
+@pytest.mark.slow  # every check again, end to end (each has its own test above)
 def test_the_whole_kit_passes_on_its_own_small_world() -> None:
     kit.check_algorithm("hoas-paln")
 

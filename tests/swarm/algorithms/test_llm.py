@@ -90,6 +90,7 @@ def _run_cli(out: Path, url: str, *extra: str, **kw: Any) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ answers
+@pytest.mark.slow  # a scripted HTTP server process
 def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> None:
     params = make_params(Llm, {"endpoint": server.url, "model": "scripted", "retries": 0})
     setup = world_setup(generate("random_1", 0))
@@ -114,6 +115,7 @@ def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> No
     assert rec.agent_errors == 0
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_answer_time_is_on_the_critical_path_and_requests_overlap(tmp_path: Path) -> None:
     slow = Scripted(tmp_path, "--delay-ms", "150")
     try:
@@ -135,6 +137,7 @@ def test_answer_time_is_on_the_critical_path_and_requests_overlap(tmp_path: Path
     assert sum(e["llm"]["requests"] for e in epochs) == llm["requests"] == len(asked) > 3
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_rounds_1_shows_the_neighbours_proposals_before_the_second_answer(
         server: Scripted, tmp_path: Path) -> None:
     r = _run_cli(tmp_path / "out", server.url, "--scenario-seed", "0", rounds=1)
@@ -144,6 +147,7 @@ def test_rounds_1_shows_the_neighbours_proposals_before_the_second_answer(
     assert any("first proposals" in q["user"] for q in asked)
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_a_replaced_prompt_template_is_what_the_server_gets(server: Scripted,
                                                             tmp_path: Path) -> None:
     tpl = tmp_path / "mine.txt"
@@ -159,6 +163,7 @@ FAULTS = {"bad_json": "bad_json", "out_of_set": "out_of_set", "http_500": "http_
           "slow": "timeout", "drop": "connection", "bad_body": "bad_response"}
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 @pytest.mark.parametrize("fault", sorted(FAULTS))
 def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path: Path) -> None:
     s = Scripted(tmp_path, "--fault", fault, "--slow-s", "3")
@@ -175,6 +180,7 @@ def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path
     assert r["agent_errors"] == 0 and r["invalid_commits"] == 0
 
 
+@pytest.mark.slow  # waits out the connection attempts of a whole run
 def test_no_server_at_all_is_counted_and_falls_back_to_the_nearest_point(tmp_path: Path) -> None:
     r = _run_cli(tmp_path / "out", f"http://127.0.0.1:{_free_port()}/v1", retries=2)
     llm = r["decision"]["llm"]
@@ -184,6 +190,7 @@ def test_no_server_at_all_is_counted_and_falls_back_to_the_nearest_point(tmp_pat
     assert r["agent_errors"] == 0 and r["invalid_commits"] == 0
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_a_mix_of_faults_is_counted_and_the_rest_committed(tmp_path: Path) -> None:
     s = Scripted(tmp_path, "--fault", "out_of_set", "--fault-rate", "0.5")
     try:
@@ -196,6 +203,7 @@ def test_a_mix_of_faults_is_counted_and_the_rest_committed(tmp_path: Path) -> No
 
 
 # --------------------------------------------------------------------- the key
+@pytest.mark.slow  # a scripted HTTP server process
 def test_the_key_is_sent_but_never_written(tmp_path: Path) -> None:
     s = Scripted(tmp_path, "--key-env", "SCRIPTED_KEY", env={"SCRIPTED_KEY": SECRET})
     try:
@@ -215,6 +223,7 @@ def test_the_key_is_sent_but_never_written(tmp_path: Path) -> None:
     assert SECRET not in p.stdout + p.stderr
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_a_wrong_key_is_an_http_error(tmp_path: Path) -> None:
     s = Scripted(tmp_path, "--key-env", "SCRIPTED_KEY", env={"SCRIPTED_KEY": SECRET})
     try:
@@ -228,12 +237,13 @@ def test_a_wrong_key_is_an_http_error(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------- the kit
+@pytest.mark.slow  # a scripted HTTP server process
 def test_the_whole_conformance_kit_passes_against_the_scripted_server(server: Scripted) -> None:
     check_algorithm("llm", params={"endpoint": server.url, "model": "scripted"})
 
 
 # ------------------------------------------------------------------- cache
-@pytest.mark.slow
+@pytest.mark.slow  # a scripted HTTP server process
 @pytest.mark.parametrize("rounds", [0, 1])
 def test_same_digest_in_memory_and_over_zenoh_with_two_processes_from_the_cache(
         rounds: int, tmp_path: Path) -> None:
@@ -262,6 +272,7 @@ def test_same_digest_in_memory_and_over_zenoh_with_two_processes_from_the_cache(
             == [e["critical_s"] for e in runs["memory"]["epochs"]])
 
 
+@pytest.mark.slow  # a scripted HTTP server process
 def test_a_cache_entry_is_one_atomic_file_and_a_broken_one_is_asked_again(
         server: Scripted, tmp_path: Path) -> None:
     p = LlmParams(endpoint=server.url, model="scripted", cache=str(tmp_path / "c"))
