@@ -16,11 +16,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from swarm.agent.actions import Action
-from swarm.agent.views import Kind
 from swarm.figures import merge, summary
 from swarm.infra import interrupts
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
-from swarm.metrics import coupling_strength, mean, percentile, schedule_digest
+from swarm.metrics import coupling_strength
 from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import World, WorldSetup
 
@@ -191,73 +190,6 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
 def _log_positions(world: World, rec: RunRecord, t: float) -> None:
     for aid, kind, x, y, e, online, status in world.snapshot():
         rec.trajectory.append((t, aid, kind, x, y, e, online, status))
-
-
-def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str, seed: int,
-                 params: dict[str, Any], wall_total_s: float) -> dict[str, Any]:
-    """The ``result.json`` document of a run."""
-    n_tasks = len(world.task_ids)
-    total_weight = float(world.tweight.sum()) if n_tasks else 0.0
-    uav = world.kind == Kind.UAV
-    stranded = sum(1 for i in np.flatnonzero(uav)
-                   if world.stranded[i] or world.energy[i] <= 1e-9)
-    epoch_walls = [e["wall_s"] for e in rec.epochs]
-    # epochs in which somebody decided (the others have no decision to time)
-    critical = [e["critical_s"] for e in rec.epochs if e["agents"]]
-    totals = {k: int(sum(e[k] for e in rec.epochs))
-              for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes",
-                        "wire_frames", "deliveries", "agent_calls")}
-    done = world.counters.tasks_done
-    return {
-        "scenario": scenario, "algorithm": algorithm, "seed": seed, "params": params,
-        "completion_rate": done / n_tasks if n_tasks else 0.0,
-        "weighted_completion_rate": (world.counters.weight_done / total_weight
-                                     if total_weight else 0.0),
-        "tasks_completed": done, "tasks_total": n_tasks,
-        "task_completion_times_min": sorted(world.counters.completion_times),
-        "tasks_done_ids": [int(world.task_ids[k]) for k in np.flatnonzero(world.task_done)],
-        "task_completions": [[t, tid] for t, tid in sorted(world.counters.completions)],
-        "epochs": rec.epochs,
-        "decision": {
-            "epoch_wall_s_mean": mean(epoch_walls), "epoch_wall_s_max": max(epoch_walls,
-                                                                             default=0.0),
-            "epoch_wall_s_p50": percentile(epoch_walls, 50),
-            "epoch_wall_s_p99": percentile(epoch_walls, 99),
-            "agent_wall_s_mean": mean(rec.agent_wall_s),
-            "agent_wall_s_p50": percentile(rec.agent_wall_s, 50),
-            "agent_wall_s_p99": percentile(rec.agent_wall_s, 99),
-            "critical_s_p50": percentile(critical, 50),
-            "critical_s_p99": percentile(critical, 99),
-            "critical_s_max": max(critical, default=0.0),
-            "agent_critical_s_p50": percentile(rec.agent_critical_s, 50),
-            "agent_critical_s_p99": percentile(rec.agent_critical_s, 99),
-            "cpu_s_total": float(sum(e["cpu_s"] for e in rec.epochs)),
-            "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
-            "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
-            # the swarm's message cost (the radio's frames) beside the emulator's (what
-            # crossed its transport) and the work: inbox deliveries and algorithm calls
-            **{f"{k}_total": totals[k] for k in ("frames_sent", "wire_frames", "deliveries",
-                                                 "agent_calls")},
-            **summary(rec.figures),
-        },
-        "frames": {k: v for k, v in totals.items() if k != "agent_calls"}
-        | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
-           "rejected": rec.frames_rejected, "unheard": rec.frames_unheard,
-           "ahead": rec.frames_ahead},
-        "mean_moving_distance_km": mean(world.moved),
-        "stranded_uavs": int(stranded),
-        "charging_events": world.counters.charging_events,
-        "energy_charged_km": world.counters.energy_charged,
-        "aborted_tasks": world.counters.aborted_tasks,
-        "aborted_charges": world.counters.aborted_charges,
-        "invalid_commits": world.counters.invalid_commits,
-        "phase_timeouts": rec.timeouts,
-        "agent_errors": rec.agent_errors,
-        "coupling_strength": mean(rec.coupling),
-        "schedule_digest": schedule_digest(rec.commits),
-        "wall_total_s": wall_total_s,
-        "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
 
 
 def simulate_in_memory(setup: WorldSetup, spec: HostSpec, config: RunConfig, *,

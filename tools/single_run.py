@@ -34,9 +34,15 @@ from swarm.runtime.host import TraceHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.security import Security, key_from_file, read_secret_file
 from swarm.runtime.spec import HostSpec, cell_km_of
-from swarm.simulation import ProgressFn, RunConfig, RunRecord, RunState, build_result, simulate
+from swarm.simulation import ProgressFn, RunConfig, RunRecord, RunState, simulate
 from swarm.world import World
-from tools.result_schema import KIND_NAMES, RESULT_SCHEMA_VERSION, STATUS_NAMES, TRAJECTORY_COLUMNS
+from tools.result_schema import (
+    KIND_NAMES,
+    RESULT_SCHEMA_VERSION,
+    STATUS_NAMES,
+    TRAJECTORY_COLUMNS,
+    build_result,
+)
 from transport.auth import new_key
 
 DEFAULT_SCENARIO = "random_1"

@@ -14,7 +14,8 @@ import pytest
 from scenarios.convert import world_setup
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
-from swarm.simulation import RunConfig, build_result, simulate
+from swarm.simulation import RunConfig, simulate
+from tools.result_schema import build_result
 from tools.single_run import RunSpec, resolve_scenario, run_once, write_results
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
