@@ -9,7 +9,6 @@ state each epoch ended in.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -17,35 +16,26 @@ from scenarios.convert import world_setup
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm
 from swarm.agent.registry import make_params
-from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.agent.views import EpochView, Kind, SelfState
 from swarm.algorithms import get_algorithm
 from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import Commit, StepHook
 from swarm.runtime.memory import MemoryRuntime
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
+from swarm.testing import fakes
 from swarm.testing.fakes import lockstep
 from tools.single_run import resolve_scenario
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,
        radius: float = 8.0) -> SelfState:
-    speed = {Kind.UAV: 1.0, Kind.WORKER: 0.2, Kind.VEHICLE: 0.5}[kind]
-    full = 30.0 if kind == Kind.UAV else 0.0
-    return SelfState(id=aid, kind=kind, x=x, y=y, speed=speed, radius=radius, uptime=0.0,
-                     downtime=120.0, full_power=full, power=power if kind == Kind.UAV else 0.0,
-                     charge_rate=10.0 if kind == Kind.VEHICLE else 0.0, busy=busy)
+    """:func:`swarm.testing.fakes.me`, online for the two hours these tests plan over."""
+    return fakes.me(aid, kind, x, y, power=power, busy=busy, radius=radius, down=120.0)
 
 
-def point(pid: int, x: float, y: float, cost: float = 3.0) -> SensedPoint:
-    return SensedPoint(id=pid, x=x, y=y, cost=cost, weight=1.0)
-
-
-def view(state: SelfState, tasks: Sequence[SensedPoint], charges: Sequence[SensedPoint],
-         epoch: int = 0) -> EpochView:
-    near = [p for p in tasks if math.hypot(p.x - state.x, p.y - state.y) <= state.radius]
-    nc = [c for c in charges if math.hypot(c.x - state.x, c.y - state.y) <= state.radius]
-    return EpochView(epoch=epoch, t_min=0.0, me=state, tasks=tuple(near), charges=tuple(nc))
+point = fakes.task  # a sensed task point
+view = fakes.view  # the points within the agent's radius
 
 
 def drive(algorithm: str, views: Sequence[EpochView], *, params: dict[str, Any] | None = None,

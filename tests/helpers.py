@@ -5,9 +5,11 @@ from __future__ import annotations
 import contextlib
 import io
 import subprocess
+from collections.abc import Sequence
 from pathlib import Path
 
-from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.agent.views import EpochView, Kind, SelfState
+from swarm.testing import fakes
 from swarm.world import AgentSpec, PointSpec, WorldSetup
 
 #: the repository's root, for tests that read its files or run its commands
@@ -56,12 +58,16 @@ def setup(agents: list[AgentSpec], tasks: list[tuple[float, float]] | None = Non
 def me(kind: Kind, x: float = 0.0, y: float = 0.0, *, id: int = 0, power: float = 40.0,
        full: float = 40.0, speed: float = 1.0, up: float = 0.0, down: float = 60.0,
        rate: float = 0.0, busy: bool = False, radius: float = 8.0) -> SelfState:
-    return SelfState(id=id, kind=kind, x=x, y=y, speed=speed, radius=radius, uptime=up,
-                     downtime=down, full_power=full, power=power, charge_rate=rate, busy=busy)
+    """:func:`swarm.testing.fakes.me` with the kind first and one speed for every kind."""
+    return fakes.me(id, kind, x, y, power=power, full=full, speed=speed, radius=radius, up=up,
+                    down=down, rate=rate, busy=busy)
 
 
-def view(m: SelfState, tasks: list[tuple[float, float]] = (), charges: list[tuple[float, float]] = (),  # type: ignore[assignment]
-         *, t: float = 0.0, cost: float = 3.0, epoch: int = 0) -> EpochView:
-    return EpochView(epoch=epoch, t_min=t, me=m,
-                     tasks=tuple(SensedPoint(k, x, y, cost, 1.0) for k, (x, y) in enumerate(tasks)),
-                     charges=tuple(SensedPoint(k, x, y, 0.0, 1.0) for k, (x, y) in enumerate(charges)))
+def view(m: SelfState, tasks: Sequence[tuple[float, float]] = (),
+         charges: Sequence[tuple[float, float]] = (), *, t: float = 0.0, cost: float = 3.0,
+         epoch: int = 0) -> EpochView:
+    """:func:`swarm.testing.fakes.view` of points given as (x, y), numbered in order, all of
+    them sensed whatever the radius."""
+    return fakes.view(m, [fakes.task(k, x, y, cost) for k, (x, y) in enumerate(tasks)],
+                      [fakes.charge(k, x, y) for k, (x, y) in enumerate(charges)], t=t,
+                      epoch=epoch, sense_all=True)

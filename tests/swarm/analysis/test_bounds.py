@@ -21,6 +21,7 @@ from swarm.analysis.bounds import first_decision, upper_bound
 from swarm.analysis.exact import clone, exact_optimum, random_small_setup, replay, state_key
 from swarm.limits import epoch_times
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
+from tests.helpers import uav, worker
 from tools.bound_cache import method_tasks
 from tools.cli import main
 from tools.compare import read_csv
@@ -53,11 +54,11 @@ def _setup(agents: list[AgentSpec], tasks: list[PointSpec],
 
 
 def _uav(i: int, x: float, up: float = 0.0, down: float = 100.0, power: float = 20.0) -> AgentSpec:
-    return AgentSpec(i, Kind.UAV, x, 0.0, 1.0, 20.0, up, down, full_power=20.0, power=power)
+    return uav(i, x, 0.0, power=power, full=20.0, radius=20.0, up=up, down=down)
 
 
 def _worker(i: int, x: float, up: float = 0.0, down: float = 100.0) -> AgentSpec:
-    return AgentSpec(i, Kind.WORKER, x, 0.0, 0.5, 20.0, up, down)
+    return worker(i, x, 0.0, radius=20.0, up=up, down=down)
 
 
 def test_bound_is_tight_where_the_world_allows_exactly_one_task() -> None:
