@@ -21,7 +21,7 @@ from swarm.infra import interrupts
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.metrics import coupling_strength
 from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
-from swarm.world import World, WorldSetup
+from swarm.world import EpochClock, World, WorldSetup
 
 if TYPE_CHECKING:
     from swarm.runtime.host import PhaseObserver
@@ -115,9 +115,8 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         for f in ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
                   "frames_unheard", "frames_ahead", "agent_errors"):
             setattr(rec, f, getattr(replay, f))
-    for epoch, t in enumerate(times):
+    for epoch, t in EpochClock(world, times):
         interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends the run here
-        world.advance(t)
         _log_positions(world, rec, t)
         if epoch < done:
             assert replay is not None
@@ -162,7 +161,6 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         merge(rec.figures, outcome.figures)
         if progress is not None:
             progress(epoch, len(times), entry)
-    world.advance(config.limit_time)
     _log_positions(world, rec, config.limit_time)
     if state is not None:
         state.finished = True

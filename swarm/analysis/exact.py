@@ -37,7 +37,7 @@ from swarm import rng
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import Kind
 from swarm.limits import epoch_times
-from swarm.world import AgentSpec, PointSpec, World, WorldSetup
+from swarm.world import AgentSpec, EpochClock, PointSpec, World, WorldSetup
 from swarm.world.engine import Status, WorldCounters
 
 Schedule = tuple[tuple[tuple[int, Action], ...], ...]  # per epoch: (agent id, action) commits
@@ -173,11 +173,9 @@ def replay(setup: WorldSetup, schedule: Schedule, *, limit_time: float,
     """A fresh world driven by ``schedule`` (epoch by epoch), advanced to LimitTime."""
     times = epoch_times(interval, limit_time)
     world = World(setup, limit_time=limit_time)
-    for e, t in enumerate(times):
-        world.advance(t)
+    for e, _t in EpochClock(world, times):
         if e < len(schedule):
             world.apply(dict(schedule[e]))
-    world.advance(limit_time)
     return world
 
 

@@ -50,7 +50,7 @@ from swarm.algorithms.hindsight import PLANNER_VERSION
 from swarm.analysis.exact import SearchTooLarge, clone, exact_optimum
 from swarm.analysis.shipped import read_shipped
 from swarm.limits import epoch_times
-from swarm.world import World, WorldSetup
+from swarm.world import EpochClock, World, WorldSetup
 from swarm.world.engine import Status
 
 #: the planner's version (the row's ``planner_version`` parameter: in every run key)
@@ -112,11 +112,9 @@ def replay_entries(setup: WorldSetup, entries: tuple[PlanEntry, ...], *, limit_t
     start every online agent commits its entry, or *stay*."""
     plan = {(e, a): Action(ActionKind(k), p) for e, a, k, p in entries}
     world = World(setup, limit_time=limit_time)
-    for e, t in enumerate(epoch_times(interval, limit_time)):
-        world.advance(t)
+    for e, _t in EpochClock(world, epoch_times(interval, limit_time)):
         world.apply({int(world.ids[i]): plan.get((e, int(world.ids[i])), Action.stay())
                      for i in world.online_indices()})
-    world.advance(limit_time)
     return world
 
 
@@ -278,14 +276,12 @@ def _rollout(setup: WorldSetup, times: list[float], limit_time: float, knobs: Kn
     else:
         world = clone(base.worlds[k0])
         commits, worlds = list(base.commits[:k0]), list(base.worlds[:k0])
-    for e in range(k0, len(times)):
-        world.advance(times[e])
+    for e, _t in EpochClock(world, times, start=k0):
         worlds.append(clone(world))
         c = (_myopic(world, e, limit_time) if knobs.myopic
              else _lookahead(world, e, times, limit_time, knobs, seed))
         commits.append(c)
         world.apply(c)
-    world.advance(limit_time)
     return _Roll(world.counters.tasks_done, world.counters.weight_done, commits, worlds)
 
 

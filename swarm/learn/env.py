@@ -43,7 +43,7 @@ from swarm.algorithms.common import ChargeMemory, beacon_of
 from swarm.algorithms.observation import OBS_SIZE, SLOTS, Observation, empty_observation, observe
 from swarm.radio import RadioConfig, RadioModel
 from swarm.simulation import RunConfig
-from swarm.world import World, WorldSetup
+from swarm.world import EpochClock, World, WorldSetup
 from swarm.world.engine import BUSY
 
 STATE_GRID = 10
@@ -138,9 +138,8 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
         self._world = World(inst.setup, limit_time=self.config.limit_time)
         self._radio = RadioModel(inst.radio, self._seed, global_range=self.knowledge == "global")
         self._memory = {i: ChargeMemory() for i in self._setup_ids}
-        self._times = self.config.epoch_times()
-        self.epoch = 0
-        self.world.advance(self._times[0])
+        self._clock = EpochClock(self._world, self.config.epoch_times())
+        self._next_epoch()
         self._skip_empty()
         self._begin_epoch()
         self.agents = self._live()
@@ -160,11 +159,7 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
         busy0 = [w.busy(i) for i in range(len(w.specs))]
         done0 = w.counters.tasks_done
         w.apply(commits)
-        self.epoch += 1
-        last = self.epoch >= len(self._times)
-        w.advance(self.config.limit_time if last else self._times[self.epoch])
-        if not last:
-            last = not self._skip_empty()
+        last = not self._next_epoch() or not self._skip_empty()
         reward = float(w.counters.tasks_done - done0)
         engaged: dict[str, float] = {}
         for name in before:
@@ -227,13 +222,15 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
         """Advance over epochs in which nobody is online (PettingZoo ends an episode whose
         agent list is empty); False if the mission ended on the way."""
         while not self._live():
-            if self.epoch + 1 >= len(self._times):
-                self.world.advance(self.config.limit_time)
-                self.epoch = len(self._times)
+            if not self._next_epoch():
                 return False
-            self.epoch += 1
-            self.world.advance(self._times[self.epoch])
         return True
+
+    def _next_epoch(self) -> bool:
+        """To the next epoch's start (:class:`swarm.world.EpochClock`); False at the end."""
+        more = self._clock.next()
+        self.epoch = self._clock.epoch
+        return more
 
     def _begin_epoch(self) -> None:
         """Views, memories, the beacon round through the radio, and every observation."""

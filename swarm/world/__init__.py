@@ -1,5 +1,6 @@
 """The world: the only ground truth (movement, energy, tasks, charging, online windows)."""
 
+from swarm.world.clock import EpochClock
 from swarm.world.engine import (
     BUSY,
     EPS,
@@ -11,4 +12,5 @@ from swarm.world.engine import (
     WorldSetup,
 )
 
-__all__ = ["BUSY", "EPS", "AgentSpec", "PointSpec", "Status", "World", "WorldCounters", "WorldSetup"]
+__all__ = ["BUSY", "EPS", "AgentSpec", "EpochClock", "PointSpec", "Status", "World",
+           "WorldCounters", "WorldSetup"]
