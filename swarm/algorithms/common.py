@@ -12,7 +12,7 @@ import logging
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import Field
 
@@ -25,9 +25,10 @@ log = logging.getLogger(__name__)
 
 
 def beacon_of(me: SelfState) -> Beacon:
-    return Beacon(id=me.id, kind=int(me.kind), x=me.x, y=me.y, power=me.power,
-                  full_power=me.full_power, speed=me.speed, charge_rate=me.charge_rate,
-                  busy=me.busy, uptime=me.uptime, downtime=me.downtime)
+    """The beacon of ``me``: each of :class:`Beacon`'s fields is ``me``'s field of that name
+    (the kind as its number)."""
+    values: list[Any] = [int(me.kind) if f == "kind" else getattr(me, f) for f in Beacon._fields]
+    return Beacon(*values)
 
 
 def neighbour_table(me_id: int, inbox: Iterable[Received]) -> dict[int, Beacon]:

@@ -14,8 +14,9 @@ committed the world sends ``end`` and each host answers ``report``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -97,12 +98,22 @@ def _point(p: SensedPoint) -> list[Any]:
     return [p.id, float(p.x), float(p.y), float(p.cost), float(p.weight)]
 
 
+#: SelfState on the wire: its fields in order, each with its reader (the types it
+#: declares), so the wire form follows the record instead of restating it
+def _kind(v: Any) -> Kind:
+    return Kind(_i(v))
+
+
+_READERS: dict[str, Callable[[Any], Any]] = {"int": _i, "Kind": _kind, "float": _f, "bool": _b}
+_SELF_FIELDS: tuple[tuple[str, Callable[[Any], Any]], ...] = tuple(
+    (f.name, _READERS[str(f.type)]) for f in dataclasses.fields(SelfState))
+_TO_WIRE: dict[Callable[[Any], Any], Callable[[Any], Any]] = {_i: int, _f: float, _b: bool}
+
+
 def view_to_wire(v: EpochView) -> list[Any]:
     """Only what :class:`EpochView` holds (``known_charges`` is the agent's own memory)."""
     m = v.me
-    me = [m.id, int(m.kind), float(m.x), float(m.y), float(m.speed), float(m.radius),
-          float(m.uptime), float(m.downtime), float(m.full_power), float(m.power),
-          float(m.charge_rate), bool(m.busy)]
+    me = [_TO_WIRE.get(read, int)(getattr(m, name)) for name, read in _SELF_FIELDS]
     return [v.epoch, float(v.t_min), me, [_point(p) for p in v.tasks],
             [_point(p) for p in v.charges]]
 
@@ -110,11 +121,11 @@ def view_to_wire(v: EpochView) -> list[Any]:
 def view_from_wire(w: Any) -> EpochView:
     try:
         epoch, t_min, me, tasks, charges = w
-        (aid, kind, x, y, speed, radius, up, down, full, power, rate, busy) = me
-        state = SelfState(id=_i(aid), kind=Kind(_i(kind)), x=_f(x), y=_f(y),
-                          speed=_f(speed), radius=_f(radius), uptime=_f(up),
-                          downtime=_f(down), full_power=_f(full), power=_f(power),
-                          charge_rate=_f(rate), busy=_b(busy))
+        if len(me) != len(_SELF_FIELDS):
+            raise ValueError(f"expected {len(_SELF_FIELDS)} fields of the agent's own state, "
+                             f"got {len(me)}")
+        state = SelfState(**{name: read(v) for (name, read), v in
+                             zip(_SELF_FIELDS, me, strict=True)})
         return EpochView(epoch=_i(epoch), t_min=_f(t_min), me=state,
                          tasks=tuple(SensedPoint(_i(i), _f(a), _f(b), _f(c), _f(d))
                                      for i, a, b, c, d in tasks),
