@@ -26,26 +26,34 @@ from transport.base import (
 )
 
 
-class _MemSub(Subscription):
+class _Once(Subscription):
+    """Closed at most once: the bus forgets it at the first :meth:`close`."""
+
+    open = True
+
+    def close(self) -> None:
+        if self.open:
+            self.open = False
+            self._forget()
+
+    def _forget(self) -> None:
+        raise NotImplementedError
+
+
+class _MemSub(_Once):
     def __init__(self, bus: MemoryTransport, key_expr: str, handler: FrameHandler) -> None:
         self.bus, self.key_expr, self.handler = bus, key_expr, handler
-        self.open = True
 
-    def close(self) -> None:
-        if self.open:
-            self.open = False
-            self.bus._remove(self)
+    def _forget(self) -> None:
+        self.bus._remove(self)
 
 
-class _Token(Subscription):
+class _Token(_Once):
     def __init__(self, bus: MemoryTransport, key: str) -> None:
         self.bus, self.key = bus, key
-        self.open = True
 
-    def close(self) -> None:
-        if self.open:
-            self.open = False
-            self.bus._token_gone(self)
+    def _forget(self) -> None:
+        self.bus._token_gone(self)
 
 
 class _LiveSub(Subscription):

@@ -213,17 +213,14 @@ def check_action_set(algo: type[Algorithm], setup: WorldSetup, *,
                 if act.kind != ActionKind.STAY:
                     errors.append(f"{where} is busy but committed {act.label()}")
                 continue
-            if act.kind == ActionKind.TASK:
-                if v.me.kind == Kind.VEHICLE:
-                    errors.append(f"{where} committed a task")
-                elif local and act.point not in {t.id for t in v.tasks}:
-                    errors.append(f"{where} committed task {act.point}, not in its view")
-                moved += 1
-            elif act.kind == ActionKind.CHARGE:
-                if v.me.kind == Kind.WORKER:
-                    errors.append(f"{where} committed a charge point")
-                elif local and act.point not in {ch.id for ch in v.charges}:
-                    errors.append(f"{where} committed charge point {act.point}, not in its view")
+            if act.kind in (ActionKind.TASK, ActionKind.CHARGE):
+                is_task = act.kind == ActionKind.TASK
+                what = "task" if is_task else "charge point"
+                if v.me.kind == (Kind.VEHICLE if is_task else Kind.WORKER):
+                    errors.append(f"{where} committed a {what}")
+                elif local and act.point not in {p.id for p in (v.tasks if is_task
+                                                                  else v.charges)}:
+                    errors.append(f"{where} committed {what} {act.point}, not in its view")
                 moved += 1
     if not moved:
         errors.append("no agent ever committed a task or charge point")

@@ -74,6 +74,17 @@ def _finish(p: subprocess.Popen[bytes]) -> tuple[int, list[str]]:
     return p.returncode, lines
 
 
+def _signal_and_finish(p: subprocess.Popen[bytes], sig: signal.Signals, whole_group: bool
+                       ) -> tuple[int, list[str]]:
+    """``sig`` to the process group (a terminal's Ctrl-C) or to the main process alone (what
+    ``timeout`` or a job scheduler sends), then :func:`_finish`."""
+    if whole_group:
+        os.killpg(p.pid, sig)
+    else:
+        os.kill(p.pid, sig)
+    return _finish(p)
+
+
 def _group_is_empty(pgid: int) -> bool:
     try:
         os.killpg(pgid, 0)  # also finds zombies: they are still in the group
@@ -111,11 +122,7 @@ def test_an_interrupted_run_prints_one_line_and_leaves_nothing(
     out = tmp_path / "out"
     p = _start("run", "random_1", *transport, "--out", str(out))
     _read_until(p, b"epoch   2/")
-    if whole_group:
-        os.killpg(p.pid, sig)
-    else:
-        os.kill(p.pid, sig)
-    code, lines = _finish(p)
+    code, lines = _signal_and_finish(p, sig, whole_group)
     assert code == EXPECT[sig][0] and len(lines) == 1, (code, lines)
     assert lines[0].startswith(EXPECT[sig][1] + "; kept the epochs done in "), lines
     assert _group_is_empty(p.pid)
@@ -289,11 +296,7 @@ def test_a_compare_interrupted_while_it_solves_bounds_stops_at_once(
             "--jobs", "2", "--out", str(tmp_path))
     p = _start(*args)
     _read_until(p, b"bounds:")
-    if to_group:
-        os.killpg(p.pid, sig)
-    else:
-        os.kill(p.pid, sig)
-    code, lines = _finish(p)
+    code, lines = _signal_and_finish(p, sig, to_group)
     assert (code, lines) == (EXPECT[sig][0], [EXPECT[sig][1]])
     assert _group_is_empty(p.pid), subprocess.run(["ps", "-o", "pid,stat,cmd", "-g", str(p.pid)],
                                                   capture_output=True, text=True).stdout
