@@ -17,6 +17,7 @@ import argparse
 import time
 from collections import defaultdict
 
+from bench.small_instances import instance_options
 from swarm.algorithms import registered
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
@@ -33,10 +34,7 @@ SHAPES = (
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--instances", type=int, default=200)
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--limit-time", type=float, default=40.0)
-    ap.add_argument("--interval", type=float, default=10.0)
+    instance_options(ap, 200)
     ap.add_argument("--max-states", type=int, default=100_000)
     a = ap.parse_args()
     names = sorted(registered())

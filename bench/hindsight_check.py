@@ -16,6 +16,7 @@ import argparse
 import time
 
 from bench.bounds_check import SHAPES
+from bench.small_instances import instance_options
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup
 from swarm.analysis.hindsight import plan
@@ -23,10 +24,7 @@ from swarm.analysis.hindsight import plan
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--instances", type=int, default=100)
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--limit-time", type=float, default=40.0)
-    ap.add_argument("--interval", type=float, default=10.0)
+    instance_options(ap, 100)
     ap.add_argument("--moves", type=int, default=8)
     a = ap.parse_args()
     n = eq_row = eq_lns = le_bound = tight = too_large = 0

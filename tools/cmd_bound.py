@@ -9,6 +9,7 @@ import json
 import sys
 import time
 
+from tools import options
 from tools.bound_cache import bound_of, hindsight_of
 from tools.single_run import DEFAULT_SCENARIO
 
@@ -20,11 +21,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     b.add_argument("--scenario-seed", type=int, default=None,
                    help="instance of a generated scenario (default: --seed)")
-    b.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
-    b.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
-    b.add_argument("--radius", type=float, default=None,
-                   help="every agent's radius, km (default: the scenario's; the bound holds "
-                        "for every radius)")
+    options.mission_time(b)
+    options.radius(b, "; the bound holds for every radius")
     b.add_argument("--routes", action="store_true",
                    help="route arcs instead of per-task trip bounds (larger, never looser)")
     b.add_argument("--no-epochs", dest="epochs", action="store_false",

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from swarm.algorithms import get_algorithm
+from tools import options
 from tools.bound_cache import BOUND_MODES
 from tools.cmd_run import add_plugin_option
 from tools.compare import Cell, GridOutcome, parse_seeds, run_grid
@@ -36,12 +37,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,2,7 (default 0-4)")
     c.add_argument("--out", type=Path, required=True, help="folder of the grid's results")
     c.add_argument("--jobs", type=int, default=None, help="parallel processes (default: cores)")
-    c.add_argument("--limit-time", type=float, default=None,
-                   help="mission length, minutes (default: 180)")
-    c.add_argument("--interval", type=float, default=None,
-                   help="minutes between decisions (default: 5)")
-    c.add_argument("--radius", type=float, default=None,
-                   help="every agent's radius, km (default: the scenario's)")
+    options.mission_time(c, grid=True)
+    options.radius(c)
     c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -16,6 +16,7 @@ from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
 from swarm.radio import RadioConfig
+from tools import options
 from tools.resume import load_interrupted, record_to_json, setting_key
 from tools.single_run import (
     DEFAULT_SCENARIO,
@@ -66,10 +67,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--scenario-seed", type=int, default=None,
                    help="instance of a generated scenario (default: --seed)")
     r.add_argument("--out", type=Path, default=Path("runs/latest"), help="output folder")
-    r.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
-    r.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
-    r.add_argument("--radius", type=float, default=None,
-                   help="every agent's radius, km (default: the scenario's)")
+    options.mission_time(r)
+    options.radius(r)
     r.add_argument("--max-rounds", type=int, default=None,
                    help="negotiation rounds cap (default: the algorithm's, see `swarm algos`)")
     r.add_argument("--tau", type=float, default=None,

@@ -23,6 +23,7 @@ from typing import Any, Literal
 from swarm.algorithms.learned import learning_available
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
+from tools import options
 
 METHODS = ("madl", "qmix")
 
@@ -37,8 +38,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     t.add_argument("--out", type=Path, required=True, metavar="FILE.pt",
                    help="checkpoint to write; FILE.json and FILE.png go beside it")
-    t.add_argument("--limit-time", type=float, default=180.0, help="mission length, minutes")
-    t.add_argument("--interval", type=float, default=5.0, help="minutes between decisions")
+    options.mission_time(t)
     t.add_argument("--checkpoint-every", type=int, default=CHECKPOINT_EVERY, metavar="N",
                    help=f"write the whole training state to FILE.pt.resume every N episodes "
                         f"(an interrupted training loses at most N; 0: never; default "
@@ -173,9 +173,9 @@ def _write_outputs(a: argparse.Namespace, net: Any, curve: Any, hyper: dict[str,
     command = "swarm train " + shlex.join([a.method, a.scenario, "--episodes", str(a.episodes),
                                            "--seed", str(a.seed), "--out", str(a.out)]
                                           + (["--limit-time", f"{a.limit_time:g}"]
-                                             if a.limit_time != 180.0 else [])
+                                             if a.limit_time != options.LIMIT_TIME_MIN else [])
                                           + (["--interval", f"{a.interval:g}"]
-                                             if a.interval != 5.0 else []))
+                                             if a.interval != options.INTERVAL_MIN else []))
     meta: dict[str, Any] = {"command": command, "method": a.method, "scenario": a.scenario,
                             "episodes": a.episodes, "seed": a.seed, "knowledge": knowledge,
                             "train_wall_s": round(wall, 1), "torch": torch.__version__,

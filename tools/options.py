@@ -1,0 +1,34 @@
+"""Command-line options that several commands share, each written once: the mission's
+time (``--limit-time``, ``--interval``) and the radius.
+
+A command that runs one setting (``run``, ``bound``, ``train``) defaults them to the
+model's (180 and 5 minutes; the radius the scenario's); a grid's command (``compare``)
+leaves them unset, so each cell keeps its own setting unless the option is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+LIMIT_TIME_MIN = 180.0  # the paper's LimitTime
+INTERVAL_MIN = 5.0  # the paper's Interval
+
+
+def mission_time(p: argparse.ArgumentParser, *, grid: bool = False) -> None:
+    """``--limit-time`` and ``--interval``."""
+    if grid:
+        p.add_argument("--limit-time", type=float, default=None,
+                       help=f"mission length, minutes (default: {LIMIT_TIME_MIN:g})")
+        p.add_argument("--interval", type=float, default=None,
+                       help=f"minutes between decisions (default: {INTERVAL_MIN:g})")
+    else:
+        p.add_argument("--limit-time", type=float, default=LIMIT_TIME_MIN,
+                       help="mission length, minutes")
+        p.add_argument("--interval", type=float, default=INTERVAL_MIN,
+                       help="minutes between decisions")
+
+
+def radius(p: argparse.ArgumentParser, more: str = "") -> None:
+    """``--radius``: every agent's radius, the scenario's by default."""
+    p.add_argument("--radius", type=float, default=None,
+                   help=f"every agent's radius, km (default: the scenario's{more})")
