@@ -25,16 +25,7 @@ from torchrl.modules import QMixer
 
 from swarm.algorithms.policy_net import PolicyNet, setup_inference
 from swarm.infra import interrupts
-from swarm.learn.common import (
-    TRAIN_SEED_BASE,
-    CheckpointFn,
-    Curve,
-    ProgressFn,
-    act,
-    completion,
-    epsilon_at,
-    free_agents,
-)
+from swarm.learn import common
 from swarm.learn.env import STATE_SIZE, SwarmParallelEnv
 from swarm.rng import generator
 
@@ -138,9 +129,9 @@ class _Learner:
 
 
 def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
-               config: QmixConfig = QmixConfig(), progress: ProgressFn | None = None,
-               checkpoint: CheckpointFn | None = None, checkpoint_every: int = 0,
-               resume: dict[str, Any] | None = None) -> tuple[PolicyNet, Curve]:
+               config: QmixConfig = QmixConfig(), progress: common.ProgressFn | None = None,
+               checkpoint: common.CheckpointFn | None = None, checkpoint_every: int = 0,
+               resume: dict[str, Any] | None = None) -> tuple[PolicyNet, common.Curve]:
     """Train QMIX for ``episodes`` episodes of ``env`` (local knowledge); returns the
     per-agent Q network (the mixer is for training only) and the curve. ``checkpoint``,
     ``checkpoint_every`` and ``resume`` as in :func:`swarm.learn.madl.train_madl`."""
@@ -149,7 +140,7 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
     index = {a: k for k, a in enumerate(env.possible_agents)}
     learner = _Learner(len(index), config)
     replay: list[list[_Epoch]] = []
-    curve = Curve()
+    curve = common.Curve()
     nets = ("net", "mixer", "target_net", "target_mixer", "opt")
     start = 0
     if resume is not None:
@@ -162,15 +153,15 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
         interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends it here
         rng = generator(seed, "qmix-explore", ep)
         brng = generator(seed, "qmix-batch", ep)
-        eps = epsilon_at(ep, episodes)
-        obs, infos = env.reset(seed=TRAIN_SEED_BASE + seed * 100_000 + ep)
+        eps = common.epsilon_at(ep, episodes)
+        obs, infos = env.reset(seed=common.TRAIN_SEED_BASE + seed * 100_000 + ep)
         episode: list[_Epoch] = []
         replay.append(episode)
         del replay[:-config.episodes_kept]
         losses: list[float] = []
         while env.agents:
-            free = free_agents(env, infos)
-            chosen = act(learner.net, obs, free, eps, rng, explore=config.explore)
+            free = common.free_agents(env, infos)
+            chosen = common.act(learner.net, obs, free, eps, rng, explore=config.explore)
             rec = _epoch_of(env, obs, free, chosen, index)
             obs, rewards, _te, _tr, infos = env.step(chosen)
             rec.reward = next(iter(rewards.values()), 0.0)
@@ -186,7 +177,7 @@ def train_qmix(env: SwarmParallelEnv, episodes: int, seed: int, *,
                     batch.append((epi[t], epi[t + 1] if t + 1 < len(epi) else None))
                 losses.append(learner.update(batch))
         row = {"loss": float(np.mean(losses)) if losses else float("nan"),
-               "completion": completion(env), "epsilon": eps}
+               "completion": common.completion(env), "epsilon": eps}
         curve.add(ep, row["loss"], row["completion"], eps)
         if progress is not None:
             progress(ep, row)

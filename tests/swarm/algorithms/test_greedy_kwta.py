@@ -104,14 +104,3 @@ def test_full_run_is_clean_and_bounded(algo: str, phases: int) -> None:
     a = run_once(spec)  # determinism under a seed: the conformance kit checks it
     assert a["agent_errors"] == 0 and a["invalid_commits"] == 0 and a["phase_timeouts"] == 0
     assert max(e["phases"] for e in a["epochs"]) == phases
-
-
-def test_greedy_judges_partner_reach_on_the_task_not_a_charge_with_the_same_id() -> None:
-    # the worker reaches task 1 in time but not task 0; charge 0 (same id as task 0,
-    # other kind) lies next to the worker
-    tasks = [task(0, 0.0, 0.0), task(1, 2.0, 0.0)]
-    cs = [charge(0, 4.0, 0.5)]
-    uav = view(me(1, Kind.UAV, -0.5, 0.0), tasks, cs)
-    worker = view(me(3, Kind.WORKER, 4.0, 0.0, down=15.0), tasks, cs)
-    _, _, history = drive(Greedy, ClaimParams(), [uav, worker])
-    assert history[1][1].point == 1  # round 1: the UAV prefers the task a partner can reach

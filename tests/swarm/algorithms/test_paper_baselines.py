@@ -39,14 +39,17 @@ def test_greedy_paper_nearest_same_kind_claimant_keeps_the_point_loser_moves_on(
                        4: Action.task(1)}
 
 
-def test_greedy_paper_ignores_whether_a_partner_can_come() -> None:
-    # the nearest task 0 is out of every worker's reach; the paper's UAV takes it anyway
+def test_greedy_judges_whether_a_partner_can_come_and_the_papers_greedy_does_not() -> None:
+    # the worker reaches task 1 in time but not the nearest, task 0; charge 0 (the same id
+    # as task 0, the other kind) lies next to the worker
     tasks = [task(0, 0.0, 0.0), task(1, 2.0, 0.0)]
     cs = [charge(0, 4.0, 0.5)]
     uav = view(me(1, Kind.UAV, -0.5, 0.0), tasks, cs)
     worker = view(me(3, Kind.WORKER, 4.0, 0.0, down=15.0), tasks, cs)
+    _, _, history = drive(Greedy, ClaimParams(), [uav, worker])
+    assert history[1][1].point == 1  # round 1: the UAV prefers the task a partner can reach
     commits, _, _ = drive(GreedyPaper, ClaimParams(), [uav, worker])
-    assert commits[1] == Action.task(0)
+    assert commits[1] == Action.task(0)  # the paper's UAV takes the nearest anyway
 
 
 def test_kwta_paper_intersection_in_own_score_order() -> None:
