@@ -26,35 +26,20 @@ whose list is exhausted stays. Deterministic. Open choices: docs/baselines.md.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import ClassVar
 
-from swarm.agent.algorithm import Params, Received
-from swarm.agent.messages import Beacon
+from swarm.agent.algorithm import Received
 from swarm.agent.registry import register
-from swarm.agent.views import Kind
-from swarm.algorithms.claims import Claim, ClaimAlgorithm
-from swarm.algorithms.kwta import KwtaParams, TopK
+from swarm.algorithms.kwta import Kwta, TopK
 
 
 @register
-class KwtaPaper(ClaimAlgorithm):
-    """Own top-K ∩ partners' top-K in own score order, then the rest of the top-K."""
+class KwtaPaper(Kwta):
+    """Own top-K ∩ partners' top-K in own score order, then the rest of the top-K (the
+    top-K lists and their messages are k-WTA's; the choice among them is the paper's)."""
 
     name: ClassVar[str] = "kwta-paper"
-    params_type: ClassVar[type[Params]] = KwtaParams
-    messages: ClassVar[tuple[type, ...]] = (Beacon, TopK, Claim)
-    preamble: ClassVar[int] = 1
-
-    def top_k(self) -> tuple[int, ...]:
-        """My K best points, nearest first (ties by id)."""
-        assert isinstance(self.params, KwtaParams)
-        k = self.params.k1 if self.view.me.kind == Kind.UAV else self.params.k2
-        ranked = sorted(zip(self.aset.distances, self.aset.points, strict=True))
-        return tuple(p for _, p in ranked[:k])
-
-    def _preamble_message(self) -> TopK:
-        return TopK(int(self.aset.side), self.top_k())
 
     def _read_preamble(self, inbox: Sequence[Received]) -> None:
         pk = self.partner_kind()
@@ -67,12 +52,3 @@ class KwtaPaper(ClaimAlgorithm):
         mine = self.top_k()
         self.intersection = tuple(p for p in mine if p in theirs)
         self.candidates = [*self.intersection, *(p for p in mine if p not in theirs)]
-
-    def _first_claim(self) -> int:
-        return self.candidates[0] if self.candidates else -1
-
-    def _next_claim(self, claims: Mapping[int, Claim]) -> int:
-        taken = self._taken(claims)
-        if self.current >= 0 and self.current not in taken:
-            return self.current
-        return next((p for p in self.candidates if p not in taken), -1)
