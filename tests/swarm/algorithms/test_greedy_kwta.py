@@ -98,7 +98,8 @@ def test_kwta_params_are_typed_and_unknown_ones_rejected() -> None:
         make_params(Kwta, {"k1": 0})
 
 
-@pytest.mark.parametrize(("algo", "phases"), [("greedy", 6), ("kwta", 7)])
+@pytest.mark.parametrize(("algo", "phases"), [("greedy", 6), ("kwta", 7), ("greedy-paper", 6),
+                                             ("kwta-paper", 7)])
 def test_full_run_is_clean_and_bounded(algo: str, phases: int) -> None:
     spec = RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0)
     a = run_once(spec)  # determinism under a seed: the conformance kit checks it

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
-
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import Kind
 from swarm.algorithms.claims import ClaimParams
@@ -12,7 +10,6 @@ from swarm.algorithms.greedy_paper import GreedyPaper
 from swarm.algorithms.kwta import Kwta, KwtaParams, TopK
 from swarm.algorithms.kwta_paper import KwtaPaper
 from swarm.testing.fakes import charge, drive, me, task, view
-from tools.single_run import RunSpec, run_once
 
 T = [task(0, 0.0, 0.0), task(1, 3.0, 0.0)]
 C = [charge(0, 0.0, 5.0)]
@@ -81,11 +78,3 @@ def test_kwta_paper_without_intersection_attempts_its_top_k_in_score_order() -> 
     views = [view(me(1, Kind.UAV, 0.0, 0.0), tasks, C), view(me(2, Kind.UAV, 0.5, 0.0), tasks, C)]
     commits, _, _ = drive(KwtaPaper, KwtaParams(k1=2), views)
     assert commits == {1: Action.task(1), 2: Action.task(0)}
-
-
-@pytest.mark.parametrize(("algo", "phases"), [("greedy-paper", 6), ("kwta-paper", 7)])
-def test_paper_rows_run_clean_and_bounded(algo: str, phases: int) -> None:
-    spec = RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0)
-    a = run_once(spec)  # determinism under a seed: the conformance kit checks it
-    assert a["agent_errors"] == 0 and a["invalid_commits"] == 0 and a["phase_timeouts"] == 0
-    assert max(e["phases"] for e in a["epochs"]) == phases
