@@ -1,4 +1,5 @@
-"""The world: the only ground truth (movement, energy, tasks, charging, online windows)."""
+"""The world: the only ground truth (movement, energy, tasks, charging, online windows),
+and the epoch clock every loop that drives it epoch by epoch follows."""
 
 from swarm.world.clock import EpochClock
 from swarm.world.engine import (
