@@ -198,7 +198,6 @@ _in_run = False  # in a grid worker: whether a run is executing (see _worker_ini
 def _execute(cell: Cell, root: str, transport: str, key: str | None = None) -> dict[str, Any]:
     global _in_run
     _in_run = True
-    interrupts.forget()  # a fresh run: nothing of an earlier one is pending
     try:
         result = run_once(cell.spec(transport))
         result["run_key"] = key
