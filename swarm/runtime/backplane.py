@@ -106,7 +106,8 @@ def _kind(v: Any) -> Kind:
 
 _READERS: dict[str, Callable[[Any], Any]] = {"int": _i, "Kind": _kind, "float": _f, "bool": _b}
 _SELF_FIELDS: tuple[tuple[str, Callable[[Any], Any]], ...] = tuple(
-    (f.name, _READERS[str(f.type)]) for f in dataclasses.fields(SelfState))
+    (f.name, _READERS[f.type if isinstance(f.type, str) else f.type.__name__])
+    for f in dataclasses.fields(SelfState))
 _TO_WIRE: dict[Callable[[Any], Any], Callable[[Any], Any]] = {_i: int, _f: float, _b: bool}
 
 

@@ -4,6 +4,9 @@ ones kept on purpose carry the same names, and the derived ones are built by nam
 from __future__ import annotations
 
 import dataclasses
+import re
+
+import pytest
 
 from scenarios.convert import world_setup
 from scenarios.generate import generate
@@ -11,7 +14,7 @@ from scenarios.model import Uav, Vehicle, Worker
 from swarm.agent.messages import Beacon
 from swarm.agent.views import EpochView, SelfState
 from swarm.algorithms.common import beacon_of
-from swarm.runtime.backplane import view_from_wire, view_to_wire
+from swarm.runtime.backplane import BackplaneError, view_from_wire, view_to_wire
 from swarm.world import AgentSpec, World
 
 
@@ -45,3 +48,16 @@ def test_the_derived_copies_carry_every_value() -> None:
                    for f in Beacon._fields)
         back: EpochView = view_from_wire(view_to_wire(v))
         assert back == v
+
+
+def test_a_garbled_own_state_on_the_wire_is_refused_naming_what_is_wrong() -> None:
+    setup = world_setup(generate("random_10", 3))
+    world = World(setup, limit_time=60.0)
+    world.advance(20.0)
+    wire = view_to_wire(world.views(4, world.online_indices(), sense_all=False)[0])
+    for me, says in ((wire[2][:-1], "expected 12 fields of the agent's own state, got 11"),
+                     ([*wire[2][:11], 1], "expected a boolean, got int"),
+                     ([wire[2][0], 9, *wire[2][2:]], "9 is not a valid Kind"),
+                     ([-1, *wire[2][1:]], "expected an integer in [0, 2147483647], got int -1")):
+        with pytest.raises(BackplaneError, match=re.escape(says)):
+            view_from_wire([*wire[:2], me, *wire[3:]])
