@@ -34,10 +34,11 @@ lint: $(LEARN_STAMP)
 test: $(LEARN_STAMP) lint
 	$(BIN)/pytest -q
 
-# the edit-test loop: every test not marked slow (no multi-process runs, no long grids);
-# `make test` (the README's test command, and CI's) still runs everything
+# the edit-test loop: every test not marked slow (no multi-process runs, no long grids),
+# spread over the cores (pytest-xdist); `make test` (the README's test command, and CI's)
+# still runs everything, one test at a time
 test-fast: $(LEARN_STAMP)
-	$(BIN)/pytest -q -m "not slow"
+	$(BIN)/pytest -q -n auto -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.runtimes

@@ -40,7 +40,7 @@ from swarm.runtime.base import HostCounters
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.testing import check_algorithm
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, swarm_here
 from tests.llm_server import Scripted
 
 pytest.importorskip("openai")
@@ -309,8 +309,8 @@ def test_bad_parameters_are_one_line_errors(values: dict[str, Any], says: str) -
 def test_a_template_with_an_unknown_placeholder_is_refused(tmp_path: Path) -> None:
     tpl = tmp_path / "t.txt"
     tpl.write_text("I am $id and $nonsense\n")
-    p = _cli(["run", *SMALL, "--algo", "llm", "--out", str(tmp_path / "o"),
-              "--param", f"prompt={tpl}"])
+    p = swarm_here("run", *SMALL, "--algo", "llm", "--out", str(tmp_path / "o"),
+                   "--param", f"prompt={tpl}")
     assert p.returncode != 0 and "Traceback" not in p.stderr
     assert "unknown placeholder(s) nonsense" in p.stderr
     check_template(DEFAULT_TEMPLATE)  # the shipped one uses known placeholders only

@@ -23,7 +23,8 @@ SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, 
           dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=3)]
 
 
-@pytest.mark.parametrize("seed", range(6))
+# (seed 3, two workers and three tasks, is the largest exact search of these: 4 s)
+@pytest.mark.parametrize("seed", [0, 1, 2, pytest.param(3, marks=pytest.mark.slow), 4, 5])
 def test_on_small_instances_hindsight_is_the_exact_optimum_and_below_the_bound(seed: int) -> None:
     setup = random_small_setup(seed, limit_time=40.0, **SHAPES[seed % len(SHAPES)])
     p = plan(setup, limit_time=40.0, interval=10.0)
