@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
+from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
 from tools import options
 from tools.bound_cache import BOUND_MODES
@@ -39,6 +42,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--jobs", type=int, default=None, help="parallel processes (default: cores)")
     options.mission_time(c, grid=True)
     options.radius(c)
+    c.add_argument("--param", type=options.algo_name_value, action="append", default=[],
+                   metavar="ALGO.NAME=VALUE",
+                   help="a parameter of one algorithm's rows, e.g. llm.endpoint=URL or "
+                        "hoas-paln.tau=2 (repeatable; default: each algorithm's defaults, "
+                        "see `swarm algos`)")
     c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -123,13 +131,30 @@ def _compare(a: argparse.Namespace) -> int:
     overrides = tuple((k, v) for k, v in (("limit_time", a.limit_time), ("interval", a.interval),
                                           ("radius", a.radius)) if v is not None)
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
-    cells = [Cell(al, sc, s, setting, overrides) for sc in _split(a.scenarios) for al in algos
-             for s in seeds]
+    of_algo = _algo_params(a.param, algos)
+    cells = [Cell(al, sc, s, setting, overrides + of_algo.get(al, ()))
+             for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
                        bound=a.bound)
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
+
+
+def _algo_params(given: list[tuple[str, str, Any]], algos: list[str]
+                 ) -> dict[str, tuple[tuple[str, Any], ...]]:
+    """``--param ALGO.NAME=VALUE`` by algorithm, as a cell's ``algo_params`` override (JSON
+    text: a cell is hashable), each algorithm's set checked before anything runs."""
+    by: dict[str, dict[str, Any]] = {}
+    for algo, name, value in given:
+        if algo not in algos:
+            raise ValueError(f"--param {algo}.{name}: {algo} is not one of --algos "
+                             f"({', '.join(algos)})")
+        by.setdefault(algo, {})[name] = value
+    for algo, params in by.items():
+        make_params(get_algorithm(algo), params)  # an unknown or bad value: one line, now
+    return {algo: (("algo_params", json.dumps(params, sort_keys=True)),)
+            for algo, params in by.items()}
 
 
 def _report(failures: list[tuple[Cell, str]], total: int, resumed: int, out: Path,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -26,17 +25,6 @@ from tools.single_run import (
     run_once,
     write_results,
 )
-
-
-def _kv(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    k, v = text.split("=", 1)
-    try:
-        return k, json.loads(v)
-    except json.JSONDecodeError:
-        return k, v
-
 
 
 def add_plugin_option(p: argparse.ArgumentParser) -> None:
@@ -73,7 +61,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="negotiation rounds cap (default: the algorithm's, see `swarm algos`)")
     r.add_argument("--tau", type=float, default=None,
                    help="softmax temperature, km (default: the algorithm's)")
-    r.add_argument("--param", type=_kv, action="append", default=[], metavar="NAME=VALUE",
+    r.add_argument("--param", type=options.name_value, action="append", default=[], metavar="NAME=VALUE",
                    help="any other algorithm parameter (repeatable; default: the algorithm's "
                         "defaults, see `swarm algos`)")
     r.add_argument("--loss", type=float, default=None,

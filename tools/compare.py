@@ -82,6 +82,8 @@ class Cell:
     def spec(self, transport: str) -> RunSpec:
         kw = dict(self.overrides)
         params = kw.pop("algo_params", {})
+        if isinstance(params, str):  # (JSON text: what keeps a cell hashable)
+            params = json.loads(params)
         return RunSpec(scenario=self.scenario, algorithm=self.algorithm, seed=self.seed,
                        transport=transport, algo_params=dict(params), **kw)
 

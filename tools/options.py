@@ -9,6 +9,8 @@ leaves them unset, so each cell keeps its own setting unless the option is given
 from __future__ import annotations
 
 import argparse
+import json
+from typing import Any
 
 LIMIT_TIME_MIN = 180.0  # the paper's LimitTime
 INTERVAL_MIN = 5.0  # the paper's Interval
@@ -26,6 +28,28 @@ def mission_time(p: argparse.ArgumentParser, *, grid: bool = False) -> None:
                        help="mission length, minutes")
         p.add_argument("--interval", type=float, default=INTERVAL_MIN,
                        help="minutes between decisions")
+
+
+def name_value(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` (``--param``): the value as JSON if it reads as JSON (numbers, true,
+    lists), else as the string."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    try:
+        return k, json.loads(v)
+    except json.JSONDecodeError:
+        return k, v
+
+
+def algo_name_value(text: str) -> tuple[str, str, Any]:
+    """``ALGO.NAME=VALUE`` (a grid's ``--param``): one algorithm's parameter."""
+    name, value = name_value(text)
+    algo, dot, param = name.rpartition(".")
+    if not dot or not algo or not param:
+        raise argparse.ArgumentTypeError(f"expected ALGO.NAME=VALUE (e.g. llm.model=qwen), "
+                                         f"got {text!r}")
+    return algo, param, value
 
 
 def radius(p: argparse.ArgumentParser, more: str = "") -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import swarm_here
 from tools.cli import main
 from tools.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
 from tools.experiment import cells_of, groups, plot_experiment, run_experiment, write_group_markdown
@@ -161,3 +162,26 @@ def test_quick_leaves_out_taxi_unless_asked() -> None:
 
     assert "taxi" in DATASETS and "taxi" not in QUICK_DATASETS
     assert set(QUICK_DATASETS) == set(DATASETS) - {"taxi"}
+
+
+def test_a_param_reaches_only_its_algorithms_rows_and_bad_ones_are_one_line(
+        tmp_path: Path) -> None:
+    base = ["compare", "--algos", "greedy,hoas-paln", "--scenarios", "random_10", "--seeds",
+            "0", "--limit-time", "15", "--jobs", "1", "--quiet", "--bound", "off"]
+    p = swarm_here(*base, "--param", "hoas-paln.tau=2.5", "--param", "hoas-paln.max_rounds=7",
+                   "--out", str(tmp_path / "g"))
+    assert p.returncode == 0, p.stderr
+    used = {r.parent.parent.name: json.loads(r.read_text())["params"]["algorithm"]
+            for r in (tmp_path / "g").rglob("result.json")}
+    assert used["hoas-paln"]["tau"] == 2.5 and used["hoas-paln"]["max_rounds"] == 7
+    assert "tau" not in used["greedy"]
+    for extra, says in ((["--param", "llm.model=x"], "--param llm.model: llm is not one of "
+                                                     "--algos (greedy, hoas-paln)"),
+                        (["--param", "hoas-paln.nope=1"], "nope"),
+                        (["--param", "hoas-paln.tau=-1"], "tau")):
+        p = swarm_here(*base, *extra, "--out", str(tmp_path / "bad"))
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+        assert p.stderr.strip().count("\n") == 0 and says in p.stderr, p.stderr
+    p = swarm_here(*base, "--param", "tau=2", "--out", str(tmp_path / "bad"))
+    assert p.returncode == 2 and "expected ALGO.NAME=VALUE" in p.stderr
+    assert not (tmp_path / "bad").exists()
