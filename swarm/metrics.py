@@ -8,7 +8,6 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from swarm.agent.actions import Action
 
@@ -48,6 +47,10 @@ def coupling_strength(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> f
     n = len(xy)
     if n < 2:
         return 0.0
+    # imported here: SciPy's spatial package is a quarter of a second of imports, and the
+    # agent-host processes, which import this module, never compute the coupling
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(xy)
     rmax = float(radius.max())
     # rows per block so that a block holds about _PAIRS_PER_BLOCK candidates on average
