@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import subprocess
 import sys
 import time
@@ -29,6 +30,7 @@ from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_
 from swarm.analysis.shipped import read_shipped
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
+from swarm.infra.processes import die_with_parent
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.world import WorldSetup
@@ -133,10 +135,14 @@ def read_bounds(path: Path) -> dict[str, Any]:
 #: what a bound child process runs: the parent's import path and one setting as arguments
 #: (JSON), its bound document out on stdout (JSON)
 _CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
-          "from tools.bound_cache import _child_main; _child_main(json.loads(sys.argv[2]))")
+          "from tools.bound_cache import _child_main; "
+          "_child_main(json.loads(sys.argv[2]), int(sys.argv[3]))")
 
 
-def _child_main(setting: dict[str, Any]) -> None:
+def _child_main(setting: dict[str, Any], parent_pid: int) -> None:
+    # killed with its parent however the parent dies (kill -9 included): a solve left
+    # running under init would hold a core for up to a minute for nobody
+    die_with_parent(parent_pid)
     sys.stdout.write(json.dumps(_grid_bound(**setting)))
 
 
@@ -166,7 +172,8 @@ def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
                 # an interrupt waits until the child is started and known, so that the
                 # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
                 with signals_deferred():
-                    child = subprocess.Popen([sys.executable, "-c", _CHILD, path, setting],
+                    child = subprocess.Popen([sys.executable, "-c", _CHILD, path, setting,
+                                              str(os.getpid())],
                                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                              stderr=subprocess.PIPE, start_new_session=True)
                     running[child] = k

@@ -254,6 +254,52 @@ def test_kill_9_of_a_compare_leaves_no_worker(tmp_path: Path) -> None:
                                                   text=True).stdout
 
 
+def _solver_children(parent: int) -> list[int]:
+    """The bound solvers ``parent`` started (they run in a session of their own)."""
+    kids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == parent and b"_child_main" in cmd:
+            kids.append(int(d.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_kill_9_of_a_compare_solving_bounds_leaves_no_solver(tmp_path: Path) -> None:
+    # the bound solvers run in their own session, so a group kill does not reach them;
+    # a kill -9 of their parent must still end them (PR_SET_PDEATHSIG)
+    p = _start("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
+               "--limit-time", "150",  # a setting the shipped bounds do not hold: it is solved
+               "--jobs", "2", "--out", str(tmp_path))
+    _read_until(p, b"bounds:")
+    end = time.monotonic() + DEADLINE_S
+    kids = _solver_children(p.pid)
+    while not kids and time.monotonic() < end:
+        time.sleep(0.05)  # polling for the first solver to start, with a deadline
+        kids = _solver_children(p.pid)
+    assert kids
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=DEADLINE_S)
+    end = time.monotonic() + 10.0
+    while any(_alive(k) for k in kids) and time.monotonic() < end:
+        time.sleep(0.05)  # polling for the kernel to end them, with a deadline
+    assert not [k for k in kids if _alive(k)]
+
+
 def test_a_finished_multi_process_run_leaves_no_process_in_its_group(tmp_path: Path) -> None:
     p = _start("run", "random_1", "--processes", "2", "--limit-time", "20", "--quiet",
                "--out", str(tmp_path))
