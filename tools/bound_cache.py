@@ -60,7 +60,11 @@ SHIPPED_FILE = "bounds.json"
 
 def shipped_bounds() -> dict[str, dict[str, Any]]:
     """The bounds that ship with the package (``swarm/data/bounds.json``), by key."""
-    return read_shipped(SHIPPED_FILE, lambda v: v.get("upper_bound") is not None)
+    return read_shipped(SHIPPED_FILE, _solved)
+
+
+def _solved(entry: dict[str, Any]) -> bool:
+    return entry.get("upper_bound") is not None
 
 
 def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,

@@ -362,8 +362,12 @@ _PLANS: dict[str, Plan] = {}  # plans made in this process, by what they depend 
 SHIPPED_FILE = "hindsight.json"
 
 
+def _current_plan(entry: dict[str, Any]) -> bool:
+    return bool(entry.get("version") == HINDSIGHT_VERSION)
+
+
 def shipped_plans() -> dict[str, dict[str, Any]]:
-    return read_shipped(SHIPPED_FILE, lambda v: v.get("version") == HINDSIGHT_VERSION)
+    return read_shipped(SHIPPED_FILE, _current_plan)
 
 
 def plan_of(doc: dict[str, Any]) -> Plan:

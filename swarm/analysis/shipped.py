@@ -11,17 +11,20 @@ from typing import Any
 
 Entry = dict[str, Any]
 
-_TABLES: dict[str, dict[str, Entry]] = {}  # read once per process, by file name
+_TABLES: dict[tuple[str, Callable[[Entry], bool]], dict[str, Entry]] = {}
 
 
-def read_shipped(name: str, keep: Callable[[Entry], bool] = lambda _e: True
-                 ) -> dict[str, Entry]:
+def _every(_entry: Entry) -> bool:
+    return True
+
+
+def read_shipped(name: str, keep: Callable[[Entry], bool] = _every) -> dict[str, Entry]:
     """The entries of the shipped table ``name`` (``swarm/data/NAME``) that are objects and
-    that ``keep`` accepts (each table has one reader, so one filter: its first call's); read
-    once per process."""
-    table = _TABLES.get(name)
+    that ``keep`` accepts; read once per process for each (table, filter). ``keep`` should
+    be a module-level function: a new lambda each call is a new filter, read again."""
+    table = _TABLES.get((name, keep))
     if table is None:
-        table = _TABLES[name] = {k: v for k, v in _read(name).items() if keep(v)}
+        table = _TABLES[(name, keep)] = {k: v for k, v in _read(name).items() if keep(v)}
     return table
 
 

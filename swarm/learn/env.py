@@ -228,9 +228,12 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
 
     def _next_epoch(self) -> bool:
         """To the next epoch's start (:class:`swarm.world.EpochClock`); False at the end."""
-        more = self._clock.next()
-        self.epoch = self._clock.epoch
-        return more
+        return self._clock.next()
+
+    @property
+    def epoch(self) -> int:
+        """The epoch the world is at (the number of epochs once the mission has ended)."""
+        return self._clock.epoch
 
     def _begin_epoch(self) -> None:
         """Views, memories, the beacon round through the radio, and every observation."""

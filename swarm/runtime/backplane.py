@@ -104,17 +104,18 @@ def _kind(v: Any) -> Kind:
     return Kind(_i(v))
 
 
-_READERS: dict[str, Callable[[Any], Any]] = {"int": _i, "Kind": _kind, "float": _f, "bool": _b}
-_SELF_FIELDS: tuple[tuple[str, Callable[[Any], Any]], ...] = tuple(
-    (f.name, _READERS[f.type if isinstance(f.type, str) else f.type.__name__])
+#: by declared type: the reader (validating) and the writer of a field
+_CODECS: dict[str, tuple[Callable[[Any], Any], Callable[[Any], Any]]] = {
+    "int": (_i, int), "Kind": (_kind, int), "float": (_f, float), "bool": (_b, bool)}
+_SELF_FIELDS: tuple[tuple[str, Callable[[Any], Any], Callable[[Any], Any]], ...] = tuple(
+    (f.name, *_CODECS[f.type if isinstance(f.type, str) else f.type.__name__])
     for f in dataclasses.fields(SelfState))
-_TO_WIRE: dict[Callable[[Any], Any], Callable[[Any], Any]] = {_i: int, _f: float, _b: bool}
 
 
 def view_to_wire(v: EpochView) -> list[Any]:
     """Only what :class:`EpochView` holds (``known_charges`` is the agent's own memory)."""
     m = v.me
-    me = [_TO_WIRE.get(read, int)(getattr(m, name)) for name, read in _SELF_FIELDS]
+    me = [write(getattr(m, name)) for name, _read, write in _SELF_FIELDS]
     return [v.epoch, float(v.t_min), me, [_point(p) for p in v.tasks],
             [_point(p) for p in v.charges]]
 
@@ -125,7 +126,7 @@ def view_from_wire(w: Any) -> EpochView:
         if len(me) != len(_SELF_FIELDS):
             raise ValueError(f"expected {len(_SELF_FIELDS)} fields of the agent's own state, "
                              f"got {len(me)}")
-        state = SelfState(**{name: read(v) for (name, read), v in
+        state = SelfState(**{name: read(v) for (name, read, _write), v in
                              zip(_SELF_FIELDS, me, strict=True)})
         return EpochView(epoch=_i(epoch), t_min=_f(t_min), me=state,
                          tasks=tuple(SensedPoint(_i(i), _f(a), _f(b), _f(c), _f(d))
