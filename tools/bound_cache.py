@@ -69,7 +69,7 @@ def _solved(entry: dict[str, Any]) -> bool:
 
 def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,
              radius: float | None, *, routes: bool = False, epochs: bool = True,
-             time_limit_s: float = 20.0,
+             paths: bool = True, time_limit_s: float = 20.0,
              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The bound document of one setting (what ``swarm bound`` prints)."""
     if scenario_seed < 0:
@@ -79,9 +79,10 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
         scen = scen.with_radius(radius)
     t0 = time.perf_counter()
     b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
-                    time_limit_s=time_limit_s, routes=routes, epochs=epochs, progress=progress)
+                    time_limit_s=time_limit_s, routes=routes, epochs=epochs, paths=paths,
+                    progress=progress)
     return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
-            "routes": routes, "epochs": epochs, **b.as_dict(),
+            "routes": routes, "epochs": epochs, "paths": paths, **b.as_dict(),
             "wall_s": time.perf_counter() - t0}
 
 

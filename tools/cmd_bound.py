@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="route arcs instead of per-task trip bounds (larger, never looser)")
     b.add_argument("--no-epochs", dest="epochs", action="store_false",
                    help="leave out the decision-grid rows (faster, looser; default: with them)")
+    b.add_argument("--no-paths", dest="paths", action="store_false",
+                   help="leave out each agent's path in time (faster, looser; default: with "
+                        "them where the program stays small)")
     b.add_argument("--time-limit", type=float, default=20.0,
                    help="seconds for the integral solve; past it the LP or dual bound is used")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -45,7 +48,7 @@ def _bound(a: argparse.Namespace) -> int:
               flush=True)
 
     doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
-                   epochs=a.epochs, time_limit_s=a.time_limit,
+                   epochs=a.epochs, paths=a.paths, time_limit_s=a.time_limit,
                    progress=None if a.quiet else say)
     if a.hindsight:
         doc.update(hindsight_of(a.scenario, sseed, a.seed, a.limit_time, a.interval, a.radius,

@@ -21,6 +21,11 @@ from tools.bound_cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
 from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario
 
 
+#: seconds for the integral solve of a shipped setting whose program has the paths in time
+#: (Random_10 at one hour: HiGHS proves the optimum of the relaxation in about 150 s)
+PATH_TIME_LIMIT_S = 300.0
+
+
 def shipped_specs() -> list[RunSpec]:
     """The settings whose bounds ship (:func:`shipped_bounds`): every setting of
     ``swarm experiment all --quick`` (seed 0; the real data sets that are there), and the
@@ -53,6 +58,10 @@ def ship(path: Path, *, time_limit_s: float = 20.0) -> None:
         t0 = time.perf_counter()
         table[k] = bound_of(spec.scenario, _sseed(spec), spec.limit_time, spec.interval, None,
                             time_limit_s=time_limit_s)
+        if table[k].get("path_columns") and str(table[k]["milp_status"]).startswith("time"):
+            # a small program with the paths in time: worth the longer solve once, here
+            table[k] = bound_of(spec.scenario, _sseed(spec), spec.limit_time, spec.interval,
+                                None, time_limit_s=PATH_TIME_LIMIT_S)
         atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
         print(f"{n}/{len(todo)} {k}: {table[k]['upper_bound']:.4f} "
               f"({time.perf_counter() - t0:.1f} s)", flush=True)

@@ -26,7 +26,7 @@ from swarm.agent.registry import register
 from swarm.agent.views import EpochView
 
 #: the planner's version (kept in the run's parameters: another version is another run)
-PLANNER_VERSION = 1
+PLANNER_VERSION = 2
 
 
 class HindsightParams(Params):

@@ -48,7 +48,7 @@ from swarm.world import WorldSetup
 
 #: the formulation's version: cached bounds (``bounds.json`` of a grid) of another
 #: version are solved again
-BOUND_VERSION = 2
+BOUND_VERSION = 3
 #: slack in every feasibility test and on every right-hand side, in the direction
 #: that admits more schedules (the world compares times and energies with 1e-9)
 TOL = 1e-6
@@ -63,6 +63,12 @@ MAX_EPOCH_COLUMNS = 400_000
 #: route arcs kept explicitly per task: from its nearest possible predecessors; the
 #: others share one arc (see docs/bounds.md)
 NEAREST = 4
+#: in the paths in time, explicit arcs per task to its nearest others; the rest share a
+#: hub per departure epoch (see docs/bounds.md)
+PATH_NEAREST = 6
+#: above this many columns in all, the paths in time are left out (their LP takes minutes:
+#: Random_1 at LimitTime 120 has about 150,000); the bound stays sound, only looser
+MAX_PATH_COLUMNS = 40_000
 
 
 def first_decision(uptime: float, downtime: float, times: list[float]) -> float:
@@ -94,6 +100,7 @@ class Bound:
     limit_time: float = 0.0
     interval: float = 0.0
     epoch_columns: int = 0  # size of the decision-grid part (0: not used)
+    path_columns: int = 0  # size of the paths-in-time part (0: not used)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready summary."""
@@ -104,7 +111,7 @@ class Bound:
             "lp_value": self.lp_value, "milp_value": self.milp_value,
             "milp_status": self.milp_status, "triples": self.triples,
             "binding": self.binding, "limit_time": self.limit_time, "interval": self.interval,
-            "epoch_columns": self.epoch_columns,
+            "epoch_columns": self.epoch_columns, "path_columns": self.path_columns,
         }
 
 
@@ -121,11 +128,17 @@ class _Model:
     n_triples: int
     reachable: int
     epoch_columns: int = 0  # (triple, finish epoch) columns; 0: no decision-grid rows
+    #: per triple (UAV id, worker id, task index), and per decision-grid column (triple,
+    #: slot, column): what a solution's columns mean (the hindsight planner reads them)
+    triple_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    grid: tuple[NDArray[np.int64], ...] = ()
+    path_columns: int = 0  # arc and stock columns of the paths in time; 0: none
 
 
 def _build(setup: WorldSetup, limit_time: float, interval: float,
            weights: NDArray[np.float64], routes: bool = False,
-           epochs: bool = False) -> _Model:
+           epochs: bool = False, paths: bool = False,
+           path_nearest: int | None = None) -> _Model:
     times = epoch_times(interval, limit_time)
     ag = sorted(setup.agents, key=lambda a: a.id)
     first = np.array([first_decision(a.uptime, a.downtime, times) for a in ag])
@@ -333,11 +346,31 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
     n_epoch_cols = 0
     if epochs and ntr:
         n_epoch_cols = _epoch_columns(fin[iu, iw, ij], pair_end[iu, iw], interval)
+    grid: tuple[NDArray[np.int64], ...] = ()
+    n_path_cols = 0
     if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS:
-        _epoch_rows(ntr, iu, iw, ij, fin[iu, iw, ij], pair_end[iu, iw], dur[iu, ij],
-                    trip_u[iu, ij] / us[iu], trip_w[iw, ij] / ws[iw],
-                    first[uavs][iu] / interval, first[workers][iw] / interval, nu,
-                    interval, cols, row)
+        t_rep, k_rep, zc = _epoch_rows(ntr, iu, iw, ij, fin[iu, iw, ij], pair_end[iu, iw],
+                                       dur[iu, ij], trip_u[iu, ij] / us[iu],
+                                       trip_w[iw, ij] / ws[iw], first[uavs][iu] / interval,
+                                       first[workers][iw] / interval, nu, interval, cols, row)
+        if paths:
+            before = ncol
+            dmin_w = np.broadcast_to(_min_dur(iu, ij, dur, nt), (nw, nt))
+            near = PATH_NEAREST if path_nearest is None else path_nearest
+            _walk_rows("walk", iw[t_rep], ij[t_rep], k_rep, zc, dmin_w, dw, ws,
+                       first[workers], dtt, interval, cols, row, near)
+            fly = _walk_rows("flight", iu[t_rep], ij[t_rep], k_rep, zc, dur, du, us,
+                             first[uavs], dtt, interval, cols, row, near)
+            for a, (fc, fl) in fly.items():
+                # the energy of the path: straight arcs (a detour by a charge point is
+                # longer), the tasks' costs, less what vehicles put in
+                t_of = tri[iu == a]
+                q = q_cols[a:a + 1] if can_charge else np.zeros(0, dtype=np.int64)
+                row("flight_energy", np.concatenate([t_of, fc, q]),
+                    np.concatenate([cost[ij[t_of]], fl, -np.ones(len(q))]), -np.inf,
+                    float(upow[a]) + TOL * (1 + nt))
+            n_path_cols = ncol - before
+        grid = (t_rep, k_rep, zc)
     c = np.zeros(ncol)
     c[:ntr] = weights[ij]
     if data:
@@ -355,7 +388,20 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
     integral[:ntr] = 1
     return _Model(c, a_mat, np.asarray(lb, dtype=float), np.asarray(ub, dtype=float), rows, lo,
                   hi, integral, ntr, reachable,
-                  n_epoch_cols if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS else 0)
+                  n_epoch_cols if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS else 0,
+                  np.column_stack([np.array([ag[uavs[i]].id for i in iu], dtype=np.int64),
+                                   np.array([ag[workers[i]].id for i in iw], dtype=np.int64),
+                                   ij.astype(np.int64)]).reshape(-1, 3), grid, n_path_cols)
+
+
+def build_model(setup: WorldSetup, limit_time: float, interval: float, *,
+                paths: bool = True, weights: NDArray[np.float64] | None = None,
+                path_nearest: int | None = None) -> _Model:
+    """The bound's program with the decision grid (and the paths in time unless ``paths``
+    is False), to read its columns: the hindsight planner solves it with the assignments
+    integral for a window of the run (``_Model.triple_ids``, ``_Model.grid``)."""
+    w = np.ones(len(setup.tasks)) if weights is None else weights
+    return _build(setup, limit_time, interval, w, False, True, paths, path_nearest)
 
 
 def _slots(ef: NDArray[np.float64], lf: NDArray[np.float64],
@@ -379,7 +425,8 @@ def _epoch_rows(ntr: int, iu: NDArray[np.int64], iw: NDArray[np.int64], ij: NDAr
                 ef: NDArray[np.float64], lf: NDArray[np.float64], dur: NDArray[np.float64],
                 trip_u: NDArray[np.float64], trip_w: NDArray[np.float64],
                 k_u: NDArray[np.float64], k_w: NDArray[np.float64], nu: int, interval: float,
-                cols: Any, row: Any) -> None:
+                cols: Any, row: Any) -> tuple[NDArray[np.int64], NDArray[np.int64],
+                                              NDArray[np.int64]]:
     """The decision grid: columns ``z[t, k]`` (triple ``t`` finishes in ``(t_k, t_k+1]``),
     ``p_t = sum_k z[t, k]``, and for every agent and epoch at most one task in progress.
 
@@ -414,6 +461,128 @@ def _epoch_rows(ntr: int, iu: NDArray[np.int64], iw: NDArray[np.int64], ij: NDAr
     for (_, _), cs in occ.items():
         if len(cs) > 1:
             row("epoch_busy", np.array(cs, dtype=np.int64), np.ones(len(cs)), -np.inf, 1.0)
+    return t_rep, k_rep, zc
+
+
+def _min_dur(iu: NDArray[np.int64], ij: NDArray[np.int64], dur: NDArray[np.float64],
+             nt: int) -> NDArray[np.float64]:
+    """Per task, the shortest duration of its triples (its fastest possible UAV)."""
+    out = np.full(nt, np.inf)
+    np.minimum.at(out, ij, dur[iu, ij])
+    return out
+
+
+def _walk_rows(family: str, agent: NDArray[np.int64], aj: NDArray[np.int64],
+               ak: NDArray[np.int64], zc: NDArray[np.int64], dmin: NDArray[np.float64],
+               d0: NDArray[np.float64], speed: NDArray[np.float64], first: NDArray[np.float64],
+               dtt: NDArray[np.float64], h: float, cols: Any, row: Any, nearest: int,
+               ) -> dict[int, tuple[NDArray[np.int64], NDArray[np.float64]]]:
+    """Each agent's path in time: every task it completes is reached from its start or
+    from the task it completed before, leaving at the first epoch start after that one
+    finished (docs/bounds.md, "Paths in time").
+
+    Per agent ``a`` (an index into ``d0``, ``speed``, ``first``): ``do[j, m]`` is the sum
+    of its decision-grid columns of task ``j`` finishing in slot ``m``. Arcs ``s[j]``
+    (start -> j) and ``x[k, e, j]`` (j next after k, which finished in slot ``e``) each
+    reach ``j`` no earlier than a slot ``m0`` (a straight trip at the agent's speed from
+    the departure, then the task's shortest duration ``dmin[a, j]``); a stock ``w[j, m]``
+    of arrivals not yet used: ``w[j, m] = w[j, m-1] + arrivals(j, m) - do[j, m] >= 0``;
+    ``sum_j s[j] <= 1``; ``sum_j x[k, e, j] <= do[k, e]``. Arcs go forward in time, so
+    there are no cycles. Returns each agent's arc columns and lengths (km).
+    """
+    out: dict[int, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
+
+    def slot_of(fin: float) -> int:
+        return max(0, math.ceil((fin - 2 * TOL) / h) - 1)
+
+    for a in np.unique(agent):
+        sel = agent == a
+        jj, kk, cc = aj[sel], ak[sel], zc[sel]
+        tasks = np.unique(jj)
+        k_last = {int(j): int(kk[jj == j].max()) for j in tasks}
+        k_first = {int(j): int(kk[jj == j].min()) for j in tasks}
+        lo = min(k_first.values())
+        arr: dict[tuple[int, int], list[int]] = {}
+        outs: dict[tuple[int, int], list[int]] = {}
+        sp = float(speed[a])
+        s_cols = cols(len(tasks))
+        a_cols: list[NDArray[np.int64]] = [s_cols]
+        a_len: list[NDArray[np.float64]] = [d0[a, tasks]]
+        for j, c in zip(tasks, s_cols, strict=True):
+            m0 = max(k_first[int(j)], slot_of(float(first[a]) + d0[a, j] / sp + dmin[a, j]))
+            arr.setdefault((int(j), m0), []).append(int(c))
+        row(f"{family}_start", s_cols, np.ones(len(s_cols)), -np.inf, 1.0)
+        # explicit arcs from each task to its PATH_NEAREST nearest others; every other
+        # successor j is reached through one shared "hub" per departure epoch, at the
+        # shortest distance to j of the tasks without an explicit arc to it
+        dd = dtt[np.ix_(tasks, tasks)].copy()
+        np.fill_diagonal(dd, np.inf)
+        near = np.argsort(dd, axis=1, kind="stable")[:, :nearest]
+        explicit = np.zeros(dd.shape, dtype=bool)
+        np.put_along_axis(explicit, near, True, axis=1)
+        explicit &= np.isfinite(dd)
+        far_len = np.where(explicit | ~np.isfinite(dd), np.inf, dd).min(axis=0)  # per j
+        hub_in: dict[int, list[int]] = {}
+        for x, k in enumerate(tasks):
+            for e in range(k_first[int(k)], k_last[int(k)] + 1):
+                dep = (e + 1) * h
+                m0s = [(int(tasks[y]), max(k_first[int(tasks[y])],
+                                           slot_of(dep + dd[x, y] / sp + dmin[a, tasks[y]])))
+                       for y in np.flatnonzero(explicit[x])]
+                m0s = [(j, m0) for j, m0 in m0s if m0 <= k_last[j]]
+                xs: list[int] = []
+                if m0s:
+                    xc = cols(len(m0s))
+                    a_cols.append(xc)
+                    a_len.append(dtt[k, [j for j, _ in m0s]])
+                    xs = [int(c) for c in xc]
+                    for (j, m0), c in zip(m0s, xc, strict=True):
+                        arr.setdefault((j, m0), []).append(int(c))
+                if (~explicit[x] & np.isfinite(dd[x])).any():
+                    hc = int(cols(1)[0])
+                    a_cols.append(np.array([hc]))
+                    a_len.append(np.zeros(1))
+                    xs.append(hc)
+                    hub_in.setdefault(e, []).append(hc)
+                if xs:
+                    outs[(int(k), e)] = xs
+        for e, ins in hub_in.items():
+            dep = (e + 1) * h
+            m0s = [(int(j), max(k_first[int(j)],
+                                slot_of(dep + far_len[y] / sp + dmin[a, j])))
+                   for y, j in enumerate(tasks) if np.isfinite(far_len[y])]
+            m0s = [(j, m0) for j, m0 in m0s if m0 <= k_last[j]]
+            hc_out = cols(len(m0s))
+            a_cols.append(hc_out)
+            a_len.append(far_len[[int(np.searchsorted(tasks, j)) for j, _ in m0s]])
+            for (j, m0), c in zip(m0s, hc_out, strict=True):
+                arr.setdefault((j, m0), []).append(int(c))
+            # what leaves the hub came into it
+            row(f"{family}_hub", np.concatenate([hc_out, np.array(ins, dtype=np.int64)]),
+                np.concatenate([np.ones(len(hc_out)), -np.ones(len(ins))]), -np.inf, 0.0)
+        do: dict[tuple[int, int], list[int]] = {}
+        for j, k, c in zip(jj, kk, cc, strict=True):
+            do.setdefault((int(j), int(k)), []).append(int(c))
+        for (k, e), xs in outs.items():
+            mine = do.get((k, e), [])
+            row(f"{family}_out", np.array(xs + mine, dtype=np.int64),
+                np.concatenate([np.ones(len(xs)), -np.ones(len(mine))]), -np.inf, 0.0)
+        for j in tasks:
+            prev = None
+            for m in range(lo, k_last[int(j)] + 1):
+                a_in = arr.get((int(j), m), [])
+                d_m = do.get((int(j), m), [])
+                if prev is None and not a_in and not d_m:
+                    continue
+                wcol = int(cols(1)[0])
+                # w[j, m] - w[j, m-1] - arrivals(j, m) + do[j, m] = 0
+                idx = [wcol] + ([prev] if prev is not None else []) + a_in + d_m
+                val = ([1.0] + ([-1.0] if prev is not None else []) + [-1.0] * len(a_in)
+                       + [1.0] * len(d_m))
+                row(f"{family}_stock", np.array(idx, dtype=np.int64), np.array(val), 0.0, 0.0)
+                prev = wcol
+        out[int(a)] = (np.concatenate(a_cols), np.concatenate(a_len))
+    return out
 
 
 def _solve(m: _Model, time_limit_s: float, say: Callable[[str], None] | None = None,
@@ -439,7 +608,8 @@ def _solve(m: _Model, time_limit_s: float, say: Callable[[str], None] | None = N
     eq = np.isfinite(m.lb) & (m.lb == m.ub)
     le, ge = ~eq & np.isfinite(m.ub), ~eq & np.isfinite(m.lb)
     tell(f"LP relaxation: {m.a.shape[0]} rows x {m.a.shape[1]} columns ({m.n_triples} "
-         f"triples, {m.epoch_columns} decision-grid columns), HiGHS interior point "
+         f"triples, {m.epoch_columns} decision-grid columns, {m.path_columns} path "
+         f"columns), HiGHS interior point "
          f"(up to {max(LP_TIME_LIMIT_S, time_limit_s):g} s) ...")
     t0 = time.perf_counter()
     lp = linprog(-m.c, A_ub=sparse.vstack([m.a[le], -m.a[ge]]).tocsr(),
@@ -484,7 +654,8 @@ def _solve(m: _Model, time_limit_s: float, say: Callable[[str], None] | None = N
 
 def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
                 time_limit_s: float = 20.0, routes: bool = False,
-                epochs: bool = True, progress: Callable[[str], None] | None = None) -> Bound:
+                epochs: bool = True, paths: bool = True,
+                progress: Callable[[str], None] | None = None) -> Bound:
     """The bound on completion (and weighted completion) of every run of ``setup``.
 
     Valid for every schedule of commits at the epoch starts ``k * interval`` and
@@ -495,7 +666,10 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     decision grid (an agent leaves for a task only at an epoch start and is free again
     only at the first one after the task ends; :func:`_epoch_rows`): much tighter where
     agents are scarce, several times slower to solve; left out (``epoch_columns`` 0)
-    above ``MAX_EPOCH_COLUMNS``. ``progress`` hears each stage (model, LP, integral solve).
+    above ``MAX_EPOCH_COLUMNS``. ``paths`` adds each agent's path in time to the grid (every
+    task reached from the start or the task before, leaving at an epoch start after it:
+    :func:`_walk_rows`): left out (``path_columns`` 0) where the program would exceed
+    ``MAX_PATH_COLUMNS`` columns. ``progress`` hears each stage (model, LP, integral solve).
     """
     if not (interval > 0 and math.isfinite(interval)):
         raise ValueError(f"interval must be a positive number of minutes, got {interval}")
@@ -509,7 +683,7 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     if progress is not None:
         progress(f"building the model: {nt} tasks, {len(setup.agents)} agents, "
                  f"{len(epoch_times(interval, limit_time))} epochs ...")
-    m = _build(setup, limit_time, interval, np.ones(nt), routes, epochs)
+    m = _sized(setup, limit_time, interval, np.ones(nt), routes, epochs, paths)
     if progress is not None:
         progress(f"model built: {m.n_triples} feasible triples, {m.reachable} reachable tasks "
                  f"(a first bound)")
@@ -522,10 +696,20 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
     else:
         if progress is not None:
             progress(f"tasks: at most {tasks_ub:g}; now the weighted bound ...")
-        mw = _build(setup, limit_time, interval, w, routes, epochs)
+        mw = _sized(setup, limit_time, interval, w, routes, epochs, paths)
         lw, mwv, _, _ = _solve(mw, time_limit_s, progress)
         weighted = min(lw, mwv if mwv is not None else lw) / total_w
     return Bound(nt, total_w, tasks_ub, min(1.0, tasks_ub / nt),
                  min(1.0, weighted + 1e-12) if weighted > 0 else 0.0,
                  m.reachable, lp_val, milp_val, status, m.n_triples, binding, limit_time,
-                 interval, m.epoch_columns)
+                 interval, m.epoch_columns, m.path_columns)
+
+
+def _sized(setup: WorldSetup, limit_time: float, interval: float, weights: NDArray[np.float64],
+           routes: bool, epochs: bool, paths: bool) -> _Model:
+    """The program with the paths in time where it stays below ``MAX_PATH_COLUMNS``."""
+    if paths and epochs:
+        m = _build(setup, limit_time, interval, weights, routes, epochs, True)
+        if m.a.shape[1] <= MAX_PATH_COLUMNS:
+            return m
+    return _build(setup, limit_time, interval, weights, routes, epochs, False)

@@ -47,11 +47,12 @@ from swarm.agent.views import Kind
 from swarm.algorithms import oracle
 from swarm.algorithms.common import beacon_of
 from swarm.algorithms.hindsight import PLANNER_VERSION
+from swarm.analysis.bounds import build_model
 from swarm.analysis.exact import SearchTooLarge, clone, exact_optimum
 from swarm.analysis.shipped import read_shipped
 from swarm.limits import epoch_times
 from swarm.world import EpochClock, World, WorldSetup
-from swarm.world.engine import Status
+from swarm.world.engine import AgentSpec, PointSpec, Status
 
 #: the planner's version (the row's ``planner_version`` parameter: in every run key)
 HINDSIGHT_VERSION = PLANNER_VERSION
@@ -76,6 +77,9 @@ class Knobs:
     noise: float = 0.0  # relative noise on the triples' values
     stage: bool = True  # unassigned free workers walk to open tasks
     salt: int = 0  # the noise's draw
+    path_horizon: float = 0.0  # > 0: the path policy, planning this many minutes ahead
+    replan: int = 1  # the path policy replans every this many epochs
+    fill: bool = True  # the path policy: agents with no planned task take look-ahead commits
 
 
 @dataclass
@@ -92,12 +96,15 @@ class Plan:
     stopped_early: bool = False  # the wall-clock limit ended the search
     start: str = ""  # the first schedule the search improved on
     history: list[tuple[int, int]] = field(default_factory=list)  # (move, tasks) when improved
+    #: path programs stopped by their safety time limit (PATH_SECONDS) instead of their
+    #: node count: where not 0, the plan depends on the machine's speed
+    capped: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return {"tasks": self.tasks, "weight": self.weight, "method": self.method,
                 "moves": self.moves, "improved": self.improved, "seconds": self.seconds,
                 "stopped_early": self.stopped_early, "start": self.start,
-                "history": self.history, "version": HINDSIGHT_VERSION,
+                "history": self.history, "capped": self.capped, "version": HINDSIGHT_VERSION,
                 "entries": [list(e) for e in self.entries]}
 
 
@@ -257,6 +264,162 @@ def _lookahead(world: World, e: int, times: list[float], limit_time: float, knob
             for i in world.online_indices() if not world.busy(i)}
 
 
+# ------------------------------------------------------------------ path plans
+#: a window's program is built only up to this size by :func:`path_size` (an over-estimate
+#: of its arcs; else the window shrinks): Random_10 at one hour is 130,000-180,000 (its
+#: programs 19,000-25,000 columns), Random_1 at LimitTime 120 1.6 million
+PATH_COLUMNS = 300_000
+#: branch-and-bound nodes per window's program (counted, not timed: reproducible)
+PATH_NODES = 30
+#: seconds per window's program, a safety stop only (a plan that hit it says so)
+PATH_SECONDS = 300.0
+#: the path policy plans again from the state reached every this many epochs
+PATH_REPLAN = 3
+
+
+def _state_setup(world: World, times: list[float], limit_time: float,
+                 horizon: float) -> tuple[WorldSetup, list[int], float]:
+    """The rest of the run from now as a setup of its own, with time counted from now: every
+    agent where it will next be free (after the task it executes, at the task), with the
+    energy it will have, from when it can next commit; the open tasks. Returns the setup,
+    the world's index of each of its tasks, and its LimitTime (``horizon`` from now at most).
+    """
+    t = world.now
+    nxt = [tt for tt in times if tt > t + EPS]
+    specs: list[AgentSpec] = []
+    for i, sp in enumerate(world.specs):
+        if world.stranded[i] or world.speed[i] <= 0:
+            continue
+        x, y, energy = float(world.x[i]), float(world.y[i]), float(world.energy[i])
+        if world.online[i] and not world.busy(i):
+            avail = t
+        elif world.online[i] and world.status[i] == Status.TASKING:
+            k = world.tgt[i]
+            pair = world.task_exec[k]
+            if pair is None:
+                continue
+            end = world.work_start[i] + float(world.tcost[k]) / float(world.speed[pair[0]])
+            later = [tt for tt in nxt if tt > end + 1e-9]
+            if not later:
+                continue
+            avail, x, y = later[0], float(world.tx[k]), float(world.ty[k])
+            if world.kind[i] == int(Kind.UAV):
+                energy = max(0.0, energy - float(world.tcost[k]))
+        elif world.online[i]:  # charging: free again at an epoch start at the earliest
+            if not nxt:
+                continue
+            avail = nxt[0]
+        elif world.uptime[i] > t:
+            avail = float(world.uptime[i])
+        else:
+            continue
+        down = min(float(world.downtime[i]), limit_time)
+        if avail >= down:
+            continue
+        specs.append(AgentSpec(sp.id, sp.kind, x, y, sp.speed, sp.radius, max(0.0, avail - t),
+                               down - t, sp.full_power, energy, sp.charge_rate))
+    open_k = [int(k) for k in np.flatnonzero(world.open_tasks())]
+    tasks = tuple(PointSpec(n, float(world.tx[k]), float(world.ty[k]), float(world.tcost[k]),
+                            float(world.setup.tasks[k].weight)) for n, k in enumerate(open_k))
+    sub = WorldSetup(world.setup.width, world.setup.height, tuple(specs), tasks,
+                     world.setup.charges)
+    return sub, open_k, min(limit_time, t + horizon) - t
+
+
+def path_size(setup: WorldSetup, limit_time: float, interval: float) -> int:
+    """About how many arc columns the paths-in-time program of ``setup`` has with every arc
+    explicit: per agent, its tasks squared times its slots (the grid alone is cheap to build)."""
+    m = build_model(setup, limit_time, interval, paths=False)
+    if not len(m.grid):
+        return 0
+    t_rep, k_rep, _ = m.grid
+    size = 0
+    for side in (0, 1):
+        agent = m.triple_ids[t_rep, side]
+        for a in np.unique(agent):
+            sel = agent == a
+            n_tasks = len(np.unique(m.triple_ids[t_rep[sel], 2]))
+            size += n_tasks * n_tasks * (int(k_rep[sel].max()) - int(k_rep[sel].min()) + 1)
+    return size
+
+
+@dataclass
+class _PathState:
+    """The agents' planned tasks (world task indices, in order) and how the plans went."""
+
+    items: dict[int, list[int]] = field(default_factory=dict)
+    windows: int = 0
+    capped: int = 0  # programs the safety time limit stopped
+
+
+def _path_window(world: World, times: list[float], limit_time: float, interval: float,
+                 horizon: float, state: _PathState) -> None:
+    """Plan the next ``horizon`` minutes by the paths-in-time program (the bound's, solved
+    with the assignments integral): each agent's tasks in the order of their finish slots."""
+    sub, open_k, lt = _state_setup(world, times, limit_time, horizon)
+    state.items = {}
+    if lt <= 0 or not sub.tasks:
+        return
+    while path_size(sub, lt, interval) > PATH_COLUMNS and lt > 2 * interval:
+        lt = max(2 * interval, lt / 2)
+    if path_size(sub, lt, interval) > PATH_COLUMNS:
+        return
+    # every arc explicit (no hub): the plan's trips are the real distances
+    m = build_model(sub, lt, interval, paths=True, path_nearest=len(sub.tasks))
+    if m.n_triples == 0 or not len(m.grid):
+        return
+    t_rep, k_rep, zc = m.grid
+    integ = np.ones(len(m.c), dtype=np.int64)
+    integ[(m.hi > 1 + 1e-9) & np.isfinite(m.hi)] = 0  # charged energies
+    res = milp(-m.c, constraints=LinearConstraint(m.a, m.lb, m.ub), bounds=Bounds(m.lo, m.hi),
+               integrality=integ, options={"time_limit": PATH_SECONDS, "node_limit": PATH_NODES,
+                                           "mip_rel_gap": 1e-6})
+    state.windows += 1
+    if res.status == 1 and "ime limit" in str(res.message):
+        state.capped += 1
+    if res.x is None:
+        return
+    plan: dict[int, list[tuple[int, int]]] = {}
+    for t_, k_, col in zip(t_rep, k_rep, zc, strict=True):
+        if res.x[col] > 0.5:
+            u, w, j = (int(v) for v in m.triple_ids[t_])
+            for a in (u, w):
+                plan.setdefault(a, []).append((int(k_), open_k[j]))
+    state.items = {a: [k for _, k in sorted(v)] for a, v in plan.items()}
+
+
+def _path_commits(world: World, e: int, times: list[float], limit_time: float,
+                  interval: float, knobs: Knobs, seed: int,
+                  state: _PathState) -> dict[int, Action]:
+    """One epoch of the path policy: replan the window every ``knobs.replan`` epochs; each
+    free agent heads for its next planned task still open; the agents with none (vehicles,
+    UAVs to charge, workers to stage) take the look-ahead policy's commits, except for
+    tasks the plan holds."""
+    if e % max(1, knobs.replan) == 0:
+        _path_window(world, times, limit_time, interval, knobs.path_horizon, state)
+    open_t = world.open_tasks()
+    planned_tasks = {k for v in state.items.values() for k in v if open_t[k]}
+    commits: dict[int, Action] = {}
+    for i in world.online_indices():
+        if world.busy(i):
+            continue
+        aid = int(world.ids[i])
+        todo = state.items.get(aid, [])
+        while todo and not open_t[todo[0]]:
+            todo.pop(0)
+        if todo:
+            commits[aid] = Action.task(int(world.task_ids[todo[0]]))
+    fill = _lookahead(world, e, times, limit_time, knobs, seed) if knobs.fill else {}
+    for aid, act in fill.items():
+        if aid in commits:
+            continue
+        if act.kind == ActionKind.TASK and world.task_index[act.point] in planned_tasks:
+            commits[aid] = Action.stay()
+        else:
+            commits[aid] = act
+    return commits
+
+
 # ------------------------------------------------------------------ rollouts
 @dataclass
 class _Roll:
@@ -264,6 +427,7 @@ class _Roll:
     weight: float
     commits: Commits
     worlds: list[World]  # the world at each epoch start, before its commits
+    capped: int = 0  # path programs the safety time limit stopped
 
 
 def _rollout(setup: WorldSetup, times: list[float], limit_time: float, knobs: Knobs, seed: int,
@@ -276,13 +440,20 @@ def _rollout(setup: WorldSetup, times: list[float], limit_time: float, knobs: Kn
     else:
         world = clone(base.worlds[k0])
         commits, worlds = list(base.commits[:k0]), list(base.worlds[:k0])
+    paths = _PathState()
+    interval = times[1] - times[0] if len(times) > 1 else limit_time
     for e, _t in EpochClock(world, times, start=k0):
         worlds.append(clone(world))
-        c = (_myopic(world, e, limit_time) if knobs.myopic
-             else _lookahead(world, e, times, limit_time, knobs, seed))
+        if knobs.myopic:
+            c = _myopic(world, e, limit_time)
+        elif knobs.path_horizon > 0:
+            c = _path_commits(world, e, times, limit_time, interval, knobs, seed, paths)
+        else:
+            c = _lookahead(world, e, times, limit_time, knobs, seed)
         commits.append(c)
         world.apply(c)
-    return _Roll(world.counters.tasks_done, world.counters.weight_done, commits, worlds)
+    return _Roll(world.counters.tasks_done, world.counters.weight_done, commits, worlds,
+                 paths.capped)
 
 
 def _better(a: _Roll, b: _Roll) -> bool:
@@ -315,11 +486,19 @@ def plan(setup: WorldSetup, *, limit_time: float, interval: float, seed: int = 0
             return Plan(entries, w.counters.tasks_done, w.counters.weight_done, "exact",
                         seconds=time.perf_counter() - t0)
     starts = {"myopic": Knobs(myopic=True), "look-ahead 0": Knobs(horizon=0.0),
-              "look-ahead 20": Knobs(horizon=20.0), "look-ahead 40": Knobs(horizon=40.0)}
+              "look-ahead 20": Knobs(horizon=20.0), "look-ahead 40": Knobs(horizon=40.0),
+              }
+    if path_size(setup, limit_time, interval) <= PATH_COLUMNS:
+        # the paths-in-time program over the rest of the run, solved again every
+        # PATH_REPLAN epochs from the state reached (only where the whole run's program is
+        # small: on Random_1 a rolling 30-minute window gained 1 task of 66 in 5 minutes)
+        starts["paths"] = Knobs(horizon=20.0, path_horizon=limit_time, replan=PATH_REPLAN)
     best: _Roll | None = None
     start = ""
+    capped = 0
     for name, kn in starts.items():
         r = _rollout(setup, times, limit_time, kn, seed)
+        capped += r.capped
         say(f"start {name}: {r.tasks} tasks")
         if best is None or _better(r, best):
             best, start = r, name
@@ -353,7 +532,7 @@ def plan(setup: WorldSetup, *, limit_time: float, interval: float, seed: int = 0
     w = replay_entries(setup, entries, limit_time=limit_time, interval=interval)
     assert w.counters.tasks_done == best.tasks, "a plan must replay to what it was found with"
     return Plan(entries, best.tasks, best.weight, "lns", tried, improved,
-                time.perf_counter() - t0, stopped, start, history)
+                time.perf_counter() - t0, stopped, start, history, capped)
 
 
 _PLANS: dict[str, Plan] = {}  # plans made in this process, by what they depend on
@@ -376,7 +555,8 @@ def plan_of(doc: dict[str, Any]) -> Plan:
                 int(doc["tasks"]), float(doc["weight"]), str(doc["method"]),
                 int(doc.get("moves", 0)), int(doc.get("improved", 0)),
                 float(doc.get("seconds", 0.0)), bool(doc.get("stopped_early", False)),
-                str(doc.get("start", "")), [(int(a), int(b)) for a, b in doc.get("history", [])])
+                str(doc.get("start", "")), [(int(a), int(b)) for a, b in doc.get("history", [])],
+                int(doc.get("capped", 0)))
 
 
 def plan_key(setup: WorldSetup, limit_time: float, interval: float, seed: int, moves: int) -> str:

@@ -38,21 +38,25 @@ def test_on_small_instances_hindsight_is_the_exact_optimum_and_below_the_bound(s
 
 @pytest.mark.slow
 def test_a_planned_run_achieves_the_plan_beats_the_myopic_planner_and_is_reproducible() -> None:
-    setup = world_setup(resolve_scenario("random_10", 0))
-    p = plan(setup, limit_time=60.0, interval=5.0, seed=0, moves=2)
+    # Random_10's instance 1 at 50 minutes: small enough for the paths-in-time program over
+    # the whole run (a few seconds), whose plan beats every rollout start there
+    setup = world_setup(resolve_scenario("random_10", 1))
+    kw = {"limit_time": 50.0, "interval": 5.0, "seed": 1, "moves": 2}
+    p = plan(setup, **kw)
     assert p.method == "lns" and p.moves == 2 and p.entries
-    assert plan(setup, limit_time=60.0, interval=5.0, seed=0, moves=2).entries == p.entries
-    run = run_once(RunSpec(scenario="random_10", algorithm="hindsight", seed=0, limit_time=60.0,
-                           algo_params={"moves": 2}))
+    assert p.start == "paths" and p.capped == 0  # node-limited programs, not timed ones
+    assert plan(setup, **kw).entries == p.entries
+    spec = {"scenario": "random_10", "seed": 1, "limit_time": 50.0}
+    run = run_once(RunSpec(algorithm="hindsight", algo_params={"moves": 2}, **spec))
     assert run["tasks_completed"] == p.tasks  # the real world engine achieves it
     assert run["agent_errors"] == 0 and run["invalid_commits"] == 0
-    oracle = run_once(RunSpec(scenario="random_10", algorithm="oracle", seed=0, limit_time=60.0))
-    assert p.tasks >= oracle["tasks_completed"]  # the myopic planner's schedule is a start
-    assert p.tasks <= upper_bound(setup, limit_time=60.0, interval=5.0).upper_bound_tasks
+    oracle = run_once(RunSpec(algorithm="oracle", **spec))
+    assert p.tasks > oracle["tasks_completed"]
+    assert p.tasks <= upper_bound(setup, limit_time=50.0, interval=5.0).upper_bound_tasks
     # the plan reaches other processes as plain JSON lists (a Zenoh host's parameters)
     algo = get_algorithm("hindsight")
-    params = planned_params(algo, make_params(algo, {"moves": 2}), setup, limit_time=60.0,
-                            interval=5.0, seed=0)
+    params = planned_params(algo, make_params(algo, {"moves": 2}), setup, limit_time=50.0,
+                            interval=5.0, seed=1)
     again = make_params(algo, json.loads(json.dumps(params.model_dump())))
     assert again == params
 
