@@ -86,6 +86,16 @@ def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: fl
             "wall_s": time.perf_counter() - t0}
 
 
+def shipped_bound(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float,
+                  interval: float, radius: float | None) -> dict[str, Any] | None:
+    """The shipped bound document of a setting (``swarm bound`` without options prints it),
+    or None where none ships at this formulation."""
+    spec = RunSpec(scenario=scenario, seed=scenario_seed, limit_time=limit_time,
+                   interval=interval)
+    doc = shipped_bounds().get(_key(spec))
+    return None if doc is None else {**doc, "radius": radius, "shipped": True}
+
+
 def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
                  limit_time: float, interval: float, radius: float | None,
                  bound: dict[str, Any], *,

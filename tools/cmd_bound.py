@@ -10,7 +10,7 @@ import sys
 import time
 
 from tools import options
-from tools.bound_cache import bound_of, hindsight_of
+from tools.bound_cache import bound_of, hindsight_of, shipped_bound
 from tools.single_run import DEFAULT_SCENARIO
 
 
@@ -30,8 +30,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b.add_argument("--no-paths", dest="paths", action="store_false",
                    help="leave out each agent's path in time (faster, looser; default: with "
                         "them where the program stays small)")
-    b.add_argument("--time-limit", type=float, default=20.0,
-                   help="seconds for the integral solve; past it the LP or dual bound is used")
+    b.add_argument("--time-limit", type=float, default=None,
+                   help="seconds for the integral solve; past it the LP or dual bound is used "
+                        "(default 20; given, the bound is solved even where it ships)")
+    b.add_argument("--solve", action="store_true",
+                   help="solve the bound even where it ships with the package (the default "
+                        "scenario's and the quick set's settings)")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.add_argument("--no-hindsight", dest="hindsight", action="store_false",
                    help="leave out the hindsight optimum (an achieved schedule, planned offline "
@@ -47,9 +51,17 @@ def _bound(a: argparse.Namespace) -> int:
         print(f"swarm bound: {time.perf_counter() - t0:6.1f} s  {msg}", file=sys.stderr,
               flush=True)
 
-    doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
-                   epochs=a.epochs, paths=a.paths, time_limit_s=a.time_limit,
-                   progress=None if a.quiet else say)
+    doc = None
+    if not (a.solve or a.routes or not a.epochs or not a.paths or a.time_limit is not None):
+        doc = shipped_bound(a.scenario, sseed, a.limit_time, a.interval, a.radius)
+        if doc is not None and not a.quiet:
+            say("bound: shipped with the package (solved once at this formulation; --solve "
+                "solves it again)")
+    if doc is None:
+        doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
+                       epochs=a.epochs, paths=a.paths,
+                       time_limit_s=20.0 if a.time_limit is None else a.time_limit,
+                       progress=None if a.quiet else say)
     if a.hindsight:
         doc.update(hindsight_of(a.scenario, sseed, a.seed, a.limit_time, a.interval, a.radius,
                                 doc, progress=None if a.quiet else say))

@@ -20,7 +20,6 @@ from swarm.infra.atomic_files import atomic_write_text
 from tools.bound_cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
 from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario
 
-
 #: seconds for the integral solve of a shipped setting whose program has the paths in time
 #: (Random_10 at one hour: HiGHS proves the optimum of the relaxation in about 150 s)
 PATH_TIME_LIMIT_S = 300.0

@@ -384,8 +384,11 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
     hi[:ntr] = 1.0
     if can_charge:
         hi[q_cols] = qhi
-    integral = np.zeros(ncol, dtype=np.int64)
-    integral[:ntr] = 1
+    # every column but the charged energies counts whole things in a run (a task done, the
+    # slot it finishes in, the arc an agent takes, arrivals not yet used): integral in the
+    # MILP. Only the assignments would let the paths split across slots and revisit tasks.
+    integral = np.ones(ncol, dtype=np.int64)
+    integral[q_cols] = 0
     return _Model(c, a_mat, np.asarray(lb, dtype=float), np.asarray(ub, dtype=float), rows, lo,
                   hi, integral, ntr, reachable,
                   n_epoch_cols if epochs and ntr and n_epoch_cols <= MAX_EPOCH_COLUMNS else 0,

@@ -107,6 +107,24 @@ def test_the_decision_grid_counts_one_task_per_epoch_and_agent_where_budgets_all
     assert upper_bound(s, limit_time=20.0, interval=1.0).upper_bound_tasks == 3
 
 
+def test_the_paths_in_time_charge_the_walk_to_a_far_cluster() -> None:
+    # a worker halfway between two pairs of tasks 12 km away (24 minutes' walk each way),
+    # a UAV at each pair, 40 minutes: the worker reaches one pair and does both of its
+    # tasks; the other pair is 48 minutes' walk further. Per-task trips charge each task
+    # only the 0.5 km hop from its neighbour, and with decisions every minute the grid
+    # rows fit all four; the paths make the worker walk from its start first
+    tasks = [PointSpec(k, x, 0.0, cost=1.0) for k, x in enumerate((27.0, 27.5, 3.0, 2.5))]
+    s = WorldSetup(30.0, 10.0, (_uav(0, 27.0, down=40.0), _uav(1, 3.0, down=40.0),
+                                _worker(2, 15.0, down=40.0)), tuple(tasks), ())
+    old = upper_bound(s, limit_time=40.0, interval=1.0, paths=False)
+    new = upper_bound(s, limit_time=40.0, interval=1.0)
+    assert old.upper_bound_tasks == 4 and old.path_columns == 0
+    assert new.upper_bound_tasks == 2 and new.path_columns > 0
+    # and it is the optimum: the hindsight plan (its paths start) achieves it in the world
+    from swarm.analysis.hindsight import plan
+    assert plan(s, limit_time=40.0, interval=1.0, moves=0).tasks == 2
+
+
 def test_bound_uses_uav_energy_and_charging() -> None:
     # 4 tasks of cost 4 next to each other, a UAV with 9 km: 2 tasks without a vehicle
     tasks = [PointSpec(k, 1.0 + 0.01 * k, 0.0, cost=4.0) for k in range(4)]
@@ -228,8 +246,8 @@ def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> 
 def test_bound_command_reports_its_stages_on_stderr(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bound", "random_10", "--limit-time", "40"]) == 0
     cap = capsys.readouterr()
-    assert "model built" in cap.err and "LP relaxation: 6.667" in cap.err
-    assert "integral solve" in cap.err and "incumbent 6.0, dual bound 6.0" in cap.err
+    assert "model built" in cap.err and "LP relaxation: 6.000" in cap.err
+    assert "integral solve" in cap.err and "incumbent 5.0, dual bound 5.0" in cap.err
     assert json.loads(cap.out)["upper_bound"] >= 0
     assert main(["bound", "random_10", "--limit-time", "20", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
