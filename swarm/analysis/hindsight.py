@@ -268,7 +268,7 @@ def _lookahead(world: World, e: int, times: list[float], limit_time: float, knob
 #: a window's program is built only up to this size by :func:`path_size` (an over-estimate
 #: of its arcs; else the window shrinks): Random_10 at one hour is 130,000-180,000 (its
 #: programs 19,000-25,000 columns), Random_1 at LimitTime 120 1.6 million
-PATH_COLUMNS = 300_000
+PATH_SIZE = 300_000
 #: branch-and-bound nodes per window's program (counted, not timed: reproducible)
 PATH_NODES = 30
 #: seconds per window's program, a safety stop only (a plan that hit it says so)
@@ -354,15 +354,16 @@ class _PathState:
 
 def _path_window(world: World, times: list[float], limit_time: float, interval: float,
                  horizon: float, state: _PathState) -> None:
-    """Plan the next ``horizon`` minutes by the paths-in-time program (the bound's, solved
-    with the assignments integral): each agent's tasks in the order of their finish slots."""
+    """Plan the next ``horizon`` minutes by the paths-in-time program (the bound's, every
+    arc explicit, solved with every column but the charged energies integral): each
+    agent's tasks in the order of their finish slots."""
     sub, open_k, lt = _state_setup(world, times, limit_time, horizon)
     state.items = {}
     if lt <= 0 or not sub.tasks:
         return
-    while path_size(sub, lt, interval) > PATH_COLUMNS and lt > 2 * interval:
+    while path_size(sub, lt, interval) > PATH_SIZE and lt > 2 * interval:
         lt = max(2 * interval, lt / 2)
-    if path_size(sub, lt, interval) > PATH_COLUMNS:
+    if path_size(sub, lt, interval) > PATH_SIZE:
         return
     # every arc explicit (no hub): the plan's trips are the real distances
     m = build_model(sub, lt, interval, paths=True, path_nearest=len(sub.tasks))
@@ -486,9 +487,8 @@ def plan(setup: WorldSetup, *, limit_time: float, interval: float, seed: int = 0
             return Plan(entries, w.counters.tasks_done, w.counters.weight_done, "exact",
                         seconds=time.perf_counter() - t0)
     starts = {"myopic": Knobs(myopic=True), "look-ahead 0": Knobs(horizon=0.0),
-              "look-ahead 20": Knobs(horizon=20.0), "look-ahead 40": Knobs(horizon=40.0),
-              }
-    if path_size(setup, limit_time, interval) <= PATH_COLUMNS:
+              "look-ahead 20": Knobs(horizon=20.0), "look-ahead 40": Knobs(horizon=40.0)}
+    if path_size(setup, limit_time, interval) <= PATH_SIZE:
         # the paths-in-time program over the rest of the run, solved again every
         # PATH_REPLAN epochs from the state reached (only where the whole run's program is
         # small: on Random_1 a rolling 30-minute window gained 1 task of 66 in 5 minutes)
