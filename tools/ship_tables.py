@@ -83,6 +83,8 @@ def ship_hindsight(path: Path) -> None:
         table = json.loads(path.read_text()) if path.is_file() else {}
     except json.JSONDecodeError:
         table = {}
+    # plans of another planner version are never served again: drop them
+    table = {k: v for k, v in table.items() if v.get("version") == HINDSIGHT_VERSION}
     params = HindsightParams()
     for n, spec in enumerate(hindsight_specs(), 1):
         setup = world_setup(resolve_scenario(spec.scenario, _sseed(spec)))
