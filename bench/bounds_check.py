@@ -2,8 +2,8 @@
 
 For each seeded instance (:func:`swarm.analysis.exact.random_small_setup`, shapes cycling
 over a few agents and tasks): the exact optimum by exhaustive replay in the real
-world, the sound bound in its three forms (without the decision grid, the default
-with it, and route arcs with it), and every
+world, the sound bound in its four forms (without the decision grid; with it but without
+the paths in time; the default with both; route arcs with both), and every
 registered method's completion (memory runtime). Prints how often each
 inequality holds (it must be always), how often the bound is tight, and each
 method's mean ratio to the optimum.
@@ -40,9 +40,10 @@ def main() -> None:
     names = sorted(registered())
     n = too_large = 0
     ok_bound = ok_routes = ok_replay = tight = tight_routes = ok_plain = tight_plain = 0
+    ok_grid = tight_grid = 0
     ok_method: dict[str, int] = defaultdict(int)
     ratio: dict[str, list[float]] = defaultdict(list)
-    sum_opt = sum_b = sum_br = sum_bp = 0.0
+    sum_opt = sum_b = sum_br = sum_bp = sum_bg = 0.0
     t0 = time.perf_counter()
     for seed in range(a.first_seed, a.first_seed + a.instances):
         shape = SHAPES[seed % len(SHAPES)]
@@ -59,6 +60,11 @@ def main() -> None:
         bp = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
                          epochs=False).upper_bound_tasks
         b = upper_bound(s, limit_time=a.limit_time, interval=a.interval).upper_bound_tasks
+        bg = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
+                         paths=False).upper_bound_tasks
+        ok_grid += bg >= ex.tasks
+        tight_grid += bg == ex.tasks
+        sum_bg += bg
         br = upper_bound(s, limit_time=a.limit_time, interval=a.interval,
                          routes=True).upper_bound_tasks
         ok_plain += bp >= ex.tasks
@@ -81,12 +87,14 @@ def main() -> None:
           f"states); LimitTime {a.limit_time:g}, Interval {a.interval:g}; {wall:.0f} s")
     print(f"optimum replayed in a fresh world to the same count: {ok_replay}/{n}")
     print(f"bound without the decision grid >= optimum: {ok_plain}/{n}; tight: {tight_plain}/{n}")
-    print(f"bound (default: per-task trips and the decision grid) >= optimum: {ok_bound}/{n}; "
+    print(f"bound (per-task trips and the decision grid, no paths) >= optimum: {ok_grid}/{n}; "
+          f"tight: {tight_grid}/{n}")
+    print(f"bound (default: the decision grid and the paths in time) >= optimum: {ok_bound}/{n}; "
           f"tight: {tight}/{n}")
-    print(f"bound (route arcs and the decision grid) >= optimum: {ok_routes}/{n}; "
+    print(f"bound (route arcs, the decision grid and the paths) >= optimum: {ok_routes}/{n}; "
           f"tight: {tight_routes}/{n}")
     print(f"tasks summed: optimum {sum_opt:.0f}, bound without the grid {sum_bp:.0f}, "
-          f"bound {sum_b:.0f}, route bound {sum_br:.0f}")
+          f"grid without paths {sum_bg:.0f}, bound {sum_b:.0f}, route bound {sum_br:.0f}")
     print("| method | completion <= optimum | mean ratio to optimum (instances with optimum > 0) |")
     print("|---|---|---|")
     for name in names:
