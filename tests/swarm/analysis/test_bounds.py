@@ -251,3 +251,17 @@ def test_bound_command_reports_its_stages_on_stderr(capsys: pytest.CaptureFixtur
     assert json.loads(cap.out)["upper_bound"] >= 0
     assert main(["bound", "random_10", "--limit-time", "20", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_bound_answers_from_the_shipped_table_unless_asked_to_solve(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # Random_10 at one hour ships (docs/results.md's setting): no solve, said on stderr
+    assert main(["bound", "random_10", "--limit-time", "60", "--no-hindsight"]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
+    assert doc["shipped"] is True and doc["upper_bound_tasks"] == 15 and doc["path_columns"] > 0
+    assert "shipped with the package" in cap.err and "LP relaxation" not in cap.err
+    # an option of the solve asks for one (a tiny setting that does not ship)
+    assert main(["bound", "random_10", "--limit-time", "20", "--no-hindsight", "--quiet",
+                 "--solve"]) == 0
+    assert "shipped" not in json.loads(capsys.readouterr().out)
