@@ -138,7 +138,7 @@ class _Model:
 def _build(setup: WorldSetup, limit_time: float, interval: float,
            weights: NDArray[np.float64], routes: bool = False,
            epochs: bool = False, paths: bool = False,
-           path_nearest: int | None = None) -> _Model:
+           path_nearest: int | None = None, max_columns: float = math.inf) -> _Model:
     times = epoch_times(interval, limit_time)
     ag = sorted(setup.agents, key=lambda a: a.id)
     first = np.array([first_decision(a.uptime, a.downtime, times) for a in ag])
@@ -200,9 +200,13 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
     ci: list[NDArray[np.int64]] = []
     data: list[NDArray[np.float64]] = []
 
+    cap = math.inf  # more columns than this raise _TooLarge (the paths in time set it)
+
     def cols(n: int) -> NDArray[np.int64]:
         nonlocal ncol
         ncol += n
+        if ncol > cap:
+            raise _TooLarge
         return np.arange(ncol - n, ncol, dtype=np.int64)
 
     def row(family: str, col: NDArray[np.int64], val: NDArray[np.float64], lo: float,
@@ -354,13 +358,23 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
                                        trip_w[iw, ij] / ws[iw], first[uavs][iu] / interval,
                                        first[workers][iw] / interval, nu, interval, cols, row)
         if paths:
-            before = ncol
+            before, n_rows = ncol, len(ub)
             dmin_w = np.broadcast_to(_min_dur(iu, ij, dur, nt), (nw, nt))
             near = PATH_NEAREST if path_nearest is None else path_nearest
-            _walk_rows("walk", iw[t_rep], ij[t_rep], k_rep, zc, dmin_w, dw, ws,
-                       first[workers], dtt, interval, cols, row, near)
-            fly = _walk_rows("flight", iu[t_rep], ij[t_rep], k_rep, zc, dur, du, us,
-                             first[uavs], dtt, interval, cols, row, near)
+            cap = max_columns
+            fly: dict[int, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
+            try:
+                _walk_rows("walk", iw[t_rep], ij[t_rep], k_rep, zc, dmin_w, dw, ws,
+                           first[workers], dtt, interval, cols, row, near)
+                fly = _walk_rows("flight", iu[t_rep], ij[t_rep], k_rep, zc, dur, du, us,
+                                 first[uavs], dtt, interval, cols, row, near)
+            except _TooLarge:
+                # left out: the program is as if they had never been asked for
+                ncol = before
+                for lst in (ri, ci, data, lb, ub, rows):
+                    del lst[n_rows:]
+                fly = {}
+            cap = math.inf
             for a, (fc, fl) in fly.items():
                 # the energy of the path: straight arcs (a detour by a charge point is
                 # longer), the tasks' costs, less what vehicles put in
@@ -397,12 +411,17 @@ def _build(setup: WorldSetup, limit_time: float, interval: float,
                                    ij.astype(np.int64)]).reshape(-1, 3), grid, n_path_cols)
 
 
+class _TooLarge(Exception):
+    """The paths in time would take the program past its column budget."""
+
+
 def build_model(setup: WorldSetup, limit_time: float, interval: float, *,
                 paths: bool = True, weights: NDArray[np.float64] | None = None,
                 path_nearest: int | None = None) -> _Model:
     """The bound's program with the decision grid (and the paths in time unless ``paths``
-    is False), to read its columns: the hindsight planner solves it with the assignments
-    integral for a window of the run (``_Model.triple_ids``, ``_Model.grid``)."""
+    is False, whatever their size), to read its columns: the hindsight planner solves it,
+    integral but for the charged energies, for a window of the run (``_Model.triple_ids``,
+    ``_Model.grid``)."""
     w = np.ones(len(setup.tasks)) if weights is None else weights
     return _build(setup, limit_time, interval, w, False, True, paths, path_nearest)
 
@@ -710,9 +729,7 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
 
 def _sized(setup: WorldSetup, limit_time: float, interval: float, weights: NDArray[np.float64],
            routes: bool, epochs: bool, paths: bool) -> _Model:
-    """The program with the paths in time where it stays below ``MAX_PATH_COLUMNS``."""
-    if paths and epochs:
-        m = _build(setup, limit_time, interval, weights, routes, epochs, True)
-        if m.a.shape[1] <= MAX_PATH_COLUMNS:
-            return m
-    return _build(setup, limit_time, interval, weights, routes, epochs, False)
+    """The program with the paths in time where it stays below ``MAX_PATH_COLUMNS`` (their
+    building stops as soon as it would not)."""
+    return _build(setup, limit_time, interval, weights, routes, epochs, paths and epochs,
+                  max_columns=MAX_PATH_COLUMNS)

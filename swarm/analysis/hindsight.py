@@ -142,6 +142,30 @@ def _myopic(world: World, e: int, limit_time: float) -> dict[int, Action]:
     return {v.me.id: sol.action(v.me.id) for v in views}
 
 
+def _next_commit(world: World, i: int, t: float,
+                 nxt: list[float]) -> tuple[float, float, float, float] | None:
+    """When and where online agent ``i`` can next commit, with the energy it will have:
+    (minute, x, y, energy). Free now: now, where it is. Executing a task: at the first
+    epoch start after the task ends (``nxt``: the epoch starts after now), at the task,
+    a UAV with the task's cost spent. None otherwise (charging, or no epoch start left)."""
+    x, y, energy = float(world.x[i]), float(world.y[i]), float(world.energy[i])
+    if not world.busy(i):
+        return t, x, y, energy
+    if world.status[i] != Status.TASKING:
+        return None
+    k = world.tgt[i]
+    pair = world.task_exec[k]
+    if pair is None:
+        return None
+    end = world.work_start[i] + float(world.tcost[k]) / float(world.speed[pair[0]])
+    later = [tt for tt in nxt if tt > end + 1e-9]
+    if not later:
+        return None
+    if world.kind[i] == int(Kind.UAV):
+        energy = max(0.0, energy - float(world.tcost[k]))
+    return later[0], float(world.tx[k]), float(world.ty[k]), energy
+
+
 def _lookahead(world: World, e: int, times: list[float], limit_time: float, knobs: Knobs,
                seed: int) -> dict[int, Action]:
     """One epoch's decision with the agents that become free within the horizon."""
@@ -156,21 +180,12 @@ def _lookahead(world: World, e: int, times: list[float], limit_time: float, knob
     for i in range(n):
         if world.stranded[i] or world.speed[i] <= 0:
             continue
-        if world.online[i] and not world.busy(i):
-            avail[i], now[i] = t, True
-        elif world.online[i] and world.status[i] == Status.TASKING:
-            k = world.tgt[i]
-            pair = world.task_exec[k]
-            if pair is None:
-                continue
-            end = world.work_start[i] + float(world.tcost[k]) / float(world.speed[pair[0]])
-            later = [tt for tt in nxt if tt > end + 1e-9]
-            if later:
-                avail[i] = later[0]
-                px[i], py[i] = float(world.tx[k]), float(world.ty[k])
-                if world.kind[i] == int(Kind.UAV):
-                    energy[i] = max(0.0, energy[i] - float(world.tcost[k]))
-        elif not world.online[i] and world.uptime[i] > t:
+        if world.online[i]:
+            nf = _next_commit(world, i, t, nxt)
+            if nf is not None:
+                avail[i], px[i], py[i], energy[i] = nf
+                now[i] = not world.busy(i)
+        elif world.uptime[i] > t:
             first = [tt for tt in nxt if world.uptime[i] <= tt + EPS and tt < world.downtime[i]]
             if first:
                 avail[i] = first[0]
@@ -290,27 +305,17 @@ def _state_setup(world: World, times: list[float], limit_time: float,
     for i, sp in enumerate(world.specs):
         if world.stranded[i] or world.speed[i] <= 0:
             continue
-        x, y, energy = float(world.x[i]), float(world.y[i]), float(world.energy[i])
-        if world.online[i] and not world.busy(i):
-            avail = t
-        elif world.online[i] and world.status[i] == Status.TASKING:
-            k = world.tgt[i]
-            pair = world.task_exec[k]
-            if pair is None:
+        if world.online[i]:
+            nf = _next_commit(world, i, t, nxt)
+            if nf is None and world.status[i] == Status.CHARGING and nxt:
+                # free again at an epoch start at the earliest
+                nf = (nxt[0], float(world.x[i]), float(world.y[i]), float(world.energy[i]))
+            if nf is None:
                 continue
-            end = world.work_start[i] + float(world.tcost[k]) / float(world.speed[pair[0]])
-            later = [tt for tt in nxt if tt > end + 1e-9]
-            if not later:
-                continue
-            avail, x, y = later[0], float(world.tx[k]), float(world.ty[k])
-            if world.kind[i] == int(Kind.UAV):
-                energy = max(0.0, energy - float(world.tcost[k]))
-        elif world.online[i]:  # charging: free again at an epoch start at the earliest
-            if not nxt:
-                continue
-            avail = nxt[0]
+            avail, x, y, energy = nf
         elif world.uptime[i] > t:
             avail = float(world.uptime[i])
+            x, y, energy = float(world.x[i]), float(world.y[i]), float(world.energy[i])
         else:
             continue
         down = min(float(world.downtime[i]), limit_time)
@@ -348,7 +353,6 @@ class _PathState:
     """The agents' planned tasks (world task indices, in order) and how the plans went."""
 
     items: dict[int, list[int]] = field(default_factory=dict)
-    windows: int = 0
     capped: int = 0  # programs the safety time limit stopped
 
 
@@ -361,9 +365,11 @@ def _path_window(world: World, times: list[float], limit_time: float, interval: 
     state.items = {}
     if lt <= 0 or not sub.tasks:
         return
-    while path_size(sub, lt, interval) > PATH_SIZE and lt > 2 * interval:
+    size = path_size(sub, lt, interval)
+    while size > PATH_SIZE and lt > 2 * interval:
         lt = max(2 * interval, lt / 2)
-    if path_size(sub, lt, interval) > PATH_SIZE:
+        size = path_size(sub, lt, interval)
+    if size > PATH_SIZE:
         return
     # every arc explicit (no hub): the plan's trips are the real distances
     m = build_model(sub, lt, interval, paths=True, path_nearest=len(sub.tasks))
@@ -375,7 +381,6 @@ def _path_window(world: World, times: list[float], limit_time: float, interval: 
     res = milp(-m.c, constraints=LinearConstraint(m.a, m.lb, m.ub), bounds=Bounds(m.lo, m.hi),
                integrality=integ, options={"time_limit": PATH_SECONDS, "node_limit": PATH_NODES,
                                            "mip_rel_gap": 1e-6})
-    state.windows += 1
     if res.status == 1 and "ime limit" in str(res.message):
         state.capped += 1
     if res.x is None:

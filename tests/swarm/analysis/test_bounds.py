@@ -261,7 +261,14 @@ def test_bound_answers_from_the_shipped_table_unless_asked_to_solve(
     doc = json.loads(cap.out)
     assert doc["shipped"] is True and doc["upper_bound_tasks"] == 15 and doc["path_columns"] > 0
     assert "shipped with the package" in cap.err and "LP relaxation" not in cap.err
-    # an option of the solve asks for one (a tiny setting that does not ship)
-    assert main(["bound", "random_10", "--limit-time", "20", "--no-hindsight", "--quiet",
-                 "--solve"]) == 0
-    assert "shipped" not in json.loads(capsys.readouterr().out)
+    # --solve solves a setting that ships (seed 2: its program solves in a few seconds),
+    # to the shipped value
+    assert main(["bound", "random_10", "--seed", "2", "--limit-time", "60", "--no-hindsight",
+                 "--quiet"]) == 0
+    shipped = json.loads(capsys.readouterr().out)
+    assert shipped["shipped"] is True
+    assert main(["bound", "random_10", "--seed", "2", "--limit-time", "60", "--no-hindsight",
+                 "--quiet", "--solve"]) == 0
+    solved = json.loads(capsys.readouterr().out)
+    assert "shipped" not in solved
+    assert solved["upper_bound_tasks"] == shipped["upper_bound_tasks"] == 11
