@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from swarm.radio.near import candidates
 from swarm.rng import uniform_array
 
 
@@ -163,16 +164,10 @@ class RadioModel:
             s_rows = np.tile(np.arange(len(self.ids)), len(ok))
             r_idx = np.repeat(ok, len(self.ids))
         else:
-            from scipy.spatial import cKDTree  # here: spawned hosts start faster without it
-
-            tree = cKDTree(self.xy)
             # a hair wider than the largest radius: the exact rule below decides the boundary
-            hits = tree.query_ball_point(self.xy[r_rows[ok]],
-                                         r=float(self.radius.max()) * (1 + 1e-9) + 1e-12)
-            counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-            s_rows = (np.concatenate([np.asarray(h, dtype=np.int64) for h in hits])
-                      if counts.sum() else np.zeros(0, dtype=np.int64))
-            r_idx = np.repeat(ok, counts)
+            s_rows, k = candidates(self.xy, self.xy[r_rows[ok]],
+                                   float(self.radius.max()) * (1 + 1e-9) + 1e-12)
+            r_idx = ok[k]
             rr = r_rows[r_idx]
             d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
             reach = self.radius[s_rows]
