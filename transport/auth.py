@@ -24,6 +24,7 @@ import hashlib
 import hmac
 import secrets
 from collections.abc import Callable
+from typing import Any
 
 import msgpack
 
@@ -72,12 +73,16 @@ def _lp(b: bytes) -> bytes:
 
 def mac(skey: bytes, key_expr: str, run: str, signer: str, payload: bytes) -> bytes:
     """The tag of ``payload`` published on ``key_expr`` by ``signer`` in ``run``."""
-    h = hashlib.blake2b(key=skey, digest_size=TAG_BYTES, person=_MAC_PERSON)
-    h.update(_lp(key_expr.encode()))
-    h.update(_lp(run.encode()))
-    h.update(_lp(signer.encode()))
+    h = _mac_head(skey, key_expr, run, signer)
     h.update(payload)
     return h.digest()
+
+
+def _mac_head(skey: bytes, key_expr: str, run: str, signer: str) -> Any:
+    """The MAC's state after everything but the payload (a hasher to ``copy``)."""
+    h = hashlib.blake2b(key=skey, digest_size=TAG_BYTES, person=_MAC_PERSON)
+    h.update(_lp(key_expr.encode()) + _lp(run.encode()) + _lp(signer.encode()))
+    return h
 
 
 def seal(skey: bytes, key_expr: str, run: str, signer: str, payload: bytes) -> bytes:
@@ -111,6 +116,9 @@ class SignedTransport(Transport):
         self.authenticate = authenticate
         self._my_key = signer_key(self._run_key, signer)
         self._keys: dict[str, bytes] = {signer: self._my_key}
+        #: (signer, key expression) -> the MAC's state before the payload: a tag is then
+        #: one copy and one update (a run has a few signers on a few keys each)
+        self._heads: dict[tuple[str, str], Any] = {}
         self.rejected = 0  # payloads dropped: not signed, unknown signer, bad tag
 
     def _key_of(self, signer: str) -> bytes:
@@ -121,9 +129,21 @@ class SignedTransport(Transport):
             k = self._keys[signer] = signer_key(self._run_key, signer)
         return k
 
+    def _tag(self, signer: str, key: str, payload: bytes) -> bytes:
+        """:func:`mac` of ``payload`` on ``key`` by ``signer``, from the cached head."""
+        head = self._heads.get((signer, key))
+        if head is None:
+            if len(self._heads) > 4096:  # signers and keys come from the network: bounded
+                self._heads = {}
+            head = self._heads[(signer, key)] = _mac_head(self._key_of(signer), key, self.run,
+                                                           signer)
+        h = head.copy()
+        h.update(payload)
+        return h.digest()  # type: ignore[no-any-return]
+
     # ------------------------------------------------------------ frames
     def publish(self, key: str, data: bytes) -> None:
-        tag = mac(self._my_key, key, self.run, self.signer, data) if self.authenticate else b""
+        tag = self._tag(self.signer, key, data) if self.authenticate else b""
         self.inner.publish(key, msgpack.packb([data, self.signer, tag], use_bin_type=True))
 
     def open(self, key: str, wire: bytes) -> tuple[bytes, str] | None:
@@ -138,8 +158,7 @@ class SignedTransport(Transport):
             self.rejected += 1
             return None
         payload, signer, tag = obj
-        if self.authenticate and not hmac.compare_digest(
-                tag, mac(self._key_of(signer), key, self.run, signer, payload)):
+        if self.authenticate and not hmac.compare_digest(tag, self._tag(signer, key, payload)):
             self.rejected += 1
             return None
         return payload, signer

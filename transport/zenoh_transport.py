@@ -157,7 +157,7 @@ class ZenohTransport(Transport):
 
     def __init__(self, config: ZenohConfig, loop: asyncio.AbstractEventLoop, *,
                  max_inbox_frames: int = MAX_INBOX_FRAMES,
-                 max_inbox_bytes: int = MAX_INBOX_BYTES) -> None:
+                 max_inbox_bytes: int = MAX_INBOX_BYTES, echo: bool = True) -> None:
         if max_inbox_frames < 1 or max_inbox_bytes < 1:
             raise ValueError(f"inbox bounds must be >= 1, got {max_inbox_frames} frames, "
                              f"{max_inbox_bytes} bytes")
@@ -167,6 +167,9 @@ class ZenohTransport(Transport):
             _log_ready = True
         self.config = config
         self.loop = loop
+        #: whether what this session publishes reaches its own subscribers too (False: only
+        #: other sessions'; for a session whose one user hands its own data to itself)
+        self.echo = echo
         self.counters = TransportCounters()
         try:
             self.session: Any = zenoh.open(config.to_zenoh())
@@ -189,7 +192,8 @@ class ZenohTransport(Transport):
         try:
             if pub is None:
                 pub = self._pubs[key] = self.session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=False)
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=False,
+                    allowed_destination=None if self.echo else zenoh.Locality.REMOTE)
             pub.put(data)
         except Exception as err:  # a closed session or a refused put: count, never raise
             self.counters.dropped += 1

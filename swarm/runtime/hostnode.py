@@ -51,11 +51,15 @@ class HostNode:
     """One agent host of a networked run, on ``loop`` over ``transport``."""
 
     def __init__(self, transport: Transport, loop: asyncio.AbstractEventLoop, run: str,
-                 name: str, key: bytes, *, authenticate: bool = True) -> None:
+                 name: str, key: bytes, *, authenticate: bool = True,
+                 loopback: bool = False) -> None:
         if name == WORLD_SIGNER:
             raise ValueError(f"a host may not be called {WORLD_SIGNER!r}")
         self.t = SignedTransport(transport, run, key, name, authenticate=authenticate)
         self.loop, self.run, self.name = loop, run, name
+        #: the transport does not echo this host's own radio batches (a session of its own,
+        #: ``ZenohTransport(echo=False)``): the host hands each to itself as it publishes
+        self.loopback = loopback
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
         self.cfg: HostSpec | None = None
@@ -194,8 +198,11 @@ class HostNode:
             self._poke()
 
     def _publish(self, out: dict[str, list[bytes]]) -> None:
+        host = self.host
         for key, batch in batches(out):
             self.t.publish(key, batch)
+            if self.loopback and host is not None:
+                host.receive(batch)  # what its cells would have brought back
 
     def _after_step(self, out: dict[str, list[bytes]]) -> None:
         """Report new commits, publish the phase's frames, start waiting for the next."""

@@ -54,8 +54,10 @@ async def _admitted(node: HostNode, timeout_s: float, where: str) -> None:
 async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security,
                      join_timeout_s: float | None = None) -> None:
     loop = asyncio.get_running_loop()
-    t = ZenohTransport(config, loop)
-    node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate)
+    # the session is this host's alone: it hands its own radio batches to itself instead
+    # of having Zenoh route them back to it (the same bytes, the same counts)
+    t = ZenohTransport(config, loop, echo=False)
+    node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate, loopback=True)
     try:
         if join_timeout_s is not None:
             await _admitted(node, join_timeout_s, ", ".join(config.connect))
