@@ -159,6 +159,7 @@ class AgentHost:
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
         self._on_air: set[int] = set()  # every agent on the air this epoch
+        self._id_cap = 0  # the epoch's tables by agent id have this many rows (0: none)
         # phase -> sender -> (body, arrival time, sender's causal clock at the send)
         self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
@@ -258,6 +259,8 @@ class AgentHost:
         self._pairs = self.radio.in_range_rows(act)
         self._audible = set(self.radio.ids[self._pairs[0]].tolist())
         self._on_air = set(on_air.ids.tolist())
+        top = int(on_air.ids.max()) + 1 if len(on_air.ids) else 0
+        self._id_cap = top if top <= 8 * len(on_air.ids) + 4096 else 0  # 0: sparse ids
         self._expect = {}
         self._commits = {}
         self._reported = set()
@@ -293,10 +296,11 @@ class AgentHost:
         """Phase 0 for the local online agents; returns the frames to publish by key."""
         self._t0 = self._clock()
         out: list[tuple[int, bytes]] = []
-        for v in self._views:
-            step, cpu = self._call(v.me.id, partial(_epoch_start, v))
-            self._tick(v.me.id, 0.0, cpu, step.wait_s)
-            self._handle(v.me.id, step, out)
+        ids = [v.me.id for v in self._views]
+        calls = self._calls(ids, [partial(_epoch_start, v) for v in self._views])
+        for a, (step, cpu) in zip(ids, calls, strict=True):
+            self._tick(a, 0.0, cpu, step.wait_s)
+            self._handle(a, step, out)
         self._plan_phase()
         return self._by_key(out)
 
@@ -438,14 +442,17 @@ class AgentHost:
                 a = self._active[ri]
                 floor[a] = self._vclock[a] + self.phase_timeout_s
         if got or said:
-            got_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
+            spoke_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
+            member = self._member(spoke_ids)
             if len(plan.heard):
                 # radio deliveries and drops of the senders that spoke, before the expect filter
-                heard = np.isin(plan.heard, got_ids)
-                c.frames_delivered += int((heard & ~plan.lost).sum())
-                c.frames_dropped += int((heard & plan.lost).sum())
+                heard = member(plan.heard)
+                n_heard = int(np.count_nonzero(heard))
+                n_lost = int(np.count_nonzero(heard & plan.lost)) if n_heard else 0
+                c.frames_delivered += n_heard - n_lost
+                c.frames_dropped += n_lost
             if len(plan.recv):
-                spoke = np.isin(plan.send, got_ids)
+                spoke = member(plan.send)
                 if timed_out and len(plan.delay):
                     now = self._clock()
                     arrived = np.array([got[s][1] if s in got else
@@ -459,8 +466,9 @@ class AgentHost:
                         floor[a] = self._vclock[a] + self.phase_timeout_s
                 recv, send = plan.recv[spoke], plan.send[spoke]
                 link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
+                senders = self._unique(send)
                 msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
-                        for s in np.unique(send).tolist()}
+                        for s in senders}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
                 cut = np.flatnonzero(np.diff(recv)) + 1
                 starts = np.concatenate(([0], cut)).tolist() if len(recv) else []
@@ -469,10 +477,8 @@ class AgentHost:
                 recv_l = recv.tolist()
                 active = self._active
                 # each sender's clock once, spread over its deliveries
-                uniq, inv = np.unique(send, return_inverse=True)
-                clocks = np.array([said[x][2] if x in said else got[x][2]
-                                   for x in uniq.tolist()], dtype=np.float64)
-                arrive = clocks[inv] + link
+                clocks = [said[x][2] if x in said else got[x][2] for x in senders]
+                arrive = self._spread(senders, clocks, send) + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
                 clean = None not in msgs.values()
                 n_box = 0
@@ -489,13 +495,12 @@ class AgentHost:
         if callers is None:
             stand = self._stand
             callers = self._callers = [a for a in self._active if a not in stand]
-        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
-        steps = {a: st for a, (st, _cpu) in calls.items()}
+        calls = self._calls(callers, [partial(_phase, inbox.get(a, _NONE)) for a in callers])
+        steps = {a: st for a, (st, _cpu) in zip(callers, calls, strict=True)}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
-        for a in callers:
-            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
-                       steps[a].wait_s)
+        for a, (_st, cpu) in zip(callers, calls, strict=True):
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), cpu, steps[a].wait_s)
             self._handle(a, steps[a], out)
         if self._local_stand:
             self._count_standing()
@@ -647,21 +652,60 @@ class AgentHost:
         self._keys_dirty = False
         return flat, mask
 
-    def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
-        """The agent's step and the CPU time (the calling thread's) it took."""
-        meter = self._meter
-        self.counters.agent_calls += 1
+    # the phase's bookkeeping by agent id: a table indexed by id where the epoch's ids are
+    # dense enough (they are 0..n-1 in every shipped scenario), numpy's set routines else
+    def _member(self, ids: NDArray[np.int64]) -> Callable[[NDArray[np.int64]], NDArray[np.bool_]]:
+        """``f(values)``: which of ``values`` (ids on the air) are among ``ids``."""
+        cap = self._id_cap
+        if not cap:
+            return lambda values: np.isin(values, ids)
+        table = np.zeros(cap, dtype=bool)
+        table[ids] = True
+        return lambda values: table[values]
+
+    def _unique(self, ids: NDArray[np.int64]) -> list[int]:
+        """The distinct ``ids`` (on the air), ascending."""
+        cap = self._id_cap
+        if not cap:
+            return np.unique(ids).tolist()
+        table = np.zeros(cap, dtype=bool)
+        table[ids] = True
+        return np.flatnonzero(table).tolist()
+
+    def _spread(self, keys: list[int], values: list[float],
+                ids: NDArray[np.int64]) -> NDArray[np.float64]:
+        """``values[keys.index(i)]`` for each of ``ids`` (every one among ``keys``, which
+        are distinct and ascending)."""
+        cap = self._id_cap
+        if not cap:
+            return np.asarray(values, dtype=np.float64)[np.searchsorted(keys, ids)]
+        table = np.zeros(cap, dtype=np.float64)
+        table[keys] = values
+        return table[ids]
+
+    def _calls(self, agents: Sequence[int],
+               fns: Sequence[Callable[[Algorithm], Step]]) -> list[tuple[Step, float]]:
+        """Each agent's step (``fns[k]`` called with the logic of ``agents[k]``) and the CPU
+        time (the calling thread's) it took. The meter is read once between two calls, so
+        a call's time runs from the read before it to the read after it (a thread's CPU
+        clock is a system call: one read per call, not two)."""
+        meter, logic, commits = self._meter, self._logic, self._commits
+        self.counters.agent_calls += len(agents)
+        out: list[tuple[Step, float]] = []
         t0 = meter()
-        try:
-            step = fn(self._logic[agent])
-        except Exception:
-            self.counters.agent_errors += 1
-            log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
-                          self.algo_cls.name, self._epoch, self._phase)
-            step = Step(commit=Action.stay() if agent not in self._commits else None)
-        cpu = max(meter() - t0, 0.0)
-        self.cpu_s += cpu
-        return step, cpu
+        for agent, fn in zip(agents, fns, strict=True):
+            try:
+                step = fn(logic[agent])
+            except Exception:
+                self.counters.agent_errors += 1
+                log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
+                              self.algo_cls.name, self._epoch, self._phase)
+                step = Step(commit=Action.stay() if agent not in commits else None)
+            t1 = meter()
+            out.append((step, max(t1 - t0, 0.0)))
+            t0 = t1
+        self.cpu_s += sum(cpu for _, cpu in out)
+        return out
 
     def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0) -> None:
         """Lamport-style: the agent's clock after a call is the later of its own clock and

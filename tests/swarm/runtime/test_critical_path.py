@@ -23,16 +23,19 @@ LAT, HOP = 10 * MS, 0.5 * MS
 
 
 class FakeMeter:
-    """CPU time that advances only inside a call, by the called agent's known cost (calls
-    run in agent-id order, so the k-th call of a round is agent k)."""
+    """CPU time that advances only inside a call, by the called agent's known cost. The
+    host reads it once before a phase's calls and once after each (every agent is called
+    every phase, in agent-id order): of every four reads, the k-th after the first follows
+    agent k - 1's call."""
 
     def __init__(self) -> None:
         self.t, self.reads = 0.0, 0
 
     def __call__(self) -> float:
+        k = self.reads % 4
         self.reads += 1
-        if self.reads % 2 == 0:  # the read after a call
-            self.t += COST[(self.reads // 2 - 1) % 3]
+        if k:  # the read after agent k - 1's call
+            self.t += COST[k - 1]
         return self.t
 
 
