@@ -135,8 +135,10 @@ class AgentHost:
         self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
         # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
         # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
-        self._said: dict[int, dict[int, tuple[Received | None, float, float]]] = {}
-        self._stand_top = -1  # the latest phase a standing frame of this epoch starts at
+        #: by phase parity, the standing senders that speak in such a phase (message,
+        #: arrival, clock), and the senders whose standing frame came since the last phase
+        self._said: tuple[dict[int, tuple[Received | None, float, float]], ...] = ({}, {})
+        self._fresh: list[int] = []
         self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
         self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
         self._callers: list[int] | None = None  # active agents that do not stand
@@ -163,6 +165,8 @@ class AgentHost:
         # phase -> sender -> (body, arrival time, sender's causal clock at the send)
         self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
+        #: the frames the last start or step produced: (sender, body, clock, standing)
+        self._mine: list[tuple[int, object, float, bool]] = []
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
         self._expect_keys: dict[int, tuple[frozenset[int], NDArray[np.int64]]] = {}
@@ -199,6 +203,11 @@ class AgentHost:
         return [a for a in self._active if a not in self._commits]
 
     @property
+    def decided(self) -> bool:
+        """Every local online agent has committed (``not pending``, without the list)."""
+        return len(self._commits) >= len(self._active)
+
+    @property
     def expects(self) -> Mapping[int, frozenset[int] | None]:
         """The senders each local agent waits for in the current phase (None: anyone)."""
         return self._expect
@@ -216,7 +225,7 @@ class AgentHost:
     def idle(self) -> bool:
         """Every local agent has decided, and none waits for anybody: stepping on would
         only spin through empty phases until the epoch ends."""
-        return not self.pending and not any(
+        return self.decided and not any(
             self._expect.get(a) is None or self._expect.get(a) for a in self._active)
 
     def stands(self, sender: int) -> bool:
@@ -269,11 +278,12 @@ class AgentHost:
         self._dead = set()
         self._buf = {}
         self._own = {}
+        self._mine = []
         self._stand = {}
         self._local_stand = []
         self._last = {}
-        self._said = {}
-        self._stand_top = -1
+        self._said = ({}, {})
+        self._fresh = []
         self._stand_sum = [[0, 0], [0, 0]]
         self._stand_new = []
         self._callers = None
@@ -295,6 +305,7 @@ class AgentHost:
     def start(self) -> dict[str, list[bytes]]:
         """Phase 0 for the local online agents; returns the frames to publish by key."""
         self._t0 = self._clock()
+        self._mine = []
         out: list[tuple[int, bytes]] = []
         ids = [v.me.id for v in self._views]
         calls = self._calls(ids, [partial(_epoch_start, v) for v in self._views])
@@ -307,7 +318,9 @@ class AgentHost:
     def mark_dead(self, agents: Iterable[int]) -> None:
         """These agents went offline with their host: nobody waits for them any more."""
         self._dead.update(agents)
-        self._said = {}
+        for said in self._said:
+            for a in self._dead.intersection(said):
+                del said[a]
         if self._plan is not None:
             self._plan.need -= self._dead
 
@@ -341,6 +354,25 @@ class AgentHost:
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
 
+    def hear_own(self) -> None:
+        """Take the frames the last :meth:`start` or :meth:`step` produced as if they had
+        come back over the transport (:meth:`receive` of the same batches: the same
+        buffering and counts), without encoding or decoding anything: a driver whose
+        transport does not bring a host's own frames back to it calls this instead."""
+        mine, self._mine = self._mine, []
+        if not mine:
+            return
+        c, audible, plan = self.counters, self._audible, self._plan
+        now = self._clock()
+        buf = self._buf.setdefault(self._phase, {})
+        for sender, body, clock, standing in mine:
+            if sender not in audible:  # a local agent is on the air: unheard, not rejected
+                c.frames_unheard += 1
+            elif not standing:  # (a standing frame is kept since its agent declared it)
+                buf[sender] = (body, now, clock)
+                if plan is not None and plan.phase == self._phase:
+                    plan.need.discard(sender)
+
     def _admissible(self, f: Frame) -> bool:
         """A frame of this epoch some local agent can hear; the others are counted: a phase
         beyond the cap or a sender not on the air is rejected (no valid frame has either),
@@ -370,29 +402,32 @@ class AgentHost:
         cycle = tuple(None if b is None else (self._message(f.sender, b, None),)
                       for b in (f.body, *(f.standing or ())))
         self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now)
-        self._said = {}
-        self._stand_top = max(self._stand_top, f.phase)
+        self._fresh.append(f.sender)
         plan = self._plan
         if plan is not None and f.phase <= plan.phase:
             plan.need.discard(f.sender)
 
     def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
         """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
-        are at most two long, so once every standing frame has begun this depends on the
-        phase's parity only: kept until a standing frame comes or a sender dies."""
-        settled = phase >= self._stand_top
-        if settled and (phase & 1) in self._said:
-            return self._said[phase & 1]
-        out: dict[int, tuple[Received | None, float, float]] = {}
-        dead = self._dead
-        for s, st in self._stand.items():
-            if st.phase <= phase and s not in dead:
-                said = st.at(phase)
-                if said is not None:
-                    out[s] = (said[0], st.arrival, st.clock)
-        if settled:
-            self._said[phase & 1] = out
-        return out
+        are at most two long, so this depends on the phase's parity and on which standing
+        frames have begun by then: each sender is added once, when its frame's phase comes
+        (never removed, but for a sender that died)."""
+        fresh = self._fresh
+        if fresh:
+            stand, dead, keep = self._stand, self._dead, []
+            for s in fresh:
+                st = stand[s]
+                if st.phase > phase:  # it begins later
+                    keep.append(s)
+                    continue
+                if s in dead:
+                    continue
+                for q in (0, 1):
+                    said = st.cycle[(q - st.phase) % len(st.cycle)]
+                    if said is not None:
+                        self._said[q][s] = (said[0], st.arrival, st.clock)
+            self._fresh = keep
+        return self._said[phase & 1]
 
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
@@ -481,15 +516,17 @@ class AgentHost:
                 arrive = self._spread(senders, clocks, send) + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
                 clean = None not in msgs.values()
+                get = msgs.__getitem__
                 n_box = 0
                 for a, b, t in zip(starts, ends, latest, strict=True):
-                    box = ([msgs[x] for x in send_l[a:b]] if clean else
-                           [m for m in (msgs[x] for x in send_l[a:b]) if m is not None])
+                    box = (list(map(get, send_l[a:b])) if clean else
+                           [m for m in map(get, send_l[a:b]) if m is not None])
                     inbox[active[recv_l[a]]] = box  # type: ignore[assignment]
                     reach[active[recv_l[a]]] = t
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
+        self._mine = []
         out: list[tuple[int, bytes]] = []
         callers = self._callers
         if callers is None:
@@ -507,6 +544,7 @@ class AgentHost:
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
+            self._mine = []  # (never published)
             return {}
         self._plan_phase()
         return self._by_key(out)
@@ -747,6 +785,7 @@ class AgentHost:
             self.counters.bytes_sent += len(data)
             self.counters.wire_frames += 1
             out.append((agent, data))
+            self._mine.append((agent, sent[0], self._vclock[agent], False))
 
     def _pack(self, msg: object) -> object:
         """The validated body of a message; the same message (type and fields) is checked
@@ -782,8 +821,7 @@ class AgentHost:
                                        clock, self._clock(), sizes)
         self._local_stand.append(agent)
         self._stand_new.append(agent)
-        self._said = {}
-        self._stand_top = max(self._stand_top, phase)
+        self._fresh.append(agent)
         self._callers = None
         self._keys_dirty = True
         self._expect[agent] = _NOBODY  # it ignores its inbox from here on
@@ -798,6 +836,7 @@ class AgentHost:
                                                    for x in cycle[1:])))
             self.counters.wire_frames += 1
             out.append((agent, data))
+            self._mine.append((agent, None, clock, True))
         return True
 
     def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:
@@ -869,7 +908,7 @@ def lockstep_epoch(host: AgentHost, epoch: int, on_air: OnAir, views: Sequence[E
     while True:
         if on_phase is not None:
             on_phase(host, out)
-        if not host.pending or host.capped:
+        if host.decided or host.capped:
             return host.outcome()
         deliver(out)
         out = host.step()

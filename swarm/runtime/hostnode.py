@@ -58,7 +58,7 @@ class HostNode:
         self.t = SignedTransport(transport, run, key, name, authenticate=authenticate)
         self.loop, self.run, self.name = loop, run, name
         #: the transport does not echo this host's own radio batches (a session of its own,
-        #: ``ZenohTransport(echo=False)``): the host hands each to itself as it publishes
+        #: ``ZenohTransport(echo=False)``): the host hears its own frames as it publishes
         self.loopback = loopback
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
@@ -198,11 +198,10 @@ class HostNode:
             self._poke()
 
     def _publish(self, out: dict[str, list[bytes]]) -> None:
-        host = self.host
         for key, batch in batches(out):
             self.t.publish(key, batch)
-            if self.loopback and host is not None:
-                host.receive(batch)  # what its cells would have brought back
+        if self.loopback and self.host is not None:
+            self.host.hear_own()  # what its cells would have brought back
 
     def _after_step(self, out: dict[str, list[bytes]]) -> None:
         """Report new commits, publish the phase's frames, start waiting for the next."""

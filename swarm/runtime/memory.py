@@ -1,7 +1,9 @@
-"""The in-memory runtime: every agent in one host over the in-memory transport, phase by
-phase as barriers (lockstep): deterministic and fast. A thin driver over the host loop
-(:func:`~swarm.runtime.host.lockstep_epoch`): it publishes the host's batches on their
-cell keys, flushes, and steps."""
+"""The in-memory runtime: every agent in one host, phase by phase as barriers (lockstep):
+deterministic and fast. A thin driver over the host loop
+(:func:`~swarm.runtime.host.lockstep_epoch`): every frame a phase produced is its own host's,
+so it hands them straight back (:meth:`~swarm.runtime.host.AgentHost.hear_own`: the same
+buffering and counts as if they had crossed a transport, nothing encoded twice or
+decoded), and steps."""
 
 from __future__ import annotations
 
@@ -15,16 +17,14 @@ from swarm.runtime.host import (
     Clock,
     PhaseObserver,
     TraceHook,
-    batches,
     lockstep_epoch,
     make_host,
 )
 from swarm.runtime.spec import HostSpec
-from transport.memory import MemoryTransport
 
 
 class MemoryRuntime(Runtime):
-    """All agents in one host; phases as barriers over the in-memory transport.
+    """All agents in one host; phases as barriers; the host hears its own frames.
 
     ``on_phase`` sees every phase's frames before they are delivered (the conformance
     kit's send-every-phase check)."""
@@ -33,28 +33,19 @@ class MemoryRuntime(Runtime):
                  clock: Clock = time.perf_counter, on_phase: PhaseObserver | None = None,
                  trace: TraceHook | None = None) -> None:
         self.spec = spec
-        self.transport = MemoryTransport()
         self.global_knowledge = spec.global_knowledge
-        host, cells = make_host(spec, agent_ids, self.transport, run=run_id, clock=clock,
-                                trace=trace)
-        assert cells is not None
+        host, _ = make_host(spec, agent_ids, run=run_id, clock=clock, trace=trace)
         self.host: AgentHost = host
         self.radio = host.radio
-        self.cells = cells
         self.hop_s = spec.hop
         self._on_phase = on_phase
 
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
-        reach = float(on_air.radius.max(initial=0.0))
         return lockstep_epoch(self.host, epoch, on_air, views, self._deliver,
-                              listen=lambda h: self.cells.move(h.positions, reach),
                               on_phase=self._on_phase)
 
-    def _deliver(self, out: Mapping[str, list[bytes]]) -> None:
-        for key, data in batches(out):
-            self.transport.publish(key, data)
-        self.transport.flush()
+    def _deliver(self, _out: Mapping[str, list[bytes]]) -> None:
+        self.host.hear_own()
 
     def close(self) -> None:
-        self.cells.close()
-        self.transport.close()
+        pass
