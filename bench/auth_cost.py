@@ -22,7 +22,7 @@ import time
 
 _CHILD = """
 import json, sys
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 res = run_once(RunSpec(transport="zenoh", processes={processes}, authenticate={auth}))
 print(json.dumps({{"digest": res["schedule_digest"], "rejected": res["frames"]["rejected"],
                   "frames": res["frames"]["frames_sent"]}}))

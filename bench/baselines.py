@@ -16,7 +16,7 @@ import statistics
 import time
 
 from swarm.algorithms import registered
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 
 def main(argv: list[str] | None = None) -> None:

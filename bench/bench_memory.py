@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 
 def main() -> None:

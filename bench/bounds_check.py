@@ -21,7 +21,7 @@ from bench.small_instances import instance_options
 from swarm.algorithms import registered
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import SearchTooLarge, exact_optimum, random_small_setup, replay
-from tools.bound_cache import method_tasks
+from tools.bounds.cache import method_tasks
 
 SHAPES = (
     dict(uavs=1, workers=1, vehicles=0, tasks=2),

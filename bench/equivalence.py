@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 
 def main() -> None:

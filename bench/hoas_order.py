@@ -18,7 +18,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from tools.compare import Cell, parse_seeds, run_grid
+from tools.runs.compare import Cell, parse_seeds, run_grid
 
 LINES: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
     ("default", ()),

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _run(args: list[str], out: Path) -> dict[str, Any]:

@@ -5,7 +5,7 @@ test (trained on Random_1 at (50, 30, 20), evaluated elsewhere without retrainin
     python -m bench.learning_rows [--seeds 0-4] [--jobs 2] [--out runs/learning]
         [--algos madl,qmix,hoas-paln] [--part default|general|all]
 
-Every run is a ``tools.single_run.run_once`` in memory; its result is kept under ``--out``
+Every run is a ``tools.runs.single.run_once`` in memory; its result is kept under ``--out``
 (so an interrupted sweep resumes) and the tables are printed as markdown. Needs the
 ``[learn]`` extra.
 """
@@ -25,7 +25,7 @@ import numpy as np
 from scenarios.generate import TABLE_1, generate_row
 from scenarios.model import save_scenario
 from swarm.algorithms.learned import CHECKPOINT_DIR
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 DEFAULT = "random_1"
 #: (label, scenario spec or None for the built (70, 50, 30) row)

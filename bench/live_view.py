@@ -16,7 +16,7 @@ from typing import Any
 
 from swarm.runtime.backplane import pack
 from swarm.world.engine import World
-from tools.single_run import resolve_scenario, world_setup
+from tools.runs.single import resolve_scenario, world_setup
 
 
 def summary(world: World, epoch: int) -> dict[str, Any]:

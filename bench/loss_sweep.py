@@ -11,7 +11,7 @@ import argparse
 
 import numpy as np
 
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 
 def main() -> None:

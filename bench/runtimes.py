@@ -39,7 +39,7 @@ from typing import Any
 from scenarios.generate import generate
 from scenarios.model import save_scenario
 
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _cpu_children() -> float:
@@ -155,7 +155,7 @@ def soak(epochs: int) -> None:
     print(f"\nsoak: {epochs} epochs of random_1 (interval {180 / epochs:g} min)")
     code = (
         "import resource, sys\n"
-        "from tools.single_run import RunSpec, run_once\n"
+        "from tools.runs.single import RunSpec, run_once\n"
         "def rss():\n"
         "    return int(open('/proc/self/status').read().split('VmRSS:')[1].split()[0]) / 1024\n"
         "marks = []\n"

@@ -25,7 +25,7 @@ import numpy as np
 
 from scenarios.generate import generate
 from scenarios.model import Scenario, save_scenario
-from tools.single_run import RunSpec, floor_stats, run_once
+from tools.runs.single import RunSpec, floor_stats, run_once
 from transport.zenoh_transport import ZenohConfig, ZenohTransport, free_tcp_endpoint
 
 

@@ -4,7 +4,7 @@ The Python API (``swarm.run``, ``swarm.compare``, ``swarm.load_scenario``,
 ``swarm.generate``, ``swarm.build``, ``swarm.import_points``, ``swarm.view``, ...;
 docs/api.md) is loaded on first use: ``import swarm`` itself imports nothing, so
 agent hosts that only need ``swarm.agent`` stay fast, and the API (which lives in
-``tools.api``, above the scenario layer) is imported only when a name is asked for.
+``tools.runs.api``, above the scenario layer) is imported only when a name is asked for.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ __all__ = [*_API, "__version__"]
 
 
 def __getattr__(name: str) -> Any:
-    """PEP 562: the API's names, imported from ``tools.api`` when first asked for."""
+    """PEP 562: the API's names, imported from ``tools.runs.api`` when first asked for."""
     if name in _API:
         # the one documented upward import (tests/test_layout.py allows exactly this)
-        from tools import api
+        from tools.runs import api
 
         value = getattr(api, name)
         globals()[name] = value

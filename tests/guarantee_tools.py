@@ -25,7 +25,7 @@ from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import fakes
 from swarm.testing.fakes import lockstep
-from tools.single_run import resolve_scenario
+from tools.runs.single import resolve_scenario
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,

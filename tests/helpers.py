@@ -17,11 +17,11 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def swarm_here(*args: str) -> subprocess.CompletedProcess[str]:
-    """``swarm ARGS`` run in this process (``tools.cli.main``): its exit code and output as
+    """``swarm ARGS`` run in this process (``tools.commands.cli.main``): its exit code and output as
     ``subprocess.run`` gives them, without the second of imports a new interpreter costs.
     What only a process of its own shows (signals, the interpreter's exit, what the imports
     do, another working folder) runs the real command instead."""
-    from tools.cli import main
+    from tools.commands.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

@@ -9,9 +9,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("swarm", "transport", "scenarios", "tools")
 
 #: The one import against the layers: ``import swarm`` gives the Python API, which lives
-#: in ``tools.api``; ``swarm/__init__.py`` imports it lazily, inside its PEP 562
+#: in ``tools.runs.api``; ``swarm/__init__.py`` imports it lazily, inside its PEP 562
 #: ``__getattr__``, so nothing above ``swarm`` is imported by ``import swarm`` itself.
-LAZY_UPWARD = {("swarm", "tools"), ("swarm", "tools.api")}
+LAZY_UPWARD = {("swarm", "tools"), ("swarm", "tools.runs"), ("swarm", "tools.runs.api")}
 #: And the same for the PettingZoo environment: ``swarm.env`` reaches its implementation,
 #: ``scenarios.learning_env``, lazily (it resolves scenario names).
 LAZY_UPWARD |= {("swarm.env", "scenarios"), ("swarm.env", "scenarios.learning_env"),
@@ -60,8 +60,8 @@ def test_the_only_upward_import_is_swarms_lazy_api() -> None:
     getattr_fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
                       and n.name == "__getattr__")
     inner = [n for n in ast.walk(getattr_fn) if isinstance(n, ast.ImportFrom)]
-    assert [(n.module, [a.name for a in n.names]) for n in inner if n.module == "tools"] == [
-        ("tools", ["api"])]
+    assert [(n.module, [a.name for a in n.names]) for n in inner if n.module == "tools.runs"] == [
+        ("tools.runs", ["api"])]
 
 
 def test_import_swarm_imports_nothing_above_it() -> None:

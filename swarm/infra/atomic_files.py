@@ -67,7 +67,7 @@ def atomic_write_set(folder: Path, files: Sequence[tuple[str, bytes]]) -> list[P
     one that names the others last). A write that fails, a full disk for one, leaves
     the folder as it was: the earlier set whole. Only a kill between two renames (a few
     microseconds) can mix two sets, and a reader finds that out from the last file's
-    checksums of the others (``tools.runfolder``)."""
+    checksums of the others (``tools.outputs.runfolder``)."""
     folder = Path(folder)
     staged: list[tuple[str, Path]] = []
     try:

@@ -10,7 +10,7 @@ networked world sends its one wire form (:meth:`to_wire`, decoded and validated 
 :meth:`from_wire` on the host's side) to every host with that host's agent ids.
 
 Adding a host parameter: a field here (its default and bound beside it), a
-:class:`~tools.single_run.RunSpec` field of the same name (copied over by name) and its CLI
+:class:`~tools.runs.single.RunSpec` field of the same name (copied over by name) and its CLI
 option; the host reads ``spec.<name>``.
 """
 

@@ -166,7 +166,7 @@ def test_env_decisions_equal_the_executed_algorithm(tmp_path: Path, algo: str,
     from swarm.algorithms import policy_net
     from swarm.learn.common import act, free_agents
     from swarm.rng import generator
-    from tools.single_run import RunSpec, run_once
+    from tools.runs.single import RunSpec, run_once
 
     torch.manual_seed(5)
     net = policy_net.PolicyNet()

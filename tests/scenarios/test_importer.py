@@ -28,8 +28,8 @@ from scenarios.model import (
     load_scenario,
     save_scenario,
 )
-from tools.cli import main
-from tools.single_run import RunSpec, run_once
+from tools.commands.cli import main
+from tools.runs.single import RunSpec, run_once
 
 
 def _csv(path: Path, text: str) -> Path:

@@ -14,7 +14,7 @@ from scenarios.importer import ImportSpec, import_file, read_any, read_geojson, 
 from scenarios.importer.geojson import polygon_centroid
 from scenarios.importer.trajectories import read_trajectories
 from scenarios.model import ScenarioError, load_scenario
-from tools.cli import main
+from tools.commands.cli import main
 
 # a small cluster in Porto, 0.01 degree apart (about 1 km)
 LAT0, LON0 = 41.15, -8.61

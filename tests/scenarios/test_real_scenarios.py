@@ -15,8 +15,8 @@ from scenarios.importer import ImportResult
 from scenarios.model import Scenario, ScenarioError, save_scenario
 from swarm.algorithms import registered
 from tests.helpers import REPO_ROOT
-from tools.cli import main
-from tools.single_run import RunSpec, run_once
+from tools.commands.cli import main
+from tools.runs.single import RunSpec, run_once
 
 
 def test_the_shipped_data_match_their_provenance_sums() -> None:

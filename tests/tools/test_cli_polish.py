@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
-from tools.cli import _parser, main
-from tools.compare import read_csv
-from tools.result_figures import PALETTE, colour, completion_curves
+from tools.commands.cli import _parser, main
+from tools.outputs.result_figures import PALETTE, colour, completion_curves
+from tools.runs.compare import read_csv
 
 SWARM = str(Path(sys.executable).with_name("swarm"))
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import swarm_here
-from tools.cli import main
-from tools.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
-from tools.experiment import cells_of, groups, plot_experiment, run_experiment, write_group_markdown
+from tools.commands.cli import main
+from tools.runs.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
+from tools.runs.experiment import cells_of, groups, plot_experiment, run_experiment, write_group_markdown
 
 
 def test_seed_lists_and_ranges() -> None:
@@ -158,7 +158,7 @@ def test_trajectory_and_completion_plots(tmp_path: Path) -> None:
 
 
 def test_quick_leaves_out_taxi_unless_asked() -> None:
-    from tools.experiment import DATASETS, QUICK_DATASETS
+    from tools.runs.experiment import DATASETS, QUICK_DATASETS
 
     assert "taxi" in DATASETS and "taxi" not in QUICK_DATASETS
     assert set(QUICK_DATASETS) == set(DATASETS) - {"taxi"}

@@ -19,11 +19,11 @@ import pytest
 from scenarios.model import ScenarioError, load_scenario, save_scenario
 from swarm.runtime.security import key_from_file
 from tests.helpers import REPO_ROOT, swarm_here
-from tools.compare import MAX_GRID_RUNS, Cell, parse_seeds, run_grid
-from tools.single_run import resolve_scenario
+from tools.runs.compare import MAX_GRID_RUNS, Cell, parse_seeds, run_grid
+from tools.runs.single import resolve_scenario
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 RAISER = '''
 from typing import ClassVar

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from matplotlib.collections import PolyCollection
 
-from tools.cli import main
-from tools.compare import rate_interval, read_csv, summarize
-from tools.result_figures import collect_results, completion_figure, count_note, interval
+from tools.commands.cli import main
+from tools.outputs.result_figures import collect_results, completion_figure, count_note, interval
+from tools.runs.compare import rate_interval, read_csv, summarize
 
 COMMON = ["--scenarios", "random_10", "--limit-time", "20", "--jobs", "1", "--quiet",
           "--transport", "memory"]
@@ -97,8 +97,8 @@ def test_one_seed_reads_n_1_not_plus_minus_zero(tmp_path: Path) -> None:
 
 def test_the_experiment_figures_plot_the_critical_path_and_the_wall_time_apart(
         tmp_path: Path) -> None:
-    from tools.experiment import run_experiment
-    from tools.result_figures import group_figure
+    from tools.outputs.result_figures import group_figure
+    from tools.runs.experiment import run_experiment
 
     run = run_experiment("radius", tmp_path, seeds=[0, 1], algorithms=["hoas-paln"],
                          datasets=["random_10"], limit_time=10, jobs=1, progress=False)

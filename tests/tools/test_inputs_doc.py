@@ -20,7 +20,7 @@ def _example() -> dict[str, object]:
 
 
 def test_the_radio_schema_describes_every_field() -> None:
-    from tools.cmd_schema import radio_schema
+    from tools.commands.schema import radio_schema
 
     schema = radio_schema()
     props = [p for node in (schema, *schema["$defs"].values())

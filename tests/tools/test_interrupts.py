@@ -23,11 +23,11 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import REPO_ROOT
-from tools.result_schema import RunResult
+from tools.outputs.result_schema import RunResult
 
 pytestmark = pytest.mark.slow
 
-SWARM = [sys.executable, "-c", "import sys; from tools.cli import main; sys.exit(main())"]
+SWARM = [sys.executable, "-c", "import sys; from tools.commands.cli import main; sys.exit(main())"]
 ROOT = REPO_ROOT
 DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
 
@@ -218,7 +218,7 @@ def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
 def test_a_signal_during_the_imports_prints_one_line(tmp_path: Path) -> None:
     # the first bytes the interpreter writes are the header line; before that the
     # imports are running: a signal then must not print a KeyboardInterrupt traceback
-    entry = [sys.executable, "-c", "import sys; from tools.entry import main; sys.exit(main())"]
+    entry = [sys.executable, "-c", "import sys; from tools.commands.entry import main; sys.exit(main())"]
     for sig in (signal.SIGINT, signal.SIGTERM):
         p = subprocess.Popen([*entry, "run", "random_1", "--transport", "memory", "--out",
                               str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

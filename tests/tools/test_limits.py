@@ -29,9 +29,9 @@ from swarm.runtime.backplane import (
 )
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig
-from tools.cli import main
-from tools.compare import Cell, run_grid, run_key
-from tools.single_run import RunSpec, finite_json, write_results
+from tools.commands.cli import main
+from tools.runs.compare import Cell, run_grid, run_key
+from tools.runs.single import RunSpec, finite_json, write_results
 from transport.frame import Frame, FrameError, decode_batch, decode_frame, encode_frame
 
 
@@ -145,7 +145,7 @@ def test_the_agent_limit_is_checked_before_the_run(
 
 def test_more_processes_than_cores_is_a_warning(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    import tools.single_run as runner
+    import tools.runs.single as runner
 
     monkeypatch.setattr(runner.os, "cpu_count", lambda: 1)
 

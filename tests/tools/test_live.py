@@ -29,7 +29,7 @@ import pytest
 from tests.browser import Browser, chromium_or_skip
 from tests.helpers import REPO_ROOT
 from tests.tools.test_viewer import screenshot
-from tools.single_run import RunSpec, resolve_scenario, run_once
+from tools.runs.single import RunSpec, resolve_scenario, run_once
 from transport.zenoh_transport import free_tcp_endpoint
 
 SWARM = [str(Path(sys.executable).parent / "swarm")]
@@ -235,7 +235,7 @@ async def test_the_viewer_keeps_only_epochs_the_runs_world_signed() -> None:
     import msgpack
 
     from swarm.runtime.worldnode import view_key
-    from tools.live import Follower, LiveState
+    from tools.viewer.live import Follower, LiveState
     from transport.auth import SignedTransport, new_key
     from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
@@ -278,7 +278,7 @@ def _summary(epoch: int) -> dict[str, Any]:
 
 
 def test_a_page_that_cannot_keep_up_loses_frames_of_its_view_only() -> None:
-    from tools.live import LiveState
+    from tools.viewer.live import LiveState
 
     state = LiveState("r", verified=True)
     slow: asyncio.Queue[tuple[str, str] | None] = asyncio.Queue(2)  # a page that never reads
@@ -306,7 +306,7 @@ def test_a_page_that_cannot_keep_up_loses_frames_of_its_view_only() -> None:
 ])
 def test_bad_live_options_are_one_line_errors(
         args: list[str], error: str, capsys: pytest.CaptureFixture[str]) -> None:
-    from tools.cli import main
+    from tools.commands.cli import main
 
     assert main(["view", *args]) == 2
     err = capsys.readouterr().err

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from tools.cli import main
-from tools.result_schema import RESULT_SCHEMA_VERSION, STATUS_NAMES, RunResult
+from tools.commands.cli import main
+from tools.outputs.result_schema import RESULT_SCHEMA_VERSION, STATUS_NAMES, RunResult
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
-from tools.cli import main
+from tools.commands.cli import main
 
 REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks_completed",
             "tasks_total", "epochs", "decision", "mean_moving_distance_km", "stranded_uavs",

@@ -16,11 +16,11 @@ import pytest
 
 from scenarios.model import ScenarioError
 from tests.helpers import REPO_ROOT, swarm_here
-from tools.runfolder import check_run_folder
-from tools.single_run import RunSpec, run_once, write_results
+from tools.outputs.runfolder import check_run_folder
+from tools.runs.single import RunSpec, run_once, write_results
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _swarm(*args: str) -> subprocess.CompletedProcess[str]:

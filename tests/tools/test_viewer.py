@@ -18,9 +18,9 @@ import pytest
 
 from tests.browser import Browser, Page, chromium_or_skip
 from tests.helpers import REPO_ROOT
-from tools.cli import main
-from tools.negotiation import read_negotiation
-from tools.viewer import replay_data
+from tools.commands.cli import main
+from tools.viewer.negotiation import read_negotiation
+from tools.viewer.replay import replay_data
 
 DOCS_IMG = REPO_ROOT / "docs" / "img"
 

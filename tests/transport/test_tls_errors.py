@@ -21,7 +21,7 @@ from transport.zenoh_transport import free_tcp_endpoint, tls_problem
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
 
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 ROOT = REPO_ROOT
 
 

@@ -11,7 +11,7 @@ from swarm.agent.views import Kind
 from swarm.algorithms.cbba import Bids, CbbaParams, scores
 from swarm.algorithms.common import beacon_of, neighbour_table
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0)]

@@ -12,7 +12,7 @@ from swarm.agent.algorithm import Received
 from swarm.agent.views import Kind
 from swarm.algorithms.grape import VOID, GrapeParams, GrapeState, role_of
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0)]

@@ -12,7 +12,7 @@ from swarm.algorithms.claims import Claim, ClaimParams, taken_points
 from swarm.algorithms.greedy import Greedy
 from swarm.algorithms.kwta import Kwta, KwtaParams, TopK
 from swarm.testing.fakes import charge, drive, me, task, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 T = [task(0, 0.0, 0.0), task(1, 3.0, 0.0)]
 C = [charge(0, 0.0, 5.0)]

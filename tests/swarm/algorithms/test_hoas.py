@@ -316,7 +316,7 @@ def test_sequential_order_never_moves_two_neighbours_in_one_round() -> None:
     from swarm.runtime.memory import MemoryRuntime
     from swarm.runtime.spec import HostSpec
     from swarm.simulation import RunConfig, simulate
-    from tools.single_run import resolve_scenario
+    from tools.runs.single import resolve_scenario
 
     moves: dict[tuple[int, int, int], set[int]] = {}
     tables: dict[tuple[int, int], frozenset[int]] = {}

@@ -14,7 +14,7 @@ from swarm.algorithms.hoas import Proposal, _Game
 from swarm.algorithms.hoas_mgm import HoasMgm, best_response, point_rewards
 from swarm.rng import uniform
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0), point(2, 1.0, 2.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0), point(1, 3.0, 1.0, cost=0.0)]

@@ -46,7 +46,7 @@ from tests.llm_server import Scripted
 pytest.importorskip("openai")
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 SECRET = "sk-scripted-7f3a9c1e5b2d4f60-never-in-a-file"
 #: a small run: random_10, seed 2, 30 minutes (11 decisions that ask the model)
 SMALL = ["random_10", "--seed", "2", "--limit-time", "30"]

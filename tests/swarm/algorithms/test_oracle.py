@@ -12,7 +12,7 @@ from swarm.algorithms import oracle, registered
 from swarm.algorithms.common import beacon_of
 from swarm.algorithms.oracle import Oracle, OracleParams, Problem, solve
 from swarm.testing.fakes import charge, drive, me, task, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 TASKS = (task(0, 0.0, 0.0), task(1, 4.0, 0.0))
 CHARGES = (charge(0, 2.0, 0.0),)

@@ -19,7 +19,7 @@ from swarm.algorithms.reference import (
     local_view,
 )
 from swarm.testing.fakes import charge, drive, me, task, view
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 TASK, CHARGE = int(ActionKind.TASK), int(ActionKind.CHARGE)
 

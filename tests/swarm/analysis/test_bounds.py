@@ -22,9 +22,9 @@ from swarm.analysis.exact import clone, exact_optimum, random_small_setup, repla
 from swarm.limits import epoch_times
 from swarm.world import AgentSpec, PointSpec, World, WorldSetup
 from tests.helpers import uav, worker
-from tools.bound_cache import method_tasks
-from tools.cli import main
-from tools.compare import read_csv
+from tools.bounds.cache import method_tasks
+from tools.commands.cli import main
+from tools.runs.compare import read_csv
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
           dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=2)]
@@ -191,8 +191,8 @@ def test_bound_command_prints_json_and_rejects_bad_input(
 
 
 def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
-    from tools import bound_cache as cmd_bound
-    from tools.compare import Cell, run_grid
+    from tools.bounds import cache as cmd_bound
+    from tools.runs.compare import Cell, run_grid
 
     cells = [Cell("greedy", "random_10", 0, "limit_time=20", (("limit_time", 20.0),))]
     off = run_grid(cells, tmp_path / "off", jobs=1, progress=False, bound="off")
@@ -217,8 +217,8 @@ def test_bound_modes_off_cached_and_solve(tmp_path: Path) -> None:
 
 def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    from tools import bound_cache as cmd_bound
-    from tools.compare import Cell, run_grid
+    from tools.bounds import cache as cmd_bound
+    from tools.runs.compare import Cell, run_grid
 
     cells = [Cell("greedy", "random_10", 0, "limit_time=15", (("limit_time", 15.0),))]
     key = cmd_bound._key(cells[0].spec("memory"))
@@ -233,12 +233,12 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
 def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> None:
     """A fresh clone solves no bound of the default scenario's grids or of the quick set."""
     from swarm.analysis.bounds import BOUND_VERSION
-    from tools.bound_cache import _key, shipped_bounds
-    from tools.ship_tables import shipped_specs
+    from tools.bounds.cache import _key, shipped_bounds
+    from tools.bounds.ship import shipped_specs
 
     table = shipped_bounds()
     keys = {_key(s) for s in shipped_specs()}
-    assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.ship_tables"
+    assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.bounds.ship"
     assert all(json.loads(k)[-1] == BOUND_VERSION for k in keys)
     assert all(0 <= v["upper_bound"] <= 1 for v in table.values())
 

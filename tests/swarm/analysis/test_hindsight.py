@@ -16,8 +16,8 @@ from swarm.algorithms import get_algorithm
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import exact_optimum, random_small_setup
 from swarm.analysis.hindsight import plan, planned_params, replay_entries
-from tools.cli import main
-from tools.single_run import RunSpec, resolve_scenario, run_once
+from tools.commands.cli import main
+from tools.runs.single import RunSpec, resolve_scenario, run_once
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
           dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=3)]
@@ -80,8 +80,8 @@ def test_bound_prints_the_interval_that_holds_the_optimum(
 
 
 def test_the_report_gives_each_rows_ratio_to_hindsight_and_the_interval(tmp_path: Path) -> None:
-    from tools.compare import RUN_COLUMNS, write_csv
-    from tools.tables import markdown
+    from tools.outputs.tables import markdown
+    from tools.runs.compare import RUN_COLUMNS, write_csv
 
     rows = [{"algorithm": a, "scenario": "random_1", "setting": "default", "seed": s,
              "completion_rate": c, "upper_bound": 1.0, **{k: 0.0 for k in (

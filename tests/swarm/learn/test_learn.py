@@ -14,8 +14,8 @@ import pytest
 
 from swarm.algorithms.learned import CHECKPOINT_DIR
 from tests.helpers import REPO_ROOT
-from tools.cli import main
-from tools.single_run import RunSpec, run_once
+from tools.commands.cli import main
+from tools.runs.single import RunSpec, run_once
 
 ROOT = REPO_ROOT
 
@@ -23,7 +23,7 @@ ROOT = REPO_ROOT
 @pytest.mark.slow
 def test_registering_the_learned_rows_imports_no_torch() -> None:
     code = ("import sys, swarm.algorithms as a; assert {'madl', 'qmix'} <= set(a.registered()); "
-            "import tools.cli; bad = [m for m in ('torch', 'torchrl', 'pettingzoo') "
+            "import tools.commands.cli; bad = [m for m in ('torch', 'torchrl', 'pettingzoo') "
             "if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 

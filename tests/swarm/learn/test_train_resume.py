@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not learning_available(), reason="needs the [learn] extra")]
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _train(method: str, out: Path, *more: str) -> list[str]:

@@ -32,7 +32,7 @@ from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop
-from tools.single_run import RunSpec, resolve_params, resolve_scenario, run_once
+from tools.runs.single import RunSpec, resolve_params, resolve_scenario, run_once
 from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 from transport.memory import MemoryTransport
@@ -260,7 +260,7 @@ def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
 
 
 # ------------------------------------------------------------------ over Zenoh
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def test_zenoh_answers_a_liveliness_query() -> None:

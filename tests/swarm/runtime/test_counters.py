@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 
 @pytest.mark.parametrize("runtime", [

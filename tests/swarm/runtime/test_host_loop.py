@@ -23,7 +23,7 @@ from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop, me, view
 from swarm.testing.fakes import Echo, Ping
-from tools.single_run import RunSpec, resolve_params, resolve_scenario
+from tools.runs.single import RunSpec, resolve_params, resolve_scenario
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
 

@@ -30,7 +30,7 @@ from transport.zenoh_transport import free_tcp_endpoint
 
 pytestmark = pytest.mark.slow
 
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 RUN = "hostile"
 FLOOD = 100_000
 

@@ -15,8 +15,8 @@ from scenarios.convert import world_setup
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from tools.result_schema import build_result
-from tools.single_run import RunSpec, resolve_scenario, run_once, write_results
+from tools.outputs.result_schema import build_result
+from tools.runs.single import RunSpec, resolve_scenario, run_once, write_results
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
@@ -89,7 +89,7 @@ def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() 
 
 
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
-    from tools.single_run import RunSpec, run_once
+    from tools.runs.single import RunSpec, run_once
 
     got = {t: run_once(RunSpec(scenario="random_10", limit_time=30, seed=1, transport=t,
                                max_phases=3)) for t in ("memory", "zenoh")}

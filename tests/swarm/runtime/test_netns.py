@@ -21,9 +21,9 @@ from pathlib import Path
 import pytest
 
 from swarm.runtime.security import key_from_file
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 SUBNET = "10.213.7"  # the namespaces' own addresses; nothing outside them is touched
 ROUTER = f"tcp/{SUBNET}.1:7447"
 SCEN = ["random_10", "--seed", "1", "--limit-time", "60"]

@@ -20,7 +20,7 @@ import pytest
 
 from swarm.algorithms import registered
 from tests.llm_server import Scripted
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 SETTINGS = {"random_1": 25.0, "random_10": 30.0}  # scenario -> LimitTime (seed 2)
 PINNED = {

@@ -10,7 +10,7 @@ import msgpack
 import pytest
 import zenoh
 
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 from transport.zenoh_transport import free_tcp_endpoint
 
 

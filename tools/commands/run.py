@@ -15,9 +15,9 @@ from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
 from swarm.radio import RadioConfig
-from tools import options
-from tools.resume import load_interrupted, record_to_json, setting_key
-from tools.single_run import (
+from tools.commands import options
+from tools.runs.resume import load_interrupted, record_to_json, setting_key
+from tools.runs.single import (
     DEFAULT_SCENARIO,
     RUN_TRANSPORT,
     RunSpec,

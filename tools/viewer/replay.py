@@ -4,14 +4,14 @@ side by side on one timeline.
 Everything the page needs (the runs' data, its script and style) is inside the file:
 no network at view time. The data come from each run folder's ``result.json``,
 ``trajectory.csv`` and ``scenario.json``, and its ``negotiation.json`` where there is one
-(:mod:`tools.negotiation`); the page (``tools/templates/replay.html``) draws agents by
+(:mod:`tools.viewer.negotiation`); the page (``tools/viewer/templates/replay.html``) draws agents by
 kind epoch by epoch on a zoomable map in km, task points open and done, charge points,
 radio ranges (of the selected and hovered agents, or all), each epoch's negotiation
 figures (the critical-path decision latency, and the emulator's wall time labelled as
 such), who heard whom and what each agent proposed per round, and the completion curve,
 with play / pause / step, a speed control and a time slider. ``#epoch=N`` in the URL
 opens it at decision epoch ``N`` (0-based); ``#t=MIN`` at a time. The live view
-(:mod:`tools.live`) serves the same page and pushes epochs into it.
+(:mod:`tools.viewer.live`) serves the same page and pushes epochs into it.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_text
-from tools.negotiation import read_negotiation
-from tools.result_schema import STATUS_NAMES
-from tools.runfolder import check_run_folder
+from tools.outputs.result_schema import STATUS_NAMES
+from tools.outputs.runfolder import check_run_folder
+from tools.viewer.negotiation import read_negotiation
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
 STATUSES = list(STATUS_NAMES.values())
@@ -114,7 +114,7 @@ def replay_data(folder: Path) -> dict[str, Any]:
 def render(runs: list[dict[str, Any]], live: dict[str, Any] | None = None) -> str:
     """The page with the runs' data embedded (``</`` escaped so the data cannot end the
     script). ``live``: the live view's settings (where the page listens for epochs)."""
-    template = (resources.files("tools") / "templates" / "replay.html").read_text("utf-8")
+    template = (resources.files("tools.viewer") / "templates" / "replay.html").read_text("utf-8")
     doc: dict[str, Any] = {"runs": runs}
     if live is not None:
         doc["live"] = live
@@ -126,14 +126,14 @@ def write_viewer(folders: Path | list[Path], out: Path, *, negotiation: bool = F
                  labels: list[str] | None = None) -> Path:
     """Write the replay page of the run in ``folders`` (one folder, or two: side by side)
     to ``out``. ``negotiation``: record the negotiation first where a folder has none
-    (:func:`tools.negotiation.record_negotiation`)."""
+    (:func:`tools.viewer.negotiation.record_negotiation`)."""
     dirs = [Path(folders)] if isinstance(folders, str | Path) else [Path(f) for f in folders]
     if not 1 <= len(dirs) <= 2:
         raise ScenarioError(f"swarm view takes one run folder, or two to compare; got {len(dirs)}")
     runs = []
     for k, d in enumerate(dirs):
         if negotiation and d.is_dir() and not (d / "negotiation.json").is_file():
-            from tools.negotiation import record_negotiation
+            from tools.viewer.negotiation import record_negotiation
 
             _need(d, "result.json")
             record_negotiation(d)

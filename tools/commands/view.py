@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tools.viewer import write_viewer
+from tools.viewer.replay import write_viewer
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -56,7 +56,7 @@ def _view(a: argparse.Namespace) -> int:
         if a.connect is None or a.run_id is None:
             raise ValueError("--live needs --connect ENDPOINT and --run-id ID")
         try:
-            from tools.live import serve_live
+            from tools.viewer.live import serve_live
         except ImportError as err:
             raise ValueError(f"swarm view --live needs the 'live' extra ({err.name} is "
                              f"missing): pip install -e '.[live]'") from None

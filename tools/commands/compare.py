@@ -10,11 +10,13 @@ from typing import Any
 
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
-from tools import options
-from tools.bound_cache import BOUND_MODES
-from tools.cmd_run import add_plugin_option
-from tools.compare import Cell, GridOutcome, parse_seeds, run_grid
-from tools.experiment import (
+from tools.bounds.cache import BOUND_MODES
+from tools.commands import options
+from tools.commands.run import add_plugin_option
+from tools.outputs.result_figures import plot_completion, plot_trajectory
+from tools.outputs.tables import markdown
+from tools.runs.compare import Cell, GridOutcome, parse_seeds, run_grid
+from tools.runs.experiment import (
     COMPARISON,
     DATASETS,
     groups,
@@ -22,9 +24,7 @@ from tools.experiment import (
     run_experiment,
     write_group_markdown,
 )
-from tools.result_figures import plot_completion, plot_trajectory
-from tools.single_run import DEFAULT_SCENARIO, GRID_TRANSPORT, emit_text
-from tools.tables import markdown
+from tools.runs.single import DEFAULT_SCENARIO, GRID_TRANSPORT, emit_text
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -6,7 +6,7 @@ so far (:mod:`swarm.runtime.worldnode`). This process is a Zenoh client of the r
 endpoint: it asks for the state so far (so a viewer who joins at epoch 7 has epochs
 0-6), subscribes to the new epochs, and serves
 
-- ``GET /``: the replay page (``tools/templates/replay.html``) with the epochs so far,
+- ``GET /``: the replay page (``tools/viewer/templates/replay.html``) with the epochs so far,
   which then takes each new epoch from
 - ``GET /events``: a Server-Sent-Events stream (``epoch`` and ``status`` events);
 - ``GET /state``: the latest epoch as JSON (``epoch`` 0-based as in ``result.json``,
@@ -40,8 +40,8 @@ from aiohttp import web
 from swarm.runtime.backplane import world_token_key
 from swarm.runtime.security import WORLD_SIGNER, read_key_file
 from swarm.runtime.worldnode import MAX_VIEW_EPOCHS, view_key
-from tools.result_schema import STATUS_NAMES
-from tools.viewer import STATUSES, render
+from tools.outputs.result_schema import STATUS_NAMES
+from tools.viewer.replay import STATUSES, render
 from transport.auth import SignedTransport
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 

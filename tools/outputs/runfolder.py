@@ -19,7 +19,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from scenarios.model import ScenarioError
-from tools.result_schema import TRAJECTORY_COLUMNS, RunResult
+from tools.outputs.result_schema import TRAJECTORY_COLUMNS, RunResult
 
 
 def read_result(path: Path) -> dict[str, Any]:

@@ -42,7 +42,7 @@ from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.radio import RadioConfig
-from tools.single_run import (
+from tools.runs.single import (
     GRID_TRANSPORT,
     RunSpec,
     resolve_params,
@@ -298,7 +298,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
 
     ``bound`` says where the ``upper_bound`` column comes from
-    (:data:`tools.bound_cache.BOUND_MODES`: ``solve`` solves only what no cache has).
+    (:data:`tools.bounds.cache.BOUND_MODES`: ``solve`` solves only what no cache has).
 
     ``reuse`` maps run keys to folders of runs finished elsewhere (:func:`result_index`):
     a cell whose key is there is copied, not run again (the same key is the same run:
@@ -378,7 +378,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     outcome.rows.sort(key=lambda r: order.get(
         (r["algorithm"], r["scenario"], r["setting"], r["seed"]), len(order)))
     # the sound bound of each run's setting (docs/bounds.md), solved once and cached
-    from tools.bound_cache import attach_bounds
+    from tools.bounds.cache import attach_bounds
 
     bst = attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
                                                     r["seed"])]].spec(transport)

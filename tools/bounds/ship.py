@@ -2,8 +2,8 @@
 shipped scenarios' default grids (``swarm/data/bounds.json``) and the hindsight plans of
 the default scenario's settings (``swarm/data/hindsight.json``).
 
-    python -m tools.ship_tables            # solve the bounds missing from the table
-    python -m tools.ship_tables hindsight  # plan the hindsight settings missing
+    python -m tools.bounds.ship            # solve the bounds missing from the table
+    python -m tools.bounds.ship hindsight  # plan the hindsight settings missing
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from scenarios.convert import world_setup
 from swarm.algorithms.hindsight import HindsightParams
 from swarm.analysis.hindsight import plan_key, planned
 from swarm.infra.atomic_files import atomic_write_text
-from tools.bound_cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
-from tools.single_run import DEFAULT_SCENARIO, RunSpec, resolve_scenario
+from tools.bounds.cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
+from tools.runs.single import DEFAULT_SCENARIO, RunSpec, resolve_scenario
 
 #: seconds for the integral solve of a shipped setting whose program has the paths in time
 #: (Random_10 at one hour: HiGHS proves the optimum of the relaxation in about 150 s)
@@ -30,7 +30,7 @@ def shipped_specs() -> list[RunSpec]:
     ``swarm experiment all --quick`` (seed 0; the real data sets that are there), and the
     default scenario at seeds 0-4 at LimitTime 180 and 120 with Random_10 at 60 (the
     settings of docs/results.md and of a default ``swarm compare``)."""
-    from tools.experiment import QUICK_ALGOS, available_panels, cells_of, groups
+    from tools.runs.experiment import QUICK_ALGOS, available_panels, cells_of, groups
 
     specs: list[RunSpec] = []
     for g in groups().values():
@@ -45,7 +45,7 @@ def shipped_specs() -> list[RunSpec]:
 
 def ship(path: Path, *, time_limit_s: float = 20.0) -> None:
     """Solve the shipped settings missing from ``path`` (one at a time, each written at
-    once) and drop the entries no shipped setting has: ``python -m tools.ship_tables``."""
+    once) and drop the entries no shipped setting has: ``python -m tools.bounds.ship``."""
     have = read_bounds(path)
     todo: dict[str, RunSpec] = {}
     for spec in shipped_specs():

@@ -23,7 +23,7 @@ from typing import Any, Literal
 from swarm.algorithms.learned import learning_available
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
-from tools import options
+from tools.commands import options
 
 METHODS = ("madl", "qmix")
 

@@ -34,7 +34,7 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_text
-from tools.single_run import RunSpec, run_once
+from tools.runs.single import RunSpec, run_once
 
 FORMAT = "swarm-negotiation/1"
 FILE = "negotiation.json"

@@ -12,7 +12,7 @@ from scenarios.builders import BUILDER_NAMES, build
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.importer import DEMANDS, FORMATS, ImportResult, ImportSpec, import_file
 from scenarios.model import Scenario, ScenarioError, json_schema, load_scenario, save_scenario
-from tools.single_run import emit_text
+from tools.runs.single import emit_text
 
 
 def _floats(n: int | tuple[int, ...], what: str) -> Any:
@@ -231,7 +231,7 @@ def _show(a: argparse.Namespace) -> int:
 
 
 def _plot(a: argparse.Namespace) -> int:
-    from tools.scenario_figures import plot_scenario
+    from tools.outputs.scenario_figures import plot_scenario
 
     sc: Scenario = load_scenario(a.file)
     out = a.out or a.file.with_suffix(".png")

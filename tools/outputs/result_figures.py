@@ -23,8 +23,8 @@ from matplotlib.figure import Figure
 
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_bytes
-from tools.compare import ci95, rate_interval
-from tools.runfolder import check_run_folder
+from tools.outputs.runfolder import check_run_folder
+from tools.runs.compare import ci95, rate_interval
 
 MARKERS = "osD^vP*Xh"
 

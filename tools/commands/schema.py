@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.model import json_schema
-from tools.result_schema import result_schema, trajectory_schema
-from tools.single_run import emit_text
+from tools.outputs.result_schema import result_schema, trajectory_schema
+from tools.runs.single import emit_text
 
 #: what each field of a radio document means (the model lives in swarm.radio)
 RADIO_FIELDS = {

@@ -1,8 +1,8 @@
-"""The paper's experiment groups (Table 2) and analyses, as grids over :mod:`tools.compare`.
+"""The paper's experiment groups (Table 2) and analyses, as grids over :mod:`tools.runs.compare`.
 
 An experiment is data: panels of settings (x label, scenario, run overrides) × the
 comparison algorithms × seeds. Each group writes ``DIR/GROUP/runs.csv``,
-``summary.csv`` and ``GROUP.png`` (plotted by :mod:`tools.result_figures`).
+``summary.csv`` and ``GROUP.png`` (plotted by :mod:`tools.outputs.result_figures`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 from scenarios.resolve import unavailable
 from swarm.algorithms import registered
 from swarm.algorithms.learned import learning_available
-from tools.compare import Cell, GridOutcome, result_index, run_grid
+from tools.runs.compare import Cell, GridOutcome, result_index, run_grid
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)
 DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
@@ -201,7 +201,7 @@ def _share_bounds(others: Sequence[Path], gdir: Path) -> None:
     import json
 
     from swarm.infra.atomic_files import atomic_write_text
-    from tools.bound_cache import read_bounds
+    from tools.bounds.cache import read_bounds
 
     path = gdir / "bounds.json"
     mine = read_bounds(path)
@@ -220,7 +220,7 @@ def plot_experiment(run: ExperimentRun) -> Path | None:
     """Draw a finished group's figure from its rows (None when no run succeeded)."""
     if not run.outcome.rows:
         return None
-    from tools.result_figures import plot_group
+    from tools.outputs.result_figures import plot_group
 
     run.plot = plot_group(run.group, run.outcome.rows, run.out / f"{run.group.name}.png")
     return run.plot
@@ -231,8 +231,8 @@ def write_group_markdown(name: str, gdir: Path) -> Path | None:
     best row's gap to it) over every panel ``gdir/runs.csv`` has runs of; None when it
     has none."""
     from swarm.infra.atomic_files import atomic_write_text
-    from tools.compare import read_csv
-    from tools.tables import group_markdown
+    from tools.runs.compare import read_csv
+    from tools.outputs.tables import group_markdown
 
     path = gdir / "runs.csv"
     rows = read_csv(path) if path.is_file() else []

@@ -26,9 +26,9 @@ from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
 from swarm.algorithms import registered
 from swarm.simulation import ProgressFn
-from tools.compare import Cell, read_csv, run_grid
-from tools.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.single_run import (
+from tools.runs.compare import Cell, read_csv, run_grid
+from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
+from tools.runs.single import (
     DEFAULT_SCENARIO,
     GRID_TRANSPORT,
     RUN_TRANSPORT,
@@ -169,7 +169,7 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
                    processes=processes, **options)
     progress_fn: ProgressFn | None = None
     if progress:
-        from tools.single_run import print_epoch
+        from tools.runs.single import print_epoch
 
         progress_fn = print_epoch
     raw = run_once(spec, progress=progress_fn)
@@ -199,7 +199,7 @@ class Comparison:
 
 
 def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
-    from tools.compare import parse_seeds
+    from tools.runs.compare import parse_seeds
 
     if isinstance(seeds, str):
         return parse_seeds(seeds)
@@ -244,7 +244,7 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
 
 def view(run: Result | str | Path, out: str | Path | None = None) -> Path:
     """Write the replay page of a run (a :class:`Result` saved or not, or a run folder)."""
-    from tools.viewer import write_viewer
+    from tools.viewer.replay import write_viewer
 
     if isinstance(run, Result):
         if run.out is None:

@@ -1,6 +1,6 @@
 """`swarm bound`: the sound upper bound on completion of a scenario and, beside it, the
 hindsight optimum: the interval that holds the best any schedule can do (docs/bounds.md).
-The solving and the caches are :mod:`tools.bound_cache`."""
+The solving and the caches are :mod:`tools.bounds.cache`."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import json
 import sys
 import time
 
-from tools import options
-from tools.bound_cache import bound_of, hindsight_of, shipped_bound
-from tools.single_run import DEFAULT_SCENARIO
+from tools.bounds.cache import bound_of, hindsight_of, shipped_bound
+from tools.commands import options
+from tools.runs.single import DEFAULT_SCENARIO
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -36,7 +36,7 @@ from swarm.runtime.security import Security, key_from_file, read_secret_file
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import ProgressFn, RunConfig, RunRecord, RunState, simulate
 from swarm.world import World
-from tools.result_schema import (
+from tools.outputs.result_schema import (
     KIND_NAMES,
     RESULT_SCHEMA_VERSION,
     STATUS_NAMES,
@@ -290,7 +290,7 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     """Write ``result.json``, ``trajectory.csv`` and ``scenario.json`` into ``out`` as one
     set (:func:`swarm.infra.atomic_files.atomic_write_set`): ``result.json``, written last, holds the
     SHA-256 of the other two (``files``), so a reader can tell a folder of one run from
-    a mix of two (``tools.runfolder``). A failed write leaves the earlier run whole.
+    a mix of two (``tools.outputs.runfolder``). A failed write leaves the earlier run whole.
 
     ``result.json`` is strict JSON: a non-finite number (which the input limits should
     never let through) is written as null, with a warning naming where it was.
@@ -305,7 +305,7 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(TRAJECTORY_COLUMNS)
-    # names, not codes: the file explains itself (tools.result_schema.trajectory_schema)
+    # names, not codes: the file explains itself (tools.outputs.result_schema.trajectory_schema)
     for t, aid, kind, x, y, e, online, status in traj:
         w.writerow((f"{t:g}", aid, KIND_NAMES[kind], f"{x:.4f}", f"{y:.4f}", f"{e:.4f}",
                     "true" if online else "false", STATUS_NAMES[int(status)]))

@@ -26,7 +26,7 @@ def main() -> int:
     """Import the command line under the handlers, then run it."""
     previous = signal.signal(signal.SIGTERM, _on_term)
     try:
-        from tools.cli import main as cli_main
+        from tools.commands.cli import main as cli_main
     except KeyboardInterrupt:
         print("swarm: interrupted (SIGINT)", file=sys.stderr)
         return 130

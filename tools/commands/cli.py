@@ -1,4 +1,4 @@
-"""The ``swarm`` command line. Each command group lives in its own ``tools/cmd_*.py``."""
+"""The ``swarm`` command line. Each command group lives in its own module of ``tools/commands/``."""
 
 from __future__ import annotations
 
@@ -12,18 +12,10 @@ from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
 from swarm.algorithms import add_plugin
 from swarm.infra import interrupts
-from tools import (
-    cmd_bound,
-    cmd_compare,
-    cmd_run,
-    cmd_scenario,
-    cmd_schema,
-    cmd_train,
-    cmd_view,
-)
+from tools.commands import bound, compare, run, scenario, schema, train, view
 from transport.base import TransportError
 
-COMMANDS = (cmd_run, cmd_scenario, cmd_compare, cmd_bound, cmd_schema, cmd_view, cmd_train)
+COMMANDS = (run, scenario, compare, bound, schema, view, train)
 
 DESCRIPTION = """\
 swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tools.compare import ci95, read_table
+from tools.runs.compare import ci95, read_table
 
 COLUMNS = (
     ("completion_rate", "completion", 100.0, "{:.1f} ± {:.1f} %"),

@@ -34,7 +34,7 @@ from swarm.infra.processes import die_with_parent
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.world import WorldSetup
-from tools.single_run import (
+from tools.runs.single import (
     RunSpec,
     resolve_params,
     resolve_scenario,
@@ -150,7 +150,7 @@ def read_bounds(path: Path) -> dict[str, Any]:
 #: what a bound child process runs: the parent's import path and one setting as arguments
 #: (JSON), its bound document out on stdout (JSON)
 _CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
-          "from tools.bound_cache import _child_main; "
+          "from tools.bounds.cache import _child_main; "
           "_child_main(json.loads(sys.argv[2]), int(sys.argv[3]))")
 
 

@@ -19,7 +19,7 @@ from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.simulation import RunRecord
-from tools.single_run import RunSpec, resolve_params, resolve_scenario
+from tools.runs.single import RunSpec, resolve_params, resolve_scenario
 
 #: RunRecord counters kept in the ``resume`` object (the rest is in the epochs' rows)
 _COUNTERS = ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
