@@ -14,9 +14,10 @@ import argparse
 import time
 from typing import Any
 
+from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.runtime.backplane import pack
 from swarm.world.engine import World
-from tools.runs.single import resolve_scenario, world_setup
 
 
 def summary(world: World, epoch: int) -> dict[str, Any]:

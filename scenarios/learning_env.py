@@ -22,12 +22,10 @@ from swarm.learn.env import Instance, InstanceFn, SwarmParallelEnv
 def scenario_source(scenario: ScenarioSpec, radius: float | None = None
                     ) -> tuple[InstanceFn, str]:
     """A seed -> :class:`Instance` function for ``scenario``, and the scenario's label."""
-    pick = scenario_picker(scenario)
+    pick = scenario_picker(scenario, radius)
 
     def instance(seed: int) -> Instance:
         s = pick(seed)
-        if radius is not None:
-            s = s.with_radius(radius)
         return Instance(world_setup(s), s.radio, s.name)
 
     return instance, scenario_label(scenario)

@@ -1,4 +1,5 @@
-"""One rule for naming a scenario: a generator, a real-data builder, a file, or a document.
+"""One rule for naming a scenario (a generator, a real-data builder, a file, or a
+document), and the one resolver of a run (:func:`resolve_run`).
 
 Every entry point (``swarm run``, ``compare``, ``experiment``, the Python API and the
 PettingZoo environment) takes a scenario as
@@ -11,18 +12,34 @@ PettingZoo environment) takes a scenario as
 - a :class:`~scenarios.model.Scenario` object, returned as it is.
 
 and resolves it here, with one error text for a name that is none of these.
+
+:func:`resolve_run` turns what a user asks for (a
+:class:`~swarm.runtime.run.RunSpec`: the CLI's options, the API's arguments, a grid's
+cell, a resume) into the one frozen :class:`~swarm.runtime.run.ResolvedRun` that runs,
+grids, resumes, bounds, the viewer's re-run and the shipped tables take. It is the only
+place a run's scenario is resolved and given its radius.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from scenarios.builders import BUILDER_NAMES, FILES, build
+from scenarios.convert import world_setup
 from scenarios.datafiles import data_files
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario
+from swarm import limits
+from swarm.algorithms import get_algorithm
+from swarm.radio import RadioConfig
+from swarm.runtime.run import ResolvedRun, RunSpec, host_settings, keys_of, resolve_params
+from swarm.runtime.spec import HostSpec, cell_km_of
+from swarm.simulation import RunConfig
 
 ScenarioSpec = str | Path | Scenario
 
@@ -39,9 +56,14 @@ def _not_found(spec: str) -> ScenarioError:
         f"({', '.join(BUILDER_NAMES)})")
 
 
-def scenario_picker(spec: ScenarioSpec) -> Callable[[int], Scenario]:
-    """A seed -> :class:`Scenario` function for ``spec``. A file is read (and checked)
-    once, here; a name is resolved on each call (a builder's instance is cached)."""
+def scenario_picker(spec: ScenarioSpec, radius: float | None = None
+                    ) -> Callable[[int], Scenario]:
+    """A seed -> :class:`Scenario` function for ``spec``, every agent's radius set to
+    ``radius`` km when it is given. A file is read (and checked) once, here; a name is
+    resolved on each call (a builder's instance is cached)."""
+    if radius is not None:
+        pick = scenario_picker(spec)
+        return lambda seed: _with_radius(pick(seed), radius)
     if isinstance(spec, Scenario):
         fixed = spec
         return lambda _seed: fixed
@@ -61,9 +83,73 @@ def scenario_picker(spec: ScenarioSpec) -> Callable[[int], Scenario]:
     return lambda _seed: loaded
 
 
-def resolve_scenario(spec: ScenarioSpec, scenario_seed: int) -> Scenario:
-    """The scenario ``spec`` names, for ``scenario_seed`` (see the module's docstring)."""
-    return scenario_picker(spec)(scenario_seed)
+def resolve_scenario(spec: ScenarioSpec, scenario_seed: int = 0, radius: float | None = None
+                     ) -> Scenario:
+    """The scenario ``spec`` names, for ``scenario_seed`` (see the module's docstring),
+    with every agent's radius ``radius`` km when it is given."""
+    return scenario_picker(spec, radius)(scenario_seed)
+
+
+def _with_radius(s: Scenario, radius: float) -> Scenario:
+    """``s`` with every agent's radius set to ``radius`` km."""
+    if not 0 < radius <= limits.MAX_KM:  # also NaN and infinity
+        raise ScenarioError(f"radius must be > 0 km and at most {limits.MAX_KM:g} km, got {radius}")
+    return s.model_copy(update={
+        "uavs": [a.model_copy(update={"radius": radius}) for a in s.uavs],
+        "workers": [a.model_copy(update={"radius": radius}) for a in s.workers],
+        "vehicles": [a.model_copy(update={"radius": radius}) for a in s.vehicles],
+    })
+
+
+def resolve_run(spec: RunSpec) -> ResolvedRun:
+    """The one resolved, validated value of the run ``spec`` asks for: its scenario (for
+    the scenario seed, with the radius), the radio (the scenario's, with the run's fields
+    over it), the algorithm's parameters, the epoch times, the host spec and the keys.
+    Raises ValueError (or ScenarioError / AlgorithmError, both ValueErrors) naming what is
+    wrong, before anything is built or spawned."""
+    _check_numbers(spec)
+    sseed = spec.resolved_scenario_seed
+    if not isinstance(spec.scenario, str | Path | Scenario):
+        raise ScenarioError(f"a scenario is a name, a file or a Scenario document, got "
+                            f"{type(spec.scenario).__name__}")
+    scenario = resolve_scenario(spec.scenario, sseed, spec.radius)
+    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    try:
+        radio = RadioConfig.model_validate({**scenario.radio.model_dump(), **spec.radio})
+    except ValidationError as err:
+        e = err.errors()[0]
+        raise ValueError(f"radio setting {'.'.join(map(str, e['loc']))}: {e['msg']} "
+                         f"(got {e.get('input')!r})") from None
+    limits.check_radio(radio, "radio")
+    host = HostSpec(get_algorithm(spec.algorithm),
+                    resolve_params(spec.algorithm, spec.algo_params, spec.limit_time), radio=radio,
+                    cell_km=cell_km_of(scenario.agents), **host_settings(spec))
+    # refused before anything is built or spawned: the figure and the limit
+    limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
+    text = scenario.model_dump_json(indent=1) + "\n"
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    setting_key, run_key = keys_of(spec, digest, host)
+    meta = scenario.meta or {}
+    warnings = tuple(str(w) for w in (meta.get("import") or {}).get("warnings", []))
+    return ResolvedRun(spec=spec, scenario_name=scenario.name, scenario_json=text,
+                       scenario_digest=digest, scenario_seed=sseed,
+                       scenario_warnings=warnings, setup=world_setup(scenario), config=config,
+                       host=host, setting_key=setting_key, run_key=run_key)
+
+
+def _check_numbers(spec: RunSpec) -> None:
+    """The run-level numbers a scenario does not check: finite and within the limits."""
+    for name, seed in (("seed", spec.seed), ("scenario seed", spec.scenario_seed)):
+        if seed is None:
+            continue
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise ValueError(f"{name} must be an integer, got {seed!r}")
+        if seed < 0:
+            raise ValueError(f"{name} must be >= 0, got {seed}")
+        if seed > limits.MAX_ID:
+            raise ValueError(f"seeds must be at most {limits.MAX_ID}")
+    if spec.processes < 0 or spec.remote_hosts < 0:
+        raise ValueError("--processes and --remote-hosts must be >= 0")
 
 
 def scenario_label(spec: ScenarioSpec) -> str:

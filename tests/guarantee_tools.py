@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm
 from swarm.agent.registry import make_params
@@ -25,7 +26,6 @@ from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import fakes
 from swarm.testing.fakes import lockstep
-from tools.runs.single import resolve_scenario
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,

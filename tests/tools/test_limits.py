@@ -14,6 +14,7 @@ import pytest
 
 from scenarios.generate import generate
 from scenarios.model import ScenarioError, load_scenario
+from scenarios.resolve import resolve_run
 from swarm import limits
 from swarm.agent.messages import Beacon, MessageCodec, MessageError
 from swarm.metrics import coupling_strength, coupling_strength_dense
@@ -30,7 +31,7 @@ from swarm.runtime.backplane import (
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig
 from tools.commands.cli import main
-from tools.runs.compare import Cell, run_grid, run_key
+from tools.runs.compare import Cell, run_grid
 from tools.runs.single import RunSpec, finite_json, write_results
 from transport.frame import Frame, FrameError, decode_batch, decode_frame, encode_frame
 
@@ -306,6 +307,10 @@ def test_frame_headers_are_bounded_ints() -> None:
 
 
 # ------------------------------------------------------------------ compare resume key
+def run_key(spec: RunSpec) -> str:
+    return resolve_run(spec).run_key
+
+
 def test_the_run_key_covers_everything_that_determines_a_run(tmp_path: Path) -> None:
     base = RunSpec(scenario="random_10", limit_time=180.0)
     keys = {run_key(base),
@@ -323,6 +328,18 @@ def test_the_run_key_covers_everything_that_determines_a_run(tmp_path: Path) -> 
     k1 = run_key(RunSpec(scenario=str(f)))
     f.write_text(generate("random_10", 1).model_dump_json())
     assert run_key(RunSpec(scenario=str(f))) != k1
+
+
+def test_the_setting_key_is_the_schedule_not_how_the_run_is_carried() -> None:
+    base = resolve_run(RunSpec(scenario="random_10"))
+    carried = [resolve_run(RunSpec(scenario="random_10", transport="zenoh", processes=2,
+                                   phase_timeout_ms=500.0, agent_cpu_scale=0.0))]
+    other = [resolve_run(RunSpec(scenario="random_10", radius=3.0)),
+             resolve_run(RunSpec(scenario="random_10", max_phases=20)),
+             resolve_run(RunSpec(scenario="random_10", radio={"loss": 0.1}))]
+    assert {r.setting_key for r in carried} == {base.setting_key}
+    assert all(r.run_key != base.run_key for r in carried)
+    assert len({base.setting_key, *(r.setting_key for r in other)}) == 4
 
 
 def test_a_rerun_with_other_settings_does_not_reuse_old_runs(tmp_path: Path) -> None:

@@ -26,10 +26,11 @@ from typing import Any
 
 import pytest
 
+from scenarios.resolve import resolve_scenario
 from tests.browser import Browser, chromium_or_skip
 from tests.helpers import REPO_ROOT
 from tests.tools.test_viewer import screenshot
-from tools.runs.single import RunSpec, resolve_scenario, run_once
+from tools.runs.single import RunSpec, run_once
 from transport.zenoh_transport import free_tcp_endpoint
 
 SWARM = [str(Path(sys.executable).parent / "swarm")]

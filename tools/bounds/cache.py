@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -31,14 +32,10 @@ from swarm.analysis.shipped import read_shipped
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
 from swarm.infra.processes import die_with_parent
+from swarm.runtime.run import ResolvedRun, resolve_params
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.world import WorldSetup
-from tools.runs.single import (
-    RunSpec,
-    resolve_params,
-    resolve_scenario,
-)
 
 #: seconds of integral solve per grid setting; past it the solver's dual bound (or the LP)
 #: is used, which is still a bound
@@ -67,54 +64,49 @@ def _solved(entry: dict[str, Any]) -> bool:
     return entry.get("upper_bound") is not None
 
 
-def bound_of(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float, interval: float,
-             radius: float | None, *, routes: bool = False, epochs: bool = True,
+def bound_of(run: ResolvedRun, *, routes: bool = False, epochs: bool = True,
              paths: bool = True, time_limit_s: float = 20.0,
              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The bound document of one setting (what ``swarm bound`` prints)."""
-    if scenario_seed < 0:
-        raise ValueError(f"seed must be >= 0, got {scenario_seed}")
-    scen = resolve_scenario(scenario, scenario_seed)
-    if radius is not None:
-        scen = scen.with_radius(radius)
+    return _bound_doc(run.setup, run.scenario_name, run.scenario_seed, run.spec.radius,
+                      run.config, routes=routes, epochs=epochs, paths=paths,
+                      time_limit_s=time_limit_s, progress=progress)
+
+
+def _bound_doc(setup: WorldSetup, name: str, scenario_seed: int, radius: float | None,
+               config: RunConfig, *, routes: bool = False, epochs: bool = True,
+               paths: bool = True, time_limit_s: float = 20.0,
+               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
-    b = upper_bound(world_setup(scen), limit_time=limit_time, interval=interval,
+    b = upper_bound(setup, limit_time=config.limit_time, interval=config.interval,
                     time_limit_s=time_limit_s, routes=routes, epochs=epochs, paths=paths,
                     progress=progress)
-    return {"scenario": scen.name, "scenario_seed": scenario_seed, "radius": radius,
+    return {"scenario": name, "scenario_seed": scenario_seed, "radius": radius,
             "routes": routes, "epochs": epochs, "paths": paths, **b.as_dict(),
             "wall_s": time.perf_counter() - t0}
 
 
-def shipped_bound(scenario: str | Path | Scenario, scenario_seed: int, limit_time: float,
-                  interval: float, radius: float | None) -> dict[str, Any] | None:
+def shipped_bound(run: ResolvedRun) -> dict[str, Any] | None:
     """The shipped bound document of a setting (``swarm bound`` without options prints it),
     or None where none ships at this formulation."""
-    spec = RunSpec(scenario=scenario, seed=scenario_seed, limit_time=limit_time,
-                   interval=interval)
-    doc = shipped_bounds().get(_key(spec))
-    return None if doc is None else {**doc, "radius": radius, "shipped": True}
+    doc = shipped_bounds().get(bound_key(run))
+    return None if doc is None else {**doc, "radius": run.spec.radius, "shipped": True}
 
 
-def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
-                 limit_time: float, interval: float, radius: float | None,
-                 bound: dict[str, Any], *,
+def hindsight_of(run: ResolvedRun, bound: dict[str, Any], *,
                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The hindsight optimum of a setting (the ``hindsight`` row's plan for run seed
-    ``seed``) beside its bound: the interval that holds the optimum, and whether the
-    bound is proven tight (the plan reaches it)."""
-    scen = resolve_scenario(scenario, scenario_seed)
-    if radius is not None:
-        scen = scen.with_radius(radius)
-    setup = world_setup(scen)
+    """The hindsight optimum of a setting (the ``hindsight`` row's plan for the run's seed)
+    beside its bound: the interval that holds the optimum, and whether the bound is proven
+    tight (the plan reaches it)."""
+    setup, config, seed = run.setup, run.config, run.spec.seed
     params = HindsightParams()
-    key = plan_key(setup, limit_time, interval, seed, params.moves)
+    key = plan_key(setup, config.limit_time, config.interval, seed, params.moves)
     if progress is not None:
         progress("hindsight: " + ("shipped plan" if key in shipped_plans() else
                                   "planning (exact search on small instances, else rollouts "
                                   "and large-neighbourhood search, HiGHS per epoch) ..."))
     t0 = time.perf_counter()
-    p = planned(setup, limit_time=limit_time, interval=interval, seed=seed,
+    p = planned(setup, limit_time=config.limit_time, interval=config.interval, seed=seed,
                 moves=params.moves, time_limit_s=params.time_limit_s)
     n = bound["n_tasks"]
     rate = p.tasks / n if n else 0.0
@@ -126,16 +118,15 @@ def hindsight_of(scenario: str | Path | Scenario, scenario_seed: int, seed: int,
             "proven_tight": p.tasks >= bound["upper_bound_tasks"]}
 
 
-def _sseed(spec: RunSpec) -> int:
-    return spec.seed if spec.scenario_seed is None else spec.scenario_seed
-
-
-def _key(spec: RunSpec) -> str:
-    # no radius: the bound holds for every radius (the world accepts any point), so one
-    # solve serves every radius of a setting
-    scen = spec.scenario
-    name = (scen.model_dump_json() if isinstance(scen, Scenario) else str(scen))
-    return json.dumps([name, _sseed(spec), spec.limit_time, spec.interval, BOUND_VERSION])
+def bound_key(run: ResolvedRun) -> str:
+    """The key of a run's setting in the bound tables: the scenario as named (a name or a
+    path; a document by its JSON), the scenario seed, LimitTime, Interval and the
+    formulation's version. No radius: the bound holds for every radius (the world accepts
+    any point), so one solve serves every radius of a setting."""
+    scen = run.spec.scenario
+    name = scen.model_dump_json() if isinstance(scen, Scenario) else str(scen)
+    return json.dumps([name, run.scenario_seed, run.config.limit_time, run.config.interval,
+                       BOUND_VERSION])
 
 
 def read_bounds(path: Path) -> dict[str, Any]:
@@ -147,23 +138,28 @@ def read_bounds(path: Path) -> dict[str, Any]:
     return cache if isinstance(cache, dict) else {}
 
 
-#: what a bound child process runs: the parent's import path and one setting as arguments
-#: (JSON), its bound document out on stdout (JSON)
+#: what a bound child process runs: the parent's import path and the file of one setting
+#: as arguments (JSON: the resolved scenario document, never its name, so the child solves
+#: what the parent resolved), its bound document out on stdout (JSON)
 _CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
-          "from tools.bounds.cache import _child_main; "
-          "_child_main(json.loads(sys.argv[2]), int(sys.argv[3]))")
+          "from tools.bounds.cache import _child_main; _child_main(sys.argv[2], int(sys.argv[3]))")
 
 
-def _child_main(setting: dict[str, Any], parent_pid: int) -> None:
+def _child_main(setting_file: str, parent_pid: int) -> None:
     # killed with its parent however the parent dies (kill -9 included): a solve left
     # running under init would hold a core for up to a minute for nobody
     die_with_parent(parent_pid)
-    sys.stdout.write(json.dumps(_grid_bound(**setting)))
+    setting = json.loads(Path(setting_file).read_text("utf-8"))
+    scenario = Scenario.model_validate_json(setting.pop("scenario_json"))
+    config = RunConfig(interval=setting.pop("interval"), limit_time=setting.pop("limit_time"))
+    sys.stdout.write(json.dumps(_bound_doc(world_setup(scenario), scenario.name,
+                                           config=config, radius=None,
+                                           time_limit_s=GRID_TIME_LIMIT_S, **setting)))
 
 
-def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
+def _solve_in_children(todo: dict[str, ResolvedRun], jobs: int,
                        done: Callable[[str, dict[str, Any] | None, BaseException | None], None],
-                       here: Callable[[str, RunSpec], None], tick: Callable[[], object]) -> None:
+                       tick: Callable[[], object]) -> None:
     """Solve the settings ``todo`` in up to ``jobs`` child processes at a time.
 
     Plain child processes rather than a multiprocessing pool: a solve sits in HiGHS for
@@ -173,17 +169,19 @@ def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
     """
     queue = list(todo.items())
     running: dict[subprocess.Popen[bytes], str] = {}
+    settings: list[str] = []  # the settings' files, removed at the end
     path = json.dumps([p for p in sys.path if p])
     try:
         while queue or running:
             while queue and len(running) < jobs:
-                k, spec = queue.pop(0)
-                if not isinstance(spec.scenario, str | Path):  # a scenario object: here
-                    here(k, spec)
-                    tick()
-                    continue
-                setting = json.dumps({"scenario": str(spec.scenario), "seed": _sseed(spec),
-                                      "limit_time": spec.limit_time, "interval": spec.interval})
+                k, run = queue.pop(0)
+                fd, setting = tempfile.mkstemp(prefix="swarm-bound-", suffix=".json")
+                settings.append(setting)
+                with os.fdopen(fd, "w", encoding="utf-8") as f:
+                    json.dump({"scenario_json": run.scenario_json,
+                               "scenario_seed": run.scenario_seed,
+                               "limit_time": run.config.limit_time,
+                               "interval": run.config.interval}, f)
                 # an interrupt waits until the child is started and known, so that the
                 # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
                 with signals_deferred():
@@ -217,6 +215,9 @@ def _solve_in_children(todo: dict[str, RunSpec], jobs: int,
                 child.kill()
         for child in running:
             child.communicate()
+        for setting in settings:
+            with contextlib.suppress(OSError):
+                os.unlink(setting)
 
 
 def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes]:
@@ -226,12 +227,6 @@ def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes
             if child.poll() is not None:
                 return child
         time.sleep(0.05)
-
-
-def _grid_bound(scenario: str | Path | Scenario, seed: int, limit_time: float,
-                interval: float) -> dict[str, Any]:
-    """The bound of one grid setting (any radius), with the grid's time limit."""
-    return bound_of(scenario, seed, limit_time, interval, None, time_limit_s=GRID_TIME_LIMIT_S)
 
 
 @dataclass
@@ -244,11 +239,11 @@ class BoundStats:
     missing: int = 0
 
 
-def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out: Path, *,
+def attach_bounds(rows: Sequence[dict[str, Any]], runs: Sequence[ResolvedRun], out: Path, *,
                   jobs: int = 1, progress: bool = False, mode: str = "solve") -> BoundStats:
     """Set each row's ``upper_bound`` (fraction of tasks) from the bound of its run's setting.
 
-    ``specs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``
+    ``runs[i]`` is the run of ``rows[i]``. Bounds are cached in ``out/bounds.json``
     (written after each solve, so an interrupted grid keeps the ones it has), taken from
     the shipped table (:func:`shipped_bounds`) or from this process's earlier grids; with
     ``mode`` ``solve`` the settings still missing are solved in ``jobs`` processes, with
@@ -265,10 +260,10 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
     cache_path = out / "bounds.json"
     cache = read_bounds(cache_path)
     shipped = shipped_bounds()
-    todo: dict[str, RunSpec] = {}
+    todo: dict[str, ResolvedRun] = {}
     dirty = False
-    for spec in specs:
-        k = _key(spec)
+    for run in runs:
+        k = bound_key(run)
         if cache.get(k, {}).get("upper_bound") is not None:
             _MEMO.setdefault(k, cache[k])  # for later grids of this process
         elif k in _MEMO:
@@ -278,7 +273,7 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
             cache[k] = _MEMO[k] = shipped[k]  # solved once, shipped with the package
             dirty = True
         elif mode == "solve":
-            todo.setdefault(k, spec)
+            todo.setdefault(k, run)
 
     def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
         if doc is not None:
@@ -289,10 +284,9 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
             print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
                   file=sys.stderr)
 
-    def here(k: str, spec: RunSpec) -> None:
+    def here(k: str, run: ResolvedRun) -> None:
         try:
-            done(k, _grid_bound(spec.scenario, _sseed(spec), spec.limit_time, spec.interval),
-                 None)
+            done(k, bound_of(run, time_limit_s=GRID_TIME_LIMIT_S) | {"radius": None}, None)
         except Exception as err:
             done(k, None, err)
 
@@ -304,14 +298,14 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
             here(k, spec)
             bar.update()
     else:
-        _solve_in_children(todo, jobs, done, here, bar.update)
+        _solve_in_children(todo, jobs, done, bar.update)
     bar.close()
     stats.seconds = time.perf_counter() - t0 if todo else 0.0
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
     missing: set[str] = set()
-    for row, spec in zip(rows, specs, strict=True):
-        k = _key(spec)
+    for row, run in zip(rows, runs, strict=True):
+        k = bound_key(run)
         row["upper_bound"] = cache.get(k, {}).get("upper_bound")
         if row["upper_bound"] is None:
             missing.add(k)
@@ -322,9 +316,8 @@ def attach_bounds(rows: Sequence[dict[str, Any]], specs: Sequence[RunSpec], out:
 def method_tasks(setup: WorldSetup, name: str, limit: float, interval: float) -> int:
     """Tasks a registered method completes on ``setup`` (memory runtime, seed 0)."""
     algo = get_algorithm(name)
-    params = planned_params(algo, resolve_params(RunSpec(algorithm=name, limit_time=limit,
-                                                         interval=interval)),
-                            setup, limit_time=limit, interval=interval, seed=0)
+    params = planned_params(algo, resolve_params(name, {}, limit), setup, limit_time=limit,
+                            interval=interval, seed=0)
     world, _ = simulate_in_memory(setup, HostSpec(algo, params, 0, cell_km=cell_km_of(setup.agents)),
                                   RunConfig(interval=interval, limit_time=limit))
     return world.counters.tasks_done

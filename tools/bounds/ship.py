@@ -13,19 +13,19 @@ import sys
 import time
 from pathlib import Path
 
-from scenarios.convert import world_setup
+from scenarios.resolve import resolve_run
 from swarm.algorithms.hindsight import HindsightParams
 from swarm.analysis.hindsight import plan_key, planned
 from swarm.infra.atomic_files import atomic_write_text
-from tools.bounds.cache import SHIPPED_FILE, _key, _sseed, bound_of, read_bounds
-from tools.runs.single import DEFAULT_SCENARIO, RunSpec, resolve_scenario
+from swarm.runtime.run import DEFAULT_SCENARIO, ResolvedRun, RunSpec
+from tools.bounds.cache import SHIPPED_FILE, bound_key, bound_of, read_bounds
 
 #: seconds for the integral solve of a shipped setting whose program has the paths in time
 #: (Random_10 at one hour: HiGHS proves the optimum of the relaxation in about 150 s)
 PATH_TIME_LIMIT_S = 300.0
 
 
-def shipped_specs() -> list[RunSpec]:
+def shipped_runs() -> list[ResolvedRun]:
     """The settings whose bounds ship (:func:`shipped_bounds`): every setting of
     ``swarm experiment all --quick`` (seed 0; the real data sets that are there), and the
     default scenario at seeds 0-4 at LimitTime 180 and 120 with Random_10 at 60 (the
@@ -40,37 +40,35 @@ def shipped_specs() -> list[RunSpec]:
         specs += [RunSpec(scenario=DEFAULT_SCENARIO, seed=seed, limit_time=lt)
                   for lt in (180.0, 120.0)]
         specs.append(RunSpec(scenario="random_10", seed=seed, limit_time=60.0))
-    return specs
+    return [resolve_run(s) for s in specs]
 
 
 def ship(path: Path, *, time_limit_s: float = 20.0) -> None:
     """Solve the shipped settings missing from ``path`` (one at a time, each written at
     once) and drop the entries no shipped setting has: ``python -m tools.bounds.ship``."""
     have = read_bounds(path)
-    todo: dict[str, RunSpec] = {}
-    for spec in shipped_specs():
-        todo.setdefault(_key(spec), spec)
+    todo: dict[str, ResolvedRun] = {}
+    for run in shipped_runs():
+        todo.setdefault(bound_key(run), run)
     table = {k: have[k] for k in todo if k in have}
-    for n, (k, spec) in enumerate(todo.items(), 1):
+    for n, (k, run) in enumerate(todo.items(), 1):
         if k in table:
             continue
         t0 = time.perf_counter()
-        table[k] = bound_of(spec.scenario, _sseed(spec), spec.limit_time, spec.interval, None,
-                            time_limit_s=time_limit_s)
+        table[k] = bound_of(run, time_limit_s=time_limit_s)
         if table[k].get("path_columns") and str(table[k]["milp_status"]).startswith("time"):
             # a small program with the paths in time: worth the longer solve once, here
-            table[k] = bound_of(spec.scenario, _sseed(spec), spec.limit_time, spec.interval,
-                                None, time_limit_s=PATH_TIME_LIMIT_S)
+            table[k] = bound_of(run, time_limit_s=PATH_TIME_LIMIT_S)
         atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
         print(f"{n}/{len(todo)} {k}: {table[k]['upper_bound']:.4f} "
               f"({time.perf_counter() - t0:.1f} s)", flush=True)
     atomic_write_text(path, json.dumps(dict(sorted(table.items())), indent=1) + "\n")
 
 
-def hindsight_specs() -> list[RunSpec]:
+def hindsight_runs() -> list[ResolvedRun]:
     """The settings whose hindsight plans ship: the default scenario at seeds 0-4 at
     LimitTime 180 and 120, Random_10 at 60 (docs/results.md)."""
-    return [RunSpec(scenario=sc, seed=seed, limit_time=lt) for sc, lt in
+    return [resolve_run(RunSpec(scenario=sc, seed=seed, limit_time=lt)) for sc, lt in
             ((DEFAULT_SCENARIO, 180.0), (DEFAULT_SCENARIO, 120.0), ("random_10", 60.0))
             for seed in range(5)]
 
@@ -86,8 +84,8 @@ def ship_hindsight(path: Path) -> None:
     # plans of another planner version are never served again: drop them
     table = {k: v for k, v in table.items() if v.get("version") == HINDSIGHT_VERSION}
     params = HindsightParams()
-    for n, spec in enumerate(hindsight_specs(), 1):
-        setup = world_setup(resolve_scenario(spec.scenario, _sseed(spec)))
+    for n, run in enumerate(hindsight_runs(), 1):
+        spec, setup = run.spec, run.setup
         key = plan_key(setup, spec.limit_time, spec.interval, spec.seed, params.moves)
         if table.get(key, {}).get("version") == HINDSIGHT_VERSION:
             continue

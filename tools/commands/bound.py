@@ -9,9 +9,10 @@ import json
 import sys
 import time
 
+from scenarios.resolve import resolve_run
+from swarm.runtime.run import DEFAULT_SCENARIO, RunSpec
 from tools.bounds.cache import bound_of, hindsight_of, shipped_bound
 from tools.commands import options
-from tools.runs.single import DEFAULT_SCENARIO
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -44,7 +45,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _bound(a: argparse.Namespace) -> int:
-    sseed = a.seed if a.scenario_seed is None else a.scenario_seed
+    run = resolve_run(RunSpec(scenario=a.scenario, seed=a.seed, scenario_seed=a.scenario_seed,
+                              limit_time=a.limit_time, interval=a.interval, radius=a.radius))
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -53,17 +55,15 @@ def _bound(a: argparse.Namespace) -> int:
 
     doc = None
     if not (a.solve or a.routes or not a.epochs or not a.paths or a.time_limit is not None):
-        doc = shipped_bound(a.scenario, sseed, a.limit_time, a.interval, a.radius)
+        doc = shipped_bound(run)
         if doc is not None and not a.quiet:
             say("bound: shipped with the package (solved once at this formulation; --solve "
                 "solves it again)")
     if doc is None:
-        doc = bound_of(a.scenario, sseed, a.limit_time, a.interval, a.radius, routes=a.routes,
-                       epochs=a.epochs, paths=a.paths,
+        doc = bound_of(run, routes=a.routes, epochs=a.epochs, paths=a.paths,
                        time_limit_s=20.0 if a.time_limit is None else a.time_limit,
                        progress=None if a.quiet else say)
     if a.hindsight:
-        doc.update(hindsight_of(a.scenario, sseed, a.seed, a.limit_time, a.interval, a.radius,
-                                doc, progress=None if a.quiet else say))
+        doc.update(hindsight_of(run, doc, progress=None if a.quiet else say))
     print(json.dumps(doc, indent=1))
     return 0

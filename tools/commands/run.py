@@ -10,21 +10,16 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from scenarios.resolve import resolve_run
 from swarm import limits
 from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
 from swarm.radio import RadioConfig
+from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
-from tools.runs.resume import load_interrupted, record_to_json, setting_key
-from tools.runs.single import (
-    DEFAULT_SCENARIO,
-    RUN_TRANSPORT,
-    RunSpec,
-    print_epoch,
-    run_once,
-    write_results,
-)
+from tools.runs.resume import load_interrupted, record_to_json
+from tools.runs.single import print_epoch, run_once, write_results
 
 
 def add_plugin_option(p: argparse.ArgumentParser) -> None:
@@ -74,7 +69,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a RadioConfig document (loss, latency, partitions, failures); "
                         "--loss/--latency-ms/--jitter-ms override its fields (default: the "
                         "scenario's radio)")
-    r.add_argument("--transport", default=RUN_TRANSPORT, choices=("zenoh", "memory"),
+    r.add_argument("--transport", default=RUN_TRANSPORT, choices=TRANSPORTS,
                    help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
     r.add_argument("--processes", type=int, default=0,
                    help="zenoh: agent-host processes to spawn (0: agents in this process)")
@@ -188,17 +183,18 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
                    auth_user=a.auth_user, auth_password_file=a.auth_password_file,
                    standing=a.standing == "on")
+    run = resolve_run(spec)
     replay = None
     if a.resume:
         if (a.out / "result.json").is_file():
-            replay = load_interrupted(a.out / "result.json", spec)
+            replay = load_interrupted(a.out / "result.json", run)
             if replay is None:
                 print(f"{a.out / 'result.json'}: the run there is complete; nothing to resume")
                 return 0
         else:
             print(f"note: no result.json in {a.out}: nothing to resume, running from the "
                   f"start", file=sys.stderr)
-    key = setting_key(spec)
+    key = run.setting_key
     resumed = f" (resuming after epoch {len(replay.epochs)})" if replay is not None else ""
     print(f"swarm run {a.scenario} --algo {a.algo} --seed {a.seed} -> {a.out}{resumed}",
           file=sys.stderr)
@@ -214,7 +210,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
             _keep_log(log_tmp, a.out)
 
     try:
-        res = run_once(spec, progress=None if a.quiet else print_epoch, replay=replay,
+        res = run_once(run, progress=None if a.quiet else print_epoch, replay=replay,
                        on_interrupt=on_interrupt)
     except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
         if (a.out / "result.json").is_file():
@@ -230,8 +226,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     with signals_deferred():
         rpath, _ = write_results(res, a.out)
         log = _keep_log(log_tmp, a.out)
-    meta = getattr(res.get("_scenario"), "meta", {}) or {}
-    for w in (meta.get("import") or {}).get("warnings", []):
+    for w in run.scenario_warnings:
         print(f"warning: scenario: {w}", file=sys.stderr)
     d = res["decision"]
     print(f"{res['algorithm']} on {res['scenario']} seed {res['seed']}: "

@@ -24,19 +24,13 @@ from scenarios.generate import generate as _generate
 from scenarios.importer import ImportSpec, import_file
 from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
+from scenarios.resolve import resolve_run, scenario_picker
 from swarm.algorithms import registered
+from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
-from tools.runs.compare import Cell, read_csv, run_grid
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.runs.single import (
-    DEFAULT_SCENARIO,
-    GRID_TRANSPORT,
-    RUN_TRANSPORT,
-    RunSpec,
-    resolve_scenario,
-    run_once,
-    write_results,
-)
+from tools.runs.compare import Cell, read_csv, run_grid
+from tools.runs.single import run_once, write_results
 
 ScenarioLike = str | Path | Scenario
 
@@ -87,7 +81,7 @@ def import_points(path: str | Path, *, seed: int = 0, charges: str | Path | None
 
 def scenario(spec: ScenarioLike = DEFAULT_SCENARIO, seed: int = 0) -> Scenario:
     """Any scenario reference (object, generator or builder name, file) as an object."""
-    return resolve_scenario(spec, seed)
+    return scenario_picker(spec)(seed)
 
 
 def algorithms() -> dict[str, Any]:
@@ -147,7 +141,7 @@ def _result(raw: dict[str, Any], out: Path | None) -> Result:
              "online": bool(on), "status": STATUS_NAMES[int(st)]}
             for t, a, k, x, y, e, on, st in raw.get("_trajectory", [])]
     doc = RunResult.model_validate({k: v for k, v in raw.items() if not k.startswith("_")})
-    return Result(doc, traj, raw["_scenario"], out, raw)
+    return Result(doc, traj, Scenario.model_validate_json(raw["_run"].scenario_json), out, raw)
 
 
 def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed: int = 0, *,
@@ -172,7 +166,7 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
         from tools.runs.single import print_epoch
 
         progress_fn = print_epoch
-    raw = run_once(spec, progress=progress_fn)
+    raw = run_once(resolve_run(spec), progress=progress_fn)
     if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
         print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "
               f"{raw['invalid_commits']} invalid commits, {raw['phase_timeouts']} phase "

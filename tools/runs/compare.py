@@ -3,7 +3,7 @@
 Every run writes its own ``result.json`` atomically under ``DIR/runs/...`` as soon
 as it finishes, so an interrupted grid loses nothing and a re-run resumes: runs
 whose result already exists *with the same run key* are read back, not repeated. The
-run key (:func:`run_key`) hashes everything that determines a run, so a rerun with
+run key (``ResolvedRun.run_key``) hashes everything that determines a run, so a rerun with
 other settings into the same folder runs again instead of reusing old results. ``runs.csv`` (one row
 per run) and ``summary.csv`` (mean and 95 % confidence interval per algorithm,
 scenario and setting: Student t for times and counts, a bootstrap interval ``_lo`` ..
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import dataclasses
 import hashlib
 import io
 import json
@@ -40,16 +39,10 @@ from tqdm import tqdm
 from swarm.infra import interrupts
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
+from scenarios.resolve import resolve_run
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
-from swarm.radio import RadioConfig
-from tools.runs.single import (
-    GRID_TRANSPORT,
-    RunSpec,
-    resolve_params,
-    resolve_scenario,
-    run_once,
-    write_results,
-)
+from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
+from tools.runs.single import run_once, write_results
 
 RUN_COLUMNS = (
     "algorithm", "scenario", "setting", "seed", "completion_rate", "weighted_completion_rate",
@@ -165,44 +158,28 @@ def llm_columns(llm: dict[str, Any] | None) -> dict[str, Any]:
             "llm_tokens": llm["tokens"]}
 
 
-def run_key(spec: RunSpec) -> str:
-    """A hash of everything that determines a run: the scenario document it resolves to
-    (canonical JSON, after ``--radius``), the resolved radio and algorithm parameters (so
-    an explicit default is the default), and every other field of the run spec (algorithm,
-    seed, transport, interval, limit, processes, ...). Floats enter by their exact repr, so
-    180.0000004 is not 180."""
-    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-    scenario = resolve_scenario(spec.scenario, sseed)
-    if spec.radius is not None:
-        scenario = scenario.with_radius(spec.radius)
-    radio = RadioConfig.model_validate({**scenario.radio.model_dump(), **spec.radio})
-    rest = {k: v for k, v in dataclasses.asdict(spec).items()
-            if k not in ("scenario", "scenario_seed", "radio", "algo_params")}
-    doc = {"scenario": scenario.model_dump(mode="json"), "spec": rest,
-           "radio": radio.model_dump(mode="json"),
-           "params": resolve_params(spec).model_dump(mode="json")}
-    canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False,
-                           default=repr)
-    return hashlib.sha256(canonical.encode()).hexdigest()[:20]
-
-
-def _cell_key(cell: Cell, transport: str) -> str | None:
+def _resolved(cell: Cell, transport: str) -> ResolvedRun | str:
+    """The cell's resolved run (its scenario read and resolved here, once: the worker runs
+    this very document, so a file changed meanwhile cannot split a run from its key), or
+    why it cannot be resolved (the cell then fails with that message)."""
     try:
-        return run_key(cell.spec(transport))
-    except Exception:  # a cell that cannot resolve fails when it runs, with its message
-        return None
+        return resolve_run(cell.spec(transport))
+    except Exception as err:
+        return f"{type(err).__name__}: {err}"
 
 
 _PARENT_ENV = "SWARM_GRID_PARENT_PID"  # the grid's process, for its workers
 _in_run = False  # in a grid worker: whether a run is executing (see _worker_init)
 
 
-def _execute(cell: Cell, root: str, transport: str, key: str | None = None) -> dict[str, Any]:
+def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
     global _in_run
+    if isinstance(run, str):  # the cell did not resolve: a failed row with the reason
+        raise ValueError(run)
     _in_run = True
     try:
-        result = run_once(cell.spec(transport))
-        result["run_key"] = key
+        result = run_once(run)
+        result["run_key"] = run.run_key
         with signals_deferred():  # the run's files are written whole or not at all
             write_results(result, cell.folder(Path(root)))
     finally:
@@ -315,9 +292,10 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
-    keys: dict[Cell, str | None] = {}
+    runs: dict[Cell, ResolvedRun | str] = {}
     for c in cells:
-        keys[c] = key = _cell_key(c, transport)
+        runs[c] = run = _resolved(c, transport)
+        key = None if isinstance(run, str) else run.run_key
         done = _finished(c.folder(out), key)
         if done is None and key is not None and reuse and key in reuse:
             src = reuse[key]
@@ -339,7 +317,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
                disable=not progress, dynamic_ncols=True)
     if jobs == 1:
         for c in todo:
-            _collect(outcome, c, lambda c=c: _execute(c, str(out), transport, keys[c]))
+            _collect(outcome, c, lambda c=c: _execute(c, str(out), runs[c]))
             bar.update()
     else:
         # workers are born ignoring SIGINT (an ignored signal stays ignored across the
@@ -354,7 +332,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             try:
                 try:
                     with main_hidden():  # workers never run a plain script's top level
-                        futs = {pool.submit(_execute, c, str(out), transport, keys[c]): c
+                        futs = {pool.submit(_execute, c, str(out), runs[c]): c
                                 for c in todo}
                 finally:
                     if main:
@@ -380,10 +358,11 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # the sound bound of each run's setting (docs/bounds.md), solved once and cached
     from tools.bounds.cache import attach_bounds
 
-    bst = attach_bounds(outcome.rows, [cells[order[(r["algorithm"], r["scenario"], r["setting"],
-                                                    r["seed"])]].spec(transport)
-                                       for r in outcome.rows], out, jobs=bound_jobs,
-                        progress=progress, mode=bound)
+    # (a row is only ever made from a cell that resolved)
+    row_runs = [runs[cells[order[(r["algorithm"], r["scenario"], r["setting"], r["seed"])]]]
+                for r in outcome.rows]
+    bst = attach_bounds(outcome.rows, [r for r in row_runs if isinstance(r, ResolvedRun)],
+                        out, jobs=bound_jobs, progress=progress, mode=bound)
     outcome.bounds_solved, outcome.bound_s, outcome.bounds_missing = (
         bst.solved, bst.seconds, bst.missing)
     # rows of earlier grids into the same folder stay: a rerun with another grid adds to

@@ -11,41 +11,17 @@ one.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.simulation import RunRecord
-from tools.runs.single import RunSpec, resolve_params, resolve_scenario
+from swarm.runtime.run import ResolvedRun
 
 #: RunRecord counters kept in the ``resume`` object (the rest is in the epochs' rows)
 _COUNTERS = ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
              "frames_unheard", "frames_ahead", "agent_errors")
-
-#: RunSpec fields that do not change the schedule (how the run is carried, not what it is)
-_CARRIAGE = ("transport", "processes", "local_hosts", "remote_hosts", "listen", "connect",
-             "run_id", "phase_timeout_ms", "hop_us", "agent_cpu_scale", "key_file", "tls_cert",
-             "tls_key", "tls_ca", "auth_user", "auth_password_file", "authenticate")
-
-
-def setting_key(spec: RunSpec) -> str:
-    """A hash of what decides a run's schedule: the scenario it resolves to, the
-    algorithm and its resolved parameters, the seed, the radio and the mission; not how
-    the run is carried (transport, processes, timeouts, security)."""
-    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-    scenario = resolve_scenario(spec.scenario, sseed)
-    if spec.radius is not None:
-        scenario = scenario.with_radius(spec.radius)
-    rest = {k: v for k, v in dataclasses.asdict(spec).items()
-            if k not in _CARRIAGE and k not in ("scenario", "scenario_seed", "algo_params")}
-    doc = {"scenario": scenario.model_dump(mode="json"), "spec": rest,
-           "params": resolve_params(spec).model_dump(mode="json")}
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
-
 
 def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
     """The ``resume`` object of an interrupted run's ``result.json``."""
@@ -56,7 +32,7 @@ def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
             "counters": {k: getattr(rec, k) for k in _COUNTERS}}
 
 
-def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
+def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
     """The record to continue from ``path`` (a ``result.json``), or None when the run
     there is complete. Refuses (ValueError naming the file) a document that is not an
     interrupted run of this setting."""
@@ -76,7 +52,7 @@ def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
                                                                                       list):
         raise ValueError(f"{path}: status {doc['status']!r} without a resume record: "
                          f"cannot resume from it")
-    if res.get("setting_key") != setting_key(spec):
+    if res.get("setting_key") != run.setting_key:
         raise ValueError(f"{path}: the interrupted run there is another setting (scenario, "
                          f"algorithm, seed, parameters, radio or mission differ): run with "
                          f"the same options, or another --out")

@@ -33,8 +33,10 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.model import ScenarioError
+from scenarios.resolve import resolve_run
 from swarm.infra.atomic_files import atomic_write_text
-from tools.runs.single import RunSpec, run_once
+from swarm.runtime.run import ResolvedRun, RunSpec
+from tools.runs.single import run_once
 
 FORMAT = "swarm-negotiation/1"
 FILE = "negotiation.json"
@@ -87,16 +89,16 @@ class Recorder:
                            for e in sorted(self.epochs)]}
 
 
-def spec_of(folder: Path, result: dict[str, Any], max_phases: int = 1000) -> RunSpec:
+def run_of(folder: Path, result: dict[str, Any], max_phases: int = 1000) -> ResolvedRun:
     """The in-memory run that repeats the run of ``folder`` (its scenario file, seed and
     parameters as ``result.json`` records them)."""
     p = result["params"]
     hop_s = float(p.get("hop_s") or 0.0)
-    return RunSpec(scenario=folder / "scenario.json", algorithm=result["algorithm"],
+    return resolve_run(RunSpec(scenario=folder / "scenario.json", algorithm=result["algorithm"],
                    seed=int(result["seed"]), interval=float(p["interval"]),
                    limit_time=float(p["limit_time"]), algo_params=dict(p.get("algorithm") or {}),
                    radio=dict(p.get("radio") or {}), transport="memory", max_phases=max_phases,
-                   hop_us=hop_s * 1e6, agent_cpu_scale=float(p.get("agent_cpu_scale", 1.0)))
+                   hop_us=hop_s * 1e6, agent_cpu_scale=float(p.get("agent_cpu_scale", 1.0))))
 
 
 def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:
@@ -110,7 +112,7 @@ def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:
     if not (folder / "scenario.json").is_file():
         raise ScenarioError(f"{folder}: no scenario.json (not the folder of a `swarm run`)")
     rec = Recorder()
-    again = run_once(spec_of(folder, result, max_phases), trace=rec)
+    again = run_once(run_of(folder, result, max_phases), trace=rec)
     if again["schedule_digest"] != result["schedule_digest"]:
         raise ScenarioError(
             f"{folder}: the re-run's schedule differs from the recorded one (digest "

@@ -313,10 +313,10 @@ def test_sequential_order_never_moves_two_neighbours_in_one_round() -> None:
     """A whole run on a real scenario: in every round, no two agents that hear each other
     both resample; the run differs from the simultaneous one and is reproducible."""
     from scenarios.convert import world_setup
+    from scenarios.resolve import resolve_scenario
     from swarm.runtime.memory import MemoryRuntime
     from swarm.runtime.spec import HostSpec
     from swarm.simulation import RunConfig, simulate
-    from tools.runs.single import resolve_scenario
 
     moves: dict[tuple[int, int, int], set[int]] = {}
     tables: dict[tuple[int, int], frozenset[int]] = {}

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from scenarios.resolve import resolve_run
 from swarm.agent.actions import Action
 from swarm.agent.views import Kind
 from swarm.algorithms import registered
@@ -221,7 +222,7 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
     from tools.runs.compare import Cell, run_grid
 
     cells = [Cell("greedy", "random_10", 0, "limit_time=15", (("limit_time", 15.0),))]
-    key = cmd_bound._key(cells[0].spec("memory"))
+    key = cmd_bound.bound_key(resolve_run(cells[0].spec("memory")))
     cmd_bound._MEMO.pop(key, None)
     # marked: a solve would give the real value instead
     monkeypatch.setattr(cmd_bound, "shipped_bounds", lambda: {key: {"upper_bound": 0.5}})
@@ -233,11 +234,11 @@ def test_shipped_bounds_are_taken_instead_of_solved(tmp_path: Path,
 def test_the_shipped_table_holds_every_shipped_setting_at_this_formulation() -> None:
     """A fresh clone solves no bound of the default scenario's grids or of the quick set."""
     from swarm.analysis.bounds import BOUND_VERSION
-    from tools.bounds.cache import _key, shipped_bounds
-    from tools.bounds.ship import shipped_specs
+    from tools.bounds.cache import bound_key, shipped_bounds
+    from tools.bounds.ship import shipped_runs
 
     table = shipped_bounds()
-    keys = {_key(s) for s in shipped_specs()}
+    keys = {bound_key(r) for r in shipped_runs()}
     assert keys <= set(table), f"{len(keys - set(table))} settings missing: python -m tools.bounds.ship"
     assert all(json.loads(k)[-1] == BOUND_VERSION for k in keys)
     assert all(0 <= v["upper_bound"] <= 1 for v in table.values())

@@ -11,13 +11,14 @@ from pathlib import Path
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import exact_optimum, random_small_setup
 from swarm.analysis.hindsight import plan, planned_params, replay_entries
 from tools.commands.cli import main
-from tools.runs.single import RunSpec, resolve_scenario, run_once
+from tools.runs.single import RunSpec, run_once
 
 SHAPES = [dict(uavs=1, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=1, vehicles=1, tasks=2),
           dict(uavs=2, workers=1, vehicles=0, tasks=2), dict(uavs=1, workers=2, vehicles=0, tasks=3)]

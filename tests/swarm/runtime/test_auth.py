@@ -19,6 +19,7 @@ import msgpack
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.runtime.backplane import (
     CommitRecord,
@@ -27,12 +28,13 @@ from swarm.runtime.backplane import (
     small_to_wire,
     world_token_key,
 )
+from swarm.runtime.run import resolve_params
 from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop
-from tools.runs.single import RunSpec, resolve_params, resolve_scenario, run_once
+from tools.runs.single import RunSpec, run_once
 from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 from transport.memory import MemoryTransport
@@ -147,7 +149,7 @@ def test_tls_listen_needs_a_certificate(tmp_path: Path) -> None:
 def _net(bus: MemoryTransport, loop: VirtualClockLoop, *, key: bytes, run: str = RUN,
          hosts: int = 3) -> NetRuntime:
     scen = resolve_scenario("random_10", 1)
-    return NetRuntime(HostSpec.of("hoas-paln", resolve_params(RunSpec()), 1, cell_km=8.0),
+    return NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1, cell_km=8.0),
                       [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop, run_id=run,
                       security=Security(key), positions={a.id: (a.x, a.y) for a in scen.agents})
 

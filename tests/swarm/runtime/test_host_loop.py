@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.views import EpochView, Kind
@@ -18,12 +19,12 @@ from swarm.radio import RadioConfig, RadioModel
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.run import resolve_params
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop, me, view
 from swarm.testing.fakes import Echo, Ping
-from tools.runs.single import RunSpec, resolve_params, resolve_scenario
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
 
@@ -156,10 +157,9 @@ def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
 def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
              timeout_s: float = 2.0) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
     scen = resolve_scenario("random_10", 1)
-    spec = RunSpec(scenario="random_10", seed=1)
     loop = VirtualClockLoop()
     bus = MemoryTransport(loop=loop, drop=drop)
-    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params(spec), 1,
+    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
                                 radio=RadioConfig.model_validate(radio), cell_km=8.0,
                                 phase_timeout_s=timeout_s),
                     [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop)
@@ -173,7 +173,7 @@ def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
 
 def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
     scen = resolve_scenario("random_10", 1)
-    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params(RunSpec()), 1,
+    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
                                    radio=RadioConfig.model_validate(radio), cell_km=8.0),
                        [a.id for a in scen.agents])
     _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)

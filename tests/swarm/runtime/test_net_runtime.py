@@ -12,11 +12,12 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from tools.outputs.result_schema import build_result
-from tools.runs.single import RunSpec, resolve_scenario, run_once, write_results
+from tools.runs.single import RunSpec, run_once, write_results
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
