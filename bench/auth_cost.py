@@ -24,7 +24,7 @@ _CHILD = """
 import json, sys
 from tools.runs.single import RunSpec, run_once
 res = run_once(RunSpec(transport="zenoh", processes={processes}, authenticate={auth}))
-print(json.dumps({{"digest": res["schedule_digest"], "rejected": res["frames"]["rejected"],
+print(json.dumps({{"digest": res["schedule_digest"], "rejected": res["frames"]["frames_rejected"],
                   "frames": res["frames"]["frames_sent"]}}))
 """
 

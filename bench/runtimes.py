@@ -11,14 +11,14 @@ Every figure says what it measures:
   depend on the load);
 * ``epoch p50/p99``: the emulator's wall time per decision epoch, from ``result.json``;
 * ``frames_sent``: what the radio transmits under the protocol (the swarm's message
-  cost); ``wire_frames``: what crossed the emulator's transport (a standing frame
+  cost); ``frames_wire``: what crossed the emulator's transport (a standing frame
   once); ``agent_calls``: the algorithm calls;
 * per agent-epoch: the epoch's wall time (or CPU time: ``emulator_cpu_s``, this
   process's CPU for the epoch, all of it in memory) over the agents that decided.
 Targets (2 cores): Zenoh x4 whole run <= 2.5x memory and < 8 s; Zenoh x1 <= 1.5x
 memory; 10,000 agents in memory < 2 s per epoch at minutes 60-90; 1,000 agents over
 Zenoh x4 < 0.5 s per epoch; the cost per agent-epoch at 10,000 agents within 1.5x of that
-at 100; HoAs-PALN's agent_calls and wire_frames at least 2x below those without standing
+at 100; HoAs-PALN's agent_calls and frames_wire at least 2x below those without standing
 frames, frames_sent unchanged.
 """
 
@@ -76,7 +76,7 @@ def side_by_side(repeat: int, tmp: Path) -> None:
                 "wall": statistics.median(r["wall_s"] for r in runs),
                 "cpu": statistics.median(r["cpu_s"] for r in runs),
                 "p50": dec["epoch_wall_s_p50"] * 1e3, "p99": dec["epoch_wall_s_p99"] * 1e3,
-                "sent": fr["frames_sent"], "wire": fr["wire_frames"],
+                "sent": fr["frames_sent"], "wire": fr["frames_wire"],
                 "calls": dec["agent_calls_total"], "load": _load(),
                 "digest": ",".join(sorted({r["result"]["schedule_digest"][:12] for r in runs}))}
             walls = ", ".join(f"{r['wall_s']:.2f}" for r in runs)
@@ -84,7 +84,7 @@ def side_by_side(repeat: int, tmp: Path) -> None:
     print(f"\ndefault scenario (random_1, hoas-paln, seed 0), median of {repeat} whole "
           f"processes; ratios against memory with the same standing setting")
     print(f"{'runtime':<10} {'standing':>8} {'wall s':>7} {'x mem':>6} {'cpu s':>7} {'x mem':>6} "
-          f"{'p50 ms':>7} {'p99 ms':>7} {'frames_sent':>11} {'wire_frames':>11} "
+          f"{'p50 ms':>7} {'p99 ms':>7} {'frames_sent':>11} {'frames_wire':>11} "
           f"{'agent_calls':>11} {'load':>5}  digest")
     for (name, standing), r in rows.items():
         base = rows[("memory", standing)]
@@ -104,7 +104,7 @@ def side_by_side(repeat: int, tmp: Path) -> None:
           f"{x1['wall'] / on['wall']:.2f}x, cpu {x1['cpu'] / on['cpu']:.2f}x "
           f"({met(x1['wall'] <= 1.5 * on['wall'])} on wall)")
     print(f"standing frames (memory): agent_calls {off['calls']} -> {on['calls']} "
-          f"({off['calls'] / on['calls']:.2f}x), wire_frames {off['wire']} -> {on['wire']} "
+          f"({off['calls'] / on['calls']:.2f}x), frames_wire {off['wire']} -> {on['wire']} "
           f"({off['wire'] / on['wire']:.2f}x), frames_sent {off['sent']} -> {on['sent']} "
           f"({'unchanged' if off['sent'] == on['sent'] else 'CHANGED'}) "
           f"({met(off['calls'] >= 2 * on['calls'] and off['wire'] >= 2 * on['wire'])})")

@@ -19,6 +19,7 @@ from swarm.agent.actions import Action
 from swarm.figures import merge, summary
 from swarm.infra import interrupts
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
+from swarm.measures import names
 from swarm.metrics import coupling_strength
 from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import EpochClock, World, WorldSetup
@@ -62,17 +63,23 @@ class RunRecord:
     trajectory: list[tuple[float, int, int, float, float, float, bool, int]] = field(
         default_factory=list)
     coupling: list[float] = field(default_factory=list)
-    timeouts: int = 0
-    frames_invalid: int = 0
-    frames_stale: int = 0
-    frames_rejected: int = 0  # failed authentication or validation (summed over hosts)
-    frames_unheard: int = 0  # from senders in a heard cell but out of every local agent's range
-    frames_ahead: int = 0  # of a later epoch than the host's (it had not begun it yet)
-    agent_errors: int = 0
+    #: every host count summed over the hosts and the epochs (swarm.measures names them)
+    totals: HostCounters = field(default_factory=HostCounters)
     figures: dict[str, Any] = field(default_factory=dict)  # the agents' own, every epoch merged
+
+    @property
+    def phase_timeouts(self) -> int:
+        return self.totals.phase_timeouts
+
+    @property
+    def agent_errors(self) -> int:
+        return self.totals.agent_errors
 
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
+
+#: the host counts every epoch's row carries (swarm.measures)
+_EPOCH_COUNTS = names("host", epoch=True)
 
 
 @dataclass
@@ -112,9 +119,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
             by_epoch.setdefault(e, {})[a] = act
         for f in ("agent_wall_s", "agent_critical_s"):
             getattr(rec, f).extend(getattr(replay, f))
-        for f in ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
-                  "frames_unheard", "frames_ahead", "agent_errors"):
-            setattr(rec, f, getattr(replay, f))
+        rec.totals += replay.totals
     for epoch, t in EpochClock(world, times):
         interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends the run here
         _log_positions(world, rec, t)
@@ -151,13 +156,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())
         rec.agent_critical_s.extend(c.critical_s for c in outcome.commits.values())
-        rec.timeouts += outcome.timeouts
-        rec.frames_invalid += outcome.counters.frames_invalid
-        rec.frames_stale += outcome.counters.frames_stale
-        rec.frames_rejected += outcome.counters.frames_rejected
-        rec.frames_unheard += outcome.counters.frames_unheard
-        rec.frames_ahead += outcome.counters.frames_ahead
-        rec.agent_errors += outcome.counters.agent_errors
+        rec.totals += outcome.counters
         merge(rec.figures, outcome.figures)
         if progress is not None:
             progress(epoch, len(times), entry)
@@ -177,11 +176,8 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
     return {
         "epoch": epoch, "t_min": t, "wall_s": o.wall_s, "critical_s": o.critical_s,
         "cpu_s": o.cpu_s, "rounds": rounds, "phases": o.phases,
-        "agents": len(o.commits), "frames_sent": c.frames_sent,
-        "wire_frames": c.wire_frames, "deliveries": c.deliveries, "agent_calls": c.agent_calls,
-        "frames_delivered": c.frames_delivered, "frames_dropped": c.frames_dropped,
-        "bytes": c.bytes_sent, "timeouts": o.timeouts, "tasks_done": world.counters.tasks_done,
-        **o.extra, **summary(o.figures),
+        "agents": len(o.commits), **{k: getattr(c, k) for k in _EPOCH_COUNTS},
+        "tasks_done": world.counters.tasks_done, **o.extra, **summary(o.figures),
     }
 
 

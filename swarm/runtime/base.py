@@ -19,13 +19,10 @@ from swarm.agent.views import EpochView
 
 @dataclass
 class HostCounters:
-    """What one host counted in one epoch (summed over hosts by the world).
-
-    ``frames_sent`` is the swarm's message cost: what the radio transmits under the
-    protocol (a standing frame counts in every phase the radio repeats it);
-    ``wire_frames`` is the emulator's: what the host put on its transport (a standing
-    frame counts once). ``deliveries`` are the messages that reached inboxes,
-    ``agent_calls`` the algorithm calls."""
+    """What one host counted in one epoch (summed over hosts by the world, and over the
+    epochs by the run). Each field's name, meaning and unit is its entry in
+    :mod:`swarm.measures`, the registry the result files follow (a test keeps the two in
+    step): ``frames_sent`` is the swarm's message cost, ``frames_wire`` the emulator's."""
 
     frames_sent: int = 0
     bytes_sent: int = 0
@@ -40,7 +37,7 @@ class HostCounters:
     agent_errors: int = 0
     frames_unheard: int = 0  # from a sender in a heard cell but out of every local agent's range
     frames_ahead: int = 0  # of a later epoch than the host's own (benign: it had not begun it)
-    wire_frames: int = 0  # frames put on the transport (a standing frame once)
+    frames_wire: int = 0  # frames put on the transport (a standing frame once)
     deliveries: int = 0  # messages handed to the algorithms' inboxes
     agent_calls: int = 0  # on_epoch_start and on_phase calls
 
@@ -75,7 +72,6 @@ class EpochOutcome:
     counters: HostCounters
     phases: int
     wall_s: float  # epoch start to the last commit
-    timeouts: int = 0  # agents forced to stay because the epoch hit its phase cap
     extra: dict[str, float] = field(default_factory=dict)
     cpu_s: float = 0.0  # CPU time of every agent's calls (unscaled)
     figures: dict[str, Any] = field(default_factory=dict)  # the agents' own (swarm.figures)

@@ -22,7 +22,7 @@ every host that hears it keeps it and hands its message (or its cycle of two) to
 receivers in each later phase through that phase's radio plan, as if the agent had
 sent it again: the same range, partitions, failures and keyed loss draw. The radio's
 counts (``frames_sent``, ``frames_delivered``, ``frames_dropped``, ``bytes_sent``) count
-it in every phase; ``wire_frames`` once. Nobody waits for a new frame from a standing
+it in every phase; ``frames_wire`` once. Nobody waits for a new frame from a standing
 sender, and the standing agent's clock stays at its value when it declared (it ignores
 what it receives, so nothing it hears later is on its causal chain).
 """
@@ -510,8 +510,7 @@ class AgentHost:
         """The epoch as this host saw it: its commits, counters, phases and CPU time."""
         commits = dict(self._commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
-        return EpochOutcome(commits, self.counters, self._phase, wall,
-                            self.counters.phase_timeouts, cpu_s=self.cpu_s,
+        return EpochOutcome(commits, self.counters, self._phase, wall, cpu_s=self.cpu_s,
                             figures=self.figures())
 
     def force_commit_pending(self) -> int:
@@ -701,7 +700,7 @@ class AgentHost:
                 self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
-            self.counters.wire_frames += 1
+            self.counters.frames_wire += 1
             out.append((agent, data))
 
     def _pack(self, msg: object) -> object:
@@ -752,7 +751,7 @@ class AgentHost:
             data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
                                       clock, tuple(None if x is None else x[0]
                                                    for x in cycle[1:])))
-            self.counters.wire_frames += 1
+            self.counters.frames_wire += 1
             out.append((agent, data))
         return True
 

@@ -474,19 +474,14 @@ class NetRuntime(Runtime):
         for a in sorted(st.pending):  # never committed (the safety cap): they stay
             st.commits[a] = Commit(Action.stay(), wall, 0, 0)
             forced += 1
+        counters.phase_timeouts += forced
         phases = max((c.phase for c in st.commits.values()), default=0)
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
-            st.commits, counters, phases, wall, timeouts=forced + counters.phase_timeouts,
-            cpu_s=cpu, figures=figs,
-            extra={"phase_timeouts": counters.phase_timeouts, "late_frames": counters.frames_late,
-                   "early_frames": counters.frames_early,
-                   "rejected_frames": counters.frames_rejected,
-                   "unheard_frames": counters.frames_unheard,
-                   "ahead_frames": counters.frames_ahead,
-                   "transport_dropped": tdrop + self.t.counters.dropped,
+            st.commits, counters, phases, wall, cpu_s=cpu, figures=figs,
+            extra={"transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
-                   "control_forged": self.forged,
+                   "control_forged": self.forged, "agents_forced": forced,
                    "hosts_alive": len(self.hosts_alive), "agents_lost_with_host": lost})
 
     # ------------------------------------------------------------- live view

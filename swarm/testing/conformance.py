@@ -183,8 +183,8 @@ def check_terminates(algo: type[Algorithm], setup: WorldSetup, *,
                      params: Params | None = None) -> None:
     r = _observed(algo, setup, params)
     errors = []
-    if r.record.timeouts or r.record.agent_errors:
-        errors.append(f"{r.record.timeouts} agents forced at the phase cap, "
+    if r.record.phase_timeouts or r.record.agent_errors:
+        errors.append(f"{r.record.phase_timeouts} agents forced at the phase cap, "
                       f"{r.record.agent_errors} agent errors")
     long = [e for e, o in r.runtime.outcomes.items() if o.phases >= MAX_PHASES]
     if long:

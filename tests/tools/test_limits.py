@@ -32,7 +32,7 @@ from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig
 from tools.commands.cli import main
 from tools.runs.compare import Cell, run_grid
-from tools.runs.single import RunSpec, finite_json, write_results
+from tools.runs.single import RunSpec, finite_json, run_once, write_results
 from transport.frame import Frame, FrameError, decode_batch, decode_frame, encode_frame
 
 
@@ -184,7 +184,9 @@ def test_non_finite_values_are_written_as_null_with_a_warning(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     doc, bad = finite_json({"a": 1.0, "b": [float("nan"), {"c": float("inf")}], "d": "x"})
     assert doc == {"a": 1.0, "b": [None, {"c": None}], "d": "x"} and bad == ["b[0]", "b[1].c"]
-    write_results({"coupling_strength": float("nan"), "epochs": []}, tmp_path)
+    res = run_once(RunSpec(scenario="random_10", limit_time=10.0))
+    res["coupling_strength"] = float("nan")
+    write_results(res, tmp_path)
     assert "1 non-finite value(s) written as null in result.json: coupling_strength" in (
         capsys.readouterr().err)
 

@@ -15,7 +15,7 @@ REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks
             "charging_events", "coupling_strength", "schedule_digest",
             "weighted_completion_rate")
 EPOCH_KEYS = ("t_min", "wall_s", "rounds", "frames_sent", "frames_delivered", "frames_dropped",
-              "bytes", "tasks_done")
+              "bytes_sent", "tasks_done")
 
 
 def _run(tmp: Path, *args: str) -> dict:

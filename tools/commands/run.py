@@ -15,6 +15,7 @@ from swarm import limits
 from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
+from swarm.measures import BY_NAME, HEALTH
 from swarm.radio import RadioConfig
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
@@ -271,17 +272,17 @@ def _keep_log(tmp: Path, out: Path) -> Path | None:
 def _health(res: dict[str, Any], log: Path | None) -> int:
     """One line of what went wrong (agent errors, invalid commits, phase timeouts) and the
     first agent error's traceback; exit :data:`EXIT_AGENT_ERRORS` when agents raised."""
-    errors, invalid, timeouts = (res["agent_errors"], res["invalid_commits"],
-                                 res["phase_timeouts"])
-    if not (errors or invalid or timeouts):
+    counts = {k: res[k] for k in HEALTH}
+    errors = counts["agent_errors"]
+    if not any(counts.values()):
         return 0
     records = errorlog.records(log) if log is not None else []
     if errors and records:
         print(f"first agent error:\n{records[0].rstrip()}", file=sys.stderr)
     where = (f"; every error in {log}" if log is not None and len(records) > 1 else "")
     level = "error" if errors else "warning"
-    print(f"{level}: {errors} agent errors, {invalid} invalid commits, {timeouts} phase "
-          f"timeouts{where}", file=sys.stderr)
+    said = ", ".join(f"{n} {BY_NAME[k].summary}" for k, n in counts.items())
+    print(f"{level}: {said}{where}", file=sys.stderr)
     return EXIT_AGENT_ERRORS if errors else 0
 
 

@@ -2,23 +2,25 @@
 JSON Schema is ``swarm schema result``) and ``trajectory.csv``'s self-describing values.
 
 ``schema_version`` is raised whenever a field is removed or changes meaning; adding a
-field keeps the version (readers must ignore fields they do not know). Version 3 names
-each count: ``frames_sent`` is what the radio transmits under the protocol (the swarm's
-message cost), ``wire_frames`` what the emulator put on its transport (its own cost: a
-standing frame counts once), ``deliveries`` what reached inboxes, ``agent_calls`` the
-algorithm calls.
+field keeps the version (readers must ignore fields they do not know). Every count's name,
+meaning and unit is its entry in :mod:`swarm.measures` (the epoch rows' counts and the
+``frames`` totals are built from it): ``frames_sent`` is what the radio transmits under
+the protocol (the swarm's message cost), ``frames_wire`` what the emulator put on its
+transport (its own cost: a standing frame counts once), ``deliveries`` what reached
+inboxes, ``agent_calls`` the algorithm calls.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from swarm.agent.views import Kind
 from swarm.figures import summary
+from swarm.measures import BY_NAME, names
 from swarm.metrics import mean, percentile, schedule_digest
 from swarm.simulation import RunRecord
 from swarm.world import World
@@ -27,8 +29,12 @@ from swarm.world.engine import Status
 #: The version of the result document this code writes.
 #: 2: status / epochs_done / epochs_total (a result may be partial) and the llm row's
 #: figures (epochs[].llm, decision.llm); 3: the named counts (frames_sent, wire_frames,
-#: deliveries, agent_calls) and emulator_cpu_s
-RESULT_SCHEMA_VERSION = 3
+#: deliveries, agent_calls) and emulator_cpu_s; 4: one name per count (swarm.measures):
+#: wire_frames -> frames_wire, bytes -> bytes_sent, frames.{invalid, stale, rejected,
+#: unheard, ahead} -> frames_*, epochs[].timeouts -> phase_timeouts, the networked
+#: runtime's epochs[].{late,early,rejected,unheard,ahead}_frames -> frames_* (now in
+#: every runtime's rows)
+RESULT_SCHEMA_VERSION = 4
 
 #: ``trajectory.csv``'s columns, in order.
 TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
@@ -71,8 +77,14 @@ class LlmFigures(_Open):
                                         "errors")
 
 
-class EpochRow(_Open):
-    """One decision epoch's figures."""
+def _counts(selected: tuple[str, ...]) -> dict[str, Any]:
+    """Schema fields of the registry's counts ``selected``: integers, 0 where a runtime
+    does not produce them, described by the registry."""
+    return {n: (int, Field(0, description=BY_NAME[n].description)) for n in selected}
+
+
+class _EpochBase(_Open):
+    """One decision epoch's figures (its counts: :mod:`swarm.measures`)."""
 
     epoch: int = Field(description="epoch index, 0-based")
     t_min: float = Field(description="simulated time of the decision, minutes")
@@ -80,21 +92,22 @@ class EpochRow(_Open):
     rounds: int = Field(description="negotiation rounds the epoch took")
     phases: int = Field(description="message phases (beacon, proposals, checks, ...)")
     agents: int = Field(description="agents that decided in this epoch")
-    frames_sent: int = Field(description="frames the radio transmitted under the protocol "
-                                         "(the swarm's message cost; a standing frame counts "
-                                         "in every phase it is repeated)")
-    wire_frames: int = Field(0, description="frames the emulator put on its transport (its "
-                                            "own cost; a standing frame counts once)")
-    deliveries: int = Field(0, description="messages handed to the agents' inboxes")
-    agent_calls: int = Field(0, description="calls of the agents' algorithm")
-    frames_delivered: int
-    frames_dropped: int
-    bytes: int = Field(description="payload bytes the radio transmitted")
     emulator_cpu_s: float = Field(0.0, description="CPU time of this process for the "
                                                    "epoch's negotiation (memory: all of it)")
-    timeouts: int = Field(description="phases that ended on their timeout")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
     llm: LlmFigures | None = Field(None, description="llm row only: this epoch's requests")
+
+
+_EpochRowModel = create_model("EpochRow", __base__=_EpochBase,
+                              **_counts(names("host", epoch=True) + names("world")))
+_FramesModel = create_model("Frames", __base__=_Open, **_counts(names("host", total=True)))
+if TYPE_CHECKING:  # (the models are built from the registry; to the type checker, open)
+    EpochRow = _EpochBase
+    Frames = _Open
+else:
+    EpochRow, Frames = _EpochRowModel, _FramesModel
+EpochRow.__doc__ = "One decision epoch's figures (its counts: swarm.measures)."
+Frames.__doc__ = "The run's totals of the host counts (swarm.measures)."
 
 
 class Decision(_Open):
@@ -110,30 +123,10 @@ class Decision(_Open):
     rounds_mean: float
     rounds_max: int
     frames_sent_total: int = Field(0, description="the radio's frames: the swarm's message cost")
-    wire_frames_total: int = Field(0, description="frames on the emulator's transport")
+    frames_wire_total: int = Field(0, description="frames on the emulator's transport")
     deliveries_total: int = Field(0, description="messages handed to inboxes")
     agent_calls_total: int = Field(0, description="algorithm calls")
     llm: LlmFigures | None = Field(None, description="llm row only: the run's model requests")
-
-
-class Frames(_Open):
-    """Radio frame totals over the run."""
-
-    frames_sent: int
-    wire_frames: int = 0
-    deliveries: int = 0
-    frames_delivered: int
-    frames_dropped: int
-    bytes: int
-    invalid: int
-    stale: int
-    rejected: int = Field(0, description="frames that failed authentication or validation "
-                                         "(forged, unsigned, no such sender, phase beyond "
-                                         "the cap): 0 in a run nobody attacks")
-    unheard: int = Field(0, description="frames from a sender in a heard cell but out of "
-                                        "every local agent's range (benign)")
-    ahead: int = Field(0, description="frames of a later epoch than the receiving host's "
-                                      "(benign)")
 
 
 class RunResult(_Open):
@@ -221,9 +214,7 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
     epoch_walls = [e["wall_s"] for e in rec.epochs]
     # epochs in which somebody decided (the others have no decision to time)
     critical = [e["critical_s"] for e in rec.epochs if e["agents"]]
-    totals = {k: int(sum(e[k] for e in rec.epochs))
-              for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes",
-                        "wire_frames", "deliveries", "agent_calls")}
+    totals = rec.totals
     done = world.counters.tasks_done
     return {
         "scenario": scenario, "algorithm": algorithm, "seed": seed, "params": params,
@@ -253,14 +244,11 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
             # the swarm's message cost (the radio's frames) beside the emulator's (what
             # crossed its transport) and the work: inbox deliveries and algorithm calls
-            **{f"{k}_total": totals[k] for k in ("frames_sent", "wire_frames", "deliveries",
-                                                 "agent_calls")},
+            **{f"{k}_total": getattr(totals, k) for k in ("frames_sent", "frames_wire",
+                                                          "deliveries", "agent_calls")},
             **summary(rec.figures),
         },
-        "frames": {k: v for k, v in totals.items() if k != "agent_calls"}
-        | {"invalid": rec.frames_invalid, "stale": rec.frames_stale,
-           "rejected": rec.frames_rejected, "unheard": rec.frames_unheard,
-           "ahead": rec.frames_ahead},
+        "frames": {k: getattr(totals, k) for k in names("host", total=True)},
         "mean_moving_distance_km": mean(world.moved),
         "stranded_uavs": int(stranded),
         "charging_events": world.counters.charging_events,
@@ -268,7 +256,7 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
         "aborted_tasks": world.counters.aborted_tasks,
         "aborted_charges": world.counters.aborted_charges,
         "invalid_commits": world.counters.invalid_commits,
-        "phase_timeouts": rec.timeouts,
+        "phase_timeouts": rec.phase_timeouts,
         "agent_errors": rec.agent_errors,
         "coupling_strength": mean(rec.coupling),
         "schedule_digest": schedule_digest(rec.commits),

@@ -26,7 +26,7 @@ COLUMNS = (
     ("cpu_s_total", "agents' CPU", 1.0, "{:.2f} s"),
     ("rounds_mean", "rounds", 1.0, "{:.1f}"),
     ("frames_sent", "frames sent", 1.0, "{:.0f}"),
-    ("wire_frames", "wire frames", 1.0, "{:.0f}"),
+    ("frames_wire", "wire frames", 1.0, "{:.0f}"),
     ("agent_calls", "agent calls", 1.0, "{:.0f}"),
     ("mean_moving_distance_km", "moved km/agent", 1.0, "{:.2f}"),
     ("charging_events", "charges", 1.0, "{:.1f}"),

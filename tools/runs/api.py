@@ -26,6 +26,7 @@ from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
 from scenarios.resolve import resolve_run, scenario_picker
 from swarm.algorithms import registered
+from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
@@ -168,9 +169,8 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
         progress_fn = print_epoch
     raw = run_once(resolve_run(spec), progress=progress_fn)
     if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
-        print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "
-              f"{raw['invalid_commits']} invalid commits, {raw['phase_timeouts']} phase "
-              f"timeouts", file=sys.stderr)
+        said = ", ".join(f"{raw[k]} {BY_NAME[k].summary}" for k in HEALTH)
+        print(f"swarm.run: warning: {said}", file=sys.stderr)
     res = _result(raw, None)
     if out is not None:
         res.save(out)

@@ -41,20 +41,15 @@ from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
 from scenarios.resolve import resolve_run
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
 from tools.runs.single import run_once, write_results
 
-RUN_COLUMNS = (
-    "algorithm", "scenario", "setting", "seed", "completion_rate", "weighted_completion_rate",
-    "tasks_completed", "tasks_total", "epoch_wall_s_mean", "epoch_wall_s_max",
-    "agent_wall_s_mean", "agent_wall_s_p99", "critical_s_p50", "critical_s_p99",
-    "agent_critical_s_p50", "agent_critical_s_p99", "cpu_s_total", "rounds_mean", "frames_sent",
-    "wire_frames", "agent_calls", "frames_delivered",
-    "frames_dropped", "bytes", "mean_moving_distance_km", "stranded_uavs", "charging_events",
-    "coupling_strength", "phase_timeouts", "agent_errors", "schedule_digest", "wall_total_s",
-    "upper_bound", "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
-    "llm_answer_s_p99", "llm_tokens",
-)
+#: the columns of a grid's ``runs.csv``: the cell, every registry measure that is a CSV
+#: column (swarm.measures, in its order), the bound and the llm row's figures
+RUN_COLUMNS = ("algorithm", "scenario", "setting", "seed", *names(csv=True), "upper_bound",
+               "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
+               "llm_answer_s_p99", "llm_tokens")
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
                    "rounds_mean", "frames_sent", "mean_moving_distance_km",
@@ -123,27 +118,17 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
-    d = r["decision"]
-    fr = r["frames"]
-    return {
-        "algorithm": cell.algorithm, "scenario": cell.scenario, "setting": cell.setting,
-        "seed": cell.seed, "completion_rate": r["completion_rate"],
-        "weighted_completion_rate": r["weighted_completion_rate"],
-        "tasks_completed": r["tasks_completed"], "tasks_total": r["tasks_total"],
-        "epoch_wall_s_mean": d["epoch_wall_s_mean"], "epoch_wall_s_max": d["epoch_wall_s_max"],
-        "agent_wall_s_mean": d["agent_wall_s_mean"], "agent_wall_s_p99": d["agent_wall_s_p99"],
-        **{k: d[k] for k in ("critical_s_p50", "critical_s_p99", "agent_critical_s_p50",
-                             "agent_critical_s_p99", "cpu_s_total")},
-        "rounds_mean": d["rounds_mean"], "frames_sent": fr["frames_sent"],
-        "wire_frames": fr.get("wire_frames", ""), "agent_calls": d.get("agent_calls_total", ""),
-        "frames_delivered": fr["frames_delivered"], "frames_dropped": fr["frames_dropped"],
-        "bytes": fr["bytes"], "mean_moving_distance_km": r["mean_moving_distance_km"],
-        "stranded_uavs": r["stranded_uavs"], "charging_events": r["charging_events"],
-        "coupling_strength": r["coupling_strength"], "phase_timeouts": r["phase_timeouts"],
-        "agent_errors": r["agent_errors"],
-        "schedule_digest": r["schedule_digest"], "wall_total_s": r["wall_total_s"],
-        **llm_columns(d.get("llm")),
-    }
+    """The ``runs.csv`` row of a cell's result document."""
+    return {"algorithm": cell.algorithm, "scenario": cell.scenario, "setting": cell.setting,
+            "seed": cell.seed, **{k: _value(r, k) for k in names(csv=True)},
+            **llm_columns(r["decision"].get("llm"))}
+
+
+def _value(r: dict[str, Any], name: str) -> Any:
+    v = run_value(r, name)
+    if v is None:  # a result from an older version: read again (run again) on a resume
+        raise KeyError(name)
+    return v
 
 
 def llm_columns(llm: dict[str, Any] | None) -> dict[str, Any]:

@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
+from swarm.measures import names
+from swarm.runtime.base import HostCounters
 from swarm.simulation import RunRecord
 from swarm.runtime.run import ResolvedRun
 
-#: RunRecord counters kept in the ``resume`` object (the rest is in the epochs' rows)
-_COUNTERS = ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
-             "frames_unheard", "frames_ahead", "agent_errors")
+#: the run's counts kept in the ``resume`` object: every host count's total (swarm.measures)
+_COUNTERS = names("host")
 
 def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
     """The ``resume`` object of an interrupted run's ``result.json``."""
@@ -29,7 +30,7 @@ def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
             "commits": [[e, a, int(act.kind), act.point] for e, a, act in rec.commits],
             "agent_wall_s": list(rec.agent_wall_s),
             "agent_critical_s": list(rec.agent_critical_s),
-            "counters": {k: getattr(rec, k) for k in _COUNTERS}}
+            "counters": {k: getattr(rec.totals, k) for k in _COUNTERS}}
 
 
 def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
@@ -62,8 +63,7 @@ def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
                                  for e, a, k, p in res["commits"]],
                         agent_wall_s=[float(x) for x in res["agent_wall_s"]],
                         agent_critical_s=[float(x) for x in res["agent_critical_s"]])
-        for k in _COUNTERS:
-            setattr(rec, k, int(res["counters"][k]))
+        rec.totals = HostCounters(**{k: int(res["counters"][k]) for k in _COUNTERS})
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"{path}: damaged resume record ({type(err).__name__}: {err})") from None
     return rec

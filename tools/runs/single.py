@@ -38,6 +38,7 @@ from tools.outputs.result_schema import (
     RESULT_SCHEMA_VERSION,
     STATUS_NAMES,
     TRAJECTORY_COLUMNS,
+    RunResult,
     build_result,
 )
 
@@ -156,7 +157,14 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     traj = result.get("_trajectory", [])
     run: ResolvedRun | None = result.get("_run")
-    doc, bad = finite_json({k: v for k, v in result.items() if not k.startswith("_")})
+    doc = {k: v for k, v in result.items() if not k.startswith("_")}
+    try:  # what is written is what the schema says (the API reads it back the same way)
+        RunResult.model_validate(doc)
+    except ValidationError as err:
+        e = err.errors()[0]
+        raise ValueError(f"result.json would not match its schema: "
+                         f"{'.'.join(map(str, e['loc']))}: {e['msg']}") from None
+    doc, bad = finite_json(doc)
     if bad:
         print(f"warning: {len(bad)} non-finite value(s) written as null in result.json: "
               f"{', '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}", file=sys.stderr)

@@ -168,7 +168,7 @@ def _run(hostile: Any = None) -> tuple[list[tuple[int, int, Action]], dict[str, 
     finally:
         rt.close()
         loop.close()
-    totals = {"rejected": rec.frames_rejected, "invalid": rec.frames_invalid,
+    totals = {"rejected": rec.totals.frames_rejected, "invalid": rec.totals.frames_invalid,
               "forged": sum(e.get("control_forged", 0) for e in rec.epochs)}
     return rec.commits, totals, spy
 

@@ -186,7 +186,7 @@ def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> No
     assert sorted(commits) == sorted(_memory_commits(radio))
     for e in epochs:
         if e["agents"]:
-            assert e["timeouts"] == 0
+            assert e["phase_timeouts"] == 0
             # every phase waits exactly one latency: the epoch's virtual wall time is that
             # many latencies (the last commit comes in the last phase stepped)
             assert e["wall_s"] == pytest.approx(0.004 * round(e["wall_s"] / 0.004), abs=1e-9)
@@ -269,7 +269,7 @@ def test_a_standing_frame_crosses_once_and_every_inbox_is_as_if_it_were_resent(
     for name in ("frames_sent", "bytes_sent", "frames_delivered", "frames_dropped"):
         assert getattr(c_on, name) == getattr(c_off, name), name
     assert wire_off == [3] * 6 and wire_on == [3, 3, 3, 3, 1, 1]  # 1 and 2 stand from 3
-    assert (c_on.wire_frames, c_off.wire_frames) == (3 * 4 + 1 * 3, 3 * 7)
+    assert (c_on.frames_wire, c_off.frames_wire) == (3 * 4 + 1 * 3, 3 * 7)
     assert (c_on.agent_calls, c_off.agent_calls) == (3 * 4 + 3, 3 * 7)
     assert on.commits.keys() == off.commits.keys() == {0, 1, 2}
 

@@ -196,8 +196,8 @@ def test_a_hostile_publisher_changes_nothing_and_memory_stays_bounded(tmp_path: 
     # rejected counts failed authentication and validation only: a clean run rejects
     # nothing, so every rejection of the attacked run is the attacker's (each of its
     # payloads reaches at most the world and the two hosts)
-    assert clean["frames"]["rejected"] == 0, clean["frames"]
-    assert FLOOD // 2 < hit["frames"]["rejected"] <= 3 * mallory.sent, (hit["frames"],
+    assert clean["frames"]["frames_rejected"] == 0, clean["frames"]
+    assert FLOOD // 2 < hit["frames"]["frames_rejected"] <= 3 * mallory.sent, (hit["frames"],
                                                                          mallory.sent)
     assert sum(e.get("control_forged", 0) for e in hit["epochs"]) == 0  # nobody held a key
     assert hit_kb - clean_kb < 50 * 1024, (hit_kb, clean_kb)

@@ -85,7 +85,7 @@ def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() 
                    algo_params={"max_rounds": 3})
     res = run_once(spec)
     assert res["phase_timeouts"] > 0
-    assert sum(e.get("late_frames", 0) for e in res["epochs"]) > 0
+    assert sum(e.get("frames_late", 0) for e in res["epochs"]) > 0
     assert all(e["agents"] == 0 or e["phases"] > 0 for e in res["epochs"])
 
 

@@ -102,9 +102,9 @@ def _run(algo: str, scenario: str, params: dict[str, Any], loss: float = 0.0,
         off = once(standing=False)  # every agent called every phase: the very same run
         assert off["schedule_digest"] == r["schedule_digest"]
         assert [e["critical_s"] for e in off["epochs"]] == critical
-        for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes"):
+        for k in ("frames_sent", "frames_delivered", "frames_dropped", "bytes_sent"):
             assert off["frames"][k] == r["frames"][k], k
-        assert off["frames"]["wire_frames"] >= r["frames"]["wire_frames"]
+        assert off["frames"]["frames_wire"] >= r["frames"]["frames_wire"]
     else:
         if (algo, scenario, loss) not in _memory:
             _run(algo, scenario, params, loss, transport="memory")

@@ -40,7 +40,7 @@ def test_a_plain_zenoh_subscriber_sees_every_radio_frame_of_a_run() -> None:
         sub = session.declare_subscriber("swarm/stock/radio/**", show)
         res = run_once(RunSpec(scenario="random_10", seed=1, limit_time=20, transport="zenoh",
                                connect=endpoint, run_id="stock"))
-        sent = res["frames"]["wire_frames"]
+        sent = res["frames"]["frames_wire"]
         with changed:  # delivery to this subscriber may trail the run's own end a little
             changed.wait_for(lambda: len(seen) >= sent, timeout=20)
         sub.undeclare()
