@@ -167,6 +167,17 @@ class Scenario(_Strict):
         """All agents, sorted by id."""
         return sorted([*self.uavs, *self.workers, *self.vehicles], key=lambda a: a.id)
 
+    def with_radius(self, radius: float) -> Scenario:
+        """The same scenario with every agent's radius set to ``radius`` km (a run's
+        ``--radius`` is applied by the one resolver, ``scenarios.resolve.resolve_run``)."""
+        if not 0 < radius <= L.MAX_KM:  # also NaN and infinity
+            raise ScenarioError(f"radius must be > 0 km and at most {L.MAX_KM:g} km, got {radius}")
+        return self.model_copy(update={
+            "uavs": [a.model_copy(update={"radius": radius}) for a in self.uavs],
+            "workers": [a.model_copy(update={"radius": radius}) for a in self.workers],
+            "vehicles": [a.model_copy(update={"radius": radius}) for a in self.vehicles],
+        })
+
     def summary(self) -> dict[str, Any]:
         """Counts and ranges that ``swarm scenario show`` prints."""
         agents = self.agents

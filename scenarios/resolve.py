@@ -63,7 +63,7 @@ def scenario_picker(spec: ScenarioSpec, radius: float | None = None
     resolved on each call (a builder's instance is cached)."""
     if radius is not None:
         pick = scenario_picker(spec)
-        return lambda seed: _with_radius(pick(seed), radius)
+        return lambda seed: pick(seed).with_radius(radius)
     if isinstance(spec, Scenario):
         fixed = spec
         return lambda _seed: fixed
@@ -88,17 +88,6 @@ def resolve_scenario(spec: ScenarioSpec, scenario_seed: int = 0, radius: float |
     """The scenario ``spec`` names, for ``scenario_seed`` (see the module's docstring),
     with every agent's radius ``radius`` km when it is given."""
     return scenario_picker(spec, radius)(scenario_seed)
-
-
-def _with_radius(s: Scenario, radius: float) -> Scenario:
-    """``s`` with every agent's radius set to ``radius`` km."""
-    if not 0 < radius <= limits.MAX_KM:  # also NaN and infinity
-        raise ScenarioError(f"radius must be > 0 km and at most {limits.MAX_KM:g} km, got {radius}")
-    return s.model_copy(update={
-        "uavs": [a.model_copy(update={"radius": radius}) for a in s.uavs],
-        "workers": [a.model_copy(update={"radius": radius}) for a in s.workers],
-        "vehicles": [a.model_copy(update={"radius": radius}) for a in s.vehicles],
-    })
 
 
 def resolve_run(spec: RunSpec) -> ResolvedRun:
