@@ -168,7 +168,8 @@ class Scenario(_Strict):
         return sorted([*self.uavs, *self.workers, *self.vehicles], key=lambda a: a.id)
 
     def with_radius(self, radius: float) -> Scenario:
-        """The same scenario with every agent's radius set to ``radius`` km."""
+        """The same scenario with every agent's radius set to ``radius`` km (a run's
+        ``--radius`` is applied by the one resolver, ``scenarios.resolve.resolve_run``)."""
         if not 0 < radius <= L.MAX_KM:  # also NaN and infinity
             raise ScenarioError(f"radius must be > 0 km and at most {L.MAX_KM:g} km, got {radius}")
         return self.model_copy(update={

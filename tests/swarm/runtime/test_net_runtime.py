@@ -12,11 +12,12 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from tools.result_schema import build_result
-from tools.single_run import RunSpec, resolve_scenario, run_once, write_results
+from tools.outputs.result_schema import build_result
+from tools.runs.single import RunSpec, run_once, write_results
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
@@ -84,12 +85,12 @@ def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() 
                    algo_params={"max_rounds": 3})
     res = run_once(spec)
     assert res["phase_timeouts"] > 0
-    assert sum(e.get("late_frames", 0) for e in res["epochs"]) > 0
+    assert sum(e.get("frames_late", 0) for e in res["epochs"]) > 0
     assert all(e["agents"] == 0 or e["phases"] > 0 for e in res["epochs"])
 
 
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
-    from tools.single_run import RunSpec, run_once
+    from tools.runs.single import RunSpec, run_once
 
     got = {t: run_once(RunSpec(scenario="random_10", limit_time=30, seed=1, transport=t,
                                max_phases=3)) for t in ("memory", "zenoh")}
