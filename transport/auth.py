@@ -139,7 +139,7 @@ class SignedTransport(Transport):
                                                            signer)
         h = head.copy()
         h.update(payload)
-        return h.digest()  # type: ignore[no-any-return]
+        return h.digest()
 
     # ------------------------------------------------------------ frames
     def publish(self, key: str, data: bytes) -> None:
