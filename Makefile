@@ -31,12 +31,18 @@ lint: $(LEARN_STAMP)
 	$(BIN)/ruff check swarm transport scenarios tools tests bench
 	$(BIN)/mypy
 
+# every test: those not marked slow spread over two processes (pytest-xdist), then the slow
+# ones (multi-process runs, timing, whole-machine checks) one at a time; both parts run
+# whatever the first gives, and the target fails if either did
 test: $(LEARN_STAMP) lint
-	$(BIN)/pytest -q
+	@fast=0; $(BIN)/pytest -n 2 -m "not slow" || fast=$$?; \
+	slow=0; $(BIN)/pytest -m slow || slow=$$?; \
+	if [ $$fast -ne 0 ] || [ $$slow -ne 0 ]; then \
+	    echo "make test: not-slow tests exit $$fast, slow tests exit $$slow"; exit 1; fi
 
 # the edit-test loop: every test not marked slow (no multi-process runs, no long grids),
 # spread over the cores (pytest-xdist); `make test` (the README's test command, and CI's)
-# still runs everything, one test at a time
+# runs these and then the slow ones
 test-fast: $(LEARN_STAMP)
 	$(BIN)/pytest -q -n auto -m "not slow"
 
