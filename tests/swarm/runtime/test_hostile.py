@@ -187,7 +187,8 @@ def test_a_hostile_publisher_changes_nothing_and_memory_stays_bounded(tmp_path: 
     clean, clean_kb, _ = _run(tmp_path, "clean", attack=False)
     hit, hit_kb, mallory = _run(tmp_path, "attacked", attack=True)
     print(f"hostile: sent {mallory.sent} (flood {mallory.flooded}); rejected "
-          f"{hit['frames']['rejected']} vs clean {clean['frames']['rejected']}; peak RSS "
+          f"{hit['frames']['frames_rejected']} vs clean {clean['frames']['frames_rejected']}; "
+          f"peak RSS "
           f"{hit_kb / 1024:.1f} MB vs clean {clean_kb / 1024:.1f} MB; digest "
           f"{hit['schedule_digest'][:12]}")
     assert mallory.sent > 1000 and mallory.flooded == FLOOD, (mallory.sent, mallory.flooded)
