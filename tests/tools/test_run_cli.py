@@ -8,14 +8,14 @@ from pathlib import Path
 import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
-from tools.cli import main
+from tools.commands.cli import main
 
 REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks_completed",
             "tasks_total", "epochs", "decision", "mean_moving_distance_km", "stranded_uavs",
             "charging_events", "coupling_strength", "schedule_digest",
             "weighted_completion_rate")
 EPOCH_KEYS = ("t_min", "wall_s", "rounds", "frames_sent", "frames_delivered", "frames_dropped",
-              "bytes", "tasks_done")
+              "bytes_sent", "tasks_done")
 
 
 def _run(tmp: Path, *args: str) -> dict:

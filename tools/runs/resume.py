@@ -11,41 +11,18 @@ one.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
+from swarm.measures import names
+from swarm.runtime.base import HostCounters
 from swarm.simulation import RunRecord
-from tools.single_run import RunSpec, resolve_params, resolve_scenario
+from swarm.runtime.run import ResolvedRun
 
-#: RunRecord counters kept in the ``resume`` object (the rest is in the epochs' rows)
-_COUNTERS = ("timeouts", "frames_invalid", "frames_stale", "frames_rejected",
-             "frames_unheard", "frames_ahead", "agent_errors")
-
-#: RunSpec fields that do not change the schedule (how the run is carried, not what it is)
-_CARRIAGE = ("transport", "processes", "local_hosts", "remote_hosts", "listen", "connect",
-             "run_id", "phase_timeout_ms", "hop_us", "agent_cpu_scale", "key_file", "tls_cert",
-             "tls_key", "tls_ca", "auth_user", "auth_password_file", "authenticate")
-
-
-def setting_key(spec: RunSpec) -> str:
-    """A hash of what decides a run's schedule: the scenario it resolves to, the
-    algorithm and its resolved parameters, the seed, the radio and the mission; not how
-    the run is carried (transport, processes, timeouts, security)."""
-    sseed = spec.seed if spec.scenario_seed is None else spec.scenario_seed
-    scenario = resolve_scenario(spec.scenario, sseed)
-    if spec.radius is not None:
-        scenario = scenario.with_radius(spec.radius)
-    rest = {k: v for k, v in dataclasses.asdict(spec).items()
-            if k not in _CARRIAGE and k not in ("scenario", "scenario_seed", "algo_params")}
-    doc = {"scenario": scenario.model_dump(mode="json"), "spec": rest,
-           "params": resolve_params(spec).model_dump(mode="json")}
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
-
+#: the run's counts kept in the ``resume`` object: every host count's total (swarm.measures)
+_COUNTERS = names("host")
 
 def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
     """The ``resume`` object of an interrupted run's ``result.json``."""
@@ -53,10 +30,10 @@ def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
             "commits": [[e, a, int(act.kind), act.point] for e, a, act in rec.commits],
             "agent_wall_s": list(rec.agent_wall_s),
             "agent_critical_s": list(rec.agent_critical_s),
-            "counters": {k: getattr(rec, k) for k in _COUNTERS}}
+            "counters": {k: getattr(rec.totals, k) for k in _COUNTERS}}
 
 
-def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
+def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
     """The record to continue from ``path`` (a ``result.json``), or None when the run
     there is complete. Refuses (ValueError naming the file) a document that is not an
     interrupted run of this setting."""
@@ -76,7 +53,7 @@ def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
                                                                                       list):
         raise ValueError(f"{path}: status {doc['status']!r} without a resume record: "
                          f"cannot resume from it")
-    if res.get("setting_key") != setting_key(spec):
+    if res.get("setting_key") != run.setting_key:
         raise ValueError(f"{path}: the interrupted run there is another setting (scenario, "
                          f"algorithm, seed, parameters, radio or mission differ): run with "
                          f"the same options, or another --out")
@@ -86,8 +63,7 @@ def load_interrupted(path: Path, spec: RunSpec) -> RunRecord | None:
                                  for e, a, k, p in res["commits"]],
                         agent_wall_s=[float(x) for x in res["agent_wall_s"]],
                         agent_critical_s=[float(x) for x in res["agent_critical_s"]])
-        for k in _COUNTERS:
-            setattr(rec, k, int(res["counters"][k]))
+        rec.totals = HostCounters(**{k: int(res["counters"][k]) for k in _COUNTERS})
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"{path}: damaged resume record ({type(err).__name__}: {err})") from None
     return rec

@@ -24,19 +24,14 @@ from scenarios.generate import generate as _generate
 from scenarios.importer import ImportSpec, import_file
 from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
+from scenarios.resolve import resolve_run, scenario_picker
 from swarm.algorithms import registered
+from swarm.measures import BY_NAME, HEALTH
+from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
-from tools.compare import Cell, read_csv, run_grid
-from tools.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.single_run import (
-    DEFAULT_SCENARIO,
-    GRID_TRANSPORT,
-    RUN_TRANSPORT,
-    RunSpec,
-    resolve_scenario,
-    run_once,
-    write_results,
-)
+from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
+from tools.runs.compare import Cell, read_csv, run_grid
+from tools.runs.single import run_once, write_results
 
 ScenarioLike = str | Path | Scenario
 
@@ -87,7 +82,7 @@ def import_points(path: str | Path, *, seed: int = 0, charges: str | Path | None
 
 def scenario(spec: ScenarioLike = DEFAULT_SCENARIO, seed: int = 0) -> Scenario:
     """Any scenario reference (object, generator or builder name, file) as an object."""
-    return resolve_scenario(spec, seed)
+    return scenario_picker(spec)(seed)
 
 
 def algorithms() -> dict[str, Any]:
@@ -147,7 +142,7 @@ def _result(raw: dict[str, Any], out: Path | None) -> Result:
              "online": bool(on), "status": STATUS_NAMES[int(st)]}
             for t, a, k, x, y, e, on, st in raw.get("_trajectory", [])]
     doc = RunResult.model_validate({k: v for k, v in raw.items() if not k.startswith("_")})
-    return Result(doc, traj, raw["_scenario"], out, raw)
+    return Result(doc, traj, Scenario.model_validate_json(raw["_run"].scenario_json), out, raw)
 
 
 def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed: int = 0, *,
@@ -169,14 +164,13 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
                    processes=processes, **options)
     progress_fn: ProgressFn | None = None
     if progress:
-        from tools.single_run import print_epoch
+        from tools.runs.single import print_epoch
 
         progress_fn = print_epoch
-    raw = run_once(spec, progress=progress_fn)
+    raw = run_once(resolve_run(spec), progress=progress_fn)
     if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
-        print(f"swarm.run: warning: {raw['agent_errors']} agent errors, "
-              f"{raw['invalid_commits']} invalid commits, {raw['phase_timeouts']} phase "
-              f"timeouts", file=sys.stderr)
+        said = ", ".join(f"{raw[k]} {BY_NAME[k].summary}" for k in HEALTH)
+        print(f"swarm.run: warning: {said}", file=sys.stderr)
     res = _result(raw, None)
     if out is not None:
         res.save(out)
@@ -199,7 +193,7 @@ class Comparison:
 
 
 def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
-    from tools.compare import parse_seeds
+    from tools.runs.compare import parse_seeds
 
     if isinstance(seeds, str):
         return parse_seeds(seeds)
@@ -244,7 +238,7 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
 
 def view(run: Result | str | Path, out: str | Path | None = None) -> Path:
     """Write the replay page of a run (a :class:`Result` saved or not, or a run folder)."""
-    from tools.viewer import write_viewer
+    from tools.viewer.replay import write_viewer
 
     if isinstance(run, Result):
         if run.out is None:
