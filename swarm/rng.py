@@ -71,3 +71,18 @@ def generator(seed: int, purpose: str, *ids: int) -> np.random.Generator:
     if seed < 0 or any(i < 0 for i in ids):
         raise ValueError(f"seed and ids must be non-negative, got seed={seed}, ids={ids}")
     return np.random.default_rng(np.random.SeedSequence([seed, purpose_code(purpose), *ids]))
+
+
+def uniform_prefixed(seed: int, purpose: str, prefix: tuple[int, ...],
+                     *ids: int | NDArray[np.integer]) -> NDArray[np.float64]:
+    """``uniform_array(seed, purpose, *prefix, *ids)`` with the scalar ``prefix`` hashed
+    once in Python: the same draws, cheaper when a few array ids follow many scalar ones."""
+    h0 = _key_hash((seed, purpose_code(purpose), *prefix))
+    parts = [np.asarray(p) for p in ids]
+    shape = np.broadcast_shapes(*(p.shape for p in parts)) if parts else ()
+    h = np.full(shape, h0, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for p in parts:
+            pu = np.broadcast_to(p.astype(np.int64).view(np.uint64), shape)
+            h = _mix_np(h + np.uint64(_GOLDEN) + pu)
+    return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))

@@ -12,10 +12,10 @@ from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
 from swarm.algorithms import add_plugin
 from swarm.infra import interrupts
-from tools.commands import bound, compare, run, scenario, schema, train, view
+from tools.commands import bound, channel, compare, run, scenario, schema, train, view
 from transport.base import TransportError
 
-COMMANDS = (run, scenario, compare, bound, schema, view, train)
+COMMANDS = (run, scenario, compare, bound, schema, view, train, channel)
 
 DESCRIPTION = """\
 swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.

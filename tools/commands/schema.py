@@ -45,13 +45,27 @@ def radio_schema() -> dict[str, Any]:
     describe(schema)
     for sub in schema.get("$defs", {}).values():
         describe(sub)
+    from swarm.radio.channel.profiles import profile_schema
+
+    prof = profile_schema()
+    schema.setdefault("$defs", {}).update(prof.pop("$defs", {}))
+    schema["$defs"]["RadioProfile"] = prof
     schema["$id"] = "swarm-radio-v1"
     schema["title"] = "swarm radio settings"
     schema["description"] = ("Radio settings of a run (swarm run --radio FILE.json; "
                              "--loss, --latency-ms and --jitter-ms override its fields) or "
                              "of a scenario (its radio). Every field may be left out. "
-                             "docs/inputs.md has an example.")
+                             "docs/inputs.md has an example. $defs.RadioProfile is a radio "
+                             "profile document (swarm channel profile NAME prints one; "
+                             "docs/channel.md).")
     return schema
+
+
+def channel_schema() -> dict[str, Any]:
+    """The schemas of ``swarm channel run``'s scene and of its --json output."""
+    from swarm.radio.channel.scene import channel_schemas
+
+    return channel_schemas()
 
 
 SCHEMAS = {
@@ -59,6 +73,7 @@ SCHEMAS = {
     "trajectory": trajectory_schema,
     "scenario": json_schema,
     "radio": radio_schema,
+    "channel": channel_schema,
 }
 
 

@@ -104,7 +104,7 @@ def tx_power_for_radius(profile: RadioProfile, radius_km: float,
     if delivery_ratio(profile, d, body_bytes, hi)[0] < 0.5:
         raise ValueError(f"{profile.name}: no transmit power delivers half the frames at "
                          f"{radius_km:g} km")
-    for _ in range(60):
+    for _ in range(32):
         mid = 0.5 * (lo + hi)
         if delivery_ratio(profile, d, body_bytes, mid)[0] >= 0.5:
             hi = mid
@@ -113,6 +113,7 @@ def tx_power_for_radius(profile: RadioProfile, radius_km: float,
     return round(hi, 6)
 
 
+@lru_cache(maxsize=256)
 def scaled_to_radius(profile: RadioProfile, radius_km: float) -> RadioProfile:
     """The profile with its link budget fixed: for ``link_budget = "radius"`` the transmit
     power of :func:`tx_power_for_radius`, and ``link_budget`` then ``absolute``; an absolute

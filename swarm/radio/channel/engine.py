@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from swarm.radio.channel import airtime
 from swarm.radio.channel.link import lora_success, nist_chunk_success
 from swarm.radio.channel.profiles import RadioProfile
-from swarm.rng import uniform_array
+from swarm.rng import uniform_prefixed
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -235,8 +235,8 @@ class Engine:
             self._push(float(self.w.ready[f]), self.READY, int(f))
 
     def _draw_backoff(self, f: int, purpose: str) -> int:
-        u = float(uniform_array(self.seed, purpose, int(self.w.sender_id[f]), self.epoch,
-                                self.phase, int(self.w.seq[f])))
+        u = float(uniform_prefixed(self.seed, purpose, (int(self.w.sender_id[f]), self.epoch,
+                                   self.phase, int(self.w.seq[f]))))
         return int(u * (self.cw + 1))
 
     def _update_backoff(self, s: int, t: float) -> None:
@@ -425,8 +425,8 @@ class Engine:
             # the SIGNAL field: 24 bits at the header rate, chunk by chunk
             psr = self._chunks(f, sl, al + self.pre, al + self.pre + self.sig, others,
                                self.hdr_rate_bps, (2, 1, 2))
-            u = uniform_array(self.seed, "rx-header", int(w.sender_id[f]), w.station_id[sl],
-                              self.epoch, self.phase, int(w.seq[f]))
+            u = uniform_prefixed(self.seed, "rx-header", (int(w.sender_id[f]), self.epoch,
+                                 self.phase, int(w.seq[f])), w.station_id[sl])
             hdr_ok = u < psr
         else:
             hdr_ok = np.ones(len(sl), dtype=bool)
@@ -494,8 +494,8 @@ class Engine:
         if self.p.kind == "ofdm":
             psr = self._chunks(f, st, a + self.pre + self.sig, end, others, self.rate_bps,
                                self.mod)
-            u = uniform_array(self.seed, "rx-payload", int(w.sender_id[f]), w.station_id[st],
-                              self.epoch, self.phase, int(w.seq[f]))
+            u = uniform_prefixed(self.seed, "rx-payload", (int(w.sender_id[f]), self.epoch,
+                                 self.phase, int(w.seq[f])), w.station_id[st])
             ok = u < psr
         else:
             snr_db = 10 * np.log10(pf / self.noise_mw)

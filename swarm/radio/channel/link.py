@@ -148,10 +148,13 @@ def nist_chunk_success(snr: ArrayLike, nbits: ArrayLike, constellation: int,
     p = uncoded_ber(snr, constellation)
     scale, spectrum = _NIST_SPECTRA[_B_VALUE[code]]
     d = np.sqrt(4.0 * p * (1.0 - p))
-    pe = np.zeros_like(d)
-    for dist, a in spectrum:
-        pe += a * d ** dist
-    pe = np.minimum(scale * pe, 1.0)
+    # the union bound sum a_d D^d by Horner's rule (the distances step by 1 or 2)
+    step = spectrum[1][0] - spectrum[0][0]
+    dd = d ** step
+    pe = np.full_like(d, spectrum[-1][1])
+    for _dist, a in reversed(spectrum[:-1]):
+        pe = pe * dd + a
+    pe = np.minimum(scale * pe * d ** spectrum[0][0], 1.0)
     nb = np.asarray(nbits, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(p == 0.0, 1.0, np.exp(nb * np.log1p(-pe)))

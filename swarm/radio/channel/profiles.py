@@ -313,3 +313,81 @@ def load_profile(spec: str | dict[str, Any] | RadioProfile) -> RadioProfile:
                              f"{', '.join(profile_names())}; or give a profile document)")
         return prof
     return parse_profile(spec)
+
+
+#: what every profile field means, with its unit (docs/channel.md lists the same)
+PROFILE_FIELDS = {
+    "name": "the profile's name",
+    "kind": "ideal (the emulator's disc, no airtime), ofdm (802.11a/g/p) or lora",
+    "description": "what the profile stands for",
+    "bandwidth_hz": "channel width, Hz: 20e6, 10e6 or 5e6 for OFDM; 125e3, 250e3 or 500e3 "
+                    "for LoRa",
+    "rate_mbps": "OFDM data rate at this width, Mbps (6 Mbps at 20 MHz is 3 at 10 and 1.5 at "
+                 "5)",
+    "erp": "802.11g's ERP-OFDM at 2.4 GHz: 6 us signal extension on every frame",
+    "sf": "LoRa spreading factor, 6..12",
+    "coding_rate": "LoRa coding rate 4/(4+coding_rate), 1..4",
+    "preamble_symbols": "LoRa preamble symbols",
+    "explicit_header": "LoRa explicit header", "crc": "LoRa payload CRC",
+    "low_data_rate": "LoRa low-data-rate optimisation (null: on when a symbol lasts > 16 ms)",
+    "header_bytes": "bytes of headers added to every body on the air (MAC, LLC, FCS, ...)",
+    "security_bytes": "bytes of security overhead added to every body (IV, MIC, ...)",
+    "link_budget": "radius: tx_power_dbm is set so that a 27 B frame between two nodes alone "
+                   "arrives half the time at the sender's Radius; absolute: as given",
+    "tx_power_dbm": "transmit power, dBm (with link_budget radius: replaced by the scaling)",
+    "tx_gain_db": "transmit antenna gain, dB", "rx_gain_db": "receive antenna gain, dB",
+    "path_loss": "log-distance path loss: exponent, reference_loss_db at 1 m (dB)",
+    "exponent": "path-loss exponent n",
+    "reference_loss_db": "path loss at the 1 m reference distance, dB",
+    "shadowing": "log-normal shadowing: sigma_db (dB), clip_sigma (clipped at that many sigma); "
+                 "per unordered pair and epoch",
+    "sigma_db": "standard deviation of the shadowing, dB",
+    "clip_sigma": "shadowing is clipped at +-clip_sigma standard deviations",
+    "fading": "per-frame fading of the received power: model none, rayleigh or nakagami (m)",
+    "model": "none, rayleigh or nakagami",
+    "m": "Nakagami shape (1 is Rayleigh)",
+    "noise_figure_db": "receiver noise figure, dB: noise = NF k T B",
+    "rx_sensitivity_dbm": "weaker signals are neither received nor counted as interference, "
+                          "dBm (null: -101 dBm at 20 MHz scaled to the width; LoRa: the SF's "
+                          "sensitivity)",
+    "preamble_detection": "acquire a frame only if its power reaches min_rssi_dbm and its SINR "
+                          "threshold_db within window_us (null: every frame above the "
+                          "sensitivity)",
+    "threshold_db": "preamble detection SINR threshold, dB",
+    "min_rssi_dbm": "preamble detection minimum received power, dBm",
+    "window_us": "preamble detection window, us (the strongest arrival within it wins)",
+    "error_model": "nist (OFDM, NIST curves with ns-3's chunk rule) or lora (per-SF SNR floor)",
+    "snr_floor_db": "LoRa demodulation floor, dB (null: the SF's, -7.5 at SF7 to -20 at SF12)",
+    "capture": "null: no capture; else margin_db and window_us (OFDM: a stronger frame takes "
+               "the receiver over; LoRa: the energy ratio a frame needs over its interferers)",
+    "margin_db": "capture margin, dB",
+    "mac": "csma (802.11 DCF) or aloha",
+    "csma": "DCF: slot_us, sifs_us, aifsn (DIFS = SIFS + aifsn slots), cw_min, cca_dbm, eifs, "
+            "queue_frames, queue_delay_s",
+    "slot_us": "slot time, us", "sifs_us": "SIFS, us", "aifsn": "slots of AIFS after SIFS",
+    "cw_min": "contention window (backoff drawn in [0, cw_min] slots; broadcast never doubles it)",
+    "cca_dbm": "a frame whose power at a sender reaches this makes its medium busy, dBm",
+    "eifs": "wait EIFS instead of DIFS after a reception that failed",
+    "queue_frames": "frames a sender's queue holds (more are dropped, cause 5)",
+    "queue_delay_s": "a frame queued longer than this is dropped, s",
+    "aloha": "ALOHA: duty_cycle (after a frame of airtime T, silent for T (1/duty - 1))",
+    "duty_cycle": "largest share of time a sender may be on the air, 0..1",
+    "bursts": "Gilbert-Elliott chain per link: (p, r, k, h) or (mean_loss, mean_burst), per "
+              "step_s; null: none",
+    "p": "P(Good -> Bad) per step", "r": "P(Bad -> Good) per step",
+    "k": "P(delivered | Good)", "h": "P(delivered | Bad)",
+    "mean_loss": "stationary loss (Gilbert: k = 1, h = 0)", "mean_burst": "mean burst, steps",
+    "step_s": "the time one step stands for, s",
+    "broadcast_jitter_s": "the swarm's phases delay each frame by a keyed U[0, this) s "
+                          "(RFC 5148 jitter)",
+}
+
+
+def profile_schema() -> dict[str, Any]:
+    """JSON Schema of a radio profile document, every field described."""
+    schema = RadioProfile.model_json_schema()
+    for node in [schema, *schema.get("$defs", {}).values()]:
+        for name, prop in node.get("properties", {}).items():
+            if name in PROFILE_FIELDS:
+                prop.setdefault("description", PROFILE_FIELDS[name])
+    return schema
