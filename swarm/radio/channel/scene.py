@@ -128,8 +128,11 @@ def scene_frames(scene: Scene) -> tuple[NDArray[np.int64], NDArray[np.int64], ND
         burst.append(np.asarray(b, dtype=np.int64))
     if sum(len(r) for r in ready) > MAX_FRAMES:
         raise ValueError(f"traffic: more than {MAX_FRAMES} frames")
-    cat = (lambda xs, d: np.concatenate(xs).astype(d) if xs else np.zeros(0, dtype=d))
-    return cat(node, np.int64), cat(nb, np.int64), cat(ready, np.float64), cat(burst, np.int64)
+    def ints(xs: list[Any]) -> NDArray[np.int64]:
+        return np.concatenate(xs).astype(np.int64) if xs else np.zeros(0, dtype=np.int64)
+
+    times = np.concatenate(ready).astype(np.float64) if ready else np.zeros(0)
+    return ints(node), ints(nb), times, ints(burst)
 
 
 def _pct(x: NDArray[np.float64], q: float) -> float | None:
@@ -198,7 +201,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     counts = np.bincount(cause, minlength=6).tolist()
     return {
         "radio": prof.name,
-        "frames": int(len(node)),
+        "frames": len(node),
         "links": links,
         "bursts": bursts,
         "collisions": int(counts[2]),
