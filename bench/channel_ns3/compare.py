@@ -69,7 +69,7 @@ def _ns3_input(doc: dict[str, Any]) -> str:
 def run_ns3(doc: dict[str, Any], exe: Path) -> dict[str, Any]:
     """The scene in ns-3, summed up like ``swarm channel run --json``."""
     scene = parse_scene(doc)
-    node, nb, ready, burst = scene_frames(scene)
+    node, _nb, ready, burst = scene_frames(scene)
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "scene.txt"
         p.write_text(_ns3_input(doc))
