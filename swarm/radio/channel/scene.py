@@ -153,34 +153,63 @@ def run_scene(scene: Scene) -> dict[str, Any]:
                      Receivers(ids, xs, ys))
     f, r = out.tx, out.receiver
     delay_ms = (out.end_s - ready[f]) * 1e3
+    # per link (sender, receiver): counts and delay percentiles, grouped by sorting
+    rank = {int(i): k for k, i in enumerate(ids.tolist())}
+    sk = np.asarray([rank[int(v)] for v in node.tolist()], dtype=np.int64)[f] if len(f) else \
+        np.zeros(0, dtype=np.int64)
+    rk = np.searchsorted(ids, r) if len(ids) and (np.diff(ids) > 0).all() else \
+        np.asarray([rank[int(v)] for v in r.tolist()], dtype=np.int64)
+    nn = len(ids)
+    link = sk * nn + rk
+    dl = out.delivered
+    sent_by = np.bincount(np.asarray([rank[int(v)] for v in node.tolist()], dtype=np.int64),
+                          minlength=nn) if len(node) else np.zeros(nn, dtype=np.int64)
+    got = np.bincount(link[dl], minlength=nn * nn)
+    order = np.lexsort((delay_ms[dl], link[dl]))
+    dk, dv = link[dl][order], delay_ms[dl][order]
+    first = np.searchsorted(dk, np.arange(nn * nn))
+    pairs = np.unique(link)
+
+    def pct(q: float) -> NDArray[np.float64]:
+        n = got[pairs]
+        pos = (n - 1) * q / 100.0
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+        base = first[pairs]
+        ok = n > 0
+        v_lo = np.where(ok, dv[np.minimum(base + lo, max(len(dv) - 1, 0))], 0.0) if len(dv) \
+            else np.zeros(len(pairs))
+        v_hi = np.where(ok, dv[np.minimum(base + hi, max(len(dv) - 1, 0))], 0.0) if len(dv) \
+            else np.zeros(len(pairs))
+        return np.asarray(v_lo + (v_hi - v_lo) * (pos - lo))
+
+    p50, p99 = pct(50), pct(99)
     links = []
-    order = np.lexsort((r, node[f]))
-    f, r, dl, dm, cause = f[order], r[order], out.delivered[order], delay_ms[order], out.cause[order]
-    sent_by = {int(i): int((node == i).sum()) for i in ids.tolist()}
-    key = node[f] * (int(ids.max()) + 1) + r
-    bounds = np.flatnonzero(np.diff(key)) + 1
-    for seg in np.split(np.arange(len(f)), bounds) if len(f) else []:
-        s_id, r_id = int(node[f[seg[0]]]), int(r[seg[0]])
-        d = dm[seg][dl[seg]]
-        links.append({"sender": s_id, "receiver": r_id, "sent": sent_by[s_id],
-                      "delivered": int(dl[seg].sum()), "delay_ms_p50": _pct(d, 50),
-                      "delay_ms_p99": _pct(d, 99)})
+    for j, lk in enumerate(pairs.tolist()):
+        n = int(got[lk])
+        links.append({"sender": int(ids[lk // nn]), "receiver": int(ids[lk % nn]),
+                      "sent": int(sent_by[lk // nn]), "delivered": n,
+                      "delay_ms_p50": round(float(p50[j]), 6) if n else None,
+                      "delay_ms_p99": round(float(p99[j]), 6) if n else None})
     bursts = []
     nrx = len(ids) - 1
     if (burst >= 0).any():
-        for k in range(int(burst.max()) + 1):
-            fr = np.flatnonzero(burst == k)
-            if not len(fr):
-                continue
-            sel = np.isin(f, fr)
-            got = dl[sel]
-            ends = (out.end_s[order][sel])[got]
-            t0 = float(ready[fr].min())
-            bursts.append({"index": k, "senders": len(fr),
-                           "delivered_fraction": round(float(got.sum()) / (len(fr) * nrx), 6)
+        nb_ = int(burst.max()) + 1
+        bk = burst[f]
+        inb = bk >= 0
+        senders = np.bincount(burst[burst >= 0], minlength=nb_)
+        t0 = np.full(nb_, np.inf)
+        np.minimum.at(t0, burst[burst >= 0], ready[burst >= 0])
+        dmask = inb & dl
+        n_ok = np.bincount(bk[dmask], minlength=nb_)
+        last = np.full(nb_, -np.inf)
+        np.maximum.at(last, bk[dmask], out.end_s[dmask])
+        for k in np.flatnonzero(senders).tolist():
+            bursts.append({"index": k, "senders": int(senders[k]),
+                           "delivered_fraction": round(float(n_ok[k]) / (int(senders[k]) * nrx), 6)
                            if nrx else 0.0,
-                           "completion_ms": round((float(ends.max()) - t0) * 1e3, 6)
-                           if len(ends) else None})
+                           "completion_ms": round((float(last[k]) - float(t0[k])) * 1e3, 6)
+                           if n_ok[k] else None})
     # air occupancy: the union of the frames' intervals on the air, over the duration
     start = np.full(len(node), np.nan)
     start[out.tx] = out.start_s
@@ -198,7 +227,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
             else:
                 cur1 = max(cur1, b)
         busy += cur1 - cur0
-    counts = np.bincount(cause, minlength=6).tolist()
+    counts = np.bincount(out.cause, minlength=6).tolist()
     return {
         "radio": prof.name,
         "frames": len(node),
