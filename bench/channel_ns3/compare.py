@@ -159,7 +159,7 @@ def cases() -> list[tuple[str, str, dict[str, Any]]]:
             out.append(("1 distance", f"{radio} {d} m", {
                 "radio": radio, "nodes": [{"id": 0, "x_m": 0.0, "y_m": 0.0},
                                           {"id": 1, "x_m": float(d), "y_m": 0.0}],
-                "traffic": [{"node": 0, "bytes": 27, "at_s": [1.0 + 0.01 * k for k in range(400)]}],
+                "traffic": [{"node": 0, "bytes": 27, "at_s": [1.0 + 0.002 * k for k in range(2000)]}],
                 "duration_s": 6.0, "seed": 1}))
     rng = np.random.default_rng(26)
     for spread in (0.0, 1e-3):
