@@ -73,11 +73,17 @@ def generator(seed: int, purpose: str, *ids: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, purpose_code(purpose), *ids]))
 
 
+def key_state(seed: int, purpose: str, *prefix: int) -> int:
+    """The hash state after ``(seed, purpose, *prefix)``: a draw keyed by further ids
+    continues from it (compiled code that draws keyed uniforms starts here)."""
+    return _key_hash((seed, purpose_code(purpose), *prefix))
+
+
 def uniform_prefixed(seed: int, purpose: str, prefix: tuple[int, ...],
                      *ids: int | NDArray[np.integer]) -> NDArray[np.float64]:
     """``uniform_array(seed, purpose, *prefix, *ids)`` with the scalar ``prefix`` hashed
     once in Python: the same draws, cheaper when a few array ids follow many scalar ones."""
-    h0 = _key_hash((seed, purpose_code(purpose), *prefix))
+    h0 = key_state(seed, purpose, *prefix)
     parts = [np.asarray(p) for p in ids]
     shape = np.broadcast_shapes(*(p.shape for p in parts)) if parts else ()
     h = np.full(shape, h0, dtype=np.uint64)

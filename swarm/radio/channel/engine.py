@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from swarm.radio.channel import airtime
 from swarm.radio.channel.link import nist_chunk_success
 from swarm.radio.channel.profiles import RadioProfile
-from swarm.rng import uniform_prefixed
+from swarm.rng import key_state, uniform_prefixed
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -44,10 +44,9 @@ INF = math.inf
 
 @dataclass
 class WorldInput:
-    """The frames of one world (sorted canonically) and the stations they reach.
-
-    ``power_mw[f, s]`` is frame f's received power at station s (0 where below the
-    sensitivity, and at its own sender); ``prop_s[f, s]`` the propagation delay."""
+    """The frames of one world (sorted canonically) and the stations they reach, as sparse
+    rows: frame f reaches stations ``indices[indptr[f]:indptr[f + 1]]`` (sorted, its
+    sender left out) with ``power_mw`` at or above the sensitivity and ``prop_s``."""
 
     sender: I64          # station index of each frame's sender
     sender_id: I64       # agent id of each frame's sender
@@ -55,8 +54,10 @@ class WorldInput:
     ready: F64
     airtime: F64
     station_id: I64      # agent id of each station
-    power_mw: F64        # (frames, stations)
-    prop_s: F64          # (frames, stations)
+    indptr: I64
+    indices: I64
+    power_mw: F64        # per entry
+    prop_s: F64          # per entry
     start: F64 | None = None   # given: reception only (no access)
     is_sender: B = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
@@ -65,8 +66,8 @@ class WorldInput:
 class WorldResult:
     start: F64
     dropped: B                 # never sent (queue limit / queue delay)
-    delivered: B               # (frames, stations)
-    cause: NDArray[np.int8]    # (frames, stations)
+    delivered: B               # per entry of the input's rows
+    cause: NDArray[np.int8]    # per entry
 
 
 class Engine:
@@ -116,19 +117,16 @@ class Engine:
         from swarm.radio.channel import kernel  # here: only a running medium compiles it
 
         p = self.p
-        nf, ns = w.power_mw.shape
+        nf, ns = len(w.sender), len(w.station_id)
         start = np.full(nf, INF) if w.start is None else w.start.astype(np.float64).copy()
         dropped = np.zeros(nf, dtype=bool)
         access = w.start is None and p.mac == "csma"
         if w.start is None and not access:
             start = self._aloha(w)
-        inr = w.power_mw > 0
-        fi, si = np.nonzero(inr)            # row-major: stations sorted within each frame
-        indptr = np.zeros(nf + 1, dtype=np.int64)
-        np.cumsum(np.bincount(fi, minlength=nf), out=indptr[1:])
-        pw = w.power_mw[fi, si]
-        prop = w.prop_s[fi, si]
-        pd0, hdr0, ok0, u_hdr, u_pay = self._alone(w, fi, si, pw)
+        indptr, si = w.indptr, w.indices
+        fi = np.repeat(np.arange(nf), np.diff(indptr))
+        pw, prop = w.power_mw, w.prop_s
+        pd0, hdr0, ok0 = self._alone(w, fi, si, pw)
         order = np.lexsort((w.seq, w.ready, w.sender))
         q_indptr = np.zeros(ns + 1, dtype=np.int64)
         np.cumsum(np.bincount(w.sender, minlength=ns), out=q_indptr[1:])
@@ -159,44 +157,50 @@ class Engine:
         fp[kernel.P_BOUND] = self.prop_bound
         delivered = np.zeros(len(fi), dtype=bool)
         cause = np.full(len(fi), SNR, dtype=np.int8)
-        kernel.simulate(ip, fp, w.sender.astype(np.int64), w.ready.astype(np.float64),
-                        w.airtime.astype(np.float64), start, dropped, bo_after, bo_queue,
-                        q_indptr, order.astype(np.int64)[np.argsort(w.sender[order],
-                                                                    kind="stable")],
+        hkeys = np.array([key_state(self.seed, "rx-header", *key),
+                          key_state(self.seed, "rx-payload", *key)], dtype=np.uint64)
+        kernel.simulate(ip, fp, hkeys, w.sender.astype(np.int64), w.sender_id.astype(np.int64),
+                        w.seq.astype(np.int64), w.station_id.astype(np.int64),
+                        w.ready.astype(np.float64), w.airtime.astype(np.float64), start,
+                        dropped, bo_after, bo_queue, q_indptr,
+                        order.astype(np.int64)[np.argsort(w.sender[order], kind="stable")],
                         w.is_sender.astype(np.bool_), indptr, si.astype(np.int64), pw, prop,
-                        pd0, hdr0, ok0, u_hdr, u_pay, delivered, cause)
-        d_full = np.zeros((nf, ns), dtype=bool)
-        c_full = np.full((nf, ns), SNR, dtype=np.int8)
-        d_full[fi, si] = delivered
-        c_full[fi, si] = cause
-        c_full[dropped, :] = QUEUE
-        return WorldResult(start, dropped, d_full, c_full)
+                        pd0, hdr0, ok0, delivered, cause)
+        cause[dropped[fi]] = QUEUE
+        delivered &= ~dropped[fi]
+        return WorldResult(start, dropped, delivered, cause)
 
-    def _alone(self, w: WorldInput, fi: I64, si: I64, pw: F64
-               ) -> tuple[B, B, B, F64, F64]:
+    def _alone(self, w: WorldInput, fi: I64, si: I64, pw: F64) -> tuple[B, B, B]:
         """What each (frame, station) pair does alone: preamble detection, and the SIGNAL
-        field's and the payload's keyed success without interference; and the draws."""
+        field's and the payload's keyed success without interference. Only pairs whose SNR
+        leaves a chance of error draw (above it the NIST success is 1 to the last bit)."""
         p = self.p
         snr = pw / self.noise_mw
         key = (self.epoch, self.phase)
-        sid, seq, stid = w.sender_id[fi], w.seq[fi], w.station_id[si]
-        u_hdr = uniform_prefixed(self.seed, "rx-header", key, sid, seq, stid)
-        u_pay = uniform_prefixed(self.seed, "rx-payload", key, sid, seq, stid)
         if p.kind == "ofdm":
             pd = np.ones(len(pw), dtype=bool) if p.preamble_detection is None else (
                 (pw >= self.pd_rssi_mw) & (snr >= self.pd_thr))
-            hdr_bits = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
-            hdr_p = nist_chunk_success(snr, hdr_bits, 2, (1, 2))
-            pay_bits = np.floor(self.rate_bps * (w.airtime[fi] - self.pre - self.sig) + 1e-6)
-            pay_p = nist_chunk_success(snr, pay_bits, self.mod[0], (self.mod[1], self.mod[2]))
-            hdr0 = pd & (u_hdr < hdr_p)
-            ok0 = hdr0 & (u_pay < pay_p)
+            hdr0 = pd.copy()
+            ok0 = pd.copy()
+            weak = np.flatnonzero(pd & (snr < 10 ** 3.5))
+            if len(weak):
+                fw, sw = fi[weak], si[weak]
+                sid, seq, stid = w.sender_id[fw], w.seq[fw], w.station_id[sw]
+                hdr_bits = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
+                hdr_p = nist_chunk_success(snr[weak], hdr_bits, 2, (1, 2))
+                pay_bits = np.floor(self.rate_bps * (w.airtime[fw] - self.pre - self.sig) + 1e-6)
+                pay_p = nist_chunk_success(snr[weak], pay_bits, self.mod[0],
+                                           (self.mod[1], self.mod[2]))
+                u_hdr = uniform_prefixed(self.seed, "rx-header", key, sid, seq, stid)
+                u_pay = uniform_prefixed(self.seed, "rx-payload", key, sid, seq, stid)
+                hdr0[weak] = u_hdr < hdr_p
+                ok0[weak] = hdr0[weak] & (u_pay < pay_p)
         else:
             pd = np.ones(len(pw), dtype=bool)
             hdr0 = pd
             with np.errstate(divide="ignore"):
                 ok0 = 10 * np.log10(snr) >= p.lora_floor_db
-        return pd, hdr0, ok0, u_hdr, u_pay
+        return pd, hdr0, ok0
 
     def _aloha(self, w: WorldInput) -> F64:
         """ALOHA: each frame goes out when ready, after its sender's previous frame and the

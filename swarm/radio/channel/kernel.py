@@ -69,6 +69,28 @@ def chunk_success(snr: float, nbits: float, const: int, b: int) -> float:
     return math.exp(nbits * math.log1p(-pe))
 
 
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+
+@njit(cache=True)
+def _mix(z):  # type: ignore[no-untyped-def]
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def keyed_u(h0, a, b, c):  # type: ignore[no-untyped-def]
+    """``swarm.rng.uniform_array(seed, purpose, *prefix, a, b, c)`` from the state ``h0``
+    that ``swarm.rng.key_state(seed, purpose, *prefix)`` gives (non-negative ids)."""
+    h = _mix(h0 + _GOLDEN + np.uint64(a))
+    h = _mix(h + _GOLDEN + np.uint64(b))
+    h = _mix(h + _GOLDEN + np.uint64(c))
+    return float(h >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
 @njit(cache=True)
 def _find(indptr, indices, g, s):  # type: ignore[no-untyped-def]
     """Position of station s in frame g's row, or -1."""
@@ -86,9 +108,9 @@ def _find(indptr, indices, g, s):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def simulate(ip, fp, sender, ready, air, start, dropped, bo_after, bo_queue, q_indptr,  # type: ignore[no-untyped-def]
-             q_frames, is_sender, indptr, indices, pw, prop, pd0, hdr0, ok0, u_hdr, u_pay,
-             delivered, cause):
+def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
+             bo_after, bo_queue, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, pd0,
+             hdr0, ok0, delivered, cause):
     nf = len(sender)
     ns = len(is_sender)
     access = ip[I_ACCESS] == 1
@@ -360,7 +382,7 @@ def simulate(ip, fp, sender, ready, air, start, dropped, bo_after, bo_queue, q_i
                 if not lora:
                     psr = _chunks(f, s, pf, a + pre, a + pre + sig, ovl, no, hdr_rate, 2, 1,
                                   start, air, indptr, indices, pw, prop, noise, cuts)
-                    hdr_ok = u_hdr[k] < psr
+                    hdr_ok = keyed_u(hkeys[0], sender_id[f], seq[f], station_id[s]) < psr
                 lock_end[s] = a + air[f] if hdr_ok else a + pre + sig
                 lock_pos[s] = k
                 lock_time[s] = a + win
@@ -404,7 +426,7 @@ def simulate(ip, fp, sender, ready, air, start, dropped, bo_after, bo_queue, q_i
                 if not lora:
                     psr = _chunks(f, s, pf, a + pre + sig, end, ovl, no, rate, const, bval,
                                   start, air, indptr, indices, pw, prop, noise, cuts)
-                    ok = u_pay[k] < psr
+                    ok = keyed_u(hkeys[1], sender_id[f], seq[f], station_id[s]) < psr
                 else:
                     ok = ok0[k]
                     if has_int:

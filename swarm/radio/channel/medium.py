@@ -37,7 +37,7 @@ from swarm.radio.channel.link import (
     shadowing_db,
 )
 from swarm.radio.channel.profiles import RadioProfile, load_profile
-from swarm.rng import uniform_array
+from swarm.rng import uniform_array, uniform_prefixed
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -166,6 +166,8 @@ class Medium:
         rxy = _arr(rx.y_m, np.float64, "receiver y_m", m).astype(np.float64)
         if len(np.unique(rid)) != m:
             raise ValueError("receiver: an agent is listed twice")
+        if (n and sender.min() < 0) or (m and rid.min() < 0):
+            raise ValueError("sender, receiver: agent ids are non-negative integers")
 
         # canonical order of the frames: by sender, ready time, size (input order is free)
         order = np.lexsort((txp, nbytes, ready, sender))
@@ -196,7 +198,7 @@ class Medium:
         is_sender[si] = True
 
         airtime = np.asarray(p.airtime_s(b_c), dtype=np.float64) if n else np.zeros(0)
-        start, dropped, deliv, cause = self._simulate(
+        start, dropped, indptr, ent_st, deliv, cause = self._simulate(
             epoch, phase, si, s_c, seq, r_c, airtime, p_c, ids, sx, sy, is_sender)
 
         if pairs is None:
@@ -211,8 +213,16 @@ class Medium:
                 raise ValueError("pairs: an index is out of range")
         fc = inv[ti]
         col = ri[rj]
-        d_ok = deliv[fc, col] if len(fc) else np.zeros(0, dtype=bool)
-        c_ok = cause[fc, col] if len(fc) else np.zeros(0, dtype=np.int8)
+        # find each pair's entry in its frame's row (absent: out of range, cause 1)
+        ns_ = len(ids)
+        ent_key = np.repeat(np.arange(n), np.diff(indptr)) * ns_ + ent_st
+        want = fc * ns_ + col
+        pos = np.searchsorted(ent_key, want)
+        pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
+        found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
+            np.zeros(len(want), dtype=bool)
+        d_ok = np.where(found, deliv[pos_c] if len(deliv) else False, False).astype(bool)
+        c_ok = np.where(found, cause[pos_c] if len(cause) else SNR, SNR).astype(np.int8)
         self_pair = s_c[fc] == rid[rj]
         d_ok = d_ok & ~self_pair
         if p.bursts is not None and d_ok.any():
@@ -233,47 +243,82 @@ class Medium:
         return Outcome(ti, rid[rj], d_ok, c_ok, st, en)
 
     # ------------------------------------------------------------------ internals
-    def _powers(self, epoch: int, phase: int, f_st: I64, f_sid: I64, seq: I64, txp: F64,
-                st: I64, ids: I64, sx: F64, sy: F64) -> tuple[F64, F64]:
-        """Received power (mW, 0 below the sensitivity or at the sender) and propagation
-        delay of frames (sender station ``f_st``) at stations ``st``."""
+    def _pairs(self, epoch: int, phase: int, f_st: I64, f_sid: I64, seq: I64, txp: F64,
+               ids: I64, sx: F64, sy: F64, reach_m: float
+               ) -> tuple[I64, I64, F64, F64]:
+        """Sparse rows: every (frame, station) pair within ``reach_m`` of the frame's
+        sender whose received power reaches the sensitivity (the sender left out), sorted
+        by frame then station; with the power (mW) and the propagation delay. Found by a
+        k-d tree over the stations: the cost grows with the pairs in range, not with all."""
+        from scipy.spatial import cKDTree  # here: hosts that never run a medium start faster
+
         p = self.profile
-        dx = sx[f_st][:, None] - sx[st][None, :]
-        dy = sy[f_st][:, None] - sy[st][None, :]
-        d = np.hypot(dx, dy)
-        rx_dbm = (txp[:, None] + p.tx_gain_db + p.rx_gain_db
-                  - log_distance_loss_db(d, p.path_loss.exponent, p.path_loss.reference_loss_db))
+        nf = len(f_st)
+        senders, inv = np.unique(f_st, return_inverse=True)
+        tree = cKDTree(np.stack([sx, sy], axis=1))
+        hits = tree.query_ball_point(np.stack([sx[senders], sy[senders]], axis=1),
+                                     r=reach_m * (1 + 1e-9) + 1e-9)
+        cnt = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+        nb = (np.concatenate([np.sort(np.asarray(h, dtype=np.int64)) for h in hits])
+              if cnt.sum() else np.zeros(0, dtype=np.int64))
+        off = np.zeros(len(senders) + 1, dtype=np.int64)
+        np.cumsum(cnt, out=off[1:])
+        # each frame takes its sender's neighbours
+        k = cnt[inv]
+        fi = np.repeat(np.arange(nf), k)
+        base = np.repeat(off[inv], k)
+        within = np.arange(len(fi)) - np.repeat(np.cumsum(k) - k, k)
+        st = nb[base + within]
+        s_of = f_st[fi]
+        # the mean power per (sender, station) pair, computed once and gathered per frame
+        sp = np.repeat(np.arange(len(senders)), cnt)
+        d_sp = np.hypot(sx[senders[sp]] - sx[nb], sy[senders[sp]] - sy[nb])
+        mean_sp = (p.tx_gain_db + p.rx_gain_db
+                   - log_distance_loss_db(d_sp, p.path_loss.exponent, p.path_loss.reference_loss_db))
         if p.shadowing.sigma_db > 0:
-            rx_dbm = rx_dbm + shadowing_db(self.seed, f_sid[:, None], ids[st][None, :], epoch,
-                                           p.shadowing.sigma_db, p.shadowing.clip_sigma)
+            mean_sp = mean_sp + shadowing_db(self.seed, ids[senders[sp]], ids[nb], epoch,
+                                             p.shadowing.sigma_db, p.shadowing.clip_sigma)
+        d = d_sp[base + within]
+        rx_dbm = txp[fi] + mean_sp[base + within]
         m = p.fading.shape
         if m is not None:
-            u = uniform_array(self.seed, "fading", f_sid[:, None], ids[st][None, :], epoch, phase,
-                              seq[:, None])
+            u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
             rx_dbm = rx_dbm + 10.0 * np.log10(fading_gain(u, m))
-        pw = np.where(rx_dbm >= p.sensitivity_dbm, dbm_to_mw(rx_dbm), 0.0)
-        pw[f_st[:, None] == st[None, :]] = 0.0
-        return pw, d / LIGHT_M_S
+        keep = (rx_dbm >= p.sensitivity_dbm) & (st != s_of)
+        fi, st, d, rx_dbm = fi[keep], st[keep], d[keep], rx_dbm[keep]
+        indptr = np.zeros(nf + 1, dtype=np.int64)
+        np.cumsum(np.bincount(fi, minlength=nf), out=indptr[1:])
+        return indptr, st, dbm_to_mw(rx_dbm), d / LIGHT_M_S
 
     def _engine(self, epoch: int, phase: int) -> Engine:
         return Engine(self.profile, self.seed, epoch, phase, self.noise_mw,
                       self._range / LIGHT_M_S)
 
+    def _world(self, si: I64, sid: I64, seq: I64, ready: F64, airtime: F64, ids: I64,
+               rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_],
+               start: F64 | None = None) -> WorldInput:
+        indptr, st, pw, prop = rows
+        return WorldInput(si, sid, seq, ready, airtime, ids, indptr, st, pw, prop, start,
+                          is_sender)
+
     def _simulate(self, epoch: int, phase: int, si: I64, sid: I64, seq: I64, ready: F64,
                   airtime: F64, txp: F64, ids: I64, sx: F64, sy: F64, is_sender: NDArray[np.bool_]
-                  ) -> tuple[F64, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
-        n, ns = len(si), len(ids)
+                  ) -> tuple[F64, NDArray[np.bool_], I64, I64, NDArray[np.bool_], NDArray[np.int8]]:
+        """Start and drop of every frame, and the sparse rows' outcomes (indptr, station,
+        delivered, cause)."""
+        n = len(si)
         if n == 0:
-            return (np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, ns), dtype=bool),
-                    np.zeros((0, ns), dtype=np.int8))
-        all_st = np.arange(ns)
-        if self.profile.mac != "csma":
-            pw, prop = self._powers(epoch, phase, si, sid, seq, txp, all_st, ids, sx, sy)
-            w = WorldInput(si, sid, seq, ready, airtime, ids, pw, prop, None, is_sender)
-            res = self._engine(epoch, phase).run(w)
-            return res.start, res.dropped, res.delivered, res.cause
-        # access windows: tiles of side L, each grown by H
+            z = np.zeros(0, dtype=np.int64)
+            return (np.zeros(0), np.zeros(0, dtype=bool), np.zeros(1, dtype=np.int64), z,
+                    np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int8))
         big = float(np.max(txp))
+        reach = self.interference_range_m(big)
+        rows = self._pairs(epoch, phase, si, sid, seq, txp, ids, sx, sy, reach)
+        if self.profile.mac != "csma":
+            res = self._engine(epoch, phase).run(
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+            return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
+        # access windows: tiles of side L, each grown by H
         tile = self.access_tile_m(big)
         halo = self.access_halo_m(big)
         fx, fy = sx[si], sy[si]
@@ -284,30 +329,37 @@ class Medium:
                      and cy * tile - halo <= lo_y and hi_y <= (cy + 1) * tile + halo
                      for cx, cy in tiles.tolist())
         if single:
-            pw, prop = self._powers(epoch, phase, si, sid, seq, txp, all_st, ids, sx, sy)
-            w = WorldInput(si, sid, seq, ready, airtime, ids, pw, prop, None, is_sender)
-            res = self._engine(epoch, phase).run(w)
-            return res.start, res.dropped, res.delivered, res.cause
+            res = self._engine(epoch, phase).run(
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+            return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
+        indptr, st_all, pw_all, prop_all = rows
+        fi_all = np.repeat(np.arange(n), np.diff(indptr))
         start = np.full(n, np.inf)
         dropped = np.zeros(n, dtype=bool)
-        senders = np.flatnonzero(is_sender)
         for cx, cy in tiles.tolist():
             inwin = ((fx >= cx * tile - halo) & (fx <= (cx + 1) * tile + halo)
                      & (fy >= cy * tile - halo) & (fy <= (cy + 1) * tile + halo))
             fr = np.flatnonzero(inwin)
             own = (tx_[fr] == cx) & (ty_[fr] == cy)
-            st = senders[np.isin(senders, si[fr])]
-            local = np.searchsorted(st, si[fr])
-            pw, prop = self._powers(epoch, phase, si[fr], sid[fr], seq[fr], txp[fr], st, ids, sx, sy)
-            w = WorldInput(local, sid[fr], seq[fr], ready[fr], airtime[fr], ids[st], pw, prop,
-                           None, np.ones(len(st), dtype=bool))
+            senders = np.unique(si[fr])
+            # the world: its frames, and the entries at its senders only
+            local_f = np.full(n, -1, dtype=np.int64)
+            local_f[fr] = np.arange(len(fr))
+            local_s = np.full(len(ids), -1, dtype=np.int64)
+            local_s[senders] = np.arange(len(senders))
+            e = (local_f[fi_all] >= 0) & (local_s[st_all] >= 0)
+            lf = local_f[fi_all[e]]
+            w_indptr = np.zeros(len(fr) + 1, dtype=np.int64)
+            np.cumsum(np.bincount(lf, minlength=len(fr)), out=w_indptr[1:])
+            w = WorldInput(local_s[si[fr]], sid[fr], seq[fr], ready[fr], airtime[fr],
+                           ids[senders], w_indptr, local_s[st_all[e]], pw_all[e], prop_all[e],
+                           None, np.ones(len(senders), dtype=bool))
             res = self._engine(epoch, phase).run(w)
             start[fr[own]] = res.start[own]
             dropped[fr[own]] = res.dropped[own]
-        pw, prop = self._powers(epoch, phase, si, sid, seq, txp, all_st, ids, sx, sy)
-        w = WorldInput(si, sid, seq, ready, airtime, ids, pw, prop, start, is_sender)
-        res = self._engine(epoch, phase).run(w)
+        res = self._engine(epoch, phase).run(
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, start))
         dropped = dropped | res.dropped
         cause = res.cause.copy()
-        cause[dropped, :] = QUEUE
-        return start, dropped, res.delivered & ~dropped[:, None], cause
+        cause[dropped[fi_all]] = QUEUE
+        return start, dropped, indptr, st_all, res.delivered & ~dropped[fi_all], cause

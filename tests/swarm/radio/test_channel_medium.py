@@ -126,3 +126,14 @@ def test_a_host_that_knows_the_frames_within_its_knowledge_range_agrees() -> Non
     assert {k: v for k, v in want.items() if k[0] in set(ids[known].tolist())} == got
     # and what the host does not know does not reach its receivers
     assert all(not v[0] for k, v in want.items() if k[0] not in set(ids[known].tolist()))
+
+
+def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
+    from swarm.radio.channel.kernel import keyed_u
+    from swarm.rng import key_state, uniform_prefixed
+
+    h0 = np.uint64(key_state(5, "rx-payload", 2, 7))
+    want = uniform_prefixed(5, "rx-payload", (2, 7), np.array([3, 0, 91]), np.array([1, 4, 0]),
+                            np.array([12, 6, 2**40]))
+    got = [keyed_u(h0, a, b, c) for a, b, c in [(3, 1, 12), (0, 4, 6), (91, 0, 2**40)]]
+    assert got == want.tolist()
