@@ -96,10 +96,19 @@ def _arr(x: object, dtype: type, name: str, n: int | None = None) -> NDArray[np.
 class Medium:
     """The channel of one profile and seed, for any phase's frames."""
 
-    def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int) -> None:
-        self.profile = load_profile(profile)
-        if self.profile.kind == "ideal":
+    def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
+                 radius_km: float | None = None) -> None:
+        """``radius_km`` fixes the link budget of a profile scaled to a radius (its 50 %
+        point); an absolute profile needs none."""
+        prof = load_profile(profile)
+        if prof.kind == "ideal":
             raise ValueError("the ideal radio has no medium: it is swarm.radio.model's disc")
+        if prof.link_budget == "radius":
+            if radius_km is None:
+                raise ValueError(f"{prof.name}: its link budget is scaled to a radius: give "
+                                 "radius_km (or a profile from budget.scaled_to_radius)")
+            prof = budget.scaled_to_radius(prof, float(radius_km))
+        self.profile = prof
         self.seed = int(seed)
         p = self.profile
         self.noise_dbm = noise_dbm(p.bandwidth_hz, p.noise_figure_db)

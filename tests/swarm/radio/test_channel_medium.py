@@ -82,7 +82,10 @@ def test_pairs_select_rows() -> None:
 
 
 def test_bad_frames_are_refused_in_one_line() -> None:
-    med = Medium("wifi", 0)
+    with pytest.raises(ValueError, match="wifi: its link budget is scaled to a radius"):
+        Medium("wifi", 0)
+    med = Medium("wifi", 0, radius_km=8.0)
+    assert med.profile.link_budget == "absolute" and med.profile.tx_power_dbm > 16.0206
     rx = Receivers(np.array([0]), np.zeros(1), np.zeros(1))
     with pytest.raises(ValueError, match="ready_s: every value must be a finite number"):
         med.run(0, 0, Transmissions(np.array([1]), np.zeros(1), np.zeros(1), np.array([5]),
