@@ -3,8 +3,8 @@
 as ns-3 3.37's ``ChannelAccessManager``, ``Txop``, ``PhyEntity`` and
 ``InterferenceHelper`` do them (docs/channel.md, "The medium").
 
-What every (frame, station) pair would do alone is computed here with numpy, once per
-world; the event loop itself is ``kernel.simulate`` (compiled). Access at one station:
+The event loop is ``kernel.simulate`` (compiled); this module prepares its arrays. Access
+at one station:
 
 * a frame queued at a station with no frame in service, no backoff pending and an idle
   medium goes out after DIFS (the post-idle rule); with a busy medium it draws a backoff
@@ -30,9 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.radio.channel import airtime
-from swarm.radio.channel.link import nist_chunk_success
 from swarm.radio.channel.profiles import RadioProfile
-from swarm.rng import key_state, uniform_prefixed
+from swarm.rng import key_state
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -126,22 +125,14 @@ class Engine:
         indptr, si = w.indptr, w.indices
         fi = np.repeat(np.arange(nf), np.diff(indptr))
         pw, prop = w.power_mw, w.prop_s
-        pd0, hdr0, ok0 = self._alone(w, fi, si, pw)
         order = np.lexsort((w.seq, w.ready, w.sender))
         q_indptr = np.zeros(ns + 1, dtype=np.int64)
         np.cumsum(np.bincount(w.sender, minlength=ns), out=q_indptr[1:])
         key = (self.epoch, self.phase)
-        if p.mac == "csma":
-            u1 = uniform_prefixed(self.seed, "backoff", key, w.sender_id, w.seq)
-            u2 = uniform_prefixed(self.seed, "backoff-queue", key, w.sender_id, w.seq)
-            bo_after = (u1 * (self.cw + 1)).astype(np.int64)
-            bo_queue = (u2 * (self.cw + 1)).astype(np.int64)
-        else:
-            bo_after = bo_queue = np.zeros(nf, dtype=np.int64)
         ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
                        {(1, 2): 1, (2, 3): 2, (3, 4): 3}[(self.mod[1], self.mod[2])],
-                       p.csma.queue_frames], dtype=np.int64)
-        fp = np.zeros(18)
+                       p.csma.queue_frames, self.cw], dtype=np.int64)
+        fp = np.zeros(20)
         fp[kernel.P_WIN] = self.win
         fp[kernel.P_PD_ON] = float(p.preamble_detection is not None)
         fp[kernel.P_PD_RSSI] = self.pd_rssi_mw
@@ -155,52 +146,37 @@ class Engine:
         fp[kernel.P_CAP_MW] = self.capture_mw or 0.0
         fp[kernel.P_CAP_WIN] = self.capture_win
         fp[kernel.P_BOUND] = self.prop_bound
-        delivered = np.zeros(len(fi), dtype=bool)
-        cause = np.full(len(fi), SNR, dtype=np.int8)
-        hkeys = np.array([key_state(self.seed, "rx-header", *key),
-                          key_state(self.seed, "rx-payload", *key)], dtype=np.uint64)
+        fp[kernel.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
+        fp[kernel.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
+        pay_bits = np.floor(self.rate_bps * (w.airtime - self.pre - self.sig) + 1e-6)
+        delivered = np.zeros(len(si), dtype=bool)
+        cause = np.full(len(si), SNR, dtype=np.int8)
+        # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
+        hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in
+                          ("rx-header", "rx-payload", "backoff", "backoff-queue")],
+                         dtype=np.uint64)
         kernel.simulate(ip, fp, hkeys, w.sender.astype(np.int64), w.sender_id.astype(np.int64),
                         w.seq.astype(np.int64), w.station_id.astype(np.int64),
                         w.ready.astype(np.float64), w.airtime.astype(np.float64), start,
-                        dropped, bo_after, bo_queue, q_indptr,
+                        dropped, pay_bits, q_indptr,
                         order.astype(np.int64)[np.argsort(w.sender[order], kind="stable")],
                         w.is_sender.astype(np.bool_), indptr, si.astype(np.int64), pw, prop,
-                        pd0, hdr0, ok0, delivered, cause)
+                        delivered, cause, self._dense_pos(indptr, si, nf, ns))
         cause[dropped[fi]] = QUEUE
         delivered &= ~dropped[fi]
         return WorldResult(start, dropped, delivered, cause)
 
-    def _alone(self, w: WorldInput, fi: I64, si: I64, pw: F64) -> tuple[B, B, B]:
-        """What each (frame, station) pair does alone: preamble detection, and the SIGNAL
-        field's and the payload's keyed success without interference. Only pairs whose SNR
-        leaves a chance of error draw (above it the NIST success is 1 to the last bit)."""
-        p = self.p
-        snr = pw / self.noise_mw
-        key = (self.epoch, self.phase)
-        if p.kind == "ofdm":
-            pd = np.ones(len(pw), dtype=bool) if p.preamble_detection is None else (
-                (pw >= self.pd_rssi_mw) & (snr >= self.pd_thr))
-            hdr0 = pd.copy()
-            ok0 = pd.copy()
-            weak = np.flatnonzero(pd & (snr < 10 ** 3.5))
-            if len(weak):
-                fw, sw = fi[weak], si[weak]
-                sid, seq, stid = w.sender_id[fw], w.seq[fw], w.station_id[sw]
-                hdr_bits = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
-                hdr_p = nist_chunk_success(snr[weak], hdr_bits, 2, (1, 2))
-                pay_bits = np.floor(self.rate_bps * (w.airtime[fw] - self.pre - self.sig) + 1e-6)
-                pay_p = nist_chunk_success(snr[weak], pay_bits, self.mod[0],
-                                           (self.mod[1], self.mod[2]))
-                u_hdr = uniform_prefixed(self.seed, "rx-header", key, sid, seq, stid)
-                u_pay = uniform_prefixed(self.seed, "rx-payload", key, sid, seq, stid)
-                hdr0[weak] = u_hdr < hdr_p
-                ok0[weak] = hdr0[weak] & (u_pay < pay_p)
-        else:
-            pd = np.ones(len(pw), dtype=bool)
-            hdr0 = pd
-            with np.errstate(divide="ignore"):
-                ok0 = 10 * np.log10(snr) >= p.lora_floor_db
-        return pd, hdr0, ok0
+    #: worlds up to this many (frame, station) cells look pairs up in a dense table
+    DENSE_CELLS = 8_000_000
+
+    @classmethod
+    def _dense_pos(cls, indptr: I64, si: I64, nf: int, ns: int) -> NDArray[np.int32]:
+        if nf * ns > cls.DENSE_CELLS or len(si) >= 2**31:
+            return np.full((1, 1), -1, dtype=np.int32)
+        pos = np.full((max(nf, 2), ns), -1, dtype=np.int32)
+        fi = np.repeat(np.arange(nf), np.diff(indptr))
+        pos[fi, si] = np.arange(len(si), dtype=np.int32)
+        return pos
 
     def _aloha(self, w: WorldInput) -> F64:
         """ALOHA: each frame goes out when ready, after its sender's previous frame and the

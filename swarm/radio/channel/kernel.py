@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 from numba import njit
-from numba.typed import List
 
 DELIVERED, SNR, COLLISION, BURST, HALF_DUPLEX, QUEUE = 0, 1, 2, 3, 4, 5
 RXEND, DETECT, TXEND, START, READY, ACCESS = 0, 1, 2, 3, 4, 5
@@ -21,9 +20,10 @@ INF = np.inf
 
 # parameter slots of the float vector
 P_WIN, P_PD_ON, P_PD_RSSI, P_PD_THR, P_PRE, P_SIG, P_HDR_RATE, P_RATE, P_NOISE, P_CCA, \
-    P_SLOT, P_DIFS, P_EIFS, P_QDELAY, P_CAP_ON, P_CAP_MW, P_CAP_WIN, P_BOUND = range(18)
+    P_SLOT, P_DIFS, P_EIFS, P_QDELAY, P_CAP_ON, P_CAP_MW, P_CAP_WIN, P_BOUND, P_HDR_BITS, \
+    P_LORA_FLOOR = range(20)
 # integer parameters
-I_ACCESS, I_LORA, I_CONST, I_B, I_QFRAMES = range(5)
+I_ACCESS, I_LORA, I_CONST, I_B, I_QFRAMES, I_CW = range(6)
 
 
 @njit(cache=True)
@@ -92,8 +92,11 @@ def keyed_u(h0, a, b, c):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _find(indptr, indices, g, s):  # type: ignore[no-untyped-def]
-    """Position of station s in frame g's row, or -1."""
+def _find(indptr, indices, g, s, dpos):  # type: ignore[no-untyped-def]
+    """Position of station s in frame g's row, or -1 (from the dense table when the world
+    has one, else by bisection of the sorted row)."""
+    if dpos.shape[0] > 1:
+        return dpos[g, s]
     lo, hi = indptr[g], indptr[g + 1]
     while lo < hi:
         mid = (lo + hi) // 2
@@ -109,8 +112,8 @@ def _find(indptr, indices, g, s):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
-             bo_after, bo_queue, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, pd0,
-             hdr0, ok0, delivered, cause):
+             pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause,
+             dpos):
     nf = len(sender)
     ns = len(is_sender)
     access = ip[I_ACCESS] == 1
@@ -120,6 +123,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
     pre, sig, hdr_rate, rate, noise = fp[P_PRE], fp[P_SIG], fp[P_HDR_RATE], fp[P_RATE], fp[P_NOISE]
     cca, slot, difs, eifs, qdelay = fp[P_CCA], fp[P_SLOT], fp[P_DIFS], fp[P_EIFS], fp[P_QDELAY]
     cap_on, cap_mw, cap_win, bound = fp[P_CAP_ON] > 0, fp[P_CAP_MW], fp[P_CAP_WIN], fp[P_BOUND]
+    hdr_bits, lora_floor, cw = fp[P_HDR_BITS], fp[P_LORA_FLOOR], ip[I_CW]
 
     lock_end = np.full(ns, -INF)
     lock_pos = np.full(ns, -1, dtype=np.int64)
@@ -148,9 +152,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
     heap = [(0.0, 0, 0, 0)]
     heap.pop()
     counter = 0
-    active = List()
-    active.append(0)
-    active.pop()
+    active = np.empty(nf if nf > 0 else 1, dtype=np.int64)
+    n_act = 0
     if access:
         for f in range(nf):
             counter += 1
@@ -198,7 +201,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     lost[k] = True
                     cause[k] = HALF_DUPLEX
                 lock_end[s] = t
-            active.append(f)
+            active[n_act] = f
+            n_act += 1
             counter += 1
             heapq.heappush(heap, (t + win + bound, DETECT, counter, f))
             counter += 1
@@ -240,7 +244,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                             cause[k] = QUEUE
                     continue
             else:
-                slots[s] = bo_after[f]
+                slots[s] = int(keyed_u(hkeys[2], sender_id[f], seq[f], 0) * (cw + 1))
                 bstart[s] = t
                 serving[s] = -1
             # the station's next frame (frames queued too long are dropped)
@@ -273,7 +277,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 if slots[s] == 0:
                     busy = (cs_on[s] <= t < cs_end[s]) or tx_end[s] > t or lock_end[s] > t
                     if busy:
-                        slots[s] = bo_queue[g]
+                        slots[s] = int(keyed_u(hkeys[3], sender_id[g], seq[g], 0) * (cw + 1))
                         bstart[s] = t
                     else:
                         bstart[s] = t + difs
@@ -292,14 +296,14 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
         t1 = tf + air[f] + bound
         floor_t = t0 - bound - max_air
         no = 0
-        keep = List()
-        keep.append(0)
-        keep.pop()
-        for g in active:
+        n_keep = 0
+        for q0 in range(n_act):
+            g = active[q0]
             sg = start[g]
             eg = sg + air[g]
             if eg >= floor_t:
-                keep.append(g)
+                active[n_keep] = g
+                n_keep += 1
                 if g != f and sg <= t1 and eg >= t0:
                     hitg = False
                     for k in range(indptr[f], indptr[f + 1]):
@@ -311,7 +315,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                                 hitg = True
                                 break
                             continue
-                        j = _find(indptr, indices, g, s)
+                        j = _find(indptr, indices, g, s, dpos)
                         if j >= 0:
                             ag = sg + prop[j]
                             if ag < ef and ag + air[g] > af:
@@ -320,7 +324,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     if hitg:
                         ovl[no] = g
                         no += 1
-        active = keep
+        n_act = n_keep
 
         if kind == DETECT:
             for k in range(indptr[f], indptr[f + 1]):
@@ -329,11 +333,14 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 pf = pw[k]
                 if no == 0 and lock_end[s] <= a:
                     cause[k] = SNR
-                    if pd0[k]:
-                        lock_end[s] = a + air[f] if hdr0[k] else a + pre + sig
+                    pd_k = (not pd_on) or (pf >= pd_rssi and pf / noise >= pd_thr)
+                    if pd_k:
+                        hdr_k = lora or keyed_u(hkeys[0], sender_id[f], seq[f], station_id[s]) \
+                            < chunk_success(pf / noise, hdr_bits, 2, 1)
+                        lock_end[s] = a + air[f] if hdr_k else a + pre + sig
                         lock_pos[s] = k
                         lock_time[s] = a + win
-                        locked[k] = hdr0[k]
+                        locked[k] = hdr_k
                         if access and is_sender[s] and pf < cca:
                             _weak(s, a + win, lock_end[s], acc, req, bstart, gstart, slots,
                                   ver, cs_on, cs_end, slot, difs)
@@ -350,7 +357,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 stronger = False
                 for q in range(no):
                     g = ovl[q]
-                    j = _find(indptr, indices, g, s)
+                    j = _find(indptr, indices, g, s, dpos)
                     if j < 0:
                         continue
                     ag = start[g] + prop[j]
@@ -381,7 +388,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 hdr_ok = True
                 if not lora:
                     psr = _chunks(f, s, pf, a + pre, a + pre + sig, ovl, no, hdr_rate, 2, 1,
-                                  start, air, indptr, indices, pw, prop, noise, cuts)
+                                  start, air, indptr, indices, pw, prop, noise, cuts, dpos)
                     hdr_ok = keyed_u(hkeys[0], sender_id[f], seq[f], station_id[s]) < psr
                 lock_end[s] = a + air[f] if hdr_ok else a + pre + sig
                 lock_pos[s] = k
@@ -407,7 +414,12 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
             tx = False
             has_int = False
             if no == 0:
-                ok = ok0[k] and not lost[k]
+                if lora:
+                    ok = pf / noise >= lora_floor
+                else:
+                    ok = keyed_u(hkeys[1], sender_id[f], seq[f], station_id[s]) \
+                        < chunk_success(pf / noise, pay_bits[f], const, bval)
+                ok = ok and not lost[k]
             else:
                 for q in range(3):
                     if hist_s[s, q] <= end and hist_e[s, q] > a:
@@ -415,7 +427,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 energy = 0.0
                 for q in range(no):
                     g = ovl[q]
-                    j = _find(indptr, indices, g, s)
+                    j = _find(indptr, indices, g, s, dpos)
                     if j < 0:
                         continue
                     ag = start[g] + prop[j]
@@ -425,10 +437,10 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                         energy += pw[j] * ov
                 if not lora:
                     psr = _chunks(f, s, pf, a + pre + sig, end, ovl, no, rate, const, bval,
-                                  start, air, indptr, indices, pw, prop, noise, cuts)
+                                  start, air, indptr, indices, pw, prop, noise, cuts, dpos)
                     ok = keyed_u(hkeys[1], sender_id[f], seq[f], station_id[s]) < psr
                 else:
-                    ok = ok0[k]
+                    ok = pf / noise >= lora_floor
                     if has_int:
                         ok = ok and cap_on and pf * air[f] >= cap_mw * energy
                 ok = ok and not tx and not lost[k]
@@ -475,7 +487,7 @@ def _weak(s, on, end, acc, req, bstart, gstart, slots, ver, cs_on, cs_end, slot,
 
 @njit(cache=True)
 def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indices, pw,  # type: ignore[no-untyped-def]
-            prop, noise, cuts):
+            prop, noise, cuts, dpos):
     """Success of the bits sent in [t0, t1] at station s, interference constant between its
     changes (ns-3's chunks)."""
     m = 0
@@ -485,7 +497,7 @@ def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indic
     m += 1
     for q in range(no):
         g = ovl[q]
-        j = _find(indptr, indices, g, s)
+        j = _find(indptr, indices, g, s, dpos)
         if j < 0:
             continue
         ag = start[g] + prop[j]
@@ -494,17 +506,23 @@ def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indic
         m += 1
         cuts[m] = min(max(eg, t0), t1)
         m += 1
-    c = np.sort(cuts[:m])
+    for i in range(1, m):  # insertion sort: a handful of points
+        v = cuts[i]
+        j = i - 1
+        while j >= 0 and cuts[j] > v:
+            cuts[j + 1] = cuts[j]
+            j -= 1
+        cuts[j + 1] = v
     psr = 1.0
     for i in range(m - 1):
-        lo, hi = c[i], c[i + 1]
+        lo, hi = cuts[i], cuts[i + 1]
         if hi <= lo:
             continue
         mid = 0.5 * (lo + hi)
         interf = 0.0
         for q in range(no):
             g = ovl[q]
-            j = _find(indptr, indices, g, s)
+            j = _find(indptr, indices, g, s, dpos)
             if j < 0:
                 continue
             ag = start[g] + prop[j]
