@@ -162,7 +162,7 @@ def nist_chunk_success(snr: ArrayLike, nbits: ArrayLike, constellation: int,
 
 
 #: LoRa demodulation floor (SNR, dB) by spreading factor (Semtech SX1272/SX1276
-#: datasheets, "SNR" of the spreading-factor table; the notes' -7.5 .. -20 dB)
+#: datasheets, "SNR" of the spreading-factor table: -7.5 dB at SF7 to -20 dB at SF12)
 LORA_SNR_FLOOR_DB = {7: -7.5, 8: -10.0, 9: -12.5, 10: -15.0, 11: -17.5, 12: -20.0}
 #: LoRa receiver sensitivity (dBm) at 125 kHz by spreading factor (SX1272 datasheet)
 LORA_SENSITIVITY_DBM = {7: -124.0, 8: -127.0, 9: -130.0, 10: -133.0, 11: -135.0, 12: -137.0}
