@@ -96,6 +96,9 @@ def _arr(x: object, dtype: type, name: str, n: int | None = None) -> NDArray[np.
 class Medium:
     """The channel of one profile and seed, for any phase's frames."""
 
+    #: up to this many (sender, station) pairs are tested at once, beyond it by a k-d tree
+    DENSE_PAIRS = 200_000
+
     def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
                  radius_km: float | None = None) -> None:
         """``radius_km`` fixes the link budget of a profile scaled to a radius (its 50 %
@@ -114,14 +117,19 @@ class Medium:
         self.noise_dbm = noise_dbm(p.bandwidth_hz, p.noise_figure_db)
         self.noise_mw = float(dbm_to_mw(self.noise_dbm))
         self._range = budget.reach_m(p, p.sensitivity_dbm)
+        self._ranges: dict[float, float] = {}
 
     # ------------------------------------------------------------------ ranges
     def interference_range_m(self, tx_power_dbm: float | None = None) -> float:
         """Beyond it a frame arrives below the sensitivity (with the most shadowing and
         fading can add): it cannot change any outcome at a receiver."""
-        if tx_power_dbm is None:
+        if tx_power_dbm is None or tx_power_dbm == self.profile.tx_power_dbm:
             return self._range
-        return budget.reach_m(self.profile, self.profile.sensitivity_dbm, tx_power_dbm)
+        got = self._ranges.get(tx_power_dbm)
+        if got is None:
+            got = budget.reach_m(self.profile, self.profile.sensitivity_dbm, tx_power_dbm)
+            self._ranges[tx_power_dbm] = got
+        return got
 
     def carrier_sense_range_m(self, tx_power_dbm: float | None = None) -> float:
         """How far a frame can make a sender's medium busy (0 for ALOHA)."""
@@ -257,19 +265,28 @@ class Medium:
                ) -> tuple[I64, I64, F64, F64]:
         """Sparse rows: every (frame, station) pair within ``reach_m`` of the frame's
         sender whose received power reaches the sensitivity (the sender left out), sorted
-        by frame then station; with the power (mW) and the propagation delay. Found by a
-        k-d tree over the stations: the cost grows with the pairs in range, not with all."""
-        from scipy.spatial import cKDTree  # here: hosts that never run a medium start faster
-
+        by frame then station; with the power (mW) and the propagation delay. A few
+        senders and stations are tested all at once; beyond ``DENSE_PAIRS`` a k-d tree over
+        the stations finds them, so the cost grows with the pairs in range, not with all."""
         p = self.profile
         nf = len(f_st)
         senders, inv = np.unique(f_st, return_inverse=True)
-        tree = cKDTree(np.stack([sx, sy], axis=1))
-        hits = tree.query_ball_point(np.stack([sx[senders], sy[senders]], axis=1),
-                                     r=reach_m * (1 + 1e-9) + 1e-9)
-        cnt = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-        nb = (np.concatenate([np.sort(np.asarray(h, dtype=np.int64)) for h in hits])
-              if cnt.sum() else np.zeros(0, dtype=np.int64))
+        if len(senders) * len(sx) <= self.DENSE_PAIRS:
+            # few enough pairs to test them all at once
+            dx = sx[senders][:, None] - sx[None, :]
+            dy = sy[senders][:, None] - sy[None, :]
+            near = np.hypot(dx, dy) <= reach_m * (1 + 1e-9) + 1e-9
+            cnt = near.sum(axis=1)
+            nb = np.nonzero(near)[1].astype(np.int64)
+        else:
+            from scipy.spatial import cKDTree  # here: hosts that never run a medium start faster
+
+            tree = cKDTree(np.stack([sx, sy], axis=1))
+            hits = tree.query_ball_point(np.stack([sx[senders], sy[senders]], axis=1),
+                                         r=reach_m * (1 + 1e-9) + 1e-9, return_sorted=True)
+            cnt = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+            nb = (np.fromiter((i for h in hits for i in h), dtype=np.int64, count=int(cnt.sum()))
+                  if cnt.sum() else np.zeros(0, dtype=np.int64))
         off = np.zeros(len(senders) + 1, dtype=np.int64)
         np.cumsum(cnt, out=off[1:])
         # each frame takes its sender's neighbours

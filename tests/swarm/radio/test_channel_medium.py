@@ -140,3 +140,16 @@ def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
                             np.array([12, 6, 2**40]))
     got = [keyed_u(h0, a, b, c) for a, b, c in [(3, 1, 12), (0, 4, 6), (91, 0, 2**40)]]
     assert got == want.tolist()
+
+
+def test_the_tree_and_the_direct_neighbour_search_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0, 400, (60, 2))
+    ids = np.arange(60)
+    tx = Transmissions(ids, pts[:, 0], pts[:, 1], np.full(60, 60), uniform_array(2, "t", ids) * 3e-3)
+    rx = Receivers(ids, pts[:, 0], pts[:, 1])
+    a = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
+    monkeypatch.setattr(Medium, "DENSE_PAIRS", 0)
+    b = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y, equal_nan=True)
