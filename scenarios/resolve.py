@@ -50,8 +50,11 @@ def _built(name: str, seed: int) -> Scenario:
 
 
 def _not_found(spec: str) -> ScenarioError:
+    from swarm.infra.names import did_you_mean
+
+    hint = did_you_mean(spec, (*GENERATOR_NAMES, *BUILDER_NAMES))
     return ScenarioError(
-        f"{spec}: no such scenario file, and not a generator name "
+        f"{spec}: no such scenario file{hint}, and not a generator name "
         f"({GENERATOR_NAMES[0]} ... {GENERATOR_NAMES[-1]}) or builder "
         f"({', '.join(BUILDER_NAMES)})")
 

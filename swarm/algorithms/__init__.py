@@ -105,5 +105,8 @@ def get_algorithm(name: str) -> type[Algorithm]:
     """The algorithm registered as ``name``; an :class:`AlgorithmError` lists the valid names."""
     algos = registered()
     if name not in algos:
-        raise AlgorithmError(f"unknown algorithm {name!r}; valid: {', '.join(algos)}")
+        from swarm.infra.names import did_you_mean
+
+        raise AlgorithmError(f"unknown algorithm {name!r}{did_you_mean(name, algos)}; valid: "
+                             f"{', '.join(algos)}")
     return algos[name]

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from importlib import metadata
-from typing import Any
+from typing import Any, NoReturn
 
 from scenarios.model import ScenarioError
 from swarm.agent.registry import AlgorithmError
 from swarm.algorithms import add_plugin
 from swarm.infra import interrupts
+from swarm.infra.names import did_you_mean
 from tools.commands import bound, compare, run, scenario, schema, train, view
 from transport.base import TransportError
 
@@ -62,11 +64,38 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 
 class Parser(argparse.ArgumentParser):
-    """Every (sub)command parser uses :class:`HelpFormatter`."""
+    """Every (sub)command parser uses :class:`HelpFormatter`, and its errors name the
+    nearest valid choice ("did you mean ...") where there is one."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            hint = did_you_mean(m.group(1), re.findall(r"'([^']*)'", m.group(2)))
+            message = message.replace(f"'{m.group(1)}'", f"'{m.group(1)}'{hint}", 1)
+        super().error(message)
+
+    def unrecognized(self, extra: list[str]) -> NoReturn:
+        """The error for arguments this (sub)command does not take, with its own usage and
+        the nearest option for a mistyped one."""
+        options = [o for a in self._actions for o in a.option_strings]
+        said = [x + did_you_mean(x.split("=", 1)[0], options) if x.startswith("--") else x
+                for x in extra]
+        self.error(f"unrecognized arguments: {' '.join(said)}")
+
+
+def _chosen(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The deepest (sub)command parser that ``args`` went through (``swarm plot
+    completion`` -> the ``completion`` parser)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            name = getattr(args, action.dest, None)
+            if name in action.choices:
+                return _chosen(action.choices[name], args)
+    return parser
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -95,7 +124,14 @@ def main(argv: list[str] | None = None) -> int:
     Bad input of any kind ends in one line on stderr and exit code 2, never a traceback; a
     reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly;
     Ctrl-C (SIGINT) exits 130 and SIGTERM 143, each with one line."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the subcommand's own usage, not the top level's
+        chosen = _chosen(parser, args)
+        if isinstance(chosen, Parser):
+            chosen.unrecognized(extra)
+        chosen.error(f"unrecognized arguments: {' '.join(extra)}")
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # what was asked, as typed
     with interrupts.installed():  # Ctrl-C and SIGTERM raise, and cannot be lost
         return _run(args)
 

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
+from swarm.infra.names import did_you_mean
 from tools.bounds.cache import BOUND_MODES
 from tools.commands import options
 from tools.commands.run import add_plugin_option
 from tools.outputs.result_figures import plot_completion, plot_trajectory
-from tools.outputs.tables import markdown
+from tools.outputs.tables import markdown, record_command
 from tools.runs.compare import Cell, GridOutcome, parse_seeds, run_grid
 from tools.runs.experiment import (
     COMPARISON,
@@ -86,7 +88,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     r = sub.add_parser("report", help="markdown table of a compare directory (docs/results.md)")
     r.add_argument("run_dir", type=Path, help="a compare folder (with runs.csv)")
-    r.add_argument("--command", default="swarm compare ...", help="the command that made it")
+    r.add_argument("--command", default=None,
+                   help="the command that made it, for the header (default: the commands "
+                        "`swarm compare` recorded in the folder's commands.txt, or one that "
+                        "makes the same rows)")
     r.add_argument("--out", type=Path, default=None, help="file (default: print)")
     r.set_defaults(func=_report_cmd)
 
@@ -113,10 +118,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _bound_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--bound", choices=BOUND_MODES, default="solve",
-                   help="the upper_bound column: solve (default: cached and shipped bounds "
-                        "first, solve only the settings missing), cached (never solve; a "
-                        "missing setting stays empty), off (no bound)")
+    p.add_argument("--bound", choices=BOUND_MODES, default="cached",
+                   help="the upper_bound column: cached (default: the bounds cached in the "
+                        "folder or shipped with the package; never solve, a missing setting "
+                        "stays empty and is counted), solve (also solve the settings missing: "
+                        "seconds to minutes each, docs/bounds.md), off (no bound)")
 
 
 def _split(text: str) -> list[str]:
@@ -136,6 +142,7 @@ def _compare(a: argparse.Namespace) -> int:
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
                        bound=a.bound)
+    record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
@@ -181,7 +188,9 @@ def _report_bounds(outcome: GridOutcome, mode: str) -> None:
 def _experiment(a: argparse.Namespace) -> int:
     names = list(groups()) if a.group == "all" else [a.group]
     if a.group != "all" and a.group not in groups():
-        raise ValueError(f"unknown experiment {a.group!r}; valid: all, {', '.join(groups())}")
+        hint = did_you_mean(a.group, ["all", *groups()])
+        raise ValueError(f"unknown experiment {a.group!r}{hint}; valid: all, "
+                         f"{', '.join(groups())}")
     seeds = parse_seeds(a.seeds or ("0" if a.quick else "0-4"))
     failed = skipped = 0
     for name in names:

@@ -20,7 +20,7 @@ from swarm.radio import RadioConfig
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
 from tools.runs.resume import load_interrupted, record_to_json
-from tools.runs.single import print_epoch, run_once, write_results
+from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
 
 
 def add_plugin_option(p: argparse.ArgumentParser) -> None:
@@ -246,6 +246,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
               f"one-way ({d['floor_path']}), floor ratio {d['floor_ratio']:.1f}, "
               f"phase timeouts {res['phase_timeouts']}, wall {res['wall_total_s']:.2f} s")
     llm = d.get("llm")
+    failed = answers_all_failed(res)
+    if failed:
+        print(f"wrote {rpath} and {rpath.parent / 'trajectory.csv'}")
+        print(f"error: {failed}", file=sys.stderr)
+        _health(res, log)
+        return EXIT_AGENT_ERRORS
     if llm and llm.get("invalid"):
         kinds = ", ".join(f"{k} {n}" for k, n in sorted(llm["invalid"].items()))
         print(f"warning: llm: {sum(llm['invalid'].values())} of {llm['requests']} answers "
@@ -255,7 +261,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
     return _health(res, log)
 
 
-#: the exit code of a run that finished but whose agents raised (docs/results.md)
+#: the exit code of a run that finished but whose agents raised, or whose every model
+#: answer failed (docs/results.md)
 EXIT_AGENT_ERRORS = 3
 
 

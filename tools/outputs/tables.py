@@ -44,7 +44,55 @@ def _bound(r: dict[str, str]) -> float | None:
     return float(v) if v not in ("", None) else None
 
 
-def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
+#: the commands that wrote a compare folder, one a line (``swarm compare`` adds its own)
+COMMANDS_FILE = "commands.txt"
+
+
+def record_command(run_dir: Path, command: str) -> Path:
+    """Add ``command`` to ``run_dir``'s :data:`COMMANDS_FILE` (once), atomically."""
+    from swarm.infra.atomic_files import atomic_write_text
+
+    path = Path(run_dir) / COMMANDS_FILE
+    have = path.read_text(encoding="utf-8").splitlines() if path.is_file() else []
+    if command not in have:
+        have.append(command)
+    return atomic_write_text(path, "\n".join(have) + "\n")
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    s = sorted(set(seeds))
+    if len(s) > 1 and s == list(range(s[0], s[-1] + 1)):
+        return f"{s[0]}-{s[-1]}"
+    return ",".join(map(str, s))
+
+
+def made_by(run_dir: Path, rows: Sequence[dict[str, str]]) -> list[str]:
+    """The commands that made the folder's rows: those ``swarm compare`` recorded, or
+    (a folder from the API, or an older one) one ``swarm compare`` per setting that makes
+    the same rows."""
+    path = Path(run_dir) / COMMANDS_FILE
+    if path.is_file():
+        cmds = [c for c in path.read_text(encoding="utf-8").splitlines() if c.strip()]
+        if cmds:
+            return cmds
+    by: dict[str, list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by[r["setting"]].append(r)
+    out = []
+    for setting, g in by.items():
+        algos = ",".join(dict.fromkeys(r["algorithm"] for r in g))
+        scen = ",".join(dict.fromkeys(r["scenario"] for r in g))
+        opts = "".join(f" --{k.replace('_', '-')} {v}" for k, _, v in
+                       (kv.partition("=") for kv in setting.split(",")) if setting != "default"
+                       and k in ("limit_time", "interval", "radius"))
+        out.append(f"swarm compare --algos {algos} --scenarios {scen} --seeds "
+                   f"{_seed_text([int(r['seed']) for r in g])}{opts} --out {run_dir}")
+    return out
+
+
+def markdown(run_dir: Path, command: str | None = None, order: Sequence[str] = ()) -> str:
+    """The folder's tables; the header names ``command`` (default: the commands that
+    made the folder, :func:`made_by`)."""
     rows = read_table(run_dir / "runs.csv", ("algorithm", "scenario", "setting", "seed",
                                              "completion_rate"))
     for n, r in enumerate(rows, start=2):
@@ -59,7 +107,8 @@ def markdown(run_dir: Path, command: str, order: Sequence[str] = ()) -> str:
     by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
         by[(r["scenario"], r["setting"], r["algorithm"])].append(r)
-    out = [f"Produced by `{command}` (then `swarm report {run_dir}`). "
+    cmds = [command] if command else made_by(run_dir, rows)
+    out = [f"Produced by {', then '.join(f'`{c}`' for c in cmds)} (then `swarm report {run_dir}`). "
            "\"bound\" is the sound upper bound of `swarm bound` (docs/bounds.md) for each "
            "run's scenario and setting; \"ratio to bound\" the mean of per-seed "
            "completion / bound.", ""]

@@ -31,7 +31,7 @@ from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, R
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
 from tools.runs.compare import Cell, read_csv, run_grid
-from tools.runs.single import run_once, write_results
+from tools.runs.single import answers_all_failed, run_once, write_results
 
 ScenarioLike = str | Path | Scenario
 
@@ -171,25 +171,76 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
     if raw["agent_errors"]:  # shown, not only counted (their tracebacks were logged)
         said = ", ".join(f"{raw[k]} {BY_NAME[k].summary}" for k in HEALTH)
         print(f"swarm.run: warning: {said}", file=sys.stderr)
+    if (failed := answers_all_failed(raw)) is not None:  # `swarm run` exits 3 on it
+        print(f"swarm.run: warning: {failed}", file=sys.stderr)
     res = _result(raw, None)
     if out is not None:
         res.save(out)
     return res
 
 
+#: the columns of ``runs.csv`` and ``summary.csv`` that are text; every other is a number
+TEXT_COLUMNS = frozenset({"algorithm", "scenario", "setting", "llm_invalid_kinds"})
+
+
+def typed_rows(rows: Iterable[dict[str, str]]) -> list[dict[str, Any]]:
+    """CSV rows with their numbers as numbers: ``int`` where the text is an integer,
+    ``float`` otherwise, ``None`` for an empty cell (a bound not solved, an interval not
+    defined); the text columns (:data:`TEXT_COLUMNS`) stay text."""
+    out = []
+    for r in rows:
+        row: dict[str, Any] = {}
+        for k, v in r.items():
+            if k in TEXT_COLUMNS:
+                row[k] = v
+            elif v == "":
+                row[k] = None
+            else:
+                try:
+                    row[k] = int(v)
+                except ValueError:
+                    try:
+                        row[k] = float(v)
+                    except ValueError:
+                        row[k] = v  # a column this version does not know: kept as written
+        out.append(row)
+    return out
+
+
 @dataclass
 class Comparison:
     """A finished grid: one row per run and the summary (mean and 95 % CI per algorithm,
-    scenario and setting), both as rows a DataFrame takes; failures as (run, why)."""
+    scenario and setting), both as rows of typed values (numbers are ``int`` or
+    ``float``, an empty cell ``None``) that ``pandas.DataFrame`` takes as they are
+    (:attr:`rows_frame`, :attr:`summary_frame`); failures as (run, why)."""
 
     out: Path
     rows: list[dict[str, Any]]
     summary: list[dict[str, Any]]
     failures: list[tuple[str, str]]
 
+    @property
+    def rows_frame(self) -> Any:
+        """:attr:`rows` as a ``pandas.DataFrame`` (needs pandas)."""
+        return _frame(self.rows)
+
+    @property
+    def summary_frame(self) -> Any:
+        """:attr:`summary` as a ``pandas.DataFrame`` (needs pandas)."""
+        return _frame(self.summary)
+
     def __repr__(self) -> str:
         return (f"Comparison({len(self.rows)} runs, {len(self.failures)} failed, "
                 f"out={str(self.out)!r})")
+
+
+def _frame(rows: list[dict[str, Any]]) -> Any:
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError("a DataFrame needs pandas (pip install pandas); the rows "
+                          "themselves are plain dicts of typed values") from None
+    return pd.DataFrame(rows)
 
 
 def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
@@ -206,11 +257,13 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
             seeds: int | Iterable[int] | str = 5, *, out: str | Path | None = None,
             jobs: int | None = None, transport: str = GRID_TRANSPORT, limit_time: float | None = None,
             interval: float | None = None, radius: float | None = None,
-            progress: bool = False) -> Comparison:
+            progress: bool = False, bound: str = "cached") -> Comparison:
     """Every algorithm on every scenario at every seed (``seeds``: a count, a list or
     ``"0-4"``), in parallel processes, as ``swarm compare`` (memory transport by
     default). Results go to ``out`` (default: a new temporary folder); runs already
-    there are read back, not repeated."""
+    there are read back, not repeated. ``bound``: where the ``upper_bound`` column comes
+    from, as ``--bound``: ``"cached"`` (cached or shipped bounds only), ``"solve"`` (solve
+    the missing settings too), ``"off"``."""
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
     if isinstance(scenarios, (str, Path, Scenario)):
         scenarios = [scenarios]
@@ -225,7 +278,8 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
     cells = [Cell(a, s, seed, setting, overrides) for s in names for a in algos
              for seed in _seeds(seeds)]
-    outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress)
+    outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress,
+                       bound=bound)
     fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)
              for c, why in outcome.failures]
     if fails and not outcome.rows:
@@ -233,7 +287,8 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
                            f"{fails[0][0]}: {fails[0][1]}")
     for run, why in fails:  # shown, not only counted: the reason is what the user needs
         print(f"swarm.compare: failed: {run}: {why}", file=sys.stderr)
-    return Comparison(root, read_csv(root / "runs.csv"), read_csv(root / "summary.csv"), fails)
+    return Comparison(root, typed_rows(read_csv(root / "runs.csv")),
+                      typed_rows(read_csv(root / "summary.csv")), fails)
 
 
 def view(run: Result | str | Path, out: str | Path | None = None) -> Path:

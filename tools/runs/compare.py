@@ -43,7 +43,7 @@ from scenarios.resolve import resolve_run
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
-from tools.runs.single import run_once, write_results
+from tools.runs.single import answers_all_failed, run_once, write_results
 
 #: the columns of a grid's ``runs.csv``: the cell, every registry measure that is a CSV
 #: column (swarm.measures, in its order), the bound and the llm row's figures
@@ -169,6 +169,8 @@ def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
             write_results(result, cell.folder(Path(root)))
     finally:
         _in_run = False
+    if (why := answers_all_failed(result)) is not None:  # ran on the fallback alone
+        raise AgentErrors(why)
     if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead
         raise AgentErrors(f"{result['agent_errors']} agent errors ({result['invalid_commits']} "
                           f"invalid commits, {result['phase_timeouts']} phase timeouts); see "

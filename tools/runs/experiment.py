@@ -169,7 +169,10 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         datasets = QUICK_DATASETS
     table = groups(datasets)
     if name not in table:
-        raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
+        from swarm.infra.names import did_you_mean
+
+        raise ValueError(f"unknown experiment {name!r}{did_you_mean(name, table)}; valid: "
+                         f"all, {', '.join(table)}")
     group, skipped = available_panels(table[name])
     known = registered()
     wanted = tuple(algorithms) if algorithms else (
@@ -177,7 +180,11 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         if quick else group.algorithms)
     missing = [a for a in wanted if a not in known]
     if algorithms and missing:
-        raise ValueError(f"unknown algorithm(s) {', '.join(missing)}; valid: {', '.join(known)}")
+        from swarm.infra.names import did_you_mean
+
+        hints = "".join(did_you_mean(m, known) for m in missing)
+        raise ValueError(f"unknown algorithm(s) {', '.join(missing)}{hints}; valid: "
+                         f"{', '.join(known)}")
     algos = tuple(a for a in wanted if a in known)
     if not algos:
         raise ValueError(f"experiment {name!r}: none of {', '.join(wanted)} is registered")

@@ -200,3 +200,21 @@ def print_epoch(epoch: int, total: int, e: dict[str, Any]) -> None:
           f"rounds={e['rounds']:3d} frames={e['frames_sent']:6d} wall={e['wall_s'] * 1e3:7.1f} ms "
           f"critical={e['critical_s'] * 1e3:7.1f} ms "
           f"done={e['tasks_done']}", file=sys.stderr, flush=True)
+
+
+def answers_all_failed(result: dict[str, Any]) -> str | None:
+    """Why a run whose agents asked a model (the ``llm`` row) got no valid answer at all
+    (every request invalid or missing: no server reachable, a wrong model name), or None.
+    Such a run ran, but on the fallback action alone: a failed run, like one whose
+    agents raised."""
+    llm = (result.get("decision") or {}).get("llm")
+    if not llm or not llm.get("requests"):
+        return None
+    invalid = llm.get("invalid") or {}
+    if sum(invalid.values()) < llm["requests"]:
+        return None
+    kinds = ", ".join(f"{k} {n}" for k, n in sorted(invalid.items()))
+    return (f"llm: all {llm['requests']} answers invalid or missing ({kinds}); every agent "
+            f"took the fallback action (is the endpoint up and the model name right? "
+            f"docs/llm.md)")
+

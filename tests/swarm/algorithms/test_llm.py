@@ -80,11 +80,13 @@ def _params(url: str, **kw: Any) -> list[str]:
     return [a for k, v in vals.items() for a in ("--param", f"{k}={v}")]
 
 
-def _run_cli(out: Path, url: str, *extra: str, **kw: Any) -> dict[str, Any]:
+def _run_cli(out: Path, url: str, *extra: str, code: int = 0, **kw: Any) -> dict[str, Any]:
     p = _cli(["run", *SMALL, "--algo", "llm", "--transport", "memory", "--quiet",
               "--out", str(out), *_params(url, **kw), *extra])
-    assert p.returncode == 0, p.stderr
+    assert p.returncode == code, p.stderr
     assert "Traceback" not in p.stderr + p.stdout
+    if code == 3:  # every answer failed: a failed run, said in one line, its files kept
+        assert re.search(r"error: llm: all \d+ answers invalid or missing", p.stderr), p.stderr
     result: dict[str, Any] = json.loads((out / "result.json").read_text())
     return result
 
@@ -168,7 +170,8 @@ FAULTS = {"bad_json": "bad_json", "out_of_set": "out_of_set", "http_500": "http_
 def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path: Path) -> None:
     s = Scripted(tmp_path, "--fault", fault, "--slow-s", "3")
     try:
-        r = _run_cli(tmp_path / "out", s.url, timeout_s=0.4, retries=1, fallback="stay")
+        r = _run_cli(tmp_path / "out", s.url, timeout_s=0.4, retries=1, fallback="stay",
+                     code=3)  # every answer failed: the run failed
     finally:
         s.stop()
     llm = r["decision"]["llm"]
@@ -182,7 +185,7 @@ def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path
 
 @pytest.mark.slow  # waits out the connection attempts of a whole run
 def test_no_server_at_all_is_counted_and_falls_back_to_the_nearest_point(tmp_path: Path) -> None:
-    r = _run_cli(tmp_path / "out", f"http://127.0.0.1:{_free_port()}/v1", retries=2)
+    r = _run_cli(tmp_path / "out", f"http://127.0.0.1:{_free_port()}/v1", retries=2, code=3)
     llm = r["decision"]["llm"]
     assert llm["invalid"] == {"connection": llm["requests"]} and llm["requests"] > 3
     assert llm["retries"] == 2 * llm["requests"]
@@ -231,7 +234,9 @@ def test_a_wrong_key_is_an_http_error(tmp_path: Path) -> None:
                   str(tmp_path / "out"), *_params(s.url)], key="sk-wrong")
     finally:
         s.stop()
-    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    # every answer failed: a failed run (exit 3, as when agents raise), its files kept
+    assert p.returncode == 3 and "Traceback" not in p.stderr, p.stderr
+    assert "error: llm: all" in p.stderr
     llm = json.loads((tmp_path / "out" / "result.json").read_text())["decision"]["llm"]
     assert llm["invalid"] == {"http_error": llm["requests"]}
 
