@@ -60,7 +60,8 @@ class RunRecord:
     commits: list[tuple[int, int, Action]] = field(default_factory=list)
     agent_wall_s: list[float] = field(default_factory=list)
     agent_critical_s: list[float] = field(default_factory=list)
-    trajectory: list[tuple[float, int, int, float, float, float, bool, int]] = field(
+    #: (t_min, id, kind, x, y, energy, online, status, target) of every agent per epoch
+    trajectory: list[tuple[float, int, int, float, float, float, bool, int, str]] = field(
         default_factory=list)
     coupling: list[float] = field(default_factory=list)
     #: every host count summed over the hosts and the epochs (swarm.measures names them)
@@ -182,8 +183,8 @@ def _epoch_entry(epoch: int, t: float, o: EpochOutcome, world: World) -> dict[st
 
 
 def _log_positions(world: World, rec: RunRecord, t: float) -> None:
-    for aid, kind, x, y, e, online, status in world.snapshot():
-        rec.trajectory.append((t, aid, kind, x, y, e, online, status))
+    for i, (aid, kind, x, y, e, online, status) in enumerate(world.snapshot()):
+        rec.trajectory.append((t, aid, kind, x, y, e, online, status, world.target(i)))
 
 
 def simulate_in_memory(setup: WorldSetup, spec: HostSpec, config: RunConfig, *,

@@ -472,6 +472,16 @@ class World:
             self._push(t + d / v, _P_ARRIVE, "arrive", (i, self._version[i]))
 
     # ----------------------------------------------------------------- metrics
+    def target(self, i: int) -> str:
+        """Agent index ``i``'s current target as trajectory.csv writes it: ``task:ID``,
+        ``charge:ID``, or ``""`` (none: staying, or its last target served or gone)."""
+        k = self.tgt[i]
+        if k < 0 or self.tgt_kind[i] == ActionKind.STAY:
+            return ""
+        if self.tgt_kind[i] == ActionKind.TASK:
+            return f"task:{int(self.task_ids[k])}"
+        return f"charge:{int(self.charge_ids[k])}"
+
     def snapshot(self) -> list[tuple[int, int, float, float, float, bool, int]]:
         """(id, kind, x, y, energy, online, status) of every agent, for trajectory logs."""
         return [(int(self.ids[i]), int(self.kind[i]), self.x[i], self.y[i], self.energy[i],

@@ -181,7 +181,7 @@ def test_env_decisions_equal_the_executed_algorithm(tmp_path: Path, algo: str,
     res = run_once(RunSpec(algorithm=algo, seed=3, limit_time=90.0,
                            algo_params={"weights": str(path)}))
     logged: dict[float, list[tuple]] = {}
-    for t, *row in res["_trajectory"]:
+    for t, *row, _target in res["_trajectory"]:
         logged.setdefault(t, []).append(tuple(row))
     assert len(seen) > 10
     for t, snap in seen.items():  # every agent's position, energy and status, epoch by epoch

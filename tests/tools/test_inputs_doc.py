@@ -13,7 +13,7 @@ ROOT = REPO_ROOT
 
 
 def _example() -> dict[str, object]:
-    blocks = re.findall(r"```json\n(.*?)```", (ROOT / "docs" / "inputs.md").read_text(), re.S)
+    blocks = re.findall(r"```json[^\n]*\n(.*?)```", (ROOT / "docs" / "inputs.md").read_text(), re.S)
     assert len(blocks) == 1
     doc: dict[str, object] = json.loads(blocks[0])
     return doc

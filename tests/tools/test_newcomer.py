@@ -79,8 +79,9 @@ def test_the_rows_of_a_comparison_hold_numbers() -> None:
     rows = typed_rows([{"algorithm": "greedy", "scenario": "random_1", "setting": "default",
                         "seed": "3", "completion_rate_mean": "0", "completion_rate_lo": "0.25",
                         "upper_bound": "", "llm_invalid_kinds": ""}])
+    assert isinstance(rows[0]["completion_rate_mean"], float)
     assert rows == [{"algorithm": "greedy", "scenario": "random_1", "setting": "default",
-                     "seed": 3, "completion_rate_mean": 0, "completion_rate_lo": 0.25,
+                     "seed": 3, "completion_rate_mean": 0.0, "completion_rate_lo": 0.25,
                      "upper_bound": None, "llm_invalid_kinds": ""}]
 
 

@@ -33,7 +33,7 @@ NAME = "nearpair_under_test"
 def _blocks() -> dict[str, str]:
     """The doc's code blocks whose first line is ``# <file name>``, by file name."""
     out = {}
-    for body in re.findall(r"```(?:python|toml)\n(.*?)```", DOC.read_text(), re.S):
+    for body in re.findall(r"```(?:python|toml)[^\n]*\n(.*?)```", DOC.read_text(), re.S):
         first, _, rest = body.partition("\n")
         if first.startswith("# ") and ("/" in first or first.endswith(".toml")):
             out[first[2:].strip()] = rest

@@ -23,7 +23,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     v.add_argument("run_dirs", type=Path, nargs="*", metavar="RUN_DIR",
                    help="a `swarm run --out` folder, or two to compare (none with --live)")
     v.add_argument("--out", type=Path, default=None,
-                   help="HTML file (default: RUN_DIR/replay.html of the first folder)")
+                   help="HTML file (default: RUN_DIR/replay.html for one run; for two, "
+                        "A-vs-B.html beside them, in the first one's parent folder)")
     v.add_argument("--label", action="append", default=None, metavar="NAME",
                    help="a name per run folder, in order (default: the folder names when "
                         "there are two)")
@@ -48,6 +49,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     v.set_defaults(func=_view)
 
 
+def default_out(run_dirs: list[Path]) -> Path:
+    """Where the page goes without ``--out``: one run's page in its folder
+    (``RUN_DIR/replay.html``); two runs' page beside them, in no run's folder
+    (``PARENT/A-vs-B.html``, in the first run's parent): a run folder holds one run."""
+    if len(run_dirs) == 2:
+        a, b = (Path(d) for d in run_dirs)
+        return a.resolve().parent / f"{a.resolve().name}-vs-{b.resolve().name}.html"
+    return Path(run_dirs[0]) / "replay.html"
+
+
 def _view(a: argparse.Namespace) -> int:
     if a.live:
         if a.run_dirs:
@@ -64,7 +75,7 @@ def _view(a: argparse.Namespace) -> int:
         return serve_live(a.connect, a.run_id, key_file=a.key_file, port=a.port)
     if not a.run_dirs:
         raise ValueError("give a run folder (or two), or --live")
-    out = a.out or a.run_dirs[0] / "replay.html"
+    out = a.out or default_out(a.run_dirs)
     out = write_viewer(a.run_dirs, out, negotiation=a.negotiation, labels=a.label)
     print(f"wrote {out} (open it in a browser; add #epoch=N to start at epoch N)")
     return 0

@@ -37,7 +37,8 @@ from swarm.world.engine import Status
 RESULT_SCHEMA_VERSION = 4
 
 #: ``trajectory.csv``'s columns, in order.
-TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
+TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status",
+                      "target")
 
 #: Agent kinds as written in ``trajectory.csv`` (``Kind`` order of the world).
 KIND_NAMES = ("uav", "worker", "vehicle")
@@ -197,6 +198,9 @@ def trajectory_schema() -> dict[str, Any]:
             "energy": "UAVs: km of flight left; others: 0",
             "online": {"enum": ["true", "false"], "meaning": "inside its online window"},
             "status": {"enum": list(STATUS_NAMES.values()), "meanings": STATUS_MEANINGS},
+            "target": "the point the agent is headed for or at, as the world holds it after "
+                      "its last commit: task:ID or charge:ID; empty for none (it stays, or its "
+                      "target was served); files written before it existed lack the column",
         },
     }
 

@@ -54,14 +54,15 @@ def check_trajectory(path: Path) -> None:
         raise ScenarioError(f"{path}: cut short (its last line, line {last}, does not end)")
     rows = csv.reader(data.decode("utf-8", "replace").splitlines())
     header = next(rows)
-    if tuple(header) != TRAJECTORY_COLUMNS:
+    # (a file written before the target column existed has the columns but the last)
+    if tuple(header) not in (TRAJECTORY_COLUMNS, TRAJECTORY_COLUMNS[:-1]):
         raise ScenarioError(f"{path}: line 1: expected the columns "
                             f"{','.join(TRAJECTORY_COLUMNS)}, got {','.join(header)[:200]}")
     n = 0
     for n, row in enumerate(rows, start=2):
-        if len(row) != len(TRAJECTORY_COLUMNS):
+        if len(row) != len(header):
             raise ScenarioError(f"{path}: line {n}: {len(row)} fields, expected "
-                                f"{len(TRAJECTORY_COLUMNS)} (a damaged file)")
+                                f"{len(header)} (a damaged file)")
     if n == 0:
         raise ScenarioError(f"{path}: no rows")
 

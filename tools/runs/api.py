@@ -26,7 +26,7 @@ from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
 from scenarios.resolve import resolve_run, scenario_picker
 from swarm.algorithms import registered
-from swarm.measures import BY_NAME, HEALTH
+from swarm.measures import BY_NAME, HEALTH, MEASURES
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
@@ -139,8 +139,8 @@ class Result:
 
 def _result(raw: dict[str, Any], out: Path | None) -> Result:
     traj = [{"t_min": t, "agent": a, "kind": KIND_NAMES[k], "x": x, "y": y, "energy": e,
-             "online": bool(on), "status": STATUS_NAMES[int(st)]}
-            for t, a, k, x, y, e, on, st in raw.get("_trajectory", [])]
+             "online": bool(on), "status": STATUS_NAMES[int(st)], "target": tg}
+            for t, a, k, x, y, e, on, st, tg in raw.get("_trajectory", [])]
     doc = RunResult.model_validate({k: v for k, v in raw.items() if not k.startswith("_")})
     return Result(doc, traj, Scenario.model_validate_json(raw["_run"].scenario_json), out, raw)
 
@@ -179,14 +179,20 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
     return res
 
 
-#: the columns of ``runs.csv`` and ``summary.csv`` that are text; every other is a number
-TEXT_COLUMNS = frozenset({"algorithm", "scenario", "setting", "llm_invalid_kinds"})
+#: the columns of ``runs.csv`` and ``summary.csv`` that are text
+TEXT_COLUMNS = frozenset({"algorithm", "scenario", "setting", "llm_invalid_kinds",
+                          "schedule_digest"})
+#: the columns that are whole numbers (the seed, run counts, the host counts, tasks and
+#: charges); every other column is a ``float`` (a summary's means, intervals and rates)
+INT_COLUMNS = frozenset({"seed", "runs", "tasks_completed", "tasks_total", "stranded_uavs",
+                         "charging_events", "llm_requests", "llm_invalid", "llm_tokens",
+                         *(m.name for m in MEASURES if m.csv and m.source == "host")})
 
 
 def typed_rows(rows: Iterable[dict[str, str]]) -> list[dict[str, Any]]:
-    """CSV rows with their numbers as numbers: ``int`` where the text is an integer,
-    ``float`` otherwise, ``None`` for an empty cell (a bound not solved, an interval not
-    defined); the text columns (:data:`TEXT_COLUMNS`) stay text."""
+    """CSV rows with their numbers as numbers: ``int`` in the :data:`INT_COLUMNS`,
+    ``float`` in the others, ``None`` for an empty cell (a bound not solved, an interval
+    not defined); the :data:`TEXT_COLUMNS` stay text."""
     out = []
     for r in rows:
         row: dict[str, Any] = {}
@@ -197,12 +203,9 @@ def typed_rows(rows: Iterable[dict[str, str]]) -> list[dict[str, Any]]:
                 row[k] = None
             else:
                 try:
-                    row[k] = int(v)
+                    row[k] = int(v) if k in INT_COLUMNS else float(v)
                 except ValueError:
-                    try:
-                        row[k] = float(v)
-                    except ValueError:
-                        row[k] = v  # a column this version does not know: kept as written
+                    row[k] = v  # a column this version does not know: kept as written
         out.append(row)
     return out
 

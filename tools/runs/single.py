@@ -172,9 +172,9 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     w = csv.writer(buf)
     w.writerow(TRAJECTORY_COLUMNS)
     # names, not codes: the file explains itself (tools.outputs.result_schema.trajectory_schema)
-    for t, aid, kind, x, y, e, online, status in traj:
+    for t, aid, kind, x, y, e, online, status, target in traj:
         w.writerow((f"{t:g}", aid, KIND_NAMES[kind], f"{x:.4f}", f"{y:.4f}", f"{e:.4f}",
-                    "true" if online else "false", STATUS_NAMES[int(status)]))
+                    "true" if online else "false", STATUS_NAMES[int(status)], target))
     files = [("trajectory.csv", buf.getvalue().encode("utf-8"))]
     if run is not None:
         files.append(("scenario.json", run.scenario_json.encode()))

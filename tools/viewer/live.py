@@ -343,12 +343,37 @@ async def _serve(endpoint: str, run: str, key: bytes | None, port: int) -> None:
         follower.close()
 
 
+#: how often a viewer started before its run looks for the run's key file
+KEY_POLL_S = 0.2
+
+
+def wait_for_key(key_file: Path, timeout_s: float | None = None) -> None:
+    """Wait until ``key_file`` exists: a viewer may be started before the run that writes
+    the key (``swarm run --key-file F`` writes F when it is missing), as docs/viewer.md's
+    recipe does. Says once that it waits; Ctrl-C stops it; ``timeout_s`` (tests) gives up
+    with a clear error."""
+    import time
+
+    if key_file.exists():
+        return
+    print(f"live view: waiting for {key_file} (the run writes it when it starts: swarm run "
+          f"--key-file {key_file}); Ctrl-C stops", file=sys.stderr, flush=True)
+    end = None if timeout_s is None else time.monotonic() + timeout_s
+    while not key_file.exists():
+        if end is not None and time.monotonic() > end:
+            raise ValueError(f"--key-file {key_file}: no such file after {timeout_s:g} s")
+        time.sleep(KEY_POLL_S)
+    # the run writes the key atomically: once it exists it is whole
+
+
 def serve_live(endpoint: str, run: str, *, key_file: Path | None = None, port: int = 8765) -> int:
     """Follow run ``run`` on ``endpoint`` and serve its live page until stopped."""
     if not 0 <= port <= 65535:
         raise ValueError(f"--port {port}: not a TCP port (0-65535)")
     if not run or "/" in run or "*" in run:
         raise ValueError(f"--run-id {run!r}: a run id is one key chunk (no '/' or '*')")
+    if key_file is not None:
+        wait_for_key(key_file)
     key = read_key_file(key_file) if key_file is not None else None
     try:
         asyncio.run(_serve(endpoint, run, key, port))
