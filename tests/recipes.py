@@ -26,12 +26,15 @@ is the only change made to what the doc says.
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import signal
+import site
 import socket
 import subprocess
 import sys
+import sysconfig
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -152,6 +155,10 @@ def main(doc: str) -> int:
         elif b.kind == "sh":
             run_sh(text, b.where)
         else:
+            # what a recipe installed meanwhile (`pip install -e ...`) is importable, as in
+            # a fresh interpreter: its .pth files are read, the import caches dropped
+            site.addsitedir(sysconfig.get_path("purelib"))
+            importlib.invalidate_caches()
             try:
                 exec(compile(text, b.where, "exec"), ns)
             except BaseException as err:

@@ -186,7 +186,21 @@ def test_the_live_page_follows_a_running_run_and_outlives_it(
     s, p, shown = _until("the page at /state's epoch", same_epoch, 60)
     assert {a: (x, y, on) for a, x, y, on in p["positions"]} == {
         a["id"]: (a["x_km"], a["y_km"], a["online"]) for a in s["agents"]}
-    assert shown == f"{s['epoch'] + 1} of {LAST + 1}"
+    assert shown == f"{s['epoch']} of 0-{LAST}"  # one numbering: result.json's, from 0
+    # pause: new epochs come in, the page stays; a step back; then follow the run again
+    page.click("#play")
+    at = page.state()
+    assert at["live"]["paused"] and page.eval("document.getElementById('play').textContent") \
+        == "follow"
+    page.wait_for(f"JSON.parse(document.getElementById('state').textContent).live.epochs > "
+                  f"{at['live']['epochs']}", 60)
+    assert page.state()["index"] == at["index"]
+    page.click("#back")
+    assert page.state()["index"] == at["index"] - 1
+    page.click("#play")  # follow: to the latest epoch, and on with the run
+    assert not page.state()["live"]["paused"]
+    page.wait_for("(() => { const s = JSON.parse(document.getElementById('state').textContent); "
+                  "return s.index === s.live.epochs - 1; })()")
     # the picture: half-way through the run (the page keeps following it)
     page.wait_for(f"JSON.parse(document.getElementById('state').textContent).epoch >= {LAST // 2}")
     screenshot(page, "viewer-live")

@@ -95,3 +95,22 @@ def test_a_run_whose_every_answer_failed_is_a_failed_run() -> None:
     assert answers_all_failed(res(43, {"connection": 42})) is None
     assert answers_all_failed(res(0, {})) is None
     assert answers_all_failed({"decision": {}}) is None
+
+
+def test_a_live_viewer_started_before_its_run_waits_for_the_runs_key(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    from tools.viewer.live import wait_for_key
+
+    key = tmp_path / "run.key"
+    with pytest.raises(ValueError, match=r"--key-file .*run.key: no such file after 0.3 s"):
+        wait_for_key(key, timeout_s=0.3)
+    assert "waiting for" in capsys.readouterr().err
+    later = threading.Timer(0.3, lambda: key.write_text("ab" * 32 + "\n"))
+    later.start()
+    try:
+        wait_for_key(key, timeout_s=30)  # returns once the run has written it
+    finally:
+        later.join()
+    assert key.is_file()

@@ -91,7 +91,8 @@ def test_the_url_opens_the_epoch_asked_for_with_its_positions(
     t = result["epochs"][epoch]["t_min"]
     assert state["epoch"] == epoch and state["t_min"] == t
     _same_positions(state["positions"], _positions_at(run_dir, t))
-    assert page.eval("document.getElementById('f-epoch').textContent") == f"{epoch + 1} of 8"
+    # one numbering everywhere: the page's epoch is result.json's and the URL's, from 0
+    assert page.eval("document.getElementById('f-epoch').textContent") == f"{epoch} of 0-7"
     # the decision latency is the critical path; the wall time is labelled the emulator's
     labels = page.eval("[...document.querySelectorAll('td')].map(td => td.textContent)")
     assert "decision latency (critical path)" in labels and "emulator wall time" in labels
@@ -103,7 +104,7 @@ def test_the_url_opens_the_epoch_asked_for_with_its_positions(
 
 def test_stepping_shows_each_epochs_positions_and_the_controls_work(
         run_dir: Path, browser: Browser) -> None:
-    page = browser.new_page(f"file://{run_dir / 'replay.html'}")
+    page = browser.new_page(f"file://{run_dir / 'replay.html'}#epoch=0")
     result = json.loads((run_dir / "result.json").read_text())
     assert page.state()["epoch"] == 0
     page.click("#fwd")
@@ -182,6 +183,27 @@ def test_the_negotiation_view_shows_the_recorded_proposals_of_a_round(
         if a in sent:
             assert text.startswith(sent[a][0]) and json.dumps(sent[a][1],
                                                               separators=(",", ":")) in text
+    # the per-phase timeline counts every message sent in each phase of the epoch
+    timeline = nego["timeline"]
+    assert [sent for sent, _changed in timeline] == [len(ph["sent"]) for ph in ep["phases"]]
+    # the proposals' points are marked on the map: each neighbour's latest point as of the
+    # phase, the picked agent's among them, at the point's coordinates in scenario.json
+    scen = json.loads((nego_dir / "scenario.json").read_text())
+    where = {("task", t["id"]): (t["x"], t["y"]) for t in scen["tasks"]} | {
+        ("charge", c["id"]): (c["x"], c["y"]) for c in scen["charges"]}
+    latest: dict[int, dict[str, int]] = {}
+    for ph in ep["phases"][:rnd + 1]:
+        for a, _t, body in ph["sent"]:
+            if a in hood and isinstance(body, dict) and "point" in body:
+                latest[a] = body
+    want = {a: where[("task" if b["side"] == 1 else "charge", b["point"])]
+            for a, b in latest.items() if b["point"] >= 0}
+    marked = {a: (x, y) for a, x, y, _mine in nego["marked"]}
+    assert marked.keys() <= want.keys() and marked
+    if agent in want:
+        assert agent in marked
+    for a, (x, y) in marked.items():
+        assert (x, y) == pytest.approx(want[a])
     # stepping the round slider moves to the next round's proposals
     page.eval(f"const r = document.getElementById('round'); r.value = '{rnd + 1}'; "
               f"r.dispatchEvent(new Event('input'))")
@@ -203,6 +225,8 @@ def test_two_runs_play_side_by_side_at_the_same_epoch(
     page = browser.new_page(f"file://{out}#epoch=4")
     state = page.state()
     assert [r["epoch"] for r in state["runs"]] == [4, 4]
+    # one completion plot, both runs on it (run 2 dashed, a key for each)
+    assert page.eval("document.querySelectorAll('canvas.curve').length") == 1
     t = state["runs"][0]["t_min"]
     assert state["runs"][1]["t_min"] == t
     _same_positions(state["runs"][0]["positions"], _positions_at(run_dir, t))
@@ -211,11 +235,88 @@ def test_two_runs_play_side_by_side_at_the_same_epoch(
     assert [r["epoch"] for r in page.state()["runs"]] == [5, 5]
     assert page.eval("document.querySelectorAll('canvas.map').length") == 2
     assert page.errors == []
+
+
+def _at_1400x900(page: Page) -> None:
+    page.call("Emulation.setDeviceMetricsOverride", width=1400, height=900,
+              deviceScaleFactor=1, mobile=False)
+
+
+def test_the_two_run_view_has_its_negotiation_above_the_fold_and_writes_beside_the_runs(
+        run_dir: Path, nego_dir: Path, browser: Browser, tmp_path: Path) -> None:
+    other = tmp_path / "lossy"
+    assert main(["run", "random_10", "--transport", "memory", "--limit-time", "40", "--quiet",
+                 "--loss", "0.3", "--out", str(other)]) == 0
+    a = tmp_path / "loss0"
+    a.mkdir()
+    for f in run_dir.iterdir():
+        if f.name != "replay.html":
+            (a / f.name).write_bytes(f.read_bytes())
+    assert main(["view", str(a), str(other), "--negotiation", "--label", "loss 0", "--label",
+                 "loss 0.3"]) == 0
+    out = tmp_path / "loss0-vs-lossy.html"  # beside the runs, in neither's folder
+    assert out.is_file() and not (a / "replay.html").exists()
+    assert (a / "negotiation.json").is_file() and (other / "negotiation.json").is_file()
+    page = browser.new_page("about:blank")
+    _at_1400x900(page)
+    page.goto(f"file://{out}")
+    top = page.eval("document.getElementById('nego').getBoundingClientRect().top")
+    assert 0 < top < 900 - 150, top  # its head, slider and timeline show without scrolling
+    title = page.eval("document.getElementById('nego-title').textContent")
+    assert title == "negotiation of run 1: loss 0 (hoas-paln)"
+    state = page.state()
+    assert state["negotiation"]["run"] == 0 and state["runs"][0]["epoch"] == state["epoch"]
+    assert page.errors == []
     screenshot(page, "viewer-two-runs")
-    # and the plain replay's picture, at a busy epoch with the negotiation recorded
-    solo = browser.new_page(f"file://{nego_dir / 'replay.html'}#epoch=4")
-    assert solo.errors == []
-    screenshot(solo, "viewer")
+
+
+def _opening_epoch(folder: Path) -> int:
+    """The epoch the page opens at: the first with at least half as many agents online as
+    the busiest frame."""
+    online: dict[float, int] = {}
+    with (folder / "trajectory.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            online[float(r["t_min"])] = online.get(float(r["t_min"]), 0) + (r["online"] == "true")
+    result = json.loads((folder / "result.json").read_text())
+    most = max(online.values())
+    return next(e["epoch"] for e in result["epochs"]
+                if online[e["t_min"]] > 0 and 2 * online[e["t_min"]] >= most)
+
+
+def test_the_replay_opens_on_a_map_with_agents_and_shows_what_an_agent_is_doing(
+        nego_dir: Path, browser: Browser) -> None:
+    page = browser.new_page("about:blank")
+    _at_1400x900(page)
+    page.goto(f"file://{nego_dir / 'replay.html'}")
+    state = page.state()
+    want = _opening_epoch(nego_dir)
+    assert want > 0 and state["epoch"] == want
+    assert sum(on for *_, on in state["positions"]) > 0
+    assert state["markers"] >= 5  # markers sized for a 640 px map, not 4 px dots
+    assert page.errors == []
+    screenshot(page, "viewer")
+    # click an online agent: the inspector and the hover line say its energy and target,
+    # as trajectory.csv has them at that time
+    rows = {int(r["agent"]): r for r in csv.DictReader((nego_dir / "trajectory.csv").open())
+            if float(r["t_min"]) == state["t_min"]}
+    a, x, y, _on = next(p for p in state["positions"] if p[3] and rows[p[0]]["target"])
+    px, py = page.eval(f"(() => {{ const b = document.getElementById('map')"
+                       f".getBoundingClientRect(); return [b.left + X({x}), b.top + Y({y})]; }})()")
+    page.call("Input.dispatchMouseEvent", type="mouseMoved", x=px, y=py)
+    hover = page.eval("document.getElementById('hover').textContent")
+    assert f" {a}: " in hover and f"target {rows[a]['target'].replace(':', ' ')}" in hover
+    for kind in ("mousePressed", "mouseReleased"):
+        page.call("Input.dispatchMouseEvent", type=kind, x=px, y=py, button="left", clickCount=1)
+    ins = page.state()["inspector"]
+    assert ins["agent"] == a and ins["target"] == rows[a]["target"]
+    assert ins["status"] == rows[a]["status"]
+    if rows[a]["kind"] == "uav":
+        assert ins["energy"] == pytest.approx(float(rows[a]["energy"]), abs=1e-3)
+    else:
+        assert ins["energy"] is None and "no energy limit" in hover
+    assert ins["messages"], "the negotiation is recorded: the inspector lists its messages"
+    assert not page.eval("document.getElementById('inspector').hidden")
+    assert page.errors == []
 
 
 def test_view_of_a_folder_without_a_run_is_a_clear_error(

@@ -10,7 +10,9 @@ radio ranges (of the selected and hovered agents, or all), each epoch's negotiat
 figures (the critical-path decision latency, and the emulator's wall time labelled as
 such), who heard whom and what each agent proposed per round, and the completion curve,
 with play / pause / step, a speed control and a time slider. ``#epoch=N`` in the URL
-opens it at decision epoch ``N`` (0-based); ``#t=MIN`` at a time. The live view
+opens it at decision epoch ``N`` (0-based, as everywhere on the page and in
+``result.json``); ``#t=MIN`` at a time; without either it opens at the first epoch with
+agents online. The live view
 (:mod:`tools.viewer.live`) serves the same page and pushes epochs into it.
 """
 
@@ -32,8 +34,8 @@ PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
 STATUSES = list(STATUS_NAMES.values())
 #: an epoch's figures on the page (``critical_s``: the decision latency; ``wall_s``: the
 #: emulator's wall time, docs/latency.md)
-EPOCH_FIELDS = ("epoch", "t_min", "rounds", "agents", "frames_sent", "frames_delivered",
-                "wall_s", "critical_s", "tasks_done")
+EPOCH_FIELDS = ("epoch", "t_min", "rounds", "phases", "agents", "frames_sent",
+                "frames_delivered", "wall_s", "critical_s", "tasks_done")
 
 
 def _need(folder: Path, name: str) -> Path:
@@ -78,11 +80,12 @@ def replay_data(folder: Path) -> dict[str, Any]:
                 status = r["status"]
                 st = int(status) if status.isdigit() else STATUSES.index(status)
                 row = [round(float(r["x"]), 4), round(float(r["y"]), 4),
-                       round(float(r["energy"]), 3), r["online"] in ("1", "true"), st]
+                       round(float(r["energy"]), 3), r["online"] in ("1", "true"), st,
+                       r.get("target") or ""]
             except (KeyError, ValueError) as err:
                 raise ScenarioError(f"{folder / 'trajectory.csv'}: line {f.tell()}: "
                                     f"unreadable row ({err})") from None
-            frames.setdefault(t, [[0.0, 0.0, 0.0, False, 0] for _ in agents])[k] = row
+            frames.setdefault(t, [[0.0, 0.0, 0.0, False, 0, ""] for _ in agents])[k] = row
     times = sorted(frames)
     if not times:
         raise ScenarioError(f"{folder / 'trajectory.csv'}: no rows")
