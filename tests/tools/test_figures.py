@@ -118,3 +118,65 @@ def test_the_experiment_figures_plot_the_critical_path_and_the_wall_time_apart(
     assert min(crit) - 1e-9 <= min(solid.get_ydata()) <= max(solid.get_ydata()) <= max(crit) + 1e-9
     assert max(dashed.get_ydata()) <= max(wall) + 1e-9
     assert not lower.containers  # n = 2: no error bars, each run drawn
+
+
+def test_runs_of_different_settings_are_not_pooled_unless_asked(
+        two_seeds: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tools.outputs.result_figures import PoolingError
+
+    lossy = tmp_path / "lossy"
+    assert main(["compare", "--algos", "hoas-paln", "--seeds", "0-1", *COMMON,
+                 "--out", str(lossy)]) == 0
+    # the same algorithm, a loss of 0.3: one line of both would mix two settings
+    for f in lossy.rglob("result.json"):
+        doc = json.loads(f.read_text())
+        doc["params"]["radio"]["loss"] = 0.3
+        f.write_text(json.dumps(doc))
+    results = collect_results([two_seeds, lossy])
+    with pytest.raises(PoolingError, match=r"line 'hoas-paln' differ in radio.loss \(0.0 vs "
+                                           r"0.3\).*--label.*--pool"):
+        completion_figure(results)
+    out = tmp_path / "c.png"
+    assert main(["plot", "completion", str(two_seeds), str(lossy), "--out", str(out)]) == 2
+    assert "differ in radio.loss" in capsys.readouterr().err
+    fig = completion_figure(results, pool=True)  # asked for: said in the title
+    title = fig.axes[0].get_title()
+    assert "pooled on purpose over radio.loss" in title
+    assert "95 % percentile bootstrap over runs" in title  # the interval method, named
+    assert main(["plot", "completion", str(two_seeds), str(lossy), "--pool", "--out",
+                 str(out)]) == 0
+
+
+def test_a_comparison_of_two_scenarios_is_a_panel_per_scenario(tmp_path: Path) -> None:
+    assert main(["compare", "--algos", "greedy,hoas-paln", "--scenarios", "random_10,random_12",
+                 "--seeds", "0", "--limit-time", "10", "--jobs", "1", "--quiet", "--out",
+                 str(tmp_path)]) == 0
+    fig = completion_figure(collect_results([tmp_path]))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title().split(":")[0] for ax in panels] == ["random_10", "random_12"]
+    for ax in panels:
+        assert sorted(t.get_text() for t in ax.get_legend().get_texts()) == [
+            "greedy (n = 1)", "hoas-paln (n = 1)"]
+        assert ax.get_xlabel() == "simulated time (min)"
+
+
+def test_the_latency_axis_is_logarithmic_and_no_algorithm_is_grey(tmp_path: Path) -> None:
+    from matplotlib.colors import to_rgb
+
+    from tools.outputs.result_figures import PALETTE, group_figure
+    from tools.runs.experiment import run_experiment
+
+    run = run_experiment("radius", tmp_path, seeds=[0], algorithms=["greedy", "hoas-paln"],
+                         datasets=["random_10"], limit_time=10, jobs=1, progress=False)
+    fig = group_figure(run.group, run.outcome.rows)
+    lower = fig.axes[len(fig.axes) // 2]
+    assert lower.get_yscale() == "log" and "log scale" in lower.get_ylabel()
+    assert "(share of tasks)" in fig.axes[0].get_ylabel()
+    for name, c in PALETTE.items():  # the keys of the line styles are grey: no row is
+        r, g, b = to_rgb(c)
+        assert max(r, g, b) - min(r, g, b) > 0.08 or name == "oracle", name
+    # n = 1 per point: its wall time is drawn hollow and the legend says why
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(lb.startswith("hollow: wall time of n = 1") for lb in labels)
+    assert "95 % intervals: percentile bootstrap" in fig.texts[0].get_text() or \
+        "no interval below n = 3" in fig.texts[0].get_text()

@@ -103,10 +103,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.set_defaults(func=_plot_trajectory)
     o = ps.add_parser("completion", help="completion over simulated time, mean and 95 %% CI "
                                          "per algorithm",
-                      description="Task completion over simulated time: for each algorithm "
-                                  "(or each folder, with --label), the mean over every run "
-                                  "found (seeds, scenarios) with a 95 %% bootstrap band where "
-                                  "a line has 3 runs or more, each run drawn thin below that.")
+                      description="Task completion over simulated time, a panel per "
+                                  "scenario: for each algorithm (or each folder, with --label), "
+                                  "the mean over its runs (seeds) with a 95 %% percentile "
+                                  "bootstrap band where a line has 3 runs or more, each run "
+                                  "drawn thin below that. Runs of different settings are never "
+                                  "one line unless --pool asks for it.")
     o.add_argument("run_dirs", type=Path, nargs="+", metavar="DIR",
                    help="run folders and/or compare/experiment folders")
     o.add_argument("--out", type=Path, required=True, help="PNG file to write")
@@ -114,6 +116,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a line's name, once per DIR in the same order: each folder becomes "
                         "its own line (e.g. --label memory --label zenoh), even when both "
                         "ran the same algorithm (default: one line per algorithm)")
+    o.add_argument("--pool", action="store_true",
+                   help="pool runs of different settings (or scenarios) into one line per "
+                        "algorithm, on purpose (default: a panel per scenario, and an error "
+                        "naming the difference where one line would mix settings)")
     o.set_defaults(func=_plot_completion)
 
 
@@ -229,5 +235,5 @@ def _plot_trajectory(a: argparse.Namespace) -> int:
 
 
 def _plot_completion(a: argparse.Namespace) -> int:
-    print(f"wrote {plot_completion(a.run_dirs, a.out, a.label)}")
+    print(f"wrote {plot_completion(a.run_dirs, a.out, a.label, pool=a.pool)}")
     return 0

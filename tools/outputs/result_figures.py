@@ -1,7 +1,12 @@
 """Pictures from result files (matplotlib, Agg): experiment groups, trajectories, completion.
 
-Every figure has a title and says how many seeds it shows; an algorithm has one colour
-in every figure (:func:`colour`), whatever else is drawn beside it.
+Every figure has a title and says how many seeds it shows and how its intervals are
+made; an algorithm has one colour in every figure (:func:`colour`), whatever else is
+drawn beside it, and no algorithm is grey or black-dashed (the keys of line styles and of
+the bound). Latency is drawn on a log axis, so that the critical path (milliseconds)
+reads beside the emulator's wall time (up to seconds); a wall time that is one run's, or
+was measured while the machine was busy, is drawn hollow and said to be so. Runs of
+different settings are never pooled into one line unless asked (:class:`PoolingError`).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from matplotlib.figure import Figure
 
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_bytes
+from swarm.runtime.run import CARRIAGE
 from tools.outputs.runfolder import check_run_folder
 from tools.runs.compare import ci95, rate_interval
 
@@ -30,7 +36,7 @@ MARKERS = "osD^vP*Xh"
 
 #: The built-in algorithms' colours (tab10), fixed so a method looks the same everywhere.
 PALETTE: dict[str, str] = {
-    "greedy": "#7f7f7f", "kwta": "#8c564b", "hoas-raln": "#ff7f0e", "hoas-paln": "#1f77b4",
+    "greedy": "#393b79", "kwta": "#8c564b", "hoas-raln": "#ff7f0e", "hoas-paln": "#1f77b4",
     "hoas-mgm": "#2ca02c", "cbba": "#9467bd", "grape": "#e377c2", "oracle": "#000000",
     "global-nash": "#d62728", "hoas-5d": "#17becf", "madl": "#bcbd22", "qmix": "#aec7e8",
 }
@@ -79,11 +85,16 @@ def count_note(rows: Sequence[dict[str, Any]]) -> str:
     return f"{_plural(len(scen), 'scenario')}, {_plural(len(seeds), 'seed')}"
 
 
-def _band_note(ns: Sequence[int]) -> str:
+#: how the intervals are made, as the figures name them
+INTERVAL_METHOD = ("95 % intervals: percentile bootstrap over runs for rates, "
+                   "Student t for times and counts")
+
+
+def _band_note(ns: Sequence[int], method: str = INTERVAL_METHOD) -> str:
     if ns and min(ns) >= BAND_MIN:
-        return "mean and 95 % interval"
+        return f"mean; {method}"
     if ns and max(ns) >= BAND_MIN:
-        return f"mean and 95 % interval where n ≥ {BAND_MIN}, each run drawn below that"
+        return f"mean; {method}, where n ≥ {BAND_MIN}; each run drawn below that"
     return f"mean and each run; no interval below n = {BAND_MIN}"
 
 
@@ -144,22 +155,45 @@ def _bound_of(rows: Sequence[dict[str, Any]], point: Any) -> float | None:
 #: the latency panel's two series: what a real swarm would wait, and the emulator's clock
 LATENCY_SERIES = (("critical_s_p50", "decision latency (critical path, epoch median)", "-", "o"),
                   ("epoch_wall_s_mean", "emulator wall time (epoch mean)", "--", "x"))
+#: a wall time measured with the machine's load above this (per core) is marked as busy
+BUSY_LOAD = 1.0
+#: the smallest latency a log axis shows (a run with no decision has 0)
+LOG_FLOOR_MS = 1e-3
 
 
 def _series(ax: Any, xs: Sequence[Any], vals: Sequence[list[float]], *, rate: bool,
-            scale: float, **style: Any) -> None:
+            scale: float, hollow: Sequence[bool] | None = None, floor: float = 0.0,
+            **style: Any) -> None:
     """One line through the points' means, with an error bar where a point has n >= 3
-    runs and every run's value as a small faint marker where it has fewer."""
-    ax.plot(xs, [_mean(v) * scale for v in vals], **style)
+    runs and every run's value as a small faint marker where it has fewer. ``hollow``:
+    points drawn unfilled (a wall time that is noise: one run, or a busy machine)."""
+    ys = [max(floor, _mean(v) * scale) for v in vals]
+    ax.plot(xs, ys, **style)
+    if hollow is not None and any(hollow):
+        ax.plot([x for x, h in zip(xs, hollow, strict=True) if h],
+                [y for y, h in zip(ys, hollow, strict=True) if h], linestyle="none",
+                marker="o", ms=9, mfc="none", mec=style["color"], mew=1.2, zorder=4)
     for x, v in zip(xs, vals, strict=True):
         iv = interval(v, rate=rate)
         if iv is None:
-            ax.plot([x] * len(v), [y * scale for y in v], linestyle="none", marker=".",
-                    ms=4, alpha=0.45, color=style["color"])
+            ax.plot([x] * len(v), [max(floor, y * scale) for y in v], linestyle="none",
+                    marker=".", ms=4, alpha=0.45, color=style["color"])
         else:
-            m, lo, hi = iv
-            ax.errorbar([x], [m * scale], yerr=[[(m - lo) * scale], [(hi - m) * scale]],
-                        capsize=3, color=style["color"], linestyle="none")
+            m, lo, hi = (max(floor, q * scale) for q in iv)
+            ax.errorbar([x], [m], yerr=[[m - lo], [hi - m]], capsize=3, color=style["color"],
+                        linestyle="none")
+
+
+def _busy(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str], bool]:
+    """Per (algorithm, scenario, setting): whether its wall times are noise: one run
+    only, or a run measured while the machine's load per core was above :data:`BUSY_LOAD`."""
+    acc: dict[tuple[str, str, str], list[float | None]] = defaultdict(list)
+    for r in rows:
+        v = r.get("host_load_per_core")
+        acc[(r["algorithm"], r["scenario"], r["setting"])].append(
+            None if v in (None, "") else float(v))
+    return {k: len(v) < 2 or any(x is not None and x > BUSY_LOAD for x in v)
+            for k, v in acc.items()}
 
 
 def plot_group(group: Any, rows: Sequence[dict[str, Any]], out: Path) -> Path:
@@ -175,6 +209,7 @@ def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
         return _bars(group, rows, algos)
     comp = _values(rows, "completion_rate")
     lat = {m: _values(rows, m) for m, *_ in LATENCY_SERIES}
+    busy = _busy(rows)
     coup = _values(rows, "coupling_strength")
     panels = [pn for pn in group.panels
               if any((a, p.scenario, p.setting) in comp for a in algos for p in pn.points)]
@@ -195,36 +230,44 @@ def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
             _series(axes[0][j], xs, [comp[k] for k in keys], rate=True, scale=1.0,
                     marker=marker(a), label=a, color=col)
             for metric, _label, ls, mk in LATENCY_SERIES:
-                have = [(x, lat[metric][k]) for x, k in zip(xs, keys, strict=True)
+                have = [(x, lat[metric][k], k) for x, k in zip(xs, keys, strict=True)
                         if k in lat[metric]]
                 if have:
-                    _series(axes[1][j], [x for x, _ in have], [v for _, v in have], rate=False,
-                            scale=1e3, marker=mk, linestyle=ls, color=col,
-                            alpha=1.0 if ls == "-" else 0.7)
+                    wall = metric == "epoch_wall_s_mean"
+                    _series(axes[1][j], [x for x, _, _ in have], [v for _, v, _ in have],
+                            rate=False, scale=1e3, marker=mk, linestyle=ls, color=col,
+                            alpha=1.0 if ls == "-" else 0.7, floor=LOG_FLOOR_MS,
+                            hollow=[busy.get(k, False) for *_, k in have] if wall else None)
         if group.kind == "lines":  # the sound upper bound of each setting (docs/bounds.md)
             bpts = [(p.x, b) for p in panel.points if (b := _bound_of(rows, p)) is not None]
-            if bpts:
-                axes[0][j].plot([x for x, _ in bpts], [b for _, b in bpts], "k--", lw=1.2,
-                                label="upper bound")
+            if bpts:  # on top of the points, so that a bound of 100 % stays visible
+                axes[0][j].plot([x for x, _ in bpts], [b for _, b in bpts], color="k",
+                                linestyle=(0, (5, 2)), lw=1.6, marker="_", ms=14, zorder=6,
+                                label="upper bound (sound, docs/bounds.md)")
         axes[0][j].set_title(panel.title)
         axes[1][j].set_xlabel(panel.xlabel)
-        axes[0][j].set_ylim(0, 1.02)
+        axes[0][j].set_ylim(0, 1.06)
+        axes[1][j].set_yscale("log")
         axes[0][j].grid(alpha=0.3)
-        axes[1][j].grid(alpha=0.3)
+        axes[1][j].grid(alpha=0.3, which="both")
     for _metric, label, ls, mk in LATENCY_SERIES:  # the line styles, in the shared legend
-        axes[1][0].plot([], [], color="0.3", linestyle=ls, marker=mk, label=label)
-    axes[0][0].set_ylabel("task completion rate")
-    axes[1][0].set_ylabel("per epoch (ms)")
+        axes[1][0].plot([], [], color="0.55", linestyle=ls, marker=mk, label=label)
+    if any(busy.values()):
+        axes[1][0].plot([], [], linestyle="none", marker="o", ms=9, mfc="none", mec="0.55",
+                        label=f"hollow: wall time of n = 1, or with load > {BUSY_LOAD:g}/core "
+                              f"(noise, not signal)")
+    axes[0][0].set_ylabel("task completion rate (share of tasks)")
+    axes[1][0].set_ylabel("per epoch (ms, log scale)")
     ns = [len(v) for v in comp.values()]
-    fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})", y=1.07)
+    fig.suptitle(f"{group.title}: {count_note(rows)}\n({_band_note(ns)})", y=1.1)
     _legend(fig, axes)
     return fig
 
 
 def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figure:
-    metrics = [("completion_rate", "task completion rate", 1.0, True),
+    metrics = [("completion_rate", "task completion rate (share of tasks)", 1.0, True),
                ("agent_critical_s_p50", "decision latency: critical path,\n"
-                                        "agent median (ms)", 1e3, False),
+                                        "agent median (ms, log scale)", 1e3, False),
                ("mean_moving_distance_km", "moving distance per agent (km)", 1.0, False)]
     have = {(r["scenario"], r["setting"]) for r in rows}
     panels = [p.points[0] for p in group.panels if (p.points[0].scenario, p.points[0].setting)
@@ -234,6 +277,7 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figur
                              layout="constrained")
     width = 0.8 / max(1, len(algos))
     wall = _values(rows, "agent_wall_s_mean")
+    busy = _busy(rows)
     ns: list[int] = []
     for m, (metric, label, scale, rate) in enumerate(metrics):
         st = _values(rows, metric)
@@ -256,14 +300,20 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figur
                                 capsize=3, color="k", linestyle="none")
                 w = wall.get((a, p.scenario, p.setting))
                 if metric == "agent_critical_s_p50" and w:
-                    ax.plot([x], [_mean(w) * scale], marker="x", color="0.25", linestyle="none",
-                            label="emulator wall time (agent mean)" if (i, k) == (0, 0) else None)
+                    noisy = busy.get((a, p.scenario, p.setting), False)
+                    ax.plot([x], [_mean(w) * scale], marker="o" if noisy else "x",
+                            mfc="none", color="0.25", linestyle="none",
+                            label=("emulator wall time (agent mean)" if not noisy else
+                                   f"emulator wall time, n = 1 or load > {BUSY_LOAD:g}/core "
+                                   f"(noise)"))
         ax.set_xticks([i + width * (len(algos) - 1) / 2 for i in range(len(panels))],
                       [p.x for p in panels])
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
         if metric == "completion_rate":
-            ax.set_ylim(0, 1.02)
+            ax.set_ylim(0, 1.06)
+        if metric == "agent_critical_s_p50":  # ms of critical path beside s of wall time
+            ax.set_yscale("log")
     # below the panels, outside them: a legend inside would cover bars
     seen: dict[str, Any] = {}
     for ax in axes.flat:
@@ -361,14 +411,64 @@ def collect_results(dirs: Sequence[Path], labels: Sequence[str] | None = None
     return found
 
 
-def completion_curves(results: Sequence[dict[str, Any]], step_min: float = 1.0
-                      ) -> dict[str, dict[str, Any]]:
+#: ``params`` of a result that do not change what a run does (how it was carried, where
+#: its instance came from): runs that differ only in these are one setting
+NOT_SETTING = frozenset({"scenario_seed", "scenario_digest", "hop_s", "standing",
+                         "phase_timeout_ms"}) | CARRIAGE
+
+
+class PoolingError(ScenarioError):
+    """Runs of different settings would be pooled into one line (``pool`` not asked)."""
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, str]:
+    if isinstance(d, dict):
+        out: dict[str, str] = {}
+        for k, v in d.items():
+            out |= _flat(v, f"{prefix}{k}.")
+        return out
+    return {prefix[:-1]: json.dumps(d, sort_keys=True)}
+
+
+def setting_of(r: dict[str, Any]) -> dict[str, str]:
+    """What makes a run's setting (besides its scenario and seed): its algorithm and every
+    parameter that changes the schedule (the algorithm's, the radio, the times, ...)."""
+    params = {k: v for k, v in (r.get("params") or {}).items() if k not in NOT_SETTING}
+    return {"algorithm": str(r["algorithm"]), **_flat(params)}
+
+
+def _differences(rs: Sequence[dict[str, Any]]) -> list[str]:
+    sets = [setting_of(r) for r in rs]
+    keys = sorted(set().union(*sets))
+    out = []
+    for k in keys:
+        vals = sorted({s.get(k, "(none)") for s in sets})
+        if len(vals) > 1:
+            out.append(f"{k} ({' vs '.join(v.strip(chr(34)) for v in vals[:3])}"
+                       f"{', ...' if len(vals) > 3 else ''})")
+    return out
+
+
+def completion_curves(results: Sequence[dict[str, Any]], step_min: float = 1.0, *,
+                      pool: bool = False) -> dict[str, dict[str, Any]]:
     """Per line (the folder's ``_label`` where given, else the algorithm): the completion
     rate of every run over a common time grid, the mean, its 95 % Student-t half-width
-    (``ci95``) and a bootstrap interval inside [0, 1] (``lo``, ``hi``), and what went in."""
+    (``ci95``) and a bootstrap interval inside [0, 1] (``lo``, ``hi``), and what went in.
+
+    A line pools its runs over seeds (and scenario seeds) only: runs of one line whose
+    settings differ (a loss of 0 and of 0.3, two radii) raise :class:`PoolingError`
+    naming the difference, unless ``pool`` (``--pool``) asks for it."""
     by_line: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in results:
         by_line[r.get("_label") or r["algorithm"]].append(r)
+    if not pool:
+        for line, rs in by_line.items():
+            diff = _differences(rs)
+            if diff:
+                raise PoolingError(
+                    f"the runs of line {line!r} differ in {'; '.join(diff[:4])}: one line "
+                    f"would pool different settings. Give each folder its own line (--label "
+                    f"NAME once per folder), plot them apart, or pool them on purpose (--pool)")
     limit = max(float(r["params"]["limit_time"]) for r in results)
     grid = [k * step_min for k in range(int(limit / step_min) + 1)]
     curves: dict[str, dict[str, Any]] = {}
@@ -386,7 +486,8 @@ def completion_curves(results: Sequence[dict[str, Any]], step_min: float = 1.0
                         "per_run": per_run, "runs": len(rs),
                         "algorithms": sorted({r["algorithm"] for r in rs}),
                         "seeds": sorted({r["seed"] for r in rs}),
-                        "scenarios": sorted({r["scenario"] for r in rs})}
+                        "scenarios": sorted({r["scenario"] for r in rs}),
+                        "pooled": _differences(rs)}
     return curves
 
 
@@ -394,44 +495,71 @@ def _line_order(name: str) -> tuple[bool, int, str]:
     return (name not in PALETTE, list(PALETTE).index(name) if name in PALETTE else 0, name)
 
 
-def completion_figure(results: Sequence[dict[str, Any]], *, labelled: bool = False) -> Figure:
-    """Completion over simulated time, one line per algorithm (or per folder label): the
-    mean over its runs, with a 95 % bootstrap band (inside [0, 1]) where a line has at
-    least :data:`BAND_MIN` runs, and every run drawn thin where it has fewer."""
-    curves = completion_curves(results)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    order = (list(dict.fromkeys(r["_label"] for r in results)) if labelled
-             else sorted(curves, key=_line_order))
-    for k, name in enumerate(order):
-        c = curves[name]
-        algo = c["algorithms"][0]
-        # a labelled line of an algorithm shown twice gets its own colour
-        twice = labelled and sum(curves[o]["algorithms"][0] == algo for o in curves) > 1
-        col = _EXTRA[k % len(_EXTRA)] if twice else colour(algo if labelled else name)
-        n = c["runs"]
-        ax.plot(c["t"], c["mean"], color=col, lw=1.8,
-                label=f"{name} (n = {n})" if n != 1 else f"{name} (n = 1)")
-        if n >= BAND_MIN:
-            ax.fill_between(c["t"], c["lo"], c["hi"], color=col, alpha=0.2, linewidth=0)
-        elif n > 1:
-            for run in c["per_run"]:
-                ax.plot(c["t"], run, color=col, lw=0.6, alpha=0.5)
+def completion_figure(results: Sequence[dict[str, Any]], *, labelled: bool = False,
+                      pool: bool = False) -> Figure:
+    """Completion over simulated time: a panel per scenario (unless ``pool``), one line
+    per algorithm (or per folder label) in each: the mean over its runs (seeds), with a
+    95 % percentile-bootstrap band (inside [0, 1]) where a line has at least
+    :data:`BAND_MIN` runs, and every run drawn thin where it has fewer."""
     scen = sorted({_scenario_name(r) for r in results})
-    where = f" on {scen[0]}" if len(scen) == 1 else ""
-    ns = [c["runs"] for c in curves.values()]
-    ax.set_title(f"Task completion over time{where}: {count_note(results)}\n"
-                 f"({_band_note(ns)})", fontsize=10)
-    ax.set_xlabel("simulated time (min)")
-    ax.set_ylabel("task completion rate")
-    ax.set_ylim(0, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(frameon=False, fontsize=8, loc="upper left")
+    groups = [(sc, [r for r in results if _scenario_name(r) == sc]) for sc in scen] \
+        if not pool and len(scen) > 1 else [(scen[0] if len(scen) == 1 else None, list(results))]
+    n = len(groups)
+    cols = min(n, 3)
+    rows_ = -(-n // cols)
+    fig, axs = plt.subplots(rows_, cols, figsize=(7 if n == 1 else 4.8 * cols, 4.2 * rows_),
+                            squeeze=False, sharey=True)
+    ns: list[int] = []
+    pooled: list[str] = []
+    for g, (sc, rs) in enumerate(groups):
+        ax = axs[g // cols][g % cols]
+        curves = completion_curves(rs, pool=pool)
+        order = (list(dict.fromkeys(r["_label"] for r in rs)) if labelled
+                 else sorted(curves, key=_line_order))
+        for k, name in enumerate(order):
+            c = curves[name]
+            algo = c["algorithms"][0]
+            # a labelled line of an algorithm shown twice gets its own colour
+            twice = labelled and sum(curves[o]["algorithms"][0] == algo for o in curves) > 1
+            col = _EXTRA[k % len(_EXTRA)] if twice else colour(algo if labelled else name)
+            runs = c["runs"]
+            ns.append(runs)
+            pooled += c["pooled"]
+            ax.plot(c["t"], c["mean"], color=col, lw=1.8, label=f"{name} (n = {runs})")
+            if runs >= BAND_MIN:
+                ax.fill_between(c["t"], c["lo"], c["hi"], color=col, alpha=0.2, linewidth=0)
+            elif runs > 1:
+                for run in c["per_run"]:
+                    ax.plot(c["t"], run, color=col, lw=0.6, alpha=0.5)
+        if n > 1:
+            ax.set_title(f"{sc}: {count_note(rs)}", fontsize=9)
+        ax.set_xlabel("simulated time (min)")
+        if g % cols == 0:
+            ax.set_ylabel("task completion rate (share of tasks)")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(frameon=False, fontsize=8, loc="upper left")
+    for g in range(n, rows_ * cols):
+        axs[g // cols][g % cols].set_visible(False)
+    where = f" on {scen[0]}" if len(scen) == 1 else (
+        ", one panel per scenario" if n > 1 else f": {len(scen)} scenarios pooled (--pool)")
+    over = sorted({d.split(" (")[0] for d in pooled})
+    pool_note = f"; pooled on purpose over {', '.join(over)}" if over else ""
+    method = "95 % percentile bootstrap over runs"
+    title = (f"Task completion over time{where}: {count_note(results)}{pool_note}\n"
+             f"({_band_note(ns, method)})")
+    if n == 1:
+        axs[0][0].set_title(title, fontsize=10)
+    else:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
     return fig
 
 
-def plot_completion(run_dirs: Sequence[Path], out: Path, labels: Sequence[str] | None = None
-                    ) -> Path:
+def plot_completion(run_dirs: Sequence[Path], out: Path, labels: Sequence[str] | None = None,
+                    *, pool: bool = False) -> Path:
     """:func:`completion_figure` of the runs under ``run_dirs`` (run and/or compare
-    folders; ``labels``: one per folder, each folder its own line), as a PNG."""
-    return _save(completion_figure(collect_results(run_dirs, labels), labelled=labels is not None),
-                 out)
+    folders; ``labels``: one per folder, each folder its own line), as a PNG. Runs of
+    different settings in one line are an error unless ``pool``."""
+    return _save(completion_figure(collect_results(run_dirs, labels), labelled=labels is not None,
+                                   pool=pool), out)

@@ -169,6 +169,10 @@ class RunResult(_Open):
     coupling_strength: float = Field(description="paper Eq. 26, mean over epochs")
     schedule_digest: str = Field(description="sha256 of every committed action, in order")
     wall_total_s: float
+    host_load_per_core: float | None = Field(
+        None, description="the machine's 1-minute load average over its cores when the run "
+                          "ended: above 1 the machine was busy and its wall times are noise, "
+                          "not signal (the figures mark them); null where unknown")
     finished_utc: str
     files: dict[str, str] = Field(default_factory=dict,
                                   description="SHA-256 of the run folder's other files "
@@ -206,6 +210,17 @@ def trajectory_schema() -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ the builder
+def host_load_per_core() -> float | None:
+    """This machine's 1-minute load average over its cores (None where the OS has none)."""
+    import os
+
+    try:
+        return round(os.getloadavg()[0] / (os.cpu_count() or 1), 3)
+    except (AttributeError, OSError):
+        return None
+
+
+
 def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str, seed: int,
                  params: dict[str, Any], wall_total_s: float) -> dict[str, Any]:
     """The ``result.json`` document of a run (:class:`RunResult` describes it), from the
@@ -265,5 +280,6 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
         "coupling_strength": mean(rec.coupling),
         "schedule_digest": schedule_digest(rec.commits),
         "wall_total_s": wall_total_s,
+        "host_load_per_core": host_load_per_core(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -48,7 +48,7 @@ from tools.runs.single import answers_all_failed, run_once, write_results
 #: the columns of a grid's ``runs.csv``: the cell, every registry measure that is a CSV
 #: column (swarm.measures, in its order), the bound and the llm row's figures
 RUN_COLUMNS = ("algorithm", "scenario", "setting", "seed", *names(csv=True), "upper_bound",
-               "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
+               "host_load_per_core", "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
                "llm_answer_s_p99", "llm_tokens")
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
@@ -121,6 +121,7 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
     """The ``runs.csv`` row of a cell's result document."""
     return {"algorithm": cell.algorithm, "scenario": cell.scenario, "setting": cell.setting,
             "seed": cell.seed, **{k: _value(r, k) for k in names(csv=True)},
+            "host_load_per_core": r.get("host_load_per_core"),  # (older results: none)
             **llm_columns(r["decision"].get("llm"))}
 
 

@@ -103,7 +103,8 @@ def groups(datasets: Sequence[str] = DATASETS) -> dict[str, Group]:
                 ("[6,8]", "random_25"), ("[8,10]", "random_26"), ("[10,12]", "random_27")]))),
         Group("radius", "(6) Radius", _over(datasets, "radius", [6.0, 8.0, 10.0], "Radius (km)")),
         Group("coupling", "Coupling strength vs completion; local vs global Nash",
-              _over(datasets, "radius", [4.0, 6.0, 8.0, 10.0, 12.0], "coupling strength"),
+              _over(datasets, "radius", [4.0, 6.0, 8.0, 10.0, 12.0],
+                    "coupling strength (share, Eq. 26)"),
               algorithms=("hoas-paln", "global-nash"), kind="coupling"),
         Group("paln-vs-raln", "HoAs-RALN vs HoAs-PALN", tuple(
             Panel(d, "", (Point(d, d),)) for d in datasets),
