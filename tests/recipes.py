@@ -49,8 +49,8 @@ FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```[ \t]*$", re.S | re.M)
 #: model servers'): each replaced by a free port while the recipe runs
 PORTS = (7447, 8765, 8000, 8080, 11434)
 #: the longest a block may take (the slowest, `swarm experiment all --quick`, takes
-#: minutes on a loaded 2-core machine)
-BLOCK_TIMEOUT_S = 1800
+#: about 5 minutes on 2 idle cores, over half an hour at a load of 20)
+BLOCK_TIMEOUT_S = 3600
 
 
 @dataclass(frozen=True)

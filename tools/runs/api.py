@@ -239,7 +239,7 @@ class Comparison:
 
 def _frame(rows: list[dict[str, Any]]) -> Any:
     try:
-        import pandas as pd
+        import pandas as pd  # type: ignore[import-untyped]
     except ImportError:
         raise ImportError("a DataFrame needs pandas (pip install pandas); the rows "
                           "themselves are plain dicts of typed values") from None
