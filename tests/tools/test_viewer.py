@@ -42,10 +42,10 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def nego_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Random_1 for 30 minutes: neighbourhoods that talk, recorded with --negotiation."""
+    """Random_1, the whole mission (docs/viewer.md's example): neighbourhoods that talk
+    and tasks done, recorded with --negotiation."""
     out = tmp_path_factory.mktemp("nego")
-    assert main(["run", "random_1", "--transport", "memory", "--limit-time", "30", "--quiet",
-                 "--out", str(out)]) == 0
+    assert main(["run", "random_1", "--transport", "memory", "--quiet", "--out", str(out)]) == 0
     assert main(["view", str(out), "--negotiation"]) == 0
     return out
 
