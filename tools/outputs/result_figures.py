@@ -139,7 +139,12 @@ def _legend(fig: Figure, axes: Any) -> None:
             seen.setdefault(label, h)
     if seen:
         fig.legend(list(seen.values()), list(seen), loc="lower center",
-                   bbox_to_anchor=(0.5, 0.97), ncol=min(len(seen), 8), frameon=False)
+                   bbox_to_anchor=(0.5, 0.97), ncol=min(len(seen), 4), frameon=False)
+
+
+def _legend_labels(axes: Any) -> list[str]:
+    return list(dict.fromkeys(label for ax in axes.flat
+                              for label in ax.get_legend_handles_labels()[1]))
 
 
 def _bound_of(rows: Sequence[dict[str, Any]], point: Any) -> float | None:
@@ -259,7 +264,9 @@ def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
     axes[0][0].set_ylabel("task completion rate (share of tasks)")
     axes[1][0].set_ylabel("per epoch (ms, log scale)")
     ns = [len(v) for v in comp.values()]
-    fig.suptitle(f"{group.title}: {count_note(rows)}\n({_band_note(ns)})", y=1.1)
+    rows_ = -(-len(_legend_labels(axes)) // 4)  # the legend's rows, above the panels
+    fig.suptitle(f"{group.title}: {count_note(rows)}\n({_band_note(ns)})",
+                 y=1.03 + 0.045 * rows_ + 0.04)
     _legend(fig, axes)
     return fig
 
