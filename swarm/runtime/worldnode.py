@@ -61,8 +61,8 @@ from transport.base import Transport
 log = logging.getLogger(__name__)
 
 #: an epoch's figures in its live summary (as in ``result.json``'s ``epochs``)
-VIEW_FIELDS = ("epoch", "t_min", "rounds", "agents", "frames_sent", "frames_delivered",
-               "wall_s", "critical_s", "tasks_done")
+VIEW_FIELDS = ("epoch", "t_min", "rounds", "phases", "agents", "frames_sent",
+               "frames_delivered", "wall_s", "critical_s", "tasks_done")
 #: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
 MAX_VIEW_EPOCHS = 100_000
 
