@@ -167,8 +167,8 @@ def test_clone_is_independent_and_keyed_by_state() -> None:
 
 def test_compare_writes_the_bound_column_and_the_report_the_ratio(tmp_path: Path) -> None:
     assert main(["compare", "--algos", "greedy,oracle", "--scenarios", "random_10", "--seeds",
-                 "0", "--limit-time", "20", "--jobs", "1", "--quiet", "--out",
-                 str(tmp_path)]) == 0
+                 "0", "--limit-time", "20", "--jobs", "1", "--quiet", "--bound", "solve",
+                 "--out", str(tmp_path)]) == 0
     rows = read_csv(tmp_path / "runs.csv")
     assert len(rows) == 2 and all(0 <= float(r["completion_rate"]) <= float(r["upper_bound"])
                                   for r in rows)
