@@ -103,7 +103,8 @@ def groups(datasets: Sequence[str] = DATASETS) -> dict[str, Group]:
                 ("[6,8]", "random_25"), ("[8,10]", "random_26"), ("[10,12]", "random_27")]))),
         Group("radius", "(6) Radius", _over(datasets, "radius", [6.0, 8.0, 10.0], "Radius (km)")),
         Group("coupling", "Coupling strength vs completion; local vs global Nash",
-              _over(datasets, "radius", [4.0, 6.0, 8.0, 10.0, 12.0], "coupling strength"),
+              _over(datasets, "radius", [4.0, 6.0, 8.0, 10.0, 12.0],
+                    "coupling strength (share, Eq. 26)"),
               algorithms=("hoas-paln", "global-nash"), kind="coupling"),
         Group("paln-vs-raln", "HoAs-RALN vs HoAs-PALN", tuple(
             Panel(d, "", (Point(d, d),)) for d in datasets),
@@ -169,7 +170,10 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         datasets = QUICK_DATASETS
     table = groups(datasets)
     if name not in table:
-        raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
+        from swarm.infra.names import did_you_mean
+
+        raise ValueError(f"unknown experiment {name!r}{did_you_mean(name, table)}; valid: "
+                         f"all, {', '.join(table)}")
     group, skipped = available_panels(table[name])
     known = registered()
     wanted = tuple(algorithms) if algorithms else (
@@ -177,7 +181,11 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         if quick else group.algorithms)
     missing = [a for a in wanted if a not in known]
     if algorithms and missing:
-        raise ValueError(f"unknown algorithm(s) {', '.join(missing)}; valid: {', '.join(known)}")
+        from swarm.infra.names import did_you_mean
+
+        hints = "".join(did_you_mean(m, known) for m in missing)
+        raise ValueError(f"unknown algorithm(s) {', '.join(missing)}{hints}; valid: "
+                         f"{', '.join(known)}")
     algos = tuple(a for a in wanted if a in known)
     if not algos:
         raise ValueError(f"experiment {name!r}: none of {', '.join(wanted)} is registered")

@@ -1,0 +1,192 @@
+"""The shared medium as a discrete-event simulation of one set of frames (a "world"):
+802.11 DCF access (or ALOHA) at the senders and the PHY's reception at every station,
+as ns-3 3.37's ``ChannelAccessManager``, ``Txop``, ``PhyEntity`` and
+``InterferenceHelper`` do them (docs/channel.md, "The medium").
+
+The event loop is ``kernel.simulate`` (compiled); this module prepares its arrays. Access
+at one station:
+
+* a frame queued at a station with no frame in service, no backoff pending and an idle
+  medium goes out after DIFS (the post-idle rule); with a busy medium it draws a backoff
+  in ``[0, CWmin]``; after every transmission a new backoff is drawn;
+* the backoff counts whole idle slots from ``max(backoff start, end of the last busy
+  period + DIFS)`` (EIFS instead of DIFS after a reception that failed);
+* a frame makes a station's medium busy from ``start + propagation + detection window``
+  to its end at that station when its power there reaches the CCA threshold.
+
+Reception at a station, per frame: the station must not be transmitting; it must not be
+locked onto another frame (no capture unless the profile allows it); within the detection
+window the strongest arrival wins; the preamble is detected if its power reaches the
+minimum RSSI and its SINR the threshold; then the SIGNAL field (OFDM) and the payload pass
+the error model chunk by chunk of constant interference (ns-3's chunk rule).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm.radio.channel import airtime
+from swarm.radio.channel.profiles import RadioProfile
+from swarm.rng import key_state
+
+I64 = NDArray[np.int64]
+F64 = NDArray[np.float64]
+B = NDArray[np.bool_]
+
+DELIVERED, SNR, COLLISION, BURST, HALF_DUPLEX, QUEUE = 0, 1, 2, 3, 4, 5
+INF = math.inf
+
+
+@dataclass
+class WorldInput:
+    """The frames of one world (sorted canonically) and the stations they reach, as sparse
+    rows: frame f reaches stations ``indices[indptr[f]:indptr[f + 1]]`` (sorted, its
+    sender left out) with ``power_mw`` at or above the sensitivity and ``prop_s``."""
+
+    sender: I64          # station index of each frame's sender
+    sender_id: I64       # agent id of each frame's sender
+    seq: I64             # the frame's rank among its sender's frames (for keyed draws)
+    ready: F64
+    airtime: F64
+    station_id: I64      # agent id of each station
+    indptr: I64
+    indices: I64
+    power_mw: F64        # per entry
+    prop_s: F64          # per entry
+    start: F64 | None = None   # given: reception only (no access)
+    is_sender: B = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+@dataclass
+class WorldResult:
+    start: F64
+    dropped: B                 # never sent (queue limit / queue delay)
+    delivered: B               # per entry of the input's rows
+    cause: NDArray[np.int8]    # per entry
+
+
+class Engine:
+    """One simulation of a world under a profile; pure given its inputs and keys."""
+
+    def __init__(self, profile: RadioProfile, seed: int, epoch: int, phase: int,
+                 noise_mw: float, prop_bound_s: float) -> None:
+        self.p = profile
+        self.seed, self.epoch, self.phase = seed, epoch, phase
+        self.noise_mw = noise_mw
+        #: reception decisions are taken this long after the events they need (the longest
+        #: propagation delay within the interference range): a constant of the profile, so
+        #: that the order of decisions does not depend on which stations a world holds
+        self.prop_bound = prop_bound_s
+        pd = profile.preamble_detection
+        self.win = (pd.window_us * 1e-6) if pd is not None else 0.0
+        self.pd_thr = 10 ** (pd.threshold_db / 10) if pd is not None else 0.0
+        self.pd_rssi_mw = 10 ** (pd.min_rssi_dbm / 10) if pd is not None else 0.0
+        if profile.kind == "ofdm":
+            pre, sig = airtime.ofdm_header_s(profile.width_mhz)
+            self.pre, self.sig = pre, sig
+            self.rate_bps = profile.rate_mbps * 1e6
+            self.hdr_rate_bps = 6e6 * profile.width_mhz / 20.0
+            self.mod = airtime.OFDM_MODULATION[airtime.ofdm_rate_key(profile.rate_mbps,
+                                                                    profile.width_mhz)]
+        else:
+            self.pre, self.sig = 0.0, 0.0
+            self.rate_bps = self.hdr_rate_bps = 0.0
+            self.mod = (2, 1, 2)
+        c = profile.capture
+        self.capture_mw = 10 ** (c.margin_db / 10) if c is not None else None
+        self.capture_win = (c.window_us * 1e-6) if c is not None else 0.0
+        cs = profile.csma
+        self.slot = cs.slot_us * 1e-6
+        self.difs = cs.difs_s
+        self.cw = cs.cw_min
+        self.cca_mw = 10 ** (cs.cca_dbm / 10)
+        if profile.kind == "ofdm" and cs.eifs:
+            ack = float(airtime.ofdm_airtime_s(14, 6.0 * profile.width_mhz / 20.0,
+                                               profile.width_mhz, profile.erp))
+            self.eifs = cs.sifs_us * 1e-6 + ack + self.difs
+        else:
+            self.eifs = self.difs
+
+    # ------------------------------------------------------------------ public
+    def run(self, w: WorldInput) -> WorldResult:
+        from swarm.radio.channel import kernel  # here: only a running medium compiles it
+
+        p = self.p
+        nf, ns = len(w.sender), len(w.station_id)
+        start = np.full(nf, INF) if w.start is None else w.start.astype(np.float64).copy()
+        dropped = np.zeros(nf, dtype=bool)
+        access = w.start is None and p.mac == "csma"
+        if w.start is None and not access:
+            start = self._aloha(w)
+        indptr, si = w.indptr, w.indices
+        fi = np.repeat(np.arange(nf), np.diff(indptr))
+        pw, prop = w.power_mw, w.prop_s
+        order = np.lexsort((w.seq, w.ready, w.sender))
+        q_indptr = np.zeros(ns + 1, dtype=np.int64)
+        np.cumsum(np.bincount(w.sender, minlength=ns), out=q_indptr[1:])
+        key = (self.epoch, self.phase)
+        ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
+                       {(1, 2): 1, (2, 3): 2, (3, 4): 3}[(self.mod[1], self.mod[2])],
+                       p.csma.queue_frames, self.cw], dtype=np.int64)
+        fp = np.zeros(20)
+        fp[kernel.P_WIN] = self.win
+        fp[kernel.P_PD_ON] = float(p.preamble_detection is not None)
+        fp[kernel.P_PD_RSSI] = self.pd_rssi_mw
+        fp[kernel.P_PD_THR] = self.pd_thr
+        fp[kernel.P_PRE], fp[kernel.P_SIG] = self.pre, self.sig
+        fp[kernel.P_HDR_RATE], fp[kernel.P_RATE] = self.hdr_rate_bps, self.rate_bps
+        fp[kernel.P_NOISE], fp[kernel.P_CCA] = self.noise_mw, self.cca_mw
+        fp[kernel.P_SLOT], fp[kernel.P_DIFS], fp[kernel.P_EIFS] = self.slot, self.difs, self.eifs
+        fp[kernel.P_QDELAY] = p.csma.queue_delay_s
+        fp[kernel.P_CAP_ON] = float(self.capture_mw is not None)
+        fp[kernel.P_CAP_MW] = self.capture_mw or 0.0
+        fp[kernel.P_CAP_WIN] = self.capture_win
+        fp[kernel.P_BOUND] = self.prop_bound
+        fp[kernel.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
+        fp[kernel.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
+        pay_bits = np.floor(self.rate_bps * (w.airtime - self.pre - self.sig) + 1e-6)
+        delivered = np.zeros(len(si), dtype=bool)
+        cause = np.full(len(si), SNR, dtype=np.int8)
+        # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
+        hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in
+                          ("rx-header", "rx-payload", "backoff", "backoff-queue")],
+                         dtype=np.uint64)
+        kernel.simulate(ip, fp, hkeys, w.sender.astype(np.int64), w.sender_id.astype(np.int64),
+                        w.seq.astype(np.int64), w.station_id.astype(np.int64),
+                        w.ready.astype(np.float64), w.airtime.astype(np.float64), start,
+                        dropped, pay_bits, q_indptr,
+                        order.astype(np.int64)[np.argsort(w.sender[order], kind="stable")],
+                        w.is_sender.astype(np.bool_), indptr, si.astype(np.int64), pw, prop,
+                        delivered, cause, self._dense_pos(indptr, si, nf, ns))
+        cause[dropped[fi]] = QUEUE
+        delivered &= ~dropped[fi]
+        return WorldResult(start, dropped, delivered, cause)
+
+    #: worlds up to this many (frame, station) cells look pairs up in a dense table
+    DENSE_CELLS = 8_000_000
+
+    @classmethod
+    def _dense_pos(cls, indptr: I64, si: I64, nf: int, ns: int) -> NDArray[np.int32]:
+        if nf * ns > cls.DENSE_CELLS or len(si) >= 2**31:
+            return np.full((1, 1), -1, dtype=np.int32)
+        pos = np.full((max(nf, 2), ns), -1, dtype=np.int32)
+        fi = np.repeat(np.arange(nf), np.diff(indptr))
+        pos[fi, si] = np.arange(len(si), dtype=np.int32)
+        return pos
+
+    def _aloha(self, w: WorldInput) -> F64:
+        """ALOHA: each frame goes out when ready, after its sender's previous frame and the
+        silence the duty cycle asks after it."""
+        dc = self.p.aloha.duty_cycle if self.p.mac == "aloha" else 1.0
+        start = np.full(len(w.sender), INF)
+        free: dict[int, float] = {}
+        for f in np.lexsort((w.seq, w.ready, w.sender)).tolist():
+            s = int(w.sender[f])
+            t = max(float(w.ready[f]), free.get(s, -INF))
+            start[f] = t
+            free[s] = t + float(w.airtime[f]) / dc
+        return start
