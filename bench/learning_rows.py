@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ import numpy as np
 from scenarios.generate import TABLE_1, generate_row
 from scenarios.model import save_scenario
 from swarm.algorithms.learned import CHECKPOINT_DIR
+from swarm.infra.processes import Workers
 from tools.runs.single import RunSpec, run_once
 
 DEFAULT = "random_1"
@@ -111,12 +111,13 @@ def main(argv: list[str] | None = None) -> int:
                         a.out / "general" / label.replace(" ", "_").replace(",", "") / algo
                         / f"{s}.json")
     got: dict[str, dict[str, Any]] = {}
-    with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-        futs = [pool.submit(_one, k, spec, path) for k, (spec, path) in jobs.items()]
-        for n, f in enumerate(as_completed(futs), 1):
-            k, doc = f.result()
-            got[k] = doc
-            print(f"[{n}/{len(futs)}] {k}: {doc['completion_rate']:.1%}", file=sys.stderr,
+    with Workers(a.jobs, name="bench-learning") as pool:
+        calls = ((k, (k, spec, path)) for k, (spec, path) in jobs.items())
+        for n, (k, answer, failed) in enumerate(pool.map(_one, calls), 1):
+            if failed is not None:
+                raise SystemExit(f"{k}: {failed}")
+            got[k] = answer[1]
+            print(f"[{n}/{len(jobs)}] {k}: {got[k]['completion_rate']:.1%}", file=sys.stderr,
                   flush=True)
 
     def cell(keys: list[str]) -> str:

@@ -1,14 +1,34 @@
-"""Child processes end with the run that started them.
+"""Child processes, started and ended one way: agent hosts, grid workers, bound solvers.
 
-Every child a run starts (agent hosts, grid workers) arms :func:`die_with_parent` first:
-the kernel kills it when its parent dies, even by SIGKILL, which no handler sees.
+Every child a run starts goes through :func:`start` and ends through :func:`stop` (or
+lives in a :class:`Workers` pool, which uses both). That one way holds these promises:
 
-Starting a process with multiprocessing's ``spawn`` method also starts its resource
-tracker, a helper process that ignores SIGINT and SIGTERM and lives until its parent
-exits. Nobody waits for it, so it outlives the main process for a moment (a timer of the
-whole process group still sees it) and is left a ``<defunct>`` zombie. Stopping it when
-the process exits, once everything else multiprocessing cleans up is done, leaves nothing
-behind.
+* **It dies with its parent, however the parent dies.** The child arms
+  :func:`die_with_parent` before it runs anything of its own: the kernel kills it when
+  its parent dies, even by SIGKILL, which no handler sees.
+* **Ctrl-C is the parent's.** A terminal's Ctrl-C goes to the whole process group; the
+  parent decides what happens to its children (the world stops its hosts over the
+  backplane, a grid stops its runs). A child ignores SIGINT from its first step, and is
+  born with it blocked (a process inherits the signal mask of the thread that started
+  it), so one that lands while its interpreter starts up cannot print a traceback. In
+  the parent, an interrupt that comes while a child starts is held, not lost, and raised
+  once the caller knows the child (and will reap it).
+* **SIGTERM is the child's to act on** as its caller says (``on_sigterm``): ``"exit"``
+  (the default action: it ends at once; a host, a solver sitting in C code) or
+  ``"raise"`` (:class:`~swarm.infra.interrupts.Terminated` is raised where it is: a run
+  in progress unwinds, its runtime closes, it writes nothing half).
+* **Nothing is left behind.** :func:`stop` joins every child it ends, so none is left a
+  zombie. Starting a process with multiprocessing's ``spawn`` method also starts its
+  resource tracker, a helper process that ignores SIGINT and SIGTERM and lives until its
+  parent exits. Nobody waits for it, so it outlives the main process for a moment (a
+  timer of the whole process group still sees it) and is left a ``<defunct>`` zombie;
+  :func:`stop_resource_tracker` has it stopped when the process exits, once everything
+  else multiprocessing cleans up is done.
+* **A plain script is not run again.** A spawned child normally runs its parent's
+  ``__main__`` file again before its target (:func:`main_hidden`).
+
+Children are started with ``spawn``: a forked child of a process that has a Zenoh
+session (or any other threads) open can hang in its first lock.
 """
 
 from __future__ import annotations
@@ -19,10 +39,28 @@ import gc
 import os
 import signal
 import sys
-from collections.abc import Iterator
-from multiprocessing import resource_tracker, util
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from multiprocessing import connection, get_context, resource_tracker, util
+from multiprocessing.process import BaseProcess
+from typing import Any, Literal
+
+from swarm.infra import interrupts
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+#: what a child does on SIGTERM (see the module's docstring)
+OnSigterm = Literal["exit", "raise"]
+#: how a pool's workers are ended when its caller is interrupted: ``"terminate"`` (SIGTERM,
+#: a grace to unwind, then SIGKILL) or ``"kill"`` (SIGKILL at once: work that cannot be
+#: interrupted from inside and writes nothing)
+OnInterrupt = Literal["terminate", "kill"]
+
+#: the exit code of a child that an interrupt ended (SIGTERM's, as a shell shows it)
+EXIT_INTERRUPTED = 128 + int(signal.SIGTERM)
 
 
 def die_with_parent(parent_pid: int | None = None) -> bool:
@@ -41,6 +79,270 @@ def die_with_parent(parent_pid: int | None = None) -> bool:
     if parent_pid is not None and os.getppid() != parent_pid:
         os._exit(1)  # the parent died before the death signal was armed
     return True
+
+
+def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., object],
+                args: tuple[Any, ...]) -> None:
+    """What every child runs first (in the child): the promises of the module, then
+    ``target(*args)``. An interrupt ends it quietly with :data:`EXIT_INTERRUPTED`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (one that came since birth was blocked:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # now it is discarded)
+    die_with_parent(parent_pid)  # even a kill -9 of the parent
+    if on_sigterm == "raise":
+        signal.signal(signal.SIGTERM, interrupts.on_sigterm)  # raised, and raised again if swallowed
+    try:
+        target(*args)
+    except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
+        raise SystemExit(EXIT_INTERRUPTED) from None
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """While a child starts: SIGINT blocked in this thread, so that the child is born with
+    it blocked (a process inherits the mask of the thread that started it) and its own
+    first step ignores it before it can be delivered there; SIGINT and SIGTERM that reach
+    this process meanwhile are remembered, not raised inside the start, and raised after
+    the block, once the caller knows the child. (Outside the main thread, which runs no
+    Python signal handler and may not set one, only the mask.)"""
+    resource_tracker.ensure_running()  # (starting it unblocks SIGINT: first, then)
+    sigint = {signal.SIGINT}
+    if threading.current_thread() is not threading.main_thread():
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        return
+    held: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
+    try:
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # (a blocked one lands: held)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if held:
+            signal.raise_signal(held[0])
+
+
+def start(target: Callable[..., object], args: Sequence[Any] = (), *, name: str,
+          on_sigterm: OnSigterm = "exit", into: list[BaseProcess] | None = None
+          ) -> BaseProcess:
+    """Start ``target(*args)`` in a spawned child process named ``name`` and return it
+    (``target`` and ``args`` are pickled: a module-level function and plain values). The
+    child keeps the module's promises; ``on_sigterm`` says what it does on SIGTERM.
+    ``into``: the caller's list of its children, which gets the child before an interrupt
+    that came while it started is raised (so the caller's cleanup reaps it). A daemon: if
+    nobody stops it, multiprocessing ends it when this process exits."""
+    ctx = get_context("spawn")
+    proc = ctx.Process(target=_child_main, args=(os.getpid(), on_sigterm, target, tuple(args)),
+                       name=name, daemon=True)
+    with _signals_held():
+        with main_hidden():
+            proc.start()
+        if into is not None:
+            into.append(proc)
+    return proc
+
+
+def stop(children: Iterable[BaseProcess], *, grace_s: float = 5.0, kill: bool = False) -> None:
+    """End ``children`` and reap every one. Those told to leave (or leaving) get
+    ``grace_s`` in all (not each) to do it; the rest get SIGTERM, then SIGKILL two seconds
+    later. ``kill``: SIGKILL at once (work that cannot be interrupted from inside and
+    writes nothing). The resource tracker is stopped when this process exits."""
+    procs = [p for p in children if p.pid is not None]
+    if kill:
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError):
+                p.kill()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    alive = [p for p in procs if p.is_alive()]
+    for p in alive:
+        with contextlib.suppress(OSError, ValueError):
+            p.terminate()
+    deadline = time.monotonic() + 2.0
+    for p in alive:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            with contextlib.suppress(OSError, ValueError):
+                p.kill()
+            p.join()
+    if procs:
+        stop_resource_tracker()  # else it outlives this process as a zombie
+
+
+@dataclass
+class _Worker:
+    proc: BaseProcess
+    conn: connection.Connection
+
+
+def _serve(conn: connection.Connection) -> None:
+    """A worker's loop (in the child): calls in, one at a time, answers out. An answer is
+    ``(True, value)`` or ``(False, "Kind: message")``; an error does not end the worker."""
+    while True:
+        try:
+            call = conn.recv()
+        except EOFError:  # the pool went away
+            return
+        if call is None:
+            return
+        fn, args = call
+        try:
+            answer: tuple[bool, Any] = (True, fn(*args))
+        except Exception as err:  # the call's failure is its caller's to report
+            answer = (False, describe(err))
+        with interrupts.signals_deferred():  # an answer goes whole or not at all
+            try:
+                conn.send(answer)
+            except Exception as err:  # a value that does not pickle
+                conn.send((False, describe(err)))
+
+
+def describe(err: BaseException) -> str:
+    """One line for a failed call, as a pool reports it: ``"Kind: message"``."""
+    return f"{type(err).__name__}: {err}"
+
+
+class Workers:
+    """Up to ``jobs`` worker processes that run calls one after the other, answers as they
+    come (:meth:`map`). Used as a context manager: leaving it ends the workers, at once
+    when an exception (an interrupt) leaves it, as ``on_interrupt`` says.
+
+    With ``jobs`` 1 the calls run in this process, one after the other: the same answers,
+    no process to start. A worker that dies in a call (a crash, a kill) fails that call
+    only; a new worker takes the next one. ``on_sigterm`` is the workers' (:func:`start`).
+    """
+
+    def __init__(self, jobs: int, *, name: str = "swarm-worker",
+                 on_sigterm: OnSigterm = "raise",
+                 on_interrupt: OnInterrupt = "terminate") -> None:
+        if jobs < 1:
+            raise ValueError(f"a pool needs at least one worker, got {jobs}")
+        self.jobs, self.name = jobs, name
+        self._on_sigterm, self._on_interrupt = on_sigterm, on_interrupt
+        self._workers: list[_Worker] = []
+        self._started = 0
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_exc: object) -> None:
+        self.close(interrupted=kind is not None)
+
+    def map(self, fn: Callable[..., Any], calls: Iterable[tuple[Any, Sequence[Any]]]
+            ) -> Iterator[tuple[Any, Any, str | None]]:
+        """Run ``fn(*args)`` for every ``(key, args)`` of ``calls``; yield ``(key, value,
+        None)`` for each call that returned and ``(key, None, "Kind: message")`` for each
+        that raised (or whose worker died), in the order they finish. ``fn`` and ``args``
+        are pickled: a module-level function and plain values."""
+        if self.jobs == 1:
+            for key, args in calls:
+                try:
+                    value = fn(*args)
+                except Exception as err:  # one bad call must not lose the others
+                    yield key, None, describe(err)
+                else:
+                    yield key, value, None
+            return
+        todo = deque(calls)
+        busy: dict[int, tuple[_Worker, Any]] = {}  # by worker pid
+        idle: list[_Worker] = []
+        while todo or busy:
+            while todo and len(busy) < self.jobs:
+                w = idle.pop() if idle else self._start()
+                key, args = todo.popleft()
+                try:
+                    w.conn.send((fn, tuple(args)))
+                except (OSError, EOFError):  # it died while idle: the call goes to another
+                    self._retire(w)
+                    todo.appendleft((key, args))
+                    continue
+                busy[_pid(w)] = (w, key)
+            ready = set(connection.wait([o for w, _ in busy.values()
+                                         for o in (w.conn, w.proc.sentinel)]))
+            for pid, (w, key) in list(busy.items()):
+                if w.conn not in ready and w.proc.sentinel not in ready:
+                    continue
+                del busy[pid]
+                try:
+                    ok, value = w.conn.recv()
+                except (EOFError, OSError):  # no answer, or a cut one: it died in the call
+                    why = self._retire(w)
+                    yield key, None, f"WorkerDied: the worker process {why}"
+                    continue
+                except Exception as err:  # an answer this process cannot read
+                    ok, value = False, describe(err)
+                idle.append(w)
+                yield (key, value, None) if ok else (key, None, value)
+
+    def _start(self) -> _Worker:
+        mine, theirs = get_context("spawn").Pipe(duplex=True)
+        self._started += 1
+        procs: list[BaseProcess] = []
+        try:
+            start(_serve, (theirs,), name=f"{self.name}-{self._started}",
+                  on_sigterm=self._on_sigterm, into=procs)
+        finally:  # (an interrupt that came while it started: the pool knows it, and ends it)
+            theirs.close()
+            if procs:
+                self._workers.append(_Worker(procs[0], mine))
+            else:
+                mine.close()
+        return self._workers[-1]
+
+    def _retire(self, w: _Worker) -> str:
+        """A worker that died (or is dying): reaped now; how it ended."""
+        with contextlib.suppress(OSError):
+            w.conn.close()
+        self._workers.remove(w)
+        w.proc.join(timeout=2.0)
+        why = _ended(w.proc)
+        stop([w.proc], grace_s=0.0)
+        return why
+
+    def close(self, *, interrupted: bool = False) -> None:
+        """End every worker: told to leave and given a grace, or, ``interrupted``, stopped
+        as ``on_interrupt`` says. Every one is reaped."""
+        workers, self._workers = self._workers, []
+        if not workers:
+            return
+        if interrupted and self._on_interrupt == "terminate":
+            for w in workers:  # a call in progress unwinds (on_sigterm "raise")
+                with contextlib.suppress(OSError, ValueError):
+                    w.proc.terminate()
+        elif not interrupted:
+            for w in workers:
+                with contextlib.suppress(OSError, ValueError):
+                    w.conn.send(None)
+        for w in workers:
+            with contextlib.suppress(OSError):
+                w.conn.close()
+        stop([w.proc for w in workers], grace_s=10.0 if interrupted else 5.0,
+             kill=interrupted and self._on_interrupt == "kill")
+
+
+def _pid(w: _Worker) -> int:
+    assert w.proc.pid is not None  # (started)
+    return w.proc.pid
+
+
+def _ended(proc: BaseProcess) -> str:
+    code = proc.exitcode
+    if code is None:
+        return "stopped answering"
+    if code is not None and code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"ended with exit code {code}"
 
 
 def stop_resource_tracker() -> None:
@@ -63,10 +365,10 @@ def stop_resource_tracker() -> None:
 def _stop_now() -> None:
     gc.collect()
     tracker = getattr(resource_tracker, "_resource_tracker", None)
-    stop = getattr(tracker, "_stop", None)  # CPython >= 3.11.? has it; else nothing to do
-    if stop is not None:
+    stop_tracker = getattr(tracker, "_stop", None)  # CPython >= 3.11.? has it; else nothing to do
+    if stop_tracker is not None:
         with contextlib.suppress(Exception):  # already gone or reaped elsewhere
-            stop()
+            stop_tracker()
 
 
 _stop_at_exit: util.Finalize | None = None

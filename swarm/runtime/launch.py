@@ -10,24 +10,17 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import multiprocessing as mp
 import os
-import signal
-import threading
-import time
 from collections.abc import Sequence
 from typing import Any
 
-from swarm.infra import errorlog
-from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.infra import errorlog, processes
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
-#: the pid of the world that spawned a host (a host whose world is gone exits at once)
-_PARENT_ENV = "SWARM_PARENT_PID"
 
 
 class NotAdmitted(RuntimeError):
@@ -86,53 +79,21 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
-def _spawned_host_main(*args: Any) -> None:
-    """A host spawned by the world: Ctrl-C (SIGINT to the whole process group) is the
-    world's to handle: it stops its hosts over the backplane and joins them, so the host
-    prints nothing and leaves when told (or when the world's token goes away)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (and since birth: see spawn_hosts)
-    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
-    host_process_main(*args)
-
-
 def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
                 sec: Security) -> list[Any]:
-    """Start one agent-host process per name (``spawn``: a forked child of a process
-    that has a Zenoh session open would hang in its own ``zenoh.open``)."""
-    ctx = mp.get_context("spawn")
-    procs = []
-    # hosts are born ignoring SIGINT (an ignored signal stays ignored across the spawn),
-    # so a Ctrl-C that lands while one starts up cannot print its traceback; this
-    # process ignores it only while they are being started (the main thread only)
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    os.environ[_PARENT_ENV] = str(os.getpid())
-    try:
-        for name in names:
-            p = ctx.Process(target=_spawned_host_main,
-                            args=(config.mode, tuple(config.connect), run, name, sec,
-                                  logging.getLogger().level),
-                            name=f"swarm-host-{name}", daemon=True)
-            with main_hidden():  # a plain script calling swarm.run is not run again
-                p.start()
-            procs.append(p)
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+    """Start one agent-host process per name (:func:`swarm.infra.processes.start`). Ctrl-C
+    (SIGINT to the whole process group) is the world's to handle: it stops its hosts over
+    the backplane and joins them, so a host prints nothing and leaves when told (or when
+    the world's token goes away)."""
+    procs: list[Any] = []
+    for name in names:
+        processes.start(host_process_main, (config.mode, tuple(config.connect), run, name, sec,
+                                            logging.getLogger().level),
+                        name=f"swarm-host-{name}", into=procs)
     return procs
 
 
 def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:
     """Wait for spawned hosts to leave (they were told to stop), ``grace_s`` in all (not
     per host), then end the rest."""
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        p.join(timeout=max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
-            p.terminate()
-            p.join(timeout=2.0)
-        if p.is_alive():
-            p.kill()
-            p.join()
-    if procs:
-        stop_resource_tracker()  # else it outlives this process as a zombie
+    processes.stop(procs, grace_s=grace_s)

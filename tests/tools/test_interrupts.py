@@ -255,7 +255,7 @@ def test_kill_9_of_a_compare_leaves_no_worker(tmp_path: Path) -> None:
 
 
 def _solver_children(parent: int) -> list[int]:
-    """The bound solvers ``parent`` started (they run in a session of their own)."""
+    """The worker processes ``parent`` started (spawned; its resource tracker aside)."""
     kids = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -266,7 +266,7 @@ def _solver_children(parent: int) -> list[int]:
         except OSError:
             continue
         ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == parent and b"_child_main" in cmd:
+        if ppid == parent and b"spawn_main" in cmd:
             kids.append(int(d.name))
     return kids
 
@@ -280,8 +280,8 @@ def _alive(pid: int) -> bool:
 
 
 def test_kill_9_of_a_compare_solving_bounds_leaves_no_solver(tmp_path: Path) -> None:
-    # the bound solvers run in their own session, so a group kill does not reach them;
-    # a kill -9 of their parent must still end them (PR_SET_PDEATHSIG)
+    # SIGKILL reaches no handler: the solvers must die with their parent by themselves
+    # (PR_SET_PDEATHSIG), or each holds a core for up to a minute for nobody
     p = _start("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
                "--limit-time", "150",  # a setting the shipped bounds do not hold: it is solved
                "--jobs", "2", "--out", str(tmp_path))

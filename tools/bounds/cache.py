@@ -8,12 +8,8 @@ beside the table that ships with the package.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,8 +26,7 @@ from swarm.analysis.bounds import BOUND_VERSION, upper_bound
 from swarm.analysis.hindsight import plan_key, planned, planned_params, shipped_plans
 from swarm.analysis.shipped import read_shipped
 from swarm.infra.atomic_files import atomic_write_text
-from swarm.infra.interrupts import signals_deferred
-from swarm.infra.processes import die_with_parent
+from swarm.infra.processes import Workers
 from swarm.runtime.run import ResolvedRun, resolve_params
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
@@ -138,95 +133,15 @@ def read_bounds(path: Path) -> dict[str, Any]:
     return cache if isinstance(cache, dict) else {}
 
 
-#: what a bound child process runs: the parent's import path and the file of one setting
-#: as arguments (JSON: the resolved scenario document, never its name, so the child solves
-#: what the parent resolved), its bound document out on stdout (JSON)
-_CHILD = ("import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
-          "from tools.bounds.cache import _child_main; _child_main(sys.argv[2], int(sys.argv[3]))")
-
-
-def _child_main(setting_file: str, parent_pid: int) -> None:
-    # killed with its parent however the parent dies (kill -9 included): a solve left
-    # running under init would hold a core for up to a minute for nobody
-    die_with_parent(parent_pid)
-    setting = json.loads(Path(setting_file).read_text("utf-8"))
-    scenario = Scenario.model_validate_json(setting.pop("scenario_json"))
-    config = RunConfig(interval=setting.pop("interval"), limit_time=setting.pop("limit_time"))
-    sys.stdout.write(json.dumps(_bound_doc(world_setup(scenario), scenario.name,
-                                           config=config, radius=None,
-                                           time_limit_s=GRID_TIME_LIMIT_S, **setting)))
-
-
-def _solve_in_children(todo: dict[str, ResolvedRun], jobs: int,
-                       done: Callable[[str, dict[str, Any] | None, BaseException | None], None],
-                       tick: Callable[[], object]) -> None:
-    """Solve the settings ``todo`` in up to ``jobs`` child processes at a time.
-
-    Plain child processes rather than a multiprocessing pool: a solve sits in HiGHS for
-    up to a minute and cannot be interrupted from inside, so on Ctrl-C or SIGTERM the
-    children are killed outright (they write nothing), with no pool state or semaphores
-    left half torn down. They run in their own session: the parent decides when they end.
-    """
-    queue = list(todo.items())
-    running: dict[subprocess.Popen[bytes], str] = {}
-    settings: list[str] = []  # the settings' files, removed at the end
-    path = json.dumps([p for p in sys.path if p])
-    try:
-        while queue or running:
-            while queue and len(running) < jobs:
-                k, run = queue.pop(0)
-                fd, setting = tempfile.mkstemp(prefix="swarm-bound-", suffix=".json")
-                settings.append(setting)
-                with os.fdopen(fd, "w", encoding="utf-8") as f:
-                    json.dump({"scenario_json": run.scenario_json,
-                               "scenario_seed": run.scenario_seed,
-                               "limit_time": run.config.limit_time,
-                               "interval": run.config.interval}, f)
-                # an interrupt waits until the child is started and known, so that the
-                # cleanup below reaps it (else one that landed inside Popen leaves a zombie)
-                with signals_deferred():
-                    child = subprocess.Popen([sys.executable, "-c", _CHILD, path, setting,
-                                              str(os.getpid())],
-                                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                             stderr=subprocess.PIPE, start_new_session=True)
-                    running[child] = k
-            if not running:
-                continue
-            finished = _wait_any(list(running))
-            k = running.pop(finished)
-            out, errout = finished.communicate()
-            if finished.returncode == 0:
-                try:
-                    done(k, json.loads(out), None)
-                except json.JSONDecodeError as bad:
-                    done(k, None, bad)
-            else:
-                if finished.returncode < 0:
-                    # killed by a signal: if it was the group's Ctrl-C or SIGTERM (the
-                    # child caught it before its own session began), this process has it
-                    # too, and its handler runs during this pause instead of a warning
-                    time.sleep(0.5)
-                last = errout.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
-                done(k, None, RuntimeError(f"exit {finished.returncode}: {last[0]}"))
-            tick()
-    finally:  # interrupted (or done): no child outlives this call
-        for child in running:
-            with contextlib.suppress(ProcessLookupError):
-                child.kill()
-        for child in running:
-            child.communicate()
-        for setting in settings:
-            with contextlib.suppress(OSError):
-                os.unlink(setting)
-
-
-def _wait_any(children: list[subprocess.Popen[bytes]]) -> subprocess.Popen[bytes]:
-    """The first of ``children`` to exit (their outputs are small: no pipe fills up)."""
-    while True:
-        for child in children:
-            if child.poll() is not None:
-                return child
-        time.sleep(0.05)
+def _solve(scenario_json: str, scenario_seed: int, limit_time: float,
+           interval: float) -> dict[str, Any]:
+    """The bound document of one grid setting (in a solver process, or here with one
+    job): from the resolved scenario document, never its name, so a solver solves what
+    the grid resolved."""
+    scenario = Scenario.model_validate_json(scenario_json)
+    config = RunConfig(interval=interval, limit_time=limit_time)
+    return _bound_doc(world_setup(scenario), scenario.name, scenario_seed, radius=None,
+                      config=config, time_limit_s=GRID_TIME_LIMIT_S)
 
 
 @dataclass
@@ -275,31 +190,29 @@ def attach_bounds(rows: Sequence[dict[str, Any]], runs: Sequence[ResolvedRun], o
         elif mode == "solve":
             todo.setdefault(k, run)
 
-    def done(k: str, doc: dict[str, Any] | None, err: BaseException | None) -> None:
+    def done(k: str, doc: dict[str, Any] | None, failed: str | None) -> None:
         if doc is not None:
             stats.solved += 1
             cache[k] = _MEMO[k] = doc
             atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")
         else:  # the grid's runs stay usable without their bound; a resume tries again
-            print(f"swarm: warning: no bound for {k}: {type(err).__name__}: {err}",
-                  file=sys.stderr)
-
-    def here(k: str, run: ResolvedRun) -> None:
-        try:
-            done(k, bound_of(run, time_limit_s=GRID_TIME_LIMIT_S) | {"radius": None}, None)
-        except Exception as err:
-            done(k, None, err)
+            print(f"swarm: warning: no bound for {k}: {failed}", file=sys.stderr)
 
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), desc="bounds", unit="setting",
                disable=not progress or not todo, dynamic_ncols=True)
-    if jobs <= 1 or len(todo) <= 1:
-        for k, spec in todo.items():
-            here(k, spec)
-            bar.update()
-    else:
-        _solve_in_children(todo, jobs, done, bar.update)
-    bar.close()
+    calls = ((k, (run.scenario_json, run.scenario_seed, run.config.limit_time,
+                  run.config.interval)) for k, run in todo.items())
+    # a solve sits in HiGHS for up to a minute and cannot be interrupted from inside: on
+    # Ctrl-C or SIGTERM its process is killed outright (it writes nothing)
+    try:
+        with Workers(max(1, min(jobs, len(todo))), name="swarm-bound", on_sigterm="exit",
+                     on_interrupt="kill") as pool:
+            for k, doc, failed in pool.map(_solve, calls):
+                done(k, doc, failed)
+                bar.update()
+    finally:
+        bar.close()
     stats.seconds = time.perf_counter() - t0 if todo else 0.0
     if dirty:
         atomic_write_text(cache_path, json.dumps(cache, indent=1) + "\n")

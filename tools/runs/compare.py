@@ -13,21 +13,16 @@ end; rows that an earlier grid wrote into the same folder are kept, so folders a
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
 import json
 import math
-import multiprocessing as mp
 import os
 import shutil
-import signal
 import tempfile
-import threading
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,11 +31,10 @@ import numpy as np
 from scipy import stats
 from tqdm import tqdm
 
-from swarm.infra import interrupts
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
 from scenarios.resolve import resolve_run
-from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.infra.processes import Workers
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
 from tools.runs.single import run_once, write_results
@@ -153,22 +147,16 @@ def _resolved(cell: Cell, transport: str) -> ResolvedRun | str:
         return f"{type(err).__name__}: {err}"
 
 
-_PARENT_ENV = "SWARM_GRID_PARENT_PID"  # the grid's process, for its workers
-_in_run = False  # in a grid worker: whether a run is executing (see _worker_init)
-
-
 def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
-    global _in_run
+    """Run one cell and write its folder (in a grid worker, or here with one job): its
+    ``runs.csv`` row. A SIGTERM (the grid interrupted) unwinds the run: its runtime closes
+    and its files are written whole or not at all."""
     if isinstance(run, str):  # the cell did not resolve: a failed row with the reason
         raise ValueError(run)
-    _in_run = True
-    try:
-        result = run_once(run)
-        result["run_key"] = run.run_key
-        with signals_deferred():  # the run's files are written whole or not at all
-            write_results(result, cell.folder(Path(root)))
-    finally:
-        _in_run = False
+    result = run_once(run)
+    result["run_key"] = run.run_key
+    with signals_deferred():  # the run's files are written whole or not at all
+        write_results(result, cell.folder(Path(root)))
     if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead
         raise AgentErrors(f"{result['agent_errors']} agent errors ({result['invalid_commits']} "
                           f"invalid commits, {result['phase_timeouts']} phase timeouts); see "
@@ -178,20 +166,6 @@ def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
 
 class AgentErrors(RuntimeError):
     """A run finished, but some of its agents raised: a failed row of a grid."""
-
-
-def _worker_init() -> None:
-    """A grid worker leaves Ctrl-C to the main process, which stops it with SIGTERM: a
-    run in progress unwinds (its runtime closes, no partial file); an idle worker ignores
-    it and leaves when the pool shuts down."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
-
-    def on_term(signum: int, frame: Any) -> None:
-        if _in_run:
-            interrupts.on_sigterm(signum, frame)  # raised, and raised again if swallowed
-
-    signal.signal(signal.SIGTERM, on_term)
 
 
 @dataclass
@@ -300,43 +274,19 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
     bar = tqdm(total=len(cells), initial=outcome.resumed, desc=desc, unit="run",
                disable=not progress, dynamic_ncols=True)
-    if jobs == 1:
-        for c in todo:
-            _collect(outcome, c, lambda c=c: _execute(c, str(out), runs[c]))
-            bar.update()
-    else:
-        # workers are born ignoring SIGINT (an ignored signal stays ignored across the
-        # spawn), so a Ctrl-C that lands while one starts up cannot print its traceback;
-        # this process ignores it only while the workers are being started
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        futs: dict[Any, Cell] = {}
-        os.environ[_PARENT_ENV] = str(os.getpid())
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                 initializer=_worker_init) as pool:
-            try:
-                try:
-                    with main_hidden():  # workers never run a plain script's top level
-                        futs = {pool.submit(_execute, c, str(out), runs[c]): c
-                                for c in todo}
-                finally:
-                    if main:
-                        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
-                for fut in as_completed(futs):
-                    _collect(outcome, futs[fut], fut.result)
-                    bar.update()
-            except KeyboardInterrupt:  # and Terminated: stop the runs in flight, keep the rest
-                for fut in futs:
-                    fut.cancel()
-                for proc in list(getattr(pool, "_processes", {}).values()):
-                    with contextlib.suppress(ProcessLookupError):
-                        proc.terminate()
-                bar.close()
-                raise
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
-                stop_resource_tracker()  # else it outlives this process as a zombie
-    bar.close()
+    # a Ctrl-C or SIGTERM stops the runs in flight (they unwind, writing nothing half) and
+    # keeps every finished one (swarm.infra.processes)
+    try:
+        with Workers(jobs, name="swarm-grid") as pool:
+            for c, row, failed in pool.map(_execute, ((c, (c, str(out), runs[c]))
+                                                      for c in todo)):
+                if failed is None:
+                    outcome.rows.append(row)
+                else:  # one bad run must not lose the others
+                    outcome.failures.append((c, failed))
+                bar.update()
+    finally:
+        bar.close()  # (its line ends before an interrupt's one line)
     order = {(c.algorithm, c.scenario, c.setting, c.seed): k for k, c in enumerate(cells)}
     outcome.rows.sort(key=lambda r: order.get(
         (r["algorithm"], r["scenario"], r["setting"], r["seed"]), len(order)))
@@ -371,13 +321,6 @@ def _earlier_rows(path: Path) -> list[dict[str, Any]]:
         return []
     need = {"algorithm", "scenario", "setting", "seed"}
     return [dict(r) for r in rows if need <= set(r) and r["seed"].isdigit()]
-
-
-def _collect(outcome: GridOutcome, cell: Cell, fn: Any) -> None:
-    try:
-        outcome.rows.append(fn())
-    except Exception as err:  # one bad run must not lose the others
-        outcome.failures.append((cell, f"{type(err).__name__}: {err}"))
 
 
 def ci95(values: Sequence[float]) -> tuple[float, float]:

@@ -1,0 +1,106 @@
+"""The one way child processes are started and ended (swarm.infra.processes): a pool's
+answers come back keyed, a failed or dead call fails alone, an interrupt ends the workers
+as the pool says, a signal that comes while a child starts is held, not lost, and every
+child is reaped."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from swarm.infra import interrupts, processes
+from swarm.infra.processes import Workers
+
+
+def _square(x: int) -> int:
+    if x == 3:
+        raise ValueError("three is refused")
+    return x * x
+
+
+def _die(x: int) -> int:
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def _wait_for(path: str) -> None:
+    """No path: return at once; else mark that the call began (a file), then sit in it
+    until ended from outside."""
+    if not path:
+        return
+    Path(path).write_text(str(os.getpid()))
+    while True:
+        time.sleep(0.05)  # a call that runs until its process is ended
+
+
+def _sigint_ignored() -> bool:
+    return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+def test_one_job_runs_the_calls_here_with_the_same_answers() -> None:
+    with Workers(1) as pool:
+        got = list(pool.map(_square, ((x, (x,)) for x in range(5))))
+    assert got == [(0, 0, None), (1, 1, None), (2, 4, None),
+                   (3, None, "ValueError: three is refused"), (4, 16, None)]
+    assert not multiprocessing.active_children()
+
+
+def test_a_signal_while_a_child_starts_is_held_then_raised() -> None:
+    for sig, kind in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, interrupts.Terminated)):
+        started: list[int] = []
+        with interrupts.installed(), pytest.raises(kind):
+            with processes._signals_held():
+                os.kill(os.getpid(), sig)  # lands "while the child starts"
+                started.append(1)  # (nothing raised inside the start)
+        assert started == [1]
+
+
+@pytest.mark.slow
+def test_a_pool_answers_every_call_and_a_failed_one_fails_alone() -> None:
+    with Workers(2) as pool:
+        got = sorted(pool.map(_square, ((x, (x,)) for x in range(6))), key=lambda a: a[0])
+    assert got == [(0, 0, None), (1, 1, None), (2, 4, None),
+                   (3, None, "ValueError: three is refused"), (4, 16, None), (5, 25, None)]
+    assert not multiprocessing.active_children()
+
+
+@pytest.mark.slow
+def test_a_worker_that_dies_fails_its_call_only() -> None:
+    with Workers(2) as pool:
+        got = dict((k, (v, e)) for k, v, e in pool.map(_die, ((x, (x,)) for x in range(4))))
+    assert got[1] == (None, "WorkerDied: the worker process was killed by SIGKILL")
+    assert {k: v for k, (v, _) in got.items() if k != 1} == {0: 0, 2: 2, 3: 3}
+    assert not multiprocessing.active_children()
+
+
+@pytest.mark.slow
+def test_children_ignore_sigint() -> None:
+    with Workers(2) as pool:
+        assert [v for _k, v, _e in pool.map(_sigint_ignored, ((k, ()) for k in range(2)))] == [
+            True, True]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("on_interrupt", "code"), [
+    ("terminate", processes.EXIT_INTERRUPTED),  # the call unwinds, the worker says so
+    ("kill", -signal.SIGKILL)])
+def test_an_interrupt_ends_the_workers_as_the_pool_says(tmp_path: Path, on_interrupt: str,
+                                                        code: int) -> None:
+    mark = tmp_path / "began"
+    pool = Workers(2, on_interrupt=on_interrupt)  # type: ignore[arg-type]
+    with pytest.raises(KeyboardInterrupt), pool:
+        for key, _value, _failed in pool.map(_wait_for, [(0, ("",)), (1, (str(mark),))]):
+            assert key == 0  # the first answered; the second sits in its call
+            end = time.monotonic() + 60.0
+            while not mark.exists() and time.monotonic() < end:
+                time.sleep(0.05)  # polling for the call to begin, with a deadline
+            procs = [w.proc for w in pool._workers]
+            raise KeyboardInterrupt  # what Ctrl-C raises in the caller
+    assert [p.exitcode for p in procs] == [code, code]  # the idle one and the busy one
+    assert not multiprocessing.active_children()
