@@ -21,9 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-Runtime = Literal["memory", "zenoh"]
-BOTH: frozenset[Runtime] = frozenset({"memory", "zenoh"})
-ZENOH: frozenset[Runtime] = frozenset({"zenoh"})
+#: the runtimes: the lockstep one in memory, and the networked one (over whichever
+#: networked transport, :mod:`transport.networks`)
+Runtime = Literal["memory", "networked"]
+BOTH: frozenset[Runtime] = frozenset({"memory", "networked"})
+NETWORKED: frozenset[Runtime] = frozenset({"networked"})
 
 #: where a measure lives: a host count (summed over hosts, per epoch and over the run), a
 #: world-node count of the networked runtime (per epoch), or a figure of the whole run
@@ -89,12 +91,12 @@ MEASURES: tuple[Measure, ...] = (
     Measure("frames_stale", "frames", "frames of an earlier phase or epoch", "host",
             total=True),
     Measure("frames_early", "frames", "frames of a later phase, buffered until their phase",
-            "host", ZENOH, epoch=True, total=True),
+            "host", NETWORKED, epoch=True, total=True),
     Measure("frames_rejected", "frames", "frames that failed authentication or validation "
             "(forged, unsigned, no such sender, phase beyond the cap): 0 in a run nobody "
-            "attacks", "host", ZENOH, epoch=True, total=True),
+            "attacks", "host", NETWORKED, epoch=True, total=True),
     Measure("frames_late", "frames", "frames that arrived, but whose emulated delay was not "
-            "over at the phase timeout", "host", ZENOH, epoch=True, total=True),
+            "over at the phase timeout", "host", NETWORKED, epoch=True, total=True),
     Measure("phase_timeouts", "phases", "phases that ended on their timeout, and agents "
             "forced to commit (by their host at the phase cap, or by the world at the "
             "epoch's safety cap)", "host", epoch=True, csv=True,
@@ -103,9 +105,9 @@ MEASURES: tuple[Measure, ...] = (
             "in agent-errors.log; the agent stayed)", "host", csv=True,
             summary="agent errors"),
     Measure("frames_unheard", "frames", "frames from a sender in a heard cell but out of "
-            "every local agent's range (benign)", "host", ZENOH, epoch=True, total=True),
+            "every local agent's range (benign)", "host", NETWORKED, epoch=True, total=True),
     Measure("frames_ahead", "frames", "frames of a later epoch than the receiving host's "
-            "(benign: it had not begun it)", "host", ZENOH, epoch=True, total=True),
+            "(benign: it had not begun it)", "host", NETWORKED, epoch=True, total=True),
     Measure("frames_wire", "frames", "frames the emulator put on its transport: its own cost "
             "(a standing frame counts once)", "host", epoch=True, total=True, csv=True),
     Measure("deliveries", "messages", "messages handed to the agents' inboxes", "host",
@@ -114,17 +116,17 @@ MEASURES: tuple[Measure, ...] = (
             csv=True),
     # ------------------------------------------------ the networked world node's counts
     Measure("transport_dropped", "frames", "frames the transport itself dropped (congestion), "
-            "apart from what the radio dropped", "world", ZENOH, epoch=True),
+            "apart from what the radio dropped", "world", NETWORKED, epoch=True),
     Measure("control_invalid", "messages", "control messages (start, go, commit, report) that "
-            "failed validation", "world", ZENOH, epoch=True),
+            "failed validation", "world", NETWORKED, epoch=True),
     Measure("control_forged", "messages", "control messages that failed authentication",
-            "world", ZENOH, epoch=True),
+            "world", NETWORKED, epoch=True),
     Measure("agents_forced", "agents", "agents that never committed and were made to stay "
-            "at the epoch's safety cap (in phase_timeouts too)", "world", ZENOH, epoch=True),
-    Measure("hosts_alive", "hosts", "agent hosts alive at the epoch's end", "world", ZENOH,
+            "at the epoch's safety cap (in phase_timeouts too)", "world", NETWORKED, epoch=True),
+    Measure("hosts_alive", "hosts", "agent hosts alive at the epoch's end", "world", NETWORKED,
             epoch=True),
     Measure("agents_lost_with_host", "agents", "agents on the air whose host was lost",
-            "world", ZENOH, epoch=True),
+            "world", NETWORKED, epoch=True),
     # ------------------------------------------------ more of the run's figures
     _run("mean_moving_distance_km", "km", "distance an agent moved, mean over agents"),
     _run("stranded_uavs", "UAVs", "UAVs that ran out of energy away from a vehicle"),

@@ -23,11 +23,13 @@ import collections
 import contextlib
 import json
 import logging
+import os
 import re
 import socket
+import tempfile
 import threading
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +43,7 @@ from transport.base import (
     TransportCounters,
     TransportError,
 )
+from transport.networks import Link, LinkSecurity, Network
 
 log = logging.getLogger(__name__)
 _log_ready = False
@@ -350,16 +353,83 @@ def _reraise_on(loop: asyncio.AbstractEventLoop, interrupt: BaseException) -> No
         loop.call_soon_threadsafe(again)
 
 
-def run_router(listen: Sequence[str], stop: threading.Event,
-               extra: dict[str, Any] | None = None) -> None:
-    """Run a plain Zenoh router (no swarm code) until ``stop`` is set: a meeting point
-    for ``swarm run --connect`` and ``swarm host --connect`` on several machines.
-    ``extra``: further Zenoh configuration entries (TLS, user/password)."""
-    zenoh.init_log_from_env_or("error")
-    config = ZenohConfig(mode="router", listen=tuple(listen), extra=dict(extra or {}))
+def link_extra(security: LinkSecurity, *, listening: bool,
+               dictionary_file: str | None = None) -> dict[str, Any]:
+    """Zenoh 1.x configuration entries for the links' security: TLS certificates for a
+    listener (its own certificate and key) and for connecting (the CA to check the server
+    with), and user/password authentication (a listener checks against
+    ``dictionary_file``, :func:`_dictionary`)."""
+    extra: dict[str, Any] = {}
+    # without --tls-ca, a self-signed --tls-cert is its own CA (spawned hosts trust it)
+    ca = security.tls_ca or security.tls_cert
+    if ca is not None:
+        extra["transport/link/tls/root_ca_certificate"] = ca
+    if listening and security.tls_cert is not None:
+        extra["transport/link/tls/listen_certificate"] = security.tls_cert
+        extra["transport/link/tls/listen_private_key"] = security.tls_key
+    if security.auth_user is not None:
+        extra["transport/auth/usrpwd/user"] = security.auth_user
+        extra["transport/auth/usrpwd/password"] = security.auth_password
+        if listening and dictionary_file is not None:
+            extra["transport/auth/usrpwd/dictionary_file"] = dictionary_file
+    return extra
+
+
+@contextlib.contextmanager
+def _dictionary(security: LinkSecurity) -> Iterator[str | None]:
+    """For a listener with user/password authentication: a private (0600) temporary file
+    of ``user:password`` lines, as Zenoh reads it when the session opens; removed after."""
+    if security.auth_user is None:
+        yield None
+        return
+    fd, path = tempfile.mkstemp(prefix="swarm-usrpwd-", suffix=".txt")
     try:
-        session = zenoh.open(config.to_zenoh())
-    except zenoh.ZError as err:
-        raise _open_error(config, err) from None
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{security.auth_user}:{security.auth_password}\n")
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+
+
+#: a link's role as Zenoh's session mode: alone, a peer with no endpoint; the hub, the
+#: router the others join; a member, a client of it
+_MODES = {"alone": "peer", "hub": "router", "member": "client"}
+
+
+def link_config(link: Link, dictionary_file: str | None = None) -> ZenohConfig:
+    """The session configuration of ``link``."""
+    if link.role == "alone":
+        return ZenohConfig(mode="peer")
+    return ZenohConfig(mode=_MODES[link.role], listen=link.listen, connect=link.connect,
+                       extra=link_extra(link.security, listening=link.role == "hub",
+                                        dictionary_file=dictionary_file))
+
+
+class ZenohNetwork(Network):
+    """Zenoh as a run's networked transport (:mod:`transport.networks`)."""
+
+    def open(self, link: Link, loop: asyncio.AbstractEventLoop) -> Transport:
+        with _dictionary(link.security if link.role == "hub" else LinkSecurity()) as words:
+            return ZenohTransport(link_config(link, words), loop)
+
+    def free_endpoint(self) -> str:
+        return free_tcp_endpoint()
+
+
+def run_router(listen: Sequence[str], stop: threading.Event,
+               security: LinkSecurity | None = None) -> None:
+    """Run a plain Zenoh router (no swarm code) until ``stop`` is set: a meeting point
+    for ``swarm run --connect`` and ``swarm host --connect`` on several machines, with
+    the links' ``security`` (TLS, user/password)."""
+    zenoh.init_log_from_env_or("error")
+    security = security or LinkSecurity()
+    with _dictionary(security) as words:
+        config = ZenohConfig(mode="router", listen=tuple(listen),
+                             extra=link_extra(security, listening=True, dictionary_file=words))
+        try:
+            session = zenoh.open(config.to_zenoh())
+        except zenoh.ZError as err:
+            raise _open_error(config, err) from None
     with session:
         stop.wait()

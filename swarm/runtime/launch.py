@@ -1,5 +1,6 @@
 """Starting agent hosts: in spawned processes, or standalone on another machine
-(``swarm host --connect``). Each process opens one Zenoh session and runs one
+(``swarm host --connect``). Each process opens one session of the run's networked
+transport (:mod:`transport.networks`) and runs one
 :class:`~swarm.runtime.hostnode.HostNode` until the world says stop or goes away.
 
 A spawned host gets the run's :class:`~swarm.runtime.security.Security` (its key) as an
@@ -17,7 +18,7 @@ from typing import Any
 from swarm.infra import errorlog, processes
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
-from transport.zenoh_transport import ZenohConfig, ZenohTransport
+from transport.networks import Link, open_transport
 
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
@@ -44,30 +45,29 @@ async def _admitted(node: HostNode, timeout_s: float, where: str) -> None:
         await asyncio.sleep(0.05)
 
 
-async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security,
+async def _host_main(link: Link, run: str, name: str, sec: Security,
                      join_timeout_s: float | None = None) -> None:
     loop = asyncio.get_running_loop()
-    t = ZenohTransport(config, loop)
+    t = open_transport(link, loop)
     node = HostNode(t, loop, run, name, sec.key, authenticate=sec.authenticate)
     try:
         if join_timeout_s is not None:
-            await _admitted(node, join_timeout_s, ", ".join(config.connect))
+            await _admitted(node, join_timeout_s, ", ".join(link.connect))
         await node.stopped.wait()
     finally:
         node.close()
         t.close()
 
 
-def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
-                      sec: Security, log_level: int = logging.WARNING,
+def host_process_main(link: Link, run: str, name: str, sec: Security,
+                      log_level: int = logging.WARNING,
                       join_timeout_s: float | None = None) -> None:
-    """Entry point of a spawned (or standalone) agent-host process. ``join_timeout_s``
-    (standalone hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
+    """Entry point of a spawned (or standalone) agent-host process: it joins its run as
+    ``link`` says (a member of the world's meeting point). ``join_timeout_s`` (standalone
+    hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
     errorlog.install()  # agents' errors into the run's log file, when it names one
-    conf = ZenohConfig(mode=mode, connect=tuple(connect),
-                       extra=sec.zenoh_extra(listening=False))
-    main = _host_main(conf, run, name, sec, join_timeout_s)
+    main = _host_main(link, run, name, sec, join_timeout_s)
     prof_dir = os.environ.get(PROFILE_ENV)
     if not prof_dir:
         asyncio.run(main)
@@ -79,16 +79,14 @@ def host_process_main(mode: str, connect: Sequence[str], run: str, name: str,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
-def spawn_hosts(names: Sequence[str], config: ZenohConfig, run: str,
-                sec: Security) -> list[Any]:
-    """Start one agent-host process per name (:func:`swarm.infra.processes.start`). Ctrl-C
-    (SIGINT to the whole process group) is the world's to handle: it stops its hosts over
-    the backplane and joins them, so a host prints nothing and leaves when told (or when
-    the world's token goes away)."""
+def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security) -> list[Any]:
+    """Start one agent-host process per name, each joining as ``link`` says
+    (:func:`swarm.infra.processes.start`). Ctrl-C (SIGINT to the whole process group) is
+    the world's to handle: it stops its hosts over the backplane and joins them, so a host
+    prints nothing and leaves when told (or when the world's token goes away)."""
     procs: list[Any] = []
     for name in names:
-        processes.start(host_process_main, (config.mode, tuple(config.connect), run, name, sec,
-                                            logging.getLogger().level),
+        processes.start(host_process_main, (link, run, name, sec, logging.getLogger().level),
                         name=f"swarm-host-{name}", into=procs)
     return procs
 

@@ -31,6 +31,7 @@ from swarm.agent.algorithm import Knowledge, Params
 from swarm.runtime.spec import HostSpec
 from swarm.simulation import RunConfig
 from swarm.world import WorldSetup
+from transport.networks import NETWORKS
 
 if TYPE_CHECKING:
     from swarm.runtime.base import Runtime
@@ -46,7 +47,9 @@ DEFAULT_SCENARIO = "random_1"
 #: A :class:`RunSpec` is also a grid's cell, so it takes the grid's default.
 RUN_TRANSPORT = "zenoh"
 GRID_TRANSPORT = "memory"
-TRANSPORTS = ("memory", "zenoh")
+#: ``memory``, the lockstep runtime, and every networked transport
+#: (:data:`transport.networks.NETWORKS`), which the networked runtime runs over
+TRANSPORTS = ("memory", *NETWORKS)
 
 
 @dataclass(frozen=True)
@@ -227,10 +230,10 @@ def make_runtime(run: ResolvedRun, host: HostSpec | None = None,
         return MemoryRuntime(host, ids, trace=trace)
     if trace is not None:
         raise ValueError("recording the negotiation needs --transport memory")
-    if spec.transport == "zenoh":
+    if spec.transport in NETWORKS:
         from swarm.runtime.worldnode import NetRuntime
 
-        return NetRuntime(host, ids, processes=spec.processes,
+        return NetRuntime(host, ids, network=spec.transport, processes=spec.processes,
                           local_hosts=spec.local_hosts, remote_hosts=spec.remote_hosts,
                           listen=spec.listen, connect=spec.connect, run_id=spec.run_id,
                           positions={a.id: (a.x, a.y) for a in run.setup.agents},

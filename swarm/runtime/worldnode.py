@@ -27,7 +27,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import os
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -57,6 +56,7 @@ from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
 from swarm.runtime.spec import HostSpec
 from transport.auth import SignedTransport, mac, new_key, signer_key
 from transport.base import Transport
+from transport.networks import Link, network_of, open_transport
 
 log = logging.getLogger(__name__)
 
@@ -93,17 +93,20 @@ class NetRuntime(Runtime):
     or on other machines (joined through this process's router).
 
     ``processes`` = 0 runs ``local_hosts`` hosts as objects on this process's event loop
-    over its one Zenoh session; otherwise ``processes`` hosts are spawned, each with its
-    own client session, and this process's session is their router (or, with
-    ``connect``, everyone is a client of an external router). ``remote_hosts`` more
-    hosts may join from elsewhere (``swarm host --connect ENDPOINT --run RUN``).
+    over its one session; otherwise ``processes`` hosts are spawned, each with its own
+    session, and this process is the hub they join (or, with ``connect``, everyone is a
+    member of a meeting point elsewhere). ``remote_hosts`` more hosts may join from
+    elsewhere (``swarm host --connect ENDPOINT --run RUN``). The session is the networked
+    transport ``network``'s (:mod:`transport.networks`), or the injected ``transport``
+    (hosts in this process only).
     """
 
     def __init__(self, spec: HostSpec, agent_ids: Sequence[int], *,
                  processes: int = 0, local_hosts: int = 1, remote_hosts: int = 0,
                  listen: str | None = None, connect: str | None = None,
                  run_id: str | None = None, join_timeout_s: float = 60.0,
-                 floor_samples: int = 200, transport: Transport | None = None,
+                 floor_samples: int = 200, network: str = "zenoh",
+                 transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
                  loop: asyncio.AbstractEventLoop | None = None,
                  security: Security | None = None) -> None:
@@ -125,33 +128,21 @@ class NetRuntime(Runtime):
                                  f"reaches it joins the run; give --key-file FILE (and "
                                  f"--tls-cert/--tls-key for a tls/ endpoint)")
             sec.check_listen(listen)
-        from transport.zenoh_transport import ZenohConfig, free_tcp_endpoint
-
-        self._dictionary: str | None = None
+        # how this process and its hosts meet: alone (hosts here), the hub they join, or a
+        # member of a meeting point elsewhere (transport.networks)
+        links = sec.link_security()
         if connect is not None:
-            zc = ZenohConfig(mode="client", connect=(connect,),
-                             extra=sec.zenoh_extra(listening=False))
-            host_conf = ZenohConfig(mode="client", connect=(connect,))
+            link = Link(network, "member", connect=(connect,), security=links)
         elif networked:
-            endpoint = listen or free_tcp_endpoint()
-            self._dictionary = sec.write_dictionary()
-            zc = ZenohConfig(mode="router", listen=(endpoint,),
-                             extra=sec.zenoh_extra(listening=True,
-                                                   dictionary_file=self._dictionary))
-            host_conf = ZenohConfig(mode="client", connect=(endpoint,))
+            link = Link(network, "hub", listen=(listen or network_of(network).free_endpoint(),),
+                        security=links)
         else:
-            zc = ZenohConfig(mode="peer")
-            host_conf = zc
-        self.endpoint = (connect or listen or
-                         (zc.listen[0] if zc.listen else None))
+            link = Link(network)
+        self.link = link
+        self.endpoint = link.endpoint
         own_transport = transport is None
         if transport is None:
-            from transport.zenoh_transport import ZenohTransport
-
-            try:
-                transport = ZenohTransport(zc, self.loop)
-            finally:
-                self._forget_dictionary()  # Zenoh has read it (or failed to)
+            transport = open_transport(link, self.loop)
         self.raw = transport
         self.t = SignedTransport(transport, self.run, sec.key, WORLD_SIGNER,
                                  authenticate=sec.authenticate)
@@ -219,7 +210,7 @@ class NetRuntime(Runtime):
             from swarm.runtime.launch import spawn_hosts
 
             names = [f"h{k}" for k in range(processes)]
-            self.procs = spawn_hosts(names, host_conf, self.run, sec)
+            self.procs = spawn_hosts(names, link.member(), self.run, sec)
         try:
             self._arun(self._join(names, remote_hosts))
             self._joining = False  # the hosts are fixed from here: later hellos do nothing
@@ -544,19 +535,12 @@ class NetRuntime(Runtime):
             s.close()
         self._world_token.close()
         self.t.close()
-        self._forget_dictionary()
         loop.run_until_complete(asyncio.sleep(0))
         if self._own_loop:
             # an interrupt leaves the epoch's task pending: cancel it rather than have the
             # closed loop report "Task was destroyed but it is pending!"
             loop.run_until_complete(_cancel_pending())
             loop.close()
-
-    def _forget_dictionary(self) -> None:
-        if self._dictionary is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self._dictionary)
-            self._dictionary = None
 
 
 async def _cancel_pending() -> None:

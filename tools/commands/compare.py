@@ -10,6 +10,7 @@ from typing import Any
 
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
+from swarm.runtime.run import TRANSPORTS
 from tools.bounds.cache import BOUND_MODES
 from tools.commands import options
 from tools.commands.run import add_plugin_option
@@ -47,7 +48,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a parameter of one algorithm's rows, e.g. llm.endpoint=URL or "
                         "hoas-paln.tau=2 (repeatable; default: each algorithm's defaults, "
                         "see `swarm algos`)")
-    c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
+    c.add_argument("--transport", default=GRID_TRANSPORT, choices=TRANSPORTS,
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     _bound_option(c)

@@ -21,6 +21,7 @@ from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSp
 from tools.commands import options
 from tools.runs.resume import load_interrupted, record_to_json
 from tools.runs.single import print_epoch, run_once, write_results
+from transport.networks import NETWORKS
 
 
 def add_plugin_option(p: argparse.ArgumentParser) -> None:
@@ -71,7 +72,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "--loss/--latency-ms/--jitter-ms override its fields (default: the "
                         "scenario's radio)")
     r.add_argument("--transport", default=RUN_TRANSPORT, choices=TRANSPORTS,
-                   help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
+                   help=f"{RUN_TRANSPORT} (default: real messaging) or memory (lockstep, fast "
+                        f"sweeps)")
     r.add_argument("--processes", type=int, default=0,
                    help="zenoh: agent-host processes to spawn (0: agents in this process)")
     r.add_argument("--remote-hosts", type=int, default=0,
@@ -110,6 +112,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h = sub.add_parser("host", help="a standalone agent host joining a zenoh run")
     h.add_argument("--connect", required=True, metavar="ENDPOINT",
                    help="the run's router, e.g. tcp/10.0.0.5:7447")
+    h.add_argument("--transport", default=RUN_TRANSPORT, choices=tuple(NETWORKS),
+                   help="the run's networked transport")
     h.add_argument("--run-id", required=True, help="the run's key space name (--run-id)")
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
     h.add_argument("--key-file", type=Path, required=True, metavar="FILE",
@@ -291,6 +295,7 @@ def _cmd_host(a: argparse.Namespace) -> int:
 
     from swarm.runtime.launch import host_process_main
     from swarm.runtime.security import Security, read_key_file, read_secret_file
+    from transport.networks import Link
 
     name = a.name or f"r{os.getpid()}"
     password = (None if a.auth_password_file is None
@@ -300,17 +305,17 @@ def _cmd_host(a: argparse.Namespace) -> int:
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)
     if not a.join_timeout_s > 0:
         raise ValueError(f"--join-timeout must be > 0 seconds, got {a.join_timeout_s}")
-    host_process_main("client", (a.connect,), a.run_id, name, sec,
-                      join_timeout_s=a.join_timeout_s)
+    link = Link(a.transport, "member", connect=(a.connect,), security=sec.link_security())
+    host_process_main(link, a.run_id, name, sec, join_timeout_s=a.join_timeout_s)
     return 0
 
 
 def _cmd_router(a: argparse.Namespace) -> int:
-    import os
     import signal
     import threading
 
-    from swarm.runtime.security import LinkSecurity, read_secret_file
+    from swarm.runtime.security import read_secret_file
+    from transport.networks import LinkSecurity
     from transport.zenoh_transport import run_router
 
     password = (None if a.auth_password_file is None
@@ -321,17 +326,11 @@ def _cmd_router(a: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    dictionary = link.write_dictionary()
-    try:
-        secured = ", TLS" if link.tls_cert else ""
-        secured += ", user/password" if link.auth_user else ""
-        print(f"swarm router listening on {a.listen}{secured} (Ctrl-C to stop)",
-              file=sys.stderr, flush=True)
-        run_router((a.listen,), stop, link.zenoh_extra(listening=True,
-                                                       dictionary_file=dictionary))
-    finally:
-        if dictionary is not None:
-            os.unlink(dictionary)
+    secured = ", TLS" if link.tls_cert else ""
+    secured += ", user/password" if link.auth_user else ""
+    print(f"swarm router listening on {a.listen}{secured} (Ctrl-C to stop)",
+          file=sys.stderr, flush=True)
+    run_router((a.listen,), stop, link)
     return 0
 
 

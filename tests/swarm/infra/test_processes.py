@@ -54,10 +54,9 @@ def test_one_job_runs_the_calls_here_with_the_same_answers() -> None:
 def test_a_signal_while_a_child_starts_is_held_then_raised() -> None:
     for sig, kind in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, interrupts.Terminated)):
         started: list[int] = []
-        with interrupts.installed(), pytest.raises(kind):
-            with processes._signals_held():
-                os.kill(os.getpid(), sig)  # lands "while the child starts"
-                started.append(1)  # (nothing raised inside the start)
+        with interrupts.installed(), pytest.raises(kind), processes._signals_held():
+            os.kill(os.getpid(), sig)  # lands "while the child starts"
+            started.append(1)  # (nothing raised inside the start)
         assert started == [1]
 
 

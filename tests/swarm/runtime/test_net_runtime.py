@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -18,6 +19,9 @@ from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from tools.outputs.result_schema import build_result
 from tools.runs.single import RunSpec, run_once, write_results
+from transport.base import Transport
+from transport.memory import MemoryTransport
+from transport.networks import NETWORKS, Link, Network
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
@@ -32,6 +36,29 @@ def test_one_process_zenoh_matches_lockstep_memory() -> None:
     assert _summary(net) == _summary(mem)
     assert mem["phase_timeouts"] == 0
     assert net["decision"]["floor_one_way_s"] > 0
+
+
+class LoopMemory(Network):
+    """A networked transport of the tests' own: the in-memory bus, delivering through the
+    event loop (one process only: a run alone, hosts as objects)."""
+
+    def open(self, link: Link, loop: asyncio.AbstractEventLoop) -> Transport:
+        assert link.role == "alone"
+        return MemoryTransport(loop=loop)
+
+    def free_endpoint(self) -> str:
+        raise AssertionError("alone: no endpoint")
+
+
+def test_a_networked_transport_plugs_in_by_its_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    # its module and its line in NETWORKS: the runtime takes it from the factory
+    monkeypatch.setitem(NETWORKS, "loop-memory", f"{__name__}:LoopMemory")
+    mem = run_once(RunSpec(**SMALL, transport="memory"))
+    net = run_once(RunSpec(**SMALL, transport="loop-memory", local_hosts=2))
+    assert _summary(net) == _summary(mem)
+    assert net["params"]["transport"] == "loop-memory"
+    with pytest.raises(ValueError, match="unknown networked transport 'pigeon'; valid: zenoh"):
+        Link("pigeon")
 
 
 def test_equivalence_holds_under_loss_latency_and_jitter() -> None:
