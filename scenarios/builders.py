@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 
 # DATA_ENV and data_dir are re-exported: callers and tests name them from here
+from scenarios.datafiles import BUILDER_FILES, data_files
+from scenarios.datafiles import BUILDER_NAMES as BUILDER_NAMES
 from scenarios.datafiles import DATA_ENV as DATA_ENV
 from scenarios.datafiles import data_dir as data_dir
-from scenarios.datafiles import data_files
 from scenarios.importer import (
     ImportResult,
     ImportSpec,
@@ -72,12 +73,7 @@ TABLE_1_REAL: dict[str, PaperRow] = {
     "napa": PaperRow("Random_1 (sizes only)", (30, 30), 80, 20, 60.0, (50, 30, 20)),
 }
 
-FILES = {
-    "bicycle": ("JC-201509-citibike-tripdata.csv",),
-    "taxi": ("porto_train.1k.csv", "porto_taxistands.csv"),
-    "ridehail": ("uber-raw-data-apr14.subset.csv",),
-    "napa": ("usgs_shakemap_nc72282711_dyfi_dat.xml",),
-}
+FILES = BUILDER_FILES  # the data files of each builder (named in scenarios.datafiles)
 
 
 def _files(name: str, folder: Path | None) -> list[Path]:
@@ -276,7 +272,9 @@ def napa(seed: int, folder: Path | None = None) -> ImportResult:
 BUILDERS: dict[str, Callable[[int, Path | None], ImportResult]] = {
     "bicycle": bicycle, "taxi": taxi, "ridehail": ridehail, "napa": napa,
 }
-BUILDER_NAMES: tuple[str, ...] = tuple(BUILDERS)
+if tuple(BUILDERS) != BUILDER_NAMES:  # (one list of names: the data files', in this order)
+    raise ImportError(f"scenarios.builders: builders {tuple(BUILDERS)} are not the ones "
+                      f"scenarios.datafiles names, {BUILDER_NAMES}")
 
 
 def build(name: str, seed: int = 0, folder: Path | None = None) -> ImportResult:

@@ -25,6 +25,16 @@ from scenarios.model import ScenarioError
 DATA_ENV = "SWARM_DATA_DIR"
 PROVENANCE = "PROVENANCE.md"
 
+#: the files each real-world builder (:mod:`scenarios.builders`) reads, by its name: the
+#: builders' names are known here without importing them (or the importer they use)
+BUILDER_FILES: dict[str, tuple[str, ...]] = {
+    "bicycle": ("JC-201509-citibike-tripdata.csv",),
+    "taxi": ("porto_train.1k.csv", "porto_taxistands.csv"),
+    "ridehail": ("uber-raw-data-apr14.subset.csv",),
+    "napa": ("usgs_shakemap_nc72282711_dyfi_dat.xml",),
+}
+BUILDER_NAMES: tuple[str, ...] = tuple(BUILDER_FILES)
+
 _SUM = re.compile(r"^([0-9a-f]{64})  (\S+)$")
 
 

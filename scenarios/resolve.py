@@ -29,9 +29,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from scenarios.builders import BUILDER_NAMES, FILES, build
 from scenarios.convert import world_setup
-from scenarios.datafiles import data_files
+from scenarios.datafiles import BUILDER_FILES, BUILDER_NAMES, data_files
 from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario
 from swarm import limits
@@ -46,6 +45,8 @@ ScenarioSpec = str | Path | Scenario
 
 @lru_cache(maxsize=16)
 def _built(name: str, seed: int) -> Scenario:
+    from scenarios.builders import build  # (the importer, and pyproj, only when building)
+
     return build(name, seed).scenario  # reading the real data takes a second: once per process
 
 
@@ -165,7 +166,7 @@ def unavailable(spec: str) -> str | None:
         return None
     if key in BUILDER_NAMES:
         try:
-            data_files(FILES[key])
+            data_files(BUILDER_FILES[key])
         except ScenarioError as err:
             return str(err)
         return None

@@ -13,8 +13,8 @@ except by an optional ``drop`` filter that tests use to make a link fail.
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from transport.base import (
     FrameHandler,
@@ -24,6 +24,9 @@ from transport.base import (
     TransportCounters,
     key_matches,
 )
+
+if TYPE_CHECKING:
+    import asyncio
 
 
 class _Once(Subscription):

@@ -16,14 +16,16 @@ there: the runtimes, the hosts and the command line's ``--transport`` take it fr
 
 from __future__ import annotations
 
-import asyncio
 import importlib
 import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-from transport.base import Transport
+if TYPE_CHECKING:  # (this module is light: the command line reads NETWORKS at once)
+    import asyncio
+
+    from transport.base import Transport
 
 #: every networked transport: its name (``--transport``) -> ``module:class`` of its
 #: :class:`Network`

@@ -3,11 +3,10 @@ parameters; an unknown name or parameter is an error that lists the valid ones."
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-from pydantic import ValidationError
-
-from swarm.agent.algorithm import Algorithm, Params
+if TYPE_CHECKING:  # (the registry itself is light: the catalogue reads names through it)
+    from swarm.agent.algorithm import Algorithm, Params
 
 
 class AlgorithmError(ValueError):
@@ -15,7 +14,7 @@ class AlgorithmError(ValueError):
 
 
 _REGISTRY: dict[str, type[Algorithm]] = {}
-A = TypeVar("A", bound=type[Algorithm])
+A = TypeVar("A", bound="type[Algorithm]")
 
 
 def register(cls: A) -> A:
@@ -34,6 +33,8 @@ def registered_so_far() -> dict[str, type[Algorithm]]:
 
 def make_params(cls: type[Algorithm], values: dict[str, Any]) -> Params:
     """Validate ``values`` against the algorithm's parameter model."""
+    from pydantic import ValidationError
+
     valid = ", ".join(f"{k} ({f.annotation.__name__ if isinstance(f.annotation, type) else f.annotation})"
                       for k, f in cls.params_type.model_fields.items()) or "none"
     unknown = sorted(set(values) - set(cls.params_type.model_fields))

@@ -1,8 +1,11 @@
 """The built-in algorithms and the catalogue of every registered one.
 
-Importing this package registers the built-in algorithms (each module registers its
-classes with :func:`swarm.agent.registry.register`); :func:`registered` and
-:func:`get_algorithm` answer with them and the plugins loaded.
+Each module of this package defines and registers algorithms (with
+:func:`swarm.agent.registry.register`); the catalogue
+(:mod:`swarm.algorithms.catalogue`) says which module defines which name, so
+:func:`get_algorithm` imports only the module of the algorithm asked for, and
+:func:`describe` lists them all without importing any. :func:`registered` imports every
+built-in module and the plugins and answers with their classes.
 
 Plugins (docs/algorithms.md) are algorithms from outside packages, found two ways:
 
@@ -12,7 +15,8 @@ Plugins (docs/algorithms.md) are algorithms from outside packages, found two way
   commas), which ``--plugin MODULE`` sets through :func:`add_plugin`. Processes that
   a run spawns (agent hosts, grid workers) inherit the variable and load the same.
 
-Both are loaded in every process by the first :func:`registered` call.
+Both are loaded in every process by the first :func:`registered` call (and by the first
+look-up of a name that is not built in).
 """
 
 from __future__ import annotations
@@ -20,26 +24,13 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-from importlib import metadata
+from typing import TYPE_CHECKING
 
-from swarm.agent.algorithm import Algorithm
-from swarm.agent.registry import AlgorithmError, register, registered_so_far
-from swarm.algorithms import (
-    cbba,  # noqa: F401
-    grape,  # noqa: F401
-    greedy,  # noqa: F401
-    greedy_paper,  # noqa: F401
-    hindsight,  # noqa: F401
-    hoas,  # noqa: F401
-    hoas_mgm,  # noqa: F401
-    kwta,  # noqa: F401
-    kwta_paper,  # noqa: F401
-    llm,  # noqa: F401
-    madl,  # noqa: F401
-    oracle,  # noqa: F401
-    qmix,  # noqa: F401
-    reference,  # noqa: F401
-)
+from swarm.agent.registry import AlgorithmError, registered_so_far
+from swarm.algorithms import catalogue
+
+if TYPE_CHECKING:
+    from swarm.agent.algorithm import Algorithm
 
 ENTRY_POINT_GROUP = "swarm.algorithms"
 PLUGIN_ENV = "SWARM_PLUGINS"
@@ -54,6 +45,9 @@ def _plugin_names() -> list[str]:
 
 def _import_plugin(target: str) -> None:
     """Import ``module`` or ``module:Class`` (an unregistered Algorithm class is registered)."""
+    from swarm.agent.algorithm import Algorithm
+    from swarm.agent.registry import register
+
     module, _, attr = target.partition(":")
     try:
         mod = importlib.import_module(module)
@@ -73,6 +67,8 @@ def load_plugins() -> None:
     skipped (it must not stop every command); a named plugin that fails is an error."""
     global _entry_points_loaded
     if not _entry_points_loaded:
+        from importlib import metadata
+
         _entry_points_loaded = True
         for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
             try:
@@ -96,14 +92,46 @@ def add_plugin(module: str) -> None:
 
 
 def registered() -> dict[str, type[Algorithm]]:
-    """Every registered algorithm by name: the built-in ones and the plugins."""
+    """Every registered algorithm by name: the built-in ones and the plugins (every
+    built-in module imported)."""
+    for module in catalogue.BUILT_IN_MODULES:
+        importlib.import_module(module)
     load_plugins()
     return registered_so_far()
 
 
 def get_algorithm(name: str) -> type[Algorithm]:
-    """The algorithm registered as ``name``; an :class:`AlgorithmError` lists the valid names."""
-    algos = registered()
+    """The algorithm registered as ``name`` (a built-in one's module imported now, and
+    only it); an :class:`AlgorithmError` lists the valid names."""
+    algo = registered_so_far().get(name)
+    if algo is not None:
+        return algo
+    entry = catalogue.entries().get(name)
+    if entry is not None:
+        importlib.import_module(entry.module)
+        algo = registered_so_far().get(name)
+        if algo is not None:
+            return algo
+    load_plugins()
+    algos = registered_so_far() if entry is None else registered()  # (a stale catalogue)
     if name not in algos:
-        raise AlgorithmError(f"unknown algorithm {name!r}; valid: {', '.join(algos)}")
+        raise AlgorithmError(f"unknown algorithm {name!r}; valid: {', '.join(names())}")
     return algos[name]
+
+
+def names() -> list[str]:
+    """Every algorithm's name, sorted: the built-in ones (from the catalogue, importing
+    none of them) and the plugins."""
+    load_plugins()
+    return sorted({*catalogue.entries(), *registered_so_far()})
+
+
+def describe() -> list[catalogue.Entry]:
+    """Every algorithm as ``swarm algos`` lists it, by name: the built-in ones from the
+    catalogue (no algorithm module imported), the plugins from their classes."""
+    load_plugins()
+    listed = dict(catalogue.entries())
+    for name, cls in registered_so_far().items():
+        if name not in listed:
+            listed[name] = catalogue.Entry.of(cls)
+    return [listed[n] for n in sorted(listed)]

@@ -8,7 +8,6 @@ the ``[learn]`` extra.
 
 from __future__ import annotations
 
-import importlib.util
 import threading
 from collections.abc import Sequence
 from importlib import resources
@@ -22,7 +21,7 @@ from swarm.agent.messages import Beacon
 from swarm.agent.views import EpochView
 from swarm.algorithms.common import BeaconFirst, neighbour_table
 from swarm.algorithms.observation import observe
-from swarm.learn import checkpoints
+from swarm.learn import checkpoints, learning_available
 
 
 def _shipped_dir() -> Path:
@@ -55,11 +54,6 @@ class LearnedParams(Params):
         if not learning_available():
             raise ValueError("learned policies need torch: pip install -e '.[learn]'")
         return self
-
-
-def learning_available() -> bool:
-    """True when torch (the ``[learn]`` extra) is installed."""
-    return importlib.util.find_spec("torch") is not None
 
 
 _NETS: dict[str, Any] = {}

@@ -43,8 +43,6 @@ from typing import Annotated, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
-from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import coo_matrix
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.algorithm import Algorithm, Knowledge, Params, Received, Step
@@ -185,6 +183,9 @@ def _solve(pb: Problem, time_limit_s: float) -> Solution:
         actions: dict[int, Action] = {}
         staged = _stage(pb, workers, vehicles, actions, time_limit_s)
         return Solution(actions, (), (), 0.0, 0, staged)
+    from scipy.optimize import Bounds, LinearConstraint, milp  # here: hosts start without it
+    from scipy.sparse import coo_matrix
+
     nu, nw, nv, nk = len(uavs), len(workers), len(vehicles), len(pb.tasks)
     col = np.arange(n)
     is_task = cands.kind == 0
@@ -225,6 +226,9 @@ def _assign(value: NDArray[np.float64], ok: NDArray[np.bool_], time_limit_s: flo
     n = len(r)
     if n == 0:
         return []
+    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.sparse import coo_matrix
+
     nr, nc = ok.shape
     col = np.arange(n)
     a = coo_matrix((np.ones(2 * n), (np.concatenate([r, nr + c]), np.concatenate([col, col]))),

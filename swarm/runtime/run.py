@@ -27,16 +27,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from swarm import limits
-from swarm.agent.algorithm import Knowledge, Params
-from swarm.runtime.spec import HostSpec
-from swarm.simulation import RunConfig
-from swarm.world import WorldSetup
 from transport.networks import NETWORKS
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # (imported where used: the command line builds a RunSpec at once)
+    from swarm.agent.algorithm import Params
     from swarm.runtime.base import Runtime
     from swarm.runtime.host import TraceHook
     from swarm.runtime.security import Security
+    from swarm.runtime.spec import HostSpec
+    from swarm.simulation import RunConfig
+    from swarm.world import WorldSetup
 
 DEFAULT_SCENARIO = "random_1"
 
@@ -107,9 +107,11 @@ CARRIAGE = frozenset({
 _UNRECORDED = frozenset({"scenario", "key_file", "tls_cert", "tls_key", "tls_ca",
                          "auth_user", "auth_password_file", "algo_params", "radio"})
 
-#: RunSpec fields that are HostSpec fields by the same name and meaning: copied over
-SAME_AS_HOST = frozenset(f.name for f in fields(HostSpec)) & frozenset(
-    f.name for f in fields(RunSpec))
+def same_as_host() -> frozenset[str]:
+    """RunSpec fields that are HostSpec fields by the same name and meaning: copied over."""
+    from swarm.runtime.spec import HostSpec
+
+    return frozenset(f.name for f in fields(HostSpec)) & frozenset(f.name for f in fields(RunSpec))
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,7 @@ class ResolvedRun:
 def resolve_params(algorithm: str, values: Mapping[str, Any], limit_time: float) -> Params:
     """An algorithm's validated parameters. A reference method with global knowledge that
     takes ``limit_time`` is told the run's LimitTime (agents of local methods are not)."""
+    from swarm.agent.algorithm import Knowledge
     from swarm.agent.registry import make_params
     from swarm.algorithms import get_algorithm
 
@@ -183,7 +186,7 @@ def resolve_params(algorithm: str, values: Mapping[str, Any], limit_time: float)
 
 def host_settings(spec: RunSpec) -> dict[str, Any]:
     """The HostSpec settings a RunSpec gives, besides algorithm, parameters and radio."""
-    same = {k: getattr(spec, k) for k in SAME_AS_HOST - {"algorithm", "radio"}}
+    same = {k: getattr(spec, k) for k in same_as_host() - {"algorithm", "radio"}}
     return same | {"phase_timeout_s": spec.phase_timeout_ms / 1000.0,
                    "cpu_scale": spec.agent_cpu_scale,
                    "hop_s": None if spec.hop_us is None else spec.hop_us * 1e-6}

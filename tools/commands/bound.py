@@ -9,9 +9,7 @@ import json
 import sys
 import time
 
-from scenarios.resolve import resolve_run
 from swarm.runtime.run import DEFAULT_SCENARIO, RunSpec
-from tools.bounds.cache import bound_of, hindsight_of, shipped_bound
 from tools.commands import options
 
 
@@ -45,6 +43,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _bound(a: argparse.Namespace) -> int:
+    from scenarios.resolve import resolve_run
+    from tools.bounds.cache import bound_of, hindsight_of, shipped_bound
+
     run = resolve_run(RunSpec(scenario=a.scenario, seed=a.seed, scenario_seed=a.scenario_seed,
                               limit_time=a.limit_time, interval=a.interval, radius=a.radius))
     t0 = time.perf_counter()

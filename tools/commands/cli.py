@@ -5,12 +5,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from importlib import metadata
+from collections.abc import Sequence
 from typing import Any
 
-from scenarios.model import ScenarioError
-from swarm.agent.registry import AlgorithmError
-from swarm.algorithms import add_plugin
 from swarm.infra import interrupts
 from tools.commands import bound, compare, run, scenario, schema, train, view
 from transport.base import TransportError
@@ -38,10 +35,25 @@ docs: README.md and docs/ of the repository"""
 
 def version() -> str:
     """The installed package's version ("unknown" when run from an uninstalled tree)."""
+    from importlib import metadata
+
     try:
         return metadata.version("swarm-emulator")
     except metadata.PackageNotFoundError:
         return "unknown"
+
+
+class _Version(argparse.Action):
+    """``--version``: the version is looked up when asked for, not for every command."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        print(f"swarm {version()}")
+        parser.exit()
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -71,7 +83,7 @@ class Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = Parser(prog="swarm", description=DESCRIPTION, epilog=EPILOG)
-    p.add_argument("--version", action="version", version=f"swarm {version()}")
+    p.add_argument("--version", action=_Version, help="show the version and exit")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND",
                            parser_class=Parser)
     for module in COMMANDS:
@@ -102,8 +114,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        for module in getattr(args, "plugin", None) or ():
-            add_plugin(module)
+        plugins = getattr(args, "plugin", None) or ()
+        if plugins:
+            from swarm.algorithms import add_plugin
+
+            for module in plugins:
+                add_plugin(module)
         return int(args.func(args))
     except BrokenPipeError:
         # the reader went away: say nothing more, and keep Python's exit flush from failing
@@ -116,8 +132,9 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as err:
         print(f"swarm: interrupted (SIGINT){_note(err)}", file=sys.stderr)
         return 130
-    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError,
-            RuntimeError) as err:
+    except (ValueError, KeyError, TransportError, RuntimeError) as err:
+        # (ValueError includes ScenarioError and AlgorithmError: imported by the commands
+        # that raise them, never here, so that a command answers at once)
         return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
     except IsADirectoryError as err:
         return _error(f"{err.filename}: is a folder, expected a file")

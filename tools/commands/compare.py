@@ -6,26 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from swarm.agent.registry import make_params
-from swarm.algorithms import get_algorithm
-from swarm.runtime.run import TRANSPORTS
-from tools.bounds.cache import BOUND_MODES
+from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, TRANSPORTS
 from tools.commands import options
 from tools.commands.run import add_plugin_option
-from tools.outputs.result_figures import plot_completion, plot_trajectory
-from tools.outputs.tables import markdown
-from tools.runs.compare import Cell, GridOutcome, parse_seeds, run_grid
-from tools.runs.experiment import (
-    COMPARISON,
-    DATASETS,
-    groups,
-    plot_experiment,
-    run_experiment,
-    write_group_markdown,
-)
-from tools.runs.single import DEFAULT_SCENARIO, GRID_TRANSPORT, emit_text
+from tools.runs.experiment import DATASETS, groups
+
+if TYPE_CHECKING:  # (the rest is imported by the commands that use it)
+    from tools.runs.compare import Cell, GridOutcome
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -114,7 +103,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _bound_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--bound", choices=BOUND_MODES, default="solve",
+    p.add_argument("--bound", choices=options.Choices("tools.bounds.cache", "BOUND_MODES"),
+                   default="solve", metavar="{solve,cached,off}",
                    help="the upper_bound column: solve (default: cached and shipped bounds "
                         "first, solve only the settings missing), cached (never solve; a "
                         "missing setting stays empty), off (no bound)")
@@ -125,6 +115,9 @@ def _split(text: str) -> list[str]:
 
 
 def _compare(a: argparse.Namespace) -> int:
+    from swarm.algorithms import get_algorithm
+    from tools.runs.compare import Cell, parse_seeds, run_grid
+
     algos = _split(a.algos)
     for name in algos:
         get_algorithm(name)  # unknown names: a clear error listing the valid ones
@@ -146,6 +139,9 @@ def _algo_params(given: list[tuple[str, str, Any]], algos: list[str]
                  ) -> dict[str, tuple[tuple[str, Any], ...]]:
     """``--param ALGO.NAME=VALUE`` by algorithm, as a cell's ``algo_params`` override (JSON
     text: a cell is hashable), each algorithm's set checked before anything runs."""
+    from swarm.agent.registry import make_params
+    from swarm.algorithms import get_algorithm
+
     by: dict[str, dict[str, Any]] = {}
     for algo, name, value in given:
         if algo not in algos:
@@ -180,6 +176,9 @@ def _report_bounds(outcome: GridOutcome, mode: str) -> None:
 
 
 def _experiment(a: argparse.Namespace) -> int:
+    from tools.runs.compare import parse_seeds
+    from tools.runs.experiment import plot_experiment, run_experiment, write_group_markdown
+
     names = list(groups()) if a.group == "all" else [a.group]
     if a.group != "all" and a.group not in groups():
         raise ValueError(f"unknown experiment {a.group!r}; valid: all, {', '.join(groups())}")
@@ -210,16 +209,24 @@ def _experiment(a: argparse.Namespace) -> int:
 
 
 def _report_cmd(a: argparse.Namespace) -> int:
+    from tools.outputs.tables import markdown
+    from tools.runs.experiment import COMPARISON
+    from tools.runs.single import emit_text
+
     emit_text(markdown(a.run_dir, a.command, COMPARISON) + "\n", a.out)
     return 0
 
 
 def _plot_trajectory(a: argparse.Namespace) -> int:
+    from tools.outputs.result_figures import plot_trajectory
+
     out = plot_trajectory(a.run_dir, a.out or a.run_dir / "trajectory.png")
     print(f"wrote {out}")
     return 0
 
 
 def _plot_completion(a: argparse.Namespace) -> int:
+    from tools.outputs.result_figures import plot_completion
+
     print(f"wrote {plot_completion(a.run_dirs, a.out, a.label)}")
     return 0

@@ -1,5 +1,6 @@
 """Command-line options that several commands share, each written once: the mission's
-time (``--limit-time``, ``--interval``) and the radius.
+time (``--limit-time``, ``--interval``) and the radius; and :class:`Choices`, an option's
+choices read from the module that defines them only when they are needed.
 
 A command that runs one setting (``run``, ``bound``, ``train``) defaults them to the
 model's (180 and 5 minutes; the radius the scenario's); a grid's command (``compare``)
@@ -9,7 +10,9 @@ leaves them unset, so each cell keeps its own setting unless the option is given
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+from collections.abc import Iterator
 from typing import Any
 
 LIMIT_TIME_MIN = 180.0  # the paper's LimitTime
@@ -56,3 +59,29 @@ def radius(p: argparse.ArgumentParser, more: str = "") -> None:
     """``--radius``: every agent's radius, the scenario's by default."""
     p.add_argument("--radius", type=float, default=None,
                    help=f"every agent's radius, km (default: the scenario's{more})")
+
+
+class Choices:
+    """The choices of an option, read from ``module``'s ``name`` (a sequence of strings)
+    when the option is parsed or its help shown, not when the parser is built: building
+    every command's parser (``swarm --help``) then imports no module of the scenario or
+    swarm layers. Give the option a ``metavar``, and ``%(choices)s`` in its help to list
+    them there."""
+
+    def __init__(self, module: str, name: str) -> None:
+        self.module, self.name = module, name
+        self._values: tuple[str, ...] | None = None
+
+    def values(self) -> tuple[str, ...]:
+        if self._values is None:
+            self._values = tuple(getattr(importlib.import_module(self.module), self.name))
+        return self._values
+
+    def __contains__(self, value: object) -> bool:
+        return value in self.values()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.values())
+
+    def __len__(self) -> int:
+        return len(self.values())

@@ -8,19 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
-from scenarios.resolve import resolve_run
 from swarm import limits
-from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
 from swarm.measures import BY_NAME, HEALTH
-from swarm.radio import RadioConfig
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
-from tools.runs.resume import load_interrupted, record_to_json
-from tools.runs.single import print_epoch, run_once, write_results
 from transport.networks import NETWORKS
 
 
@@ -160,6 +153,13 @@ def _scenario_of(a: argparse.Namespace) -> str:
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from scenarios.resolve import resolve_run
+    from swarm.radio import RadioConfig
+    from tools.runs.resume import load_interrupted, record_to_json
+    from tools.runs.single import print_epoch, run_once, write_results
+
     a.scenario = _scenario_of(a)
     params = dict(a.param)
     if a.max_rounds is not None:
@@ -335,9 +335,10 @@ def _cmd_router(a: argparse.Namespace) -> int:
 
 
 def _cmd_algos(_a: argparse.Namespace) -> int:
-    for name, cls in registered().items():
-        fields = ", ".join(f"{k}={f.default!r}" for k, f in cls.params_type.model_fields.items())
-        print(f"{name:12s} {cls.knowledge.value:6s} {fields}")
+    from swarm.algorithms import describe
+
+    for entry in describe():  # (the built-in ones from their catalogue: nothing imported)
+        print(entry.line())
     return 0
 
 

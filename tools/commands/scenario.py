@@ -6,13 +6,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from scenarios.builders import BUILDER_NAMES, build
-from scenarios.generate import GENERATOR_NAMES, generate
-from scenarios.importer import DEMANDS, FORMATS, ImportResult, ImportSpec, import_file
-from scenarios.model import Scenario, ScenarioError, json_schema, load_scenario, save_scenario
-from tools.runs.single import emit_text
+from tools.commands.options import Choices
+
+if TYPE_CHECKING:  # (each command imports what it uses: building the parser imports none)
+    from scenarios.importer import ImportResult
 
 
 def _floats(n: int | tuple[int, ...], what: str) -> Any:
@@ -44,7 +43,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s = sub.add_parser("scenario", help="generate, build, import, show, plot or describe scenarios")
     ss = s.add_subparsers(dest="scmd", required=True)
     g = ss.add_parser("generate", help="write a generated scenario (Table 1)")
-    g.add_argument("name", choices=GENERATOR_NAMES, metavar="NAME",
+    g.add_argument("name", choices=Choices("scenarios.generate", "GENERATOR_NAMES"), metavar="NAME",
                    help="random_1 ... random_27")
     g.add_argument("--seed", type=int, default=0, help="instance seed")
     g.add_argument("--scale", type=float, default=1.0, metavar="K",
@@ -55,7 +54,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g.set_defaults(func=_generate)
 
     b = ss.add_parser("build", help="build a real-world scenario from the shared public data")
-    b.add_argument("name", choices=BUILDER_NAMES, metavar="NAME", help=", ".join(BUILDER_NAMES))
+    b.add_argument("name", choices=Choices("scenarios.builders", "BUILDER_NAMES"), metavar="NAME",
+                   help="%(choices)s")
     b.add_argument("--seed", type=int, default=0, help="agents' draws (default 0)")
     b.add_argument("--data-dir", type=Path, default=None,
                    help="folder of the public data (default: $SWARM_DATA_DIR, else the data shipped "
@@ -70,7 +70,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                   "named or numbered (1 = first), or detected.")
     i.add_argument("points", type=Path, metavar="FILE",
                    help="demand events: CSV rows, GeoJSON features or trips")
-    i.add_argument("--format", choices=FORMATS, default="auto",
+    i.add_argument("--format", choices=Choices("scenarios.importer", "FORMATS"), default="auto",
+                   metavar="{auto,csv,geojson,trajectories}",
                    help="auto: GeoJSON by name (.geojson/.json) or content, trajectories when "
                         "--trajectory-column is given, else CSV")
     i.add_argument("--no-header", action="store_true",
@@ -85,7 +86,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     i.add_argument("--trajectory-column", default=None, metavar="COLUMN",
                    help="trajectory files: the column of coordinate lists (default: detected, "
                         "e.g. POLYLINE, with --format trajectories)")
-    i.add_argument("--demand", choices=DEMANDS, default="ends",
+    i.add_argument("--demand", choices=Choices("scenarios.importer", "DEMANDS"), default="ends",
+                   metavar="{pickup,dropoff,ends,every}",
                    help="trajectories: which points of a trip are demand")
     i.add_argument("--coords", choices=("lonlat", "latlon"), default="lonlat",
                    help="trajectories: order of each coordinate pair")
@@ -140,6 +142,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _generate(a: argparse.Namespace) -> int:
+    from scenarios.generate import generate
+    from scenarios.model import ScenarioError, save_scenario
+
     try:
         sc = generate(a.name, a.seed, a.scale)
     except ValueError as err:
@@ -172,6 +177,9 @@ def _report(res: ImportResult) -> None:
 
 
 def _build(a: argparse.Namespace) -> int:
+    from scenarios.builders import build
+    from scenarios.model import save_scenario
+
     res = build(a.name, a.seed, a.data_dir)
     _report(res)
     out = a.out or Path(f"{a.name}-s{a.seed}.json")
@@ -181,6 +189,9 @@ def _build(a: argparse.Namespace) -> int:
 
 
 def _import(a: argparse.Namespace) -> int:
+    from scenarios.importer import ImportSpec, import_file
+    from scenarios.model import save_scenario
+
     online = tuple(a.online)
     spec = ImportSpec(
         name=a.name or a.points.stem, cell_km=a.cell_km, tasks=a.tasks, charges=a.charges_k,
@@ -207,6 +218,8 @@ def _short(value: Any, limit: int = 160) -> str:
 
 
 def _show(a: argparse.Namespace) -> int:
+    from scenarios.model import load_scenario
+
     sc = load_scenario(a.file)
     summary = sc.summary()
     meta = summary.pop("meta")
@@ -231,9 +244,10 @@ def _show(a: argparse.Namespace) -> int:
 
 
 def _plot(a: argparse.Namespace) -> int:
+    from scenarios.model import ScenarioError, load_scenario
     from tools.outputs.scenario_figures import plot_scenario
 
-    sc: Scenario = load_scenario(a.file)
+    sc = load_scenario(a.file)
     out = a.out or a.file.with_suffix(".png")
     if out.suffix.lower() != ".png":
         raise ScenarioError(f"--out {out}: the picture is a PNG, name it *.png")
@@ -243,5 +257,8 @@ def _plot(a: argparse.Namespace) -> int:
 
 
 def _schema(a: argparse.Namespace) -> int:
+    from scenarios.model import json_schema
+    from tools.runs.single import emit_text
+
     emit_text(json.dumps(json_schema(), indent=1) + "\n", a.out)
     return 0

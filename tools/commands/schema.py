@@ -7,10 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from scenarios.model import json_schema
-from tools.outputs.result_schema import result_schema, trajectory_schema
-from tools.runs.single import emit_text
-
 #: what each field of a radio document means (the model lives in swarm.radio)
 RADIO_FIELDS = {
     "loss": "probability that the radio drops a frame on its way to one receiver, 0..1 "
@@ -54,10 +50,29 @@ def radio_schema() -> dict[str, Any]:
     return schema
 
 
+def _result() -> dict[str, Any]:
+    from tools.outputs.result_schema import result_schema
+
+    return result_schema()
+
+
+def _trajectory() -> dict[str, Any]:
+    from tools.outputs.result_schema import trajectory_schema
+
+    return trajectory_schema()
+
+
+def _scenario() -> dict[str, Any]:
+    from scenarios.model import json_schema
+
+    return json_schema()
+
+
+#: each schema, built when asked for (the models behind them are imported then)
 SCHEMAS = {
-    "result": result_schema,
-    "trajectory": trajectory_schema,
-    "scenario": json_schema,
+    "result": _result,
+    "trajectory": _trajectory,
+    "scenario": _scenario,
     "radio": radio_schema,
 }
 
@@ -76,6 +91,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _schema(a: argparse.Namespace) -> int:
+    from tools.runs.single import emit_text
+
     doc: dict[str, Any] = SCHEMAS[a.what]()
     emit_text(json.dumps(doc, indent=1) + "\n", a.out)
     return 0

@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 from typing import Any, Literal
 
-from swarm.algorithms.learned import learning_available
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
+from swarm.learn import learning_available
 from tools.commands import options
 
 METHODS = ("madl", "qmix")

@@ -6,8 +6,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tools.viewer.replay import write_viewer
-
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     v = sub.add_parser(
@@ -64,6 +62,8 @@ def _view(a: argparse.Namespace) -> int:
         return serve_live(a.connect, a.run_id, key_file=a.key_file, port=a.port)
     if not a.run_dirs:
         raise ValueError("give a run folder (or two), or --live")
+    from tools.viewer.replay import write_viewer
+
     out = a.out or a.run_dirs[0] / "replay.html"
     out = write_viewer(a.run_dirs, out, negotiation=a.negotiation, labels=a.label)
     print(f"wrote {out} (open it in a browser; add #epoch=N to start at epoch N)")

@@ -10,12 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from scenarios.resolve import unavailable
-from swarm.algorithms import registered
-from swarm.algorithms.learned import learning_available
-from tools.runs.compare import Cell, GridOutcome, result_index, run_grid
+from swarm.learn import learning_available
+
+if TYPE_CHECKING:  # (the groups are data the command line reads at once; running them
+    # imports the grid)
+    from tools.runs.compare import Cell, GridOutcome
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)
 DATASETS: tuple[str, ...] = ("bicycle", "taxi", "ridehail", "random_1")
@@ -128,6 +129,8 @@ class ExperimentRun:
 
 def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:
     """The group without the panels whose scenario input cannot be had, and those skipped."""
+    from scenarios.resolve import unavailable
+
     keep: list[Panel] = []
     skipped: list[tuple[str, str]] = []
     for panel in group.panels:
@@ -141,6 +144,8 @@ def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:
 
 def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
              limit_time: float | None = None) -> list[Cell]:
+    from tools.runs.compare import Cell
+
     cells: list[Cell] = []
     seen: set[tuple[str, str, str, int]] = set()
     for panel in group.panels:
@@ -165,13 +170,16 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
+    from swarm.algorithms import names as algorithm_names
+    from tools.runs.compare import GridOutcome, result_index, run_grid
+
     if quick and tuple(datasets) == DATASETS:
         datasets = QUICK_DATASETS
     table = groups(datasets)
     if name not in table:
         raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
     group, skipped = available_panels(table[name])
-    known = registered()
+    known = algorithm_names()
     wanted = tuple(algorithms) if algorithms else (
         tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind != "lines")
         if quick else group.algorithms)

@@ -19,7 +19,6 @@ import numpy as np
 from pydantic import ValidationError
 
 from scenarios.resolve import resolve_run
-from swarm.analysis.hindsight import planned_params
 from swarm.infra.atomic_files import atomic_write_set, atomic_write_text
 from swarm.infra.interrupts import signals_deferred
 from swarm.runtime.host import TraceHook
@@ -61,9 +60,15 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
     if isinstance(run, RunSpec):
         run = resolve_run(run)
     spec, config = run.spec, run.config
-    # a reference row that plans the whole run offline (hindsight) is planned here
-    params = planned_params(run.host.algorithm, run.host.params, run.setup,
-                            limit_time=spec.limit_time, interval=spec.interval, seed=spec.seed)
+    # a reference row that plans the whole run offline (hindsight) is planned here (the
+    # planner, with its solver, is imported for it only)
+    params = run.host.params
+    if getattr(run.host.algorithm, "plans_offline", False):
+        from swarm.analysis.hindsight import planned_params
+
+        params = planned_params(run.host.algorithm, params, run.setup,
+                                limit_time=spec.limit_time, interval=spec.interval,
+                                seed=spec.seed)
     host = replace(run.host, params=params)
     cores = os.cpu_count() or 1
     if spec.processes > cores:
