@@ -72,3 +72,8 @@ def test_finding_an_algorithm_imports_its_module_only() -> None:
     assert mine == {"swarm.algorithms.catalogue", "swarm.algorithms.common",
                     "swarm.algorithms.hoas"}
     assert _of(loaded, HEAVY) == []
+
+
+def test_the_python_api_loads_no_heavy_library_until_it_is_used() -> None:
+    loaded = _loaded("import swarm; swarm.run, swarm.compare, swarm.build")
+    assert _of(loaded, HEAVY) == []

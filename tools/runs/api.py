@@ -19,9 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scenarios.builders import build as _build
 from scenarios.generate import generate as _generate
-from scenarios.importer import ImportSpec, import_file
 from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
 from scenarios.resolve import resolve_run, scenario_picker
@@ -30,7 +28,6 @@ from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.runs.compare import Cell, read_csv, run_grid
 from tools.runs.single import run_once, write_results
 
 ScenarioLike = str | Path | Scenario
@@ -52,6 +49,8 @@ def generate(name: str = DEFAULT_SCENARIO, seed: int = 0) -> Scenario:
 def build(name: str, seed: int = 0, data_dir: str | Path | None = None) -> Scenario:
     """A real-world scenario (``bicycle``, ``taxi``, ``ridehail``, ``napa``) from the data
     shipped in the package (or ``data_dir``); what the build did is in ``.meta``."""
+    from scenarios.builders import build as _build  # (the importer, and pyproj, only here)
+
     return _build(name, seed, Path(data_dir) if data_dir is not None else None).scenario
 
 
@@ -67,6 +66,8 @@ def import_points(path: str | Path, *, seed: int = 0, charges: str | Path | None
     (``cell_km``, ``tasks``, ``charges_k`` for its ``charges``, ``agents``, ``box``,
     ``window_km``, ``name``, ...). Warnings (an area too large) are in
     ``.meta["import"]["warnings"]``."""
+    from scenarios.importer import ImportSpec, import_file
+
     p = Path(path)
     if "charges_k" in spec:
         spec["charges"] = spec.pop("charges_k")
@@ -211,6 +212,8 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     ``"0-4"``), in parallel processes, as ``swarm compare`` (memory transport by
     default). Results go to ``out`` (default: a new temporary folder); runs already
     there are read back, not repeated."""
+    from tools.runs.compare import Cell, read_csv, run_grid
+
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
     if isinstance(scenarios, (str, Path, Scenario)):
         scenarios = [scenarios]

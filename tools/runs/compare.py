@@ -28,8 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
-from tqdm import tqdm
 
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.interrupts import signals_deferred
@@ -272,6 +270,8 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
         todo.append(c)
     bound_jobs = max(1, jobs or os.cpu_count() or 1)  # the bounds may be many when runs are not
     jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
+    from tqdm import tqdm
+
     bar = tqdm(total=len(cells), initial=outcome.resumed, desc=desc, unit="run",
                disable=not progress, dynamic_ncols=True)
     # a Ctrl-C or SIGTERM stops the runs in flight (they unwind, writing nothing half) and
@@ -329,6 +329,8 @@ def ci95(values: Sequence[float]) -> tuple[float, float]:
     m = sum(values) / n
     if n < 2:
         return m, 0.0
+    from scipy import stats  # (imported where the interval is computed: a quarter second)
+
     sd = math.sqrt(sum((v - m) ** 2 for v in values) / (n - 1))
     return m, float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
 
