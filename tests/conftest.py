@@ -1,4 +1,4 @@
-"""What every test folder shares.
+"""What every test folder shares: the fixtures here, the builders in ``tests/helpers.py``.
 
 The tests are laid out by the layer they exercise, as the code is (tools -> scenarios ->
 swarm -> transport): ``tests/transport``, ``tests/swarm/<room>``, ``tests/scenarios``,
@@ -6,13 +6,31 @@ swarm -> transport): ``tests/transport``, ``tests/swarm/<room>``, ``tests/scenar
 Each test is also marked with its layer, so ``pytest -m transport`` runs one layer
 wherever its files are, and ``pytest -m "not slow"`` (``make test-fast``) leaves out the
 multi-process and long-running ones.
+
+Shared fixtures:
+
+* ``small_world``: Random_10's instance 2 as a world setup (the conformance kit's world);
+* ``finished_run``: the folder of one finished run (Random_10, 40 minutes, in memory),
+  made once per session and only read by the tests that take it;
+* ``scripted_llm``: the scripted chat-completions server (``tests/llm_server.py``, seed
+  0), one per test module.
+
+The builders (``tests/helpers.py``): ``SWARM`` (the command as a process), ``swarm_here``
+(the command in this process), ``world_of`` (a named scenario's world, made once),
+``host_spec``, ``begun_host``, ``virtual_bus`` and ``net_in_virtual_time``, the
+hand-built agents, worlds and views, and ``free_port``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from swarm.world import WorldSetup
+from tests.helpers import world_of
+from tests.llm_server import Scripted
 
 HERE = Path(__file__).resolve().parent
 LAYERS = ("transport", "swarm", "scenarios", "tools")
@@ -28,3 +46,26 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         rel = Path(str(item.fspath)).resolve().relative_to(HERE).parts
         if len(rel) > 1 and rel[0] in LAYERS:
             item.add_marker(getattr(pytest.mark, rel[0]))
+
+
+@pytest.fixture(scope="session")
+def small_world() -> WorldSetup:
+    return world_of("random_10", 2)
+
+
+@pytest.fixture(scope="session")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished run's folder (read it, never write into it: other tests share it)."""
+    from tools.commands.cli import main
+
+    out = tmp_path_factory.mktemp("run")
+    assert main(["run", "random_10", "--transport", "memory", "--limit-time", "40", "--quiet",
+                 "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def scripted_llm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Scripted]:
+    server = Scripted(tmp_path_factory.mktemp("llm"), "--seed", "0")
+    yield server
+    server.stop()

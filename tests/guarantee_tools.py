@@ -12,8 +12,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm
 from swarm.agent.registry import make_params
@@ -22,10 +20,10 @@ from swarm.algorithms import get_algorithm
 from swarm.runtime.base import EpochOutcome
 from swarm.runtime.host import Commit, StepHook
 from swarm.runtime.memory import MemoryRuntime
-from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import fakes
 from swarm.testing.fakes import lockstep
+from tests.helpers import host_spec, ids_of, world_of
 
 
 def me(aid: int, kind: Kind, x: float, y: float, *, power: float = 30.0, busy: bool = False,
@@ -55,14 +53,11 @@ Check = Callable[[int, EpochOutcome, Mapping[int, Any]], None]
 def run_checked(algorithm: str, check: Check, *, scenario: str = "random_1", seed: int = 0,
                 limit_time: float = 60.0) -> list[dict[str, Any]]:
     """Simulate and call ``check(epoch, outcome, logic)`` after every epoch; returns the epoch log."""
-    scen = resolve_scenario(scenario, seed)
-    cls = get_algorithm(algorithm)
-    rt = MemoryRuntime(HostSpec(cls, make_params(cls, {}), seed,
-                                cell_km=cell_km_of(scen.agents)),
-                       [a.id for a in scen.agents])
+    setup = world_of(scenario, seed)
+    rt = MemoryRuntime(host_spec(algorithm, seed, setup=setup), ids_of(setup))
     rt.observe(lambda epoch, _views, out: check(epoch, out, rt.host.logic))
     try:
-        _, rec = simulate(world_setup(scen), RunConfig(limit_time=limit_time), rt)
+        _, rec = simulate(setup, RunConfig(limit_time=limit_time), rt)
     finally:
         rt.close()
     return rec.epochs

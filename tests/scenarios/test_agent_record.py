@@ -16,6 +16,7 @@ from swarm.agent.views import EpochView, SelfState
 from swarm.algorithms.common import beacon_of
 from swarm.runtime.backplane import BackplaneError, view_from_wire, view_to_wire
 from swarm.world import AgentSpec, World
+from tests.helpers import world_of
 
 
 def _names(cls: type) -> set[str]:
@@ -51,7 +52,7 @@ def test_the_derived_copies_carry_every_value() -> None:
 
 
 def test_a_garbled_own_state_on_the_wire_is_refused_naming_what_is_wrong() -> None:
-    setup = world_setup(generate("random_10", 3))
+    setup = world_of("random_10", 3)
     world = World(setup, limit_time=60.0)
     world.advance(20.0)
     wire = view_to_wire(world.views(4, world.online_indices(), sense_all=False)[0])

@@ -19,11 +19,10 @@ import pytest
 from scenarios.model import ScenarioError, load_scenario, save_scenario
 from scenarios.resolve import resolve_scenario
 from swarm.runtime.security import key_from_file
-from tests.helpers import REPO_ROOT, swarm_here
+from tests.helpers import REPO_ROOT, SWARM, swarm_here
 from tools.runs.compare import MAX_GRID_RUNS, Cell, parse_seeds, run_grid
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 RAISER = '''
 from typing import ClassVar

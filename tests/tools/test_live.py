@@ -28,7 +28,7 @@ import pytest
 
 from scenarios.resolve import resolve_scenario
 from tests.browser import Browser, chromium_or_skip
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, free_port
 from tests.tools.test_viewer import screenshot
 from tools.runs.single import RunSpec, run_once
 from transport.zenoh_transport import free_tcp_endpoint
@@ -38,12 +38,6 @@ ROOT = REPO_ROOT
 #: the watched run: 18 epochs of Random_1, each slowed by the radio latency
 LIMIT, INTERVAL, LATENCY_MS = 90.0, 5.0, 20.0
 LAST = int(LIMIT / INTERVAL) - 1
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _get(port: int, path: str) -> Any:
@@ -70,7 +64,7 @@ class Stack:
     def __init__(self, tmp: Path) -> None:
         self.tmp = tmp
         self.endpoint = free_tcp_endpoint()
-        self.run_id = f"live{os.getpid()}x{_free_port()}"
+        self.run_id = f"live{os.getpid()}x{free_port()}"
         self.key = tmp / "run.key"
         self.key.write_text(os.urandom(32).hex() + "\n")
         self.key.chmod(0o600)
@@ -90,7 +84,7 @@ class Stack:
         return p
 
     def viewer(self, name: str) -> int:
-        port = _free_port()
+        port = free_port()
         self.start(name, "view", "--live", "--connect", self.endpoint, "--run-id",
                    self.run_id, "--key-file", str(self.key), "--port", str(port))
         _until(f"viewer {name}", lambda: _get(port, "/state"))

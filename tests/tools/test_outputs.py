@@ -14,12 +14,9 @@ from tools.commands.cli import main
 from tools.outputs.result_schema import RESULT_SCHEMA_VERSION, STATUS_NAMES, RunResult
 
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("run")
-    assert main(["run", "random_10", "--transport", "memory", "--limit-time", "40", "--quiet",
-                 "--out", str(out)]) == 0
-    return out
+@pytest.fixture
+def run_dir(finished_run: Path) -> Path:
+    return finished_run
 
 
 def test_result_json_is_versioned_and_valid_against_its_schema(

@@ -8,7 +8,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,7 +19,6 @@ from tools.outputs.runfolder import check_run_folder
 from tools.runs.single import RunSpec, run_once, write_results
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _swarm(*args: str) -> subprocess.CompletedProcess[str]:

@@ -8,20 +8,18 @@ from __future__ import annotations
 import shutil
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, SWARM
 from transport.zenoh_transport import free_tcp_endpoint, tls_problem
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
 
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 ROOT = REPO_ROOT
 
 

@@ -3,14 +3,11 @@ the kit catches what it is for: an agent that hears beyond its radius fails it."
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.generate import generate
 from swarm import testing as kit
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Knowledge, Params, Received, Step
@@ -20,6 +17,7 @@ from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
 from swarm.analysis.hindsight import planned_params
 from swarm.world import WorldSetup
+from tests.helpers import world_of
 from tests.llm_server import Scripted
 
 ALGORITHMS = sorted(registered())
@@ -29,11 +27,8 @@ SERVICES = {"llm": "llm_params"}
 
 
 @pytest.fixture(scope="module")
-def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    folder: Path = tmp_path_factory.mktemp("llm")
-    server = Scripted(folder, "--seed", "0")
-    yield {"endpoint": server.url, "model": "scripted"}
-    server.stop()
+def llm_params(scripted_llm: Scripted) -> dict[str, Any]:
+    return {"endpoint": scripted_llm.url, "model": "scripted"}
 
 
 def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
@@ -45,13 +40,8 @@ def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
         return make_params(algo, request.getfixturevalue(SERVICES[name]))
     if not getattr(algo, "plans_offline", False):
         return None
-    return planned_params(algo, make_params(algo, {"moves": 1}), request.getfixturevalue("small"),
+    return planned_params(algo, make_params(algo, {"moves": 1}), request.getfixturevalue("small_world"),
                           limit_time=40.0, interval=5.0, seed=0)
-
-
-@pytest.fixture(scope="module")
-def small() -> WorldSetup:
-    return world_setup(generate("random_10", 2))
 
 
 #: the kit's checks every algorithm passes on the small world
@@ -66,9 +56,9 @@ CHECKS = {
 
 @pytest.mark.parametrize("check", CHECKS)
 @pytest.mark.parametrize("name", ALGORITHMS)
-def test_the_kit_passes(name: str, check: str, small: WorldSetup,
+def test_the_kit_passes(name: str, check: str, small_world: WorldSetup,
                         request: pytest.FixtureRequest) -> None:
-    CHECKS[check](get_algorithm(name), small, params=_params(name, request))
+    CHECKS[check](get_algorithm(name), small_world, params=_params(name, request))
 
 
 class _Impatient(Greedy):
@@ -84,7 +74,7 @@ class _Impatient(Greedy):
 
 def test_the_kit_catches_a_false_standing_declaration() -> None:
     with pytest.raises(kit.ConformanceError, match="declares standing truly"):
-        kit.check_standing(_Impatient, world_setup(generate("random_10", 2)))
+        kit.check_standing(_Impatient, world_of("random_10", 2))
 
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS

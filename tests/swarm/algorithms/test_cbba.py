@@ -11,7 +11,6 @@ from swarm.agent.views import Kind
 from swarm.algorithms.cbba import Bids, CbbaParams, scores
 from swarm.algorithms.common import beacon_of, neighbour_table
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0)]
@@ -78,12 +77,6 @@ def test_winners_are_conflict_free_in_every_epoch_within_the_round_bound() -> No
     assert sum(e["agents"] for e in epochs) > 100
     assert conflicts == []
     print("cbba rounds per epoch:", rounds, "least slack to 1 + N*D + 2D + 2:", min(slack))
-
-
-def test_a_full_run_is_clean() -> None:
-    # determinism under a seed: the conformance kit's check, for every registered algorithm
-    a = run_once(RunSpec(scenario="random_10", algorithm="cbba", limit_time=30, seed=0))
-    assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0
 
 
 def test_an_agent_at_max_rounds_commits_what_it_holds_and_says_so(caplog: Any) -> None:

@@ -12,7 +12,6 @@ from swarm.agent.algorithm import Received
 from swarm.agent.views import Kind
 from swarm.algorithms.grape import VOID, GrapeParams, GrapeState, role_of
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0)]
@@ -90,12 +89,6 @@ def test_every_epoch_ends_in_a_verified_nash_stable_partition() -> None:
     assert sum(e["agents"] for e in epochs) > 100
     assert unstable == []
     print("grape rounds per epoch:", rounds)
-
-
-def test_a_full_run_is_clean() -> None:
-    # determinism under a seed: the conformance kit's check, for every registered algorithm
-    a = run_once(RunSpec(scenario="random_10", algorithm="grape", limit_time=30, seed=0))
-    assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0
 
 
 def test_an_agent_at_max_rounds_commits_its_current_choice_and_says_so(caplog: Any) -> None:

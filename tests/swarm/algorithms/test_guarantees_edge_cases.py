@@ -1,5 +1,6 @@
 """CBBA, GRAPE and HoAs-MGM on small random and degenerate neighbourhoods: they all commit,
-within their bound, an action of their own action set, deterministically."""
+within their bound, an action of their own action set, deterministically; and a whole run
+of each is clean."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from swarm.agent.actions import ActionKind
 from swarm.agent.views import EpochView, Kind
 from swarm.rng import uniform
 from tests.guarantee_tools import drive, me, point, view
+from tools.runs.single import RunSpec, run_once
 
 ALGOS = ("cbba", "grape", "hoas-mgm")
 
@@ -85,3 +87,10 @@ def test_one_way_links_from_unequal_radii_still_terminate(algo: str) -> None:
     assert len(commits) == 4 and phases < 50
     assert 1 not in logic[0].table and 0 in logic[1].table
     assert not any(lg.hit_bound for lg in logic.values())
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_a_full_run_is_clean(algo: str) -> None:
+    # determinism under a seed: the conformance kit's check, for every registered algorithm
+    a = run_once(RunSpec(scenario="random_10", algorithm=algo, limit_time=30, seed=0))
+    assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0

@@ -29,7 +29,7 @@ from swarm.algorithms.hoas import (
     softmax,
     task_reward,
 )
-from tests.helpers import me, view
+from tests.helpers import me, view, world_of
 
 
 def beacon(i: int, kind: Kind, x: float, y: float, *, speed: float = 0.5, power: float = 0.0,
@@ -312,8 +312,6 @@ def test_sequential_order_resamples_only_the_lowest_unstable_id_among_neighbours
 def test_sequential_order_never_moves_two_neighbours_in_one_round() -> None:
     """A whole run on a real scenario: in every round, no two agents that hear each other
     both resample; the run differs from the simultaneous one and is reproducible."""
-    from scenarios.convert import world_setup
-    from scenarios.resolve import resolve_scenario
     from swarm.runtime.memory import MemoryRuntime
     from swarm.runtime.spec import HostSpec
     from swarm.simulation import RunConfig, simulate
@@ -329,7 +327,7 @@ def test_sequential_order_never_moves_two_neighbours_in_one_round() -> None:
                 tables[(self._view.epoch, self.agent_id)] = self.expect
             return super()._sample()
 
-    setup = world_setup(resolve_scenario("random_1", 0))
+    setup = world_of("random_1", 0)
     digests = []
     for order in ("sequential", "sequential", "simultaneous"):
         moves.clear()

@@ -14,7 +14,6 @@ from swarm.algorithms.hoas import Proposal, _Game
 from swarm.algorithms.hoas_mgm import HoasMgm, best_response, point_rewards
 from swarm.rng import uniform
 from tests.guarantee_tools import deciding, drive, me, point, run_checked, view
-from tools.runs.single import RunSpec, run_once
 
 TASKS = [point(0, 0.0, 0.0), point(1, 2.0, 0.0), point(2, 1.0, 2.0)]
 CHARGES = [point(0, 0.0, 1.0, cost=0.0), point(1, 3.0, 1.0, cost=0.0)]
@@ -131,12 +130,6 @@ def test_every_epoch_ends_in_a_verified_local_nash_state() -> None:
     assert failures == []
     print("hoas-mgm rounds per epoch:", rounds)
     assert max(rounds) < HoasMgm.params_type().max_rounds  # type: ignore[attr-defined]
-
-
-def test_a_full_run_is_clean() -> None:
-    # determinism under a seed: the conformance kit's check, for every registered algorithm
-    a = run_once(RunSpec(scenario="random_10", algorithm="hoas-mgm", limit_time=30, seed=0))
-    assert a["agent_errors"] == 0 and a["phase_timeouts"] == 0 and 0.0 <= a["completion_rate"] <= 1.0
 
 
 def test_the_sum_of_local_rewards_is_not_a_potential_so_max_rounds_stays_the_bound() -> None:

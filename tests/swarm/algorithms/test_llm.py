@@ -11,17 +11,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import socket
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.generate import generate
 from swarm import figures
 from swarm.agent.actions import ActionKind
 from swarm.agent.registry import AlgorithmError, make_params
@@ -37,16 +33,14 @@ from swarm.algorithms.llm import (
 )
 from swarm.runtime.backplane import BackplaneError, HostReport
 from swarm.runtime.base import HostCounters
-from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
 from swarm.testing import check_algorithm
-from tests.helpers import REPO_ROOT, swarm_here
+from tests.helpers import REPO_ROOT, SWARM, free_port, host_spec, swarm_here, world_of
 from tests.llm_server import Scripted
 
 pytest.importorskip("openai")
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 SECRET = "sk-scripted-7f3a9c1e5b2d4f60-never-in-a-file"
 #: a small run: random_10, seed 2, 30 minutes (11 decisions that ask the model)
 SMALL = ["random_10", "--seed", "2", "--limit-time", "30"]
@@ -59,13 +53,6 @@ def server(tmp_path: Path) -> Iterator[Scripted]:
     s = Scripted(tmp_path, "--seed", "0")
     yield s
     s.stop()
-
-
-def _free_port() -> int:
-    """A port nobody listens on (bound, then released)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _cli(args: list[str], key: str = SECRET) -> subprocess.CompletedProcess[str]:
@@ -93,8 +80,8 @@ def _run_cli(out: Path, url: str, *extra: str, **kw: Any) -> dict[str, Any]:
 @pytest.mark.slow  # a scripted HTTP server process
 def test_a_run_completes_and_its_answers_are_the_servers(server: Scripted) -> None:
     params = make_params(Llm, {"endpoint": server.url, "model": "scripted", "retries": 0})
-    setup = world_setup(generate("random_1", 0))
-    _world, rec = simulate_in_memory(setup, HostSpec(Llm, params, 0, cell_km=cell_km_of(setup.agents)),
+    setup = world_of("random_1", 0)
+    _world, rec = simulate_in_memory(setup, host_spec(Llm, 0, params=params, setup=setup),
                                      RunConfig(limit_time=40.0))
     asked = server.requests()
     assert len(asked) > 20
@@ -182,7 +169,7 @@ def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path
 
 @pytest.mark.slow  # waits out the connection attempts of a whole run
 def test_no_server_at_all_is_counted_and_falls_back_to_the_nearest_point(tmp_path: Path) -> None:
-    r = _run_cli(tmp_path / "out", f"http://127.0.0.1:{_free_port()}/v1", retries=2)
+    r = _run_cli(tmp_path / "out", f"http://127.0.0.1:{free_port()}/v1", retries=2)
     llm = r["decision"]["llm"]
     assert llm["invalid"] == {"connection": llm["requests"]} and llm["requests"] > 3
     assert llm["retries"] == 2 * llm["requests"]

@@ -10,13 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
 from swarm.analysis.bounds import upper_bound
 from swarm.analysis.exact import exact_optimum, random_small_setup
 from swarm.analysis.hindsight import plan, planned_params, replay_entries
+from tests.helpers import world_of
 from tools.commands.cli import main
 from tools.runs.single import RunSpec, run_once
 
@@ -41,7 +40,7 @@ def test_on_small_instances_hindsight_is_the_exact_optimum_and_below_the_bound(s
 def test_a_planned_run_achieves_the_plan_beats_the_myopic_planner_and_is_reproducible() -> None:
     # Random_10's instance 1 at 50 minutes: small enough for the paths-in-time program over
     # the whole run (a few seconds), whose plan beats every rollout start there
-    setup = world_setup(resolve_scenario("random_10", 1))
+    setup = world_of("random_10", 1)
     kw = {"limit_time": 50.0, "interval": 5.0, "seed": 1, "moves": 2}
     p = plan(setup, **kw)
     assert p.method == "lns" and p.moves == 2 and p.entries

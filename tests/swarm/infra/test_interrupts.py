@@ -9,13 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.generate import generate
-from swarm.agent.registry import make_params
-from swarm.algorithms import get_algorithm
 from swarm.infra import interrupts
-from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig, simulate_in_memory
+from tests.helpers import host_spec, world_of
 
 
 class _Lookup(type):
@@ -48,9 +44,8 @@ def test_numpy_swallows_the_interrupt_and_raise_pending_raises_it_again() -> Non
 
 
 def test_a_run_ends_at_the_epoch_after_a_swallowed_interrupt() -> None:
-    setup = world_setup(generate("random_1", 0))
-    algo = get_algorithm("hoas-paln")
-    spec = HostSpec(algo, make_params(algo, {}), 0, cell_km=cell_km_of(setup.agents))
+    setup = world_of("random_1", 0)
+    spec = host_spec("hoas-paln", 0, setup=setup)
     seen: list[int] = []
 
     def observe(epoch: int, _views: Any, _outcome: Any) -> None:

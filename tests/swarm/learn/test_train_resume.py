@@ -6,20 +6,18 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from swarm.algorithms.learned import learning_available
-from tests.helpers import REPO_ROOT
+from tests.helpers import REPO_ROOT, SWARM
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not learning_available(), reason="needs the [learn] extra")]
 
 ROOT = REPO_ROOT
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def _train(method: str, out: Path, *more: str) -> list[str]:

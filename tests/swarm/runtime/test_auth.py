@@ -10,7 +10,6 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,6 @@ from typing import Any
 import msgpack
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.runtime.backplane import (
     CommitRecord,
@@ -28,12 +25,10 @@ from swarm.runtime.backplane import (
     small_to_wire,
     world_token_key,
 )
-from swarm.runtime.run import resolve_params
 from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
-from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from swarm.testing import VirtualClockLoop
+from tests.helpers import SWARM, host_spec, net_in_virtual_time, positions_of, virtual_bus, world_of
 from tools.runs.single import RunSpec, run_once
 from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
@@ -146,28 +141,25 @@ def test_tls_listen_needs_a_certificate(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------ the networked runtime in virtual time
-def _net(bus: MemoryTransport, loop: VirtualClockLoop, *, key: bytes, run: str = RUN,
-         hosts: int = 3) -> NetRuntime:
-    scen = resolve_scenario("random_10", 1)
-    return NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1, cell_km=8.0),
-                      [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop, run_id=run,
-                      security=Security(key), positions={a.id: (a.x, a.y) for a in scen.agents})
+def _net(bus: MemoryTransport, *, key: bytes, run: str = RUN, hosts: int = 3) -> NetRuntime:
+    setup = world_of("random_10", 1)
+    return net_in_virtual_time(host_spec("hoas-paln", 1, limit_time=180.0, cell_km=8.0), setup,
+                               bus, hosts=hosts, run_id=run, security=Security(key),
+                               positions=positions_of(setup))
 
 
 def _run(hostile: Any = None) -> tuple[list[tuple[int, int, Action]], dict[str, Any], Any]:
-    scen = resolve_scenario("random_10", 1)
-    loop = VirtualClockLoop()
-    bus = MemoryTransport(loop=loop)
+    bus = virtual_bus()
     key = new_key()
     spy = hostile(bus, key) if hostile is not None else None
-    rt = _net(bus, loop, key=key)
+    rt = _net(bus, key=key)
     if spy is not None:
         spy.skip = set(rt.agents_of["h0"])
     try:
-        _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
+        _, rec = simulate(world_of("random_10", 1), RunConfig(limit_time=30.0), rt)
     finally:
         rt.close()
-        loop.close()
+        bus.loop.close()  # type: ignore[union-attr]
     totals = {"rejected": rec.totals.frames_rejected, "invalid": rec.totals.frames_invalid,
               "forged": sum(e.get("control_forged", 0) for e in rec.epochs)}
     return rec.commits, totals, spy
@@ -249,20 +241,18 @@ def test_payload_of_unwraps_without_verifying() -> None:
 
 
 def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
-    loop = VirtualClockLoop()
-    bus = MemoryTransport(loop=loop)
-    first = _net(bus, loop, key=new_key(), hosts=1)
+    bus = virtual_bus()
+    first = _net(bus, key=new_key(), hosts=1)
     try:
         assert bus.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
         with pytest.raises(ValueError, match=r"run id 'auth' is in use: another world"):
-            _net(bus, loop, key=new_key(), hosts=1)
+            _net(bus, key=new_key(), hosts=1)
     finally:
         first.close()
-        loop.close()
+        bus.loop.close()  # type: ignore[union-attr]
 
 
 # ------------------------------------------------------------------ over Zenoh
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def test_zenoh_answers_a_liveliness_query() -> None:

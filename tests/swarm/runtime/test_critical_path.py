@@ -4,20 +4,18 @@ latest commit. Hand-computed on a three-agent chain with a fake CPU meter."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from swarm.agent.algorithm import Params
-from swarm.agent.views import Kind
-from swarm.radio import Partition, RadioConfig, RadioModel
-from swarm.runtime.base import OnAir
+from swarm.radio import Partition, RadioConfig
 from swarm.runtime.host import AgentHost
 from swarm.runtime.spec import HostSpec
-from swarm.testing import me, view
 from swarm.testing.fakes import Echo
+from tests.helpers import begun_host
 from transport.frame import decode_batch, encode_batch
 
 MS = 1e-3
+CHAIN = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]  # radius 6: 0 - 1 - 2, 0 and 2 apart
 COST = {0: 1 * MS, 1: 2 * MS, 2: 3 * MS}  # CPU per call of agents 0, 1, 2
 LAT, HOP = 10 * MS, 0.5 * MS
 
@@ -50,11 +48,8 @@ class Wall:
 def _chain(radio: RadioConfig, timeout_s: float = 0.0) -> AgentHost:
     spec = HostSpec(Echo, Params(), 0, cpu_scale=1.0, hop_s=HOP,
                     phase_timeout_s=timeout_s or 2.0)
-    host = AgentHost(spec, [0, 1, 2], RadioModel(radio, 1), cpu_meter=FakeMeter(), clock=Wall())
-    xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]  # radius 6: 0 - 1 - 2, 0 and 2 apart
-    views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
-    host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)
-    return host
+    return begun_host(spec, [0, 1, 2], CHAIN, radio, radio_seed=1, radius=6.0,
+                      cpu_meter=FakeMeter(), clock=Wall())
 
 
 def _run(host: AgentHost, withhold: tuple[int, int] | None = None) -> dict[int, float]:
@@ -96,11 +91,8 @@ def test_a_phase_timeout_counts_its_timeout_in_the_chain() -> None:
 
 
 def test_with_cpu_scale_zero_the_clock_is_the_messaging_chain_alone() -> None:
-    host = AgentHost(HostSpec(Echo, Params(), 0, cpu_scale=0.0, hop_s=0.0), [0, 1, 2],
-                     RadioModel(RadioConfig(latency_ms=2), 1))
-    xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
-    views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
-    host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)
+    host = begun_host(HostSpec(Echo, Params(), 0, cpu_scale=0.0, hop_s=0.0), [0, 1, 2], CHAIN,
+                      RadioConfig(latency_ms=2), radio_seed=1, radius=6.0)
     got = _run(host)
     assert got == {0: pytest.approx(6 * MS), 1: pytest.approx(6 * MS), 2: pytest.approx(6 * MS)}
     assert host.cpu_s > 0  # the CPU was measured, only not counted

@@ -10,23 +10,16 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
-from swarm.agent.views import EpochView, Kind
-from swarm.radio import RadioConfig, RadioModel
-from swarm.runtime.base import OnAir
+from swarm.agent.views import EpochView
+from swarm.radio import RadioConfig
 from swarm.runtime.host import AgentHost
-from swarm.runtime.memory import MemoryRuntime
-from swarm.runtime.run import resolve_params
 from swarm.runtime.spec import HostSpec
-from swarm.runtime.worldnode import NetRuntime
-from swarm.simulation import RunConfig, simulate
-from swarm.testing import VirtualClockLoop, me, view
+from swarm.simulation import RunConfig, simulate, simulate_in_memory
 from swarm.testing.fakes import Echo, Ping
+from tests.helpers import begun_host, host_spec, ids_of, net_in_virtual_time, virtual_bus, world_of
 from transport.frame import Frame, encode_batch, encode_frame
-from transport.memory import MemoryTransport
 
 
 class Clock:
@@ -41,14 +34,8 @@ def _host(radio: RadioConfig, clock: Clock | None = None, *,
           positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
           seed: int = 3) -> AgentHost:
     """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    host = AgentHost(HostSpec(Echo, Params(), 0), [0, 1], RadioModel(radio, seed),
-                     clock=clock or Clock())
-    ids = np.arange(len(positions), dtype=np.int64)
-    views = [view(me(int(a), Kind.WORKER, x, y), [], []) for a, (x, y) in zip(ids, positions,
-                                                                               strict=True)]
-    host.begin_epoch(0, OnAir(ids, np.array(positions, dtype=float),
-                              np.full(len(ids), 8.0)), views)
-    return host
+    return begun_host(HostSpec(Echo, Params(), 0), [0, 1], positions, radio, radio_seed=seed,
+                      clock=clock or Clock())
 
 
 def _frame(sender: int, phase: int, epoch: int = 0) -> bytes:
@@ -139,11 +126,7 @@ def test_at_the_timeout_a_frame_still_in_flight_is_late_and_withheld() -> None:
 
 
 def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
-    host = AgentHost(HostSpec(Echo, Params(), 0, max_phases=2), [0, 1],
-                     RadioModel(RadioConfig(), 3))
-    views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in (0, 1)]
-    host.begin_epoch(0, OnAir(np.array([0, 1]), np.array([[0.0, 0.0], [1.0, 0.0]]),
-                              np.full(2, 8.0)), views)
+    host = begun_host(HostSpec(Echo, Params(), 0, max_phases=2), [0, 1], [(0.0, 0.0), (1.0, 0.0)])
     out = host.start()
     while host.pending and not host.capped:
         _feed(host, out)
@@ -156,27 +139,23 @@ def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
 # ------------------------------------------------ the networked runtime in virtual time
 def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
              timeout_s: float = 2.0) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
-    scen = resolve_scenario("random_10", 1)
-    loop = VirtualClockLoop()
-    bus = MemoryTransport(loop=loop, drop=drop)
-    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
-                                radio=RadioConfig.model_validate(radio), cell_km=8.0,
-                                phase_timeout_s=timeout_s),
-                    [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop)
+    setup, bus = world_of("random_10", 1), virtual_bus(drop)
+    rt = net_in_virtual_time(host_spec("hoas-paln", 1, limit_time=180.0, cell_km=8.0,
+                                       radio=RadioConfig.model_validate(radio),
+                                       phase_timeout_s=timeout_s), setup, bus, hosts=hosts)
     try:
-        _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
+        _, rec = simulate(setup, RunConfig(limit_time=30.0), rt)
     finally:
         rt.close()
-        loop.close()
+        bus.loop.close()  # type: ignore[union-attr]
     return rec.epochs, rec.commits
 
 
 def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
-    scen = resolve_scenario("random_10", 1)
-    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
-                                   radio=RadioConfig.model_validate(radio), cell_km=8.0),
-                       [a.id for a in scen.agents])
-    _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
+    _, rec = simulate_in_memory(world_of("random_10", 1),
+                                host_spec("hoas-paln", 1, limit_time=180.0, cell_km=8.0,
+                                          radio=RadioConfig.model_validate(radio)),
+                                RunConfig(limit_time=30.0))
     return rec.commits
 
 
@@ -196,8 +175,7 @@ def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> No
 def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() -> None:
     # host h1's radio batches are lost by the transport: its neighbours on other hosts wait
     # for them until the phase timeout, then go on as if it were silent
-    scen = resolve_scenario("random_10", 1)
-    ids = sorted(a.id for a in scen.agents)
+    ids = sorted(ids_of(world_of("random_10", 1)))
     h1 = set(ids[1::3])
 
     def drop(key: str, data: bytes) -> bool:
@@ -239,12 +217,8 @@ class Steady(Algorithm):
 
 def _steady_run(standing: bool, loss: float) -> tuple[AgentHost, list[int]]:
     """Three agents in one host, lockstep; the wire frames of each phase."""
-    host = AgentHost(HostSpec(Steady, Params(), 0, standing=standing), [0, 1, 2],
-                     RadioModel(RadioConfig(loss=loss), 5))
-    ids = np.arange(3, dtype=np.int64)
-    views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in range(3)]
-    host.begin_epoch(0, OnAir(ids, np.array([[0.0, 0], [1, 0], [2, 0]]), np.full(3, 8.0)),
-                     views)
+    host = begun_host(HostSpec(Steady, Params(), 0, standing=standing), [0, 1, 2],
+                      [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], RadioConfig(loss=loss), radio_seed=5)
     out = host.start()
     wire = []
     while host.pending and not host.capped:

@@ -13,7 +13,6 @@ import json
 import os
 import queue
 import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -24,13 +23,13 @@ import zenoh
 
 from swarm.agent.actions import Action
 from swarm.runtime.backplane import CommitRecord, commits_to_wire, small_to_wire
+from tests.helpers import SWARM
 from transport.auth import new_key, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 from transport.zenoh_transport import free_tcp_endpoint
 
 pytestmark = pytest.mark.slow
 
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 RUN = "hostile"
 FLOOD = 100_000
 

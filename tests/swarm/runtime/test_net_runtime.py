@@ -12,11 +12,9 @@ from typing import Any
 
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
-from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
+from tests.helpers import host_spec, ids_of, world_of
 from tools.outputs.result_schema import build_result
 from tools.runs.single import RunSpec, run_once, write_results
 from transport.base import Transport
@@ -79,9 +77,8 @@ def test_four_host_processes_match_lockstep_memory() -> None:
 
 @pytest.mark.slow
 def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Path) -> None:
-    scenario = resolve_scenario("random_10", 1)
-    ids = [a.id for a in scenario.agents]
-    rt = NetRuntime(HostSpec.of("hoas-paln", {}, 1, cell_km=8.0, phase_timeout_s=1.0), ids,
+    setup = world_of("random_10", 1)
+    rt = NetRuntime(host_spec("hoas-paln", 1, cell_km=8.0, phase_timeout_s=1.0), ids_of(setup),
                     processes=2)
     killed: list[int] = []
 
@@ -91,11 +88,10 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
             killed.extend(rt.agents_of["h0"])
 
     try:
-        world, rec = simulate(world_setup(scenario), RunConfig(limit_time=40.0), rt,
-                              progress=kill_after_epoch)
+        world, rec = simulate(setup, RunConfig(limit_time=40.0), rt, progress=kill_after_epoch)
     finally:
         rt.close()
-    doc = build_result(world, rec, scenario=scenario.name, algorithm="hoas-paln", seed=1,
+    doc = build_result(world, rec, scenario="random_10-s1", algorithm="hoas-paln", seed=1,
                        params={}, wall_total_s=0.0)
     write_results(doc, tmp_path)
     doc = json.loads((tmp_path / "result.json").read_text())  # whole, and valid JSON

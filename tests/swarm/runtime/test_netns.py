@@ -13,7 +13,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,9 +20,9 @@ from pathlib import Path
 import pytest
 
 from swarm.runtime.security import key_from_file
+from tests.helpers import SWARM
 from tools.runs.single import RunSpec, run_once
 
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 SUBNET = "10.213.7"  # the namespaces' own addresses; nothing outside them is touched
 ROUTER = f"tcp/{SUBNET}.1:7447"
 SCEN = ["random_10", "--seed", "1", "--limit-time", "60"]

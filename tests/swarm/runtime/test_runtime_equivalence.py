@@ -12,8 +12,6 @@ honoured and with every agent called every phase (``standing`` off).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -70,11 +68,9 @@ SERVICES = {"llm": "llm_params"}
 
 
 @pytest.fixture(scope="module")
-def llm_params(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    folder: Path = tmp_path_factory.mktemp("llm")
-    server = Scripted(folder, "--seed", "0")
-    yield {"endpoint": server.url, "model": "scripted", "cache": str(folder / "cache")}
-    server.stop()
+def llm_params(scripted_llm: Scripted) -> dict[str, Any]:
+    return {"endpoint": scripted_llm.url, "model": "scripted",
+            "cache": str(scripted_llm.log.parent / "cache")}
 
 
 def _params(algo: str, request: pytest.FixtureRequest) -> dict[str, Any]:
