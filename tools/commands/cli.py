@@ -9,10 +9,10 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarm.infra import interrupts
-from tools.commands import bound, compare, run, scenario, schema, train, view
+from tools.commands import bound, channel, compare, run, scenario, schema, train, view
 from transport.base import TransportError
 
-COMMANDS = (run, scenario, compare, bound, schema, view, train)
+COMMANDS = (run, scenario, compare, bound, schema, view, train, channel)
 
 DESCRIPTION = """\
 swarm: a peer-to-peer swarm emulator for disaster-response crowdsensing.

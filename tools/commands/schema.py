@@ -41,12 +41,19 @@ def radio_schema() -> dict[str, Any]:
     describe(schema)
     for sub in schema.get("$defs", {}).values():
         describe(sub)
+    from swarm.radio.channel.profiles import profile_schema
+
+    prof = profile_schema()
+    schema.setdefault("$defs", {}).update(prof.pop("$defs", {}))
+    schema["$defs"]["RadioProfile"] = prof
     schema["$id"] = "swarm-radio-v1"
     schema["title"] = "swarm radio settings"
     schema["description"] = ("Radio settings of a run (swarm run --radio FILE.json; "
                              "--loss, --latency-ms and --jitter-ms override its fields) or "
                              "of a scenario (its radio). Every field may be left out. "
-                             "docs/inputs.md has an example.")
+                             "docs/inputs.md has an example. $defs.RadioProfile is a radio "
+                             "profile document (swarm channel profile NAME prints one; "
+                             "docs/channel.md).")
     return schema
 
 
@@ -68,12 +75,20 @@ def _scenario() -> dict[str, Any]:
     return json_schema()
 
 
+def channel_schema() -> dict[str, Any]:
+    """The schemas of ``swarm channel run``'s scene and of its --json output."""
+    from swarm.radio.channel.scene import channel_schemas
+
+    return channel_schemas()
+
+
 #: each schema, built when asked for (the models behind them are imported then)
 SCHEMAS = {
     "result": _result,
     "trajectory": _trajectory,
     "scenario": _scenario,
     "radio": radio_schema,
+    "channel": channel_schema,
 }
 
 
