@@ -9,8 +9,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c = sub.add_parser(
@@ -70,6 +68,8 @@ def _radio(spec: str) -> Any:
 
 
 def _run(a: argparse.Namespace) -> int:
+    import numpy as np
+
     from swarm.radio.channel.scene import parse_scene, run_scene
 
     scene = parse_scene(_read_json(a.scene), f"{a.scene}: ")
@@ -99,6 +99,8 @@ def _run(a: argparse.Namespace) -> int:
 
 
 def _distances(spec: str) -> Any:
+    import numpy as np  # (here, not when the parser is built: commands answer at once)
+
     parts = spec.split(":")
     try:
         vals = [float(p) for p in parts]
