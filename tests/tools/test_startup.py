@@ -15,7 +15,7 @@ from tests.helpers import REPO_ROOT
 
 #: what no command pays for unless it uses it
 HEAVY = ("matplotlib", "scipy", "torch", "aiohttp", "openai", "tqdm", "pyproj", "zenoh",
-         "pandas", "PIL")
+         "pandas", "PIL", "numba", "llvmlite")
 #: what the quick commands need not even import
 BASE = ("numpy", "pydantic", "msgpack", "asyncio")
 
