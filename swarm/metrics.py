@@ -32,16 +32,30 @@ def circle_intersection_area(d: NDArray[np.float64], r1: NDArray[np.float64],
 
 #: candidate pairs looked at per block of agents (bounds the memory of coupling_strength)
 _PAIRS_PER_BLOCK = 4_000_000
+#: agents up to which the coupling sums over every pair at once (no k-d tree, and no import
+#: of SciPy's spatial package, for a swarm of a few hundred)
+DENSE_AGENTS = 500
 
 
 def coupling_strength(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> float:
     """Eq. 26: mean over agent pairs of |Cover_i ∩ Cover_j| / |Cover_i ∪ Cover_j|.
 
-    Only pairs closer than ``r_i + r_j`` have a non-empty intersection, so the sum runs
-    over the pairs a k-d tree finds, a block of agents at a time: memory grows with the
-    pairs in range, never with n x n (100,000 agents fit), and the value is the one the
-    sum over all n (n - 1) / 2 pairs gives.
+    Up to :data:`DENSE_AGENTS` agents the sum runs over every pair at once
+    (:func:`coupling_strength_dense`). Beyond, only pairs closer than ``r_i + r_j`` have a
+    non-empty intersection, so it runs over the pairs a k-d tree finds, a block of agents
+    at a time (:func:`coupling_strength_sparse`): memory grows with the pairs in range,
+    never with n x n (100,000 agents fit), and the value is the one the sum over all
+    n (n - 1) / 2 pairs gives.
     """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    radius = np.asarray(radius, dtype=np.float64)
+    if len(xy) <= DENSE_AGENTS:
+        return coupling_strength_dense(xy, radius)
+    return coupling_strength_sparse(xy, radius)
+
+
+def coupling_strength_sparse(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> float:
+    """:func:`coupling_strength` over the pairs a k-d tree finds (any number of agents)."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     radius = np.asarray(radius, dtype=np.float64)
     n = len(xy)
@@ -76,8 +90,9 @@ def coupling_strength(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> f
 
 
 def coupling_strength_dense(xy: NDArray[np.float64], radius: NDArray[np.float64]) -> float:
-    """Eq. 26 over every pair with n x n arrays: the reference :func:`coupling_strength`
-    is tested against (small n only)."""
+    """Eq. 26 over every pair at once (n (n - 1) / 2 of them: small n only): what
+    :func:`coupling_strength` computes for a small swarm, and the reference its sparse sum
+    is tested against."""
     n = len(xy)
     if n < 2:
         return 0.0

@@ -478,18 +478,39 @@ class World:
                  self.online[i], int(self.status[i])) for i in range(len(self.specs))]
 
 
+#: positions x points up to which :func:`_within` tests every pair at once (no k-d tree,
+#: and no import of SciPy's spatial package, for a swarm of a few hundred agents)
+DENSE_PAIRS = 250_000
+
+
 def _within(pos: NDArray[np.float64], rad: NDArray[np.float64], px: NDArray[np.float64],
             py: NDArray[np.float64], keep: NDArray[np.bool_] | None) -> list[list[int]]:
     """For each position, the indices (ascending) of the points within its radius, among
-    those ``keep`` allows. A k-d tree finds candidates (a hair wider than the radius); the
-    exact test is the same ``hypot(dx, dy) <= r`` as everywhere else, so the result does
-    not depend on the tree."""
+    those ``keep`` allows. The test is ``hypot(dx, dy) <= r``, as everywhere else: on every
+    pair at once for a small swarm, else on the candidates a k-d tree finds (a hair wider
+    than the radius); the result is the same either way."""
     n = len(pos)
     if not len(px) or not n:
         return [[] for _ in range(n)]
     if not np.isfinite(rad).all():  # global sensing: every point
         allowed = np.flatnonzero(keep) if keep is not None else np.arange(len(px))
         return [allowed.tolist()] * n
+    if n * len(px) <= DENSE_PAIRS:
+        return _within_dense(pos, rad, px, py, keep)
+    return _within_tree(pos, rad, px, py, keep)
+
+
+def _within_dense(pos: NDArray[np.float64], rad: NDArray[np.float64], px: NDArray[np.float64],
+                  py: NDArray[np.float64], keep: NDArray[np.bool_] | None) -> list[list[int]]:
+    d = np.hypot(pos[:, 0, None] - px[None, :], pos[:, 1, None] - py[None, :])
+    ok = d <= rad[:, None]
+    if keep is not None:
+        ok &= keep[None, :]
+    return [np.flatnonzero(row).tolist() for row in ok]
+
+
+def _within_tree(pos: NDArray[np.float64], rad: NDArray[np.float64], px: NDArray[np.float64],
+                 py: NDArray[np.float64], keep: NDArray[np.bool_] | None) -> list[list[int]]:
     from scipy.spatial import cKDTree
 
     tree = cKDTree(np.column_stack([px, py]))

@@ -17,7 +17,7 @@ from scenarios.model import ScenarioError, load_scenario
 from scenarios.resolve import resolve_run
 from swarm import limits
 from swarm.agent.messages import Beacon, MessageCodec, MessageError
-from swarm.metrics import coupling_strength, coupling_strength_dense
+from swarm.metrics import coupling_strength, coupling_strength_dense, coupling_strength_sparse
 from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
@@ -168,8 +168,8 @@ def test_sparse_coupling_strength_equals_the_dense_one(seed: int) -> None:
     xy = rng.uniform(0, [5, 30, 100, 300, 30, 30][seed], (n, 2))
     radius = rng.uniform(0.1, 12, n) if seed % 2 else np.full(n, 8.0)
     xy[: n // 4] = xy[0]  # coincident agents: full intersections
-    assert coupling_strength(xy, radius) == pytest.approx(coupling_strength_dense(xy, radius),
-                                                          rel=1e-12, abs=1e-300)
+    assert coupling_strength_sparse(xy, radius) == pytest.approx(
+        coupling_strength_dense(xy, radius), rel=1e-12, abs=1e-300)
 
 
 def test_coupling_strength_of_100000_agents_fits_in_memory() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from swarm.agent.actions import Action
@@ -205,3 +206,20 @@ def test_views_list_only_open_tasks_and_charges_within_radius() -> None:
     (v,) = w.views(0, [0])
     assert [t.id for t in v.tasks] == [0]
     assert [c.id for c in v.charges] == [0]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_sensing_query_is_the_same_on_every_pair_and_through_the_tree(seed: int) -> None:
+    # a small swarm tests every (agent, point) pair at once, a large one a k-d tree's
+    # candidates: the same points, in the same order, with the same exact rule
+    from swarm.world.engine import _within_dense, _within_tree
+
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 300)), int(rng.integers(1, 300))
+    pos = rng.uniform(0, 40, (n, 2))
+    rad = rng.uniform(0.5, 12, n)
+    px, py = rng.uniform(0, 40, m), rng.uniform(0, 40, m)
+    px[: m // 5] = pos[0, 0] + rad[0]  # points exactly on the first agent's range
+    py[: m // 5] = pos[0, 1]
+    keep = rng.random(m) < 0.7 if seed % 2 else None
+    assert _within_dense(pos, rad, px, py, keep) == _within_tree(pos, rad, px, py, keep)
