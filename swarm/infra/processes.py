@@ -201,6 +201,8 @@ def _serve(conn: connection.Connection) -> None:
         with interrupts.signals_deferred():  # an answer goes whole or not at all
             try:
                 conn.send(answer)
+            except OSError:  # the pool went away (it stopped listening): nobody to tell
+                return
             except Exception as err:  # a value that does not pickle
                 conn.send((False, describe(err)))
 
