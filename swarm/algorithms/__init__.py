@@ -115,7 +115,11 @@ def get_algorithm(name: str) -> type[Algorithm]:
     load_plugins()
     algos = registered_so_far() if entry is None else registered()  # (a stale catalogue)
     if name not in algos:
-        raise AlgorithmError(f"unknown algorithm {name!r}; valid: {', '.join(names())}")
+        from swarm.infra.names import did_you_mean
+
+        known = names()
+        raise AlgorithmError(f"unknown algorithm {name!r}{did_you_mean(name, known)}; valid: "
+                             f"{', '.join(known)}")
     return algos[name]
 
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from swarm.infra.names import did_you_mean
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, TRANSPORTS
 from tools.commands import options
 from tools.commands.run import add_plugin_option
@@ -76,7 +78,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     r = sub.add_parser("report", help="markdown table of a compare directory (docs/results.md)")
     r.add_argument("run_dir", type=Path, help="a compare folder (with runs.csv)")
-    r.add_argument("--command", default="swarm compare ...", help="the command that made it")
+    r.add_argument("--command", default=None,
+                   help="the command that made it, for the header (default: the commands "
+                        "`swarm compare` recorded in the folder's commands.txt, or one that "
+                        "makes the same rows)")
     r.add_argument("--out", type=Path, default=None, help="file (default: print)")
     r.set_defaults(func=_report_cmd)
 
@@ -88,10 +93,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.set_defaults(func=_plot_trajectory)
     o = ps.add_parser("completion", help="completion over simulated time, mean and 95 %% CI "
                                          "per algorithm",
-                      description="Task completion over simulated time: for each algorithm "
-                                  "(or each folder, with --label), the mean over every run "
-                                  "found (seeds, scenarios) with a 95 %% bootstrap band where "
-                                  "a line has 3 runs or more, each run drawn thin below that.")
+                      description="Task completion over simulated time, a panel per "
+                                  "scenario: for each algorithm (or each folder, with --label), "
+                                  "the mean over its runs (seeds) with a 95 %% percentile "
+                                  "bootstrap band where a line has 3 runs or more, each run "
+                                  "drawn thin below that. Runs of different settings are never "
+                                  "one line unless --pool asks for it.")
     o.add_argument("run_dirs", type=Path, nargs="+", metavar="DIR",
                    help="run folders and/or compare/experiment folders")
     o.add_argument("--out", type=Path, required=True, help="PNG file to write")
@@ -99,15 +106,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a line's name, once per DIR in the same order: each folder becomes "
                         "its own line (e.g. --label memory --label zenoh), even when both "
                         "ran the same algorithm (default: one line per algorithm)")
+    o.add_argument("--pool", action="store_true",
+                   help="pool runs of different settings (or scenarios) into one line per "
+                        "algorithm, on purpose (default: a panel per scenario, and an error "
+                        "naming the difference where one line would mix settings)")
     o.set_defaults(func=_plot_completion)
 
 
 def _bound_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bound", choices=options.Choices("tools.bounds.cache", "BOUND_MODES"),
-                   default="solve", metavar="{solve,cached,off}",
-                   help="the upper_bound column: solve (default: cached and shipped bounds "
-                        "first, solve only the settings missing), cached (never solve; a "
-                        "missing setting stays empty), off (no bound)")
+                   default="cached", metavar="{solve,cached,off}",
+                   help="the upper_bound column: cached (default: the bounds cached in the "
+                        "folder or shipped with the package; never solve, a missing setting "
+                        "stays empty and is counted), solve (also solve the settings missing: "
+                        "seconds to minutes each, docs/bounds.md), off (no bound)")
 
 
 def _split(text: str) -> list[str]:
@@ -116,6 +128,7 @@ def _split(text: str) -> list[str]:
 
 def _compare(a: argparse.Namespace) -> int:
     from swarm.algorithms import get_algorithm
+    from tools.outputs.tables import record_command
     from tools.runs.compare import Cell, parse_seeds, run_grid
 
     algos = _split(a.algos)
@@ -130,6 +143,7 @@ def _compare(a: argparse.Namespace) -> int:
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
                        bound=a.bound)
+    record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
@@ -181,7 +195,9 @@ def _experiment(a: argparse.Namespace) -> int:
 
     names = list(groups()) if a.group == "all" else [a.group]
     if a.group != "all" and a.group not in groups():
-        raise ValueError(f"unknown experiment {a.group!r}; valid: all, {', '.join(groups())}")
+        hint = did_you_mean(a.group, ["all", *groups()])
+        raise ValueError(f"unknown experiment {a.group!r}{hint}; valid: all, "
+                         f"{', '.join(groups())}")
     seeds = parse_seeds(a.seeds or ("0" if a.quick else "0-4"))
     failed = skipped = 0
     for name in names:
@@ -228,5 +244,5 @@ def _plot_trajectory(a: argparse.Namespace) -> int:
 def _plot_completion(a: argparse.Namespace) -> int:
     from tools.outputs.result_figures import plot_completion
 
-    print(f"wrote {plot_completion(a.run_dirs, a.out, a.label)}")
+    print(f"wrote {plot_completion(a.run_dirs, a.out, a.label, pool=a.pool)}")
     return 0
