@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import html
 import json
+import logging
 import signal
 import sys
 from pathlib import Path
@@ -260,7 +262,8 @@ for its world node (no epoch yet). This page reloads itself.</p>
 def make_app(state: LiveState, stopping: asyncio.Event) -> web.Application:
     async def index(_req: web.Request) -> web.Response:
         if state.meta is None:
-            return web.Response(text=WAITING.format(run=state.run), content_type="text/html")
+            return web.Response(text=WAITING.format(run=html.escape(state.run)),
+                                content_type="text/html")
         live = {"events": "/events", "run": state.run, "verified": state.verified}
         return web.Response(text=render([state.page_data()], live=live),
                             content_type="text/html")
@@ -314,6 +317,33 @@ def make_app(state: LiveState, stopping: asyncio.Event) -> web.Application:
     return app
 
 
+class _OneLine(logging.Handler):
+    """aiohttp's server logs a malformed request (a bad request line, a header too long)
+    with its traceback after answering it 400: here it is one line on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        exc = record.exc_info[1] if record.exc_info else None
+        why = (f": {type(exc).__name__}: {str(exc).strip().splitlines()[0][:160]}"
+               if exc is not None and str(exc).strip() else
+               f": {type(exc).__name__}" if exc is not None else "")
+        with contextlib.suppress(Exception):
+            print(f"live view: {record.getMessage()}{why}", file=sys.stderr, flush=True)
+
+
+def quiet_server_logs() -> None:
+    """Malformed requests get their 4xx answer and one line on stderr, not a traceback."""
+    logger = logging.getLogger("aiohttp.server")
+    if not any(isinstance(h, _OneLine) for h in logger.handlers):
+        logger.addHandler(_OneLine(logging.WARNING))
+    logger.propagate = False
+
+
+def make_runner(state: LiveState, stopping: asyncio.Event) -> web.AppRunner:
+    """The live view's HTTP server (not yet set up): its pages, malformed requests quiet."""
+    quiet_server_logs()
+    return web.AppRunner(make_app(state, stopping), shutdown_timeout=2.0)
+
+
 async def _serve(endpoint: str, run: str, key: bytes | None, port: int) -> None:
     loop = asyncio.get_running_loop()
     state = LiveState(run, verified=key is not None)
@@ -321,7 +351,7 @@ async def _serve(endpoint: str, run: str, key: bytes | None, port: int) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stopping.set)
     follower = Follower(endpoint, run, key, state, loop)
-    runner = web.AppRunner(make_app(state, stopping), shutdown_timeout=2.0)
+    runner = make_runner(state, stopping)
     sync = loop.create_task(follower.sync_forever())
     try:
         await runner.setup()

@@ -111,15 +111,27 @@ def replay_data(folder: Path) -> dict[str, Any]:
     }
 
 
+#: what JSON inside a ``<script>`` element must not hold as such: ``<`` and ``>`` (no
+#: ``</script>``, ``<!--`` or ``<script`` can then appear, which by the HTML rules end the
+#: element or keep it from ending), ``&``, and the two line separators JavaScript reads as
+#: line ends; written as JSON's ``\\uXXXX`` escapes, they read back as the same strings
+_SCRIPT_ESCAPES = str.maketrans({c: f"\\u{ord(c):04x}" for c in "<>&\u2028\u2029"})
+
+
+def script_json(doc: Any) -> str:
+    """``doc`` as JSON that is safe as the text of a ``<script>`` element: nothing in it
+    can end, restart or comment out the element (strict JSON: no NaN or Infinity)."""
+    return json.dumps(doc, separators=(",", ":"), allow_nan=False).translate(_SCRIPT_ESCAPES)
+
+
 def render(runs: list[dict[str, Any]], live: dict[str, Any] | None = None) -> str:
-    """The page with the runs' data embedded (``</`` escaped so the data cannot end the
+    """The page with the runs' data embedded (:func:`script_json`: no data can end the
     script). ``live``: the live view's settings (where the page listens for epochs)."""
     template = (resources.files("tools.viewer") / "templates" / "replay.html").read_text("utf-8")
     doc: dict[str, Any] = {"runs": runs}
     if live is not None:
         doc["live"] = live
-    payload = json.dumps(doc, separators=(",", ":")).replace("</", "<\\/")
-    return template.replace(PLACEHOLDER, payload)
+    return template.replace(PLACEHOLDER, script_json(doc))
 
 
 def write_viewer(folders: Path | list[Path], out: Path, *, negotiation: bool = False,

@@ -1,0 +1,172 @@
+"""Escape by context: whatever a page is built from (a scenario's name, a run's messages, a
+run id, a request) is data, and no data can end, restart or inject an element of the page.
+
+Data embedded in the page's ``<script type="application/json">`` has ``<``, ``>`` and
+``&`` written as ``\\u003c``, ``\\u003e``, ``\\u0026`` (no ``</script>``, no ``<!--``, no
+``<script`` can appear in it), everything the page's script inserts as HTML is escaped,
+and every file a page is built from is in the run folder's checksummed set. Checked in a
+real headless chromium (tests/browser.py)."""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import json
+import socket
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from scenarios.generate import generate
+from scenarios.model import save_scenario
+from tests.browser import Browser, chromium_or_skip
+from tests.helpers import swarm_here
+from tools.viewer.replay import render, replay_data
+
+#: names that end a script, restart one, open a comment the parser then never closes, or
+#: would be markup if inserted as HTML
+HOSTILE = ["<!--<script>", "</script><script>window.pwned = 1</script>",
+           "<!-- </script --><script>", "<script>", "</SCRIPT >", "]]><!--", "x\u2028y\u2029z",
+           '<img src=x onerror="window.pwned = 1">', "&lt;&amp;"]
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
+    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"))
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+def _run(folder: Path, name: str, tmp: Path) -> Path:
+    scen = generate("random_10", 0).model_copy(update={"name": name})
+    path = save_scenario(scen, tmp / f"s{hashlib.sha256(name.encode()).hexdigest()[:8]}.json")
+    p = swarm_here("run", str(path), "--transport", "memory", "--limit-time", "15", "--quiet",
+                   "--out", str(folder))
+    assert p.returncode == 0, p.stderr
+    return folder
+
+
+def _draws(browser: Browser, url: str) -> dict[str, object]:
+    page = browser.new_page(url)
+    state = page.state()  # the page's script ran to its end and drew
+    assert state["epoch"] == 0 and len(state["positions"]) == 60, state
+    assert page.eval("window.pwned === undefined")
+    assert page.eval("document.getElementById('errors').textContent") == ""
+    assert page.errors == []
+    return {"title": page.eval("document.getElementById('title').textContent"),
+            "scripts": page.eval("document.scripts.length"),
+            "imgs": page.eval("document.images.length")}
+
+
+@pytest.fixture(scope="module")
+def hostile_runs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[str, Path]]:
+    tmp = tmp_path_factory.mktemp("hostile")
+    return [(name, _run(tmp / f"run{k}", name, tmp)) for k, name in enumerate(HOSTILE)]
+
+
+def test_no_data_can_end_or_restart_the_pages_script_element(
+        hostile_runs: list[tuple[str, Path]]) -> None:
+    for name, folder in hostile_runs:
+        page = render([replay_data(folder)])
+        data = page.split('<script id="replay-data" type="application/json">', 1)[1]
+        data = data.split("</script>", 1)[0]
+        assert "<" not in data and ">" not in data and "&" not in data, name
+        assert json.loads(data)["runs"][0]["meta"]["scenario"] == name
+
+
+def test_a_replay_page_of_a_hostile_scenario_name_draws_in_a_browser(
+        hostile_runs: list[tuple[str, Path]], browser: Browser) -> None:
+    for name, folder in hostile_runs:
+        assert swarm_here("view", str(folder)).returncode == 0
+        got = _draws(browser, f"file://{folder / 'replay.html'}")
+        assert name in str(got["title"]), (name, got)  # shown as text, whole
+        assert got["scripts"] == 2 and got["imgs"] == 0, (name, got)
+
+
+def test_two_hostile_runs_side_by_side_draw_with_their_names_as_text(
+        hostile_runs: list[tuple[str, Path]], browser: Browser, tmp_path: Path) -> None:
+    (n0, a), (n1, b) = hostile_runs[0], hostile_runs[5]
+    out = tmp_path / "two.html"
+    assert swarm_here("view", str(a), str(b), "--label", HOSTILE[1], "--label", HOSTILE[7],
+                      "--out", str(out)).returncode == 0
+    page = browser.new_page(f"file://{out}")
+    assert [r["epoch"] for r in page.state()["runs"]] == [0, 0]
+    heads = page.eval("[...document.querySelectorAll('h2')].map(h => h.textContent)")
+    assert any(n0 in h and HOSTILE[1] in h for h in heads), heads
+    assert any(n1 in h and HOSTILE[7] in h for h in heads), heads
+    assert page.eval("document.images.length") == 0 and page.eval("window.pwned === undefined")
+    assert page.errors == []
+
+
+def test_the_negotiation_view_inserts_message_types_and_ids_as_text(
+        hostile_runs: list[tuple[str, Path]], browser: Browser, tmp_path: Path) -> None:
+    """A record's message type, fields and agent ids are data: the table shows them as
+    text (the page is built from the data directly: a record from a run folder must also be
+    in its checksummed set, below)."""
+    data = replay_data(hostile_runs[-1][1])
+    evil = '<img src=x onerror="window.pwned = 1">'
+    data["negotiation"] = {
+        "format": "swarm-negotiation/1", "algorithm": "greedy", "scenario": "x", "seed": 0,
+        "schedule_digest": "0", "max_phases": 1000, "truncated": False,
+        "epochs": [{"epoch": 0, "t_min": 0.0, "phases": [
+            {"phase": 0, "sent": [[0, evil, {"k": evil}], [1, "Beacon", {evil: 1}]],
+             "links": [[0, 1], [1, 0]]}]}]}
+    out = tmp_path / "nego.html"
+    out.write_text(render([data]))
+    page = browser.new_page(f"file://{out}#epoch=0&agent=0&round=0")
+    nego = page.state()["negotiation"]
+    assert nego["agent"] == 0 and nego["neighbourhood"] == [0, 1]
+    cells = page.eval("[...document.querySelectorAll('#nego-body tr[data-agent] td')]"
+                      ".map(td => td.textContent)")
+    assert any(c.startswith(evil) for c in cells), cells
+    assert page.eval("document.images.length") == 0 and page.eval("window.pwned === undefined")
+    assert page.errors == []
+
+
+# ------------------------------------------------- the live view's own pages
+def _http(port: int, raw: bytes) -> bytes:
+    with socket.create_connection(("127.0.0.1", port), 5) as s:
+        s.sendall(raw)
+        chunks = []
+        while chunk := s.recv(65536):
+            chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def test_the_live_views_pages_escape_the_run_id_and_malformed_requests_are_quiet(
+        capfd: pytest.CaptureFixture[str]) -> None:
+    from aiohttp import web
+
+    from tools.viewer.live import LiveState, make_runner
+
+    async def go() -> list[bytes]:
+        state = LiveState("<script>window.pwned=1</script>", verified=False)
+        runner = make_runner(state, asyncio.Event())
+        await runner.setup()
+        site = web.TCPSite(runner, "127.0.0.1", 0)
+        await site.start()
+        port = runner.addresses[0][1]
+        try:
+            answers = []
+            for raw in (b"GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+                        b"GARBAGE\x00\xff\r\n\r\n", b"GET /" + b"a" * 20000 + b" HTTP/1.1\r\n\r\n",
+                        b"GET / HTTP/1.1\r\nHost: x\r\nContent-Length: -5\r\n\r\n",
+                        b"GET / HTTP/1.1\r\n" + b"X: y\r\n" * 200 + b"\r\n",
+                        b"GET / HTTP/9.9\r\n\r\n"):
+                answers.append(await asyncio.to_thread(_http, port, raw))
+            return answers
+        finally:
+            await runner.cleanup()
+
+    answers = asyncio.run(go())
+    page = answers[0].decode()
+    assert "&lt;script&gt;window.pwned=1&lt;/script&gt;" in page and "<script>" not in page
+    for raw in answers[1:]:
+        assert raw.startswith(b"HTTP/1.") and b" 4" in raw.split(b"\r\n", 1)[0], raw[:80]
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err
+    lines = [x for x in err.splitlines() if x]
+    assert len(lines) >= 3 and all(x.startswith("live view: ") for x in lines), err
