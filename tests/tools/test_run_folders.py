@@ -67,11 +67,11 @@ def test_a_truncated_trajectory_is_refused_naming_the_file(
         p = _swarm(*cmd)
         assert p.returncode == 2 and f"{t}:" in p.stderr and "Traceback" not in p.stderr, (
             p.stderr)
-    # an older folder (no checksums) cut short: still refused, by the line that is cut
+    # a folder whose result names no checksums checks nothing: refused as such
     doc = json.loads((tmp_path / "result.json").read_text())
     del doc["files"]
     (tmp_path / "result.json").write_text(json.dumps(doc))
-    with pytest.raises(ScenarioError, match=r"trajectory.csv: cut short \(its last line"):
+    with pytest.raises(ScenarioError, match=r"result.json: holds no checksum of trajectory"):
         check_run_folder(tmp_path)
 
 

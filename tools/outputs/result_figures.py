@@ -9,7 +9,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import json
+import sys
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_bytes
-from tools.outputs.runfolder import check_run_folder
+from tools.outputs.runfolder import check_run_folder, read_json_doc, read_result
 from tools.runs.compare import ci95, rate_interval
 
 MARKERS = "osD^vP*Xh"
@@ -297,9 +297,8 @@ def plot_trajectory(run_dir: Path, out: Path) -> Path:
     for name in ("scenario.json", "trajectory.csv"):
         if not (run_dir / name).is_file():
             raise ScenarioError(f"{run_dir}: no {name} (written by `swarm run`)")
-    check_run_folder(run_dir)  # one run, whole: not a mix of two, nor a file cut short
-    scen = json.loads((run_dir / "scenario.json").read_text())
-    result = json.loads((run_dir / "result.json").read_text())
+    result = check_run_folder(run_dir)  # one run, whole: not a mix of two, nor cut short
+    scen = read_json_doc(run_dir / "scenario.json", "scenario")
     done = set(result.get("tasks_done_ids", []))
     paths: dict[int, tuple[str, list[tuple[float, float]]]] = {}
     with (run_dir / "trajectory.csv").open(newline="") as f:
@@ -337,27 +336,39 @@ def collect_results(dirs: Sequence[Path], labels: Sequence[str] | None = None
                     ) -> list[dict[str, Any]]:
     """The result documents under ``dirs``: a run folder gives its own, a compare or
     experiment folder every run below it. A folder with none is a clear error. With
-    ``labels`` (one per folder) each document carries its folder's label as ``_label``."""
+    ``labels`` (one per folder) each document carries its folder's label as ``_label``.
+
+    Every document is validated (a file that is not a result is an error naming it); an
+    interrupted run below a compare or experiment folder covers only the epochs it did, so
+    it is left out of the figures, with a warning, rather than counted as a whole run (a
+    run folder given by itself is drawn as it is)."""
     if labels is not None and len(labels) != len(dirs):
         raise ScenarioError(f"--label: {len(labels)} labels for {len(dirs)} folders (give one "
                             f"--label per folder, in the same order)")
     found: list[dict[str, Any]] = []
+    skipped: list[Path] = []
     for k, d in enumerate(dirs):
         if not d.is_dir():
             raise ScenarioError(f"{d}: no such folder")
-        files = [d / "result.json"] if (d / "result.json").is_file() else sorted(
-            d.rglob("result.json"))
+        alone = (d / "result.json").is_file()
+        files = [d / "result.json"] if alone else sorted(d.rglob("result.json"))
         if not files:
             raise ScenarioError(f"{d}: no result.json in it or below it (give a run folder or "
                                 f"a compare folder)")
         for f in files:
-            try:
-                doc = json.loads(f.read_text())
-            except json.JSONDecodeError as err:
-                raise ScenarioError(f"{f}: not a result document ({err.msg})") from None
+            doc = read_result(f)
+            if doc.get("status", "complete") != "complete" and not alone:
+                skipped.append(f)
+                continue
             if labels is not None:
                 doc["_label"] = labels[k]
             found.append(doc)
+    if skipped:
+        print(f"warning: left out {len(skipped)} interrupted run(s) (their figures cover only "
+              f"the epochs done), e.g. {skipped[0]}", file=sys.stderr)
+    if not found:
+        raise ScenarioError(f"{', '.join(map(str, dirs))}: no finished run to draw (every "
+                            f"run there was interrupted)")
     return found
 
 

@@ -1,11 +1,14 @@
 """Reading a run folder back: one run's files, whole, or a clear error naming the file.
 
 ``swarm run`` writes ``trajectory.csv``, ``scenario.json`` and ``result.json`` as a set,
-``result.json`` last with the SHA-256 of the others (``files``). A reader calls
+``result.json`` last with the SHA-256 of the others (``files``); a file added to the
+folder later (the recorded negotiation, ``negotiation.json``) is added with its checksum
+in ``result.json`` the same way (:func:`add_to_run_folder`). A reader calls
 :func:`check_run_folder` first: it refuses a ``result.json`` that is not a result
-document (naming the field), a file that is not the one written with it (a folder
-mixing two runs, or a file cut short), and a ``trajectory.csv`` whose rows are not
-whole (naming the line), so that no tool draws half a run without a word.
+document (naming the field) or names no checksums, a file that is not the one written
+with it (a folder mixing two runs, or a file cut short), an optional file the result does
+not name, and a ``trajectory.csv`` whose rows are not whole (naming the line), so that no
+tool draws half a run, or two runs as one, without a word.
 """
 
 from __future__ import annotations
@@ -13,26 +16,33 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
 from scenarios.model import ScenarioError
+from swarm.infra.atomic_files import atomic_write_set
+from swarm.infra.textfiles import FileFormatError, read_json_object
 from tools.outputs.result_schema import TRAJECTORY_COLUMNS, RunResult
+
+#: files a run folder may hold beside its three; each is checked like them when present
+OPTIONAL_FILES = ("negotiation.json",)
+
+
+def read_json_doc(path: Path, what: str) -> dict[str, Any]:
+    """A JSON object file of a run folder; ScenarioError naming the file otherwise (not
+    UTF-8, not JSON, not an object)."""
+    try:
+        return read_json_object(path, what=what)
+    except FileFormatError as err:
+        raise ScenarioError(str(err)) from None
 
 
 def read_result(path: Path) -> dict[str, Any]:
     """A ``result.json`` document, validated; ScenarioError naming the file and field."""
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ScenarioError(f"{path}: not valid JSON ({err.msg} at line {err.lineno}); the "
-                            f"file is damaged or cut short") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not UTF-8 text") from None
-    if not isinstance(doc, dict):
-        raise ScenarioError(f"{path}: expected a JSON object (a result document)")
+    doc = read_json_doc(path, "result document")
     try:
         RunResult.model_validate(doc)
     except ValidationError as err:
@@ -66,10 +76,16 @@ def check_trajectory(path: Path) -> None:
         raise ScenarioError(f"{path}: no rows")
 
 
-def check_run_folder(folder: Path, need: tuple[str, ...] = ("trajectory.csv",
-                                                             "scenario.json")) -> dict[str, Any]:
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def check_run_folder(folder: Path, need: Sequence[str] = ("trajectory.csv", "scenario.json"),
+                     optional: Sequence[str] = OPTIONAL_FILES) -> dict[str, Any]:
     """The validated ``result.json`` of ``folder`` once every file in ``need`` is there and
-    is the one written with it; ScenarioError naming the file otherwise."""
+    is the one written with it, and every file of ``optional`` that is there is too;
+    ScenarioError naming the file otherwise. A ``result.json`` without the checksums of
+    its files checks nothing, so it is refused."""
     folder = Path(folder)
     rpath = folder / "result.json"
     if not rpath.is_file():
@@ -81,11 +97,31 @@ def check_run_folder(folder: Path, need: tuple[str, ...] = ("trajectory.csv",
         if not p.is_file():
             raise ScenarioError(f"{folder}: no {name} (written by `swarm run` with "
                                 f"result.json)")
-        want = sums.get(name)
-        if want is not None and hashlib.sha256(p.read_bytes()).hexdigest() != want:
+        if name not in sums:
+            raise ScenarioError(f"{rpath}: holds no checksum of {name} (files): nothing "
+                                f"tells this folder from one that mixes two runs; run again")
+    for name in (*need, *(n for n in optional if (folder / n).is_file())):
+        p = folder / name
+        if name not in sums:
+            raise ScenarioError(f"{p}: not written with {rpath} (it names no such file): "
+                                f"another run's file, or one copied in; remove it, or record "
+                                f"it again (swarm view --negotiation)")
+        if _sha256(p) != sums[name]:
             raise ScenarioError(f"{p}: not the file written with {rpath} (its checksum "
                                 f"differs): the folder mixes two runs, or the file was cut "
                                 f"short or edited; run again")
         if name == "trajectory.csv":
             check_trajectory(p)
     return doc
+
+
+def add_to_run_folder(folder: Path, name: str, data: bytes) -> Path:
+    """Write ``name`` into a checked run folder and its checksum into the folder's
+    ``result.json``, as one set (the file first, the result naming it last: an interrupted
+    write leaves the earlier folder whole)."""
+    folder = Path(folder)
+    doc = check_run_folder(folder, optional=[n for n in OPTIONAL_FILES if n != name])
+    doc["files"] = {**doc.get("files", {}), name: hashlib.sha256(data).hexdigest()}
+    text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+    atomic_write_set(folder, [(name, data), ("result.json", text.encode())])
+    return folder / name

@@ -274,6 +274,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     if jobs is not None and jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
                          f"core)")
+    earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
@@ -353,7 +354,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # rows of earlier grids into the same folder stay: a rerun with another grid adds to
     # runs.csv instead of shrinking it (this grid's rows replace their own earlier ones)
     mine = set(order)
-    earlier = [r for r in _earlier_rows(out / "runs.csv")
+    earlier = [r for r in earlier_rows
                if (r["algorithm"], r["scenario"], r["setting"], int(r["seed"])) not in mine]
     all_rows = earlier + outcome.rows
     write_csv(out / "runs.csv", RUN_COLUMNS, all_rows)
@@ -363,14 +364,17 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
 
 
 def _earlier_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows an earlier grid wrote into ``path`` (``runs.csv``), read strictly: a file
+    cut short or damaged is an error naming its line (before the grid runs), never rows
+    padded with empty fields that would then be written back as figures."""
     if not path.is_file():
         return []
     try:
-        rows = read_csv(path)
-    except (OSError, csv.Error):
-        return []
-    need = {"algorithm", "scenario", "setting", "seed"}
-    return [dict(r) for r in rows if need <= set(r) and r["seed"].isdigit()]
+        rows = read_table(path, ("algorithm", "scenario", "setting", "seed"))
+    except ValueError as err:
+        raise ValueError(f"{err}; the runs below {path.parent / 'runs'} are kept: move "
+                         f"{path.name} away and run again to rewrite it") from None
+    return [dict(r) for r in rows if r["seed"].isdigit()]
 
 
 def _collect(outcome: GridOutcome, cell: Cell, fn: Any) -> None:

@@ -11,11 +11,11 @@ one.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
+from swarm.infra.textfiles import FileFormatError, read_json_object
 from swarm.measures import names
 from swarm.runtime.base import HostCounters
 from swarm.simulation import RunRecord
@@ -38,11 +38,10 @@ def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
     there is complete. Refuses (ValueError naming the file) a document that is not an
     interrupted run of this setting."""
     try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not JSON ({err.msg}, line {err.lineno}): cannot "
-                         f"resume from it") from None
-    if not isinstance(doc, dict) or "status" not in doc:
+        doc = read_json_object(path, what="result document")
+    except FileFormatError as err:
+        raise ValueError(f"{err}: cannot resume from it") from None
+    if "status" not in doc:
         raise ValueError(f"{path}: not a result document with a status (written by an "
                          f"older version?): cannot resume from it")
     if doc["status"] == "complete":
