@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from scenarios.generate import generate
-from scenarios.model import save_scenario
+from scenarios.model import ScenarioError, save_scenario
 from tests.browser import Browser, chromium_or_skip
 from tests.helpers import swarm_here
 from tools.viewer.replay import render, replay_data
@@ -124,6 +124,71 @@ def test_the_negotiation_view_inserts_message_types_and_ids_as_text(
     assert any(c.startswith(evil) for c in cells), cells
     assert page.eval("document.images.length") == 0 and page.eval("window.pwned === undefined")
     assert page.errors == []
+
+
+# ------------------------------------------------- the files a page is built from
+def _copy_run(src: Path, dst: Path) -> Path:
+    dst.mkdir()
+    for f in src.iterdir():
+        if f.is_file():
+            (dst / f.name).write_bytes(f.read_bytes())
+    return dst
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Two runs of one scenario (seeds 0 and 1), each with its negotiation recorded."""
+    tmp = tmp_path_factory.mktemp("rec")
+    folders = []
+    for seed in (0, 1):
+        out = tmp / f"seed{seed}"
+        assert swarm_here("run", "random_10", "--seed", str(seed), "--scenario-seed", "0",
+                          "--transport", "memory", "--limit-time", "15", "--quiet", "--out",
+                          str(out)).returncode == 0
+        assert swarm_here("view", str(out), "--negotiation").returncode == 0
+        folders.append(out)
+    return folders[0], folders[1]
+
+
+def test_a_recorded_negotiation_is_in_the_run_folders_checksummed_set(
+        recorded: tuple[Path, Path]) -> None:
+    folder = recorded[0]
+    doc = json.loads((folder / "result.json").read_text())
+    want = hashlib.sha256((folder / "negotiation.json").read_bytes()).hexdigest()
+    assert doc["files"]["negotiation.json"] == want
+    assert replay_data(folder)["negotiation"]["schedule_digest"] == doc["schedule_digest"]
+
+
+def test_another_runs_negotiation_record_is_refused(recorded: tuple[Path, Path],
+                                                   tmp_path: Path) -> None:
+    a, b = recorded
+    mixed = _copy_run(a, tmp_path / "mixed")
+    (mixed / "negotiation.json").write_bytes((b / "negotiation.json").read_bytes())
+    with pytest.raises(ScenarioError, match=r"negotiation.json: not the file written with"):
+        replay_data(mixed)
+    p = swarm_here("view", str(mixed))
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    # a record dropped into a folder whose result.json never named one is refused too
+    bare = tmp_path / "bare"
+    assert swarm_here("run", "random_10", "--transport", "memory", "--limit-time", "15",
+                      "--quiet", "--out", str(bare)).returncode == 0
+    (bare / "negotiation.json").write_bytes((a / "negotiation.json").read_bytes())
+    with pytest.raises(ScenarioError, match=r"negotiation.json: not written with"):
+        replay_data(bare)
+
+
+@pytest.mark.parametrize("sent", [[["0", "Beacon", {}]], [[0, 7, {}]], [[0, "Beacon"]],
+                                  "sent", [[0, "B" * 300, {}]]])
+def test_a_negotiation_record_of_the_wrong_shape_is_one_line(
+        recorded: tuple[Path, Path], tmp_path: Path, sent: object) -> None:
+    """A record is validated like every input (agent ids are integers, message types short
+    names): the page never gets a shape it does not expect."""
+    from tools.viewer.negotiation import check_negotiation
+
+    doc = json.loads((recorded[0] / "negotiation.json").read_text())
+    doc["epochs"][0]["phases"][0]["sent"] = sent
+    with pytest.raises(ScenarioError, match=r"x.json: not a negotiation record: epochs\[0\]"):
+        check_negotiation(doc, "x.json")
 
 
 # ------------------------------------------------- the live view's own pages

@@ -8,6 +8,7 @@ With SWARM_SCREENSHOTS=1 the tests also write the screenshots of docs/viewer.md
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 import re
@@ -235,5 +236,11 @@ def test_a_negotiation_record_that_is_not_one_is_a_clear_error(
     for name in ("result.json", "scenario.json", "trajectory.csv"):
         (bad / name).write_bytes((run_dir / name).read_bytes())
     (bad / "negotiation.json").write_text('{"format": "something else"}')
+    assert main(["view", str(bad)]) == 2  # not in the folder's checksummed set
+    assert "negotiation.json: not written with" in capsys.readouterr().err
+    doc = json.loads((bad / "result.json").read_text())  # in the set, but not a record
+    doc["files"]["negotiation.json"] = hashlib.sha256(
+        (bad / "negotiation.json").read_bytes()).hexdigest()
+    (bad / "result.json").write_text(json.dumps(doc))
     assert main(["view", str(bad)]) == 2
     assert "not a negotiation record" in capsys.readouterr().err

@@ -24,6 +24,11 @@ itself pays nothing for it.
 fields. ``links``: the deliveries of that phase's radio plan: the receiver hears the
 sender's frame of the phase (in range, not lost, and the receiver listens to it). At most
 :data:`MAX_EVENTS` messages and links are kept; past that ``truncated`` is true.
+
+The record is one of the run folder's files: its checksum goes into the folder's
+``result.json`` (:func:`tools.outputs.runfolder.add_to_run_folder`), so a record copied
+in from another run is refused like any file of another run, and a record is read only
+once it has the shape above (:func:`check_negotiation`).
 """
 
 from __future__ import annotations
@@ -34,8 +39,8 @@ from typing import Any
 
 from scenarios.model import ScenarioError
 from scenarios.resolve import resolve_run
-from swarm.infra.atomic_files import atomic_write_text
 from swarm.runtime.run import ResolvedRun, RunSpec
+from tools.outputs.runfolder import add_to_run_folder, check_run_folder, read_json_doc
 from tools.runs.single import run_once
 
 FORMAT = "swarm-negotiation/1"
@@ -103,14 +108,10 @@ def run_of(folder: Path, result: dict[str, Any], max_phases: int = 1000) -> Reso
 
 def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:
     """Run the run of ``folder`` again in memory with the trace on and write its
-    ``negotiation.json``; a clear error if the re-run's schedule is not the folder's."""
+    ``negotiation.json`` (into the folder's checksummed set); a clear error if the folder is
+    not one run's, whole, or the re-run's schedule is not the folder's."""
     folder = Path(folder)
-    try:
-        result = json.loads((folder / "result.json").read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        raise ScenarioError(f"{folder}: no readable result.json ({err})") from None
-    if not (folder / "scenario.json").is_file():
-        raise ScenarioError(f"{folder}: no scenario.json (not the folder of a `swarm run`)")
+    result = check_run_folder(folder, optional=())  # a record there already is replaced
     rec = Recorder()
     again = run_once(run_of(folder, result, max_phases), trace=rec)
     if again["schedule_digest"] != result["schedule_digest"]:
@@ -120,19 +121,66 @@ def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:
             f"was not reproducible here (frames lost to timeouts, or another --max-phases), "
             f"so its negotiation cannot be recorded after the fact")
     doc = rec.document(result, max_phases)
-    return atomic_write_text(folder / FILE, json.dumps(doc, separators=(",", ":")))
+    data = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+    return add_to_run_folder(folder, FILE, data)
 
 
-def read_negotiation(folder: Path) -> dict[str, Any] | None:
+#: a message type is a class name (the page shows it): at most this many characters
+MAX_TYPE_CHARS = 64
+
+
+def _int(v: Any) -> bool:
+    return type(v) is int and 0 <= v < 2**31
+
+
+def check_negotiation(doc: Any, where: str | Path) -> dict[str, Any]:
+    """``doc`` if it is a negotiation record of the shape in the module's docstring (agent
+    ids, epochs and phases integers, message types short strings, fields objects); else a
+    ScenarioError naming the file and the first place that is not."""
+    def fail(at: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{where}: not a negotiation record: {at}: {what}")
+
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ScenarioError(f"{where}: not a negotiation record (format {FORMAT})")
+    if not isinstance(doc.get("schedule_digest"), str) or not _int(doc.get("max_phases")):
+        raise fail("<document>", "needs a schedule_digest and max_phases")
+    epochs = doc.get("epochs")
+    if not isinstance(epochs, list):
+        raise fail("epochs", "not a list")
+    for i, e in enumerate(epochs):
+        at = f"epochs[{i}]"
+        if not isinstance(e, dict) or not _int(e.get("epoch")) or not isinstance(
+                e.get("phases"), list):
+            raise fail(at, "needs an integer epoch and a list of phases")
+        for j, ph in enumerate(e["phases"]):
+            pat = f"{at}.phases[{j}]"
+            if (not isinstance(ph, dict) or not _int(ph.get("phase"))
+                    or not isinstance(ph.get("sent"), list)
+                    or not isinstance(ph.get("links"), list)):
+                raise fail(pat, "needs an integer phase and lists sent and links")
+            for k, m in enumerate(ph["sent"]):
+                if not (isinstance(m, list) and len(m) == 3 and _int(m[0])
+                        and isinstance(m[1], str) and 0 < len(m[1]) <= MAX_TYPE_CHARS
+                        and isinstance(m[2], dict | str)):
+                    raise fail(f"{pat}.sent[{k}]", "expected [agent id, message type, "
+                                                   "fields]")
+            for k, link in enumerate(ph["links"]):
+                if not (isinstance(link, list) and len(link) == 2
+                        and all(_int(a) for a in link)):
+                    raise fail(f"{pat}.links[{k}]", "expected [receiver id, sender id]")
+    return doc
+
+
+def read_negotiation(folder: Path, result: dict[str, Any] | None = None
+                     ) -> dict[str, Any] | None:
     """The folder's ``negotiation.json`` (``None`` if there is none); a clear error if it is
-    not one."""
+    not a record, or (with the folder's ``result``) not the record of that run."""
     path = Path(folder) / FILE
     if not path.is_file():
         return None
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ScenarioError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ScenarioError(f"{path}: not a negotiation record (format {FORMAT})")
+    doc = check_negotiation(read_json_doc(path, "negotiation record"), path)
+    if result is not None and doc["schedule_digest"] != result.get("schedule_digest"):
+        raise ScenarioError(f"{path}: the negotiation of another run (schedule digest "
+                            f"{doc['schedule_digest'][:12]}, the folder's is "
+                            f"{str(result.get('schedule_digest'))[:12]})")
     return doc

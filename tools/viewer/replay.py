@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from scenarios.model import ScenarioError
+from scenarios.model import ScenarioError, load_scenario
 from swarm.infra.atomic_files import atomic_write_text
 from tools.outputs.result_schema import STATUS_NAMES
 from tools.outputs.runfolder import check_run_folder
@@ -46,24 +47,18 @@ def _need(folder: Path, name: str) -> Path:
     return path
 
 
-def _json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ScenarioError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
-    if not isinstance(doc, dict):
-        raise ScenarioError(f"{path}: expected a JSON object")
-    return doc
-
-
 def replay_data(folder: Path) -> dict[str, Any]:
-    """The page's data from a run folder (compact: one frame of agent states per time)."""
+    """The page's data from a run folder (compact: one frame of agent states per time).
+    Every file it reads is one of the folder's checksummed set, each read only once the
+    folder checks (:func:`tools.outputs.runfolder.check_run_folder`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ScenarioError(f"{folder}: no such folder")
-    result = _json(_need(folder, "result.json"))
-    scen = _json(_need(folder, "scenario.json"))
-    check_run_folder(folder)  # one run, whole: not a mix of two, nor a file cut short
+    _need(folder, "result.json")
+    _need(folder, "scenario.json")
+    # one run, whole: not a mix of two, nor a file cut short, nor another run's record
+    result = check_run_folder(folder)
+    scen = load_scenario(folder / "scenario.json").model_dump(mode="json")
     agents: list[dict[str, Any]] = []
     for kind, key in (("uav", "uavs"), ("worker", "workers"), ("vehicle", "vehicles")):
         agents += [{"id": a["id"], "kind": kind, "radius": a["radius"]} for a in scen.get(key, [])]
@@ -79,7 +74,9 @@ def replay_data(folder: Path) -> dict[str, Any]:
                 st = int(status) if status.isdigit() else STATUSES.index(status)
                 row = [round(float(r["x"]), 4), round(float(r["y"]), 4),
                        round(float(r["energy"]), 3), r["online"] in ("1", "true"), st]
-            except (KeyError, ValueError) as err:
+                if not all(math.isfinite(v) for v in (t, *row[:3])):
+                    raise ValueError("a number that is not finite")
+            except (KeyError, ValueError, TypeError) as err:
                 raise ScenarioError(f"{folder / 'trajectory.csv'}: line {f.tell()}: "
                                     f"unreadable row ({err})") from None
             frames.setdefault(t, [[0.0, 0.0, 0.0, False, 0] for _ in agents])[k] = row
@@ -107,7 +104,7 @@ def replay_data(folder: Path) -> dict[str, Any]:
         "times": times,
         "frames": [frames[t] for t in times],
         "epochs": [{k: e.get(k) for k in EPOCH_FIELDS} for e in result["epochs"]],
-        "negotiation": read_negotiation(folder),
+        "negotiation": read_negotiation(folder, result),
     }
 
 
