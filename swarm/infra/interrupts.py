@@ -52,6 +52,39 @@ def on_sigterm(_signum: int, _frame: Any) -> None:
     _remember(Terminated)
 
 
+def interrupt_in(err: BaseException) -> BaseException | None:
+    """The interrupt behind ``err``: ``err`` itself if it is a KeyboardInterrupt (a
+    :class:`Terminated` included), else the first KeyboardInterrupt or SystemExit it was
+    raised from or while handling (its ``__cause__`` and ``__context__``, followed all the
+    way). A signal that lands inside an import or a class body is often re-raised as
+    another error: ``RuntimeError: Error calling __set_name__ ...`` (its cause the
+    KeyboardInterrupt), ``ImportError: initialization failed`` of an extension module; it
+    is still the signal. ``None``: no interrupt (a plain ``SystemExit``, such as
+    argparse's, is an exit, not an interrupt)."""
+    if isinstance(err, KeyboardInterrupt):
+        return err
+    seen: set[int] = set()
+    todo: list[BaseException | None] = [err.__cause__, err.__context__]
+    while todo:
+        e = todo.pop(0)
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, KeyboardInterrupt | SystemExit):
+            return e
+        todo += [e.__cause__, e.__context__]
+    return None
+
+
+def exit_line(interrupt: BaseException, note: str = "") -> tuple[int, str]:
+    """The exit code and the one line of a command that ``interrupt`` ended: 143 for
+    SIGTERM (a :class:`Terminated`, or a SystemExit raised under another error), 130 for
+    Ctrl-C."""
+    if isinstance(interrupt, Terminated | SystemExit):
+        return 143, f"swarm: terminated (SIGTERM){note}"
+    return 130, f"swarm: interrupted (SIGINT){note}"
+
+
 def pending() -> type[KeyboardInterrupt] | None:
     """The interrupt a signal raised since :func:`installed` began, if any."""
     return _pending

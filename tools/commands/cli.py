@@ -110,22 +110,29 @@ def _run(args: argparse.Namespace) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # what a shell reports for a process ended by SIGPIPE
-    except interrupts.Terminated as err:
-        print(f"swarm: terminated (SIGTERM){_note(err)}", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt as err:
-        print(f"swarm: interrupted (SIGINT){_note(err)}", file=sys.stderr)
-        return 130
-    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError,
-            RuntimeError) as err:
-        return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
-    except IsADirectoryError as err:
+    except BaseException as err:
+        # a signal, or an error raised from or while handling one (a Ctrl-C inside an
+        # import comes out as ImportError or RuntimeError): one line, 130 / 143
+        interrupt = interrupts.interrupt_in(err)
+        if interrupt is not None:
+            code, line = interrupts.exit_line(interrupt, _note(interrupt))
+            print(line, file=sys.stderr)
+            return code
+        if isinstance(err, ScenarioError | AlgorithmError | ValueError | KeyError
+                      | TransportError | RuntimeError):
+            return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
+        if isinstance(err, OSError):
+            return _os_error(err)
+        raise
+
+
+def _os_error(err: OSError) -> int:
+    if isinstance(err, IsADirectoryError):
         return _error(f"{err.filename}: is a folder, expected a file")
-    except NotADirectoryError as err:
+    if isinstance(err, NotADirectoryError):
         return _error(f"{err.filename}: is a file, expected a folder")
-    except OSError as err:
-        where = f"{err.filename}: " if err.filename else ""
-        return _error(f"{where}{err.strerror or err}")
+    where = f"{err.filename}: " if err.filename else ""
+    return _error(f"{where}{err.strerror or err}")
 
 
 if __name__ == "__main__":

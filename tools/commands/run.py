@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -204,19 +205,29 @@ def _cmd_run(a: argparse.Namespace) -> int:
     os.environ[errorlog.ENV] = str(log_tmp)  # spawned hosts append there too
     errorlog.install()
 
-    def on_interrupt(doc: dict[str, Any]) -> None:
-        doc["resume"] = record_to_json(doc["_record"], key)
-        with signals_deferred():
+    def write(doc: dict[str, Any]) -> None:
+        with signals_deferred():  # the run's files and its error log as one
             write_results(doc, a.out)
             _keep_log(log_tmp, a.out)
 
+    def on_interrupt(doc: dict[str, Any]) -> None:
+        if doc["status"] != "complete":
+            doc["resume"] = record_to_json(doc["_record"], key)
+        write(doc)
+
     try:
         res = run_once(run, progress=None if a.quiet else print_epoch, replay=replay,
-                       on_interrupt=on_interrupt)
+                       on_interrupt=on_interrupt, on_complete=write)
     except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
-        if (a.out / "result.json").is_file():
-            err.args = (f"kept the epochs done in {a.out / 'result.json'}; "
-                        f"`swarm run ... --out {a.out} --resume` continues",)
+        kept = a.out / "result.json"
+        if kept.is_file():
+            try:
+                done = json.loads(kept.read_text()).get("status") == "complete"
+            except (OSError, ValueError, AttributeError):
+                done = False
+            err.args = ((f"the run had finished: its result is in {kept}",) if done else
+                        (f"kept the epochs done in {kept}; `swarm run ... --out {a.out} "
+                         f"--resume` continues",))
         raise
     except BaseException:
         log_tmp.unlink(missing_ok=True)
@@ -224,9 +235,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
     finally:
         errorlog.uninstall()
         os.environ.pop(errorlog.ENV, None)
-    with signals_deferred():
-        rpath, _ = write_results(res, a.out)
-        log = _keep_log(log_tmp, a.out)
+    rpath = a.out / "result.json"
+    log = a.out / "agent-errors.log" if (a.out / "agent-errors.log").is_file() else None
     for w in run.scenario_warnings:
         print(f"warning: scenario: {w}", file=sys.stderr)
     d = res["decision"]

@@ -36,10 +36,9 @@ import numpy as np
 from scipy import stats
 from tqdm import tqdm
 
+from scenarios.resolve import resolve_run
 from swarm.infra import interrupts
 from swarm.infra.atomic_files import atomic_write_text
-from swarm.infra.interrupts import signals_deferred
-from scenarios.resolve import resolve_run
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
@@ -161,12 +160,13 @@ def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
     global _in_run
     if isinstance(run, str):  # the cell did not resolve: a failed row with the reason
         raise ValueError(run)
+    def keep(result: dict[str, Any]) -> None:  # (signals held: whole, and never lost)
+        result["run_key"] = run.run_key
+        write_results(result, cell.folder(Path(root)))
+
     _in_run = True
     try:
-        result = run_once(run)
-        result["run_key"] = run.run_key
-        with signals_deferred():  # the run's files are written whole or not at all
-            write_results(result, cell.folder(Path(root)))
+        result = run_once(run, on_complete=keep)
     finally:
         _in_run = False
     if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead

@@ -231,8 +231,8 @@ def write_group_markdown(name: str, gdir: Path) -> Path | None:
     best row's gap to it) over every panel ``gdir/runs.csv`` has runs of; None when it
     has none."""
     from swarm.infra.atomic_files import atomic_write_text
-    from tools.runs.compare import read_csv
     from tools.outputs.tables import group_markdown
+    from tools.runs.compare import read_csv
 
     path = gdir / "runs.csv"
     rows = read_csv(path) if path.is_file() else []

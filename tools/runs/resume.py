@@ -18,8 +18,8 @@ from swarm.agent.actions import Action, ActionKind
 from swarm.infra.textfiles import FileFormatError, read_json_object
 from swarm.measures import names
 from swarm.runtime.base import HostCounters
-from swarm.simulation import RunRecord
 from swarm.runtime.run import ResolvedRun
+from swarm.simulation import RunRecord
 
 #: the run's counts kept in the ``resume`` object: every host count's total (swarm.measures)
 _COUNTERS = names("host")

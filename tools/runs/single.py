@@ -48,16 +48,20 @@ __all__ = ["DEFAULT_SCENARIO", "GRID_TRANSPORT", "RUN_TRANSPORT", "RunSpec", "ru
 
 def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
              trace: TraceHook | None = None, replay: RunRecord | None = None,
-             on_interrupt: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+             on_interrupt: Callable[[dict[str, Any]], None] | None = None,
+             on_complete: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Execute one resolved run (a :class:`RunSpec` is resolved first, with
     :func:`scenarios.resolve.resolve_run`); return the result document (with the
     trajectory under '_trajectory', the resolved run under '_run').
 
     ``trace``: the hosts' trace hook (memory transport only). ``replay``: the record of an
     interrupted run of the same setting, continued from its last epoch
-    (:func:`swarm.simulation.simulate`). ``on_interrupt`` is called with the document of
-    the epochs done (``status`` "interrupted") when the run stops early: a signal, a failed
-    host, any error once the world has started."""
+    (:func:`swarm.simulation.simulate`). ``on_complete`` is called with the finished run's
+    document while SIGINT and SIGTERM are held back (write it there: a signal that comes
+    after the last epoch never loses a finished run). ``on_interrupt`` is called with the
+    document of what was done when the run stops early -- a signal, a failed host, any
+    error once the world has started: status "interrupted" with the epochs done, or
+    "complete" when the run had finished and ``on_complete`` had not yet taken it."""
     if isinstance(run, RunSpec):
         run = resolve_run(run)
     spec, config = run.spec, run.config
@@ -91,6 +95,7 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
         result["_record"] = rec
         return result
 
+    taken = False  # on_complete has the finished run's document
     try:
         try:
             world, rec = simulate(run.setup, config, runtime, progress=progress,
@@ -100,15 +105,26 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
             # leave Zenoh's callback threads running, and the exit would wait on them
             with signals_deferred():
                 runtime.close()
+        # the finished run, built and handed over with the signals held: a signal now is
+        # raised at the end of the block, once the caller has it (written, if it writes)
+        with signals_deferred():
+            result = document(world, rec, "complete")
+            if on_complete is not None:
+                on_complete(result)
+            taken = True
+        return result
     except BaseException:
         # (again: an interrupt can land before the close above began; closing is idempotent)
         with signals_deferred():
             runtime.close()
-        # the epochs done are not lost: the caller writes them, marked interrupted
-        if on_interrupt is not None and state.world is not None and state.rec is not None:
-            on_interrupt(document(state.world, state.rec, "interrupted"))
+        # what was done is not lost: the caller writes it (interrupted, or the finished
+        # run when the signal came between its last epoch and on_complete)
+        if (on_interrupt is not None and not taken and state.world is not None
+                and state.rec is not None):
+            with signals_deferred():
+                on_interrupt(document(state.world, state.rec,
+                                      "complete" if state.finished else "interrupted"))
         raise
-    return document(world, rec, "complete")
 
 
 def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> dict[str, Any]:

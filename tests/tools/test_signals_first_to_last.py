@@ -1,0 +1,216 @@
+"""Signals from the first instant to the last: a Ctrl-C or SIGTERM at start-up is one line
+and exit 130 / 143 even when it lands inside an import and comes out as another error
+(``RuntimeError: Error calling __set_name__``, ``ImportError: initialization failed``),
+and a finished run is never lost: a signal right after the last epoch leaves
+``result.json`` (the finished run, or the epochs done marked interrupted, which
+``--resume`` completes to the uninterrupted digest).
+
+The slow tests start real processes and signal them on a marker of their output (no
+sleeps), or at spread moments of their start-up (where it lands is the point)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.helpers import swarm_here
+from tests.tools.test_interrupts import (
+    EXPECT,
+    _default_signals,
+    _finish,
+    _group_is_empty,
+    _no_partial_files,
+    _read_until,
+)
+from tools.outputs.result_schema import RunResult
+
+ENTRY = [sys.executable, "-c", "import sys; from tools.commands.entry import main; sys.exit(main())"]
+
+#: plugins whose import is interrupted the ways a signal inside an import shows up
+WRAPPED = {
+    "set_name": '''
+class Descriptor:
+    def __set_name__(self, owner, name):
+        raise KeyboardInterrupt  # what a Ctrl-C inside the class body's set-up raises
+
+
+class ImportSpec:  # Python wraps it: RuntimeError: Error calling __set_name__ ...
+    spec = Descriptor()
+''',
+    "init_failed": '''
+try:
+    raise KeyboardInterrupt  # landed in an extension module's initialisation
+except KeyboardInterrupt:
+    raise ImportError("initialization failed") from None
+''',
+    "term_in_import": '''
+from swarm.infra.interrupts import Terminated
+
+try:
+    raise Terminated
+except Terminated as err:
+    raise RuntimeError("while importing") from err
+''',
+    "exit_in_import": '''
+try:
+    raise SystemExit(143)
+except SystemExit:
+    raise ValueError("a library turned the exit into an error")
+''',
+}
+WANT = {"set_name": EXPECT[signal.SIGINT], "init_failed": EXPECT[signal.SIGINT],
+        "term_in_import": EXPECT[signal.SIGTERM], "exit_in_import": EXPECT[signal.SIGTERM]}
+
+
+@pytest.fixture
+def plugins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    site = tmp_path / "site"
+    site.mkdir()
+    for name, code in WRAPPED.items():
+        (site / f"wrapped_{name}.py").write_text(code)
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.delenv("SWARM_PLUGINS", raising=False)  # (each test loads its own only)
+    return site
+
+
+@pytest.mark.parametrize("name", sorted(WRAPPED))
+def test_an_error_raised_from_a_signal_at_start_up_is_that_signal(plugins: Path,
+                                                                  name: str) -> None:
+    p = swarm_here("algos", "--plugin", f"wrapped_{name}")
+    code, line = WANT[name]
+    assert p.returncode == code, (p.returncode, p.stderr)
+    assert p.stderr.strip().splitlines() == [line], p.stderr
+
+
+@pytest.mark.parametrize("name", sorted(WRAPPED))
+def test_the_entry_point_turns_a_wrapped_signal_into_one_line(
+        plugins: Path, name: str, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The same before the command line is imported (``tools.commands.entry``: the
+    console script)."""
+    import tools.commands.cli as cli
+    from tools.commands import entry
+
+    def importing() -> int:
+        __import__(f"wrapped_{name}")
+        return 0
+
+    monkeypatch.setattr(cli, "main", importing)
+    assert entry.main() == WANT[name][0]
+    assert capsys.readouterr().err.strip().splitlines() == [WANT[name][1]]
+
+
+def test_an_ordinary_error_at_start_up_is_still_an_error(tmp_path: Path) -> None:
+    (tmp_path / "plain_bad.py").write_text("raise ValueError('not a signal')\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        p = swarm_here("algos", "--plugin", "plain_bad")
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert p.returncode == 2 and "130" not in p.stderr and "SIGINT" not in p.stderr
+
+
+# ------------------------------------------------------------------ real signals
+@pytest.mark.slow
+def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> None:
+    """30 SIGINTs (and 10 SIGTERMs) at moments spread over the first two seconds, to the
+    whole process group: every one is one line and exit 130 / 143 (or, landing before the
+    interpreter set any handler, the signal's own death), never a traceback."""
+    moments = [0.3 + 1.7 * k / 29 for k in range(30)]
+    tries = [(signal.SIGINT, t) for t in moments] + [(signal.SIGTERM, t) for t in moments[::3]]
+    for sig, at in tries:
+        out = tmp_path / f"o{sig}-{at:.3f}"
+        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", "memory", "--quiet",
+                              "--out", str(out)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, start_new_session=True,
+                             preexec_fn=_default_signals)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(at)  # the moment comes (or the command ends first)
+        if p.poll() is None:
+            os.killpg(p.pid, sig)
+        code, lines = _finish(p)
+        assert "Traceback" not in "\n".join(lines), (sig, at, lines)
+        if code == 0:  # (it had finished before the moment came)
+            continue
+        assert code in (EXPECT[sig][0], -sig), (sig, at, code, lines)
+        if code > 0:
+            assert len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (sig, at, lines)
+        assert _group_is_empty(p.pid)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_host_processes_start_is_one_line(tmp_path: Path,
+                                                         sig: signal.Signals) -> None:
+    for k, at in enumerate((0.6, 1.0, 1.4)):
+        out = tmp_path / f"o{k}"
+        p = subprocess.Popen([*ENTRY, "run", "random_1", "--processes", "2", "--limit-time",
+                              "20", "--quiet", "--out", str(out)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, start_new_session=True,
+                             preexec_fn=_default_signals)
+        try:
+            p.wait(at)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, sig)
+        code, lines = _finish(p)
+        assert "Traceback" not in "\n".join(lines), (at, lines)
+        assert code in (0, EXPECT[sig][0], -sig), (at, code, lines)
+        if code > 0:
+            assert len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (at, lines)
+        assert _group_is_empty(p.pid)
+        _no_partial_files(out)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> str:
+    p = swarm_here("run", "random_1", "--transport", "memory", "--quiet", "--out",
+                   str(tmp_path_factory.mktemp("u")))
+    assert p.returncode == 0, p.stderr
+    return p.stdout.split("digest ")[1][:12]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("sig", "tries"), [(signal.SIGTERM, 10), (signal.SIGINT, 5)])
+def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
+        tmp_path: Path, uninterrupted: str, sig: signal.Signals, tries: int) -> None:
+    """SIGTERM right after the last epoch's progress line: result.json is there in 10 of
+    10 tries, whole; a finished run has the uninterrupted digest, the epochs done of an
+    interrupted one resume to it."""
+    import os
+
+    statuses = []
+    for k in range(tries):
+        out = tmp_path / f"o{k}"
+        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", "memory", "--out",
+                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             start_new_session=True, preexec_fn=_default_signals)
+        _read_until(p, b"epoch  36/36")
+        os.kill(p.pid, sig)
+        code, lines = _finish(p)
+        assert code in (0, EXPECT[sig][0]), (k, code, lines)
+        assert "Traceback" not in "\n".join(lines), lines
+        assert (out / "result.json").is_file(), (k, code, lines)
+        doc = json.loads((out / "result.json").read_text())
+        RunResult.model_validate(doc)
+        _no_partial_files(out)
+        statuses.append(doc["status"])
+        if doc["status"] == "complete":
+            assert doc["schedule_digest"][:12] == uninterrupted
+            if code:
+                assert lines == [f"{EXPECT[sig][1]}; the run had finished: its result is in "
+                                 f"{out / 'result.json'}"], lines
+        else:
+            assert doc["epochs_done"] <= 36 and "resume" in doc
+            if "interrupted" in statuses[:-1]:
+                continue  # (one resume shows it: the same code resumes every one)
+            r = swarm_here("run", "random_1", "--transport", "memory", "--quiet", "--out",
+                           str(out), "--resume")
+            assert r.returncode == 0 and f"digest {uninterrupted}" in r.stdout, r.stderr
+    assert len(statuses) == tries
