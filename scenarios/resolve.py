@@ -37,6 +37,7 @@ from scenarios.model import Scenario, ScenarioError, load_scenario
 from swarm import limits
 from swarm.algorithms import get_algorithm
 from swarm.radio import RadioConfig
+from swarm.runtime.backplane import check_name
 from swarm.runtime.run import ResolvedRun, RunSpec, host_settings, keys_of, resolve_params
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig
@@ -150,6 +151,8 @@ def _check_numbers(spec: RunSpec) -> None:
             raise ValueError(f"seeds must be at most {limits.MAX_ID}")
     if spec.processes < 0 or spec.remote_hosts < 0:
         raise ValueError("--processes and --remote-hosts must be >= 0")
+    if spec.run_id is not None:
+        check_name("--run-id", spec.run_id)
 
 
 def scenario_label(spec: ScenarioSpec) -> str:

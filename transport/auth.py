@@ -14,6 +14,16 @@ keyed BLAKE2b-128 over the key expression, the run id, the signer's name and the
 :func:`hmac.compare_digest` (constant time). Counted in :attr:`SignedTransport.rejected`:
 anything that is not such an array, names an unknown or empty signer, or fails the tag.
 
+Liveliness tokens are signed too, in their key expression (a token carries no payload):
+:meth:`SignedTransport.declare_token` declares ``KEY/TAG``, where the signer is ``KEY``'s
+last chunk (a host's token ``.../alive/host/NAME``, the world's ``.../alive/world``) and
+``TAG`` the hex of its MAC over ``KEY``; a subscriber (:meth:`~SignedTransport.
+subscribe_liveliness`, :meth:`~SignedTransport.alive_tokens`) sees ``KEY`` only for a
+token whose tag verifies, and counts the rest in :attr:`SignedTransport.tokens_rejected`.
+So a session without the run key can declare no token a run counts. (It can repeat a
+genuine token's key expression it has seen; a token held twice ends when the last holder
+closes it, so a repeat can only keep a token up, never take one down.)
+
 The wrapper knows keys, bytes and signer names only. Replays of genuine payloads are the
 receiver's business (the swarm rejects frames outside their epoch/phase window).
 """
@@ -30,6 +40,7 @@ import msgpack
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
+    QueryHandler,
     Subscription,
     Transport,
     TransportCounters,
@@ -40,6 +51,7 @@ TAG_BYTES = 16
 MAX_SIGNER = 64  # bytes of a signer's name (a host name)
 _PERSON = b"swarm-signer-key"  # 16 bytes: BLAKE2b's personalisation field
 _MAC_PERSON = b"swarm-frame-mac0"
+_TOKEN = b"\x00liveliness-token"  # what a token's tag covers besides its key (no payload)
 
 SignedHandler = Callable[[str, bytes, str], None]
 
@@ -112,6 +124,7 @@ class SignedTransport(Transport):
         self._my_key = signer_key(self._run_key, signer)
         self._keys: dict[str, bytes] = {signer: self._my_key}
         self.rejected = 0  # payloads dropped: not signed, unknown signer, bad tag
+        self.tokens_rejected = 0  # liveliness tokens seen whose key holds no valid tag
 
     def _key_of(self, signer: str) -> bytes:
         k = self._keys.get(signer)
@@ -166,18 +179,57 @@ class SignedTransport(Transport):
     def subscribe(self, key_expr: str, handler: FrameHandler) -> Subscription:
         return self.subscribe_signed(key_expr, lambda k, d, _s: handler(k, d))
 
+    # ------------------------------------------------------- liveliness
+    def _token_tag(self, key: str, signer: str) -> str:
+        if not self.authenticate:
+            return "0"
+        return mac(self._key_of(signer), key, self.run, signer, _TOKEN).hex()
+
+    def token_key(self, key: str) -> str:
+        """The key expression of the signed token ``key`` (``KEY/TAG``)."""
+        return f"{key}/{self._token_tag(key, key.rsplit('/', 1)[-1])}"
+
+    def declare_token(self, key: str) -> Subscription:
+        """Declare the token ``key``, signed: its last chunk must be this signer's name."""
+        if key.rsplit("/", 1)[-1] != self.signer:
+            raise AuthError(f"a token is signed by the name its key ends in: {key!r} is not "
+                            f"{self.signer!r}'s")
+        return self.inner.declare_token(self.token_key(key))
+
+    def open_token(self, wire_key: str) -> str | None:
+        """``KEY`` of a token ``KEY/TAG`` whose tag verifies, else ``None`` (counted)."""
+        key, _, tag = wire_key.rpartition("/")
+        signer = key.rsplit("/", 1)[-1]
+        if (key and signer and len(signer.encode()) <= MAX_SIGNER and len(tag) <= 64
+                and hmac.compare_digest(tag.encode(), self._token_tag(key, signer).encode())):
+            return key
+        self.tokens_rejected += 1
+        return None
+
+    def subscribe_liveliness(self, key_expr: str, handler: LivelinessHandler) -> Subscription:
+        """``handler(key, alive)`` for the signed tokens matching ``key_expr`` (unsigned
+        ones, or ones signed with another key, are counted and not shown)."""
+        def on_token(wire_key: str, alive: bool) -> None:
+            key = self.open_token(wire_key)
+            if key is not None:
+                handler(key, alive)
+
+        return self.inner.subscribe_liveliness(f"{key_expr}/*", on_token)
+
+    def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """The signed tokens matching ``key_expr`` alive now."""
+        return sorted({k for w in self.inner.alive_tokens(f"{key_expr}/*", timeout_s)
+                       if (k := self.open_token(w)) is not None})
+
     # ------------------------------------------------------- pass-through
     def forget_publisher(self, key: str) -> None:
         self.inner.forget_publisher(key)
 
-    def declare_token(self, key: str) -> Subscription:
-        return self.inner.declare_token(key)
+    def declare_queryable(self, key: str, answer: QueryHandler) -> Subscription:
+        return self.inner.declare_queryable(key, answer)
 
-    def subscribe_liveliness(self, key_expr: str, handler: LivelinessHandler) -> Subscription:
-        return self.inner.subscribe_liveliness(key_expr, handler)
-
-    def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
-        return self.inner.alive_tokens(key_expr, timeout_s)
+    def query(self, key_expr: str, payload: bytes = b"", timeout_s: float = 1.0) -> list[bytes]:
+        return self.inner.query(key_expr, payload, timeout_s)
 
     def close(self) -> None:
         self.inner.close()

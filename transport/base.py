@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 FrameHandler = Callable[[str, bytes], None]
 LivelinessHandler = Callable[[str, bool], None]
+#: a queryable's answer to one query's payload: the reply's bytes, or None for no reply
+QueryHandler = Callable[[bytes], "bytes | None"]
 
 
 class TransportError(RuntimeError):
@@ -65,8 +67,19 @@ class Transport(ABC):
 
     def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         """The keys of the tokens matching ``key_expr`` alive now (asked of the network,
-        waiting at most ``timeout_s``): e.g. whether a run id is already in use."""
+        waiting at most ``timeout_s``)."""
         raise NotImplementedError(f"{type(self).__name__} has no liveliness")
+
+    def declare_queryable(self, key: str, answer: QueryHandler) -> Subscription:
+        """Answer every query on ``key`` with ``answer(query payload)`` (no reply when it
+        returns None) until closed. It may be called on another thread (Zenoh's): it must
+        be quick and thread-safe."""
+        raise NotImplementedError(f"{type(self).__name__} has no queries")
+
+    def query(self, key_expr: str, payload: bytes = b"", timeout_s: float = 1.0) -> list[bytes]:
+        """Ask every queryable matching ``key_expr``, with ``payload``; the replies that came
+        within ``timeout_s`` (blocks): e.g. whether another world claims a run id."""
+        raise NotImplementedError(f"{type(self).__name__} has no queries")
 
 
 def key_matches(key_expr: str, key: str) -> bool:

@@ -7,7 +7,8 @@ are delivered at the flush, in publication order, to every matching subscription
 to the loop (``call_soon``), as the Zenoh transport hands each sample over from its
 threads; under a virtual-time loop a networked runtime then runs deterministically.
 Liveliness tokens behave as Zenoh's: subscribers see current tokens at once
-(history) and every later appearance and disappearance. Nothing is ever dropped,
+(history) and every later appearance and disappearance (a key held twice ends when the
+last holder closes it). A query is answered at once by every matching queryable. Nothing is ever dropped,
 except by an optional ``drop`` filter that tests use to make a link fail.
 """
 
@@ -19,6 +20,7 @@ from collections.abc import Callable
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
+    QueryHandler,
     Subscription,
     Transport,
     TransportCounters,
@@ -65,6 +67,15 @@ class _LiveSub(Subscription):
             self.bus._live_subs.remove(self)
 
 
+class _Queryable(_Once):
+    def __init__(self, bus: MemoryTransport, key: str, answer: QueryHandler) -> None:
+        self.bus, self.key, self.answer = bus, key, answer
+
+    def _forget(self) -> None:
+        if self in self.bus._queryables:
+            self.bus._queryables.remove(self)
+
+
 class MemoryTransport(Transport):
     """One in-process bus; several "sessions" may share it (see :meth:`session`)."""
 
@@ -79,6 +90,7 @@ class MemoryTransport(Transport):
         self._pending: list[tuple[str, bytes]] = []
         self._tokens: list[_Token] = []
         self._live_subs: list[_LiveSub] = []
+        self._queryables: list[_Queryable] = []
 
     # ------------------------------------------------------------- frames
     def publish(self, key: str, data: bytes) -> None:
@@ -101,10 +113,13 @@ class MemoryTransport(Transport):
         return sub
 
     def _remove(self, sub: _MemSub) -> None:
+        # (a bus closed meanwhile has forgotten every subscription already)
         if "*" in sub.key_expr:
-            self._wild.remove(sub)
-        else:
-            subs = self._exact[sub.key_expr]
+            if sub in self._wild:
+                self._wild.remove(sub)
+            return
+        subs = self._exact.get(sub.key_expr, [])
+        if sub in subs:
             subs.remove(sub)
             if not subs:
                 del self._exact[sub.key_expr]
@@ -139,6 +154,8 @@ class MemoryTransport(Transport):
         return tok
 
     def _token_gone(self, tok: _Token) -> None:
+        if tok not in self._tokens:
+            return
         self._tokens.remove(tok)
         if any(t.key == tok.key for t in self._tokens):
             return
@@ -157,6 +174,22 @@ class MemoryTransport(Transport):
     def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         return sorted({t.key for t in self._tokens if key_matches(key_expr, t.key)})
 
+    # ------------------------------------------------------------ queries
+    def declare_queryable(self, key: str, answer: QueryHandler) -> Subscription:
+        q = _Queryable(self, key, answer)
+        self._queryables.append(q)
+        return q
+
+    def query(self, key_expr: str, payload: bytes = b"", timeout_s: float = 1.0) -> list[bytes]:
+        """Every matching queryable answers at once, in the order they were declared."""
+        replies = []
+        for q in list(self._queryables):
+            if q.open and key_matches(key_expr, q.key):
+                reply = q.answer(payload)
+                if reply is not None:
+                    replies.append(reply)
+        return replies
+
     def _notify(self, sub: _LiveSub, key: str, alive: bool) -> None:
         if self.loop is not None:
             self.loop.call_soon(sub.handler, key, alive)
@@ -170,3 +203,5 @@ class MemoryTransport(Transport):
         for t in list(self._tokens):
             t.close()
         self._live_subs.clear()
+        for q in list(self._queryables):
+            q.close()

@@ -27,7 +27,7 @@ import re
 import socket
 import threading
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +36,7 @@ import zenoh
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
+    QueryHandler,
     Subscription,
     Transport,
     TransportCounters,
@@ -277,12 +278,16 @@ class ZenohTransport(Transport):
         self._subs.append(sub)
         return sub
 
-    def declare_queryable(self, key: str, answer: Callable[[], bytes]) -> Subscription:
-        """Answer every query (``get``) on ``key`` with ``answer()``. It is called on a
-        Zenoh thread: it must be quick and safe to call from another thread."""
+    def declare_queryable(self, key: str, answer: QueryHandler) -> Subscription:
+        """Answer every query (``get``) on ``key`` with ``answer(its payload)`` (no reply
+        when that is None). It is called on a Zenoh thread: it must be quick and safe to
+        call from another thread."""
         def on_query(query: Any) -> None:
             try:
-                query.reply(key, answer())
+                asked = query.payload
+                reply = answer(asked.to_bytes() if asked is not None else b"")
+                if reply is not None:
+                    query.reply(key, reply)
             except KeyboardInterrupt as interrupt:  # as in subscribe()
                 _reraise_on(self.loop, interrupt)
             except Exception as err:  # a closed session: nobody to answer
@@ -292,9 +297,11 @@ class ZenohTransport(Transport):
         self._subs.append(q)
         return q
 
-    def query(self, key: str, timeout_s: float = 1.0) -> list[bytes]:
-        """A ``get`` on ``key``: the payloads of the replies within ``timeout_s`` (blocks)."""
-        return [ok.payload.to_bytes() for reply in self.session.get(key, timeout=timeout_s)
+    def query(self, key_expr: str, payload: bytes = b"", timeout_s: float = 1.0) -> list[bytes]:
+        """A ``get`` on ``key_expr`` with ``payload``: the payloads of the replies within
+        ``timeout_s`` (blocks; it returns as soon as every queryable has answered)."""
+        got = self.session.get(key_expr, payload=payload or None, timeout=timeout_s)
+        return [ok.payload.to_bytes() for reply in got
                 if (ok := getattr(reply, "ok", None)) is not None]
 
     def alive_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:

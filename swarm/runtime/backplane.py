@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +34,20 @@ from swarm.runtime.spec import HostSpec
 
 class BackplaneError(ValueError):
     """A control message that does not decode or validate."""
+
+
+#: a run id or a host name is one chunk of the run's key expressions: letters, digits,
+#: ``.``, ``_`` and ``-`` (no ``/``, no wildcard ``*``, none of Zenoh's reserved ``$ # ?``)
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+
+def check_name(what: str, name: object) -> str:
+    """``name`` if it is a valid run id or host name (:data:`NAME_RE`); else ValueError."""
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
+        raise ValueError(f"{what} {name!r}: 1 to 64 letters, digits, '.', '_' or '-', "
+                         f"starting with a letter or digit (it is one key chunk of the run's "
+                         f"key expressions: no '/' or '*')")
+    return name
 
 
 def ctl_key(run: str, *parts: str) -> str:

@@ -79,6 +79,7 @@ class HostNode:
             sub(ctl_key(run, "dead"), self._on_dead),
             sub(ctl_key(run, "stop"), lambda _k, _d: self.stopped.set()),
             sub(ctl_key(run, "ping", name), self._on_ping),
+            # the world's token, signed (a token without the run key's MAC is not shown)
             self.t.subscribe_liveliness(world_token_key(run), self._on_world),
         ]
         # the token comes last: once the world sees it, the subscriptions above exist
@@ -87,6 +88,11 @@ class HostNode:
     # ------------------------------------------------------------ control
     def _send(self, what: str, data: bytes) -> None:
         self.t.publish(ctl_key(self.run, what), data)
+
+    @property
+    def foreign_worlds(self) -> int:
+        """World tokens of this run id seen that do not verify with this host's key."""
+        return self.t.tokens_rejected
 
     def _on_world(self, _key: str, alive: bool) -> None:
         if alive:  # the world subscribes before it declares its token: it hears this

@@ -24,6 +24,8 @@ from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
+log = logging.getLogger(__name__)
+
 #: a folder: each host process writes its cProfile statistics there (for profiling runs)
 PROFILE_ENV = "SWARM_PROFILE_DIR"
 #: the pid of the world that spawned a host (a host whose world is gone exits at once)
@@ -35,20 +37,40 @@ class NotAdmitted(RuntimeError):
 
 
 async def _admitted(node: HostNode, timeout_s: float, where: str) -> None:
-    """Wait until the world configured ``node`` (it admitted it), at most ``timeout_s``."""
+    """Wait until the world configured ``node`` (it admitted it), at most ``timeout_s``.
+    A world token whose MAC does not verify with this host's key is named at once (a
+    warning: it may be a stranger's) and in the diagnosis at the end."""
     loop = asyncio.get_running_loop()
     end = loop.time() + timeout_s
+    warned = False
     while node.cfg is None and not node.stopped.is_set():
+        if node.foreign_worlds and not warned:
+            warned = True
+            log.warning("host %s: a world token of run %s at %s is not signed with this "
+                        "--key-file: a world of another key (is it that run's key?), or "
+                        "someone without the key; waiting for one signed with it",
+                        node.name, node.run, where)
         if loop.time() >= end:
-            if node.world_seen:
-                raise NotAdmitted(
-                    f"host {node.name}: the world of run {node.run} at {where} did not admit "
-                    f"it within {timeout_s:g} s: its hello was refused, most likely a wrong "
-                    f"--key-file (not the key of that run)")
-            raise NotAdmitted(
-                f"host {node.name}: no world runs run id {node.run!r} at {where} (none seen "
-                f"within {timeout_s:g} s): check --run-id, and that the world was started")
+            raise NotAdmitted(_not_admitted(node, timeout_s, where))
         await asyncio.sleep(0.05)
+    if node.cfg is None:  # the world went away without admitting this host
+        raise NotAdmitted(f"host {node.name}: the world of run {node.run} at {where} went "
+                          f"away before admitting it (its hello was refused: most likely a "
+                          f"wrong --key-file, or the run had all its hosts)")
+
+
+def _not_admitted(node: HostNode, timeout_s: float, where: str) -> str:
+    if node.world_seen:
+        return (f"host {node.name}: the world of run {node.run} at {where} did not admit it "
+                f"within {timeout_s:g} s: its hello was refused, most likely a wrong "
+                f"--key-file (not the key of that run)")
+    if node.foreign_worlds:
+        return (f"host {node.name}: a world runs run id {node.run!r} at {where}, but its "
+                f"token is not signed with this --key-file: the key is not that run's (or "
+                f"the token is a stranger's); no world of this key was seen within "
+                f"{timeout_s:g} s")
+    return (f"host {node.name}: no world runs run id {node.run!r} at {where} (none seen "
+            f"within {timeout_s:g} s): check --run-id, and that the world was started")
 
 
 async def _host_main(config: ZenohConfig, run: str, name: str, sec: Security,

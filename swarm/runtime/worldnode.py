@@ -16,10 +16,13 @@ Security (:mod:`swarm.runtime.security`): the world holds the run key, signs eve
 it sends as ``world`` and verifies everything it receives. A host joins by a signed
 ``hello`` (a liveliness token alone does not make a host); a ``ready``, ``commit``,
 ``report`` or ``pong`` counts only from the host it names, and a commit only for that
-host's own agents. Before declaring its token the world asks whether another world holds
-the run id and refuses to start if one does. Nothing fed from the network grows without
-bound: per epoch the world keeps at most one commit per pending agent and one report per
-live host, and it keeps no pong but the one it waits for.
+host's own agents; liveliness tokens count only when their key holds a valid MAC
+(:mod:`transport.auth`), so a session without the key can neither fill the joining
+hosts' names nor pass for a host. Before anything else the world claims the run id
+(:mod:`swarm.runtime.claim`: atomic on a router, signed) and refuses to start when
+another world of this key holds it. Nothing fed from the network grows without bound:
+per epoch the world keeps at most one commit per pending agent and one report per live
+host, and it keeps no pong but the one it waits for.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
     HostReport,
+    check_name,
     commits_from_wire,
     ctl_key,
     host_config_to_wire,
@@ -52,6 +56,7 @@ from swarm.runtime.backplane import (
     world_token_key,
 )
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
+from swarm.runtime.claim import RunClaim
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
 from swarm.runtime.spec import HostSpec
@@ -65,6 +70,8 @@ VIEW_FIELDS = ("epoch", "t_min", "rounds", "agents", "frames_sent", "frames_deli
                "wall_s", "critical_s", "tasks_done")
 #: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
 MAX_VIEW_EPOCHS = 100_000
+#: how long a world waits for its hosts to join (and a host for a world), at most: a day
+MAX_JOIN_TIMEOUT_S = 86_400.0
 
 
 def view_key(run: str, what: str) -> str:
@@ -109,8 +116,11 @@ class NetRuntime(Runtime):
                  security: Security | None = None) -> None:
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
+        if not join_timeout_s > 0 or join_timeout_s > MAX_JOIN_TIMEOUT_S:  # (NaN too)
+            raise ValueError(f"the join timeout must be in (0, {MAX_JOIN_TIMEOUT_S:g}] s, "
+                             f"got {join_timeout_s}")
         self.global_knowledge = spec.global_knowledge
-        self.run = run_id or uuid.uuid4().hex[:10]
+        self.run = check_name("--run-id", run_id) if run_id is not None else uuid.uuid4().hex[:10]
         self._own_loop = loop is None
         self.loop = loop or asyncio.new_event_loop()
         self._clock = self.loop.time
@@ -173,12 +183,20 @@ class NetRuntime(Runtime):
         self.dead_agents: set[int] = set()
         self._pong: tuple[str, int, asyncio.Future[None]] | None = None
         self._rejected_reported = 0  # of self.t.rejected, already in an epoch's outcome
+        # one world per run id: claimed (atomically, signed) before anything is declared
+        self._claim = RunClaim(transport, self.run, sec.key, authenticate=sec.authenticate)
         try:
-            in_use = self.t.alive_tokens(world_token_key(self.run), min(2.0, join_timeout_s))
+            held = self._claim.claim(min(2.0, join_timeout_s))
         except BaseException:
+            self._claim.close()
             self.t.close()
             raise
-        if in_use:
+        if self._claim.foreign:
+            log.warning("run id %s: %d claim message(s) that do not verify with this run's "
+                        "key (a run of another key on the same id, or someone without the "
+                        "key): ignored", self.run, self._claim.foreign)
+        if not held:
+            self._claim.close()
             if own_transport:  # an injected one is shared with the world that holds the id
                 self.t.close()
             if self._own_loop:
@@ -275,9 +293,13 @@ class NetRuntime(Runtime):
         try:
             await asyncio.wait_for(joined(), self.t_timeout)
         except TimeoutError:
+            strangers = self.t.tokens_rejected
+            why = (f"; {strangers} host token(s) not signed with this run's key were seen "
+                   f"(a host started with another --key-file?)" if strangers else "")
             raise RuntimeError(
                 f"only {len(self.hosts_alive)} of {self.expected_hosts} agent hosts joined run "
-                f"{self.run} within {self.t_timeout:.0f} s (endpoint {self.endpoint})") from None
+                f"{self.run} within {self.t_timeout:.0f} s (endpoint {self.endpoint}){why}"
+            ) from None
         finally:
             for proc in self.procs:
                 self.loop.remove_reader(proc.sentinel)
@@ -333,6 +355,8 @@ class NetRuntime(Runtime):
             self._joined.set()
 
     def _on_host(self, key: str, alive: bool) -> None:
+        """A host's token (signed: :meth:`SignedTransport.subscribe_liveliness` shows only
+        tokens whose key holds a valid MAC) came up or went away."""
         name = key.rsplit("/", 1)[-1]
         if alive:
             if self._joining and len(self._tokens) < 4 * self.expected_hosts + 16:
@@ -509,7 +533,7 @@ class NetRuntime(Runtime):
         with contextlib.suppress(Exception):  # a viewer is never a reason to fail a run
             self.t.publish(view_key(self.run, "epoch"), pack(summary))
 
-    def _view_state(self) -> bytes:
+    def _view_state(self, _asked: bytes = b"") -> bytes:
         """The reply to a late joiner: the run's static part and every epoch so far,
         sealed as the world (called on a Zenoh thread: a copy of the list, then packing)."""
         doc = pack({"meta": self._view_meta, "epochs": list(self._view_epochs)})
@@ -543,6 +567,7 @@ class NetRuntime(Runtime):
         for s in self._subs:
             s.close()
         self._world_token.close()
+        self._claim.close()
         self.t.close()
         self._forget_dictionary()
         loop.run_until_complete(asyncio.sleep(0))

@@ -299,17 +299,21 @@ def _health(res: dict[str, Any], log: Path | None) -> int:
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
+    from swarm.runtime.backplane import check_name
     from swarm.runtime.launch import host_process_main
     from swarm.runtime.security import Security, read_key_file, read_secret_file
+    from swarm.runtime.worldnode import MAX_JOIN_TIMEOUT_S
 
-    name = a.name or f"r{os.getpid()}"
+    name = check_name("--name", a.name if a.name is not None else f"r{os.getpid()}")
+    check_name("--run-id", a.run_id)
+    if not 0 < a.join_timeout_s <= MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
+        raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
+                         f"seconds, got {a.join_timeout_s}")
     password = (None if a.auth_password_file is None
                 else read_secret_file(a.auth_password_file, "--auth-password-file"))
     sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,
                    auth_password=password)
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)
-    if not a.join_timeout_s > 0:
-        raise ValueError(f"--join-timeout must be > 0 seconds, got {a.join_timeout_s}")
     host_process_main("client", (a.connect,), a.run_id, name, sec,
                       join_timeout_s=a.join_timeout_s)
     return 0

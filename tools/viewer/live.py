@@ -39,7 +39,7 @@ from typing import Any
 import msgpack
 from aiohttp import web
 
-from swarm.runtime.backplane import world_token_key
+from swarm.runtime.backplane import check_name, world_token_key
 from swarm.runtime.security import WORLD_SIGNER, read_key_file
 from swarm.runtime.worldnode import MAX_VIEW_EPOCHS, view_key
 from tools.outputs.result_schema import STATUS_NAMES
@@ -183,7 +183,12 @@ class Follower:
                                                          self._on_epoch))
         else:
             self._subs.append(self.raw.subscribe(view_key(run, "epoch"), self._on_unsigned))
-        self._subs.append(self.raw.subscribe_liveliness(world_token_key(run), self._on_world))
+        if self.signed is not None:  # the world's token, its MAC verified
+            self._subs.append(self.signed.subscribe_liveliness(world_token_key(run),
+                                                               self._on_world))
+        else:  # no key: any token of the run's world, unverified (the page says so)
+            self._subs.append(self.raw.subscribe_liveliness(f"{world_token_key(run)}/*",
+                                                            self._on_world))
         self.resync = asyncio.Event()
         self.resync.set()
         self._warned = False
@@ -230,7 +235,7 @@ class Follower:
         while True:
             await self.resync.wait()
             self.resync.clear()
-            replies = await asyncio.to_thread(self.raw.query, key, 2.0)
+            replies = await asyncio.to_thread(self.raw.query, key, b"", 2.0)
             for wire in replies:
                 data = self._open(key, wire)
                 if data is None:
@@ -377,8 +382,7 @@ def serve_live(endpoint: str, run: str, *, key_file: Path | None = None, port: i
     """Follow run ``run`` on ``endpoint`` and serve its live page until stopped."""
     if not 0 <= port <= 65535:
         raise ValueError(f"--port {port}: not a TCP port (0-65535)")
-    if not run or "/" in run or "*" in run:
-        raise ValueError(f"--run-id {run!r}: a run id is one key chunk (no '/' or '*')")
+    check_name("--run-id", run)
     key = read_key_file(key_file) if key_file is not None else None
     try:
         asyncio.run(_serve(endpoint, run, key, port))

@@ -251,11 +251,17 @@ def test_payload_of_unwraps_without_verifying() -> None:
 def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
     loop = VirtualClockLoop()
     bus = MemoryTransport(loop=loop)
-    first = _net(bus, loop, key=new_key(), hosts=1)
+    key = new_key()
+    first = _net(bus, loop, key=key, hosts=1)
     try:
-        assert bus.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
+        seen = SignedTransport(bus, RUN, key, "probe")
+        assert seen.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
         with pytest.raises(ValueError, match=r"run id 'auth' is in use: another world"):
-            _net(bus, loop, key=new_key(), hosts=1)
+            _net(bus, loop, key=key, hosts=1)
+        # a world of another key is a stranger: it neither sees the claim nor is refused
+        other = _net(bus, loop, key=new_key(), hosts=1)
+        assert first._claim.foreign >= 1  # its query did not verify: not answered
+        other.close()
     finally:
         first.close()
         loop.close()
@@ -294,13 +300,21 @@ def _wait_for_token(endpoint: str, run: str) -> None:
     """Until the world of ``run`` holds its token (a liveliness query, retried)."""
     import asyncio
 
+    from transport.base import TransportError
     from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
     loop = asyncio.new_event_loop()
-    t = ZenohTransport(ZenohConfig(mode="client", connect=(endpoint,)), loop)
+    for _ in range(12):  # the world may still be starting (a loaded machine): try again
+        try:
+            t = ZenohTransport(ZenohConfig(mode="client", connect=(endpoint,)), loop)
+            break
+        except TransportError:
+            continue
+    else:
+        raise AssertionError(f"no router at {endpoint}")
     try:
-        for _ in range(100):
-            if t.alive_tokens(world_token_key(run), 0.2):
+        for _ in range(100):  # (the world's token is signed: its key ends in a MAC)
+            if t.alive_tokens(f"{world_token_key(run)}/*", 0.2):
                 return
         raise AssertionError(f"no world token for {run} at {endpoint}")
     finally:
@@ -318,7 +332,8 @@ def test_a_second_world_through_one_router_refuses_the_run_id(tmp_path: Path) ->
     try:
         _wait_for_token(ep, "busy")
         second = subprocess.run([*SWARM, "run", "random_10", "--connect", ep, "--run-id", "busy",
-                                 "--out", str(tmp_path / "b")], capture_output=True,
+                                 "--key-file", str(tmp_path / "k"), "--out", str(tmp_path / "b")],
+                                capture_output=True,
                                 text=True, timeout=120)
         assert second.returncode == 2
         assert "run id 'busy' is in use: another world" in second.stderr
