@@ -26,6 +26,7 @@ from pydantic import (
 
 from swarm import limits as L
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.textfiles import FileFormatError, check_depth, decode, parse_json
 from swarm.radio import RadioConfig
 
 SCHEMA_VERSION = 1
@@ -40,15 +41,28 @@ def _integer(v: Any) -> Any:
     return v
 
 
+def _number(v: Any) -> Any:
+    """A number is a JSON number, as the schema says: not a string ("1.5") or a boolean."""
+    if isinstance(v, bool | str | bytes):
+        raise ValueError(f"must be a number, not a {type(v).__name__}")
+    return v
+
+
+def _num(**bounds: Any) -> Any:
+    return (Field(allow_inf_nan=False, **bounds), BeforeValidator(_number))
+
+
 # every number of the document is finite and bounded (swarm/limits.py, docs/model.md "Limits")
-Id = Annotated[int, BeforeValidator(_integer), Field(ge=0, le=L.MAX_ID)]
-Km = Annotated[float, Field(gt=0, le=L.MAX_KM, allow_inf_nan=False)]
-Coord = Annotated[float, Field(ge=-L.MAX_KM, le=L.MAX_KM, allow_inf_nan=False)]
-Minutes = Annotated[float, Field(ge=0, le=L.MAX_MINUTES, allow_inf_nan=False)]
-Speed = Annotated[float, Field(gt=0, le=L.MAX_SPEED_KM_PER_MIN, allow_inf_nan=False)]
-PositiveEnergy = Annotated[float, Field(gt=0, le=L.MAX_ENERGY_KM, allow_inf_nan=False)]
-Energy = Annotated[float, Field(ge=0, le=L.MAX_ENERGY_KM, allow_inf_nan=False)]
-Weight = Annotated[float, Field(gt=0, le=L.MAX_WEIGHT, allow_inf_nan=False)]
+# and typed strictly, so `swarm schema scenario` says exactly what the reader accepts (the
+# Field first: its bounds then show in the JSON Schema as minimum / maximum)
+Id = Annotated[int, Field(ge=0, le=L.MAX_ID), BeforeValidator(_integer)]
+Km = Annotated[float, *_num(gt=0, le=L.MAX_KM)]
+Coord = Annotated[float, *_num(ge=-L.MAX_KM, le=L.MAX_KM)]
+Minutes = Annotated[float, *_num(ge=0, le=L.MAX_MINUTES)]
+Speed = Annotated[float, *_num(gt=0, le=L.MAX_SPEED_KM_PER_MIN)]
+PositiveEnergy = Annotated[float, *_num(gt=0, le=L.MAX_ENERGY_KM)]
+Energy = Annotated[float, *_num(ge=0, le=L.MAX_ENERGY_KM)]
+Weight = Annotated[float, *_num(gt=0, le=L.MAX_WEIGHT)]
 
 
 class _Strict(BaseModel):
@@ -218,6 +232,24 @@ def _format_errors(source: str, err: ValidationError) -> str:
     return "\n".join(lines)
 
 
+def _count_check(data: dict[str, Any], source: str) -> None:
+    """Refuse a huge document before pydantic builds it: the counts of its agents, task
+    points and charge points against the limits, and the nesting of its free-form ``meta``
+    (every other field has a fixed shape)."""
+    counts = (("agents", ("uavs", "workers", "vehicles"), L.MAX_AGENTS),
+              ("task points", ("tasks",), L.MAX_TASKS),
+              ("charge points", ("charges",), L.MAX_CHARGES))
+    for what, keys, limit in counts:
+        n = sum(len(v) for k in keys if isinstance(v := data.get(k), list))
+        if n > limit:
+            raise ScenarioError(f"{source}: the scenario has {n:,} {what}; the limit is "
+                                f"{limit:,}")
+    try:
+        check_depth(data.get("meta"), f"{source}: meta")
+    except FileFormatError as err:
+        raise ScenarioError(str(err)) from None
+
+
 def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
     """Validate a decoded JSON document; raise :class:`ScenarioError` naming what is wrong."""
     if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) != SCHEMA_VERSION:
@@ -225,46 +257,34 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
             f"{source}: schema_version {data.get('schema_version')!r} is not supported "
             f"(this build reads version {SCHEMA_VERSION})"
         )
-    if isinstance(data, dict):  # refuse a huge document before pydantic builds it
-        n = sum(len(v) for k in ("uavs", "workers", "vehicles")
-                if isinstance(v := data.get(k), list))
-        if n > L.MAX_AGENTS:
-            raise ScenarioError(f"{source}: the scenario has {n:,} agents; the limit is "
-                                f"{L.MAX_AGENTS:,}")
+    if isinstance(data, dict):
+        _count_check(data, source)
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:
         raise ScenarioError(_format_errors(source, err)) from None
 
 
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a JSON number (strict JSON has no NaN or Infinity)")
-
-
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; every failure is a :class:`ScenarioError` that
-    starts with the file name."""
+    starts with the file name. The file's size is checked before it is read
+    (:data:`swarm.limits.MAX_SCENARIO_BYTES`) and its counts before it is validated."""
     p = Path(path)
     try:
-        text = p.read_bytes().decode("utf-8")
+        size = p.stat().st_size
+        if size > L.MAX_SCENARIO_BYTES:
+            raise ScenarioError(f"{p}: {size:,} bytes; a scenario file is at most "
+                                f"{L.MAX_SCENARIO_BYTES:,} bytes")
+        raw = p.read_bytes()
     except OSError as err:
         raise ScenarioError(f"{p}: cannot read scenario file ({err.strerror})") from None
-    except UnicodeDecodeError as err:
-        raise ScenarioError(f"{p}: not UTF-8 text (byte {err.start}: "
-                            f"{err.object[err.start:err.start + 1]!r})") from None
     try:
-        data = json.loads(text, parse_constant=_no_constant)
-    except json.JSONDecodeError as err:
-        raise ScenarioError(
-            f"{p}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}"
-        ) from None
-    except RecursionError:
-        raise ScenarioError(f"{p}: JSON nested too deeply to read") from None
-    except ValueError as err:  # e.g. an integer literal of more than 4300 digits
-        raise ScenarioError(f"{p}: unreadable JSON value: {err}") from None
+        data = parse_json(decode(raw, p), p, max_depth=None)
+    except FileFormatError as err:
+        raise ScenarioError(str(err)) from None
     try:
         return parse_scenario(data, str(p))
-    except RecursionError:  # a deeply nested "meta" that pydantic cannot walk
+    except RecursionError:  # (the nesting is checked: kept for a validator's own recursion)
         raise ScenarioError(f"{p}: JSON nested too deeply to validate") from None
 
 

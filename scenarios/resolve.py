@@ -38,7 +38,15 @@ from swarm import limits
 from swarm.algorithms import get_algorithm
 from swarm.radio import RadioConfig
 from swarm.runtime.backplane import check_name
-from swarm.runtime.run import ResolvedRun, RunSpec, host_settings, keys_of, resolve_params
+from swarm.runtime.run import (
+    TRANSPORTS,
+    ResolvedRun,
+    RunSpec,
+    host_settings,
+    keys_of,
+    resolve_params,
+)
+from swarm.runtime.security import LinkSecurity, is_loopback
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig
 
@@ -142,6 +150,42 @@ def _check_numbers(spec: RunSpec) -> None:
         raise ValueError("--processes and --remote-hosts must be >= 0")
     if spec.run_id is not None:
         check_name("--run-id", spec.run_id)
+    _check_carriage(spec)
+
+
+def _check_carriage(spec: RunSpec) -> None:
+    """How the run is carried, checked before anything is built or said: the transport and
+    the options only it takes, the endpoints' form, a listener beyond loopback without a
+    key, the link security's files (the run key itself is read, or written, when the run
+    starts)."""
+    if spec.transport not in TRANSPORTS:
+        raise ValueError(f"unknown transport {spec.transport!r}; valid: {', '.join(TRANSPORTS)}")
+    if spec.transport == "memory" and (spec.processes or spec.remote_hosts or spec.listen
+                                       or spec.connect):
+        raise ValueError("--processes, --remote-hosts, --listen and --connect need "
+                         "--transport zenoh")
+    for flag, ep in (("--listen", spec.listen), ("--connect", spec.connect)):
+        if ep is not None and (ep.count("/") < 1 or not ep.split("/", 1)[1]
+                               or not ep.split("/", 1)[0]):
+            raise ValueError(f"zenoh endpoint {ep!r} is not of the form <protocol>/<address>, "
+                             f"e.g. tcp/127.0.0.1:7447")
+    if spec.key_file is not None and Path(spec.key_file).is_dir():
+        raise ValueError(f"--key-file {spec.key_file}: is a folder, expected a file")
+    links = (spec.tls_cert, spec.tls_key, spec.tls_ca, spec.auth_user, spec.auth_password_file)
+    if any(v is not None for v in links):
+        if spec.key_file is None:
+            raise ValueError("TLS and --auth-user options need --key-file too")
+        if spec.auth_password_file is not None and not Path(spec.auth_password_file).is_file():
+            raise ValueError(f"--auth-password-file {spec.auth_password_file}: no such file")
+    link = LinkSecurity(tls_cert=spec.tls_cert, tls_key=spec.tls_key, tls_ca=spec.tls_ca,
+                        auth_user=spec.auth_user,
+                        auth_password=None if spec.auth_password_file is None else "unread")
+    if spec.listen is not None:
+        link.check_listen(spec.listen)
+    if (spec.listen is not None and not is_loopback(spec.listen) and spec.key_file is None):
+        raise ValueError(f"--listen {spec.listen} is not a loopback address: anyone who "
+                         f"reaches it joins the run; give --key-file FILE (and "
+                         f"--tls-cert/--tls-key for a tls/ endpoint)")
 
 
 def scenario_label(spec: ScenarioSpec) -> str:

@@ -31,6 +31,16 @@ MAX_LATENCY_MS = 60_000.0
 MAX_EPOCHS = 100_000
 #: agents of one run: 100,000 agents' per-epoch state and metrics fit in a few GB
 MAX_AGENTS = 100_000
+#: task points and charge points of one scenario (each kind): counted before the document
+#: is validated, so a file of millions of points is refused in a second, not parsed for
+#: minutes into gigabytes
+MAX_TASKS = 100_000
+MAX_CHARGES = 100_000
+#: a scenario file's size, checked before it is read: 100,000 agents and as many task and
+#: charge points take about 60 MB of JSON
+MAX_SCENARIO_BYTES = 256 * 1024 * 1024
+#: a radio file's size (its lists of partitions and failures are the only long part)
+MAX_RADIO_BYTES = 16 * 1024 * 1024
 #: message phases per epoch: the default cap of an epoch, and the most a run may set
 DEFAULT_MAX_PHASES = 1000
 MAX_PHASES = 100_000

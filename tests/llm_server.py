@@ -10,7 +10,9 @@ It prints ``READY <API base>`` on its first line once it listens. Fault modes ma
 misbehave on a share of the requests (``--fault-rate``, drawn per request from the same
 hash): ``bad_json`` (content that is not JSON), ``out_of_set`` (an action outside the
 enum), ``http_500``, ``slow`` (answers after ``--slow-s``), ``drop`` (closes the
-connection without an answer), ``bad_body`` (HTTP 200 with a body that is not JSON).
+connection without an answer), ``bad_body`` (HTTP 200 with a body that is not JSON),
+``drip`` (sends the headers at once, then the body one byte every ``--drip-s``: no read
+ever waits long, the whole answer takes minutes).
 With ``--key-env NAME`` it refuses (401) any request whose bearer token is not the value
 of that variable. ``--log FILE`` appends one JSON line per
 request: the enum, the answer (or fault), the user message, and when it came in and
@@ -32,7 +34,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
-FAULTS = ("none", "bad_json", "out_of_set", "http_500", "slow", "drop", "bad_body")
+FAULTS = ("none", "bad_json", "out_of_set", "http_500", "slow", "drop", "bad_body", "drip")
 MAX_BODY = 1 << 20
 POLICY = "seeded uniform choice among the schema's enum (sha256 of seed, messages, enum)"
 
@@ -132,6 +134,22 @@ class Handler(BaseHTTPRequestHandler):
             self.end_headers()
             self.wfile.write(data)
             return None
+        if fault == "drip":
+            data = json.dumps({"choices": [{"index": 0, "message": {
+                "role": "assistant", "content": json.dumps({"action": answer})}}]}).encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.flush()
+            try:
+                for k in range(len(data)):
+                    self.wfile.write(data[k:k + 1])
+                    self.wfile.flush()
+                    time.sleep(args.drip_s)
+            except OSError:  # the client gave up: as it should
+                self.close_connection = True
+            return None
         if fault == "http_500":
             return self._json(500, {"error": {"message": "scripted failure", "type": "server"}})
         if fault == "slow":
@@ -199,6 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--fault", choices=FAULTS, default="none")
     ap.add_argument("--fault-rate", type=float, default=1.0, help="share of faulty answers")
     ap.add_argument("--slow-s", type=float, default=5.0, help="the slow mode's answer time")
+    ap.add_argument("--drip-s", type=float, default=1.0, help="the drip mode's byte interval")
     ap.add_argument("--key-env", default=None, help="require this variable's value as the key")
     ap.add_argument("--log", default=None, help="append one JSON line per request")
     ap.add_argument("--exit-on-eof", action="store_true",

@@ -70,9 +70,11 @@ class Knowledge(Enum):
 
 
 class Params(BaseModel):
-    """Base of every algorithm's parameters: typed, validated, unknown keys rejected."""
+    """Base of every algorithm's parameters: typed, validated, unknown keys rejected, and
+    every number finite (``tau=Infinity`` is refused here, for every algorithm, rather
+    than written as null into the result and its keys)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Algorithm(ABC):

@@ -8,16 +8,23 @@ validates the answer anyway, and commits it. An answer that is missing or illega
 JSON, an action outside the set, a timeout, an HTTP error, a dropped or refused
 connection ...) is counted by kind and replaced by the declared fallback (``stay``, or
 the ``nearest`` legal point). A broken endpoint never raises out of the agent and never
-hangs it: every request is bounded by ``timeout_s`` per attempt and ``retries``.
+hangs it: every attempt has a whole-request deadline of ``timeout_s`` (connecting,
+sending, and the answer's headers and body: a server that drips its body a byte at a
+time is cut off at the deadline, not let through one read timeout at a time), so an
+answer ends within :func:`answer_bound_s` = ``(retries + 1) * timeout_s`` plus the
+backoff waits.
 
 Phases (``rounds=0``): 0 beacon; 1 submit the request; 2 collect the answer and commit.
 With ``rounds=1`` the first answer is a proposal: 2 broadcast it; 3 submit a second
 request whose prompt also lists the neighbours' proposals; 4 collect and commit.
 
 Concurrency without blocking the host: a host calls its agents one after another
-within a phase, so an agent submits its request to a per-process thread pool (bounded
-by ``concurrency``) in one phase and collects the answer in the next; the requests of
-one phase are all in flight while the host walks its agents, and the waits overlap.
+within a phase, so an agent submits its request in one phase and collects the answer in
+the next; the requests of one phase are all in flight while the host walks its agents,
+and the waits overlap. Requests run as tasks of one event loop per process, on a daemon
+thread (at most ``concurrency`` at once), each under ``asyncio.wait_for``: the deadline
+cancels the request wherever it is, and a Ctrl-C of the run is never held up by
+requests in flight (nothing waits for them at exit).
 
 The answer time (first attempt to final answer, retries and backoff included, the
 pool's queueing excluded: a real agent has its own link) enters the agent's critical
@@ -34,6 +41,7 @@ so it is never on a command line, in a result file or in a log.
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import importlib.resources
 import importlib.util
@@ -45,7 +53,7 @@ import string
 import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, NamedTuple
@@ -105,7 +113,8 @@ class LlmParams(Params):
     max_tokens: Annotated[int, Field(ge=1, le=4096)] = Field(
         64, description="completion token cap per answer")
     timeout_s: Annotated[float, Field(gt=0, le=600)] = Field(
-        30.0, description="per-attempt timeout, seconds")
+        30.0, description="whole-request deadline of one attempt (connect, send, the answer's "
+                          "headers and body), seconds")
     retries: Annotated[int, Field(ge=0, le=10)] = Field(
         1, description="extra attempts after a timeout, a connection error or an HTTP 429/5xx")
     backoff_s: Annotated[float, Field(ge=0, le=60)] = Field(
@@ -187,34 +196,50 @@ class Answer:
 
 # ------------------------------------------------------------------ the client side
 _lock = threading.Lock()
-_pools: dict[int, ThreadPoolExecutor] = {}
+_loop: asyncio.AbstractEventLoop | None = None
+_gates: dict[int, asyncio.Semaphore] = {}  # requests in flight at once, per concurrency
 _clients: dict[tuple[str, str, float], Any] = {}
 MAX_CACHE_ENTRY_BYTES = 1 << 20
 
 
-def _pool(n: int) -> ThreadPoolExecutor:
+def answer_bound_s(p: LlmParams) -> float:
+    """The longest one answer can take once its request starts (the documented bound):
+    every attempt's whole-request deadline plus the waits between attempts."""
+    return (p.retries + 1) * p.timeout_s + sum(p.backoff_s * 2 ** n for n in range(p.retries))
+
+
+def _requests_loop() -> asyncio.AbstractEventLoop:
+    """The process's event loop for requests, on a daemon thread (started once): nothing
+    waits for a request in flight when the process exits."""
+    global _loop
     with _lock:
-        pool = _pools.get(n)
-        if pool is None:
-            pool = _pools[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="llm")
-        return pool
+        if _loop is None or _loop.is_closed():
+            loop = asyncio.new_event_loop()
+            threading.Thread(target=loop.run_forever, name="llm-requests", daemon=True).start()
+            _loop = loop
+        return _loop
+
+
+def submit(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]
+           ) -> Future[Answer]:
+    """Start one decision request; its answer (never an exception) arrives on the future."""
+    return asyncio.run_coroutine_threadsafe(ask_async(p, messages, schema), _requests_loop())
 
 
 def _client(p: LlmParams) -> Any:
     """One OpenAI client per (endpoint, key, timeout) and process; it keeps its connections
     alive. Its own retries are off: ours count each kind. The key is read here, from the
     environment, each time (a changed variable gets a new client); it is kept only in the
-    client, and in this table only as a hash."""
+    client, and in this table only as a hash. (Called on the requests' loop.)"""
     secret = os.environ.get(p.api_key_env) or "none"
     key = (p.endpoint, hashlib.sha256(secret.encode()).hexdigest(), p.timeout_s)
-    with _lock:
-        c = _clients.get(key)
-        if c is None:
-            import openai
+    c = _clients.get(key)
+    if c is None:
+        import openai
 
-            c = _clients[key] = openai.OpenAI(base_url=p.endpoint, api_key=secret,
-                                              timeout=p.timeout_s, max_retries=0)
-        return c
+        c = _clients[key] = openai.AsyncOpenAI(base_url=p.endpoint, api_key=secret,
+                                               timeout=p.timeout_s, max_retries=0)
+    return c
 
 
 def schema_of(ids: Sequence[str]) -> dict[str, Any]:
@@ -263,7 +288,7 @@ def _classify(err: BaseException) -> tuple[str, bool]:
     """(failure kind, worth a retry) of an exception from the client."""
     import openai
 
-    if isinstance(err, openai.APITimeoutError):
+    if isinstance(err, TimeoutError | openai.APITimeoutError):
         return "timeout", True
     if isinstance(err, openai.APIConnectionError):
         return "connection", True
@@ -275,7 +300,15 @@ def _classify(err: BaseException) -> tuple[str, bool]:
 
 
 def ask(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]) -> Answer:
-    """One decision request, retried with backoff; never raises. Runs in a pool thread."""
+    """One decision request, retried with backoff, each attempt under its deadline; never
+    raises (blocks until the answer, at most :func:`answer_bound_s` once it started)."""
+    return submit(p, messages, schema).result()
+
+
+async def ask_async(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]
+                    ) -> Answer:
+    """:func:`ask` on the requests' loop: at most ``concurrency`` in flight (the wait for a
+    free slot is not part of the answer time: a real agent has its own link)."""
     key = cache_key(p.model, messages, schema) if p.cache else ""
     if p.cache:
         hit = _cache_get(p.cache, key)
@@ -286,30 +319,33 @@ def ask(p: LlmParams, messages: list[dict[str, str]], schema: dict[str, Any]) ->
     except Exception as err:  # an unusable client configuration is an answer that failed
         log.warning("llm client: %s: %s", type(err).__name__, err)
         return Answer(None, "error", 0.0)
-    t0 = time.perf_counter()
-    kind = "error"
-    attempt = 0
-    for attempt in range(p.retries + 1):
-        try:
-            resp = client.chat.completions.create(
-                model=p.model, messages=messages, temperature=p.temperature,
-                max_tokens=p.max_tokens,
-                response_format={"type": "json_schema",
-                                 "json_schema": {"name": "decision", "strict": True,
-                                                 "schema": schema}})
-            content, tokens = _content(resp)
-            ans = Answer(content, None, time.perf_counter() - t0, tokens, retries=attempt)
-            if p.cache:
-                _cache_put(p.cache, key, p.model, ans)
-            return ans
-        except Exception as err:  # every failure is counted by kind, none escapes
-            kind, again = _classify(err)
-            log.info("llm request failed (%s, attempt %d): %s", kind, attempt + 1,
-                     type(err).__name__)
-            if not again or attempt == p.retries:
-                break
-            time.sleep(p.backoff_s * 2 ** attempt)
-    return Answer(None, kind, time.perf_counter() - t0, retries=attempt)
+    gate = _gates.setdefault(p.concurrency, asyncio.Semaphore(p.concurrency))
+    async with gate:
+        t0 = time.perf_counter()
+        kind = "error"
+        attempt = 0
+        for attempt in range(p.retries + 1):
+            try:
+                # the whole request under one deadline: connect, send, headers and body
+                resp = await asyncio.wait_for(client.chat.completions.create(
+                    model=p.model, messages=messages, temperature=p.temperature,
+                    max_tokens=p.max_tokens,
+                    response_format={"type": "json_schema",
+                                     "json_schema": {"name": "decision", "strict": True,
+                                                     "schema": schema}}), p.timeout_s)
+                content, tokens = _content(resp)
+                ans = Answer(content, None, time.perf_counter() - t0, tokens, retries=attempt)
+                if p.cache:
+                    _cache_put(p.cache, key, p.model, ans)
+                return ans
+            except Exception as err:  # every failure is counted by kind, none escapes
+                kind, again = _classify(err)
+                log.info("llm request failed (%s, attempt %d): %s", kind, attempt + 1,
+                         type(err).__name__)
+                if not again or attempt == p.retries:
+                    break
+                await asyncio.sleep(p.backoff_s * 2 ** attempt)
+        return Answer(None, kind, time.perf_counter() - t0, retries=attempt)
 
 
 def _content(resp: Any) -> tuple[str, int]:
@@ -498,8 +534,7 @@ class Llm(BeaconFirst):
             self._future = None
             return Step(expect=frozenset())
         messages = self.render(view, legal, proposals)
-        self._future = _pool(self.p.concurrency).submit(ask, self.p, messages,
-                                                        schema_of(list(legal)))
+        self._future = submit(self.p, messages, schema_of(list(legal)))
         return Step(expect=frozenset())
 
     def _collect(self) -> tuple[Action, float]:
@@ -507,7 +542,7 @@ class Llm(BeaconFirst):
         fut, self._future = self._future, None
         if fut is None:
             return Action.stay(), 0.0
-        ans = fut.result()  # bounded: ask() gives up after its attempts
+        ans = fut.result()  # bounded: answer_bound_s (a Ctrl-C here is raised at once)
         fig = self._figures
         fig["requests"] += 1
         fig["answer_s"].append(ans.answer_s)

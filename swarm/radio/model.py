@@ -11,24 +11,63 @@ Every draw is keyed, so the same frames are lost in every runtime.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, NamedTuple
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
+from swarm.limits import MAX_ID, MAX_KM, MAX_LATENCY_MS
 from swarm.rng import uniform_array
+
+
+def _strict_int(v: Any) -> Any:
+    """An id or an epoch is an integer as the schema says: not a string ("1000"), a float
+    (1000.0) or a boolean (true), which a lax reading would turn into one."""
+    if isinstance(v, bool | str | bytes | float):
+        raise ValueError(f"must be an integer, not a {type(v).__name__}")
+    return v
+
+
+def _strict_number(v: Any) -> Any:
+    """A number is a JSON number: not a string ("0.5") or a boolean."""
+    if isinstance(v, bool | str | bytes):
+        raise ValueError(f"must be a number, not a {type(v).__name__}")
+    return v
+
+
+# every number of a radio document is typed and bounded in the model itself (swarm.limits),
+# so `swarm schema radio` says exactly what the reader accepts
+# (the Field before the validator: so the constraints show in the JSON Schema as such)
+Id = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_strict_int)]
+Epoch = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_strict_int)]
+Coord = Annotated[float, Field(ge=-MAX_KM, le=MAX_KM, allow_inf_nan=False),
+                  BeforeValidator(_strict_number)]
+Millis = Annotated[float, Field(ge=0, le=MAX_LATENCY_MS, allow_inf_nan=False),
+                   BeforeValidator(_strict_number)]
+
+
+def _exactly_one(schema: dict[str, Any]) -> None:
+    """The schema of a partition: ``agents`` or ``region``, exactly one, neither null."""
+    props = schema.get("properties", {})
+    for name in ("agents", "region"):
+        options = props.get(name, {}).pop("anyOf", None)
+        if options:
+            props[name].update(next(o for o in options if o.get("type") != "null"))
+        props.get(name, {}).pop("default", None)
+    schema["oneOf"] = [{"required": ["agents"]}, {"required": ["region"]}]
 
 
 class Partition(BaseModel):
     """During epochs ``[from_epoch, to_epoch)`` the agents in the set (or region) hear only
     each other; everyone else hears only everyone else."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    from_epoch: Annotated[int, Field(ge=0)]
-    to_epoch: Annotated[int, Field(ge=0)]
-    agents: tuple[int, ...] | None = None
-    region: tuple[float, float, float, float] | None = Field(
+    model_config = ConfigDict(extra="forbid", frozen=True, json_schema_extra=_exactly_one)
+    from_epoch: Epoch
+    to_epoch: Epoch
+    agents: tuple[Id, ...] | None = None
+    region: tuple[Coord, Coord, Coord, Coord] | None = Field(
         None, description="x0, y0, x1, y1 in km: agents whose true position lies inside")
 
     @model_validator(mode="after")
@@ -44,21 +83,49 @@ class RadioFailure(BaseModel):
     """Agent ``agent``'s radio neither sends nor receives during epochs ``[from_epoch, to_epoch)``."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    agent: Annotated[int, Field(ge=0)]
-    from_epoch: Annotated[int, Field(ge=0)]
-    to_epoch: Annotated[int, Field(ge=0)]
+    agent: Id
+    from_epoch: Epoch
+    to_epoch: Epoch
+
+    @model_validator(mode="after")
+    def _span(self) -> RadioFailure:
+        if self.to_epoch <= self.from_epoch:
+            raise ValueError(f"to_epoch ({self.to_epoch}) must exceed from_epoch ({self.from_epoch})")
+        return self
 
 
 class RadioConfig(BaseModel):
     """Radio settings of a scenario or a run."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    loss: Annotated[float, Field(ge=0, le=1)] = 0.0
-    latency_ms: Annotated[float, Field(ge=0)] = 0.0
-    jitter_ms: Annotated[float, Field(ge=0)] = 0.0
+    loss: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False),
+                    BeforeValidator(_strict_number)] = 0.0
+    latency_ms: Millis = 0.0
+    jitter_ms: Millis = 0.0
     range_rule: Literal["sender", "min"] = "sender"
     partitions: tuple[Partition, ...] = ()
     failures: tuple[RadioFailure, ...] = ()
+
+
+def partition_groups(ids: NDArray[np.int64], xy: NDArray[np.float64],
+                     partitions: Sequence[Partition], epoch: int) -> NDArray[np.int64]:
+    """Each agent's partition group in ``epoch``: two agents talk iff their groups are equal
+    (the same side of every partition in force). Any number of partitions: the sides are
+    a boolean matrix, and equal rows get one label (a bit mask of int64 held 64)."""
+    sides = []
+    for p in partitions:
+        if not p.from_epoch <= epoch < p.to_epoch:
+            continue
+        if p.agents is not None:
+            sides.append(np.isin(ids, np.asarray(p.agents, dtype=np.int64)))
+        else:
+            x0, y0, x1, y1 = p.region  # type: ignore[misc]
+            sides.append((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0)
+                         & (xy[:, 1] <= y1))
+    if not sides or not len(ids):
+        return np.zeros(len(ids), dtype=np.int64)
+    _, label = np.unique(np.stack(sides, axis=1), axis=0, return_inverse=True)
+    return label.reshape(-1).astype(np.int64)
 
 
 class Heard(NamedTuple):
@@ -95,19 +162,8 @@ class RadioModel:
         self.radius = np.asarray(radius, dtype=np.float64)
         order = np.argsort(self.ids, kind="stable")
         self._sorted_ids, self._sorted_rows = self.ids[order], order.astype(np.int64)
-        # partition group bit-mask per agent: agents talk iff their masks are equal
-        group = np.zeros(len(self.ids), dtype=np.int64)
-        for bit, p in enumerate(self.config.partitions):
-            if not p.from_epoch <= epoch < p.to_epoch:
-                continue
-            if p.agents is not None:
-                inside = np.isin(self.ids, np.asarray(p.agents, dtype=np.int64))
-            else:
-                x0, y0, x1, y1 = p.region  # type: ignore[misc]
-                inside = ((self.xy[:, 0] >= x0) & (self.xy[:, 0] <= x1)
-                          & (self.xy[:, 1] >= y0) & (self.xy[:, 1] <= y1))
-            group |= inside.astype(np.int64) << bit
-        self._group = group
+        # agents talk iff they are on the same side of every partition in force
+        self._group = partition_groups(self.ids, self.xy, self.config.partitions, epoch)
         failed = [f.agent for f in self.config.failures if f.from_epoch <= epoch < f.to_epoch]
         self._deaf = np.isin(self.ids, np.asarray(failed, dtype=np.int64))
 

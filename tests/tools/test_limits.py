@@ -66,7 +66,8 @@ NESTED = b"[" * 100_000 + b"]" * 100_000
     (_edit("uavs.0.radius", 1e308), "uavs[0].radius: Input should be less than or equal to 50000"),
     (_edit("width", 1e300), "width: Input should be less than or equal to 50000"),
     (_edit("workers.0.uptime", 1e200), "workers[0].uptime: Input should be less than or equal"),
-    (_edit("radio.latency_ms", 1e300), "radio.latency_ms 1e+300 is outside [0, 60000]"),
+    (_edit("radio.latency_ms", 1e300), "radio.latency_ms: Input should be less than or equal "
+                                       "to 60000 (got 1e+300)"),
     (_edit("radio.latency_ms", 1.0).replace(b'"latency_ms": 1.0', b'"latency_ms": Infinity'),
      "Infinity is not a JSON number"),
     (_edit("uavs.0.x", 1.0).replace(b'"x": 1.0', b'"x": NaN'), "NaN is not a JSON number"),
@@ -102,7 +103,7 @@ def test_a_bad_scenario_file_on_the_command_line_is_exit_2(
     (["--limit-time", "1e12"], "limit_time 1e+12 min exceeds the limit of 1e+07 min"),
     (["--radius", "1e308"], "radius must be > 0 km and at most 50000 km, got 1e+308"),
     (["--radius", "nan"], "radius must be > 0 km"),
-    (["--latency-ms", "inf"], "radio.latency_ms must be finite, got inf"),
+    (["--latency-ms", "inf"], "radio setting latency_ms: Input should be a finite number"),
     (["--phase-timeout-ms", "inf"], "--phase-timeout-ms must be finite"),
     (["--max-phases", "0"], "--max-phases 0 is outside [1, 100000]"),
     (["--transport", "zenoh", "--processes", "1000"],
@@ -321,7 +322,7 @@ def test_the_run_key_covers_everything_that_determines_a_run(tmp_path: Path) -> 
             run_key(RunSpec(scenario="random_10", radio={"loss": 0.1})),
             run_key(RunSpec(scenario="random_10", algo_params={"tau": 2.0})),
             run_key(RunSpec(scenario="random_10", scenario_seed=1)),
-            run_key(RunSpec(scenario="random_10", processes=2)),
+            run_key(RunSpec(scenario="random_10", transport="zenoh", processes=2)),
             run_key(RunSpec(scenario="random_10", radius=3.0))}
     assert len(keys) == 8
     assert run_key(RunSpec(scenario="random_10", algo_params={"tau": 1.0})) == run_key(base)

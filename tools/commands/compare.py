@@ -8,8 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from swarm import limits
 from swarm.agent.registry import make_params
 from swarm.algorithms import get_algorithm
+from swarm.simulation import RunConfig
 from tools.bounds.cache import BOUND_MODES
 from tools.commands import options
 from tools.commands.run import add_plugin_option
@@ -128,6 +130,7 @@ def _compare(a: argparse.Namespace) -> int:
     for name in algos:
         get_algorithm(name)  # unknown names: a clear error listing the valid ones
     seeds = parse_seeds(a.seeds)
+    check_mission(a.limit_time, a.interval, a.radius)  # the grid's own numbers, up front
     overrides = tuple((k, v) for k, v in (("limit_time", a.limit_time), ("interval", a.interval),
                                           ("radius", a.radius)) if v is not None)
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
@@ -139,6 +142,20 @@ def _compare(a: argparse.Namespace) -> int:
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
+
+
+def check_mission(limit_time: float | None, interval: float | None,
+                  radius: float | None) -> None:
+    """A grid's --limit-time, --interval and --radius, checked before any cell runs: every
+    cell would fail on them alike."""
+    try:
+        RunConfig(interval=options.INTERVAL_MIN if interval is None else interval,
+                  limit_time=options.LIMIT_TIME_MIN if limit_time is None else limit_time)
+    except ValueError as err:
+        raise ValueError(f"--limit-time / --interval: {err}") from None
+    if radius is not None and not 0 < radius <= limits.MAX_KM:  # (NaN too)
+        raise ValueError(f"--radius must be > 0 km and at most {limits.MAX_KM:g} km, got "
+                         f"{radius}")
 
 
 def _algo_params(given: list[tuple[str, str, Any]], algos: list[str]

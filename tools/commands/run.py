@@ -16,6 +16,7 @@ from swarm import limits
 from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
+from swarm.infra.textfiles import FileFormatError, read_json
 from swarm.measures import BY_NAME, HEALTH
 from swarm.radio import RadioConfig
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
@@ -166,9 +167,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
     radio: dict[str, Any] = {}
     if a.radio is not None:
         try:
-            radio = RadioConfig.model_validate_json(a.radio.read_text()).model_dump()
-        except OSError as err:
-            raise ValueError(f"--radio {a.radio}: {err.strerror}") from None
+            doc = read_json(a.radio, what="radio file", max_bytes=limits.MAX_RADIO_BYTES)
+            radio = RadioConfig.model_validate(doc).model_dump()
+        except FileFormatError as err:
+            raise ValueError(f"--radio {err}") from None
         except ValidationError as err:
             e = err.errors()[0]
             where = ".".join(map(str, e["loc"])) or "the document"

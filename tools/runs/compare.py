@@ -23,6 +23,7 @@ import multiprocessing as mp
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 from collections import defaultdict
@@ -40,6 +41,7 @@ from scenarios.resolve import resolve_run
 from swarm.infra import interrupts
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.limits import MAX_ID
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
 from tools.runs.single import run_once, write_results
@@ -113,7 +115,30 @@ def parse_seeds(text: str) -> list[int]:
                              f"a grid")
     if not seeds or min(seeds) < 0:
         raise ValueError(f"seeds {text!r}: need at least one seed, all >= 0")
+    if max(seeds) > MAX_ID:
+        raise ValueError(f"seeds {text!r}: {max(seeds)} is more than the largest seed, "
+                         f"{MAX_ID}")
     return sorted(set(seeds))
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_jobs(jobs: int | None, cells: int) -> int:
+    """Worker processes for ``cells`` runs: ``jobs`` (default: one per usable core), never
+    more than the cells, and never more than the usable cores -- a grid's runs are CPU
+    bound, so more processes only share the cores and take memory (``--jobs 10000``
+    started up to one interpreter per cell): capped with a warning."""
+    cores = usable_cores()
+    if jobs is not None and jobs > cores:
+        print(f"warning: --jobs {jobs} is more than the {cores} cores this process may use; "
+              f"running {min(cores, max(cells, 1))} worker process(es)", file=sys.stderr)
+    return max(1, min(jobs or cores, cores, max(cells, 1)))
 
 
 def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
@@ -149,7 +174,7 @@ def _resolved(cell: Cell, transport: str) -> ResolvedRun | str:
     try:
         return resolve_run(cell.spec(transport))
     except Exception as err:
-        return f"{type(err).__name__}: {err}"
+        return str(err)
 
 
 _PARENT_ENV = "SWARM_GRID_PARENT_PID"  # the grid's process, for its workers
@@ -280,7 +305,13 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     todo: list[Cell] = []
     runs: dict[Cell, ResolvedRun | str] = {}
     for c in cells:
-        runs[c] = run = _resolved(c, transport)
+        runs[c] = _resolved(c, transport)
+    if all(isinstance(r, str) for r in runs.values()):
+        # no cell resolves: the grid's own options are wrong (a seed, the mission, a radius,
+        # a parameter), not one scenario: bad input, said before anything runs
+        raise ValueError(next(iter(runs.values())))
+    for c in cells:
+        run = runs[c]
         key = None if isinstance(run, str) else run.run_key
         done = _finished(c.folder(out), key)
         if done is None and key is not None and reuse and key in reuse:
@@ -297,8 +328,8 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             except (KeyError, TypeError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
-    bound_jobs = max(1, jobs or os.cpu_count() or 1)  # the bounds may be many when runs are not
-    jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
+    bound_jobs = capped_jobs(jobs, len(cells))  # the bounds may be many when runs are not
+    jobs = max(1, min(bound_jobs, len(todo)))
     bar = tqdm(total=len(cells), initial=outcome.resumed, desc=desc, unit="run",
                disable=not progress, dynamic_ncols=True)
     if jobs == 1:

@@ -160,7 +160,8 @@ def test_a_replaced_prompt_template_is_what_the_server_gets(server: Scripted,
 
 # ------------------------------------------------------------------- faults
 FAULTS = {"bad_json": "bad_json", "out_of_set": "out_of_set", "http_500": "http_error",
-          "slow": "timeout", "drop": "connection", "bad_body": "bad_response"}
+          "slow": "timeout", "drop": "connection", "bad_body": "bad_response",
+          "drip": "timeout"}
 
 
 @pytest.mark.slow  # a scripted HTTP server process
@@ -173,7 +174,7 @@ def test_each_fault_is_counted_by_kind_and_the_run_finishes(fault: str, tmp_path
         s.stop()
     llm = r["decision"]["llm"]
     assert llm["invalid"] == {FAULTS[fault]: llm["requests"]} and llm["requests"] > 3
-    retried = fault in ("http_500", "slow", "drop")  # worth a retry; bad answers are not
+    retried = fault in ("http_500", "slow", "drop", "drip")  # worth a retry; bad answers not
     assert llm.get("retries", 0) == (llm["requests"] if retried else 0)
     assert len(s.requests()) == llm["requests"] * (2 if retried else 1)
     assert r["mean_moving_distance_km"] == 0.0  # fallback=stay: everyone stayed

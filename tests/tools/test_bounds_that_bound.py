@@ -1,0 +1,197 @@
+"""Bounds that are bounds: an LLM answer ends within its documented bound whatever the
+server does (a body dripped a byte a second included) and a Ctrl-C is honoured within
+5 s while requests are in flight; a scenario's size and counts are checked before it is
+parsed; ``--jobs`` is capped, with a warning, at the cores the process may use; every
+number is finite and within its limit, and a grid says so before it runs a cell."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from scenarios.generate import generate
+from scenarios.model import ScenarioError, load_scenario, parse_scenario
+from swarm import limits
+from tests.helpers import swarm_here
+
+ROOT = Path(__file__).resolve().parents[2]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
+
+
+def _one_line(p: subprocess.CompletedProcess[str], starts: str) -> None:
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1, p.stderr
+    assert p.stderr.startswith(f"swarm: error: {starts}"), p.stderr
+
+
+# ------------------------------------------------------------------ the LLM's deadline
+@pytest.fixture
+def drip(tmp_path: Path):  # type: ignore[no-untyped-def]
+    pytest.importorskip("openai")
+    from tests.llm_server import Scripted
+
+    s = Scripted(tmp_path, "--fault", "drip", "--drip-s", "1")
+    yield s
+    s.stop()
+
+
+@pytest.mark.slow  # a scripted HTTP server process
+def test_an_answer_dripped_a_byte_a_second_ends_within_the_documented_bound(
+        drip: object, tmp_path: Path) -> None:
+    """Headers at once, then one byte a second (no read ever waits long): each answer
+    ends, counted as a timeout, within answer_bound_s (3 s per attempt, one retry)."""
+    from swarm.agent.registry import make_params
+    from swarm.algorithms import get_algorithm
+    from swarm.algorithms.llm import answer_bound_s, ask, schema_of
+
+    url = drip.url  # type: ignore[attr-defined]
+    p = make_params(get_algorithm("llm"), {"endpoint": url, "model": "scripted",
+                                           "timeout_s": 1.5, "retries": 1, "backoff_s": 0.2})
+    bound = answer_bound_s(p)  # type: ignore[arg-type]
+    assert bound == pytest.approx(2 * 1.5 + 0.2)
+    t0 = time.monotonic()
+    ans = ask(p, [{"role": "user", "content": "go"}], schema_of(["stay", "task:1"]))  # type: ignore[arg-type]
+    took = time.monotonic() - t0
+    assert ans.failure == "timeout" and ans.retries == 1, ans
+    assert ans.answer_s <= bound + 0.5 and took <= bound + 1.0, (ans, took)
+    # a whole run against it: every answer within the bound, the run ends
+    out = tmp_path / "out"
+    r = subprocess.run([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "10",
+                        "--algo", "llm", "--transport", "memory", "--quiet", "--out", str(out),
+                        "--param", f"endpoint={url}", "--param", "model=scripted",
+                        "--param", "timeout_s=1", "--param", "retries=0"],
+                       capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    llm = json.loads((out / "result.json").read_text())["decision"]["llm"]
+    assert llm["invalid"] == {"timeout": llm["requests"]} and llm["requests"] > 0
+    assert llm["answer_s_p99"] <= 1.0 + 0.5, llm
+
+
+@pytest.mark.slow  # a scripted HTTP server process
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
+        drip: object, tmp_path: Path, sig: signal.Signals) -> None:
+    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish
+
+    url = drip.url  # type: ignore[attr-defined]
+    p = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "30",
+                          "--algo", "llm", "--transport", "memory", "--quiet", "--out",
+                          str(tmp_path / "out"), "--param", f"endpoint={url}", "--param",
+                          "model=scripted", "--param", "timeout_s=600", "--param",
+                          "retries=0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True, cwd=ROOT, preexec_fn=_default_signals)
+    end = time.monotonic() + 120
+    while not drip.requests():  # type: ignore[attr-defined]  # a request in flight
+        assert time.monotonic() < end and p.poll() is None, p.stderr
+        time.sleep(0.05)  # (polling the server's log for the event, not waiting it out)
+    t = time.monotonic()
+    os.killpg(p.pid, sig)
+    code, lines = _finish(p)
+    took = time.monotonic() - t
+    assert code == EXPECT[sig][0] and lines[-1].startswith(EXPECT[sig][1]), (code, lines)
+    assert took < 5.0, took
+
+
+# ------------------------------------------------------------------ sizes before parsing
+def test_a_scenario_of_too_many_points_is_refused_before_it_is_validated(tmp_path: Path
+                                                                       ) -> None:
+    """The counts are read off the decoded document before pydantic builds anything: the
+    error is the count's, though every point is invalid."""
+    doc = json.loads(generate("random_1", 0).model_dump_json())
+    for key, limit, what in (("tasks", limits.MAX_TASKS, "task points"),
+                             ("charges", limits.MAX_CHARGES, "charge points")):
+        bad = dict(doc, **{key: [{}] * (limit + 1)})
+        with pytest.raises(ScenarioError, match=rf"s.json: the scenario has {limit + 1:,} "
+                                                rf"{what}; the limit is {limit:,}"):
+            parse_scenario(bad, "s.json")
+    t0 = time.process_time()
+    f = tmp_path / "big.json"
+    f.write_text(json.dumps(dict(doc, tasks=[[0]] * 3_000_000)))
+    with pytest.raises(ScenarioError, match="3,000,000 task points; the limit is 100,000"):
+        load_scenario(f)
+    assert time.process_time() - t0 < 30  # (3,000,000 tasks took 270 s and 6 GB)
+
+
+def test_a_scenario_file_beyond_its_size_limit_is_not_read(tmp_path: Path) -> None:
+    f = tmp_path / "huge.json"
+    with f.open("wb") as out:  # a sparse file: its size, without writing it
+        out.truncate(limits.MAX_SCENARIO_BYTES + 1)
+    with pytest.raises(ScenarioError, match=rf"huge.json: {limits.MAX_SCENARIO_BYTES + 1:,} "
+                                            rf"bytes; a scenario file is at most"):
+        load_scenario(f)
+
+
+def test_a_scenario_of_the_largest_allowed_counts_fits_the_file_limit() -> None:
+    """The size limit does not refuse a document within the counts (estimated from the
+    bytes per record of a generated scenario)."""
+    doc = generate("random_1", 0)
+    text = doc.model_dump_json(indent=1)
+    per_agent = len(text) / (len(doc.agents) + len(doc.tasks) + len(doc.charges))
+    worst = per_agent * (limits.MAX_AGENTS + limits.MAX_TASKS + limits.MAX_CHARGES)
+    assert worst < limits.MAX_SCENARIO_BYTES / 2, worst
+
+
+# ------------------------------------------------------------------ --jobs
+def test_jobs_beyond_the_cores_are_capped_with_a_warning(tmp_path: Path) -> None:
+    from tools.runs.compare import capped_jobs, usable_cores
+
+    cores = usable_cores()
+    assert capped_jobs(10_000, 50) == min(cores, 50)
+    assert capped_jobs(None, 1) == 1 and capped_jobs(1, 50) == 1
+    p = swarm_here("compare", "--algos", "greedy", "--scenarios", "random_10", "--seeds",
+                   "0-2", "--limit-time", "10", "--jobs", "10000", "--quiet", "--bound",
+                   "off", "--out", str(tmp_path / "c"))
+    assert p.returncode == 0, p.stderr
+    assert (f"warning: --jobs 10000 is more than the {cores} cores this process may use; "
+            f"running {min(cores, 3)} worker process(es)") in p.stderr
+
+
+# ------------------------------------------------------------------ finite numbers
+@pytest.mark.parametrize(("args", "says"), [
+    (["--seeds", "99999999999999999999"], "seeds '99999999999999999999': "
+                                          "99999999999999999999 is more than the largest seed"),
+    (["--seeds", "0,3000000000"], "seeds '0,3000000000': 3000000000 is more than"),
+    (["--limit-time", "-1"], "--limit-time / --interval: limit_time must be a positive"),
+    (["--interval", "0"], "--limit-time / --interval: interval must be a positive"),
+    (["--limit-time", "inf"], "--limit-time / --interval: limit_time must be a positive"),
+    (["--radius", "nan"], "--radius must be > 0 km"),
+    (["--param", "greedy.tau=1"], "algorithm 'greedy'"),
+])
+def test_a_grid_refuses_bad_numbers_before_it_runs_a_cell(tmp_path: Path, args: list[str],
+                                                          says: str) -> None:
+    out = tmp_path / "c"
+    p = swarm_here("compare", "--algos", "greedy", "--scenarios", "random_10", "--quiet",
+                   "--bound", "off", "--out", str(out), *args)
+    _one_line(p, says)
+    assert not (out / "runs.csv").exists()
+
+
+def test_a_grid_whose_every_cell_fails_to_resolve_is_bad_input(tmp_path: Path) -> None:
+    from tools.runs.compare import Cell, run_grid
+
+    with pytest.raises(ValueError, match="interval must be a positive number"):
+        run_grid([Cell("greedy", "random_10", 0, "x", (("interval", -5.0),))], tmp_path,
+                 progress=False)
+
+
+@pytest.mark.parametrize("value", ["Infinity", "-Infinity", "NaN", "1e999"])
+def test_a_parameter_that_is_not_finite_is_refused_for_every_algorithm(
+        value: str, tmp_path: Path) -> None:
+    from swarm.agent.registry import AlgorithmError, make_params
+    from swarm.algorithms import get_algorithm, registered
+
+    p = swarm_here("run", "random_10", "--transport", "memory", "--quiet", "--param",
+                   f"tau={value}", "--out", str(tmp_path / "o"))
+    _one_line(p, "algorithm 'hoas-paln': parameter tau: Input should be a finite number")
+    for name, algo in registered().items():  # every float parameter of every algorithm
+        for field, info in algo.params_type.model_fields.items():
+            if info.annotation is float:
+                with pytest.raises(AlgorithmError, match="finite number"):
+                    make_params(get_algorithm(name), {field: float(value)})
