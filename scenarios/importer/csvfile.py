@@ -61,15 +61,27 @@ def _open_rows(path: Path, header_row: bool | None = None
         delimiter = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t|").delimiter
     except csv.Error:
         delimiter = ","
-    reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
+    # strict: a quote that is never closed is an error naming its line, not one field that
+    # swallows every row after it
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter, strict=True)
     header: list[str] | None = None
     header_line = 0
     first: list[str] | None = None
-    for row in reader:
-        if row and any(f.strip() for f in row):
-            header = [h.strip() for h in row]
-            header_line = reader.line_num
-            break
+
+    def bad(err: csv.Error, line: int) -> ScenarioError:
+        why = str(err)
+        if "unexpected end of data" in why:
+            why = "a quoted field starts here and is never closed (an unmatched \")"
+        return ScenarioError(f"{source}: line {line}: not a well-formed CSV record: {why}")
+
+    try:
+        for row in reader:
+            if row and any(f.strip() for f in row):
+                header = [h.strip() for h in row]
+                header_line = reader.line_num
+                break
+    except csv.Error as err:
+        raise bad(err, header_line + 1) from None
     if header is None:
         raise ScenarioError(f"{source}: no header row")
     if header_row is False or (header_row is None and all(
@@ -80,7 +92,13 @@ def _open_rows(path: Path, header_row: bool | None = None
         prev = header_line
         if first is not None:
             yield header_line, first
-        for row in reader:
+        while True:
+            try:
+                row = next(reader)
+            except StopIteration:
+                return
+            except csv.Error as err:
+                raise bad(err, prev + 1) from None
             start, prev = prev + 1, reader.line_num
             if row and any(f.strip() for f in row):
                 yield start, row

@@ -2,7 +2,9 @@
 
 The temporary file comes from :func:`tempfile.mkstemp`, which creates it mode 0600;
 before the rename it gets the mode an ordinary ``open(path, "w")`` would give
-(0666 less the process umask), so results stay readable by the user's group.
+(0666 less the process umask), so results stay readable by the user's group -- or the
+mode asked for (``mode=0o600`` for a secret: it is never readable by others, not even
+for the moment between writing and renaming).
 """
 
 from __future__ import annotations
@@ -28,13 +30,14 @@ def _umask() -> int:
     return old
 
 
-def _stage(path: Path, data: bytes) -> str:
+def _stage(path: Path, data: bytes, mode: int | None = None) -> str:
     """``data`` in a temporary file beside ``path``, flushed to disk; its name. A failed
-    write (a full disk) removes it and names ``path`` in the error."""
+    write (a full disk) removes it and names ``path`` in the error. ``mode``: the file's
+    mode (default: an ordinary new file's, 0666 less the umask)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
+        os.fchmod(fd, (0o666 & ~_umask()) if mode is None else mode)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -48,10 +51,11 @@ def _stage(path: Path, data: bytes) -> str:
     return tmp
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+def atomic_write_bytes(path: Path, data: bytes, *, mode: int | None = None) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename;
+    ``mode``: its mode from the first byte on (default: an ordinary new file's)."""
     path = Path(path)
-    tmp = _stage(path, data)
+    tmp = _stage(path, data, mode)
     try:
         os.replace(tmp, path)
     except BaseException:

@@ -49,14 +49,10 @@ Millis = Annotated[float, Field(ge=0, le=MAX_LATENCY_MS, allow_inf_nan=False),
 
 
 def _exactly_one(schema: dict[str, Any]) -> None:
-    """The schema of a partition: ``agents`` or ``region``, exactly one, neither null."""
-    props = schema.get("properties", {})
-    for name in ("agents", "region"):
-        options = props.get(name, {}).pop("anyOf", None)
-        if options:
-            props[name].update(next(o for o in options if o.get("type") != "null"))
-        props.get(name, {}).pop("default", None)
-    schema["oneOf"] = [{"required": ["agents"]}, {"required": ["region"]}]
+    """The schema of a partition: ``agents`` or ``region``, exactly one (the other left
+    out or null, as a written document holds it)."""
+    schema["oneOf"] = [{"required": [name], "properties": {name: {"type": "array"}}}
+                       for name in ("agents", "region")]
 
 
 class Partition(BaseModel):

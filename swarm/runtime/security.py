@@ -149,8 +149,8 @@ def key_from_file(path: Path) -> bytes:
     if path.exists():
         return read_key_file(path)
     key = new_key()
-    atomic_write_bytes(path, (key.hex() + "\n").encode("ascii"))  # mkstemp: mode 0600
-    os.chmod(path, 0o600)
+    # mode 0600 from its first byte: never readable by others, not even while staged
+    atomic_write_bytes(path, (key.hex() + "\n").encode("ascii"), mode=0o600)
     return key
 
 

@@ -25,9 +25,11 @@ RADIO_FIELDS = {
                 "[from_epoch, to_epoch)",
     "from_epoch": "first epoch it applies to (0-based)",
     "to_epoch": "the epoch it ends before (exclusive; greater than from_epoch)",
-    "agents": "agent ids on one side of the split (give agents or region, not both)",
+    "agents": "agent ids on one side of the split (give agents or region, not both); "
+              "integers written as such (7, not 7.0 or \"7\")",
     "region": "[x0, y0, x1, y1] in km: the agents whose true position lies inside",
-    "agent": "the agent id whose radio fails",
+    "agent": "the agent id whose radio fails: an integer written as such (7, not 7.0 or "
+             "\"7\")",
 }
 
 
