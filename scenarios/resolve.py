@@ -46,7 +46,7 @@ from swarm.runtime.run import (
     keys_of,
     resolve_params,
 )
-from swarm.runtime.security import LinkSecurity, is_loopback
+from swarm.runtime.security import LinkSecurity, is_loopback, read_key_file, read_secret_file
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig
 
@@ -164,19 +164,22 @@ def _check_carriage(spec: RunSpec) -> None:
                                        or spec.connect):
         raise ValueError("--processes, --remote-hosts, --listen and --connect need "
                          "--transport zenoh")
-    for flag, ep in (("--listen", spec.listen), ("--connect", spec.connect)):
+    for ep in (spec.listen, spec.connect):
         if ep is not None and (ep.count("/") < 1 or not ep.split("/", 1)[1]
                                or not ep.split("/", 1)[0]):
             raise ValueError(f"zenoh endpoint {ep!r} is not of the form <protocol>/<address>, "
                              f"e.g. tcp/127.0.0.1:7447")
-    if spec.key_file is not None and Path(spec.key_file).is_dir():
-        raise ValueError(f"--key-file {spec.key_file}: is a folder, expected a file")
+    if spec.key_file is not None:
+        if Path(spec.key_file).is_dir():
+            raise ValueError(f"--key-file {spec.key_file}: is a folder, expected a file")
+        if Path(spec.key_file).exists():  # (a missing one is written when the run starts)
+            read_key_file(Path(spec.key_file), warn=False)
     links = (spec.tls_cert, spec.tls_key, spec.tls_ca, spec.auth_user, spec.auth_password_file)
     if any(v is not None for v in links):
         if spec.key_file is None:
             raise ValueError("TLS and --auth-user options need --key-file too")
-        if spec.auth_password_file is not None and not Path(spec.auth_password_file).is_file():
-            raise ValueError(f"--auth-password-file {spec.auth_password_file}: no such file")
+        if spec.auth_password_file is not None:
+            read_secret_file(Path(spec.auth_password_file), "--auth-password-file", warn=False)
     link = LinkSecurity(tls_cert=spec.tls_cert, tls_key=spec.tls_key, tls_ca=spec.tls_ca,
                         auth_user=spec.auth_user,
                         auth_password=None if spec.auth_password_file is None else "unread")

@@ -113,8 +113,9 @@ class Security(LinkSecurity):
         super().__post_init__()
 
 
-def read_key_file(path: Path) -> bytes:
-    """The run key in ``path`` (64 hex digits); a clear error if it is not one."""
+def read_key_file(path: Path, *, warn: bool = True) -> bytes:
+    """The run key in ``path`` (64 hex digits); a clear error if it is not one. ``warn``:
+    say so when others can read the file."""
     try:
         text = Path(path).read_text(encoding="ascii").strip()
         key = bytes.fromhex(text)
@@ -125,7 +126,8 @@ def read_key_file(path: Path) -> bytes:
     if len(key) != KEY_BYTES:
         raise AuthError(f"--key-file {path}: a key is {2 * KEY_BYTES} hex digits, "
                         f"got {len(text)}")
-    warn_if_readable(path, "--key-file")
+    if warn:
+        warn_if_readable(path, "--key-file")
     return key
 
 
@@ -154,14 +156,15 @@ def key_from_file(path: Path) -> bytes:
     return key
 
 
-def read_secret_file(path: Path, flag: str) -> str:
+def read_secret_file(path: Path, flag: str, *, warn: bool = True) -> str:
     try:
         text = Path(path).read_text(encoding="utf-8").strip()
     except (OSError, UnicodeDecodeError) as err:
         raise ValueError(f"{flag} {path}: {getattr(err, 'strerror', None) or err}") from None
     if not text:
         raise ValueError(f"{flag} {path}: the file is empty")
-    warn_if_readable(path, flag)
+    if warn:
+        warn_if_readable(path, flag)
     return text
 
 

@@ -195,3 +195,33 @@ def test_a_parameter_that_is_not_finite_is_refused_for_every_algorithm(
             if info.annotation is float:
                 with pytest.raises(AlgorithmError, match="finite number"):
                     make_params(get_algorithm(name), {field: float(value)})
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["--transport", "memory", "--processes", "2"], "--processes, --remote-hosts, --listen"),
+    (["--listen", "tcp/10.0.0.1:7447"], "--listen tcp/10.0.0.1:7447 is not a loopback"),
+    (["--listen", "tls/127.0.0.1:7447", "--key-file", "KEY"], "--listen tls/127.0.0.1:7447 "
+                                                               "needs --tls-cert"),
+    (["--connect", "tcpx"], "zenoh endpoint 'tcpx' is not of the form"),
+    (["--auth-user", "u"], "TLS and --auth-user options need --key-file too"),
+    (["--auth-user", "u", "--key-file", "KEY"], "--auth-user and --auth-password-file go"),
+    (["--tls-ca", "/no/such.pem", "--key-file", "KEY"], "--tls-ca /no/such.pem: no such file"),
+    (["--key-file", "BADKEY"], "--key-file BADKEY: not a key (64 hex digits)"),
+    (["--run-id", "a/b"], "--run-id 'a/b': 1 to 64 letters"),
+    (["--param", "tau=Infinity"], "algorithm 'hoas-paln': parameter tau: Input should be a "
+                                  "finite number"),
+])
+def test_a_run_input_error_is_one_line_before_anything_is_said(
+        tmp_path: Path, args: list[str], says: str) -> None:
+    """Each is refused by the resolver, before the run's opening line (it was two lines:
+    the banner, then the error)."""
+    key, bad = tmp_path / "run.key", tmp_path / "bad.key"
+    key.write_text("ab" * 32 + "\n")
+    bad.write_text("not hex\n")
+    for k in (key, bad):
+        k.chmod(0o600)
+    args = [a.replace("BADKEY", str(bad)).replace("KEY", str(key)) for a in args]
+    p = swarm_here("run", "random_10", "--limit-time", "10", "--quiet", "--out",
+                   str(tmp_path / "o"), *args)
+    _one_line(p, says.replace("BADKEY", str(bad)))
+    assert not (tmp_path / "o").exists()
