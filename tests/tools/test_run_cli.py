@@ -86,7 +86,7 @@ def test_malformed_scenario_file_names_the_field(tmp_path: Path,
     doc["uavs"][3]["speed"] = "fast"
     f.write_text(json.dumps(doc))
     assert main(["run", str(f), "--quiet", "--out", str(tmp_path / "o")]) == 2
-    assert "uavs[3].speed: Input should be a valid number" in capsys.readouterr().err
+    assert "uavs[3].speed: must be a number, not a str" in capsys.readouterr().err
 
 
 def test_an_interrupted_write_leaves_the_old_file_and_no_partial_one(tmp_path: Path,
