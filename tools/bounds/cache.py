@@ -9,6 +9,7 @@ beside the table that ships with the package.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import subprocess
@@ -22,7 +23,9 @@ from typing import Any
 
 from tqdm import tqdm
 
+from scenarios.builders import BUILDER_NAMES
 from scenarios.convert import world_setup
+from scenarios.generate import GENERATOR_NAMES
 from scenarios.model import Scenario
 from swarm.algorithms import get_algorithm
 from swarm.algorithms.hindsight import HindsightParams
@@ -119,14 +122,30 @@ def hindsight_of(run: ResolvedRun, bound: dict[str, Any], *,
 
 
 def bound_key(run: ResolvedRun) -> str:
-    """The key of a run's setting in the bound tables: the scenario as named (a name or a
-    path; a document by its JSON), the scenario seed, LimitTime, Interval and the
-    formulation's version. No radius: the bound holds for every radius (the world accepts
-    any point), so one solve serves every radius of a setting."""
+    """The key of a run's setting in the bound tables: the scenario, the scenario seed,
+    LimitTime, Interval and the formulation's version. The scenario is its name where the
+    name alone fixes the instance (a generator or builder: the shipped table's keys), and
+    otherwise its content (a file or a document: the SHA-256 of the world it sets up), so
+    a file that changes is another setting and never keeps the bound of what it held
+    before. No radius: the bound holds for every radius (the world accepts any point), so
+    one solve serves every radius of a setting."""
     scen = run.spec.scenario
-    name = scen.model_dump_json() if isinstance(scen, Scenario) else str(scen)
+    named = isinstance(scen, str) and scen.lower() in (*GENERATOR_NAMES, *BUILDER_NAMES)
+    name = str(scen) if named else f"sha256:{world_digest(run.scenario_json)}"
     return json.dumps([name, run.scenario_seed, run.config.limit_time, run.config.interval,
                        BOUND_VERSION])
+
+
+def world_digest(scenario_json: str) -> str:
+    """SHA-256 of what a scenario document sets up for the bound: the area, the points
+    and the agents without their radii (its name, meta and radio change no bound)."""
+    doc = json.loads(scenario_json)
+    world = {"area": [doc["width"], doc["height"]], "tasks": doc["tasks"],
+             "charges": doc["charges"],
+             "agents": {k: [{f: v for f, v in a.items() if f != "radius"} for a in doc[k]]
+                        for k in ("uavs", "workers", "vehicles")}}
+    text = json.dumps(world, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def read_bounds(path: Path) -> dict[str, Any]:
