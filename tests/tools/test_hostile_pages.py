@@ -235,3 +235,36 @@ def test_the_live_views_pages_escape_the_run_id_and_malformed_requests_are_quiet
     assert "Traceback" not in err, err
     lines = [x for x in err.splitlines() if x]
     assert len(lines) >= 3 and all(x.startswith("live view: ") for x in lines), err
+
+
+def test_a_live_page_of_a_hostile_meta_draws_and_a_misshapen_one_is_dropped(
+        browser: Browser, tmp_path: Path) -> None:
+    """Without --key-file the run's static part is unverified: a name holding script
+    sequences is shown as text, and a part of the wrong shape (an unknown agent kind, a
+    string id) is dropped and counted, never handed to the page."""
+    from tools.viewer.live import LiveState
+
+    agents = [{"id": k, "kind": "uav", "radius": 5.0} for k in range(3)]
+    epoch = {"epoch": 0, "t_min": 0.0, "agents": [[k, 1.0 + k, 1.0, 10.0, True, 0]
+                                                  for k in range(3)],
+             "completed": [], "row": {"epoch": 0, "t_min": 0.0}}
+    for bad in ({"agents": [{"id": "x", "kind": "uav", "radius": 1.0}]},
+                {"agents": [{"id": 1, "kind": "<img>", "radius": 1.0}]},
+                {"area": {"w": "wide", "h": 1}}):
+        state = LiveState("r", verified=False)
+        state.merge({"meta": bad, "epochs": [epoch]})
+        assert state.meta is None and state.invalid == 1
+    state = LiveState("r", verified=False)
+    state.merge({"meta": {"area": {"w": 10, "h": 10}, "agents": agents, "tasks": [],
+                          "charges": [], "limit_time": 30, "tasks_total": 0,
+                          "algorithm": HOSTILE[0], "seed": 0, "run": "r"},
+                 "epochs": [epoch]})
+    out = tmp_path / "live.html"
+    out.write_text(render([state.page_data()], live={"events": "/none", "run": HOSTILE[1],
+                                                     "verified": False}))
+    page = browser.new_page(f"file://{out}")
+    page.wait_for("document.getElementById('live').textContent.includes('live: run')")
+    assert HOSTILE[0] in page.eval("document.getElementById('title').textContent")
+    assert HOSTILE[1] in page.eval("document.getElementById('live').textContent")
+    assert page.eval("window.pwned === undefined") and page.eval("document.images.length") == 0
+    assert page.state()["epoch"] == 0

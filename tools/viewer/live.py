@@ -31,6 +31,7 @@ import contextlib
 import html
 import json
 import logging
+import math
 import signal
 import sys
 from pathlib import Path
@@ -70,6 +71,42 @@ def _summary(obj: Any) -> dict[str, Any] | None:
     return {"epoch": epoch, "t_min": t, "agents": agents, "completed": completed, "row": row}
 
 
+KINDS = ("uav", "worker", "vehicle")
+
+
+def _meta(obj: Any) -> dict[str, Any] | None:
+    """The run's static part as the world publishes it, checked field by field (ids ints,
+    kinds known, numbers finite, strings short), or ``None``: without --key-file it is
+    unverified, and the page draws only what has the shape it expects."""
+    def num(v: Any) -> float:
+        if type(v) not in (int, float) or not math.isfinite(v):
+            raise ValueError("not a finite number")
+        return float(v)
+
+    def short(v: Any) -> str:
+        if not isinstance(v, str) or len(v) > 200:
+            raise ValueError("not a short string")
+        return v
+
+    if not isinstance(obj, dict):
+        return None
+    try:  # (a field left out takes the page's default; one that is there must fit)
+        area = obj.get("area", {"w": 1, "h": 1})
+        agents = [{"id": int(a["id"]), "kind": a["kind"], "radius": num(a["radius"])}
+                  for a in obj.get("agents", []) if type(a["id"]) is int and a["kind"] in KINDS]
+        if len(agents) != len(obj.get("agents", [])):
+            return None
+        return {"area": {"w": num(area["w"]), "h": num(area["h"])}, "agents": agents,
+                "tasks": [[int(t), num(x), num(y), num(w)] for t, x, y, w in obj.get("tasks", [])],
+                "charges": [[int(c), num(x), num(y)] for c, x, y in obj.get("charges", [])],
+                "limit_time": num(obj.get("limit_time", 0)),
+                "tasks_total": int(obj.get("tasks_total", 0)),
+                "algorithm": short(obj.get("algorithm", "?")), "seed": int(obj.get("seed", 0)),
+                "run": short(obj.get("run", ""))}
+    except (KeyError, TypeError, ValueError, OverflowError):
+        return None
+
+
 class LiveState:
     """What the viewer knows of the run: its static part, every epoch so far, whether it
     has ended; and the pages it pushes to (each with a bounded queue)."""
@@ -101,8 +138,10 @@ class LiveState:
         if not isinstance(doc, dict):
             self.invalid += 1
             return
-        if isinstance(doc.get("meta"), dict) and self.meta is None:
-            self.meta = doc["meta"]
+        if doc.get("meta") is not None and self.meta is None:
+            self.meta = _meta(doc["meta"])
+            if self.meta is None:
+                self.invalid += 1
         for s in doc.get("epochs") or ():
             self.add(s)
 
