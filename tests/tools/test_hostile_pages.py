@@ -81,7 +81,7 @@ def test_a_replay_page_of_a_hostile_scenario_name_draws_in_a_browser(
         hostile_runs: list[tuple[str, Path]], browser: Browser) -> None:
     for name, folder in hostile_runs:
         assert swarm_here("view", str(folder)).returncode == 0
-        got = _draws(browser, f"file://{folder / 'replay.html'}")
+        got = _draws(browser, f"file://{folder / 'replay.html'}#epoch=0")
         assert name in str(got["title"]), (name, got)  # shown as text, whole
         assert got["scripts"] == 2 and got["imgs"] == 0, (name, got)
 
@@ -92,7 +92,7 @@ def test_two_hostile_runs_side_by_side_draw_with_their_names_as_text(
     out = tmp_path / "two.html"
     assert swarm_here("view", str(a), str(b), "--label", HOSTILE[1], "--label", HOSTILE[7],
                       "--out", str(out)).returncode == 0
-    page = browser.new_page(f"file://{out}")
+    page = browser.new_page(f"file://{out}#epoch=0")
     assert [r["epoch"] for r in page.state()["runs"]] == [0, 0]
     heads = page.eval("[...document.querySelectorAll('h2')].map(h => h.textContent)")
     assert any(n0 in h and HOSTILE[1] in h for h in heads), heads
