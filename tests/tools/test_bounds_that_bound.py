@@ -178,7 +178,10 @@ def test_a_grid_whose_every_cell_fails_to_resolve_is_bad_input(tmp_path: Path) -
 
     with pytest.raises(ValueError, match="interval must be a positive number"):
         run_grid([Cell("greedy", "random_10", 0, "x", (("interval", -5.0),))], tmp_path,
-                 progress=False)
+                 progress=False, unresolved_is_bad_input=True)
+    p = swarm_here("compare", "--algos", "greedy", "--scenarios", "nope.json,nope2.json",
+                   "--quiet", "--bound", "off", "--out", str(tmp_path / "c"))
+    _one_line(p, "nope.json: no such scenario file")
 
 
 @pytest.mark.parametrize("value", ["Infinity", "-Infinity", "NaN", "1e999"])

@@ -150,7 +150,7 @@ def _compare(a: argparse.Namespace) -> int:
     cells = [Cell(al, sc, s, setting, overrides + of_algo.get(al, ()))
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
-                       bound=a.bound)
+                       bound=a.bound, unresolved_is_bad_input=True)
     record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)

@@ -284,8 +284,13 @@ def _adopt(src: Path, dst: Path) -> None:
 
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
              transport: str = GRID_TRANSPORT, progress: bool = True, desc: str = "runs",
-             reuse: Mapping[str, Path] | None = None, bound: str = "solve") -> GridOutcome:
+             reuse: Mapping[str, Path] | None = None, bound: str = "solve",
+             unresolved_is_bad_input: bool = False) -> GridOutcome:
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
+
+    ``unresolved_is_bad_input``: when no cell resolves, raise the first cell's reason as a
+    ValueError before anything runs (the command line's ``swarm compare``: its options
+    are wrong); otherwise such cells are failed rows (the API says so in its own words).
 
     ``bound`` says where the ``upper_bound`` column comes from
     (:data:`tools.bounds.cache.BOUND_MODES`: ``solve`` solves only what no cache has).
@@ -309,9 +314,9 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     runs: dict[Cell, ResolvedRun | str] = {}
     for c in cells:
         runs[c] = _resolved(c, transport)
-    if all(isinstance(r, str) for r in runs.values()):
+    if unresolved_is_bad_input and all(isinstance(r, str) for r in runs.values()):
         # no cell resolves: the grid's own options are wrong (a seed, the mission, a radius,
-        # a parameter), not one scenario: bad input, said before anything runs
+        # a parameter, every scenario), not one scenario: bad input, said before anything runs
         raise ValueError(next(iter(runs.values())))
     for c in cells:
         run = runs[c]
