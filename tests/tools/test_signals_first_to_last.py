@@ -76,7 +76,10 @@ def plugins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     for name, code in WRAPPED.items():
         (site / f"wrapped_{name}.py").write_text(code)
     monkeypatch.syspath_prepend(str(site))
-    monkeypatch.delenv("SWARM_PLUGINS", raising=False)  # (each test loads its own only)
+    # each test loads its own plugin only, and leaves none behind for later tests (the
+    # command exports the plugins it loads; setenv is undone at teardown, delenv of an
+    # unset variable would not be)
+    monkeypatch.setenv("SWARM_PLUGINS", "")
     return site
 
 
@@ -107,13 +110,10 @@ def test_the_entry_point_turns_a_wrapped_signal_into_one_line(
     assert capsys.readouterr().err.strip().splitlines() == [WANT[name][1]]
 
 
-def test_an_ordinary_error_at_start_up_is_still_an_error(tmp_path: Path) -> None:
-    (tmp_path / "plain_bad.py").write_text("raise ValueError('not a signal')\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        p = swarm_here("algos", "--plugin", "plain_bad")
-    finally:
-        sys.path.remove(str(tmp_path))
+def test_an_ordinary_error_at_start_up_is_still_an_error(
+        plugins: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (plugins / "plain_bad.py").write_text("raise ValueError('not a signal')\n")
+    p = swarm_here("algos", "--plugin", "plain_bad")
     assert p.returncode == 2 and "130" not in p.stderr and "SIGINT" not in p.stderr
 
 
