@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from swarm import limits
 from swarm.infra.names import did_you_mean
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, TRANSPORTS
 from tools.commands import options
@@ -135,6 +136,7 @@ def _compare(a: argparse.Namespace) -> int:
     for name in algos:
         get_algorithm(name)  # unknown names: a clear error listing the valid ones
     seeds = parse_seeds(a.seeds)
+    check_mission(a.limit_time, a.interval, a.radius)  # the grid's own numbers, up front
     overrides = tuple((k, v) for k, v in (("limit_time", a.limit_time), ("interval", a.interval),
                                           ("radius", a.radius)) if v is not None)
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
@@ -142,11 +144,27 @@ def _compare(a: argparse.Namespace) -> int:
     cells = [Cell(al, sc, s, setting, overrides + of_algo.get(al, ()))
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
-                       bound=a.bound)
+                       bound=a.bound, unresolved_is_bad_input=True)
     record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
+
+
+def check_mission(limit_time: float | None, interval: float | None,
+                  radius: float | None) -> None:
+    """A grid's --limit-time, --interval and --radius, checked before any cell runs: every
+    cell would fail on them alike."""
+    from swarm.simulation import RunConfig
+
+    try:
+        RunConfig(interval=options.INTERVAL_MIN if interval is None else interval,
+                  limit_time=options.LIMIT_TIME_MIN if limit_time is None else limit_time)
+    except ValueError as err:
+        raise ValueError(f"--limit-time / --interval: {err}") from None
+    if radius is not None and not 0 < radius <= limits.MAX_KM:  # (NaN too)
+        raise ValueError(f"--radius must be > 0 km and at most {limits.MAX_KM:g} km, got "
+                         f"{radius}")
 
 
 def _algo_params(given: list[tuple[str, str, Any]], algos: list[str]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ from typing import Any
 from swarm import limits
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
+from swarm.infra.textfiles import FileFormatError, read_json
 from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
@@ -169,9 +171,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
     radio: dict[str, Any] = {}
     if a.radio is not None:
         try:
-            radio = RadioConfig.model_validate_json(a.radio.read_text()).model_dump()
-        except OSError as err:
-            raise ValueError(f"--radio {a.radio}: {err.strerror}") from None
+            doc = read_json(a.radio, what="radio file", max_bytes=limits.MAX_RADIO_BYTES)
+            radio = RadioConfig.model_validate(doc).model_dump()
+        except FileFormatError as err:
+            raise ValueError(f"--radio {err}") from None
         except ValidationError as err:
             e = err.errors()[0]
             where = ".".join(map(str, e["loc"])) or "the document"
@@ -208,19 +211,29 @@ def _cmd_run(a: argparse.Namespace) -> int:
     os.environ[errorlog.ENV] = str(log_tmp)  # spawned hosts append there too
     errorlog.install()
 
-    def on_interrupt(doc: dict[str, Any]) -> None:
-        doc["resume"] = record_to_json(doc["_record"], key)
-        with signals_deferred():
+    def write(doc: dict[str, Any]) -> None:
+        with signals_deferred():  # the run's files and its error log as one
             write_results(doc, a.out)
             _keep_log(log_tmp, a.out)
 
+    def on_interrupt(doc: dict[str, Any]) -> None:
+        if doc["status"] != "complete":
+            doc["resume"] = record_to_json(doc["_record"], key)
+        write(doc)
+
     try:
         res = run_once(run, progress=None if a.quiet else print_epoch, replay=replay,
-                       on_interrupt=on_interrupt)
+                       on_interrupt=on_interrupt, on_complete=write)
     except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
-        if (a.out / "result.json").is_file():
-            err.args = (f"kept the epochs done in {a.out / 'result.json'}; "
-                        f"`swarm run ... --out {a.out} --resume` continues",)
+        kept = a.out / "result.json"
+        if kept.is_file():
+            try:
+                done = json.loads(kept.read_text()).get("status") == "complete"
+            except (OSError, ValueError, AttributeError):
+                done = False
+            err.args = ((f"the run had finished: its result is in {kept}",) if done else
+                        (f"kept the epochs done in {kept}; `swarm run ... --out {a.out} "
+                         f"--resume` continues",))
         raise
     except BaseException:
         log_tmp.unlink(missing_ok=True)
@@ -228,9 +241,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
     finally:
         errorlog.uninstall()
         os.environ.pop(errorlog.ENV, None)
-    with signals_deferred():
-        rpath, _ = write_results(res, a.out)
-        log = _keep_log(log_tmp, a.out)
+    rpath = a.out / "result.json"
+    log = a.out / "agent-errors.log" if (a.out / "agent-errors.log").is_file() else None
     for w in run.scenario_warnings:
         print(f"warning: scenario: {w}", file=sys.stderr)
     d = res["decision"]
@@ -300,18 +312,22 @@ def _health(res: dict[str, Any], log: Path | None) -> int:
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
+    from swarm.runtime.backplane import check_name
     from swarm.runtime.launch import host_process_main
     from swarm.runtime.security import Security, read_key_file, read_secret_file
+    from swarm.runtime.worldnode import MAX_JOIN_TIMEOUT_S
     from transport.networks import Link
 
-    name = a.name or f"r{os.getpid()}"
+    name = check_name("--name", a.name if a.name is not None else f"r{os.getpid()}")
+    check_name("--run-id", a.run_id)
+    if not 0 < a.join_timeout_s <= MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
+        raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
+                         f"seconds, got {a.join_timeout_s}")
     password = (None if a.auth_password_file is None
                 else read_secret_file(a.auth_password_file, "--auth-password-file"))
     sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,
                    auth_password=password)
     print(f"swarm host {name}: joining run {a.run_id} at {a.connect}", file=sys.stderr)
-    if not a.join_timeout_s > 0:
-        raise ValueError(f"--join-timeout must be > 0 seconds, got {a.join_timeout_s}")
     link = Link(a.transport, "member", connect=(a.connect,), security=sec.link_security())
     host_process_main(link, a.run_id, name, sec, join_timeout_s=a.join_timeout_s)
     return 0
