@@ -38,7 +38,6 @@ from swarm.algorithms import get_algorithm
 from swarm.radio import RadioConfig
 from swarm.runtime.backplane import check_name
 from swarm.runtime.run import (
-    TRANSPORTS,
     ResolvedRun,
     RunSpec,
     host_settings,
@@ -48,6 +47,7 @@ from swarm.runtime.run import (
 from swarm.runtime.security import LinkSecurity, is_loopback, read_key_file, read_secret_file
 from swarm.runtime.spec import HostSpec, cell_km_of
 from swarm.simulation import RunConfig
+from transport.networks import NETWORKS
 
 ScenarioSpec = str | Path | Scenario
 
@@ -162,8 +162,9 @@ def _check_carriage(spec: RunSpec) -> None:
     the options only it takes, the endpoints' form, a listener beyond loopback without a
     key, the link security's files (the run key itself is read, or written, when the run
     starts)."""
-    if spec.transport not in TRANSPORTS:
-        raise ValueError(f"unknown transport {spec.transport!r}; valid: {', '.join(TRANSPORTS)}")
+    known = ("memory", *NETWORKS)  # (read now: a networked transport may be added late)
+    if spec.transport not in known:
+        raise ValueError(f"unknown transport {spec.transport!r}; valid: {', '.join(known)}")
     if spec.transport == "memory" and (spec.processes or spec.remote_hosts or spec.listen
                                        or spec.connect):
         raise ValueError("--processes, --remote-hosts, --listen and --connect need "
