@@ -15,7 +15,8 @@ delayed network*).
 What it sets up, so that the line delays only what it should: IPv6 off in every
 namespace before its TAP exists (no neighbour discovery chatter), fixed MAC addresses and
 permanent neighbour entries (no ARP through the line, no entry going stale), and TCP
-without slow start after idle (an idle Zenoh link would otherwise restart from a small
+that starts with a wide window (route ``initcwnd``/``initrwnd`` 100) and does not fall back
+to slow start after idle (a quiet Zenoh link would otherwise restart from a small
 window). Everything it made (namespaces, TAPs, the switch, every process started in a
 namespace) is removed on exit, on an exception, on Ctrl-C and, through
 :func:`exit_on_signals`, on SIGTERM and SIGHUP; namespaces that a killed earlier run left
@@ -227,6 +228,10 @@ class DelayNet:
             _run("ip", "-n", ns, "link", "set", IFNAME, "address", self.mac(node))
             _run("ip", "-n", ns, "addr", "add", f"{self.ip(node)}/24", "dev", IFNAME)
             _run("ip", "-n", ns, "link", "set", IFNAME, "up")
+            # a fresh TCP connection starts with a wide window, as one warmed up would
+            _run("ip", "-n", ns, "route", "replace", f"{SUBNET}.0/24", "dev", IFNAME, "proto",
+                 "kernel", "scope", "link", "src", self.ip(node), "initcwnd", "100",
+                 "initrwnd", "100")
             for other in self.nodes:
                 if other != node:
                     _run("ip", "-n", ns, "neigh", "replace", self.ip(other), "lladdr",
