@@ -330,6 +330,9 @@ def main() -> None:
     except (DelayLineError, RunFailed) as err:
         print(f"bench.real_delay: {err}", file=sys.stderr)
         sys.exit(2)
+    except KeyboardInterrupt:
+        print("bench.real_delay: interrupted (what it made is removed)", file=sys.stderr)
+        sys.exit(130)
 
 
 if __name__ == "__main__":

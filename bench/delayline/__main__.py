@@ -149,6 +149,9 @@ def main() -> None:
             ok = measure(delays, rates, a.seconds, a.nodes, a.jitter_ms, a.jitter)
     except DelayLineError as err:
         sys.exit(f"bench.delayline: {err}")
+    except KeyboardInterrupt:
+        print("bench.delayline: interrupted (what it made is removed)", file=sys.stderr)
+        sys.exit(130)
     if a.jitter_ms == 0:
         print(f"one-way within 0.3 ms (p50) and 1.5 ms (p99) of D at every rate up to 2,000/s: "
               f"{'yes' if ok else 'NO'}")
