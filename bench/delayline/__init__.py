@@ -62,6 +62,15 @@ def unavailable() -> str | None:
     for tool in ("ip", "cc"):
         if shutil.which(tool) is None:
             return f"needs `{tool}` ({'iproute2' if tool == 'ip' else 'a C compiler'})"
+    try:
+        os.close(os.open("/dev/net/tun", os.O_RDWR))
+    except OSError as err:
+        return f"/dev/net/tun cannot be opened here: {err.strerror}"
+    probe = f"{PREFIX}{os.getpid()}-probe"
+    r = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True, timeout=30)
+    if r.returncode != 0:
+        return f"`ip netns add` does not work here: {r.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True, timeout=30)
     return None
 
 
