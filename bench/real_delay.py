@@ -194,6 +194,12 @@ class Comparison:
         r = self.ratios()
         return (float(np.median(r)), float(np.percentile(r, 10)), float(np.percentile(r, 90)))
 
+    def excess_per_phase_ms(self) -> float:
+        """Median over the epochs of (measured - predicted) / phases: what each phase
+        costs beyond the prediction (NaN without an epoch of 10 phases or more)."""
+        xs = [(r.measured_ms - r.predicted_ms) / r.phases for r in self.rows if r.phases >= 10]
+        return float(np.median(xs)) if xs else float("nan")
+
     def worst(self) -> Row:
         return max(self.rows, key=lambda r: abs(np.log(r.ratio)))
 
@@ -254,6 +260,8 @@ def report(case: Case, cmp: Comparison, line: dict[str, Any] | None = None) -> N
         print(f"the line: {line['frames_out']} frames out, late p99 {line['late_us_p99']:.0f} us "
               f"max {line['late_us_max']:.0f} us, lost {line['lost']}, queue full "
               f"{line['queue_full']}, real-time {'yes' if line['realtime'] else 'NO'}")
+    print(f"beyond the prediction per phase (epochs of 10 phases or more): median "
+          f"{cmp.excess_per_phase_ms():.2f} ms")
     w = cmp.worst()
     print(f"worst epoch {w.epoch}: ratio {w.ratio:.3f} ({w.phases} phases, measured "
           f"{w.measured_ms:.1f} ms, predicted {w.predicted_ms:.1f} ms)")
