@@ -50,7 +50,7 @@ import numpy as np
 from bench.delayline import DelayLineError, DelayNet, exit_on_signals, unavailable
 
 ROOT = Path(__file__).resolve().parent.parent
-SWARM = [sys.executable, "-m", "tools.cli"]
+SWARM = [sys.executable, "-m", "tools.commands.cli"]
 PORT = 7447
 CROSSINGS = 2  # a host-to-host frame through the world's router: host -> router -> host
 CONTROL_CROSSINGS = 4  # start, ready, go, the last commit: each world <-> host once

@@ -9,7 +9,7 @@ draw keyed by the seed), at real-time priority (``docs/latency.md``, *Against a 
 delayed network*).
 
     with DelayNet(["w", "h1", "h2"], delay_ms=20) as net:
-        p = net.popen("h1", [sys.executable, "-m", "tools.cli", "host", ...])
+        p = net.popen("h1", [sys.executable, "-m", "tools.commands.cli", "host", ...])
         net.ip("w")                                      # the node's address
 
 What it sets up, so that the line delays only what it should: IPv6 off in every
