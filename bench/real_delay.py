@@ -34,6 +34,7 @@ Needs root and /dev/net/tun (the delay line); ``docs/latency.md`` has the table.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import secrets
@@ -119,6 +120,23 @@ def _host_cmd(case: Case) -> list[str]:
     return [sys.executable, "-m", "bench.radio_host"]
 
 
+def _wait_listening(net: DelayNet, node: str, port: int, proc: subprocess.Popen[Any],
+                    timeout_s: float = 300.0) -> None:
+    """Until something listens on TCP ``port`` in ``node``'s namespace (its
+    ``/proc/net/tcp``), as long as ``proc`` lives; a loaded machine may take long to
+    start Python."""
+    want = f":{port:04X} 00000000:0000 0A"  # local port, no remote, state LISTEN
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        tcp = subprocess.run(["ip", "netns", "exec", net.ns(node), "cat", "/proc/net/tcp"],
+                             capture_output=True, text=True, timeout=30).stdout
+        if want in tcp:
+            return
+        time.sleep(0.1)
+    if proc.poll() is None:
+        raise RunFailed(f"nothing listens on port {port} in {node} after {timeout_s:g} s")
+
+
 def measure(case: Case, tmp: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """The run over the delay line: its ``result.json`` and the line's own counters."""
     hosts = [f"h{i + 1}" for i in range(case.processes)]
@@ -130,16 +148,19 @@ def measure(case: Case, tmp: Path) -> tuple[dict[str, Any], dict[str, Any]]:
                   loss=case.line_loss, seed=case.seed, keep_order=case.keep_order) as net:
         endpoint = f"tcp/{net.ip('w')}:{PORT}"
         log = tmp / "world.log"
-        with log.open("w") as wlog:
+        logs = [log, *(tmp / f"{h}.log" for h in hosts)]
+        with contextlib.ExitStack() as files:
+            err = [files.enter_context(f.open("w")) for f in logs]
             world = net.popen("w", [*SWARM, "run", *case.run_args(), "--transport", "zenoh",
                                     "--listen", endpoint, "--remote-hosts",
                                     str(case.processes), "--key-file", str(key), "--run-id",
                                     run_id, "--out", str(out)],
-                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=wlog)
+                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err[0])
+            _wait_listening(net, "w", PORT, world)  # hosts give up on a router not there
             procs = [net.popen(h, [*_host_cmd(case), "--connect", endpoint, "--run-id",
                                    run_id, "--key-file", str(key), "--name", h],
-                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                     for h in hosts]
+                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=e)
+                     for h, e in zip(hosts, err[1:], strict=True)]
             net.stats()  # from here on the counters are the run's
             rc = world.wait(timeout=3600)
         line = net.stats()
@@ -151,8 +172,9 @@ def measure(case: Case, tmp: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         if net.warnings:
             line["warnings"] = net.warnings
     if rc != 0:
-        raise RunFailed(f"the run over the delay line failed ({rc}): "
-                        f"{log.read_text()[-1500:]}")
+        tails = "; ".join(f"{f.stem}: {f.read_text().strip()[-600:]}" for f in logs
+                          if f.read_text().strip())
+        raise RunFailed(f"the run over the delay line failed ({rc}): {tails}")
     return _result(out), line
 
 

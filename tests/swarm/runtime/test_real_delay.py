@@ -33,9 +33,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif(_why is not None, reason=_why
 #: epochs 1-4 of the default scenario (3, 3, 7 and 14 agents; 3, 7, 59 and 101 phases);
 #: CPU scale 0, so that the prediction is the messaging chain alone, exactly reproducible
 CASE = Case(delay_ms=20.0, processes=2, cpu_scale=0.0, limit_time=25.0)
-#: measured medians 1.03-1.10 (load 1-7 on 2 cores: the hosts' own work per phase); the
-#: wrong clocks give about 0.5 (the line counted twice too often) and 1.9 (once)
-TOLERANCE = (0.85, 1.3)
+#: measured medians 1.05 at load 4-7 on 2 cores and 1.28 at load 27 (the hosts' own work
+#: per phase, which the clock leaves out, grows with the load: the ratio only rises);
+#: the wrong clocks give 0.56-0.67 (the line counted twice too often) and 1.85-2.1
+#: (once), so the band sits between them, wider above than below
+TOLERANCE = (0.8, 1.5)
 
 
 def _left(tag: str) -> list[str]:
