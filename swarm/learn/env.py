@@ -1,8 +1,8 @@
 """A PettingZoo ``ParallelEnv`` over the real world, scenarios and radio rules.
 
 One step is one decision epoch. At each epoch start the world advances to the epoch's
-minute, every online agent beacons through :class:`~swarm.radio.RadioModel` (the same
-range rule, loss draws and partitions as a run), and every agent gets the observation
+minute, every online agent beacons through the run's radio (:func:`~swarm.radio.make_radio`:
+the same range rule, loss draws and partitions as a run), and every agent gets the observation
 of :func:`swarm.algorithms.observation.observe` from its own view, its charge memory
 and the beacons delivered to it: exactly what the ``madl`` / ``qmix`` algorithms build
 at execution. Actions index the observation's candidate slots; the world applies them
@@ -41,7 +41,7 @@ from swarm.agent.messages import Beacon
 from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import ChargeMemory, beacon_of
 from swarm.algorithms.observation import OBS_SIZE, SLOTS, Observation, empty_observation, observe
-from swarm.radio import RadioConfig, RadioModel
+from swarm.radio import RadioConfig, make_radio
 from swarm.simulation import RunConfig
 from swarm.world import EpochClock, World, WorldSetup
 from swarm.world.engine import BUSY
@@ -136,7 +136,8 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
                              f"the one the environment was made with")
         self.instance = inst
         self._world = World(inst.setup, limit_time=self.config.limit_time)
-        self._radio = RadioModel(inst.radio, self._seed, global_range=self.knowledge == "global")
+        self._radio = make_radio(inst.radio, self._seed,
+                                 global_range=self.knowledge == "global")
         self._memory = {i: ChargeMemory() for i in self._setup_ids}
         self._clock = EpochClock(self._world, self.config.epoch_times())
         self._next_epoch()

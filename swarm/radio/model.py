@@ -1,17 +1,26 @@
 """The radio model (docs/spec.md §6): who hears a frame, and when. A layer over any transport:
 the transport moves bytes on keys, this decides which agent hears which frame.
 
-A frame from sender ``s`` reaches receiver ``r`` iff ``Dis(s, r) <= Radius_s``
-(or ``min(Radius_s, Radius_r)``) on the world's true positions, neither is
-inside a partition that cuts them apart or has a failed radio in that epoch,
-and an independent loss draw keyed by ``(seed, sender, receiver, epoch, phase)``
-lets it through; it then arrives after ``latency + U[0, jitter]`` of wall time.
-Every draw is keyed, so the same frames are lost in every runtime.
+One narrow interface, :class:`RadioModel`: what an agent host asks of the radio per epoch
+(who is on the air, which pairs may deliver, whose frames its receivers' fates depend
+on, how far its subscriptions must reach) and per phase (the fate of each pair: lost or
+delivered, and after which link delay). One factory, :func:`make_radio`, builds it from
+the run's :class:`RadioConfig`; runtimes, hosts, the learning environment and the
+conformance kit all get theirs from it.
+
+The ``ideal`` radio (:class:`DiscRadio`, the default) is a disc: a frame from sender
+``s`` reaches receiver ``r`` iff ``Dis(s, r) <= Radius_s`` (or ``min(Radius_s,
+Radius_r)``) on the world's true positions, neither is inside a partition that cuts them
+apart or has a failed radio in that epoch, and an independent loss draw keyed by
+``(seed, sender, receiver, epoch, phase)`` lets it through; it then arrives after
+``latency + U[0, jitter]`` of wall time. Its fates do not depend on which frames are on
+the air, so a host draws them when a phase begins. Every draw is keyed, so the same
+frames are lost in every runtime.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, NamedTuple
+from typing import Annotated, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,8 +79,89 @@ class Heard(NamedTuple):
     delay_s: NDArray[np.float64]
 
 
-class RadioModel:
-    """Answers "does this frame reach that agent, and after how long" for whole batches."""
+class Audience(NamedTuple):
+    """What an epoch's positions decide for a set of receivers (:meth:`RadioModel.audience`).
+
+    ``s_rows``, ``r_idx``: every (sender row, receiver index) pair that may deliver this
+    epoch, the sender not being the receiver (``r_idx`` indexes the receivers asked);
+    ``context``: the rows of every agent whose frames of a phase the fates at these
+    receivers depend on (the senders of the pairs for the disc; for a shared medium every
+    agent within the distance it needs, the receivers included)."""
+
+    s_rows: NDArray[np.int64]
+    r_idx: NDArray[np.int64]
+    context: NDArray[np.int64]
+
+
+class PhaseFrames(NamedTuple):
+    """The frames on the air in one phase near the receivers asked about: the sender's row
+    and the frame's bytes as the emulator counts it (``bytes_sent``), one entry per frame."""
+
+    rows: NDArray[np.int64]
+    nbytes: NDArray[np.int64]
+
+
+class Fate(NamedTuple):
+    """The radio's verdict on aligned (sender row, receiver row) pairs of one phase.
+
+    ``lost``: the frame does not reach the receiver; ``delay_s``: the link delay of each
+    pair, seconds of emulated time (``None``: every delay is 0); ``counted``: the pairs
+    the radio's delivered/dropped counters count (``None``: all of them; a shared medium
+    counts the pairs within the sender's Radius and every delivery beyond it)."""
+
+    lost: NDArray[np.bool_]
+    delay_s: NDArray[np.float64] | None = None
+    counted: NDArray[np.bool_] | None = None
+
+
+class RadioModel(Protocol):
+    """What an agent host asks of the radio; build one with :func:`make_radio`.
+
+    Per epoch: :meth:`begin_epoch` (who is on the air, from the world), :meth:`rows`,
+    :meth:`audience` and :meth:`listen_reach_km`. Per phase: :meth:`fate`. If
+    :attr:`needs_frames` is False the fates do not depend on which frames are sent, and a
+    host may draw them before the phase's frames are in (``frames`` is ignored);
+    otherwise it must pass every frame of the phase sent by an agent of the audience's
+    ``context`` (and nothing decides a fate before all of those are known)."""
+
+    config: RadioConfig
+    seed: int
+    epoch: int
+    #: the agents on the air this epoch, their true positions (km) and radii (km)
+    ids: NDArray[np.int64]
+    xy: NDArray[np.float64]
+    radius: NDArray[np.float64]
+
+    @property
+    def needs_frames(self) -> bool: ...
+
+    def begin_epoch(self, epoch: int, ids: NDArray[np.int64], xy: NDArray[np.float64],
+                    radius: NDArray[np.float64]) -> None: ...
+
+    def rows(self, agent_ids: NDArray[np.int64]) -> NDArray[np.int64]: ...
+
+    def audience(self, receivers: NDArray[np.int64]) -> Audience: ...
+
+    def listen_reach_km(self) -> float: ...
+
+    def fate(self, phase: int, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
+             frames: PhaseFrames | None = None) -> Fate: ...
+
+    def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64], phase: int,
+             nbytes: NDArray[np.int64] | None = None) -> Heard: ...
+
+
+def make_radio(config: RadioConfig, seed: int, *, global_range: bool = False) -> RadioModel:
+    """The one factory: the radio of a run's :class:`RadioConfig` and seed.
+    ``global_range``: every agent hears every other (methods with global knowledge)."""
+    return DiscRadio(config, seed, global_range=global_range)
+
+
+class OnAirRadio:
+    """The part every radio shares: the agents on the air this epoch, their rows, and the
+    partitions and failed radios of the epoch."""
+
+    needs_frames = False
 
     def __init__(self, config: RadioConfig, seed: int, *, global_range: bool = False) -> None:
         self.config = config
@@ -121,25 +211,56 @@ class RadioModel:
         hit = self._sorted_ids[pos] == ids
         return np.where(hit, self._sorted_rows[pos], -1).astype(np.int64)
 
-    # ------------------------------------------------ the one API: sparse pairs
-    def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
-             phase: int) -> Heard:
+    def audience(self, receivers: NDArray[np.int64]) -> Audience:
+        raise NotImplementedError
+
+    def fate(self, phase: int, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
+             frames: PhaseFrames | None = None) -> Fate:
+        raise NotImplementedError
+
+    def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64], phase: int,
+             nbytes: NDArray[np.int64] | None = None) -> Heard:
         """The fate of the frames of ``phase`` from ``senders`` at ``receivers`` (agent
-        ids): every (sender, receiver) pair in range (the sender not being the receiver),
-        whether the radio drops it, and its delay. What the host loop does per phase, for
-        callers that hold ids rather than rows (the radio link, tests)."""
+        ids): every (sender, receiver) pair that may deliver (the sender not being the
+        receiver), whether the radio drops it, and its delay. ``nbytes``: each sender's
+        frame size, which a shared medium needs (the senders are then every frame on the
+        air). What the host loop does per phase, for callers that hold ids rather than
+        rows (the learning environment, tests)."""
         r_ids = np.asarray(receivers, dtype=np.int64)
-        s_rows, r_idx = self.in_range_rows(r_ids)
+        s_all = np.asarray(senders, dtype=np.int64)
+        aud = self.audience(r_ids)
+        s_rows, r_idx = aud.s_rows, aud.r_idx
         s_ids = self.ids[s_rows]
-        keep = np.isin(s_ids, np.asarray(senders, dtype=np.int64))
+        keep = np.isin(s_ids, s_all)
         s_rows, r_idx, s_ids = s_rows[keep], r_idx[keep], s_ids[keep]
         r_out = r_ids[r_idx]
-        lost = self.fate_rows(s_rows, self.rows(r_out), phase)
-        return Heard(s_ids, r_out, lost, self.pair_delays_s(s_ids, r_out, phase))
+        frames = None
+        if self.needs_frames:
+            if nbytes is None or len(nbytes) != len(s_all):
+                raise ValueError("a shared medium needs the size of every sender's frame")
+            on = self.rows(s_all)
+            frames = PhaseFrames(on[on >= 0], np.asarray(nbytes, dtype=np.int64)[on >= 0])
+        f = self.fate(phase, s_rows, self.rows(r_out), frames)
+        delay = f.delay_s if f.delay_s is not None else np.zeros(len(s_ids))
+        return Heard(s_ids, r_out, f.lost, delay)
+
+    def _cut(self, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """Pairs cut by a partition or a failed radio at either end."""
+        return ((self._group[s_rows] != self._group[r_rows]) | self._deaf[s_rows]
+                | self._deaf[r_rows])
+
+    def _loss(self, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
+              phase: int) -> NDArray[np.bool_]:
+        """The keyed Bernoulli loss of ``config.loss`` per (sender, receiver, epoch, phase)."""
+        if self.config.loss <= 0:
+            return np.zeros(len(s_rows), dtype=bool)
+        u = uniform_array(self.seed, "loss", self.ids[s_rows], self.ids[r_rows], self.epoch,
+                          phase)
+        return u < self.config.loss
 
     def pair_delays_s(self, senders: NDArray[np.int64], receivers: NDArray[np.int64],
                       phase: int) -> NDArray[np.float64]:
-        """Wall-time delay of each aligned (sender, receiver) delivery, seconds:
+        """The configured delay of each aligned (sender, receiver) delivery, seconds:
         ``latency + U[0, jitter]`` with a keyed draw."""
         base = self.config.latency_ms / 1000.0
         if self.config.jitter_ms <= 0:
@@ -147,6 +268,28 @@ class RadioModel:
         u = uniform_array(self.seed, "jitter", np.asarray(senders, dtype=np.int64),
                           np.asarray(receivers, dtype=np.int64), self.epoch, phase)
         return base + u * (self.config.jitter_ms / 1000.0)
+
+
+class DiscRadio(OnAirRadio):
+    """The ``ideal`` radio: the disc of the module docstring, with no airtime."""
+
+    def listen_reach_km(self) -> float:
+        """How far around each receiver a host must hear senders: the largest radius."""
+        return float(self.radius.max(initial=0.0))
+
+    def audience(self, receivers: NDArray[np.int64]) -> Audience:
+        s_rows, r_idx = self.in_range_rows(receivers)
+        return Audience(s_rows, r_idx, np.unique(s_rows))
+
+    def fate(self, phase: int, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
+             frames: PhaseFrames | None = None) -> Fate:
+        """Partitions, failures, the keyed loss and the configured delays; ``frames`` does
+        not matter to a disc."""
+        lost = self.fate_rows(s_rows, r_rows, phase)
+        cfg = self.config
+        if not len(s_rows) or (cfg.latency_ms <= 0 and cfg.jitter_ms <= 0):
+            return Fate(lost)
+        return Fate(lost, self.pair_delays_s(self.ids[s_rows], self.ids[r_rows], phase))
 
     # ------------------------------------------------ sparse, by row index
     def in_range_rows(self, receivers: NDArray[np.int64]) -> tuple[NDArray[np.int64],
@@ -163,16 +306,7 @@ class RadioModel:
             s_rows = np.tile(np.arange(len(self.ids)), len(ok))
             r_idx = np.repeat(ok, len(self.ids))
         else:
-            from scipy.spatial import cKDTree  # here: spawned hosts start faster without it
-
-            tree = cKDTree(self.xy)
-            # a hair wider than the largest radius: the exact rule below decides the boundary
-            hits = tree.query_ball_point(self.xy[r_rows[ok]],
-                                         r=float(self.radius.max()) * (1 + 1e-9) + 1e-12)
-            counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-            s_rows = (np.concatenate([np.asarray(h, dtype=np.int64) for h in hits])
-                      if counts.sum() else np.zeros(0, dtype=np.int64))
-            r_idx = np.repeat(ok, counts)
+            s_rows, r_idx = _pairs_within(self.xy, r_rows, ok, float(self.radius.max()))
             rr = r_rows[r_idx]
             d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
             reach = self.radius[s_rows]
@@ -187,10 +321,21 @@ class RadioModel:
                   phase: int) -> NDArray[np.bool_]:
         """For heard (sender row, receiver row) pairs: True where the frame is lost
         (partition, failed radio, or the keyed loss draw)."""
-        lost = (self._group[s_rows] != self._group[r_rows]) | self._deaf[s_rows] \
-            | self._deaf[r_rows]
+        lost = self._cut(s_rows, r_rows)
         if self.config.loss > 0:
-            u = uniform_array(self.seed, "loss", self.ids[s_rows], self.ids[r_rows], self.epoch,
-                              phase)
-            lost = lost | (u < self.config.loss)
+            lost = lost | self._loss(s_rows, r_rows, phase)
         return lost
+
+
+def _pairs_within(xy: NDArray[np.float64], r_rows: NDArray[np.int64], ok: NDArray[np.int64],
+                  reach: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Candidate (row, receiver index) pairs within a hair more than ``reach`` km of the
+    receivers ``r_rows[ok]`` (a k-d tree; the caller applies the exact rule)."""
+    from scipy.spatial import cKDTree  # here: spawned hosts start faster without it
+
+    tree = cKDTree(xy)
+    hits = tree.query_ball_point(xy[r_rows[ok]], r=reach * (1 + 1e-9) + 1e-12)
+    counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+    s_rows = (np.concatenate([np.asarray(h, dtype=np.int64) for h in hits])
+              if counts.sum() else np.zeros(0, dtype=np.int64))
+    return s_rows, np.repeat(ok, counts)

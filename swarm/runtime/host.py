@@ -44,7 +44,7 @@ from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.figures import merge
-from swarm.radio import CellListener, RadioModel, cell_of, radio_key
+from swarm.radio import CellListener, PhaseFrames, RadioModel, cell_of, make_radio, radio_key
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
 from swarm.runtime.spec import HostSpec
 from transport.base import FrameHandler, Transport
@@ -92,6 +92,10 @@ class _Plan:
     need: set[int]  # senders whose frame of this phase has not arrived yet
     heard: NDArray[np.int64]  # sender of every in-range pair (for the radio counters)
     lost: NDArray[np.bool_]  # and whether the radio drops it
+    #: a shared medium: the senders of the context whose frame (or silence) of this phase
+    #: is not known yet; the fates are drawn once it is empty (``None``: drawn)
+    unknown: set[int] | None = None
+    given_up: bool = False  # the phase timed out: what had not come is taken as absent
 
 
 @dataclass(frozen=True)
@@ -104,7 +108,7 @@ class _Standing:
     cycle: tuple[tuple[Received | None] | None, ...]
     clock: float  # the sender's causal clock when it declared
     arrival: float  # when the frame came in (the host clock)
-    sizes: tuple[int, ...] = ()  # local senders: bytes of each cycle frame sent at ``phase``
+    sizes: tuple[int, ...] = ()  # bytes of each cycle frame as if sent at ``phase`` (0: silent)
 
     def at(self, phase: int) -> tuple[Received | None] | None:
         return self.cycle[(phase - self.phase) % len(self.cycle)]
@@ -122,6 +126,9 @@ class AgentHost:
         self._logic = {a: algo_cls(a, spec.params, spec.seed) for a in sorted(agent_ids)}
         self._codec = MessageCodec(algo_cls.messages)
         self.radio = radio
+        #: the fates depend on the frames on the air (a shared medium): a phase's plan waits
+        #: until every frame (or silence) of the context is known, and silent agents say so
+        self._medium = radio.needs_frames
         self.run, self.cell_km, self.max_phases = run, spec.cell_km, spec.max_phases
         self._clock = clock
         self._hook = step_hook
@@ -158,6 +165,10 @@ class AgentHost:
             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
+        #: a shared medium: the agents of the context (_audible) on other hosts, and the
+        #: bytes of each local agent's frame of the current phase
+        self._remote: frozenset[int] = frozenset()
+        self._sizes: dict[int, int] = {}
         self._on_air: set[int] = set()  # every agent on the air this epoch
         # phase -> sender -> (body, arrival time, sender's causal clock at the send)
         self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
@@ -255,8 +266,14 @@ class AgentHost:
                       for v in self._views}
         act = np.array(self._active, dtype=np.int64)
         self._active_rows = self.radio.rows(act)
-        self._pairs = self.radio.in_range_rows(act)
-        self._audible = set(self.radio.ids[self._pairs[0]].tolist())
+        aud = self.radio.audience(act)
+        self._pairs = (aud.s_rows, aud.r_idx)
+        # the senders whose frames count here: in range (a disc), or every agent a shared
+        # medium needs to know of to decide what the local agents hear
+        self._audible = set(self.radio.ids[aud.context].tolist())
+        self._remote = (frozenset(self._audible.difference(self._active)) if self._medium
+                        else frozenset())
+        self._sizes = {}
         self._on_air = set(on_air.ids.tolist())
         self._expect = {}
         self._commits = {}
@@ -289,9 +306,17 @@ class AgentHost:
         rows = self._active_rows
         return self.radio.xy[rows[rows >= 0]]
 
+    @property
+    def listen_reach_km(self) -> float:
+        """How far around :attr:`positions` the host must hear frames this epoch (its cell
+        subscriptions): the largest radius for the disc, the distance a shared medium needs
+        to know of transmissions for a shared medium."""
+        return self.radio.listen_reach_km()
+
     def start(self) -> dict[str, list[bytes]]:
         """Phase 0 for the local online agents; returns the frames to publish by key."""
         self._t0 = self._clock()
+        self._sizes = {}
         out: list[tuple[int, bytes]] = []
         for v in self._views:
             step, cpu = self._call(v.me.id, partial(_epoch_start, v))
@@ -306,6 +331,8 @@ class AgentHost:
         self._said = {}
         if self._plan is not None:
             self._plan.need -= self._dead
+            if self._plan.unknown is not None:
+                self._plan.unknown -= self._dead
 
     # ----------------------------------------------------------------- frames
     def receive(self, data: bytes) -> None:
@@ -333,9 +360,12 @@ class AgentHost:
                 continue
             if f.phase > self._phase:
                 c.frames_early += 1
+            # (a shared medium: a body of nil says the sender is silent in that phase)
             self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock)
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
+                if plan.unknown is not None:
+                    plan.unknown.discard(f.sender)
 
     def _admissible(self, f: Frame) -> bool:
         """A frame of this epoch some local agent can hear; the others are counted: a phase
@@ -363,14 +393,19 @@ class AgentHost:
             return
         if f.phase > self._phase:
             c.frames_early += 1
+        bodies = (f.body, *(f.standing or ()))
         cycle = tuple(None if b is None else (self._message(f.sender, b, None),)
-                      for b in (f.body, *(f.standing or ())))
-        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now)
+                      for b in bodies)
+        sizes = (tuple(0 if b is None else _frame_size(f.epoch, f.phase, f.sender, b, f.clock)
+                       for b in bodies) if self._medium else ())
+        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes)
         self._said = {}
         self._stand_top = max(self._stand_top, f.phase)
         plan = self._plan
         if plan is not None and f.phase <= plan.phase:
             plan.need.discard(f.sender)
+            if plan.unknown is not None:
+                plan.unknown.discard(f.sender)
 
     def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
         """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
@@ -395,7 +430,13 @@ class AgentHost:
         missing, else the clock time by which every frame has its emulated delay behind
         it (in the past when ready now)."""
         plan = self._plan
-        if plan is None or plan.need:
+        if plan is None:
+            return None
+        if plan.unknown is not None:
+            if plan.unknown:
+                return None
+            self._resolve()
+        if plan.need:
             return None
         if not len(plan.delay):
             return 0.0
@@ -405,6 +446,21 @@ class AgentHost:
                             stand[s].arrival if s in stand and stand[s].phase <= plan.phase
                             else -np.inf for s in plan.send.tolist()])
         return float(np.max(arrival + plan.delay, initial=0.0))
+
+    def give_up(self) -> float | None:
+        """The driver's phase timeout: what has not come by now is taken as absent (for a
+        shared medium, a sender of the context not heard from is taken as silent). Returns
+        :meth:`ready_at` of what did come: the frames that arrived are still waited out to
+        their emulated delay, then :meth:`step` runs with ``timed_out`` (``None``: no phase
+        to give up)."""
+        plan = self._plan
+        if plan is None:
+            return None
+        if plan.unknown is not None:
+            self._resolve()
+        plan.need = set()
+        plan.given_up = True
+        return self.ready_at()
 
     def step(self, *, timed_out: bool = False) -> dict[str, list[bytes]]:
         """Deliver the current phase's frames and run the next phase; returns the frames
@@ -418,10 +474,15 @@ class AgentHost:
         plan = self._plan
         if plan is None or self.capped:
             return {}
+        if plan.unknown is not None:  # a lockstep driver, or the timeout: draw it now
+            self._resolve()
         c = self.counters
+        timed_out = timed_out or plan.given_up
         if timed_out:
             c.phase_timeouts += 1
         got = self._buf.pop(plan.phase, {})
+        if self._medium:  # the silences of the phase: nothing to deliver
+            got = {s: v for s, v in got.items() if v[0] is not None}
         # standing senders speak in this phase without a frame of it: their message, the
         # time their frame came in and their clock then
         said = self._standing_now(plan.phase) if self._stand else {}
@@ -484,6 +545,7 @@ class AgentHost:
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
+        self._sizes = {}
         out: list[tuple[int, bytes]] = []
         callers = self._callers
         if callers is None:
@@ -556,35 +618,110 @@ class AgentHost:
     def _plan_phase(self) -> None:
         """Draw the fate of every in-range pair for the frames of the current phase,
         keep the deliveries to receivers that wait for the sender, and the senders still
-        to hear from."""
+        to hear from. A shared medium's fates depend on every frame of the phase in the
+        context: they are drawn (:meth:`_resolve`) once the last of those is known."""
+        phase = self._phase
+        if self._medium:
+            empty = np.zeros(0, dtype=np.int64)
+            got, stand, dead = self._buf.get(phase, {}), self._stand, self._dead
+            unknown = {s for s in self._remote if s not in got and s not in dead
+                       and not (s in stand and stand[s].phase <= phase)}
+            self._plan = _Plan(phase, empty, empty, np.zeros(0), set(), empty,
+                               np.zeros(0, dtype=bool), unknown)
+            if not unknown:
+                self._resolve()
+            return
         s_rows, r_idx = self._pairs
         radio = self.radio
-        phase = self._phase
         s_ids = radio.ids[s_rows]
+        delay = np.zeros(0)
         if len(s_rows):
-            lost = radio.fate_rows(s_rows, self._active_rows[r_idx], phase)
+            fate = radio.fate(phase, s_rows, self._active_rows[r_idx])
+            lost = fate.lost
             sel = ~lost & self._wanted(r_idx, s_ids)
             recv, send = r_idx[sel], s_ids[sel]
             order = np.lexsort((send, recv))  # by receiver, then by sender: sorted inboxes
             recv, send = recv[order], send[order]
+            if fate.delay_s is not None and len(send):
+                delay = fate.delay_s[sel][order]
         else:
             lost = np.zeros(0, dtype=bool)
             recv = send = np.zeros(0, dtype=np.int64)
-        cfg = radio.config
-        if len(send) and (cfg.latency_ms > 0 or cfg.jitter_ms > 0):
-            delay = radio.pair_delays_s(send, np.array(self._active, dtype=np.int64)[recv], phase)
-        else:
-            delay = np.zeros(0)
-        if self.trace is not None:
-            act = self._active
-            self.trace(self._epoch, phase, None,
-                       tuple((act[r], s) for r, s in zip(recv.tolist(), send.tolist(), strict=True)))
+        self._plan = _Plan(phase, recv, send, delay, self._need(phase, send), s_ids, lost)
+        self._trace_plan(recv, send)
+
+    def _need(self, phase: int, send: NDArray[np.int64]) -> set[int]:
+        """The senders of planned deliveries whose frame of ``phase`` is still to come."""
         got = self._buf.get(phase, {})
         need = set(send.tolist()) - self._dead - set(got)
         stand = self._stand
         if stand and need:
             need = {s for s in need if s not in stand or stand[s].phase > phase}
-        self._plan = _Plan(phase, recv, send, delay, need, s_ids, lost)
+        return need
+
+    def _trace_plan(self, recv: NDArray[np.int64], send: NDArray[np.int64]) -> None:
+        if self.trace is not None:
+            act = self._active
+            self.trace(self._epoch, self._phase, None,
+                       tuple((act[r], s) for r, s in zip(recv.tolist(), send.tolist(), strict=True)))
+
+    def _resolve(self) -> None:
+        """A shared medium's plan of the current phase, once every frame of the context is
+        known (or the phase was given up: a sender not heard from is taken as silent): the
+        medium decides every pair whose sender speaks, then as for the disc."""
+        plan = self._plan
+        assert plan is not None and plan.unknown is not None
+        plan.unknown = None
+        phase, radio = plan.phase, self.radio
+        frames = self._phase_frames(phase)
+        s_rows, r_idx = self._pairs
+        speaks = np.zeros(len(radio.ids), dtype=bool)
+        speaks[frames.rows] = True
+        keep = speaks[s_rows]
+        s_rows, r_idx = s_rows[keep], r_idx[keep]
+        s_ids = radio.ids[s_rows]
+        fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
+        lost = fate.lost
+        sel = ~lost & self._wanted(r_idx, s_ids)
+        recv, send = r_idx[sel], s_ids[sel]
+        order = np.lexsort((send, recv))
+        recv, send = recv[order], send[order]
+        delay = (fate.delay_s[sel][order] if fate.delay_s is not None and len(send)
+                 else np.zeros(0))
+        if fate.counted is not None:
+            s_ids, lost = s_ids[fate.counted], lost[fate.counted]
+        plan.recv, plan.send, plan.delay, plan.heard, plan.lost = recv, send, delay, s_ids, lost
+        plan.need = self._need(phase, send)
+        self._trace_plan(recv, send)
+
+    def _phase_frames(self, phase: int) -> PhaseFrames:
+        """Every frame of ``phase`` on the air in the context, as far as this host knows:
+        the local agents' (just sent), the standing ones, and the frames that came in;
+        the senders, by row, and each frame's bytes as ``bytes_sent`` counts it."""
+        senders: list[int] = []
+        sizes: list[int] = []
+        epoch, got, stand, dead = self._epoch, self._buf.get(phase, {}), self._stand, self._dead
+        local = self._sizes
+        for s in self._audible:
+            if s in dead:
+                continue
+            st = stand.get(s)
+            if st is not None and st.phase <= phase:
+                k = (phase - st.phase) % len(st.cycle)
+                if st.cycle[k] is None:
+                    continue
+                n = st.sizes[k] - _uint_size(st.phase) + _uint_size(phase)
+            elif s in local:
+                n = local[s]
+            elif s in got and got[s][0] is not None and s not in self._logic:
+                body, _t, clock = got[s]
+                n = _frame_size(epoch, phase, s, body, clock)
+            else:
+                continue
+            senders.append(s)
+            sizes.append(n)
+        ids = np.array(senders, dtype=np.int64)
+        return PhaseFrames(self.radio.rows(ids), np.array(sizes, dtype=np.int64))
 
     def _message(self, sender: int, body: object,
                  own: tuple[object, Received] | None) -> Received | None:
@@ -686,9 +823,18 @@ class AgentHost:
             except MessageError:
                 self.counters.agent_errors += 1
                 log.error("agent %d sent an undeclared message %r", agent, step.send)
+                if self._medium:
+                    self._silent(agent, out)
                 return
         if step.standing and self.standing and self._stand_local(agent, step.standing, sent,
                                                                  out):
+            return
+        if (self._medium and self.standing and sent is None and step.expect is not None
+                and not step.expect and agent in self._commits):
+            # decided, silent and deaf: it stays silent (what it says can depend on nothing
+            # it hears), and a shared medium's hosts must know that without a frame per
+            # phase (a host whose agents are all so steps no more)
+            self._stand_local(agent, 1, None, out)
             return
         last = self._last
         if self.standing:
@@ -702,7 +848,17 @@ class AgentHost:
             self.counters.frames_sent += 1
             self.counters.bytes_sent += len(data)
             self.counters.wire_frames += 1
+            self._sizes[agent] = len(data)
             out.append((agent, data))
+        elif self._medium:
+            self._silent(agent, out)
+
+    def _silent(self, agent: int, out: list[tuple[int, bytes]]) -> None:
+        """A shared medium: tell the context's hosts that ``agent`` is silent in this phase
+        (a frame with a nil body; nothing goes on the air, so the radio counts nothing)."""
+        self.counters.wire_frames += 1
+        out.append((agent, encode_frame(Frame(self._epoch, self._phase, agent, None,
+                                              self._vclock[agent]))))
 
     def _pack(self, msg: object) -> object:
         """The validated body of a message; the same message (type and fields) is checked
@@ -748,7 +904,7 @@ class AgentHost:
                 self.trace(epoch, phase, agent, sent[1].msg)
             self.counters.frames_sent += 1
             self.counters.bytes_sent += sizes[0]
-        if any(x is not None for x in cycle):
+        if self._medium or any(x is not None for x in cycle):  # (a medium: even a silence)
             data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
                                       clock, tuple(None if x is None else x[0]
                                                    for x in cycle[1:])))
@@ -761,6 +917,11 @@ class AgentHost:
         for agent, data in out:
             by.setdefault(self._keys[agent], []).append(data)
         return by
+
+
+def _frame_size(epoch: int, phase: int, sender: int, body: object, clock: float) -> int:
+    """The bytes ``bytes_sent`` counts for a frame of ``phase`` with ``body``."""
+    return len(encode_frame(Frame(epoch, phase, sender, body, clock)))
 
 
 def _uint_size(v: int) -> int:
@@ -792,7 +953,7 @@ def make_host(spec: HostSpec, agent_ids: Iterable[int], transport: Transport | N
     global knowledge becomes "hear everyone", for the radio's range rule and for the
     cells listened to (``hear_everyone`` overrides it: a test driver's choice)."""
     everyone = spec.global_knowledge if hear_everyone is None else hear_everyone
-    host = AgentHost(spec, agent_ids, RadioModel(spec.radio, spec.seed, global_range=everyone),
+    host = AgentHost(spec, agent_ids, make_radio(spec.radio, spec.seed, global_range=everyone),
                      run=run, clock=clock, step_hook=step_hook, trace=trace)
     if transport is None:
         return host, None

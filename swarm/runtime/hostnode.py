@@ -127,7 +127,7 @@ class HostNode:
         self._stop_waiting()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
-        cells.move(host.positions, float(st.radius.max(initial=0.0)))
+        cells.move(host.positions, host.listen_reach_km)
         keys = host.send_keys
         for key in self._keys_used - keys:  # release the publishers of cells we left
             self.t.forget_publisher(key)
@@ -241,9 +241,24 @@ class HostNode:
         host = self.host
         if host is None or not self.running or (epoch, phase) != (host.epoch, host.phase):
             return
-        if timed_out:
-            log.info("host %s: epoch %d phase %d timed out waiting for %s", self.name, epoch,
-                     phase, sorted(host.waiting_for())[:10])
+        if timed_out and self._timer is not None:
+            # the timeout: a frame that came is never given up, it is waited out to its
+            # emulated delay; only what has not come is (and then the phase has timed out)
+            self._timer = None
+            due = host.ready_at()
+            if due is None:
+                log.info("host %s: epoch %d phase %d timed out waiting for %s", self.name,
+                         epoch, phase, sorted(host.waiting_for())[:10])
+                due = host.give_up()
+            else:
+                timed_out = False
+            wait = (due or 0.0) - self.loop.time()
+            if wait > 0:
+                if self._ready is not None:
+                    self._ready.cancel()
+                self._ready = self.loop.call_later(wait, self._advance, epoch, phase,
+                                                   timed_out)
+                return
         for h in (self._timer, self._ready):
             if h is not None:
                 h.cancel()

@@ -45,9 +45,8 @@ class MemoryRuntime(Runtime):
         self._on_phase = on_phase
 
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
-        reach = float(on_air.radius.max(initial=0.0))
         return lockstep_epoch(self.host, epoch, on_air, views, self._deliver,
-                              listen=lambda h: self.cells.move(h.positions, reach),
+                              listen=lambda h: self.cells.move(h.positions, h.listen_reach_km),
                               on_phase=self._on_phase)
 
     def _deliver(self, out: Mapping[str, list[bytes]]) -> None:

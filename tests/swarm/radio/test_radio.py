@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.radio import Partition, RadioConfig, RadioFailure, RadioModel
+from swarm.radio import Partition, RadioConfig, RadioFailure, RadioModel, make_radio
 
 
 def model(cfg: RadioConfig, xy: list[tuple[float, float]], radius: list[float],
           epoch: int = 0) -> RadioModel:
-    m = RadioModel(cfg, seed=7)
+    m = make_radio(cfg, seed=7)
     m.begin_epoch(epoch, np.arange(len(xy)), np.array(xy, float), np.array(radius, float))
     return m
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm.radio import Partition, RadioConfig, RadioFailure, RadioModel
+from swarm.radio import Partition, RadioConfig, RadioFailure, make_radio
 from swarm.rng import uniform_array
 
 
@@ -24,7 +24,7 @@ def test_hear_equals_the_rule_applied_pair_by_pair(rule: str, global_range: bool
     cfg = RadioConfig(loss=0.3, range_rule=rule,  # type: ignore[arg-type]
                       partitions=(Partition(from_epoch=0, to_epoch=5, region=(0, 0, 20, 40)),),
                       failures=(RadioFailure(agent=failed, from_epoch=0, to_epoch=9),))
-    m = RadioModel(cfg, seed=11, global_range=global_range)
+    m = make_radio(cfg, seed=11, global_range=global_range)
     m.begin_epoch(2, ids, xy, radius)
     receivers = np.sort(ids[rng.choice(n, 40, replace=False)])
     senders = ids[rng.choice(n, 70, replace=False)]

@@ -9,7 +9,7 @@ import pytest
 
 from swarm.agent.algorithm import Params
 from swarm.agent.views import Kind
-from swarm.radio import Partition, RadioConfig, RadioModel
+from swarm.radio import Partition, RadioConfig, make_radio
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.spec import HostSpec
@@ -50,7 +50,7 @@ class Wall:
 def _chain(radio: RadioConfig, timeout_s: float = 0.0) -> AgentHost:
     spec = HostSpec(Echo, Params(), 0, cpu_scale=1.0, hop_s=HOP,
                     phase_timeout_s=timeout_s or 2.0)
-    host = AgentHost(spec, [0, 1, 2], RadioModel(radio, 1), cpu_meter=FakeMeter(), clock=Wall())
+    host = AgentHost(spec, [0, 1, 2], make_radio(radio, 1), cpu_meter=FakeMeter(), clock=Wall())
     xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]  # radius 6: 0 - 1 - 2, 0 and 2 apart
     views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
     host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)
@@ -97,7 +97,7 @@ def test_a_phase_timeout_counts_its_timeout_in_the_chain() -> None:
 
 def test_with_cpu_scale_zero_the_clock_is_the_messaging_chain_alone() -> None:
     host = AgentHost(HostSpec(Echo, Params(), 0, cpu_scale=0.0, hop_s=0.0), [0, 1, 2],
-                     RadioModel(RadioConfig(latency_ms=2), 1))
+                     make_radio(RadioConfig(latency_ms=2), 1))
     xy = [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)]
     views = [view(me(a, Kind.WORKER, x, y, radius=6.0), [], []) for a, (x, y) in enumerate(xy)]
     host.begin_epoch(0, OnAir(np.arange(3), np.array(xy), np.full(3, 6.0)), views)

@@ -14,7 +14,7 @@ from scenarios.convert import world_setup
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.views import EpochView, Kind
-from swarm.radio import RadioConfig, RadioModel
+from swarm.radio import RadioConfig, make_radio
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.memory import MemoryRuntime
@@ -40,7 +40,7 @@ def _host(radio: RadioConfig, clock: Clock | None = None, *,
           positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
           seed: int = 3) -> AgentHost:
     """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    host = AgentHost(HostSpec(Echo, Params(), 0), [0, 1], RadioModel(radio, seed),
+    host = AgentHost(HostSpec(Echo, Params(), 0), [0, 1], make_radio(radio, seed),
                      clock=clock or Clock())
     ids = np.arange(len(positions), dtype=np.int64)
     views = [view(me(int(a), Kind.WORKER, x, y), [], []) for a, (x, y) in zip(ids, positions,
@@ -139,7 +139,7 @@ def test_at_the_timeout_a_frame_still_in_flight_is_late_and_withheld() -> None:
 
 def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
     host = AgentHost(HostSpec(Echo, Params(), 0, max_phases=2), [0, 1],
-                     RadioModel(RadioConfig(), 3))
+                     make_radio(RadioConfig(), 3))
     views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in (0, 1)]
     host.begin_epoch(0, OnAir(np.array([0, 1]), np.array([[0.0, 0.0], [1.0, 0.0]]),
                               np.full(2, 8.0)), views)
@@ -240,7 +240,7 @@ class Steady(Algorithm):
 def _steady_run(standing: bool, loss: float) -> tuple[AgentHost, list[int]]:
     """Three agents in one host, lockstep; the wire frames of each phase."""
     host = AgentHost(HostSpec(Steady, Params(), 0, standing=standing), [0, 1, 2],
-                     RadioModel(RadioConfig(loss=loss), 5))
+                     make_radio(RadioConfig(loss=loss), 5))
     ids = np.arange(3, dtype=np.int64)
     views = [view(me(a, Kind.WORKER, float(a), 0.0), [], []) for a in range(3)]
     host.begin_epoch(0, OnAir(ids, np.array([[0.0, 0], [1, 0], [2, 0]]), np.full(3, 8.0)),
