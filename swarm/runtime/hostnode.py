@@ -214,7 +214,10 @@ class HostNode:
             # every local agent has decided, sent nothing and waits for nobody (or there
             # is none): stepping on would only spin through empty phases until the end
             return
-        self._timer = self.loop.call_later(self.cfg.phase_timeout_s, self._advance,
+        # counted from the emulated delays: the neighbours' frames of this phase come after
+        # they held the last phase's as long as this host did
+        self._timer = self.loop.call_later(self.cfg.phase_timeout_s + host.last_wait_s,
+                                           self._advance,
                                            host.epoch, host.phase, True)
         # never step straight from here: a host whose agents wait for nobody would
         # recurse through its phases, and control messages (``end``) could not get in
