@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from swarm.agent.actions import Action, ActionKind
-from swarm.agent.messages import Beacon
+from swarm.agent.messages import Beacon, MessageCodec
 from swarm.agent.views import EpochView, Kind
 from swarm.algorithms.common import ChargeMemory, beacon_of
 from swarm.algorithms.observation import OBS_SIZE, SLOTS, Observation, empty_observation, observe
@@ -45,6 +45,7 @@ from swarm.radio import RadioConfig, make_radio
 from swarm.simulation import RunConfig
 from swarm.world import EpochClock, World, WorldSetup
 from swarm.world.engine import BUSY
+from transport.frame import Frame, encode_frame
 
 STATE_GRID = 10
 STATE_CHANNELS = 7
@@ -250,8 +251,14 @@ class SwarmParallelEnv(ParallelEnv[str, dict[str, NDArray[Any]], int]):
         if not views:
             return
         # the beacon phase (phase 0) through the radio: the same keyed fates as a run
-        heard = self._radio.hear(ids, ids, 0)
         beacons: dict[int, Beacon] = {v.me.id: beacon_of(v.me) for v in views}
+        nbytes = None
+        if self._radio.needs_frames:  # a shared medium: every beacon's bytes, as sent
+            codec = MessageCodec((Beacon,))
+            nbytes = np.array([len(encode_frame(Frame(self.epoch, 0, a, codec.pack(beacons[a]),
+                                                      0.0))) for a in ids.tolist()],
+                              dtype=np.int64)
+        heard = self._radio.hear(ids, ids, 0, nbytes)
         tables: dict[int, dict[int, Beacon]] = {v.me.id: {} for v in views}
         for s_id, r_id, lost in zip(heard.sender.tolist(), heard.receiver.tolist(),
                                     heard.lost.tolist(), strict=True):
