@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.agent.algorithm import Algorithm, Params, Received, Step
 from swarm.agent.views import EpochView, Kind
@@ -18,12 +19,12 @@ from swarm.radio import RadioConfig, make_radio
 from swarm.runtime.base import OnAir
 from swarm.runtime.host import AgentHost
 from swarm.runtime.memory import MemoryRuntime
+from swarm.runtime.run import resolve_params
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
 from swarm.testing import VirtualClockLoop, me, view
 from swarm.testing.fakes import Echo, Ping
-from tools.single_run import RunSpec, resolve_params, resolve_scenario
 from transport.frame import Frame, encode_batch, encode_frame
 from transport.memory import MemoryTransport
 
@@ -156,10 +157,9 @@ def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
 def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
              timeout_s: float = 2.0) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
     scen = resolve_scenario("random_10", 1)
-    spec = RunSpec(scenario="random_10", seed=1)
     loop = VirtualClockLoop()
     bus = MemoryTransport(loop=loop, drop=drop)
-    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params(spec), 1,
+    rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
                                 radio=RadioConfig.model_validate(radio), cell_km=8.0,
                                 phase_timeout_s=timeout_s),
                     [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop)
@@ -173,7 +173,7 @@ def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
 
 def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
     scen = resolve_scenario("random_10", 1)
-    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params(RunSpec()), 1,
+    rt = MemoryRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
                                    radio=RadioConfig.model_validate(radio), cell_km=8.0),
                        [a.id for a in scen.agents])
     _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
@@ -186,7 +186,7 @@ def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> No
     assert sorted(commits) == sorted(_memory_commits(radio))
     for e in epochs:
         if e["agents"]:
-            assert e["timeouts"] == 0
+            assert e["phase_timeouts"] == 0
             # every phase waits exactly one latency: the epoch's virtual wall time is that
             # many latencies (the last commit comes in the last phase stepped)
             assert e["wall_s"] == pytest.approx(0.004 * round(e["wall_s"] / 0.004), abs=1e-9)
@@ -269,7 +269,7 @@ def test_a_standing_frame_crosses_once_and_every_inbox_is_as_if_it_were_resent(
     for name in ("frames_sent", "bytes_sent", "frames_delivered", "frames_dropped"):
         assert getattr(c_on, name) == getattr(c_off, name), name
     assert wire_off == [3] * 6 and wire_on == [3, 3, 3, 3, 1, 1]  # 1 and 2 stand from 3
-    assert (c_on.wire_frames, c_off.wire_frames) == (3 * 4 + 1 * 3, 3 * 7)
+    assert (c_on.frames_wire, c_off.frames_wire) == (3 * 4 + 1 * 3, 3 * 7)
     assert (c_on.agent_calls, c_off.agent_calls) == (3 * 4 + 3, 3 * 7)
     assert on.commits.keys() == off.commits.keys() == {0, 1, 2}
 

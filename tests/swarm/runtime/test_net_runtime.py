@@ -12,11 +12,12 @@ from typing import Any
 import pytest
 
 from scenarios.convert import world_setup
+from scenarios.resolve import resolve_scenario
 from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from tools.result_schema import build_result
-from tools.single_run import RunSpec, resolve_scenario, run_once, write_results
+from tools.outputs.result_schema import build_result
+from tools.runs.single import RunSpec, run_once, write_results
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
@@ -86,13 +87,13 @@ def test_a_frame_whose_emulated_delay_outlasts_the_phase_timeout_is_waited_out()
     mem = run_once(RunSpec(**spec, transport="memory"))  # type: ignore[arg-type]
     res = run_once(RunSpec(**spec, transport="zenoh", phase_timeout_ms=5.0))  # type: ignore[arg-type]
     assert res["phase_timeouts"] == 0
-    assert sum(e.get("late_frames", 0) for e in res["epochs"]) == 0
+    assert sum(e.get("frames_late", 0) for e in res["epochs"]) == 0
     assert _summary(res) == _summary(mem)
     assert max(e["wall_s"] for e in res["epochs"]) > 0.03  # it did wait the 30 ms
 
 
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
-    from tools.single_run import RunSpec, run_once
+    from tools.runs.single import RunSpec, run_once
 
     got = {t: run_once(RunSpec(scenario="random_10", limit_time=30, seed=1, transport=t,
                                max_phases=3)) for t in ("memory", "zenoh")}
