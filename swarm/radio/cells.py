@@ -50,25 +50,40 @@ class CellListener:
         self.t, self.run, self.cell_km, self.handler = transport, run, cell_km, handler
         self.everything = everything
         self._subs: dict[Cell, Subscription] = {}
+        self._every: Subscription | None = None  # the wildcard subscription, if it is on
 
     @property
     def cells(self) -> frozenset[Cell]:
+        """The cells listened to one by one (the wildcard subscription is not a cell)."""
         return frozenset(self._subs)
 
     def move(self, xy: NDArray[np.float64], reach: float) -> None:
         """Listen to the cells within ``reach`` km of the positions ``xy``."""
         if self.everything:
-            want: set[Cell] = {(-1, -1)} if len(xy) else set()
+            self.listen(None if len(xy) else set())
         else:
-            want = cells_around(np.asarray(xy, dtype=np.float64).reshape(-1, 2),
-                                max(reach, self.cell_km), self.cell_km)
+            self.listen(cells_around(np.asarray(xy, dtype=np.float64).reshape(-1, 2),
+                                     max(reach, self.cell_km), self.cell_km))
+
+    def listen(self, cells: set[Cell] | None) -> None:
+        """Listen to exactly these cells (``None``: every cell of the run, with one
+        wildcard subscription)."""
+        every = cells is None or (self.everything and bool(cells))
+        want: set[Cell] = set() if every or cells is None else set(cells)
+        if every and self._every is None:
+            self._every = self.t.subscribe(radio_prefix(self.run), self.handler)
+        elif not every and self._every is not None:
+            self._every.close()
+            self._every = None
         for c in [c for c in self._subs if c not in want]:
             self._subs.pop(c).close()
         for c in sorted(want - set(self._subs)):
-            key = radio_prefix(self.run) if self.everything else radio_key(self.run, c)
-            self._subs[c] = self.t.subscribe(key, self.handler)
+            self._subs[c] = self.t.subscribe(radio_key(self.run, c), self.handler)
 
     def close(self) -> None:
         for s in self._subs.values():
             s.close()
         self._subs.clear()
+        if self._every is not None:
+            self._every.close()
+            self._every = None

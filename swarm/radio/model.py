@@ -20,12 +20,13 @@ frames are lost in every runtime.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, NamedTuple, Protocol
+from typing import Annotated, Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from swarm.radio.channel import RadioProfile, load_profile
 from swarm.rng import uniform_array
 
 
@@ -62,12 +63,40 @@ class RadioConfig(BaseModel):
     """Radio settings of a scenario or a run."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    profile: str | RadioProfile = Field(
+        "ideal", description="the radio: a shipped profile's name (swarm channel profiles) "
+                             "or a profile document; 'ideal' (the default) is the disc")
     loss: Annotated[float, Field(ge=0, le=1)] = 0.0
     latency_ms: Annotated[float, Field(ge=0)] = 0.0
     jitter_ms: Annotated[float, Field(ge=0)] = 0.0
     range_rule: Literal["sender", "min"] = "sender"
     partitions: tuple[Partition, ...] = ()
     failures: tuple[RadioFailure, ...] = ()
+
+    @field_validator("profile", mode="before")
+    @classmethod
+    def _known_profile(cls, v: Any) -> Any:
+        """A name must be a shipped profile's; a document is validated as a profile (an
+        unknown field, a negative bandwidth, a NaN: a ValueError naming it)."""
+        if isinstance(v, str):
+            load_profile(v)
+            return v
+        if isinstance(v, dict):
+            return load_profile(v)
+        return v
+
+    @model_validator(mode="after")
+    def _range_rule_is_the_discs(self) -> RadioConfig:
+        if self.range_rule != "sender" and self.radio_profile.kind != "ideal":
+            raise ValueError(f"range_rule {self.range_rule!r} is the ideal radio's; under "
+                             f"profile {self.radio_profile.name!r} the link budget decides "
+                             f"who hears whom")
+        return self
+
+    @property
+    def radio_profile(self) -> RadioProfile:
+        """The profile itself (a name resolved to the shipped document)."""
+        return load_profile(self.profile)
 
 
 class Heard(NamedTuple):
@@ -152,9 +181,17 @@ class RadioModel(Protocol):
 
 
 def make_radio(config: RadioConfig, seed: int, *, global_range: bool = False) -> RadioModel:
-    """The one factory: the radio of a run's :class:`RadioConfig` and seed.
-    ``global_range``: every agent hears every other (methods with global knowledge)."""
-    return DiscRadio(config, seed, global_range=global_range)
+    """The one factory: the radio of a run's :class:`RadioConfig` and seed. The ``ideal``
+    profile is the disc (:class:`DiscRadio`); every other profile is the shared medium
+    (:class:`~swarm.radio.air.MediumRadio`). ``global_range``: every agent hears every
+    other, on the disc whatever the profile (methods with global knowledge are reference
+    points: their agents know everything, the radio included)."""
+    profile = config.radio_profile
+    if global_range or profile.kind == "ideal":
+        return DiscRadio(config, seed, global_range=global_range)
+    from swarm.radio.air import MediumRadio
+
+    return MediumRadio(config, seed, profile)
 
 
 class OnAirRadio:

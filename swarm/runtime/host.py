@@ -44,7 +44,16 @@ from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.figures import merge
-from swarm.radio import CellListener, PhaseFrames, RadioModel, cell_of, make_radio, radio_key
+from swarm.radio import (
+    Cell,
+    CellListener,
+    PhaseFrames,
+    RadioModel,
+    cell_of,
+    cells_around,
+    make_radio,
+    radio_key,
+)
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
 from swarm.runtime.spec import HostSpec
 from transport.base import FrameHandler, Transport
@@ -165,6 +174,7 @@ class AgentHost:
             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
+        self._context_rows = np.zeros(0, dtype=np.int64)  # and their rows
         #: a shared medium: the agents of the context (_audible) on other hosts, and the
         #: bytes of each local agent's frame of the current phase
         self._remote: frozenset[int] = frozenset()
@@ -279,6 +289,7 @@ class AgentHost:
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
+        self._context_rows = aud.context
         self._remote = (frozenset(self._audible.difference(self._active)) if self._medium
                         else frozenset())
         self._sizes = {}
@@ -315,12 +326,23 @@ class AgentHost:
         rows = self._active_rows
         return self.radio.xy[rows[rows >= 0]]
 
-    @property
-    def listen_reach_km(self) -> float:
-        """How far around :attr:`positions` the host must hear frames this epoch (its cell
-        subscriptions): the largest radius for the disc, the distance a shared medium needs
-        to know of transmissions for a shared medium."""
-        return self.radio.listen_reach_km()
+    def listen_cells(self) -> set[Cell] | None:
+        """The radio cells the host must hear this epoch (``None``: every cell). For the
+        disc, every cell within the largest radius of a local online agent; for a shared
+        medium, the cells of the agents of the context (every agent within the medium's
+        knowledge range of a local one: whatever they send can change what the local
+        agents hear), or every cell when that is everyone on the air."""
+        if not self._active:
+            return set()
+        radio = self.radio
+        if not self._medium:
+            reach = max(radio.listen_reach_km(), self.cell_km)
+            return cells_around(self.positions, reach, self.cell_km)
+        ctx = self._context_rows
+        if len(ctx) == len(radio.ids):
+            return None
+        km = self.cell_km
+        return {cell_of(x, y, km) for x, y in radio.xy[ctx].tolist()}
 
     def start(self) -> dict[str, list[bytes]]:
         """Phase 0 for the local online agents; returns the frames to publish by key."""

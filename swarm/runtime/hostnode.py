@@ -127,7 +127,7 @@ class HostNode:
         self._stop_waiting()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
-        cells.move(host.positions, host.listen_reach_km)
+        cells.listen(host.listen_cells())
         keys = host.send_keys
         for key in self._keys_used - keys:  # release the publishers of cells we left
             self.t.forget_publisher(key)

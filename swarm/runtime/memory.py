@@ -46,7 +46,7 @@ class MemoryRuntime(Runtime):
 
     def run_epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
         return lockstep_epoch(self.host, epoch, on_air, views, self._deliver,
-                              listen=lambda h: self.cells.move(h.positions, h.listen_reach_km),
+                              listen=lambda h: self.cells.listen(h.listen_cells()),
                               on_phase=self._on_phase)
 
     def _deliver(self, out: Mapping[str, list[bytes]]) -> None:
