@@ -56,3 +56,41 @@ def radius(p: argparse.ArgumentParser, more: str = "") -> None:
     """``--radius``: every agent's radius, the scenario's by default."""
     p.add_argument("--radius", type=float, default=None,
                    help=f"every agent's radius, km (default: the scenario's{more})")
+
+
+def radio_settings(value: str) -> dict[str, Any]:
+    """``--radio PROFILE`` or ``--radio FILE.json``: the radio fields it sets. A name that is
+    not a file is a shipped profile's (``swarm channel profiles``); a file holds a radio
+    document (``swarm schema radio``: profile, loss, latency, partitions, failures, ...) or a
+    profile document itself (a copy of ``swarm channel profile NAME``, edited). Raises
+    ValueError in one line naming what is wrong."""
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from swarm.radio import RadioConfig
+    from swarm.radio.channel import load_profile
+
+    path = Path(value)
+    if not (path.suffix.lower() == ".json" or path.exists()):
+        try:
+            load_profile(value)
+        except ValueError as err:
+            raise ValueError(f"--radio {value}: {err}") from None
+        return {"profile": value}
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as err:
+        raise ValueError(f"--radio {value}: {err.strerror}") from None
+    except ValueError as err:
+        raise ValueError(f"--radio {value}: not JSON ({err})") from None
+    if isinstance(doc, dict) and "kind" in doc:  # a profile document, not a radio document
+        doc = {"profile": doc}
+    try:
+        return RadioConfig.model_validate(doc).model_dump()
+    except ValidationError as err:
+        e = err.errors()[0]
+        where = ".".join(map(str, e["loc"])) or "the document"
+        msg = str(e["msg"]).removeprefix("Value error, ")
+        raise ValueError(f"--radio {value}: {where}: {msg} (swarm schema radio gives every "
+                         f"field)") from None

@@ -8,15 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
 from scenarios.resolve import resolve_run
 from swarm import limits
 from swarm.algorithms import registered
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
 from swarm.measures import BY_NAME, HEALTH
-from swarm.radio import RadioConfig
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
 from tools.runs.resume import load_interrupted, record_to_json
@@ -66,10 +63,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="radio latency per frame, ms of wall time (default: the scenario's, 0)")
     r.add_argument("--jitter-ms", type=float, default=None,
                    help="extra uniform random latency up to this, ms (default: the scenario's, 0)")
-    r.add_argument("--radio", type=Path, default=None, metavar="FILE.json",
-                   help="a RadioConfig document (loss, latency, partitions, failures); "
-                        "--loss/--latency-ms/--jitter-ms override its fields (default: the "
-                        "scenario's radio)")
+    r.add_argument("--radio", default=None, metavar="PROFILE|FILE.json",
+                   help="a radio profile's name (wifi, lora-sf7, ...: swarm channel profiles) "
+                        "or a radio document (profile, loss, latency, partitions, failures: "
+                        "swarm schema radio; or a profile document); --loss/--latency-ms/"
+                        "--jitter-ms override its fields (default: the scenario's radio, "
+                        "ideal)")
     r.add_argument("--transport", default=RUN_TRANSPORT, choices=TRANSPORTS,
                    help="zenoh (default: real messaging) or memory (lockstep, fast sweeps)")
     r.add_argument("--processes", type=int, default=0,
@@ -162,17 +161,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
         params["max_rounds"] = a.max_rounds
     if a.tau is not None:
         params["tau"] = a.tau
-    radio: dict[str, Any] = {}
-    if a.radio is not None:
-        try:
-            radio = RadioConfig.model_validate_json(a.radio.read_text()).model_dump()
-        except OSError as err:
-            raise ValueError(f"--radio {a.radio}: {err.strerror}") from None
-        except ValidationError as err:
-            e = err.errors()[0]
-            where = ".".join(map(str, e["loc"])) or "the document"
-            raise ValueError(f"--radio {a.radio}: {where}: {e['msg']} (swarm schema radio "
-                             f"gives every field)") from None
+    radio: dict[str, Any] = {} if a.radio is None else options.radio_settings(a.radio)
     radio |= {k: v for k, v in (("loss", a.loss), ("latency_ms", a.latency_ms),
                                 ("jitter_ms", a.jitter_ms)) if v is not None}
     spec = RunSpec(scenario=a.scenario, algorithm=a.algo, seed=a.seed,
