@@ -179,7 +179,6 @@ class AgentHost:
         #: bytes of each local agent's frame of the current phase
         self._remote: frozenset[int] = frozenset()
         self._sizes: dict[int, int] = {}
-        self._last_wait = 0.0  # the longest emulated delay of the phase stepped last
         self._on_air: set[int] = set()  # every agent on the air this epoch
         # phase -> sender -> (body, arrival time, sender's causal clock at the send)
         self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
@@ -244,13 +243,6 @@ class AgentHost:
         """Whether ``sender``'s frame stands (this host has its standing frame) this epoch."""
         return sender in self._stand
 
-    @property
-    def last_wait_s(self) -> float:
-        """The longest emulated link delay of the phase stepped last (seconds): how long
-        its deliveries were held. A networked driver adds it to the next phase's timeout,
-        for its neighbours on other hosts hold theirs as long before they send."""
-        return self._last_wait
-
     def waiting_for(self) -> frozenset[int]:
         """Senders whose frame of the current phase some local agent will receive and has
         not yet arrived."""
@@ -313,7 +305,6 @@ class AgentHost:
         self._keys_dirty = True
         self._vclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
-        self._last_wait = 0.0
 
     @property
     def send_keys(self) -> frozenset[str]:
@@ -577,7 +568,6 @@ class AgentHost:
                 c.deliveries += n_box
         self._phase += 1
         self._sizes = {}
-        self._last_wait = float(plan.delay.max(initial=0.0))
         out: list[tuple[int, bytes]] = []
         callers = self._callers
         if callers is None:

@@ -62,6 +62,8 @@ class HostNode:
         self._cells: CellListener | None = None
         self.running = False  # between go and end
         self._timer: asyncio.TimerHandle | None = None
+        self._deadline = 0.0  # when the current phase times out (loop time)
+        self._held: tuple[int, int] | None = None  # the phase whose hold was announced
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
         self.control_invalid = 0
@@ -79,6 +81,8 @@ class HostNode:
             sub(ctl_key(run, "dead"), self._on_dead),
             sub(ctl_key(run, "stop"), lambda _k, _d: self.stopped.set()),
             sub(ctl_key(run, "ping", name), self._on_ping),
+            # any host of the run (signed with its key) may say it holds a phase
+            self.t.subscribe_signed(ctl_key(run, "hold"), self._on_hold),
             self.t.subscribe_liveliness(world_token_key(run), self._on_world),
         ]
         # the token comes last: once the world sees it, the subscriptions above exist
@@ -214,14 +218,41 @@ class HostNode:
             # every local agent has decided, sent nothing and waits for nobody (or there
             # is none): stepping on would only spin through empty phases until the end
             return
-        # counted from the emulated delays: the neighbours' frames of this phase come after
-        # they held the last phase's as long as this host did
-        self._timer = self.loop.call_later(self.cfg.phase_timeout_s + host.last_wait_s,
-                                           self._advance,
-                                           host.epoch, host.phase, True)
+        self._arm(self.loop.time() + self.cfg.phase_timeout_s)
         # never step straight from here: a host whose agents wait for nobody would
         # recurse through its phases, and control messages (``end``) could not get in
         self._poke(soon=True)
+
+    def _arm(self, deadline: float) -> None:
+        """(Re)set the current phase's timeout to fire at ``deadline`` (loop time)."""
+        host = self.host
+        assert host is not None
+        if self._timer is not None:
+            self._timer.cancel()
+        self._deadline = deadline
+        self._timer = self.loop.call_at(deadline, self._advance, host.epoch, host.phase, True)
+
+    def _on_hold(self, _key: str, data: bytes, _signer: str) -> None:
+        """A host holds phase ``phase``'s deliveries for ``wait_s`` more seconds of their
+        emulated delay: its agents' next frames come that much later, so the timeout of
+        this host's current phase (if it is at most the next one) counts from then. This
+        is what makes the timeout count from the emulated delays rather than from a fixed
+        wall time: whoever waits on a frame held elsewhere waits the hold too."""
+        try:
+            epoch, phase, wait = small_from_wire(data, 3)
+            wait = float(wait)
+            if type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5:
+                raise BackplaneError("not an epoch, a phase and a wait")
+        except (BackplaneError, TypeError, ValueError):
+            self.control_invalid += 1
+            return
+        host, cfg = self.host, self.cfg
+        if (host is None or cfg is None or not self.running or self._timer is None
+                or epoch != host.epoch or host.phase > phase + 1):
+            return
+        deadline = self.loop.time() + wait + cfg.phase_timeout_s
+        if deadline > self._deadline:
+            self._arm(deadline)
 
     def _poke(self, soon: bool = False) -> None:
         """Step now, soon, or when the last frame's emulated delay is over, once every
@@ -235,6 +266,11 @@ class HostNode:
         wait = due - self.loop.time()
         if wait > 0:
             self._ready = self.loop.call_later(wait, self._advance, host.epoch, host.phase, False)
+            assert self.cfg is not None
+            if wait > self.cfg.phase_timeout_s / 10 and self._held != (host.epoch, host.phase):
+                # a hold its neighbours' timeouts do not allow for: tell them (once a phase)
+                self._held = (host.epoch, host.phase)
+                self._send("hold", small_to_wire(host.epoch, host.phase, wait))
         elif soon:
             self._ready = self.loop.call_soon(self._advance, host.epoch, host.phase, False)
         else:

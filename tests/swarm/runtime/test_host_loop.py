@@ -216,6 +216,16 @@ def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() ->
         assert e["wall_s"] == pytest.approx(0.5 * round(e["wall_s"] / 0.5), abs=1e-9)
 
 
+def test_a_frame_whose_emulated_delay_outlasts_the_phase_timeout_is_waited_out() -> None:
+    # every frame takes 30 ms and a phase times out after 5 ms: a frame that came is never
+    # given up to the timeout, so no phase times out and the schedule is the lockstep one
+    radio = {"latency_ms": 30.0}
+    epochs, commits = _net_run(radio, timeout_s=0.005)
+    assert sorted(commits) == sorted(_memory_commits(radio))
+    assert not any(e.get("phase_timeouts") for e in epochs)
+    assert max(e["wall_s"] for e in epochs) >= 0.03  # it did wait the 30 ms
+
+
 class Steady(Algorithm):
     """Says Ping(phase) until phase 2; agents 1 and 2 then commit at phase 3 and say Ping(3)
     and Ping(2) in turn whatever they hear, declaring the pair standing (``standing=2``);

@@ -79,19 +79,6 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
     assert all(e["hosts_alive"] == 1 for e in doc["epochs"][2:] if "hosts_alive" in e)
 
 
-def test_a_frame_whose_emulated_delay_outlasts_the_phase_timeout_is_waited_out() -> None:
-    # every frame takes 30 ms and a phase times out after 5 ms: a frame that came is never
-    # given up to the timeout, so no phase times out and the schedule is the lockstep one
-    spec = dict(scenario="random_10", seed=1, limit_time=40.0, radio={"latency_ms": 30.0},
-                algo_params={"max_rounds": 3})
-    mem = run_once(RunSpec(**spec, transport="memory"))  # type: ignore[arg-type]
-    res = run_once(RunSpec(**spec, transport="zenoh", phase_timeout_ms=5.0))  # type: ignore[arg-type]
-    assert res["phase_timeouts"] == 0
-    assert sum(e.get("frames_late", 0) for e in res["epochs"]) == 0
-    assert _summary(res) == _summary(mem)
-    assert max(e["wall_s"] for e in res["epochs"]) > 0.03  # it did wait the 30 ms
-
-
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
     from tools.runs.single import RunSpec, run_once
 
