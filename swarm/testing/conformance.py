@@ -73,7 +73,9 @@ class Recorder:
     def phase(self, host: AgentHost, out: Mapping[str, list[bytes]]) -> None:
         if not host.pending or host.capped:
             return  # the epoch is over: these frames are never delivered
-        senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]}
+        # (a frame with no body says its sender is silent: a shared medium's notice)
+        senders = {f.sender for _, data in batches(out) for f in decode_batch(data)[0]
+                   if f.body is not None}
         for a in host.active:
             for s in host.expects.get(a) or ():
                 if s not in senders and not host.stands(s):

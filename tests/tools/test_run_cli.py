@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.radio.channel.profiles import shipped_document
 from tools.commands.cli import main
 
 REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks_completed",
@@ -75,6 +76,41 @@ def test_bad_input_is_a_clear_error_and_writes_no_result(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
     assert main([*args, "--quiet", "--out", str(tmp_path / "o")]) == 2
     assert message in capsys.readouterr().err
+    assert not (tmp_path / "o" / "result.json").exists()
+
+
+def test_radio_takes_a_profile_name_a_radio_document_or_a_profile_document(
+        tmp_path: Path) -> None:
+    base = ["random_10", "--seed", "1", "--limit-time", "15", "--transport", "memory"]
+    r = _run(tmp_path / "a", *base, "--radio", "lora-sf7")
+    assert r["params"]["radio"]["profile"] == "lora-sf7"
+    doc = tmp_path / "radio.json"
+    doc.write_text(json.dumps({"profile": "lora-sf7", "loss": 0.2}))
+    r = _run(tmp_path / "b", *base, "--radio", str(doc), "--latency-ms", "3")
+    assert r["params"]["radio"]["profile"] == "lora-sf7"
+    assert (r["params"]["radio"]["loss"], r["params"]["radio"]["latency_ms"]) == (0.2, 3.0)
+    prof = tmp_path / "mine.json"  # what `swarm channel profile lora-sf7` prints, edited
+    prof.write_text(json.dumps(shipped_document("lora-sf7") | {"name": "mine", "sf": 8}))
+    r = _run(tmp_path / "c", *base, "--radio", str(prof))
+    assert r["params"]["radio"]["profile"]["sf"] == 8
+
+
+@pytest.mark.parametrize(("doc", "message"), [
+    ("nope", "--radio nope: unknown radio profile 'nope' (one of ideal, "),
+    ({"name": "x", "kind": "ofdm", "colour": 1}, "profile: colour: Extra inputs are not permitted"),
+    ({"name": "x", "kind": "ofdm", "bandwidth_hz": -1}, "profile: bandwidth_hz: Input should be "
+                                                        "greater than 0"),
+    ('{"profile": {"name": "x", "kind": "ofdm", "path_loss": {"exponent": NaN}}}',
+     "profile: path_loss.exponent: Input should be a finite number"),
+])
+def test_a_bad_radio_is_one_line_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                  doc: object, message: str) -> None:
+    arg = doc if doc == "nope" else str(tmp_path / "r.json")
+    if doc != "nope":
+        (tmp_path / "r.json").write_text(doc if isinstance(doc, str) else json.dumps(doc))
+    assert main(["run", "--radio", str(arg), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "result.json").exists()
 
 
