@@ -16,6 +16,11 @@ from swarm.runtime.run import RunSpec
 from tools.runs.single import run_once
 
 CAUSAL = {"agent_cpu_scale": 0.0, "hop_us": 50.0}
+#: the networked runs' phase timeout: what is checked is the schedule, not this machine's
+#: speed; on a shared 2-core machine (load 20+) four hosts that each decide the medium for
+#: every frame can starve each other past the default 2 s (a timeout changes what is
+#: delivered, which the memory runtime never sees); in virtual time none times out
+NET = {"phase_timeout_ms": 30_000.0}
 
 
 def _run(profile: str, limit: float, **kw: Any) -> dict[str, Any]:
@@ -35,8 +40,8 @@ def _same(runs: dict[str, dict[str, Any]]) -> None:
 @pytest.mark.slow
 def test_the_default_run_under_wifi_has_one_schedule_in_every_runtime() -> None:
     runs = {"memory": _run("wifi", 180.0, transport="memory"),
-            "zenoh x1": _run("wifi", 180.0, transport="zenoh"),
-            "zenoh x4": _run("wifi", 180.0, transport="zenoh", processes=4)}
+            "zenoh x1": _run("wifi", 180.0, transport="zenoh", **NET),
+            "zenoh x4": _run("wifi", 180.0, transport="zenoh", processes=4, **NET)}
     _same(runs)
     assert runs["memory"]["tasks_completed"] > 0
     assert runs["memory"]["frames"]["frames_dropped"] > 0  # the medium lost some frames
@@ -45,7 +50,7 @@ def test_the_default_run_under_wifi_has_one_schedule_in_every_runtime() -> None:
 @pytest.mark.slow
 def test_lora_sf7_has_one_schedule_in_memory_and_over_four_processes() -> None:
     runs = {"memory": _run("lora-sf7", 15.0, transport="memory"),
-            "zenoh x4": _run("lora-sf7", 15.0, transport="zenoh", processes=4)}
+            "zenoh x4": _run("lora-sf7", 15.0, transport="zenoh", processes=4, **NET)}
     _same(runs)
     # the networked run waited out the emulated delays in real time
     net, mem = runs["zenoh x4"], runs["memory"]
