@@ -82,7 +82,10 @@ def test_pairs_select_rows() -> None:
 
 
 def test_bad_frames_are_refused_in_one_line() -> None:
-    med = Medium("wifi", 0)
+    with pytest.raises(ValueError, match="wifi: its link budget is scaled to a radius"):
+        Medium("wifi", 0)
+    med = Medium("wifi", 0, radius_km=8.0)
+    assert med.profile.link_budget == "absolute" and med.profile.tx_power_dbm > 16.0206
     rx = Receivers(np.array([0]), np.zeros(1), np.zeros(1))
     with pytest.raises(ValueError, match="ready_s: every value must be a finite number"):
         med.run(0, 0, Transmissions(np.array([1]), np.zeros(1), np.zeros(1), np.array([5]),
@@ -126,3 +129,27 @@ def test_a_host_that_knows_the_frames_within_its_knowledge_range_agrees() -> Non
     assert {k: v for k, v in want.items() if k[0] in set(ids[known].tolist())} == got
     # and what the host does not know does not reach its receivers
     assert all(not v[0] for k, v in want.items() if k[0] not in set(ids[known].tolist()))
+
+
+def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
+    from swarm.radio.channel.kernel import keyed_u
+    from swarm.rng import key_state, uniform_prefixed
+
+    h0 = np.uint64(key_state(5, "rx-payload", 2, 7))
+    want = uniform_prefixed(5, "rx-payload", (2, 7), np.array([3, 0, 91]), np.array([1, 4, 0]),
+                            np.array([12, 6, 2**40]))
+    got = [keyed_u(h0, a, b, c) for a, b, c in [(3, 1, 12), (0, 4, 6), (91, 0, 2**40)]]
+    assert got == want.tolist()
+
+
+def test_the_tree_and_the_direct_neighbour_search_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0, 400, (60, 2))
+    ids = np.arange(60)
+    tx = Transmissions(ids, pts[:, 0], pts[:, 1], np.full(60, 60), uniform_array(2, "t", ids) * 3e-3)
+    rx = Receivers(ids, pts[:, 0], pts[:, 1])
+    a = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
+    monkeypatch.setattr(Medium, "DENSE_PAIRS", 0)
+    b = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y, equal_nan=True)
