@@ -31,23 +31,18 @@ subscribes to the cells that far around its agents.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.radio.channel import Medium, RadioProfile, Receivers, Transmissions
-from swarm.radio.channel.budget import tx_power_for_radius
+from swarm.radio.channel.budget import scaled_to_radius
 from swarm.radio.model import Audience, Fate, OnAirRadio, PhaseFrames, RadioConfig, _pairs_within
 
 
-@lru_cache(maxsize=256)
 def _power_dbm(profile: RadioProfile, radius_km: float) -> float:
-    """The transmit power of a sender of ``radius_km`` under ``profile`` (cached: the
-    budget's search takes a while and radii repeat)."""
-    if profile.link_budget == "absolute":
-        return profile.tx_power_dbm
-    return tx_power_for_radius(profile, radius_km)
+    """The transmit power of a sender of ``radius_km`` under ``profile`` (the budget's
+    search is kept by ``scaled_to_radius``: it takes a while, and radii repeat)."""
+    return scaled_to_radius(profile, radius_km).tx_power_dbm
 
 
 class MediumRadio(OnAirRadio):
@@ -58,7 +53,8 @@ class MediumRadio(OnAirRadio):
     def __init__(self, config: RadioConfig, seed: int, profile: RadioProfile) -> None:
         super().__init__(config, seed)
         self.profile = profile
-        self.medium = Medium(profile, seed)
+        self._media: dict[float, Medium] = {}
+        self._medium: Medium | None = None  # set by begin_epoch
         self.tx_dbm = np.zeros(0)
         self.reach_km = 0.0  # a pair may deliver within this distance
         self.knowledge_km = 0.0  # a receiver's fate depends on the frames within it
@@ -70,11 +66,28 @@ class MediumRadio(OnAirRadio):
         powers = np.array([_power_dbm(self.profile, float(r)) for r in radii.tolist()])
         self.tx_dbm = powers[inv].reshape(-1) if len(radii) else np.zeros(0)
         if len(powers):
+            # the medium of the largest radius (every frame carries its own power)
+            self._medium = self._medium_for(float(radii.max()))
             top = float(powers.max())
             self.reach_km = self.medium.interference_range_m(top) / 1000.0
             self.knowledge_km = self.medium.knowledge_range_m(top) / 1000.0
         else:
             self.reach_km = self.knowledge_km = 0.0
+
+    @property
+    def medium(self) -> Medium:
+        """The medium of this epoch (that of its largest radius)."""
+        if self._medium is None:
+            raise RuntimeError("no medium before begin_epoch names the agents on the air")
+        return self._medium
+
+    def _medium_for(self, radius_km: float) -> Medium:
+        """The medium with the link budget of ``radius_km`` (kept: the budget's search takes
+        a while, and draws do not depend on it)."""
+        m = self._media.get(radius_km)
+        if m is None:
+            m = self._media[radius_km] = Medium(self.profile, self.seed, radius_km=radius_km)
+        return m
 
     def listen_reach_km(self) -> float:
         """The medium's knowledge range: every frame that can change what a local agent

@@ -63,6 +63,7 @@ class HostNode:
         self.running = False  # between go and end
         self._timer: asyncio.TimerHandle | None = None
         self._deadline = 0.0  # when the current phase times out (loop time)
+        self._hold_end = 0.0  # the latest end of a hold announced in this epoch (loop time)
         self._held: tuple[int, int] | None = None  # the phase whose hold was announced
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
@@ -129,6 +130,7 @@ class HostNode:
         if st.epoch <= host.epoch:  # epochs only go forward: an old start is a replay
             return
         self._stop_waiting()
+        self._hold_end = 0.0
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
         cells.listen(host.listen_cells())
@@ -218,7 +220,7 @@ class HostNode:
             # every local agent has decided, sent nothing and waits for nobody (or there
             # is none): stepping on would only spin through empty phases until the end
             return
-        self._arm(self.loop.time() + self.cfg.phase_timeout_s)
+        self._arm(max(self.loop.time(), self._hold_end) + self.cfg.phase_timeout_s)
         # never step straight from here: a host whose agents wait for nobody would
         # recurse through its phases, and control messages (``end``) could not get in
         self._poke(soon=True)
@@ -233,26 +235,33 @@ class HostNode:
         self._timer = self.loop.call_at(deadline, self._advance, host.epoch, host.phase, True)
 
     def _on_hold(self, _key: str, data: bytes, _signer: str) -> None:
-        """A host holds phase ``phase``'s deliveries for ``wait_s`` more seconds of their
-        emulated delay: its agents' next frames come that much later, so the timeout of
-        this host's current phase (if it is at most the next one) counts from then. This
-        is what makes the timeout count from the emulated delays rather than from a fixed
-        wall time: whoever waits on a frame held elsewhere waits the hold too."""
+        """A host holds its deliveries of a phase for ``wait_s`` more seconds of their
+        emulated delay: its agents speak again only after that, and whoever waits on them
+        (directly, or through hosts that wait on them) waits that long too. So no phase
+        of this epoch times out before the phase timeout has passed after the latest hold
+        announced: the timeout counts from the emulated delays, not from a fixed wall time.
+        """
         try:
-            epoch, phase, wait = small_from_wire(data, 3)
+            epoch, _phase, wait = small_from_wire(data, 3)
             wait = float(wait)
-            if type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5:
+            if type(epoch) is not int or not 0 <= wait <= 1e5:
                 raise BackplaneError("not an epoch, a phase and a wait")
         except (BackplaneError, TypeError, ValueError):
             self.control_invalid += 1
             return
-        host, cfg = self.host, self.cfg
-        if (host is None or cfg is None or not self.running or self._timer is None
-                or epoch != host.epoch or host.phase > phase + 1):
+        host = self.host
+        if host is not None and epoch == host.epoch:
+            self._held_until(self.loop.time() + wait)
+
+    def _held_until(self, end: float) -> None:
+        """Some host's agents are silent until ``end``: push the timeout past it."""
+        if end <= self._hold_end:
             return
-        deadline = self.loop.time() + wait + cfg.phase_timeout_s
-        if deadline > self._deadline:
-            self._arm(deadline)
+        self._hold_end = end
+        cfg = self.cfg
+        if cfg is not None and self.running and self._timer is not None \
+                and end + cfg.phase_timeout_s > self._deadline:
+            self._arm(end + cfg.phase_timeout_s)
 
     def _poke(self, soon: bool = False) -> None:
         """Step now, soon, or when the last frame's emulated delay is over, once every
@@ -271,6 +280,7 @@ class HostNode:
                 # a hold its neighbours' timeouts do not allow for: tell them (once a phase)
                 self._held = (host.epoch, host.phase)
                 self._send("hold", small_to_wire(host.epoch, host.phase, wait))
+                self._held_until(due)
         elif soon:
             self._ready = self.loop.call_soon(self._advance, host.epoch, host.phase, False)
         else:

@@ -86,6 +86,7 @@ class _EpochState:
     all_committed: asyncio.Event = field(default_factory=asyncio.Event)
     reported: asyncio.Event = field(default_factory=asyncio.Event)
     ending: bool = False
+    hold_end: float = 0.0  # the latest end of a hold a host announced (world clock)
 
 
 class NetRuntime(Runtime):
@@ -192,6 +193,7 @@ class NetRuntime(Runtime):
             sub(ctl_key(self.run, "commit"), self._on_commit),
             sub(ctl_key(self.run, "report"), self._on_report),
             sub(ctl_key(self.run, "pong", "*"), self._on_pong),
+            sub(ctl_key(self.run, "hold"), self._on_hold),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
         # the live view (docs/viewer.md): each finished epoch's summary, signed as the
@@ -357,6 +359,21 @@ class NetRuntime(Runtime):
         if self._ready0 >= self.hosts_alive:
             self._ready0_ev.set()
 
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
+        """A host holds a phase's deliveries for their emulated delay: the epoch's safety
+        cap counts from the end of the latest hold (hosts: ``HostNode._on_hold``)."""
+        try:
+            epoch, _phase, wait = small_from_wire(data, 3)
+            wait = float(wait)
+            if type(epoch) is not int or not 0 <= wait <= 1e5:
+                raise BackplaneError("not an epoch, a phase and a wait")
+        except (BackplaneError, TypeError, ValueError):
+            self.invalid += 1
+            return
+        st = self._state
+        if st is not None and epoch == st.epoch and signer in self.hosts_alive:
+            st.hold_end = max(st.hold_end, self._clock() + wait)
+
     def _on_ready(self, _key: str, data: bytes, signer: str) -> None:
         try:
             name, epoch = small_from_wire(data, 2)
@@ -446,11 +463,19 @@ class NetRuntime(Runtime):
         self._check(st)
         await self._wait_event(st.ready, f"hosts to be ready for epoch {epoch}")
         self.t.publish(ctl_key(self.run, "go"), small_to_wire(epoch))
+        # a safety cap: every phase timed out, and the join timeout; counted from the end
+        # of the latest hold a host announced (emulated delays are waited out in real time)
         cap = self.phase_timeout_s * (self.max_phases + 2) + self.t_timeout
-        try:
-            await asyncio.wait_for(st.all_committed.wait(), cap)
-        except TimeoutError:
-            log.error("epoch %d: %d agents never committed; they stay", epoch, len(st.pending))
+        while True:
+            left = max(st.t0, st.hold_end) + cap - self._clock()
+            try:
+                await asyncio.wait_for(st.all_committed.wait(), max(left, 0.0))
+                break
+            except TimeoutError:
+                if max(st.t0, st.hold_end) + cap <= self._clock():
+                    log.error("epoch %d: %d agents never committed; they stay", epoch,
+                              len(st.pending))
+                    break
         wall = max(st.commit_t.values(), default=st.t0) - st.t0
         st.ending = True
         self.t.publish(ctl_key(self.run, "end"), small_to_wire(epoch))

@@ -120,7 +120,7 @@ def test_the_plan_delivers_what_the_medium_decides_and_the_delay_enters_the_cloc
     sent = _lockstep(hosts)
     # phase 0 by hand: every agent's Ping(0) is on the air, ready at its keyed jitter
     prof = load_profile("wifi")
-    medium = Medium(prof, SEED)
+    medium = Medium(prof, SEED, radius_km=RADIUS)
     ids = np.arange(6, dtype=np.int64)
     x_m, y_m = np.array(xy)[:, 0] * 1e3, np.array(xy)[:, 1] * 1e3
     nbytes = np.array([len(encode_frame(Frame(0, 0, a, ["Ping", 0], 0.0))) for a in range(6)])
@@ -225,8 +225,9 @@ def test_hosts_that_know_only_their_context_plan_what_one_host_of_everyone_plans
 
 
 def test_an_emulated_delay_far_beyond_the_phase_timeout_never_times_out() -> None:
-    # lora-sf12: up to 8 s of broadcast jitter and 1.6 s of airtime per frame, a 0.5 s
-    # phase timeout: every wait is a hold the hosts announce, no phase times out
+    # lora-sf12: up to 256 s of broadcast jitter and 1.6 s of airtime per frame, a 0.5 s
+    # phase timeout: every wait is a hold the hosts announce, no phase times out, and the
+    # world's safety cap on an epoch (every phase timing out) counts from the last hold
     mem, net, _rt = _net_vs_memory("lora-sf12", scale=1, hosts=3, limit=20, timeout_s=0.5)
     assert sorted(net.commits) == sorted(mem.commits)
     assert [e["critical_s"] for e in net.epochs] == [e["critical_s"] for e in mem.epochs]
