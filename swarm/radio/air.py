@@ -107,7 +107,8 @@ class MediumRadio(OnAirRadio):
         d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
         keep = (d <= self.reach_km) & (s_rows != rr)
         s_rows, r_idx = s_rows[keep], r_idx[keep]
-        return Audience(s_rows, r_idx, self._within(r_rows[ok], self.knowledge_km))
+        return Audience(s_rows, r_idx, self._within(r_rows[ok], self.knowledge_km),
+                        d[keep] <= self.radius[s_rows])
 
     def _within(self, rows: NDArray[np.int64], km: float) -> NDArray[np.int64]:
         """Rows of every agent within ``km`` of one of ``rows`` (sorted)."""

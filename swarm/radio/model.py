@@ -115,11 +115,15 @@ class Audience(NamedTuple):
     epoch, the sender not being the receiver (``r_idx`` indexes the receivers asked);
     ``context``: the rows of every agent whose frames of a phase the fates at these
     receivers depend on (the senders of the pairs for the disc; for a shared medium every
-    agent within the distance it needs, the receivers included)."""
+    agent within the distance it needs, the receivers included); ``counted``: the pairs
+    the radio's delivered/dropped counters count whatever their fate (``None``: all of
+    them; a shared medium counts those within the sender's Radius, and the deliveries
+    beyond it to a receiver that listens for the sender)."""
 
     s_rows: NDArray[np.int64]
     r_idx: NDArray[np.int64]
     context: NDArray[np.int64]
+    counted: NDArray[np.bool_] | None = None
 
 
 class PhaseFrames(NamedTuple):
@@ -136,7 +140,7 @@ class Fate(NamedTuple):
     ``lost``: the frame does not reach the receiver; ``delay_s``: the link delay of each
     pair, seconds of emulated time (``None``: every delay is 0); ``counted``: the pairs
     the radio's delivered/dropped counters count (``None``: all of them; a shared medium
-    counts the pairs within the sender's Radius and every delivery beyond it)."""
+    counts the pairs within the sender's Radius and the deliveries beyond it)."""
 
     lost: NDArray[np.bool_]
     delay_s: NDArray[np.float64] | None = None

@@ -175,6 +175,7 @@ class AgentHost:
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
         self._context_rows = np.zeros(0, dtype=np.int64)  # and their rows
+        self._counted: NDArray[np.bool_] | None = None  # pairs counted whatever their fate
         #: a shared medium: the agents of the context (_audible) on other hosts, and the
         #: bytes of each local agent's frame of the current phase
         self._remote: frozenset[int] = frozenset()
@@ -278,6 +279,7 @@ class AgentHost:
         self._active_rows = self.radio.rows(act)
         aud = self.radio.audience(act)
         self._pairs = (aud.s_rows, aud.r_idx)
+        self._counted = aud.counted
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
@@ -699,11 +701,16 @@ class AgentHost:
         speaks = np.zeros(len(radio.ids), dtype=bool)
         speaks[frames.rows] = True
         keep = speaks[s_rows]
+        counted = self._counted[keep] if self._counted is not None else None
         s_rows, r_idx = s_rows[keep], r_idx[keep]
         s_ids = radio.ids[s_rows]
+        wanted = self._wanted(r_idx, s_ids)
+        if counted is not None:  # the medium decides only the pairs that matter here
+            ask = wanted | counted
+            s_rows, r_idx, s_ids, wanted = s_rows[ask], r_idx[ask], s_ids[ask], wanted[ask]
         fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
         lost = fate.lost
-        sel = ~lost & self._wanted(r_idx, s_ids)
+        sel = ~lost & wanted
         recv, send = r_idx[sel], s_ids[sel]
         order = np.lexsort((send, recv))
         recv, send = recv[order], send[order]
