@@ -42,6 +42,6 @@ def test_the_docs_radio_file_runs_and_a_bad_field_is_named(tmp_path: Path) -> No
     p = swarm_here("run", "random_10", "--radio", str(radio), "--transport", "memory",
                    "--out", str(tmp_path / "o2"))
     assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert p.stderr.strip() == (f"swarm: error: --radio {radio}: partitions.0: Value error, "
+    assert p.stderr.strip() == (f"swarm: error: --radio {radio}: partitions.0: "
                                 f"to_epoch (3) must exceed from_epoch (3) (swarm schema radio "
                                 f"gives every field)")
