@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -155,11 +156,13 @@ def test_local_observation_ignores_what_the_agent_cannot_know() -> None:
         assert np.array_equal(obs_a[a]["observation"], obs_b[a]["observation"])
 
 
-@pytest.mark.parametrize(("algo", "knowledge"), [("qmix", "local"), ("madl", "global")])
+@pytest.mark.parametrize(("algo", "knowledge", "radio"), [
+    ("qmix", "local", None), ("madl", "global", None), ("qmix", "local", "wifi")])
 def test_env_decisions_equal_the_executed_algorithm(tmp_path: Path, algo: str,
-                                                     knowledge: str) -> None:
+                                                     knowledge: str, radio: str | None) -> None:
     """Greedy play of one network in the environment and a run of the registered algorithm
-    with the same checkpoint complete the same tasks: the observations are the same."""
+    with the same checkpoint complete the same tasks: the observations are the same (under
+    a shared medium too: the environment's beacons take the air as the run's do)."""
     pytest.importorskip("torch")
     import torch
 
@@ -171,14 +174,20 @@ def test_env_decisions_equal_the_executed_algorithm(tmp_path: Path, algo: str,
     torch.manual_seed(5)
     net = policy_net.PolicyNet()
     path = policy_net.save(net, tmp_path / "net.pt", {"test": True})
-    env = parallel_env("random_1", seed=3, limit_time=90.0, knowledge=knowledge)  # type: ignore[arg-type]
+    from scenarios.generate import generate
+    from swarm.radio import RadioConfig
+
+    scenario: Any = "random_1"
+    if radio is not None:  # the scenario's own radio names the profile
+        scenario = generate("random_1", 3).model_copy(update={"radio": RadioConfig(profile=radio)})
+    env = parallel_env(scenario, seed=3, limit_time=90.0, knowledge=knowledge)  # type: ignore[arg-type]
     obs, infos = env.reset(seed=3)
     rng = generator(0, "test")
     seen = {env.world.now: env.world.snapshot()}
     while env.agents:
         obs, _r, _te, _tr, infos = env.step(act(net, obs, free_agents(env, infos), 0.0, rng))
         seen[env.world.now] = env.world.snapshot()
-    res = run_once(RunSpec(algorithm=algo, seed=3, limit_time=90.0,
+    res = run_once(RunSpec(scenario=scenario, algorithm=algo, seed=3, limit_time=90.0,
                            algo_params={"weights": str(path)}))
     logged: dict[float, list[tuple]] = {}
     for t, *row in res["_trajectory"]:
