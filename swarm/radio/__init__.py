@@ -1,6 +1,7 @@
 """The radio: who hears a frame and when (the model), and the cell key space."""
 
 from swarm.radio.cells import Cell, CellListener, cell_of, cells_around, radio_key, radio_prefix
+from swarm.radio.factory import make_radio
 from swarm.radio.model import (
     Audience,
     DiscRadio,
@@ -11,7 +12,6 @@ from swarm.radio.model import (
     RadioConfig,
     RadioFailure,
     RadioModel,
-    make_radio,
 )
 
 __all__ = ["Audience", "Cell", "CellListener", "DiscRadio", "Fate", "Heard", "Partition",

@@ -6,7 +6,7 @@ One narrow interface, :class:`RadioModel`: what an agent host asks of the radio 
 on, how far its subscriptions must reach) and per phase (the fate of each pair: lost or
 delivered, and after which link delay). One factory, :func:`make_radio`, builds it from
 the run's :class:`RadioConfig`; runtimes, hosts, the learning environment and the
-conformance kit all get theirs from it.
+conformance kit all get theirs from it (:mod:`swarm.radio.factory`).
 
 The ``ideal`` radio (:class:`DiscRadio`, the default) is a disc: a frame from sender
 ``s`` reaches receiver ``r`` iff ``Dis(s, r) <= Radius_s`` (or ``min(Radius_s,
@@ -182,20 +182,6 @@ class RadioModel(Protocol):
 
     def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64], phase: int,
              nbytes: NDArray[np.int64] | None = None) -> Heard: ...
-
-
-def make_radio(config: RadioConfig, seed: int, *, global_range: bool = False) -> RadioModel:
-    """The one factory: the radio of a run's :class:`RadioConfig` and seed. The ``ideal``
-    profile is the disc (:class:`DiscRadio`); every other profile is the shared medium
-    (:class:`~swarm.radio.air.MediumRadio`). ``global_range``: every agent hears every
-    other, on the disc whatever the profile (methods with global knowledge are reference
-    points: their agents know everything, the radio included)."""
-    profile = config.radio_profile
-    if global_range or profile.kind == "ideal":
-        return DiscRadio(config, seed, global_range=global_range)
-    from swarm.radio.air import MediumRadio
-
-    return MediumRadio(config, seed, profile)
 
 
 class OnAirRadio:
