@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from swarm.radio.channel import Medium, RadioProfile, Receivers, Transmissions
 from swarm.radio.channel.budget import scaled_to_radius
-from swarm.radio.model import Audience, Fate, OnAirRadio, PhaseFrames, RadioConfig, _pairs_within
+from swarm.radio.model import Audience, Fate, OnAirRadio, PhaseFrames, RadioConfig, pairs_within
 
 
 def _power_dbm(profile: RadioProfile, radius_km: float) -> float:
@@ -102,7 +102,7 @@ class MediumRadio(OnAirRadio):
         empty = np.zeros(0, dtype=np.int64)
         if not len(ok) or not len(self.ids):
             return Audience(empty, empty, empty)
-        s_rows, r_idx = _pairs_within(self.xy, r_rows, ok, self.reach_km)
+        s_rows, r_idx = pairs_within(self.xy, r_rows, ok, self.reach_km)
         rr = r_rows[r_idx]
         d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
         keep = (d <= self.reach_km) & (s_rows != rr)

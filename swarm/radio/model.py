@@ -333,7 +333,7 @@ class DiscRadio(OnAirRadio):
             s_rows = np.tile(np.arange(len(self.ids)), len(ok))
             r_idx = np.repeat(ok, len(self.ids))
         else:
-            s_rows, r_idx = _pairs_within(self.xy, r_rows, ok, float(self.radius.max()))
+            s_rows, r_idx = pairs_within(self.xy, r_rows, ok, float(self.radius.max()))
             rr = r_rows[r_idx]
             d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
             reach = self.radius[s_rows]
@@ -354,7 +354,7 @@ class DiscRadio(OnAirRadio):
         return lost
 
 
-def _pairs_within(xy: NDArray[np.float64], r_rows: NDArray[np.int64], ok: NDArray[np.int64],
+def pairs_within(xy: NDArray[np.float64], r_rows: NDArray[np.int64], ok: NDArray[np.int64],
                   reach: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Candidate (row, receiver index) pairs within a hair more than ``reach`` km of the
     receivers ``r_rows[ok]`` (a k-d tree; the caller applies the exact rule)."""
