@@ -64,6 +64,7 @@ class HostNode:
         self._timer: asyncio.TimerHandle | None = None
         self._deadline = 0.0  # when the current phase times out (loop time)
         self._hold_end = 0.0  # the latest end of a hold announced in this epoch (loop time)
+        self._holds: set[tuple[str, int]] = set()  # (signer, phase) holds taken this epoch
         self._held: tuple[int, int] | None = None  # the phase whose hold was announced
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
@@ -131,6 +132,7 @@ class HostNode:
             return
         self._stop_waiting()
         self._hold_end = 0.0
+        self._holds = set()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
         cells.listen(host.listen_cells())
@@ -234,23 +236,26 @@ class HostNode:
         self._deadline = deadline
         self._timer = self.loop.call_at(deadline, self._advance, host.epoch, host.phase, True)
 
-    def _on_hold(self, _key: str, data: bytes, _signer: str) -> None:
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
         """A host holds its deliveries of a phase for ``wait_s`` more seconds of their
         emulated delay: its agents speak again only after that, and whoever waits on them
         (directly, or through hosts that wait on them) waits that long too. So no phase
         of this epoch times out before the phase timeout has passed after the latest hold
         announced: the timeout counts from the emulated delays, not from a fixed wall time.
         """
+        host = self.host
         try:
-            epoch, _phase, wait = small_from_wire(data, 3)
+            epoch, phase, wait = small_from_wire(data, 3)
             wait = float(wait)
-            if type(epoch) is not int or not 0 <= wait <= 1e5:
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or (host is not None and not 0 <= phase < host.max_phases)):
                 raise BackplaneError("not an epoch, a phase and a wait")
         except (BackplaneError, TypeError, ValueError):
             self.control_invalid += 1
             return
-        host = self.host
-        if host is not None and epoch == host.epoch:
+        # one hold per host and phase: a replayed one (it is signed) changes nothing
+        if host is not None and epoch == host.epoch and (signer, phase) not in self._holds:
+            self._holds.add((signer, phase))
             self._held_until(self.loop.time() + wait)
 
     def _held_until(self, end: float) -> None:

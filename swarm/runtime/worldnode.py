@@ -87,6 +87,7 @@ class _EpochState:
     reported: asyncio.Event = field(default_factory=asyncio.Event)
     ending: bool = False
     hold_end: float = 0.0  # the latest end of a hold a host announced (world clock)
+    holds: set[tuple[str, int]] = field(default_factory=set)  # (host, phase) taken
 
 
 class NetRuntime(Runtime):
@@ -111,6 +112,7 @@ class NetRuntime(Runtime):
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
         self.global_knowledge = spec.global_knowledge
+        self.max_phases = spec.max_phases
         self.run = run_id or uuid.uuid4().hex[:10]
         self._own_loop = loop is None
         self.loop = loop or asyncio.new_event_loop()
@@ -239,7 +241,6 @@ class NetRuntime(Runtime):
             self.close()
             raise
         self.phase_timeout_s = spec.phase_timeout_s
-        self.max_phases = spec.max_phases
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:
@@ -363,15 +364,20 @@ class NetRuntime(Runtime):
         """A host holds a phase's deliveries for their emulated delay: the epoch's safety
         cap counts from the end of the latest hold (hosts: ``HostNode._on_hold``)."""
         try:
-            epoch, _phase, wait = small_from_wire(data, 3)
+            epoch, phase, wait = small_from_wire(data, 3)
             wait = float(wait)
-            if type(epoch) is not int or not 0 <= wait <= 1e5:
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or not 0 <= phase < self.max_phases):
                 raise BackplaneError("not an epoch, a phase and a wait")
         except (BackplaneError, TypeError, ValueError):
             self.invalid += 1
             return
         st = self._state
-        if st is not None and epoch == st.epoch and signer in self.hosts_alive:
+        # once per host and phase (a replay changes nothing; the set is bounded by the
+        # live hosts times the phase cap)
+        if (st is not None and epoch == st.epoch and signer in self.hosts_alive
+                and (signer, phase) not in st.holds):
+            st.holds.add((signer, phase))
             st.hold_end = max(st.hold_end, self._clock() + wait)
 
     def _on_ready(self, _key: str, data: bytes, signer: str) -> None:

@@ -426,3 +426,37 @@ def test_a_run_through_a_tls_router_with_passwords_gets_the_memory_digest(
     res = json.loads((tmp_path / "out" / "result.json").read_text())
     mem = run_once(RunSpec(scenario="random_10", seed=1, limit_time=30))
     assert res["schedule_digest"] == mem["schedule_digest"]
+
+
+def test_a_hold_counts_once_per_host_and_phase_and_a_garbled_one_is_counted() -> None:
+    """A hold (ctl/hold) pushes the phase timeout past a host's emulated wait; it is
+    signed, so a replay is genuine: each (host, phase) counts once, and a hold that does
+    not validate (garbage, a phase beyond the cap, an absurd wait) is counted and ignored."""
+    import numpy as np
+
+    from swarm.runtime.base import OnAir
+    from swarm.runtime.host import make_host
+    from swarm.runtime.hostnode import HostNode
+
+    loop = VirtualClockLoop()
+    node = HostNode(MemoryTransport(loop=loop), loop, RUN, "h0", new_key())
+    try:
+        node.cfg = HostSpec.of("hoas-paln", {}, 0, max_phases=50)
+        node.host, node._cells = make_host(node.cfg, [0], node.t, run=RUN, clock=loop.time)
+        node.host.begin_epoch(3, OnAir(np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+                                       np.zeros(0)), [])
+        now = loop.time()
+        node._on_hold("k", small_to_wire(3, 1, 5.0), "h1")
+        assert node._hold_end == pytest.approx(now + 5.0)
+        node._on_hold("k", small_to_wire(3, 1, 50.0), "h1")  # the same host and phase again
+        node._on_hold("k", small_to_wire(2, 4, 90.0), "h1")  # an earlier epoch's
+        assert node._hold_end == pytest.approx(now + 5.0)
+        node._on_hold("k", small_to_wire(3, 2, 7.0), "h1")
+        assert node._hold_end == pytest.approx(now + 7.0)
+        for bad in (b"garbage", small_to_wire(3, 50, 1.0), small_to_wire(3, 5, -1.0),
+                    small_to_wire(3, 5, 1e9), small_to_wire(3, "5", 1.0)):
+            node._on_hold("k", bad, "h1")
+        assert node.control_invalid == 5 and node._hold_end == pytest.approx(now + 7.0)
+    finally:
+        node.close()
+        loop.close()
