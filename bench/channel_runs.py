@@ -1,10 +1,10 @@
 """What a radio profile costs a run: the default run with ``--radio wifi`` against
-``--radio ideal``, in memory and over Zenoh with four agent-host processes; and one epoch
-of a swarm of 10,000 agents (``random_1 --scale 100``, minutes 60-90) under ``wifi``
-against ``ideal``, in memory.
+``--radio ideal``, in memory and over Zenoh with four agent-host processes; and the
+epoch at minute 60 of a swarm of 10,000 agents (``random_1 --scale 100``, a third of them
+online) under ``wifi`` against ``ideal``, in memory.
 
     python -m bench.channel_runs [--repeat 3] [--skip-default] [--skip-scale] [--scale 100]
-                                 [--profile wifi]
+                                 [--profile wifi] [--minutes 60,90]
 
 Every figure says what it measures:
 * ``wall s``: the whole ``swarm run`` process, start to exit (emulator wall clock; it
@@ -80,19 +80,22 @@ def default_run(repeat: int, profile: str, tmp: Path) -> None:
           f"{'yes' if rows[('zenoh x4', profile)]['digest'] == mem['digest'] else 'NO'}")
 
 
-def at_scale(scale: float, profile: str, tmp: Path) -> None:
+def at_scale(scale: float, profile: str, minutes: list[float], tmp: Path) -> None:
     agents = int(100 * scale)
     path = tmp / f"random_1-x{scale:g}.json"
     save_scenario(generate("random_1", 0, scale=scale), path)
+    step = min(minutes) if len(minutes) == 1 else minutes[1] - minutes[0]
+    limit = max(minutes) + 1
     print(f"\n{agents:,} agents (random_1 --scale {scale:g}, hoas-paln, seed 0), memory, the "
-          f"epochs at minutes 60-90 (--interval 30 --limit-time 91)")
+          f"epochs at minutes {', '.join(f'{m:g}' for m in minutes)} (--interval {step:g} "
+          f"--limit-time {limit:g})")
     print(f"{'radio':<9} {'epoch':>5} {'online':>6} {'phases':>6} {'wall s':>8} {'cpu s':>8} "
           f"{'critical ms':>11} {'load':>5}")
     per: dict[str, list[tuple[float, float]]] = {}
     for radio in ("ideal", profile):
-        r = run_cli([str(path), "--transport", "memory", "--radio", radio, "--interval", "30",
-                     "--limit-time", "91"], tmp / f"scale-{radio}")
-        eps = [e for e in r["result"]["epochs"] if e["t_min"] >= 60 and e["agents"]]
+        r = run_cli([str(path), "--transport", "memory", "--radio", radio, "--interval",
+                     f"{step:g}", "--limit-time", f"{limit:g}"], tmp / f"scale-{radio}")
+        eps = [e for e in r["result"]["epochs"] if e["t_min"] in minutes and e["agents"]]
         per[radio] = [(e["wall_s"], e["emulator_cpu_s"]) for e in eps]
         for e in eps:
             print(f"{radio:<9} {e['epoch']:>5} {e['agents']:>6} {e['phases']:>6} "
@@ -114,6 +117,9 @@ def main() -> None:
     ap.add_argument("--skip-scale", action="store_true")
     ap.add_argument("--scale", type=float, default=100.0,
                     help="random_1 --scale K for the swarm-size case (K x 100 agents)")
+    ap.add_argument("--minutes", default="60",
+                    help="the epochs of the swarm-size case, evenly spaced minutes (60,90: "
+                         "the two of bench.runtimes' 'minutes 60-90'; default 60)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as d:
@@ -121,7 +127,7 @@ def main() -> None:
         if not a.skip_default:
             default_run(a.repeat, a.profile, tmp)
         if not a.skip_scale:
-            at_scale(a.scale, a.profile, tmp)
+            at_scale(a.scale, a.profile, [float(m) for m in a.minutes.split(",")], tmp)
     print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 
