@@ -24,7 +24,15 @@ from typing import Annotated, Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from swarm.radio.channel import RadioProfile, load_profile
 from swarm.rng import uniform_array
@@ -92,6 +100,15 @@ class RadioConfig(BaseModel):
                              f"profile {self.radio_profile.name!r} the link budget decides "
                              f"who hears whom")
         return self
+
+    @model_serializer(mode="wrap")
+    def _ideal_unsaid(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """The default profile is left out of the document: a radio (and so a scenario)
+        written before profiles existed reads and writes byte for byte as it did."""
+        doc: dict[str, Any] = handler(self)
+        if self.profile == "ideal":
+            doc.pop("profile", None)
+        return doc
 
     @property
     def radio_profile(self) -> RadioProfile:
