@@ -87,11 +87,11 @@ def begun_host(spec: HostSpec, local: Sequence[int], positions: Sequence[tuple[f
     """An agent host of ``spec`` holding the agents ``local``, with its first epoch begun:
     agent k (a worker of ``radius`` km) at ``positions[k]``, every one on the air, none of
     them seeing a point. ``host``: the host's other arguments (its clock, its CPU meter)."""
-    from swarm.radio import RadioConfig, RadioModel
+    from swarm.radio import RadioConfig, make_radio
     from swarm.runtime.base import OnAir
     from swarm.runtime.host import AgentHost
 
-    h = AgentHost(spec, list(local), RadioModel(radio or RadioConfig(), radio_seed), **host)
+    h = AgentHost(spec, list(local), make_radio(radio or RadioConfig(), radio_seed), **host)
     ids = np.arange(len(positions), dtype=np.int64)
     views = [fakes.view(fakes.me(int(a), Kind.WORKER, x, y, radius=radius), [], [])
              for a, (x, y) in zip(ids, positions, strict=True)]

@@ -66,6 +66,10 @@ class HostNode:
         self._cells: CellListener | None = None
         self.running = False  # between go and end
         self._timer: asyncio.TimerHandle | None = None
+        self._deadline = 0.0  # when the current phase times out (loop time)
+        self._hold_end = 0.0  # the latest end of a hold announced in this epoch (loop time)
+        self._holds: set[tuple[str, int]] = set()  # (signer, phase) holds taken this epoch
+        self._held: tuple[int, int] | None = None  # the phase whose hold was announced
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
         self.control_invalid = 0
@@ -83,6 +87,8 @@ class HostNode:
             sub(ctl_key(run, "dead"), self._on_dead),
             sub(ctl_key(run, "stop"), lambda _k, _d: self.stopped.set()),
             sub(ctl_key(run, "ping", name), self._on_ping),
+            # any host of the run (signed with its key) may say it holds a phase
+            self.t.subscribe_signed(ctl_key(run, "hold"), self._on_hold),
             # the world's token, signed (a token without the run key's MAC is not shown)
             self.t.subscribe_liveliness(world_token_key(run), self._on_world),
         ]
@@ -135,9 +141,11 @@ class HostNode:
         if st.epoch <= host.epoch:  # epochs only go forward: an old start is a replay
             return
         self._stop_waiting()
+        self._hold_end = 0.0
+        self._holds = set()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
-        cells.move(host.positions, float(st.radius.max(initial=0.0)))
+        cells.listen(host.listen_cells())
         keys = host.send_keys
         for key in self._keys_used - keys:  # release the publishers of cells we left
             self.t.forget_publisher(key)
@@ -226,11 +234,51 @@ class HostNode:
             # every local agent has decided, sent nothing and waits for nobody (or there
             # is none): stepping on would only spin through empty phases until the end
             return
-        self._timer = self.loop.call_later(self.cfg.phase_timeout_s, self._advance,
-                                           host.epoch, host.phase, True)
+        self._arm(max(self.loop.time(), self._hold_end) + self.cfg.phase_timeout_s)
         # never step straight from here: a host whose agents wait for nobody would
         # recurse through its phases, and control messages (``end``) could not get in
         self._poke(soon=True)
+
+    def _arm(self, deadline: float) -> None:
+        """(Re)set the current phase's timeout to fire at ``deadline`` (loop time)."""
+        host = self.host
+        assert host is not None
+        if self._timer is not None:
+            self._timer.cancel()
+        self._deadline = deadline
+        self._timer = self.loop.call_at(deadline, self._advance, host.epoch, host.phase, True)
+
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
+        """A host holds its deliveries of a phase for ``wait_s`` more seconds of their
+        emulated delay: its agents speak again only after that, and whoever waits on them
+        (directly, or through hosts that wait on them) waits that long too. So no phase
+        of this epoch times out before the phase timeout has passed after the latest hold
+        announced: the timeout counts from the emulated delays, not from a fixed wall time.
+        """
+        host = self.host
+        try:
+            epoch, phase, wait = small_from_wire(data, 3)
+            wait = float(wait)
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or (host is not None and not 0 <= phase < host.max_phases)):
+                raise BackplaneError("not an epoch, a phase and a wait")
+        except (BackplaneError, TypeError, ValueError):
+            self.control_invalid += 1
+            return
+        # one hold per host and phase: a replayed one (it is signed) changes nothing
+        if host is not None and epoch == host.epoch and (signer, phase) not in self._holds:
+            self._holds.add((signer, phase))
+            self._held_until(self.loop.time() + wait)
+
+    def _held_until(self, end: float) -> None:
+        """Some host's agents are silent until ``end``: push the timeout past it."""
+        if end <= self._hold_end:
+            return
+        self._hold_end = end
+        cfg = self.cfg
+        if cfg is not None and self.running and self._timer is not None \
+                and end + cfg.phase_timeout_s > self._deadline:
+            self._arm(end + cfg.phase_timeout_s)
 
     def _poke(self, soon: bool = False) -> None:
         """Step now, soon, or when the last frame's emulated delay is over, once every
@@ -244,6 +292,12 @@ class HostNode:
         wait = due - self.loop.time()
         if wait > 0:
             self._ready = self.loop.call_later(wait, self._advance, host.epoch, host.phase, False)
+            assert self.cfg is not None
+            if wait > self.cfg.phase_timeout_s / 10 and self._held != (host.epoch, host.phase):
+                # a hold its neighbours' timeouts do not allow for: tell them (once a phase)
+                self._held = (host.epoch, host.phase)
+                self._send("hold", small_to_wire(host.epoch, host.phase, wait))
+                self._held_until(due)
         elif soon:
             self._ready = self.loop.call_soon(self._advance, host.epoch, host.phase, False)
         else:
@@ -253,9 +307,24 @@ class HostNode:
         host = self.host
         if host is None or not self.running or (epoch, phase) != (host.epoch, host.phase):
             return
-        if timed_out:
-            log.info("host %s: epoch %d phase %d timed out waiting for %s", self.name, epoch,
-                     phase, sorted(host.waiting_for())[:10])
+        if timed_out and self._timer is not None:
+            # the timeout: a frame that came is never given up, it is waited out to its
+            # emulated delay; only what has not come is (and then the phase has timed out)
+            self._timer = None
+            due = host.ready_at()
+            if due is None:
+                log.info("host %s: epoch %d phase %d timed out waiting for %s", self.name,
+                         epoch, phase, sorted(host.waiting_for())[:10])
+                due = host.give_up()
+            else:
+                timed_out = False
+            wait = (due or 0.0) - self.loop.time()
+            if wait > 0:
+                if self._ready is not None:
+                    self._ready.cancel()
+                self._ready = self.loop.call_later(wait, self._advance, epoch, phase,
+                                                   timed_out)
+                return
         for h in (self._timer, self._ready):
             if h is not None:
                 h.cancel()

@@ -93,6 +93,8 @@ class _EpochState:
     all_committed: asyncio.Event = field(default_factory=asyncio.Event)
     reported: asyncio.Event = field(default_factory=asyncio.Event)
     ending: bool = False
+    hold_end: float = 0.0  # the latest end of a hold a host announced (world clock)
+    holds: set[tuple[str, int]] = field(default_factory=set)  # (host, phase) taken
 
 
 class NetRuntime(Runtime):
@@ -123,6 +125,7 @@ class NetRuntime(Runtime):
             raise ValueError(f"the join timeout must be in (0, {MAX_JOIN_TIMEOUT_S:g}] s, "
                              f"got {join_timeout_s}")
         self.global_knowledge = spec.global_knowledge
+        self.max_phases = spec.max_phases
         self.run = check_name("--run-id", run_id) if run_id is not None else uuid.uuid4().hex[:10]
         self._own_loop = loop is None
         self.loop = loop or asyncio.new_event_loop()
@@ -201,6 +204,7 @@ class NetRuntime(Runtime):
             sub(ctl_key(self.run, "commit"), self._on_commit),
             sub(ctl_key(self.run, "report"), self._on_report),
             sub(ctl_key(self.run, "pong", "*"), self._on_pong),
+            sub(ctl_key(self.run, "hold"), self._on_hold),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
         # the live view (docs/viewer.md): each finished epoch's summary, signed as the
@@ -246,7 +250,6 @@ class NetRuntime(Runtime):
             self.close()
             raise
         self.phase_timeout_s = spec.phase_timeout_s
-        self.max_phases = spec.max_phases
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:
@@ -372,6 +375,26 @@ class NetRuntime(Runtime):
         if self._ready0 >= self.hosts_alive:
             self._ready0_ev.set()
 
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
+        """A host holds a phase's deliveries for their emulated delay: the epoch's safety
+        cap counts from the end of the latest hold (hosts: ``HostNode._on_hold``)."""
+        try:
+            epoch, phase, wait = small_from_wire(data, 3)
+            wait = float(wait)
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or not 0 <= phase < self.max_phases):
+                raise BackplaneError("not an epoch, a phase and a wait")
+        except (BackplaneError, TypeError, ValueError):
+            self.invalid += 1
+            return
+        st = self._state
+        # once per host and phase (a replay changes nothing; the set is bounded by the
+        # live hosts times the phase cap)
+        if (st is not None and epoch == st.epoch and signer in self.hosts_alive
+                and (signer, phase) not in st.holds):
+            st.holds.add((signer, phase))
+            st.hold_end = max(st.hold_end, self._clock() + wait)
+
     def _on_ready(self, _key: str, data: bytes, signer: str) -> None:
         try:
             name, epoch = small_from_wire(data, 2)
@@ -461,11 +484,19 @@ class NetRuntime(Runtime):
         self._check(st)
         await self._wait_event(st.ready, f"hosts to be ready for epoch {epoch}")
         self.t.publish(ctl_key(self.run, "go"), small_to_wire(epoch))
+        # a safety cap: every phase timed out, and the join timeout; counted from the end
+        # of the latest hold a host announced (emulated delays are waited out in real time)
         cap = self.phase_timeout_s * (self.max_phases + 2) + self.t_timeout
-        try:
-            await asyncio.wait_for(st.all_committed.wait(), cap)
-        except TimeoutError:
-            log.error("epoch %d: %d agents never committed; they stay", epoch, len(st.pending))
+        while True:
+            left = max(st.t0, st.hold_end) + cap - self._clock()
+            try:
+                await asyncio.wait_for(st.all_committed.wait(), max(left, 0.0))
+                break
+            except TimeoutError:
+                if max(st.t0, st.hold_end) + cap <= self._clock():
+                    log.error("epoch %d: %d agents never committed; they stay", epoch,
+                              len(st.pending))
+                    break
         wall = max(st.commit_t.values(), default=st.t0) - st.t0
         st.ending = True
         self.t.publish(ctl_key(self.run, "end"), small_to_wire(epoch))

@@ -21,8 +21,8 @@ from pydantic import ValidationError
 
 from scenarios.generate import generate
 from scenarios.model import ScenarioError, json_schema, parse_scenario
-from swarm.radio import RadioConfig
-from swarm.radio.model import Partition, RadioModel, partition_groups
+from swarm.radio import RadioConfig, make_radio
+from swarm.radio.model import Partition, partition_groups
 from tests.helpers import swarm_here
 from tools.commands.schema import radio_schema
 
@@ -215,7 +215,7 @@ def test_every_partition_counts_however_many_there_are(count: int) -> None:
     parts.append(Partition(from_epoch=0, to_epoch=1, agents=(0,)))
     g = partition_groups(ids, xy, parts, 0)
     assert g[0] != g[1]
-    radio = RadioModel(RadioConfig(partitions=tuple(parts)), seed=0)
+    radio = make_radio(RadioConfig(partitions=tuple(parts)), 0)
     radio.begin_epoch(0, ids, xy, np.full(6, 5.0))
     heard = radio.hear(np.array([1]), np.array([0]), phase=0)
     assert heard.lost.tolist() == [True]

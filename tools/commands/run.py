@@ -12,7 +12,6 @@ from typing import Any
 from swarm import limits
 from swarm.infra import errorlog
 from swarm.infra.interrupts import signals_deferred
-from swarm.infra.textfiles import FileFormatError, read_json
 from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
 from tools.commands import options
@@ -62,10 +61,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="radio latency per frame, ms of wall time (default: the scenario's, 0)")
     r.add_argument("--jitter-ms", type=float, default=None,
                    help="extra uniform random latency up to this, ms (default: the scenario's, 0)")
-    r.add_argument("--radio", type=Path, default=None, metavar="FILE.json",
-                   help="a RadioConfig document (loss, latency, partitions, failures); "
-                        "--loss/--latency-ms/--jitter-ms override its fields (default: the "
-                        "scenario's radio)")
+    r.add_argument("--radio", default=None, metavar="PROFILE|FILE.json",
+                   help="a radio profile's name (wifi, lora-sf7, ...: swarm channel profiles) "
+                        "or a radio document (profile, loss, latency, partitions, failures: "
+                        "swarm schema radio; or a profile document); --loss/--latency-ms/"
+                        "--jitter-ms override its fields (default: the scenario's radio, "
+                        "ideal)")
     r.add_argument("--transport", default=RUN_TRANSPORT, choices=TRANSPORTS,
                    help=f"{RUN_TRANSPORT} (default: real messaging) or memory (lockstep, fast "
                         f"sweeps)")
@@ -155,10 +156,8 @@ def _scenario_of(a: argparse.Namespace) -> str:
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
-    from pydantic import ValidationError
 
     from scenarios.resolve import resolve_run
-    from swarm.radio import RadioConfig
     from tools.runs.resume import load_interrupted, record_to_json
     from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
 
@@ -168,18 +167,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
         params["max_rounds"] = a.max_rounds
     if a.tau is not None:
         params["tau"] = a.tau
-    radio: dict[str, Any] = {}
-    if a.radio is not None:
-        try:
-            doc = read_json(a.radio, what="radio file", max_bytes=limits.MAX_RADIO_BYTES)
-            radio = RadioConfig.model_validate(doc).model_dump()
-        except FileFormatError as err:
-            raise ValueError(f"--radio {err}") from None
-        except ValidationError as err:
-            e = err.errors()[0]
-            where = ".".join(map(str, e["loc"])) or "the document"
-            raise ValueError(f"--radio {a.radio}: {where}: {e['msg']} (swarm schema radio "
-                             f"gives every field)") from None
+    radio: dict[str, Any] = {} if a.radio is None else options.radio_settings(a.radio)
     radio |= {k: v for k, v in (("loss", a.loss), ("latency_ms", a.latency_ms),
                                 ("jitter_ms", a.jitter_ms)) if v is not None}
     spec = RunSpec(scenario=a.scenario, algorithm=a.algo, seed=a.seed,

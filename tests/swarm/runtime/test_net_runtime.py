@@ -103,16 +103,6 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
     assert all(e["hosts_alive"] == 1 for e in doc["epochs"][2:] if "hosts_alive" in e)
 
 
-def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() -> None:
-    spec = RunSpec(scenario="random_10", seed=1, limit_time=40.0, transport="zenoh",
-                   radio={"latency_ms": 30.0}, phase_timeout_ms=5.0,
-                   algo_params={"max_rounds": 3})
-    res = run_once(spec)
-    assert res["phase_timeouts"] > 0
-    assert sum(e.get("frames_late", 0) for e in res["epochs"]) > 0
-    assert all(e["agents"] == 0 or e["phases"] > 0 for e in res["epochs"])
-
-
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
     from tools.runs.single import RunSpec, run_once
 
