@@ -2,17 +2,20 @@
 
     python -m bench.radio_host --connect tcp/IP:PORT --run-id RUN --key-file K --name NAME
 
-``swarm host`` runs one Zenoh session: a frame between two of its own agents is delivered
-inside that session and never touches the network, while a frame to another host goes
-through the router. Over a delaying network that makes two kinds of radio link (no
-delay inside a host, two crossings between hosts), which the emulator's radio model (one
-delay for every link) does not have. This host is ``swarm host`` with one difference: it
-publishes its radio frames on a second session that subscribes to nothing, so every
-radio frame, to whichever agent, goes out to the router and comes back (two crossings of
-the line, like a frame between hosts). Control messages, subscriptions and liveliness
-stay on the first session. The host loop, the signing and the protocol are the
-package's own (:class:`swarm.runtime.hostnode.HostNode` over
-:class:`transport.zenoh_transport.ZenohTransport`); only the transport is composed here.
+``swarm host`` runs one Zenoh session that does not echo its own publications: it hands a
+batch of its own agents' frames to itself as it publishes it (``HostNode(...,
+loopback=True)``), so a frame between two of its agents never touches the network, while
+a frame to another host goes through the router. Over a delaying network that makes two
+kinds of radio link (no delay inside a host, two crossings between hosts), which the
+emulator's radio model (one delay for every link) does not have. This host is ``swarm
+host`` with one difference: it publishes its radio frames on a second session that
+subscribes to nothing, and its first session, which subscribes to the radio cells,
+takes every frame the router delivers (``echo=True``, ``loopback=False``). So every radio
+frame, to whichever agent, goes out to the router and comes back: two crossings of the
+line, like a frame between hosts. Control messages, subscriptions and liveliness stay on
+the first session. The host loop, the signing and the protocol are the package's own
+(:class:`swarm.runtime.hostnode.HostNode` over the run's networked transport,
+:func:`transport.networks.open_transport`); only the transport is composed here.
 """
 
 from __future__ import annotations
@@ -25,8 +28,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from swarm.radio.cells import radio_prefix
+from swarm.runtime.backplane import check_name
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import read_key_file
+from swarm.runtime.worldnode import MAX_JOIN_TIMEOUT_S
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
@@ -34,14 +39,14 @@ from transport.base import (
     Transport,
     TransportCounters,
 )
-from transport.zenoh_transport import ZenohConfig, ZenohTransport
+from transport.networks import Link, open_transport
 
 
 class RadioThroughRouter(Transport):
     """``main`` for everything but the publishing of radio keys, which goes to ``out`` (a
     session with no subscribers: the router hands the frame back to ``main``)."""
 
-    def __init__(self, main: ZenohTransport, out: ZenohTransport, run: str) -> None:
+    def __init__(self, main: Transport, out: Transport, run: str) -> None:
         self.main, self.out = main, out
         self.prefix = radio_prefix(run).removesuffix("**")
         out.counters = main.counters  # one count for the host, whichever session put it
@@ -75,15 +80,17 @@ async def run_host(endpoint: str, run: str, name: str, key: bytes,
                    on_join: Callable[[], None] | None = None) -> None:
     """Join the run at ``endpoint`` and serve it until the world says stop or leaves."""
     loop = asyncio.get_running_loop()
-    conf = ZenohConfig(mode="client", connect=(endpoint,))
-    main = ZenohTransport(conf, loop)
+    link = Link("zenoh", "member", connect=(endpoint,))
+    # the first session hears what the router brings, its own second session's frames too
+    main = open_transport(link, loop, echo=True)
     try:
-        out = ZenohTransport(conf, loop)
+        out = open_transport(link, loop)  # (it subscribes to nothing: echo changes nothing)
     except BaseException:
         main.close()
         raise
     t = RadioThroughRouter(main, out, run)
-    node = HostNode(t, loop, run, name, key)
+    # not loopback: its own frames come back through the router, not from the host itself
+    node = HostNode(t, loop, run, name, key, loopback=False)
     try:
         end = loop.time() + join_timeout_s
         while node.cfg is None and not node.stopped.is_set():
@@ -110,8 +117,17 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING,
                         format=f"host {a.name}: %(levelname)s %(message)s")
-    try:
+    try:  # the checks of `swarm host`: bad input is one line and exit 2
+        check_name("--name", a.name)
+        check_name("--run-id", a.run_id)
+        if not 0 < a.join_timeout <= MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
+            raise ValueError(f"--join-timeout must be > 0 and at most "
+                             f"{MAX_JOIN_TIMEOUT_S:g} seconds, got {a.join_timeout}")
         key = read_key_file(a.key_file)
+    except (ValueError, OSError) as err:
+        print(f"radio_host {a.name}: {err}", file=sys.stderr)
+        sys.exit(2)
+    try:
         asyncio.run(run_host(a.connect, a.run_id, a.name, key, a.join_timeout))
     except KeyboardInterrupt:
         sys.exit(130)
