@@ -2,7 +2,7 @@
 
     python -m bench.real_delay --delay-ms 20 --processes 2
         [--jitter-ms 5] [--loss 0.05] [--line-loss 0.05] [--agent-cpu-scale 0]
-        [--scenario random_1] [--seed 0] [--limit-time 180] [--keep-order]
+        [--scenario random_1] [--seed 0] [--limit-time 180] [--keep-order] [--nice -10]
 
 **Measured.** The world and its Zenoh router in one network namespace, each of
 ``--processes`` agent hosts in its own, all joined by the delay line (``bench.delayline``:
@@ -28,6 +28,10 @@ ratio; the run ends with the worst epoch and the line ``median ratio R (p10 A, p
 loss, that the prediction does not contain); ``--loss`` is the emulator's radio loss, the
 same keyed draws in both runs. ``--wrong-crossings K`` predicts as if a host-to-host frame
 crossed the line K times (a deliberately wrong clock, for the test that must catch it).
+``--nice N`` starts the swarm's processes of both runs (the world and its hosts) at that
+niceness: on a machine that other jobs keep busy, a negative N lets them take a core
+first, closer to a swarm where every host has its own processor (the critical path
+counts CPU time, not waiting for a core; the wall counts both).
 Needs root and /dev/net/tun (the delay line); ``docs/latency.md`` has the table.
 """
 
@@ -74,6 +78,11 @@ class Case:
     crossings: int = CROSSINGS  # what the prediction assumes a radio frame crosses
     radio_path: str = "router"  # router: every radio frame via the router; session: swarm host
     extra: tuple[str, ...] = field(default=())  # further `swarm run` options for both runs
+    nice: int = 0  # the niceness of the swarm's processes in both runs (negative: first)
+
+    def niced(self, cmd: list[str]) -> list[str]:
+        """``cmd`` at this case's niceness."""
+        return ["nice", "-n", str(self.nice), *cmd] if self.nice else cmd
 
     def run_args(self) -> list[str]:
         args = [self.scenario, "--seed", str(self.seed), "--agent-cpu-scale",
@@ -104,7 +113,7 @@ def predict(case: Case, tmp: Path) -> dict[str, Any]:
     """The loopback run whose critical path is the prediction (its ``result.json``)."""
     lat, jit = case.emulated_hop()
     out = tmp / f"predicted-x{case.crossings}"
-    cmd = [*SWARM, "run", *case.run_args(), "--transport", "zenoh", "--processes",
+    cmd = [*case.niced(SWARM), "run", *case.run_args(), "--transport", "zenoh", "--processes",
            str(case.processes), "--latency-ms", f"{lat:g}", "--jitter-ms", f"{jit:g}",
            "--out", str(out)]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=3600)
@@ -151,13 +160,13 @@ def measure(case: Case, tmp: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         logs = [log, *(tmp / f"{h}.log" for h in hosts)]
         with contextlib.ExitStack() as files:
             err = [files.enter_context(f.open("w")) for f in logs]
-            world = net.popen("w", [*SWARM, "run", *case.run_args(), "--transport", "zenoh",
+            world = net.popen("w", [*case.niced(SWARM), "run", *case.run_args(), "--transport", "zenoh",
                                     "--listen", endpoint, "--remote-hosts",
                                     str(case.processes), "--key-file", str(key), "--run-id",
                                     run_id, "--out", str(out)],
                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err[0])
             _wait_listening(net, "w", PORT, world)  # hosts give up on a router not there
-            procs = [net.popen(h, [*_host_cmd(case), "--connect", endpoint, "--run-id",
+            procs = [net.popen(h, [*case.niced(_host_cmd(case)), "--connect", endpoint, "--run-id",
                                    run_id, "--key-file", str(key), "--name", h],
                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=e)
                      for h, e in zip(hosts, err[1:], strict=True)]
@@ -260,6 +269,8 @@ def describe(case: Case) -> str:
               f"radio path {case.radio_path}", f"{case.scenario} seed {case.seed}"]
     if case.limit_time is not None:
         parts.append(f"--limit-time {case.limit_time:g}")
+    if case.nice:
+        parts.append(f"nice {case.nice}")
     return ", ".join(parts)
 
 
@@ -327,6 +338,9 @@ def main() -> None:
                     help="router (default): every radio frame goes via the router, even "
                          "between agents of one host; session: `swarm host` (frames between "
                          "agents of one host stay in its session)")
+    ap.add_argument("--nice", type=int, default=0, metavar="N",
+                    help="start the world and the hosts of both runs at niceness N (-20 to "
+                         "19; negative needs root: they take a core before other jobs)")
     ap.add_argument("--wrong-crossings", type=int, default=None,
                     help="also predict as if a host-to-host frame crossed K times")
     a = ap.parse_args()
@@ -337,6 +351,7 @@ def main() -> None:
         (not 0 <= a.loss < 1, f"--loss must be in [0, 1), not {a.loss}"),
         (not 0 <= a.line_loss < 1, f"--line-loss must be in [0, 1), not {a.line_loss}"),
         (a.agent_cpu_scale < 0, f"--agent-cpu-scale must be >= 0, not {a.agent_cpu_scale}"),
+        (not -20 <= a.nice <= 19, f"--nice must be -20 to 19, not {a.nice}"),
         (a.wrong_crossings is not None and a.wrong_crossings < 0,
          f"--wrong-crossings must be >= 0, not {a.wrong_crossings}"),
     ]
@@ -351,7 +366,7 @@ def main() -> None:
     case = Case(delay_ms=a.delay_ms, processes=a.processes, jitter_ms=a.jitter_ms,
                 loss=a.loss, line_loss=a.line_loss, cpu_scale=a.agent_cpu_scale,
                 scenario=a.scenario, seed=a.seed, limit_time=a.limit_time,
-                keep_order=a.keep_order, radio_path=a.radio_path)
+                keep_order=a.keep_order, radio_path=a.radio_path, nice=a.nice)
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} "
           f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}", flush=True)
     try:
