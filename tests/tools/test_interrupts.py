@@ -283,7 +283,7 @@ def test_kill_9_of_a_compare_solving_bounds_leaves_no_solver(tmp_path: Path) -> 
     # SIGKILL reaches no handler: the solvers must die with their parent by themselves
     # (PR_SET_PDEATHSIG), or each holds a core for up to a minute for nobody
     p = _start("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
-               "--limit-time", "150",  # a setting the shipped bounds do not hold: it is solved
+               "--limit-time", "150", "--bound", "solve",  # not in the shipped tables: solved
                "--jobs", "2", "--out", str(tmp_path))
     _read_until(p, b"bounds:")
     end = time.monotonic() + DEADLINE_S
@@ -338,7 +338,7 @@ def test_a_compare_interrupted_while_it_solves_bounds_stops_at_once(
     # two worker processes. A signal to the main process alone (what `timeout` or a job
     # scheduler sends) must stop them as a terminal's Ctrl-C to the group does.
     args = ("compare", "--algos", "greedy", "--scenarios", "random_1", "--seeds", "0-1",
-            "--limit-time", "150",  # a setting the shipped bounds do not hold: it is solved
+            "--limit-time", "150", "--bound", "solve",  # not in the shipped tables: solved
             "--jobs", "2", "--out", str(tmp_path))
     p = _start(*args)
     _read_until(p, b"bounds:")
