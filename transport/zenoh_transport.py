@@ -201,7 +201,10 @@ class ZenohTransport(Transport):
             pub.put(data)
         except Exception as err:  # a closed session or a refused put: count, never raise
             self.counters.dropped += 1
-            log.warning("zenoh put on %s failed: %s", key, err)
+            # a put after this transport (or its session, at an interrupt) was closed is
+            # the run ending, not news: counted, not said
+            closing = self._closed or "session closed" in str(err).lower()
+            (log.debug if closing else log.warning)("zenoh put on %s failed: %s", key, err)
             return
         self.counters.published += 1
         self.counters.bytes_published += len(data)
