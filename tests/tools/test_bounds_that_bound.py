@@ -61,14 +61,16 @@ def test_an_answer_dripped_a_byte_a_second_ends_within_the_documented_bound(
     took = time.monotonic() - t0
     assert ans.failure == "timeout" and ans.retries == 1, ans
     assert ans.answer_s <= bound + 0.5 and took <= bound + 1.0, (ans, took)
-    # a whole run against it: every answer within the bound, the run ends
+    # a whole run against it: every answer within the bound, the run ends (a failed run:
+    # no answer was valid)
     out = tmp_path / "out"
     r = subprocess.run([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "10",
                         "--algo", "llm", "--transport", "memory", "--quiet", "--out", str(out),
                         "--param", f"endpoint={url}", "--param", "model=scripted",
                         "--param", "timeout_s=1", "--param", "retries=0"],
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    # (every answer failed: the run is written, and exits 3 saying so)
+    assert r.returncode == 3 and "error: llm: all " in r.stderr, r.stderr
     llm = json.loads((out / "result.json").read_text())["decision"]["llm"]
     assert llm["invalid"] == {"timeout": llm["requests"]} and llm["requests"] > 0
     assert llm["answer_s_p99"] <= 1.0 + 0.5, llm

@@ -179,12 +179,13 @@ def test_a_host_no_world_admits_gives_up_naming_the_cause(tmp_path: Path) -> Non
                               str(tmp_path / "w")], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, cwd=ROOT)
     try:
-        # a wrong key: the world is there, but refuses the host's hello
+        # a wrong key: the world is there, but its token is not signed with this key (the
+        # host never takes it for its world, so it never sends it a hello)
         p = _swarm("host", "--connect", ep, "--run-id", "admit", "--key-file", str(wrong),
                    "--join-timeout", "20")
         assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
-        assert ("the world of run admit at " + ep + " did not admit it within 20 s: its hello "
-                "was refused, most likely a wrong --key-file") in p.stderr, p.stderr
+        assert (f"a world runs run id 'admit' at {ep}, but its token is not signed with this "
+                f"--key-file: the key is not that run's") in p.stderr, p.stderr
         # a wrong run id: no world runs it there
         p = _swarm("host", "--connect", ep, "--run-id", "nobody", "--key-file", str(key),
                    "--join-timeout", "5")
