@@ -117,6 +117,15 @@ def test_an_ordinary_error_at_start_up_is_still_an_error(
     assert p.returncode == 2 and "130" not in p.stderr and "SIGINT" not in p.stderr
 
 
+def _said(lines: list[str]) -> list[str]:
+    """What a signalled run said after its opening line (``swarm run ... -> FOLDER``, on
+    standard error even with --quiet), which it prints once its input is resolved: a
+    signal landing after that line is one line more."""
+    if lines and lines[0].startswith("swarm run "):
+        return lines[1:]
+    return lines
+
+
 # ------------------------------------------------------------------ real signals
 @pytest.mark.slow
 def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> None:
@@ -137,6 +146,7 @@ def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> N
             os.killpg(p.pid, sig)
         code, lines = _finish(p)
         assert "Traceback" not in "\n".join(lines), (sig, at, lines)
+        lines = _said(lines)
         if code == 0:  # (it had finished before the moment came)
             continue
         assert code in (EXPECT[sig][0], -sig), (sig, at, code, lines)
@@ -161,6 +171,7 @@ def test_a_signal_while_host_processes_start_is_one_line(tmp_path: Path,
             os.killpg(p.pid, sig)
         code, lines = _finish(p)
         assert "Traceback" not in "\n".join(lines), (at, lines)
+        lines = _said(lines)
         assert code in (0, EXPECT[sig][0], -sig), (at, code, lines)
         if code > 0:
             assert len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (at, lines)
