@@ -310,11 +310,13 @@ def test_a_stock_zenoh_session_without_the_key_changes_nothing(tmp_path: Path) -
     assert doc["status"] == "complete" and doc["epochs"][-1]["hosts_alive"] == 1
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # a minute: both sides wait their default 60 s
 def test_a_host_with_another_key_says_so(tmp_path: Path) -> None:
     """A host whose --key-file is not the run's never takes the world's token for one
     (its MAC does not verify): it warns at once, and at its join timeout it exits 2
-    naming the key, instead of exiting 0 with "the world went away"."""
+    naming the key, instead of exiting 0 with "the world went away". Under the default
+    timeouts (both sides wait 60 s, so the world gives up first) both say why: the host
+    names its key, the world the host tokens of another key it saw."""
     from transport.zenoh_transport import free_tcp_endpoint
 
     ep = free_tcp_endpoint()
@@ -329,17 +331,24 @@ def test_a_host_with_another_key_says_so(tmp_path: Path) -> None:
                    "--out", str(tmp_path / "out"), log=tmp_path / "world.log")
     try:
         host = subprocess.run([*SWARM, "host", "--connect", ep, "--run-id", "wk",
-                               "--key-file", str(keys[1]), "--join-timeout", "20"],
-                              capture_output=True, text=True, timeout=120)
+                               "--key-file", str(keys[1])],
+                              capture_output=True, text=True, timeout=240)
+        assert world.wait(120) == 2
     finally:
-        world.kill()
-        world.wait(30)
+        if world.poll() is None:
+            world.kill()
+            world.wait(30)
     lines = host.stderr.strip().splitlines()
     assert host.returncode == 2, host.stderr
     assert "Traceback" not in host.stderr
     assert any("is not signed with this --key-file" in ln for ln in lines[:-1]), lines
     assert lines[-1].startswith("swarm: error: host ") and "its token is not signed with " \
         "this --key-file: the key is not that run's" in lines[-1], lines
+    said = (tmp_path / "world.log").read_text().strip().splitlines()
+    assert said[-1].startswith("swarm: error: only 0 of 1 agent hosts joined run wk within "
+                               "60 s") and "1 host token(s) not signed with this run's key " \
+        "were seen (a host started with another --key-file?)" in said[-1], said
+    assert "Traceback" not in "\n".join(said)
 
 
 def _first_to_end(procs: list[subprocess.Popen[bytes]], timeout_s: float) -> int:
