@@ -582,8 +582,12 @@ class NetRuntime(Runtime):
         if self.procs:
             from swarm.runtime.launch import stop_hosts
 
-            # hosts still joining have nothing to finish: a short grace, not 5 s
-            stop_hosts(self.procs, grace_s=1.0 if joining else 5.0)
+            # hosts still joining have nothing to finish, nor have hosts whose epoch was cut
+            # (an interrupt, a failure: the world keeps nothing more of theirs), and one of
+            # those may be inside its agents' step for long (an LLM request in flight), deaf
+            # to the stop: a short grace, not 5 s, then SIGTERM
+            cut = self._state is not None
+            stop_hosts(self.procs, grace_s=1.0 if joining or cut else 5.0)
         for n in self.local:
             n.close()
         for s in self._subs:

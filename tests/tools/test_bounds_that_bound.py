@@ -77,14 +77,18 @@ def test_an_answer_dripped_a_byte_a_second_ends_within_the_documented_bound(
 
 
 @pytest.mark.slow  # a scripted HTTP server process
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize(("sig", "where"), [
+    (signal.SIGINT, ["--transport", "memory"]), (signal.SIGTERM, ["--transport", "memory"]),
+    # the requests in host processes, whose agents wait for their answers: deaf to the
+    # world's stop (it waited 5 s for them before it ended them)
+    (signal.SIGINT, ["--processes", "2"]), (signal.SIGTERM, ["--processes", "2"])])
 def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
-        drip: object, tmp_path: Path, sig: signal.Signals) -> None:
-    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish
+        drip: object, tmp_path: Path, sig: signal.Signals, where: list[str]) -> None:
+    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish, _group_is_empty
 
     url = drip.url  # type: ignore[attr-defined]
     p = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "30",
-                          "--algo", "llm", "--transport", "memory", "--quiet", "--out",
+                          "--algo", "llm", *where, "--quiet", "--out",
                           str(tmp_path / "out"), "--param", f"endpoint={url}", "--param",
                           "model=scripted", "--param", "timeout_s=600", "--param",
                           "retries=0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -98,7 +102,9 @@ def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
     code, lines = _finish(p)
     took = time.monotonic() - t
     assert code == EXPECT[sig][0] and lines[-1].startswith(EXPECT[sig][1]), (code, lines)
+    assert "Traceback" not in "\n".join(lines), lines
     assert took < 5.0, took
+    assert _group_is_empty(p.pid)
 
 
 # ------------------------------------------------------------------ sizes before parsing
