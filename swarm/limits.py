@@ -52,6 +52,11 @@ MAX_PHASE_TIMEOUT_S = 600.0
 MAX_CPU_SCALE = 1e6
 #: --hop-us: the causal clock's per-hop cost, below this many seconds
 MAX_HOP_S = 1e3
+#: a bound's integral solve: its time limit, at most this many seconds (a day)
+MAX_SOLVE_S = 86_400.0
+#: episodes of one training (``swarm train --episodes``; the quick set's trainings take
+#: hundreds): 10^14 was taken and trained for ever
+MAX_EPISODES = 1_000_000
 #: agent-epochs of one run: the trajectory keeps one row per agent per epoch
 #: (about 150 bytes each in memory), so 10^7 rows are ~1.5 GB
 MAX_AGENT_EPOCHS = 10_000_000

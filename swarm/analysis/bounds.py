@@ -43,7 +43,7 @@ from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, linprog, milp
 
 from swarm.agent.views import Kind
-from swarm.limits import epoch_times
+from swarm.limits import MAX_SOLVE_S, epoch_times
 from swarm.world import WorldSetup
 
 #: the formulation's version: cached bounds (``bounds.json`` of a grid) of another
@@ -697,6 +697,9 @@ def upper_bound(setup: WorldSetup, *, limit_time: float, interval: float,
         raise ValueError(f"interval must be a positive number of minutes, got {interval}")
     if not (limit_time > 0 and math.isfinite(limit_time)):
         raise ValueError(f"limit_time must be a positive number of minutes, got {limit_time}")
+    if not 0 < time_limit_s <= MAX_SOLVE_S:  # (NaN too: HiGHS took NaN and -1 as no limit)
+        raise ValueError(f"the solve's time limit must be > 0 and at most {MAX_SOLVE_S:g} "
+                         f"seconds, got {time_limit_s}")
     nt = len(setup.tasks)
     w = np.array([t.weight for t in setup.tasks], dtype=float)
     total_w = float(w.sum())

@@ -236,3 +236,34 @@ def test_a_run_input_error_is_one_line_before_anything_is_said(
                    str(tmp_path / "o"), *args)
     _one_line(p, says.replace("BADKEY", str(bad)))
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["bound", "random_10", "--time-limit", "nan"], "--time-limit must be > 0 and at most "
+                                                    "86400 seconds, got nan"),
+    (["bound", "random_10", "--time-limit", "-1"], "--time-limit must be > 0"),
+    (["bound", "random_10", "--time-limit", "1e10"], "--time-limit must be > 0"),
+    (["train", "qmix", "--episodes", "99999999999999", "--out", "T.pt"],
+     "--episodes must be 0 to 1,000,000, got 99999999999999"),
+    (["train", "qmix", "--seed", "99999999999999999999", "--out", "T.pt"],
+     "--seed must be 0 to 2147483647"),
+    (["train", "qmix", "--checkpoint-every", "-1", "--out", "T.pt"],
+     "--checkpoint-every must be 0 to 1,000,000"),
+])
+def test_the_other_commands_numbers_are_finite_and_bounded(tmp_path: Path, args: list[str],
+                                                          says: str) -> None:
+    """``swarm bound --time-limit nan`` (or -1) solved with no limit at all, and ``swarm
+    train --episodes 10**14`` trained for ever: each is refused before any work."""
+    p = swarm_here(*[a.replace("T.pt", str(tmp_path / "t.pt")) for a in args])
+    _one_line(p, says)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_bounds_solver_refuses_a_time_limit_that_is_no_limit() -> None:
+    from swarm.analysis.bounds import upper_bound
+    from tests.helpers import world_of
+
+    for bad in (float("nan"), -1.0, 0.0, float("inf")):
+        with pytest.raises(ValueError, match="the solve's time limit must be > 0"):
+            upper_bound(world_of("random_10"), limit_time=30.0, interval=5.0,
+                        time_limit_s=bad)

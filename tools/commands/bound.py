@@ -44,8 +44,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def _bound(a: argparse.Namespace) -> int:
     from scenarios.resolve import resolve_run
+    from swarm.limits import MAX_SOLVE_S
     from tools.bounds.cache import bound_of, hindsight_of, shipped_bound
 
+    if a.time_limit is not None and not 0 < a.time_limit <= MAX_SOLVE_S:  # (NaN too)
+        raise ValueError(f"--time-limit must be > 0 and at most {MAX_SOLVE_S:g} seconds, "
+                         f"got {a.time_limit}")
     run = resolve_run(RunSpec(scenario=a.scenario, seed=a.seed, scenario_seed=a.scenario_seed,
                               limit_time=a.limit_time, interval=a.interval, radius=a.radius))
     t0 = time.perf_counter()

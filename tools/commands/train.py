@@ -92,10 +92,15 @@ def _load_state(path: Path, identity: dict[str, Any]) -> dict[str, Any]:
 
 
 def _cmd_train(a: argparse.Namespace) -> int:
-    if a.episodes < 0:
-        raise ValueError(f"--episodes must be >= 0, got {a.episodes}")
-    if a.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {a.seed}")
+    from swarm.limits import MAX_EPISODES, MAX_ID
+
+    if not 0 <= a.episodes <= MAX_EPISODES:
+        raise ValueError(f"--episodes must be 0 to {MAX_EPISODES:,}, got {a.episodes}")
+    if not 0 <= a.seed <= MAX_ID:
+        raise ValueError(f"--seed must be 0 to {MAX_ID}, got {a.seed}")
+    if not 0 <= a.checkpoint_every <= MAX_EPISODES:
+        raise ValueError(f"--checkpoint-every must be 0 to {MAX_EPISODES:,}, got "
+                         f"{a.checkpoint_every}")
     if not learning_available():
         raise ValueError("swarm train needs the learning extra: pip install -e '.[learn]'")
     from tqdm import tqdm
@@ -114,8 +119,7 @@ def _cmd_train(a: argparse.Namespace) -> int:
         bar.set_postfix(loss=f"{row['loss']:.4f}", completion=f"{row['completion']:.1%}",
                         eps=f"{row['epsilon']:.2f}")
 
-    if a.checkpoint_every < 0:
-        raise ValueError(f"--checkpoint-every must be >= 0, got {a.checkpoint_every}")
+
     identity = _identity(a)
     state_file = resume_path(a.out)
     resume = None
