@@ -161,6 +161,33 @@ def test_jobs_beyond_the_cores_are_capped_with_a_warning(tmp_path: Path) -> None
             f"running {min(cores, 3)} worker process(es)") in p.stderr
 
 
+
+@pytest.mark.slow  # a grid in worker processes
+def test_a_grid_of_jobs_beyond_the_cores_starts_no_more_workers_than_cores(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The cap reaches the pool: ``jobs=10000`` over six cells starts at most one worker
+    process per usable core (counted by the pool itself), and every cell runs."""
+    import tools.runs.compare as compare
+    from swarm.infra.processes import Workers
+    from tools.runs.compare import Cell, run_grid, usable_cores
+
+    pools: list[tuple[int, int]] = []
+
+    class Counted(Workers):
+        def close(self, *, interrupted: bool = False) -> None:
+            pools.append((self.jobs, self._started))
+            super().close(interrupted=interrupted)
+
+    monkeypatch.setattr(compare, "Workers", Counted)
+    cells = [Cell(a, "random_10", s, "x", (("limit_time", 10.0),))
+             for a in ("greedy", "kwta") for s in range(3)]
+    run_grid(cells, tmp_path / "grid", jobs=10_000, progress=False, bound="off")
+    cores = min(usable_cores(), len(cells))
+    assert pools and all(jobs == cores and started <= cores for jobs, started in pools), pools
+    assert len(list((tmp_path / "grid").rglob("result.json"))) == len(cells)
+    assert f"--jobs 10000 is more than the {usable_cores()} cores" in capsys.readouterr().err
+
 # ------------------------------------------------------------------ finite numbers
 @pytest.mark.parametrize(("args", "says"), [
     (["--seeds", "99999999999999999999"], "seeds '99999999999999999999': "
