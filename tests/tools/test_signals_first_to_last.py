@@ -188,18 +188,21 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("sig", "tries"), [(signal.SIGTERM, 10), (signal.SIGINT, 5)])
+@pytest.mark.parametrize(("sig", "tries", "transport"), [
+    (signal.SIGTERM, 10, "memory"), (signal.SIGINT, 5, "memory"), (signal.SIGTERM, 5, "zenoh")])
 def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
-        tmp_path: Path, uninterrupted: str, sig: signal.Signals, tries: int) -> None:
+        tmp_path: Path, uninterrupted: str, sig: signal.Signals, tries: int,
+        transport: str) -> None:
     """SIGTERM right after the last epoch's progress line: result.json is there in 10 of
     10 tries, whole; a finished run has the uninterrupted digest, the epochs done of an
-    interrupted one resume to it."""
+    interrupted one resume to it. Over Zenoh too (where the same moment always gave the
+    interrupted run of 36 epochs done)."""
     import os
 
     statuses = []
     for k in range(tries):
         out = tmp_path / f"o{k}"
-        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", "memory", "--out",
+        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", transport, "--out",
                               str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              start_new_session=True, preexec_fn=_default_signals)
         _read_until(p, b"epoch  36/36")
@@ -221,7 +224,7 @@ def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
             assert doc["epochs_done"] <= 36 and "resume" in doc
             if "interrupted" in statuses[:-1]:
                 continue  # (one resume shows it: the same code resumes every one)
-            r = swarm_here("run", "random_1", "--transport", "memory", "--quiet", "--out",
+            r = swarm_here("run", "random_1", "--transport", transport, "--quiet", "--out",
                            str(out), "--resume")
             assert r.returncode == 0 and f"digest {uninterrupted}" in r.stdout, r.stderr
     assert len(statuses) == tries
