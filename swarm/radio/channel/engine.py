@@ -59,6 +59,8 @@ class WorldInput:
     prop_s: F64          # per entry
     start: F64 | None = None   # given: reception only (no access)
     is_sender: B = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    station_x: F64 = field(default_factory=lambda: np.zeros(0))  # metres
+    station_y: F64 = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -161,22 +163,11 @@ class Engine:
                         dropped, pay_bits, q_indptr,
                         order.astype(np.int64)[np.argsort(w.sender[order], kind="stable")],
                         w.is_sender.astype(np.bool_), indptr, si.astype(np.int64), pw, prop,
-                        delivered, cause, self._dense_pos(indptr, si, nf, ns))
+                        delivered, cause, np.ascontiguousarray(w.station_x, dtype=np.float64),
+                        np.ascontiguousarray(w.station_y, dtype=np.float64))
         cause[dropped[fi]] = QUEUE
         delivered &= ~dropped[fi]
         return WorldResult(start, dropped, delivered, cause)
-
-    #: worlds up to this many (frame, station) cells look pairs up in a dense table
-    DENSE_CELLS = 8_000_000
-
-    @classmethod
-    def _dense_pos(cls, indptr: I64, si: I64, nf: int, ns: int) -> NDArray[np.int32]:
-        if nf * ns > cls.DENSE_CELLS or len(si) >= 2**31:
-            return np.full((1, 1), -1, dtype=np.int32)
-        pos = np.full((max(nf, 2), ns), -1, dtype=np.int32)
-        fi = np.repeat(np.arange(nf), np.diff(indptr))
-        pos[fi, si] = np.arange(len(si), dtype=np.int32)
-        return pos
 
     def _aloha(self, w: WorldInput) -> F64:
         """ALOHA: each frame goes out when ready, after its sender's previous frame and the

@@ -92,28 +92,131 @@ def keyed_u(h0, a, b, c):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _find(indptr, indices, g, s, dpos):  # type: ignore[no-untyped-def]
-    """Position of station s in frame g's row, or -1 (from the dense table when the world
-    has one, else by bisection of the sorted row)."""
-    if dpos.shape[0] > 1:
-        return dpos[g, s]
-    lo, hi = indptr[g], indptr[g + 1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        v = indices[mid]
-        if v < s:
-            lo = mid + 1
-        elif v > s:
-            hi = mid
-        else:
-            return mid
-    return -1
+def near(qx, qy, px, py, r):  # type: ignore[no-untyped-def]
+    """For each query point i, the points within ``r`` of it (``indptr``, ``idx``; each
+    row sorted by point index): a grid of cells at least ``r`` wide, so a query scans at
+    most 3 x 3 cells and the cost grows with the pairs found, not with all pairs."""
+    nq, n = len(qx), len(px)
+    indptr = np.zeros(nq + 1, dtype=np.int64)
+    if n == 0 or nq == 0:
+        return indptr, np.zeros(0, dtype=np.int64)
+    x0, x1, y0, y1 = px[0], px[0], py[0], py[0]
+    for i in range(n):
+        x0, x1 = min(x0, px[i]), max(x1, px[i])
+        y0, y1 = min(y0, py[i]), max(y1, py[i])
+    c = max(r, 1e-9)
+    # at most about 4 cells per point: coarser cells for sparse, wide sets
+    while ((x1 - x0) / c + 1.0) * ((y1 - y0) / c + 1.0) > 4.0 * n + 16.0:
+        c *= 2.0
+    nx = int((x1 - x0) / c) + 1
+    ny = int((y1 - y0) / c) + 1
+    cell = np.empty(n, dtype=np.int64)
+    cstart = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((px[i] - x0) / c), nx - 1)
+        cy = min(int((py[i] - y0) / c), ny - 1)
+        cell[i] = cx * ny + cy
+        cstart[cell[i] + 1] += 1
+    for k in range(nx * ny):
+        cstart[k + 1] += cstart[k]
+    fill = cstart[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):  # in index order: each cell's members sorted
+        members[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    r2 = r * r
+    cap = max(16, 8 * nq)
+    idx = np.empty(cap, dtype=np.int64)
+    m = 0
+    for q in range(nq):
+        ax = max(math.floor((qx[q] - r - x0) / c), 0)
+        bx = min(math.floor((qx[q] + r - x0) / c), nx - 1)
+        ay = max(math.floor((qy[q] - r - y0) / c), 0)
+        by = min(math.floor((qy[q] + r - y0) / c), ny - 1)
+        row0 = m
+        for cx in range(ax, bx + 1):
+            for cy in range(ay, by + 1):
+                k = cx * ny + cy
+                for t in range(cstart[k], cstart[k + 1]):
+                    i = members[t]
+                    dx = px[i] - qx[q]
+                    dy = py[i] - qy[q]
+                    if dx * dx + dy * dy <= r2:
+                        if m == cap:
+                            cap *= 2
+                            grown = np.empty(cap, dtype=np.int64)
+                            grown[:m] = idx[:m]
+                            idx = grown
+                        idx[m] = i
+                        m += 1
+        idx[row0:m].sort()
+        indptr[q + 1] = m
+    return indptr, idx[:m].copy()
+
+
+@njit(cache=True)
+def _overlaps(f, t0, t1, floor_t, active, n_act, start, air, sender, indptr, indices,  # type: ignore[no-untyped-def]
+              prop, stx, sty, reach, ovl, opos):
+    """The frames that overlap frame f's reception at one of its stations (or whose
+    sender is one of them and transmits meanwhile), into ``ovl[:no]``; ``opos[q, kk]`` is
+    the entry of frame ``ovl[q]`` at the station of f's entry ``indptr[f] + kk`` (-1:
+    none). Frames that ended before ``floor_t`` leave the active list. Returns (n_act,
+    no, opos): the list's new length, the overlaps, and the table (grown when needed)."""
+    tf = start[f]
+    a0, a1 = indptr[f], indptr[f + 1]
+    xf, yf = stx[sender[f]], sty[sender[f]]
+    no = 0
+    n_keep = 0
+    for q0 in range(n_act):
+        g = active[q0]
+        sg = start[g]
+        eg = sg + air[g]
+        if eg < floor_t:
+            continue
+        active[n_keep] = g
+        n_keep += 1
+        if g == f or sg > t1 or eg < t0:
+            continue
+        # two frames meet at a station only if their senders are within both reaches
+        dx = stx[sender[g]] - xf
+        dy = sty[sender[g]] - yf
+        rr = reach[f] + reach[g]
+        if dx * dx + dy * dy > rr * rr * (1.0 + 1e-9) + 1e-6:
+            continue
+        if no == opos.shape[0]:
+            grown = np.empty((2 * opos.shape[0], opos.shape[1]), dtype=np.int64)
+            grown[:no] = opos[:no]
+            opos = grown
+        hit = False
+        sgid = sender[g]
+        j, b1 = indptr[g], indptr[g + 1]
+        for i in range(a0, a1):  # both rows are sorted by station: walk them together
+            s = indices[i]
+            while j < b1 and indices[j] < s:
+                j += 1
+            if j < b1 and indices[j] == s:
+                opos[no, i - a0] = j
+                if not hit:
+                    af = tf + prop[i]
+                    ag = sg + prop[j]
+                    if ag < af + air[f] and ag + air[g] > af:
+                        hit = True
+            else:
+                opos[no, i - a0] = -1
+                if s == sgid and not hit:
+                    af = tf + prop[i]
+                    if sg < af + air[f] and eg > af:
+                        hit = True
+        if hit:
+            ovl[no] = g
+            no += 1
+    return n_keep, no, opos
 
 
 @njit(cache=True)
 def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
              pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause,
-             dpos):
+             stx, sty):
     nf = len(sender)
     ns = len(is_sender)
     access = ip[I_ACCESS] == 1
@@ -146,8 +249,16 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
     qpos = np.zeros(ns, dtype=np.int64)
     arrived = np.zeros(ns, dtype=np.int64)
     max_air = 0.0
+    # how far each frame reaches (its farthest station), to rule out frames that cannot meet
+    reach = np.zeros(nf if nf > 0 else 1)
+    max_row = 1
     for f in range(nf):
         max_air = max(max_air, air[f])
+        max_row = max(max_row, indptr[f + 1] - indptr[f])
+        for k in range(indptr[f], indptr[f + 1]):
+            d = math.hypot(stx[indices[k]] - stx[sender[f]], sty[indices[k]] - sty[sender[f]])
+            reach[f] = max(reach[f], d)
+    opos = np.empty((16, max_row), dtype=np.int64)
 
     heap = [(0.0, 0, 0, 0)]
     heap.pop()
@@ -295,36 +406,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
         t0 = tf - bound
         t1 = tf + air[f] + bound
         floor_t = t0 - bound - max_air
-        no = 0
-        n_keep = 0
-        for q0 in range(n_act):
-            g = active[q0]
-            sg = start[g]
-            eg = sg + air[g]
-            if eg >= floor_t:
-                active[n_keep] = g
-                n_keep += 1
-                if g != f and sg <= t1 and eg >= t0:
-                    hitg = False
-                    for k in range(indptr[f], indptr[f + 1]):
-                        s = indices[k]
-                        af = tf + prop[k]
-                        ef = af + air[f]
-                        if sender[g] == s:
-                            if sg < ef and eg > af:
-                                hitg = True
-                                break
-                            continue
-                        j = _find(indptr, indices, g, s, dpos)
-                        if j >= 0:
-                            ag = sg + prop[j]
-                            if ag < ef and ag + air[g] > af:
-                                hitg = True
-                                break
-                    if hitg:
-                        ovl[no] = g
-                        no += 1
-        n_act = n_keep
+        n_act, no, opos = _overlaps(f, t0, t1, floor_t, active, n_act, start, air, sender,
+                                    indptr, indices, prop, stx, sty, reach, ovl, opos)
 
         if kind == DETECT:
             for k in range(indptr[f], indptr[f + 1]):
@@ -355,9 +438,10 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                         tx = True
                 interf = 0.0
                 stronger = False
+                kk = k - indptr[f]
                 for q in range(no):
                     g = ovl[q]
-                    j = _find(indptr, indices, g, s, dpos)
+                    j = opos[q, kk]
                     if j < 0:
                         continue
                     ag = start[g] + prop[j]
@@ -387,8 +471,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     continue
                 hdr_ok = True
                 if not lora:
-                    psr = _chunks(f, s, pf, a + pre, a + pre + sig, ovl, no, hdr_rate, 2, 1,
-                                  start, air, indptr, indices, pw, prop, noise, cuts, dpos)
+                    psr = _chunks(kk, pf, a + pre, a + pre + sig, ovl, no, hdr_rate, 2, 1,
+                                  start, air, pw, prop, noise, cuts, opos)
                     hdr_ok = keyed_u(hkeys[0], sender_id[f], seq[f], station_id[s]) < psr
                 lock_end[s] = a + air[f] if hdr_ok else a + pre + sig
                 lock_pos[s] = k
@@ -425,9 +509,10 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     if hist_s[s, q] <= end and hist_e[s, q] > a:
                         tx = True
                 energy = 0.0
+                kk = k - indptr[f]
                 for q in range(no):
                     g = ovl[q]
-                    j = _find(indptr, indices, g, s, dpos)
+                    j = opos[q, kk]
                     if j < 0:
                         continue
                     ag = start[g] + prop[j]
@@ -436,8 +521,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                         has_int = True
                         energy += pw[j] * ov
                 if not lora:
-                    psr = _chunks(f, s, pf, a + pre + sig, end, ovl, no, rate, const, bval,
-                                  start, air, indptr, indices, pw, prop, noise, cuts, dpos)
+                    psr = _chunks(kk, pf, a + pre + sig, end, ovl, no, rate, const, bval,
+                                  start, air, pw, prop, noise, cuts, opos)
                     ok = keyed_u(hkeys[1], sender_id[f], seq[f], station_id[s]) < psr
                 else:
                     ok = pf / noise >= lora_floor
@@ -486,10 +571,11 @@ def _weak(s, on, end, acc, req, bstart, gstart, slots, ver, cs_on, cs_end, slot,
 
 
 @njit(cache=True)
-def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indices, pw,  # type: ignore[no-untyped-def]
-            prop, noise, cuts, dpos):
-    """Success of the bits sent in [t0, t1] at station s, interference constant between its
-    changes (ns-3's chunks)."""
+def _chunks(kk, pf, t0, t1, ovl, no, rate, const, b, start, air, pw, prop, noise, cuts,  # type: ignore[no-untyped-def]
+            opos):
+    """Success of the bits sent in [t0, t1] at the station of the frame's entry ``kk``
+    (``opos[q, kk]``: each overlapping frame's entry there), interference constant between
+    its changes (ns-3's chunks)."""
     m = 0
     cuts[m] = t0
     m += 1
@@ -497,7 +583,7 @@ def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indic
     m += 1
     for q in range(no):
         g = ovl[q]
-        j = _find(indptr, indices, g, s, dpos)
+        j = opos[q, kk]
         if j < 0:
             continue
         ag = start[g] + prop[j]
@@ -522,7 +608,7 @@ def _chunks(f, s, pf, t0, t1, ovl, no, rate, const, b, start, air, indptr, indic
         interf = 0.0
         for q in range(no):
             g = ovl[q]
-            j = _find(indptr, indices, g, s, dpos)
+            j = opos[q, kk]
             if j < 0:
                 continue
             ag = start[g] + prop[j]

@@ -96,9 +96,6 @@ def _arr(x: object, dtype: type, name: str, n: int | None = None) -> NDArray[np.
 class Medium:
     """The channel of one profile and seed, for any phase's frames."""
 
-    #: up to this many (sender, station) pairs are tested at once, beyond it by a k-d tree
-    DENSE_PAIRS = 200_000
-
     def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
                  radius_km: float | None = None) -> None:
         """``radius_km`` fixes the link budget of a profile scaled to a radius (its 50 %
@@ -265,30 +262,16 @@ class Medium:
                ) -> tuple[I64, I64, F64, F64]:
         """Sparse rows: every (frame, station) pair within ``reach_m`` of the frame's
         sender whose received power reaches the sensitivity (the sender left out), sorted
-        by frame then station; with the power (mW) and the propagation delay. A few
-        senders and stations are tested all at once; beyond ``DENSE_PAIRS`` a k-d tree over
-        the stations finds them, so the cost grows with the pairs in range, not with all."""
+        by frame then station; with the power (mW) and the propagation delay. A grid of
+        cells finds the stations near each sender (``kernel.near``), so the cost grows with
+        the pairs in range, not with all."""
         p = self.profile
         nf = len(f_st)
         senders, inv = np.unique(f_st, return_inverse=True)
-        if len(senders) * len(sx) <= self.DENSE_PAIRS:
-            # few enough pairs to test them all at once
-            dx = sx[senders][:, None] - sx[None, :]
-            dy = sy[senders][:, None] - sy[None, :]
-            near = np.hypot(dx, dy) <= reach_m * (1 + 1e-9) + 1e-9
-            cnt = near.sum(axis=1)
-            nb = np.nonzero(near)[1].astype(np.int64)
-        else:
-            from scipy.spatial import cKDTree  # here: hosts that never run a medium start faster
+        from swarm.radio.channel import kernel  # here: only a running medium compiles it
 
-            tree = cKDTree(np.stack([sx, sy], axis=1))
-            hits = tree.query_ball_point(np.stack([sx[senders], sy[senders]], axis=1),
-                                         r=reach_m * (1 + 1e-9) + 1e-9, return_sorted=True)
-            cnt = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-            nb = (np.fromiter((i for h in hits for i in h), dtype=np.int64, count=int(cnt.sum()))
-                  if cnt.sum() else np.zeros(0, dtype=np.int64))
-        off = np.zeros(len(senders) + 1, dtype=np.int64)
-        np.cumsum(cnt, out=off[1:])
+        off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
+        cnt = np.diff(off)
         # each frame takes its sender's neighbours
         k = cnt[inv]
         fi = np.repeat(np.arange(nf), k)
@@ -321,11 +304,11 @@ class Medium:
                       self._range / LIGHT_M_S)
 
     def _world(self, si: I64, sid: I64, seq: I64, ready: F64, airtime: F64, ids: I64,
-               rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_],
+               rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_], sx: F64, sy: F64,
                start: F64 | None = None) -> WorldInput:
         indptr, st, pw, prop = rows
         return WorldInput(si, sid, seq, ready, airtime, ids, indptr, st, pw, prop, start,
-                          is_sender)
+                          is_sender, sx, sy)
 
     def _simulate(self, epoch: int, phase: int, si: I64, sid: I64, seq: I64, ready: F64,
                   airtime: F64, txp: F64, ids: I64, sx: F64, sy: F64, is_sender: NDArray[np.bool_]
@@ -342,7 +325,7 @@ class Medium:
         rows = self._pairs(epoch, phase, si, sid, seq, txp, ids, sx, sy, reach)
         if self.profile.mac != "csma":
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
         # access windows: tiles of side L, each grown by H
         tile = self.access_tile_m(big)
@@ -356,7 +339,7 @@ class Medium:
                      for cx, cy in tiles.tolist())
         if single:
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
         indptr, st_all, pw_all, prop_all = rows
         fi_all = np.repeat(np.arange(n), np.diff(indptr))
@@ -379,12 +362,12 @@ class Medium:
             np.cumsum(np.bincount(lf, minlength=len(fr)), out=w_indptr[1:])
             w = WorldInput(local_s[si[fr]], sid[fr], seq[fr], ready[fr], airtime[fr],
                            ids[senders], w_indptr, local_s[st_all[e]], pw_all[e], prop_all[e],
-                           None, np.ones(len(senders), dtype=bool))
+                           None, np.ones(len(senders), dtype=bool), sx[senders], sy[senders])
             res = self._engine(epoch, phase).run(w)
             start[fr[own]] = res.start[own]
             dropped[fr[own]] = res.dropped[own]
         res = self._engine(epoch, phase).run(
-            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, start))
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, start))
         dropped = dropped | res.dropped
         cause = res.cause.copy()
         cause[dropped[fi_all]] = QUEUE

@@ -142,14 +142,16 @@ def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
     assert got == want.tolist()
 
 
-def test_the_tree_and_the_direct_neighbour_search_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_grid_finds_exactly_the_stations_within_reach() -> None:
+    from swarm.radio.channel.kernel import near
+
     rng = np.random.default_rng(2)
-    pts = rng.uniform(0, 400, (60, 2))
-    ids = np.arange(60)
-    tx = Transmissions(ids, pts[:, 0], pts[:, 1], np.full(60, 60), uniform_array(2, "t", ids) * 3e-3)
-    rx = Receivers(ids, pts[:, 0], pts[:, 1])
-    a = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
-    monkeypatch.setattr(Medium, "DENSE_PAIRS", 0)
-    b = Medium("ns3-80211a-rayleigh", 1).run(0, 0, tx, rx)
-    for x, y in zip(a, b, strict=True):
-        assert np.array_equal(x, y, equal_nan=True)
+    # a dense cluster, a far outlier (the grid coarsens rather than span it cell by cell),
+    # points exactly at the reach, and queries outside the points' extent
+    pts = np.concatenate([rng.uniform(0, 400, (300, 2)), [[1e9, -1e9], [0.0, 50.0]]])
+    qs = np.concatenate([pts[:40], [[-60.0, 0.0], [2e9, 0.0], [0.0, 0.0]]])
+    for r in (0.0, 50.0, 130.0, 5e9):
+        indptr, idx = near(qs[:, 0], qs[:, 1], pts[:, 0], pts[:, 1], r)
+        d2 = (qs[:, None, 0] - pts[None, :, 0]) ** 2 + (qs[:, None, 1] - pts[None, :, 1]) ** 2
+        for q in range(len(qs)):
+            assert idx[indptr[q]:indptr[q + 1]].tolist() == np.flatnonzero(d2[q] <= r * r).tolist()
