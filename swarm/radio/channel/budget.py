@@ -135,9 +135,46 @@ def max_gain_db(profile: RadioProfile) -> float:
     return g
 
 
-def reach_m(profile: RadioProfile, threshold_dbm: float, tx_power_dbm: float | None = None) -> float:
-    """The farthest distance at which a frame can arrive at ``threshold_dbm`` or more."""
+def reach_m(profile: RadioProfile, threshold_dbm: float, tx_power_dbm: float | None = None,
+            fading: bool = True) -> float:
+    """The farthest distance at which a frame can arrive at ``threshold_dbm`` or more (with
+    the most shadowing and, unless ``fading`` is False, fading add)."""
     tx = profile.tx_power_dbm if tx_power_dbm is None else tx_power_dbm
-    margin = tx + profile.tx_gain_db + profile.rx_gain_db + max_gain_db(profile) - threshold_dbm
+    gain = max_gain_db(profile) if fading else \
+        profile.shadowing.sigma_db * profile.shadowing.clip_sigma
+    margin = tx + profile.tx_gain_db + profile.rx_gain_db + gain - threshold_dbm
     return log_distance_reach_m(margin, profile.path_loss.exponent,
                                 profile.path_loss.reference_loss_db)
+
+
+def fading_cap_db(profile: RadioProfile) -> float:
+    """The most fading ever adds to a frame's power, dB (0 without fading)."""
+    from swarm.radio.channel.link import fading_cap
+
+    m = profile.fading.shape
+    return 0.0 if m is None else 10.0 * math.log10(fading_cap(m))
+
+
+def reception_threshold_dbm(profile: RadioProfile) -> float:
+    """The weakest power at which a frame can be received (or, under CSMA, sensed): the
+    sensitivity, preamble detection's floors (its minimum power, and its SINR threshold over
+    the noise alone), LoRa's demodulation floor over the noise, the CCA threshold."""
+    n = noise_dbm(profile.bandwidth_hz, profile.noise_figure_db)
+    thr = profile.sensitivity_dbm
+    pd = profile.preamble_detection
+    if profile.kind == "lora":
+        thr = max(thr, n + profile.lora_floor_db)
+    elif pd is not None:
+        thr = max(thr, pd.min_rssi_dbm, n + pd.threshold_db)
+    if profile.mac == "csma":
+        thr = max(min(thr, profile.csma.cca_dbm), profile.sensitivity_dbm)
+    return thr
+
+
+def interference_floor_dbm(profile: RadioProfile) -> float:
+    """A frame whose mean power at a station (before fading) is below this is neither
+    received nor interference there: ``interference_margin_db`` below the sensitivity, or
+    the fading clip's (the exact cut) when the margin is null or larger."""
+    cap = fading_cap_db(profile)
+    m = profile.interference_margin_db
+    return profile.sensitivity_dbm - (cap if m is None else min(m, cap))

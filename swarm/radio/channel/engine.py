@@ -71,6 +71,14 @@ class WorldResult:
     cause: NDArray[np.int8]    # per entry
 
 
+def _i64(a: NDArray[np.generic]) -> I64:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def _f64(a: NDArray[np.generic]) -> F64:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 class Engine:
     """One simulation of a world under a profile; pure given its inputs and keys."""
 
@@ -114,23 +122,11 @@ class Engine:
             self.eifs = self.difs
 
     # ------------------------------------------------------------------ public
-    def run(self, w: WorldInput) -> WorldResult:
+    def _params(self, access: bool) -> tuple[I64, F64, NDArray[np.uint64]]:
+        """The compiled loop's integer and float parameters, and its keys' hash states."""
         from swarm.radio.channel import kernel  # here: only a running medium compiles it
 
         p = self.p
-        nf, ns = len(w.sender), len(w.station_id)
-        start = np.full(nf, INF) if w.start is None else w.start.astype(np.float64).copy()
-        dropped = np.zeros(nf, dtype=bool)
-        access = w.start is None and p.mac == "csma"
-        if w.start is None and not access:
-            start = self._aloha(w)
-        indptr, si = w.indptr, w.indices
-        fi = np.repeat(np.arange(nf), np.diff(indptr))
-        pw, prop = w.power_mw, w.prop_s
-        order = np.lexsort((w.seq, w.ready, w.sender))
-        q_indptr = np.zeros(ns + 1, dtype=np.int64)
-        np.cumsum(np.bincount(w.sender, minlength=ns), out=q_indptr[1:])
-        key = (self.epoch, self.phase)
         ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
                        {(1, 2): 1, (2, 3): 2, (3, 4): 3}[(self.mod[1], self.mod[2])],
                        p.csma.queue_frames, self.cw], dtype=np.int64)
@@ -150,24 +146,72 @@ class Engine:
         fp[kernel.P_BOUND] = self.prop_bound
         fp[kernel.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
         fp[kernel.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
-        pay_bits = np.floor(self.rate_bps * (w.airtime - self.pre - self.sig) + 1e-6)
-        delivered = np.zeros(len(si), dtype=bool)
-        cause = np.full(len(si), SNR, dtype=np.int8)
         # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
+        key = (self.epoch, self.phase)
         hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in
                           ("rx-header", "rx-payload", "backoff", "backoff-queue")],
                          dtype=np.uint64)
-        kernel.simulate(ip, fp, hkeys, w.sender.astype(np.int64), w.sender_id.astype(np.int64),
-                        w.seq.astype(np.int64), w.station_id.astype(np.int64),
-                        w.ready.astype(np.float64), w.airtime.astype(np.float64), start,
-                        dropped, pay_bits, q_indptr,
-                        order.astype(np.int64)[np.argsort(w.sender[order], kind="stable")],
-                        w.is_sender.astype(np.bool_), indptr, si.astype(np.int64), pw, prop,
-                        delivered, cause, np.ascontiguousarray(w.station_x, dtype=np.float64),
-                        np.ascontiguousarray(w.station_y, dtype=np.float64))
+        return ip, fp, hkeys
+
+    def _pay_bits(self, air: F64) -> F64:
+        return np.floor(self.rate_bps * (air - self.pre - self.sig) + 1e-6)
+
+    def run(self, w: WorldInput) -> WorldResult:
+        """Simulate the world: access (unless its start times are given) and reception at
+        every station. Its frames are in the canonical order: each sender's frames
+        together, senders by station index, then by ready time (``seq`` their rank)."""
+        from swarm.radio.channel import kernel
+
+        p = self.p
+        nf, ns = len(w.sender), len(w.station_id)
+        start = np.full(nf, INF) if w.start is None else w.start.astype(np.float64).copy()
+        dropped = np.zeros(nf, dtype=bool)
+        access = w.start is None and p.mac == "csma"
+        if w.start is None and not access:
+            start = self._aloha(w)
+        indptr, si = w.indptr, w.indices
+        fi = np.repeat(np.arange(nf), np.diff(indptr))
+        q_indptr = np.zeros(ns + 1, dtype=np.int64)
+        np.cumsum(np.bincount(w.sender, minlength=ns), out=q_indptr[1:])
+        ip, fp, hkeys = self._params(access)
+        delivered = np.zeros(len(si), dtype=bool)
+        cause = np.full(len(si), SNR, dtype=np.int8)
+        kernel.simulate(ip, fp, hkeys, _i64(w.sender), _i64(w.sender_id), _i64(w.seq),
+                        _i64(w.station_id), _f64(w.ready), _f64(w.airtime), start, dropped,
+                        self._pay_bits(_f64(w.airtime)), q_indptr, np.arange(nf, dtype=np.int64),
+                        np.ascontiguousarray(w.is_sender, dtype=np.bool_), _i64(indptr), _i64(si),
+                        _f64(w.power_mw), _f64(w.prop_s), delivered, cause)
         cause[dropped[fi]] = QUEUE
         delivered &= ~dropped[fi]
         return WorldResult(start, dropped, delivered, cause)
+
+    def access_tiles(self, w: WorldInput, tile_m: float, halo_m: float) -> tuple[F64, B]:
+        """Start time and queue drop of every frame of the world (CSMA) by the access rule
+        (docs/channel.md, "Locality"): each frame's from the simulation of its tile's
+        window, the tile of side ``tile_m`` grown by ``halo_m``."""
+        from swarm.radio.channel import kernel
+
+        nf = len(w.sender)
+        fx, fy = w.station_x[w.sender], w.station_y[w.sender]
+        tkx = np.floor(fx / tile_m).astype(np.int64)
+        tky = np.floor(fy / tile_m).astype(np.int64)
+        by_tile = np.lexsort((np.arange(nf), tky, tkx)).astype(np.int64)
+        kx, ky = tkx[by_tile], tky[by_tile]
+        new = np.ones(nf, dtype=bool)
+        new[1:] = (kx[1:] != kx[:-1]) | (ky[1:] != ky[:-1])
+        first = np.flatnonzero(new)
+        ut_ptr = np.append(first, nf).astype(np.int64)
+        start = np.full(nf, INF)
+        dropped = np.zeros(nf, dtype=bool)
+        ip, fp, hkeys = self._params(True)
+        kernel.access_tiles(ip, fp, hkeys, _i64(w.sender), _i64(w.sender_id), _i64(w.seq),
+                            _i64(w.station_id), _f64(w.ready), _f64(w.airtime),
+                            self._pay_bits(_f64(w.airtime)), _i64(w.indptr), _i64(w.indices),
+                            _f64(w.power_mw), _f64(w.prop_s), _f64(w.station_x),
+                            _f64(w.station_y), tkx, tky, by_tile, _i64(kx[first]),
+                            _i64(ky[first]), ut_ptr, float(tile_m), float(halo_m), start,
+                            dropped)
+        return start, dropped
 
     def _aloha(self, w: WorldInput) -> F64:
         """ALOHA: each frame goes out when ready, after its sender's previous frame and the

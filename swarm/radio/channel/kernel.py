@@ -155,68 +155,36 @@ def near(qx, qy, px, py, r):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _overlaps(f, t0, t1, floor_t, active, n_act, start, air, sender, indptr, indices,  # type: ignore[no-untyped-def]
-              prop, stx, sty, reach, ovl, opos):
-    """The frames that overlap frame f's reception at one of its stations (or whose
-    sender is one of them and transmits meanwhile), into ``ovl[:no]``; ``opos[q, kk]`` is
-    the entry of frame ``ovl[q]`` at the station of f's entry ``indptr[f] + kk`` (-1:
-    none). Frames that ended before ``floor_t`` leave the active list. Returns (n_act,
-    no, opos): the list's new length, the overlaps, and the table (grown when needed)."""
-    tf = start[f]
-    a0, a1 = indptr[f], indptr[f + 1]
-    xf, yf = stx[sender[f]], sty[sender[f]]
-    no = 0
-    n_keep = 0
-    for q0 in range(n_act):
-        g = active[q0]
-        sg = start[g]
-        eg = sg + air[g]
-        if eg < floor_t:
+def _at(s, f, a, e, arr, arr_n, ent_f, start, prop, air, rg, rj):  # type: ignore[no-untyped-def]
+    """The entries of other frames at station s whose arrival there overlaps [a, e): their
+    frames into ``rg``, the entries into ``rj`` (in the order the frames went on the air);
+    returns how many."""
+    n = 0
+    for i in range(arr_n[s]):
+        j = arr[s, i]
+        g = ent_f[j]
+        if g == f:
             continue
-        active[n_keep] = g
-        n_keep += 1
-        if g == f or sg > t1 or eg < t0:
-            continue
-        # two frames meet at a station only if their senders are within both reaches
-        dx = stx[sender[g]] - xf
-        dy = sty[sender[g]] - yf
-        rr = reach[f] + reach[g]
-        if dx * dx + dy * dy > rr * rr * (1.0 + 1e-9) + 1e-6:
-            continue
-        if no == opos.shape[0]:
-            grown = np.empty((2 * opos.shape[0], opos.shape[1]), dtype=np.int64)
-            grown[:no] = opos[:no]
-            opos = grown
-        hit = False
-        sgid = sender[g]
-        j, b1 = indptr[g], indptr[g + 1]
-        for i in range(a0, a1):  # both rows are sorted by station: walk them together
-            s = indices[i]
-            while j < b1 and indices[j] < s:
-                j += 1
-            if j < b1 and indices[j] == s:
-                opos[no, i - a0] = j
-                if not hit:
-                    af = tf + prop[i]
-                    ag = sg + prop[j]
-                    if ag < af + air[f] and ag + air[g] > af:
-                        hit = True
-            else:
-                opos[no, i - a0] = -1
-                if s == sgid and not hit:
-                    af = tf + prop[i]
-                    if sg < af + air[f] and eg > af:
-                        hit = True
-        if hit:
-            ovl[no] = g
-            no += 1
-    return n_keep, no, opos
+        ag = start[g] + prop[j]
+        if ag < e and ag + air[g] > a:
+            rg[n] = g
+            rj[n] = j
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _busy(hist_s, hist_e, s, a, e):  # type: ignore[no-untyped-def]
+    """Whether station s transmits at some time in [a, e) (its last three frames)."""
+    for q in range(3):  # noqa: SIM110 (numba compiles no generator)
+        if hist_s[s, q] < e and hist_e[s, q] > a:
+            return True
+    return False
 
 
 @njit(cache=True)
 def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
-             pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause,
-             stx, sty):
+             pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause):
     nf = len(sender)
     ns = len(is_sender)
     access = ip[I_ACCESS] == 1
@@ -249,22 +217,21 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
     qpos = np.zeros(ns, dtype=np.int64)
     arrived = np.zeros(ns, dtype=np.int64)
     max_air = 0.0
-    # how far each frame reaches (its farthest station), to rule out frames that cannot meet
-    reach = np.zeros(nf if nf > 0 else 1)
-    max_row = 1
+    ent_f = np.empty(len(indices), dtype=np.int64)  # the frame of each entry
     for f in range(nf):
         max_air = max(max_air, air[f])
-        max_row = max(max_row, indptr[f + 1] - indptr[f])
         for k in range(indptr[f], indptr[f + 1]):
-            d = math.hypot(stx[indices[k]] - stx[sender[f]], sty[indices[k]] - sty[sender[f]])
-            reach[f] = max(reach[f], d)
-    opos = np.empty((16, max_row), dtype=np.int64)
+            ent_f[k] = f
+    # each station's recent arrivals (entries, in the order their frames went on the air):
+    # the frames that can overlap a reception there are among them
+    arr = np.empty((ns if ns > 0 else 1, 8), dtype=np.int64)
+    arr_n = np.zeros(ns if ns > 0 else 1, dtype=np.int64)
+    rg = np.empty(8, dtype=np.int64)
+    rj = np.empty(8, dtype=np.int64)
 
     heap = [(0.0, 0, 0, 0)]
     heap.pop()
     counter = 0
-    active = np.empty(nf if nf > 0 else 1, dtype=np.int64)
-    n_act = 0
     if access:
         for f in range(nf):
             counter += 1
@@ -275,8 +242,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 counter += 1
                 heapq.heappush(heap, (start[f], START, counter, f))
 
-    ovl = np.empty(nf if nf > 0 else 1, dtype=np.int64)
-    cuts = np.empty(2 * nf + 2 if nf > 0 else 2, dtype=np.float64)
+    cuts = np.empty(18, dtype=np.float64)
 
     while len(heap) > 0:
         t, kind, tag, x = heapq.heappop(heap)
@@ -312,12 +278,33 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     lost[k] = True
                     cause[k] = HALF_DUPLEX
                 lock_end[s] = t
-            active[n_act] = f
-            n_act += 1
             counter += 1
             heapq.heappush(heap, (t + win + bound, DETECT, counter, f))
             counter += 1
             heapq.heappush(heap, (t + air[f] + bound, RXEND, counter, f))
+            # the frame arrives at its stations (arrivals that ended too long ago to meet a
+            # reception still to be decided make room)
+            horizon = t - max_air - bound - win
+            for k in range(indptr[f], indptr[f + 1]):
+                s2 = indices[k]
+                if arr_n[s2] == arr.shape[1]:
+                    m = 0
+                    for i in range(arr_n[s2]):
+                        j = arr[s2, i]
+                        if start[ent_f[j]] + prop[j] + air[ent_f[j]] > horizon:
+                            arr[s2, m] = j
+                            m += 1
+                    arr_n[s2] = m
+                    if m == arr.shape[1]:
+                        grown = np.empty((arr.shape[0], 2 * m), dtype=np.int64)
+                        grown[:, :m] = arr
+                        arr = grown
+                        rg = np.empty(2 * m, dtype=np.int64)
+                        rj = np.empty(2 * m, dtype=np.int64)
+                        if len(cuts) < 4 * m + 2:
+                            cuts = np.empty(4 * m + 2, dtype=np.float64)
+                arr[s2, arr_n[s2]] = k
+                arr_n[s2] += 1
             if access:
                 # carrier sense at the other senders
                 for k in range(indptr[f], indptr[f + 1]):
@@ -402,19 +389,14 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
         # ---------------------------------------------------------- reception
         f = x
         tf = start[f]
-        # frames that overlap f's reception at one of its stations
-        t0 = tf - bound
-        t1 = tf + air[f] + bound
-        floor_t = t0 - bound - max_air
-        n_act, no, opos = _overlaps(f, t0, t1, floor_t, active, n_act, start, air, sender,
-                                    indptr, indices, prop, stx, sty, reach, ovl, opos)
-
         if kind == DETECT:
             for k in range(indptr[f], indptr[f + 1]):
                 s = indices[k]
                 a = tf + prop[k]
                 pf = pw[k]
-                if no == 0 and lock_end[s] <= a:
+                # the other frames on the air at this station meanwhile
+                nr = _at(s, f, a, a + air[f], arr, arr_n, ent_f, start, prop, air, rg, rj)
+                if nr == 0 and lock_end[s] <= a and not _busy(hist_s, hist_e, s, a, a + air[f]):
                     cause[k] = SNR
                     pd_k = (not pd_on) or (pf >= pd_rssi and pf / noise >= pd_thr)
                     if pd_k:
@@ -438,12 +420,9 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                         tx = True
                 interf = 0.0
                 stronger = False
-                kk = k - indptr[f]
-                for q in range(no):
-                    g = ovl[q]
-                    j = opos[q, kk]
-                    if j < 0:
-                        continue
+                for r in range(nr):
+                    j = rj[r]
+                    g = rg[r]
                     ag = start[g] + prop[j]
                     eg = ag + air[g]
                     if ag < we and eg >= we:
@@ -471,8 +450,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     continue
                 hdr_ok = True
                 if not lora:
-                    psr = _chunks(kk, pf, a + pre, a + pre + sig, ovl, no, hdr_rate, 2, 1,
-                                  start, air, pw, prop, noise, cuts, opos)
+                    psr = _chunks(nr, rg, rj, pf, a + pre, a + pre + sig, hdr_rate, 2, 1,
+                                  start, air, pw, prop, noise, cuts)
                     hdr_ok = keyed_u(hkeys[0], sender_id[f], seq[f], station_id[s]) < psr
                 lock_end[s] = a + air[f] if hdr_ok else a + pre + sig
                 lock_pos[s] = k
@@ -497,7 +476,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
             pf = pw[k]
             tx = False
             has_int = False
-            if no == 0:
+            nr = _at(s, f, a, end, arr, arr_n, ent_f, start, prop, air, rg, rj)
+            if nr == 0 and not _busy(hist_s, hist_e, s, a, end):  # alone at this station
                 if lora:
                     ok = pf / noise >= lora_floor
                 else:
@@ -509,20 +489,17 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     if hist_s[s, q] <= end and hist_e[s, q] > a:
                         tx = True
                 energy = 0.0
-                kk = k - indptr[f]
-                for q in range(no):
-                    g = ovl[q]
-                    j = opos[q, kk]
-                    if j < 0:
-                        continue
+                for r in range(nr):
+                    j = rj[r]
+                    g = rg[r]
                     ag = start[g] + prop[j]
                     ov = min(ag + air[g], end) - max(ag, a)
                     if ov > 0:
                         has_int = True
                         energy += pw[j] * ov
                 if not lora:
-                    psr = _chunks(kk, pf, a + pre + sig, end, ovl, no, rate, const, bval,
-                                  start, air, pw, prop, noise, cuts, opos)
+                    psr = _chunks(nr, rg, rj, pf, a + pre + sig, end, rate, const, bval,
+                                  start, air, pw, prop, noise, cuts)
                     ok = keyed_u(hkeys[1], sender_id[f], seq[f], station_id[s]) < psr
                 else:
                     ok = pf / noise >= lora_floor
@@ -571,21 +548,18 @@ def _weak(s, on, end, acc, req, bstart, gstart, slots, ver, cs_on, cs_end, slot,
 
 
 @njit(cache=True)
-def _chunks(kk, pf, t0, t1, ovl, no, rate, const, b, start, air, pw, prop, noise, cuts,  # type: ignore[no-untyped-def]
-            opos):
-    """Success of the bits sent in [t0, t1] at the station of the frame's entry ``kk``
-    (``opos[q, kk]``: each overlapping frame's entry there), interference constant between
-    its changes (ns-3's chunks)."""
+def _chunks(nr, rg, rj, pf, t0, t1, rate, const, b, start, air, pw, prop, noise, cuts):  # type: ignore[no-untyped-def]
+    """Success of the bits sent in [t0, t1] at a station where the frames ``rg[:nr]``
+    arrive (their entries there ``rj[:nr]``, see ``_at``), interference constant between
+    their changes (ns-3's chunks)."""
     m = 0
     cuts[m] = t0
     m += 1
     cuts[m] = t1
     m += 1
-    for q in range(no):
-        g = ovl[q]
-        j = opos[q, kk]
-        if j < 0:
-            continue
+    for r in range(nr):
+        j = rj[r]
+        g = rg[r]
         ag = start[g] + prop[j]
         eg = ag + air[g]
         cuts[m] = min(max(ag, t0), t1)
@@ -606,14 +580,122 @@ def _chunks(kk, pf, t0, t1, ovl, no, rate, const, b, start, air, pw, prop, noise
             continue
         mid = 0.5 * (lo + hi)
         interf = 0.0
-        for q in range(no):
-            g = ovl[q]
-            j = opos[q, kk]
-            if j < 0:
-                continue
+        for r in range(nr):
+            j = rj[r]
+            g = rg[r]
             ag = start[g] + prop[j]
             if ag <= mid < ag + air[g]:
                 interf += pw[j]
         nbits = math.floor(rate * (hi - lo) + 1e-6)
         psr *= chunk_success(pf / (noise + interf), nbits, const, b)
     return psr
+
+
+@njit(cache=True)
+def _tile_at(ut_x, ut_y, cx, cy):  # type: ignore[no-untyped-def]
+    """Position of tile (cx, cy) among the sorted tiles, or -1."""
+    lo, hi = 0, len(ut_x)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ut_x[mid] < cx or (ut_x[mid] == cx and ut_y[mid] < cy):
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < len(ut_x) and ut_x[lo] == cx and ut_y[lo] == cy:
+        return lo
+    return -1
+
+
+@njit(cache=True)
+def access_tiles(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, pay_bits,  # type: ignore[no-untyped-def]
+                 indptr, indices, pw, prop, stx, sty, tkx, tky, by_tile, ut_x, ut_y, ut_ptr,
+                 tile, halo, start, dropped):
+    """The access rule (docs/channel.md, "Locality"): each frame's start time (and whether
+    its queue dropped it) from the exact simulation of the frames whose senders lie in its
+    tile grown by ``halo``, with their entries at those senders only. Frames are in the
+    canonical order (their senders' station indices non-decreasing); ``tkx``, ``tky`` are
+    each frame's tile, ``by_tile`` the frames grouped by tile, ``ut_*`` the tiles sorted
+    with their ranges in ``by_tile``."""
+    nf, ns = len(sender), len(station_id)
+    reach_t = math.ceil(halo / tile - 1e-12)
+    loc = np.full(ns, -1, dtype=np.int64)
+    win = np.empty(nf, dtype=np.int64)
+    for u in range(len(ut_x)):
+        cx, cy = ut_x[u], ut_y[u]
+        x0, x1 = cx * tile - halo, (cx + 1) * tile + halo
+        y0, y1 = cy * tile - halo, (cy + 1) * tile + halo
+        m = 0
+        for dx in range(-reach_t, reach_t + 1):
+            for dy in range(-reach_t, reach_t + 1):
+                v = _tile_at(ut_x, ut_y, cx + dx, cy + dy)
+                if v < 0:
+                    continue
+                for t in range(ut_ptr[v], ut_ptr[v + 1]):
+                    f = by_tile[t]
+                    x, y = stx[sender[f]], sty[sender[f]]
+                    if x >= x0 and x <= x1 and y >= y0 and y <= y1:
+                        win[m] = f
+                        m += 1
+        fr = np.sort(win[:m])
+        # the window's stations: its frames' senders, in the global order
+        n_s = 0
+        w_sender = np.empty(m, dtype=np.int64)
+        for i in range(m):
+            s = sender[fr[i]]
+            if loc[s] < 0:
+                loc[s] = n_s
+                n_s += 1
+            w_sender[i] = loc[s]
+        w_station = np.empty(n_s, dtype=np.int64)
+        q_indptr = np.zeros(n_s + 1, dtype=np.int64)
+        for i in range(m):
+            s = sender[fr[i]]
+            w_station[loc[s]] = s
+            q_indptr[loc[s] + 1] += 1
+        for i in range(n_s):
+            q_indptr[i + 1] += q_indptr[i]
+        # the entries at the window's senders
+        w_indptr = np.zeros(m + 1, dtype=np.int64)
+        n_e = 0
+        for i in range(m):
+            f = fr[i]
+            for k in range(indptr[f], indptr[f + 1]):
+                if loc[indices[k]] >= 0:
+                    n_e += 1
+            w_indptr[i + 1] = n_e
+        w_idx = np.empty(n_e, dtype=np.int64)
+        w_pw = np.empty(n_e)
+        w_prop = np.empty(n_e)
+        e = 0
+        for i in range(m):
+            f = fr[i]
+            for k in range(indptr[f], indptr[f + 1]):
+                s = loc[indices[k]]
+                if s >= 0:
+                    w_idx[e] = s
+                    w_pw[e] = pw[k]
+                    w_prop[e] = prop[k]
+                    e += 1
+        w_start = np.full(m, INF)
+        w_drop = np.zeros(m, dtype=np.bool_)
+        w_sid = np.empty(m, dtype=np.int64)
+        w_seq = np.empty(m, dtype=np.int64)
+        w_ready = np.empty(m)
+        w_air = np.empty(m)
+        w_bits = np.empty(m)
+        for i in range(m):
+            f = fr[i]
+            w_sid[i], w_seq[i], w_ready[i], w_air[i], w_bits[i] = \
+                sender_id[f], seq[f], ready[f], air[f], pay_bits[f]
+        simulate(ip, fp, hkeys, w_sender, w_sid, w_seq, station_id[w_station], w_ready, w_air,
+                 w_start, w_drop, w_bits, q_indptr, np.arange(m), np.ones(n_s, dtype=np.bool_),
+                 w_indptr, w_idx, w_pw, w_prop, np.zeros(n_e, dtype=np.bool_),
+                 np.full(n_e, SNR, dtype=np.int8))
+        for i in range(m):
+            f = fr[i]
+            if tkx[f] == cx and tky[f] == cy:
+                start[f] = w_start[i]
+                dropped[f] = w_drop[i]
+        for i in range(n_s):
+            loc[w_station[i]] = -1
+    return 0

@@ -42,9 +42,6 @@ from swarm.rng import uniform_array, uniform_prefixed
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
 
-#: the access window's halo and tile, in interference ranges
-HALO_RANGES = 2.0
-TILE_RANGES = 6.0
 
 
 @dataclass(frozen=True)
@@ -96,6 +93,12 @@ def _arr(x: object, dtype: type, name: str, n: int | None = None) -> NDArray[np.
 class Medium:
     """The channel of one profile and seed, for any phase's frames."""
 
+    #: the access window's halo, in reception ranges (how far a frame can be received,
+    #: locked onto or sensed: the carrier-sense range of the shipped 802.11 profiles), and
+    #: its tile, in halos
+    HALO_RANGES = 1.0
+    TILE_HALOS = 1.0
+
     def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
                  radius_km: float | None = None) -> None:
         """``radius_km`` fixes the link budget of a profile scaled to a radius (its 50 %
@@ -113,32 +116,55 @@ class Medium:
         p = self.profile
         self.noise_dbm = noise_dbm(p.bandwidth_hz, p.noise_figure_db)
         self.noise_mw = float(dbm_to_mw(self.noise_dbm))
-        self._range = budget.reach_m(p, p.sensitivity_dbm)
-        self._ranges: dict[float, float] = {}
+        #: a frame is kept at a station if it can be received or sensed there, or if it
+        #: is above the sensitivity and its mean power above the interference floor
+        self.hearing_dbm = budget.reception_threshold_dbm(p)
+        self.floor_dbm = budget.interference_floor_dbm(p)
+        self._ranges: dict[tuple[str, float | None], float] = {}
+        self._range = self.interference_range_m()
 
     # ------------------------------------------------------------------ ranges
-    def interference_range_m(self, tx_power_dbm: float | None = None) -> float:
-        """Beyond it a frame arrives below the sensitivity (with the most shadowing and
-        fading can add): it cannot change any outcome at a receiver."""
-        if tx_power_dbm is None or tx_power_dbm == self.profile.tx_power_dbm:
-            return self._range
-        got = self._ranges.get(tx_power_dbm)
+    def _reach(self, what: str, tx_power_dbm: float | None) -> float:
+        if tx_power_dbm == self.profile.tx_power_dbm:
+            tx_power_dbm = None
+        got = self._ranges.get((what, tx_power_dbm))
         if got is None:
-            got = budget.reach_m(self.profile, self.profile.sensitivity_dbm, tx_power_dbm)
-            self._ranges[tx_power_dbm] = got
+            p = self.profile
+            if what == "reception":
+                got = budget.reach_m(p, self.hearing_dbm, tx_power_dbm)
+            elif what == "interference":
+                got = max(self._reach("reception", tx_power_dbm),
+                          budget.reach_m(p, self.floor_dbm, tx_power_dbm, fading=False))
+            else:
+                got = budget.reach_m(p, p.csma.cca_dbm, tx_power_dbm)
+            self._ranges[(what, tx_power_dbm)] = got
         return got
+
+    def reception_range_m(self, tx_power_dbm: float | None = None) -> float:
+        """Beyond it a frame is never received, locked onto or (CSMA) sensed, with the most
+        shadowing and fading can add."""
+        return self._reach("reception", tx_power_dbm)
+
+    def interference_range_m(self, tx_power_dbm: float | None = None) -> float:
+        """Beyond it a frame changes no outcome at a receiver: it cannot be received or
+        sensed there (``reception_range_m``), and its mean power is below the interference
+        floor (``interference_margin_db`` below the sensitivity, docs/channel.md)."""
+        return self._reach("interference", tx_power_dbm)
 
     def carrier_sense_range_m(self, tx_power_dbm: float | None = None) -> float:
         """How far a frame can make a sender's medium busy (0 for ALOHA)."""
         if self.profile.mac != "csma":
             return 0.0
-        return budget.reach_m(self.profile, self.profile.csma.cca_dbm, tx_power_dbm)
+        return self._reach("cca", tx_power_dbm)
 
     def access_halo_m(self, tx_power_dbm: float | None = None) -> float:
-        return HALO_RANGES * self.interference_range_m(tx_power_dbm)
+        """How far around its tile a frame's access window reaches: the distance a frame
+        can be sensed or received (locked onto, which defers a sender too) from."""
+        return self.HALO_RANGES * max(self.reception_range_m(tx_power_dbm),
+                                 self.carrier_sense_range_m(tx_power_dbm))
 
     def access_tile_m(self, tx_power_dbm: float | None = None) -> float:
-        return TILE_RANGES * self.interference_range_m(tx_power_dbm)
+        return self.TILE_HALOS * self.access_halo_m(tx_power_dbm)
 
     def knowledge_range_m(self, tx_power_dbm: float | None = None) -> float:
         """A host that knows every frame sent within this distance of its receivers gets
@@ -174,6 +200,10 @@ class Medium:
             raise ValueError("nbytes: a frame's body cannot have a negative size")
         txp = (np.full(n, p.tx_power_dbm) if tx.tx_power_dbm is None
                else _arr(tx.tx_power_dbm, np.float64, "tx_power_dbm", n).astype(np.float64))
+        if n and txp.max() > p.tx_power_dbm + 1e-9:
+            raise ValueError(f"tx_power_dbm: {txp.max():g} dBm is above the medium's "
+                             f"{p.tx_power_dbm:g} (build the medium for the largest radius: its "
+                             "ranges and access windows are sized by its own power)")
         m = len(np.asarray(rx.receiver).reshape(-1))
         rid = _arr(rx.receiver, np.int64, "receiver", m).astype(np.int64)
         rxx = _arr(rx.x_m, np.float64, "receiver x_m", m).astype(np.float64)
@@ -294,6 +324,11 @@ class Medium:
             u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
             rx_dbm = rx_dbm + 10.0 * np.log10(fading_gain(u, m))
         keep = (rx_dbm >= p.sensitivity_dbm) & (st != s_of)
+        if self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p):
+            # the interference floor: below it on the mean, a frame counts only where it
+            # can be received or sensed
+            mean = txp[fi] + mean_sp[base + within]
+            keep &= (mean >= self.floor_dbm) | (rx_dbm >= self.hearing_dbm)
         fi, st, d, rx_dbm = fi[keep], st[keep], d[keep], rx_dbm[keep]
         indptr = np.zeros(nf + 1, dtype=np.int64)
         np.cumsum(np.bincount(fi, minlength=nf), out=indptr[1:])
@@ -327,45 +362,24 @@ class Medium:
             res = self._engine(epoch, phase).run(
                 self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
-        # access windows: tiles of side L, each grown by H
-        tile = self.access_tile_m(big)
-        halo = self.access_halo_m(big)
+        # access windows: tiles of side L, each grown by H (constants of the medium, so that
+        # every host cuts the same windows whichever frames it knows)
+        tile = self.access_tile_m()
+        halo = self.access_halo_m()
         fx, fy = sx[si], sy[si]
-        tx_, ty_ = np.floor(fx / tile).astype(np.int64), np.floor(fy / tile).astype(np.int64)
-        tiles = np.unique(np.stack([tx_, ty_], axis=1), axis=0)
-        lo_x, hi_x, lo_y, hi_y = fx.min(), fx.max(), fy.min(), fy.max()
-        single = all(cx * tile - halo <= lo_x and hi_x <= (cx + 1) * tile + halo
-                     and cy * tile - halo <= lo_y and hi_y <= (cy + 1) * tile + halo
-                     for cx, cy in tiles.tolist())
+        tx_, ty_ = np.floor(fx / tile), np.floor(fy / tile)
+        # one window holds every frame: the tiles' windows are all the same simulation
+        single = bool(tx_.max() * tile - halo <= fx.min() and fx.max() <= (tx_.min() + 1) * tile
+                      + halo and ty_.max() * tile - halo <= fy.min()
+                      and fy.max() <= (ty_.min() + 1) * tile + halo)
         if single:
             res = self._engine(epoch, phase).run(
                 self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
-        indptr, st_all, pw_all, prop_all = rows
+        indptr, st_all = rows[0], rows[1]
         fi_all = np.repeat(np.arange(n), np.diff(indptr))
-        start = np.full(n, np.inf)
-        dropped = np.zeros(n, dtype=bool)
-        for cx, cy in tiles.tolist():
-            inwin = ((fx >= cx * tile - halo) & (fx <= (cx + 1) * tile + halo)
-                     & (fy >= cy * tile - halo) & (fy <= (cy + 1) * tile + halo))
-            fr = np.flatnonzero(inwin)
-            own = (tx_[fr] == cx) & (ty_[fr] == cy)
-            senders = np.unique(si[fr])
-            # the world: its frames, and the entries at its senders only
-            local_f = np.full(n, -1, dtype=np.int64)
-            local_f[fr] = np.arange(len(fr))
-            local_s = np.full(len(ids), -1, dtype=np.int64)
-            local_s[senders] = np.arange(len(senders))
-            e = (local_f[fi_all] >= 0) & (local_s[st_all] >= 0)
-            lf = local_f[fi_all[e]]
-            w_indptr = np.zeros(len(fr) + 1, dtype=np.int64)
-            np.cumsum(np.bincount(lf, minlength=len(fr)), out=w_indptr[1:])
-            w = WorldInput(local_s[si[fr]], sid[fr], seq[fr], ready[fr], airtime[fr],
-                           ids[senders], w_indptr, local_s[st_all[e]], pw_all[e], prop_all[e],
-                           None, np.ones(len(senders), dtype=bool), sx[senders], sy[senders])
-            res = self._engine(epoch, phase).run(w)
-            start[fr[own]] = res.start[own]
-            dropped[fr[own]] = res.dropped[own]
+        start, dropped = self._engine(epoch, phase).access_tiles(
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy), tile, halo)
         res = self._engine(epoch, phase).run(
             self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, start))
         dropped = dropped | res.dropped

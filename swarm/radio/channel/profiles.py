@@ -22,6 +22,10 @@ from swarm.radio.channel import airtime
 from swarm.radio.channel.link import LORA_SENSITIVITY_DBM, LORA_SNR_FLOOR_DB
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: the default interference cut (docs/channel.md, "Locality"): a frame whose mean power at a
+#: station (path loss and shadowing, before fading) is more than this many dB below the
+#: sensitivity is neither received nor interference there, however much fading lifts it
+INTERFERENCE_MARGIN_DB = 3.0
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -186,6 +190,8 @@ class RadioProfile(BaseModel):
     error_model: Literal["nist", "lora"] = "nist"
     snr_floor_db: Finite | None = None
     capture: Capture | None = None
+    interference_margin_db: Annotated[float, Field(ge=0, le=60, allow_inf_nan=False)] | None = \
+        INTERFERENCE_MARGIN_DB
     # ---- MAC
     mac: Literal["csma", "aloha", "none"] = "csma"
     csma: Csma = Csma()
@@ -358,6 +364,10 @@ PROFILE_FIELDS = {
     "window_us": "preamble detection window, us (the strongest arrival within it wins)",
     "error_model": "nist (OFDM, NIST curves with ns-3's chunk rule) or lora (per-SF SNR floor)",
     "snr_floor_db": "LoRa demodulation floor, dB (null: the SF's, -7.5 at SF7 to -20 at SF12)",
+    "interference_margin_db": "a frame whose mean power at a station (path loss and shadowing, "
+                              "before fading) is more than this below rx_sensitivity_dbm is "
+                              "neither received nor interference there, dB (null: only the "
+                              "fading clip bounds it, exact)",
     "capture": "null: no capture; else margin_db and window_us (OFDM: a stronger frame takes "
                "the receiver over; LoRa: the energy ratio a frame needs over its interferers)",
     "margin_db": "capture margin, dB",

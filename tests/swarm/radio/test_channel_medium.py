@@ -101,7 +101,8 @@ def test_a_host_that_knows_the_frames_within_its_knowledge_range_agrees() -> Non
     prof = load_profile("ns3-80211a").model_copy(update={"tx_power_dbm": 0.0})
     med = Medium(prof, 5)
     reach = med.knowledge_range_m()
-    assert med.interference_range_m() < med.access_halo_m() < med.access_tile_m() < reach
+    # the halo is what a sender can sense or lock onto; the interference range reaches further
+    assert med.reception_range_m() <= med.access_halo_m() < med.interference_range_m() < reach
     # clusters of 6 nodes within 20 m, 30 clusters over 3 km: several access tiles
     rng = np.random.default_rng(4)
     centres = rng.uniform(0, 3000, (30, 2))
