@@ -16,10 +16,13 @@ Security (:mod:`swarm.runtime.security`): the world holds the run key, signs eve
 it sends as ``world`` and verifies everything it receives. A host joins by a signed
 ``hello`` (a liveliness token alone does not make a host); a ``ready``, ``commit``,
 ``report`` or ``pong`` counts only from the host it names, and a commit only for that
-host's own agents. Before declaring its token the world asks whether another world holds
-the run id and refuses to start if one does. Nothing fed from the network grows without
-bound: per epoch the world keeps at most one commit per pending agent and one report per
-live host, and it keeps no pong but the one it waits for.
+host's own agents; liveliness tokens count only when their key holds a valid MAC
+(:mod:`transport.auth`), so a session without the key can neither fill the joining
+hosts' names nor pass for a host. Before anything else the world claims the run id
+(:mod:`swarm.runtime.claim`: atomic on a router, signed) and refuses to start when
+another world of this key holds it. Nothing fed from the network grows without bound:
+per epoch the world keeps at most one commit per pending agent and one report per live
+host, and it keeps no pong but the one it waits for.
 """
 
 from __future__ import annotations
@@ -27,7 +30,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import os
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -42,6 +44,7 @@ from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
     HostReport,
+    check_name,
     commits_from_wire,
     ctl_key,
     host_config_to_wire,
@@ -52,11 +55,13 @@ from swarm.runtime.backplane import (
     world_token_key,
 )
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
+from swarm.runtime.claim import RunClaim
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
 from swarm.runtime.spec import HostSpec
 from transport.auth import SignedTransport, mac, new_key, signer_key
 from transport.base import Transport
+from transport.networks import Link, network_of, open_transport
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +70,8 @@ VIEW_FIELDS = ("epoch", "t_min", "rounds", "phases", "agents", "frames_sent",
                "frames_delivered", "wall_s", "critical_s", "tasks_done")
 #: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
 MAX_VIEW_EPOCHS = 100_000
+#: how long a world waits for its hosts to join (and a host for a world), at most: a day
+MAX_JOIN_TIMEOUT_S = 86_400.0
 
 
 def view_key(run: str, what: str) -> str:
@@ -86,6 +93,8 @@ class _EpochState:
     all_committed: asyncio.Event = field(default_factory=asyncio.Event)
     reported: asyncio.Event = field(default_factory=asyncio.Event)
     ending: bool = False
+    hold_end: float = 0.0  # the latest end of a hold a host announced (world clock)
+    holds: set[tuple[str, int]] = field(default_factory=set)  # (host, phase) taken
 
 
 class NetRuntime(Runtime):
@@ -93,24 +102,31 @@ class NetRuntime(Runtime):
     or on other machines (joined through this process's router).
 
     ``processes`` = 0 runs ``local_hosts`` hosts as objects on this process's event loop
-    over its one Zenoh session; otherwise ``processes`` hosts are spawned, each with its
-    own client session, and this process's session is their router (or, with
-    ``connect``, everyone is a client of an external router). ``remote_hosts`` more
-    hosts may join from elsewhere (``swarm host --connect ENDPOINT --run RUN``).
+    over its one session; otherwise ``processes`` hosts are spawned, each with its own
+    session, and this process is the hub they join (or, with ``connect``, everyone is a
+    member of a meeting point elsewhere). ``remote_hosts`` more hosts may join from
+    elsewhere (``swarm host --connect ENDPOINT --run RUN``). The session is the networked
+    transport ``network``'s (:mod:`transport.networks`), or the injected ``transport``
+    (hosts in this process only).
     """
 
     def __init__(self, spec: HostSpec, agent_ids: Sequence[int], *,
                  processes: int = 0, local_hosts: int = 1, remote_hosts: int = 0,
                  listen: str | None = None, connect: str | None = None,
                  run_id: str | None = None, join_timeout_s: float = 60.0,
-                 floor_samples: int = 200, transport: Transport | None = None,
+                 floor_samples: int = 200, network: str = "zenoh",
+                 transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
                  loop: asyncio.AbstractEventLoop | None = None,
                  security: Security | None = None) -> None:
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
+        if not join_timeout_s > 0 or join_timeout_s > MAX_JOIN_TIMEOUT_S:  # (NaN too)
+            raise ValueError(f"the join timeout must be in (0, {MAX_JOIN_TIMEOUT_S:g}] s, "
+                             f"got {join_timeout_s}")
         self.global_knowledge = spec.global_knowledge
-        self.run = run_id or uuid.uuid4().hex[:10]
+        self.max_phases = spec.max_phases
+        self.run = check_name("--run-id", run_id) if run_id is not None else uuid.uuid4().hex[:10]
         self._own_loop = loop is None
         self.loop = loop or asyncio.new_event_loop()
         self._clock = self.loop.time
@@ -125,33 +141,21 @@ class NetRuntime(Runtime):
                                  f"reaches it joins the run; give --key-file FILE (and "
                                  f"--tls-cert/--tls-key for a tls/ endpoint)")
             sec.check_listen(listen)
-        from transport.zenoh_transport import ZenohConfig, free_tcp_endpoint
-
-        self._dictionary: str | None = None
+        # how this process and its hosts meet: alone (hosts here), the hub they join, or a
+        # member of a meeting point elsewhere (transport.networks)
+        links = sec.link_security()
         if connect is not None:
-            zc = ZenohConfig(mode="client", connect=(connect,),
-                             extra=sec.zenoh_extra(listening=False))
-            host_conf = ZenohConfig(mode="client", connect=(connect,))
+            link = Link(network, "member", connect=(connect,), security=links)
         elif networked:
-            endpoint = listen or free_tcp_endpoint()
-            self._dictionary = sec.write_dictionary()
-            zc = ZenohConfig(mode="router", listen=(endpoint,),
-                             extra=sec.zenoh_extra(listening=True,
-                                                   dictionary_file=self._dictionary))
-            host_conf = ZenohConfig(mode="client", connect=(endpoint,))
+            link = Link(network, "hub", listen=(listen or network_of(network).free_endpoint(),),
+                        security=links)
         else:
-            zc = ZenohConfig(mode="peer")
-            host_conf = zc
-        self.endpoint = (connect or listen or
-                         (zc.listen[0] if zc.listen else None))
+            link = Link(network)
+        self.link = link
+        self.endpoint = link.endpoint
         own_transport = transport is None
         if transport is None:
-            from transport.zenoh_transport import ZenohTransport
-
-            try:
-                transport = ZenohTransport(zc, self.loop)
-            finally:
-                self._forget_dictionary()  # Zenoh has read it (or failed to)
+            transport = open_transport(link, self.loop)
         self.raw = transport
         self.t = SignedTransport(transport, self.run, sec.key, WORLD_SIGNER,
                                  authenticate=sec.authenticate)
@@ -173,12 +177,20 @@ class NetRuntime(Runtime):
         self.dead_agents: set[int] = set()
         self._pong: tuple[str, int, asyncio.Future[None]] | None = None
         self._rejected_reported = 0  # of self.t.rejected, already in an epoch's outcome
+        # one world per run id: claimed (atomically, signed) before anything is declared
+        self._claim = RunClaim(transport, self.run, sec.key, authenticate=sec.authenticate)
         try:
-            in_use = self.t.alive_tokens(world_token_key(self.run), min(2.0, join_timeout_s))
+            held = self._claim.claim(min(2.0, join_timeout_s))
         except BaseException:
+            self._claim.close()
             self.t.close()
             raise
-        if in_use:
+        if self._claim.foreign:
+            log.warning("run id %s: %d claim message(s) that do not verify with this run's "
+                        "key (a run of another key on the same id, or someone without the "
+                        "key): ignored", self.run, self._claim.foreign)
+        if not held:
+            self._claim.close()
             if own_transport:  # an injected one is shared with the world that holds the id
                 self.t.close()
             if self._own_loop:
@@ -192,6 +204,7 @@ class NetRuntime(Runtime):
             sub(ctl_key(self.run, "commit"), self._on_commit),
             sub(ctl_key(self.run, "report"), self._on_report),
             sub(ctl_key(self.run, "pong", "*"), self._on_pong),
+            sub(ctl_key(self.run, "hold"), self._on_hold),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
         # the live view (docs/viewer.md): each finished epoch's summary, signed as the
@@ -219,7 +232,7 @@ class NetRuntime(Runtime):
             from swarm.runtime.launch import spawn_hosts
 
             names = [f"h{k}" for k in range(processes)]
-            self.procs = spawn_hosts(names, host_conf, self.run, sec)
+            self.procs = spawn_hosts(names, link.member(), self.run, sec)
         try:
             self._arun(self._join(names, remote_hosts))
             self._joining = False  # the hosts are fixed from here: later hellos do nothing
@@ -237,7 +250,6 @@ class NetRuntime(Runtime):
             self.close()
             raise
         self.phase_timeout_s = spec.phase_timeout_s
-        self.max_phases = spec.max_phases
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:
@@ -275,9 +287,13 @@ class NetRuntime(Runtime):
         try:
             await asyncio.wait_for(joined(), self.t_timeout)
         except TimeoutError:
+            strangers = self.t.tokens_rejected
+            why = (f"; {strangers} host token(s) not signed with this run's key were seen "
+                   f"(a host started with another --key-file?)" if strangers else "")
             raise RuntimeError(
                 f"only {len(self.hosts_alive)} of {self.expected_hosts} agent hosts joined run "
-                f"{self.run} within {self.t_timeout:.0f} s (endpoint {self.endpoint})") from None
+                f"{self.run} within {self.t_timeout:.0f} s (endpoint {self.endpoint}){why}"
+            ) from None
         finally:
             for proc in self.procs:
                 self.loop.remove_reader(proc.sentinel)
@@ -333,6 +349,8 @@ class NetRuntime(Runtime):
             self._joined.set()
 
     def _on_host(self, key: str, alive: bool) -> None:
+        """A host's token (signed: :meth:`SignedTransport.subscribe_liveliness` shows only
+        tokens whose key holds a valid MAC) came up or went away."""
         name = key.rsplit("/", 1)[-1]
         if alive:
             if self._joining and len(self._tokens) < 4 * self.expected_hosts + 16:
@@ -356,6 +374,26 @@ class NetRuntime(Runtime):
             self._check(st)
         if self._ready0 >= self.hosts_alive:
             self._ready0_ev.set()
+
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
+        """A host holds a phase's deliveries for their emulated delay: the epoch's safety
+        cap counts from the end of the latest hold (hosts: ``HostNode._on_hold``)."""
+        try:
+            epoch, phase, wait = small_from_wire(data, 3)
+            wait = float(wait)
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or not 0 <= phase < self.max_phases):
+                raise BackplaneError("not an epoch, a phase and a wait")
+        except (BackplaneError, TypeError, ValueError):
+            self.invalid += 1
+            return
+        st = self._state
+        # once per host and phase (a replay changes nothing; the set is bounded by the
+        # live hosts times the phase cap)
+        if (st is not None and epoch == st.epoch and signer in self.hosts_alive
+                and (signer, phase) not in st.holds):
+            st.holds.add((signer, phase))
+            st.hold_end = max(st.hold_end, self._clock() + wait)
 
     def _on_ready(self, _key: str, data: bytes, signer: str) -> None:
         try:
@@ -446,11 +484,19 @@ class NetRuntime(Runtime):
         self._check(st)
         await self._wait_event(st.ready, f"hosts to be ready for epoch {epoch}")
         self.t.publish(ctl_key(self.run, "go"), small_to_wire(epoch))
+        # a safety cap: every phase timed out, and the join timeout; counted from the end
+        # of the latest hold a host announced (emulated delays are waited out in real time)
         cap = self.phase_timeout_s * (self.max_phases + 2) + self.t_timeout
-        try:
-            await asyncio.wait_for(st.all_committed.wait(), cap)
-        except TimeoutError:
-            log.error("epoch %d: %d agents never committed; they stay", epoch, len(st.pending))
+        while True:
+            left = max(st.t0, st.hold_end) + cap - self._clock()
+            try:
+                await asyncio.wait_for(st.all_committed.wait(), max(left, 0.0))
+                break
+            except TimeoutError:
+                if max(st.t0, st.hold_end) + cap <= self._clock():
+                    log.error("epoch %d: %d agents never committed; they stay", epoch,
+                              len(st.pending))
+                    break
         wall = max(st.commit_t.values(), default=st.t0) - st.t0
         st.ending = True
         self.t.publish(ctl_key(self.run, "end"), small_to_wire(epoch))
@@ -509,7 +555,7 @@ class NetRuntime(Runtime):
         with contextlib.suppress(Exception):  # a viewer is never a reason to fail a run
             self.t.publish(view_key(self.run, "epoch"), pack(summary))
 
-    def _view_state(self) -> bytes:
+    def _view_state(self, _asked: bytes = b"") -> bytes:
         """The reply to a late joiner: the run's static part and every epoch so far,
         sealed as the world (called on a Zenoh thread: a copy of the list, then packing)."""
         doc = pack({"meta": self._view_meta, "epochs": list(self._view_epochs)})
@@ -543,20 +589,14 @@ class NetRuntime(Runtime):
         for s in self._subs:
             s.close()
         self._world_token.close()
+        self._claim.close()
         self.t.close()
-        self._forget_dictionary()
         loop.run_until_complete(asyncio.sleep(0))
         if self._own_loop:
             # an interrupt leaves the epoch's task pending: cancel it rather than have the
             # closed loop report "Task was destroyed but it is pending!"
             loop.run_until_complete(_cancel_pending())
             loop.close()
-
-    def _forget_dictionary(self) -> None:
-        if self._dictionary is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self._dictionary)
-            self._dictionary = None
 
 
 async def _cancel_pending() -> None:

@@ -6,12 +6,9 @@ import argparse
 import os
 import re
 import sys
-from importlib import metadata
+from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from scenarios.model import ScenarioError
-from swarm.agent.registry import AlgorithmError
-from swarm.algorithms import add_plugin
 from swarm.infra import interrupts
 from swarm.infra.names import did_you_mean
 from tools.commands import bound, channel, compare, run, scenario, schema, train, view
@@ -40,10 +37,25 @@ docs: README.md and docs/ of the repository"""
 
 def version() -> str:
     """The installed package's version ("unknown" when run from an uninstalled tree)."""
+    from importlib import metadata
+
     try:
         return metadata.version("swarm-emulator")
     except metadata.PackageNotFoundError:
         return "unknown"
+
+
+class _Version(argparse.Action):
+    """``--version``: the version is looked up when asked for, not for every command."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        print(f"swarm {version()}")
+        parser.exit()
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -100,7 +112,7 @@ def _chosen(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argpar
 
 def _parser() -> argparse.ArgumentParser:
     p = Parser(prog="swarm", description=DESCRIPTION, epilog=EPILOG)
-    p.add_argument("--version", action="version", version=f"swarm {version()}")
+    p.add_argument("--version", action=_Version, help="show the version and exit")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND",
                            parser_class=Parser)
     for module in COMMANDS:
@@ -138,30 +150,42 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        for module in getattr(args, "plugin", None) or ():
-            add_plugin(module)
+        plugins = getattr(args, "plugin", None) or ()
+        if plugins:
+            from swarm.algorithms import add_plugin
+
+            for module in plugins:
+                add_plugin(module)
         return int(args.func(args))
     except BrokenPipeError:
         # the reader went away: say nothing more, and keep Python's exit flush from failing
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # what a shell reports for a process ended by SIGPIPE
-    except interrupts.Terminated as err:
-        print(f"swarm: terminated (SIGTERM){_note(err)}", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt as err:
-        print(f"swarm: interrupted (SIGINT){_note(err)}", file=sys.stderr)
-        return 130
-    except (ScenarioError, AlgorithmError, ValueError, KeyError, TransportError,
-            RuntimeError) as err:
-        return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
-    except IsADirectoryError as err:
+    except BaseException as err:
+        # a signal, or an error raised from or while handling one (a Ctrl-C inside an
+        # import comes out as ImportError or RuntimeError): one line, 130 / 143
+        interrupt = interrupts.interrupt_in(err)
+        if interrupt is not None:
+            code, line = interrupts.exit_line(interrupt, _note(interrupt))
+            print(line, file=sys.stderr)
+            return code
+        # (ValueError includes ScenarioError and AlgorithmError: imported by the commands
+        # that raise them, never here, so that a command answers at once)
+        if isinstance(err, ValueError | KeyError | TransportError | RuntimeError):
+            return _error(err.args[0] if isinstance(err, KeyError) and err.args else err)
+        if isinstance(err, OSError):
+            return _os_error(err)
+        raise
+
+
+def _os_error(err: OSError) -> int:
+    if isinstance(err, IsADirectoryError):
         return _error(f"{err.filename}: is a folder, expected a file")
-    except NotADirectoryError as err:
+    if isinstance(err, NotADirectoryError):
         return _error(f"{err.filename}: is a file, expected a folder")
-    except OSError as err:
-        where = f"{err.filename}: " if err.filename else ""
-        return _error(f"{where}{err.strerror or err}")
+    where = f"{err.filename}: " if err.filename else ""
+    return _error(f"{where}{err.strerror or err}")
 
 
 if __name__ == "__main__":

@@ -7,26 +7,17 @@ import json
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from swarm.agent.registry import make_params
-from swarm.algorithms import get_algorithm
+from swarm import limits
 from swarm.infra.names import did_you_mean
-from tools.bounds.cache import BOUND_MODES
+from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, TRANSPORTS
 from tools.commands import options
 from tools.commands.run import add_plugin_option
-from tools.outputs.result_figures import plot_completion, plot_trajectory
-from tools.outputs.tables import markdown, record_command
-from tools.runs.compare import Cell, GridOutcome, parse_seeds, run_grid
-from tools.runs.experiment import (
-    COMPARISON,
-    DATASETS,
-    groups,
-    plot_experiment,
-    run_experiment,
-    write_group_markdown,
-)
-from tools.runs.single import DEFAULT_SCENARIO, GRID_TRANSPORT, emit_text
+from tools.runs.experiment import DATASETS, groups
+
+if TYPE_CHECKING:  # (the rest is imported by the commands that use it)
+    from tools.runs.compare import Cell, GridOutcome
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -49,7 +40,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a parameter of one algorithm's rows, e.g. llm.endpoint=URL or "
                         "hoas-paln.tau=2 (repeatable; default: each algorithm's defaults, "
                         "see `swarm algos`)")
-    c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
+    c.add_argument("--transport", default=GRID_TRANSPORT, choices=TRANSPORTS,
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     _bound_option(c)
@@ -124,7 +115,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _bound_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--bound", choices=BOUND_MODES, default="cached",
+    p.add_argument("--bound", choices=options.Choices("tools.bounds.cache", "BOUND_MODES"),
+                   default="cached", metavar="{solve,cached,off}",
                    help="the upper_bound column: cached (default: the bounds cached in the "
                         "folder or shipped with the package; never solve, a missing setting "
                         "stays empty and is counted), solve (also solve the settings missing: "
@@ -136,10 +128,15 @@ def _split(text: str) -> list[str]:
 
 
 def _compare(a: argparse.Namespace) -> int:
+    from swarm.algorithms import get_algorithm
+    from tools.outputs.tables import record_command
+    from tools.runs.compare import Cell, parse_seeds, run_grid
+
     algos = _split(a.algos)
     for name in algos:
         get_algorithm(name)  # unknown names: a clear error listing the valid ones
     seeds = parse_seeds(a.seeds)
+    check_mission(a.limit_time, a.interval, a.radius)  # the grid's own numbers, up front
     overrides = tuple((k, v) for k, v in (("limit_time", a.limit_time), ("interval", a.interval),
                                           ("radius", a.radius)) if v is not None)
     setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
@@ -147,17 +144,36 @@ def _compare(a: argparse.Namespace) -> int:
     cells = [Cell(al, sc, s, setting, overrides + of_algo.get(al, ()))
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
-                       bound=a.bound)
+                       bound=a.bound, unresolved_is_bad_input=True)
     record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
     _report(outcome.failures, len(cells), outcome.resumed, a.out)
     _report_bounds(outcome, a.bound)
     return 1 if outcome.failures else 0
 
 
+def check_mission(limit_time: float | None, interval: float | None,
+                  radius: float | None) -> None:
+    """A grid's --limit-time, --interval and --radius, checked before any cell runs: every
+    cell would fail on them alike."""
+    from swarm.simulation import RunConfig
+
+    try:
+        RunConfig(interval=options.INTERVAL_MIN if interval is None else interval,
+                  limit_time=options.LIMIT_TIME_MIN if limit_time is None else limit_time)
+    except ValueError as err:
+        raise ValueError(f"--limit-time / --interval: {err}") from None
+    if radius is not None and not 0 < radius <= limits.MAX_KM:  # (NaN too)
+        raise ValueError(f"--radius must be > 0 km and at most {limits.MAX_KM:g} km, got "
+                         f"{radius}")
+
+
 def _algo_params(given: list[tuple[str, str, Any]], algos: list[str]
                  ) -> dict[str, tuple[tuple[str, Any], ...]]:
     """``--param ALGO.NAME=VALUE`` by algorithm, as a cell's ``algo_params`` override (JSON
     text: a cell is hashable), each algorithm's set checked before anything runs."""
+    from swarm.agent.registry import make_params
+    from swarm.algorithms import get_algorithm
+
     by: dict[str, dict[str, Any]] = {}
     for algo, name, value in given:
         if algo not in algos:
@@ -192,6 +208,9 @@ def _report_bounds(outcome: GridOutcome, mode: str) -> None:
 
 
 def _experiment(a: argparse.Namespace) -> int:
+    from tools.runs.compare import parse_seeds
+    from tools.runs.experiment import plot_experiment, run_experiment, write_group_markdown
+
     names = list(groups()) if a.group == "all" else [a.group]
     if a.group != "all" and a.group not in groups():
         hint = did_you_mean(a.group, ["all", *groups()])
@@ -224,16 +243,24 @@ def _experiment(a: argparse.Namespace) -> int:
 
 
 def _report_cmd(a: argparse.Namespace) -> int:
+    from tools.outputs.tables import markdown
+    from tools.runs.experiment import COMPARISON
+    from tools.runs.single import emit_text
+
     emit_text(markdown(a.run_dir, a.command, COMPARISON) + "\n", a.out)
     return 0
 
 
 def _plot_trajectory(a: argparse.Namespace) -> int:
+    from tools.outputs.result_figures import plot_trajectory
+
     out = plot_trajectory(a.run_dir, a.out or a.run_dir / "trajectory.png")
     print(f"wrote {out}")
     return 0
 
 
 def _plot_completion(a: argparse.Namespace) -> int:
+    from tools.outputs.result_figures import plot_completion
+
     print(f"wrote {plot_completion(a.run_dirs, a.out, a.label, pool=a.pool)}")
     return 0

@@ -7,10 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from scenarios.model import json_schema
-from tools.outputs.result_schema import result_schema, trajectory_schema
-from tools.runs.single import emit_text
-
 #: what each field of a radio document means (the model lives in swarm.radio)
 RADIO_FIELDS = {
     "loss": "probability that the radio drops a frame on its way to one receiver, 0..1 "
@@ -25,9 +21,11 @@ RADIO_FIELDS = {
                 "[from_epoch, to_epoch)",
     "from_epoch": "first epoch it applies to (0-based)",
     "to_epoch": "the epoch it ends before (exclusive; greater than from_epoch)",
-    "agents": "agent ids on one side of the split (give agents or region, not both)",
+    "agents": "agent ids on one side of the split (give agents or region, not both); "
+              "integers written as such (7, not 7.0 or \"7\")",
     "region": "[x0, y0, x1, y1] in km: the agents whose true position lies inside",
-    "agent": "the agent id whose radio fails",
+    "agent": "the agent id whose radio fails: an integer written as such (7, not 7.0 or "
+             "\"7\")",
 }
 
 
@@ -61,6 +59,24 @@ def radio_schema() -> dict[str, Any]:
     return schema
 
 
+def _result() -> dict[str, Any]:
+    from tools.outputs.result_schema import result_schema
+
+    return result_schema()
+
+
+def _trajectory() -> dict[str, Any]:
+    from tools.outputs.result_schema import trajectory_schema
+
+    return trajectory_schema()
+
+
+def _scenario() -> dict[str, Any]:
+    from scenarios.model import json_schema
+
+    return json_schema()
+
+
 def channel_schema() -> dict[str, Any]:
     """The schemas of ``swarm channel run``'s scene and of its --json output."""
     from swarm.radio.channel.scene import channel_schemas
@@ -68,10 +84,11 @@ def channel_schema() -> dict[str, Any]:
     return channel_schemas()
 
 
+#: each schema, built when asked for (the models behind them are imported then)
 SCHEMAS = {
-    "result": result_schema,
-    "trajectory": trajectory_schema,
-    "scenario": json_schema,
+    "result": _result,
+    "trajectory": _trajectory,
+    "scenario": _scenario,
     "radio": radio_schema,
     "channel": channel_schema,
 }
@@ -91,6 +108,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _schema(a: argparse.Namespace) -> int:
+    from tools.runs.single import emit_text
+
     doc: dict[str, Any] = SCHEMAS[a.what]()
     emit_text(json.dumps(doc, indent=1) + "\n", a.out)
     return 0

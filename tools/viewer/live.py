@@ -28,7 +28,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import html
 import json
+import logging
+import math
 import signal
 import sys
 from pathlib import Path
@@ -37,7 +40,7 @@ from typing import Any
 import msgpack
 from aiohttp import web
 
-from swarm.runtime.backplane import world_token_key
+from swarm.runtime.backplane import check_name, world_token_key
 from swarm.runtime.security import WORLD_SIGNER, read_key_file
 from swarm.runtime.worldnode import MAX_VIEW_EPOCHS, view_key
 from tools.outputs.result_schema import STATUS_NAMES
@@ -66,6 +69,42 @@ def _summary(obj: Any) -> dict[str, Any] | None:
     if epoch < 0:
         return None
     return {"epoch": epoch, "t_min": t, "agents": agents, "completed": completed, "row": row}
+
+
+KINDS = ("uav", "worker", "vehicle")
+
+
+def _meta(obj: Any) -> dict[str, Any] | None:
+    """The run's static part as the world publishes it, checked field by field (ids ints,
+    kinds known, numbers finite, strings short), or ``None``: without --key-file it is
+    unverified, and the page draws only what has the shape it expects."""
+    def num(v: Any) -> float:
+        if type(v) not in (int, float) or not math.isfinite(v):
+            raise ValueError("not a finite number")
+        return float(v)
+
+    def short(v: Any) -> str:
+        if not isinstance(v, str) or len(v) > 200:
+            raise ValueError("not a short string")
+        return v
+
+    if not isinstance(obj, dict):
+        return None
+    try:  # (a field left out takes the page's default; one that is there must fit)
+        area = obj.get("area", {"w": 1, "h": 1})
+        agents = [{"id": int(a["id"]), "kind": a["kind"], "radius": num(a["radius"])}
+                  for a in obj.get("agents", []) if type(a["id"]) is int and a["kind"] in KINDS]
+        if len(agents) != len(obj.get("agents", [])):
+            return None
+        return {"area": {"w": num(area["w"]), "h": num(area["h"])}, "agents": agents,
+                "tasks": [[int(t), num(x), num(y), num(w)] for t, x, y, w in obj.get("tasks", [])],
+                "charges": [[int(c), num(x), num(y)] for c, x, y in obj.get("charges", [])],
+                "limit_time": num(obj.get("limit_time", 0)),
+                "tasks_total": int(obj.get("tasks_total", 0)),
+                "algorithm": short(obj.get("algorithm", "?")), "seed": int(obj.get("seed", 0)),
+                "run": short(obj.get("run", ""))}
+    except (KeyError, TypeError, ValueError, OverflowError):
+        return None
 
 
 class LiveState:
@@ -99,8 +138,10 @@ class LiveState:
         if not isinstance(doc, dict):
             self.invalid += 1
             return
-        if isinstance(doc.get("meta"), dict) and self.meta is None:
-            self.meta = doc["meta"]
+        if doc.get("meta") is not None and self.meta is None:
+            self.meta = _meta(doc["meta"])
+            if self.meta is None:
+                self.invalid += 1
         for s in doc.get("epochs") or ():
             self.add(s)
 
@@ -181,7 +222,12 @@ class Follower:
                                                          self._on_epoch))
         else:
             self._subs.append(self.raw.subscribe(view_key(run, "epoch"), self._on_unsigned))
-        self._subs.append(self.raw.subscribe_liveliness(world_token_key(run), self._on_world))
+        if self.signed is not None:  # the world's token, its MAC verified
+            self._subs.append(self.signed.subscribe_liveliness(world_token_key(run),
+                                                               self._on_world))
+        else:  # no key: any token of the run's world, unverified (the page says so)
+            self._subs.append(self.raw.subscribe_liveliness(f"{world_token_key(run)}/*",
+                                                            self._on_world))
         self.resync = asyncio.Event()
         self.resync.set()
         self._warned = False
@@ -228,7 +274,7 @@ class Follower:
         while True:
             await self.resync.wait()
             self.resync.clear()
-            replies = await asyncio.to_thread(self.raw.query, key, 2.0)
+            replies = await asyncio.to_thread(self.raw.query, key, b"", 2.0)
             for wire in replies:
                 data = self._open(key, wire)
                 if data is None:
@@ -260,7 +306,8 @@ for its world node (no epoch yet). This page reloads itself.</p>
 def make_app(state: LiveState, stopping: asyncio.Event) -> web.Application:
     async def index(_req: web.Request) -> web.Response:
         if state.meta is None:
-            return web.Response(text=WAITING.format(run=state.run), content_type="text/html")
+            return web.Response(text=WAITING.format(run=html.escape(state.run)),
+                                content_type="text/html")
         live = {"events": "/events", "run": state.run, "verified": state.verified}
         return web.Response(text=render([state.page_data()], live=live),
                             content_type="text/html")
@@ -314,6 +361,33 @@ def make_app(state: LiveState, stopping: asyncio.Event) -> web.Application:
     return app
 
 
+class _OneLine(logging.Handler):
+    """aiohttp's server logs a malformed request (a bad request line, a header too long)
+    with its traceback after answering it 400: here it is one line on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        exc = record.exc_info[1] if record.exc_info else None
+        why = (f": {type(exc).__name__}: {str(exc).strip().splitlines()[0][:160]}"
+               if exc is not None and str(exc).strip() else
+               f": {type(exc).__name__}" if exc is not None else "")
+        with contextlib.suppress(Exception):
+            print(f"live view: {record.getMessage()}{why}", file=sys.stderr, flush=True)
+
+
+def quiet_server_logs() -> None:
+    """Malformed requests get their 4xx answer and one line on stderr, not a traceback."""
+    logger = logging.getLogger("aiohttp.server")
+    if not any(isinstance(h, _OneLine) for h in logger.handlers):
+        logger.addHandler(_OneLine(logging.WARNING))
+    logger.propagate = False
+
+
+def make_runner(state: LiveState, stopping: asyncio.Event) -> web.AppRunner:
+    """The live view's HTTP server (not yet set up): its pages, malformed requests quiet."""
+    quiet_server_logs()
+    return web.AppRunner(make_app(state, stopping), shutdown_timeout=2.0)
+
+
 async def _serve(endpoint: str, run: str, key: bytes | None, port: int) -> None:
     loop = asyncio.get_running_loop()
     state = LiveState(run, verified=key is not None)
@@ -321,7 +395,7 @@ async def _serve(endpoint: str, run: str, key: bytes | None, port: int) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stopping.set)
     follower = Follower(endpoint, run, key, state, loop)
-    runner = web.AppRunner(make_app(state, stopping), shutdown_timeout=2.0)
+    runner = make_runner(state, stopping)
     sync = loop.create_task(follower.sync_forever())
     try:
         await runner.setup()
@@ -370,8 +444,7 @@ def serve_live(endpoint: str, run: str, *, key_file: Path | None = None, port: i
     """Follow run ``run`` on ``endpoint`` and serve its live page until stopped."""
     if not 0 <= port <= 65535:
         raise ValueError(f"--port {port}: not a TCP port (0-65535)")
-    if not run or "/" in run or "*" in run:
-        raise ValueError(f"--run-id {run!r}: a run id is one key chunk (no '/' or '*')")
+    check_name("--run-id", run)
     if key_file is not None:
         wait_for_key(key_file)
     key = read_key_file(key_file) if key_file is not None else None

@@ -10,7 +10,6 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,6 @@ from typing import Any
 import msgpack
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
 from swarm.agent.actions import Action
 from swarm.runtime.backplane import (
     CommitRecord,
@@ -28,12 +25,10 @@ from swarm.runtime.backplane import (
     small_to_wire,
     world_token_key,
 )
-from swarm.runtime.run import resolve_params
 from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
-from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from swarm.testing import VirtualClockLoop
+from tests.helpers import SWARM, host_spec, net_in_virtual_time, positions_of, virtual_bus, world_of
 from tools.runs.single import RunSpec, run_once
 from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
@@ -146,28 +141,25 @@ def test_tls_listen_needs_a_certificate(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------ the networked runtime in virtual time
-def _net(bus: MemoryTransport, loop: VirtualClockLoop, *, key: bytes, run: str = RUN,
-         hosts: int = 3) -> NetRuntime:
-    scen = resolve_scenario("random_10", 1)
-    return NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1, cell_km=8.0),
-                      [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop, run_id=run,
-                      security=Security(key), positions={a.id: (a.x, a.y) for a in scen.agents})
+def _net(bus: MemoryTransport, *, key: bytes, run: str = RUN, hosts: int = 3) -> NetRuntime:
+    setup = world_of("random_10", 1)
+    return net_in_virtual_time(host_spec("hoas-paln", 1, limit_time=180.0, cell_km=8.0), setup,
+                               bus, hosts=hosts, run_id=run, security=Security(key),
+                               positions=positions_of(setup))
 
 
 def _run(hostile: Any = None) -> tuple[list[tuple[int, int, Action]], dict[str, Any], Any]:
-    scen = resolve_scenario("random_10", 1)
-    loop = VirtualClockLoop()
-    bus = MemoryTransport(loop=loop)
+    bus = virtual_bus()
     key = new_key()
     spy = hostile(bus, key) if hostile is not None else None
-    rt = _net(bus, loop, key=key)
+    rt = _net(bus, key=key)
     if spy is not None:
         spy.skip = set(rt.agents_of["h0"])
     try:
-        _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
+        _, rec = simulate(world_of("random_10", 1), RunConfig(limit_time=30.0), rt)
     finally:
         rt.close()
-        loop.close()
+        bus.loop.close()  # type: ignore[union-attr]
     totals = {"rejected": rec.totals.frames_rejected, "invalid": rec.totals.frames_invalid,
               "forged": sum(e.get("control_forged", 0) for e in rec.epochs)}
     return rec.commits, totals, spy
@@ -249,20 +241,24 @@ def test_payload_of_unwraps_without_verifying() -> None:
 
 
 def test_a_second_world_on_a_run_id_in_use_refuses_to_start() -> None:
-    loop = VirtualClockLoop()
-    bus = MemoryTransport(loop=loop)
-    first = _net(bus, loop, key=new_key(), hosts=1)
+    bus = virtual_bus()
+    key = new_key()
+    first = _net(bus, key=key, hosts=1)
     try:
-        assert bus.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
+        seen = SignedTransport(bus, RUN, key, "probe")
+        assert seen.alive_tokens(world_token_key(RUN)) == [world_token_key(RUN)]
         with pytest.raises(ValueError, match=r"run id 'auth' is in use: another world"):
-            _net(bus, loop, key=new_key(), hosts=1)
+            _net(bus, key=key, hosts=1)
+        # a world of another key is a stranger: it neither sees the claim nor is refused
+        other = _net(bus, key=new_key(), hosts=1)
+        assert first._claim.foreign >= 1  # its query did not verify: not answered
+        other.close()
     finally:
         first.close()
-        loop.close()
+        bus.loop.close()  # type: ignore[union-attr]
 
 
 # ------------------------------------------------------------------ over Zenoh
-SWARM = [sys.executable, "-m", "tools.commands.cli"]
 
 
 def test_zenoh_answers_a_liveliness_query() -> None:
@@ -294,13 +290,21 @@ def _wait_for_token(endpoint: str, run: str) -> None:
     """Until the world of ``run`` holds its token (a liveliness query, retried)."""
     import asyncio
 
+    from transport.base import TransportError
     from transport.zenoh_transport import ZenohConfig, ZenohTransport
 
     loop = asyncio.new_event_loop()
-    t = ZenohTransport(ZenohConfig(mode="client", connect=(endpoint,)), loop)
+    for _ in range(12):  # the world may still be starting (a loaded machine): try again
+        try:
+            t = ZenohTransport(ZenohConfig(mode="client", connect=(endpoint,)), loop)
+            break
+        except TransportError:
+            continue
+    else:
+        raise AssertionError(f"no router at {endpoint}")
     try:
-        for _ in range(100):
-            if t.alive_tokens(world_token_key(run), 0.2):
+        for _ in range(100):  # (the world's token is signed: its key ends in a MAC)
+            if t.alive_tokens(f"{world_token_key(run)}/*", 0.2):
                 return
         raise AssertionError(f"no world token for {run} at {endpoint}")
     finally:
@@ -318,7 +322,8 @@ def test_a_second_world_through_one_router_refuses_the_run_id(tmp_path: Path) ->
     try:
         _wait_for_token(ep, "busy")
         second = subprocess.run([*SWARM, "run", "random_10", "--connect", ep, "--run-id", "busy",
-                                 "--out", str(tmp_path / "b")], capture_output=True,
+                                 "--key-file", str(tmp_path / "k"), "--out", str(tmp_path / "b")],
+                                capture_output=True,
                                 text=True, timeout=120)
         assert second.returncode == 2
         assert "run id 'busy' is in use: another world" in second.stderr
@@ -426,3 +431,40 @@ def test_a_run_through_a_tls_router_with_passwords_gets_the_memory_digest(
     res = json.loads((tmp_path / "out" / "result.json").read_text())
     mem = run_once(RunSpec(scenario="random_10", seed=1, limit_time=30))
     assert res["schedule_digest"] == mem["schedule_digest"]
+
+
+def test_a_hold_counts_once_per_host_and_phase_and_a_garbled_one_is_counted() -> None:
+    """A hold (ctl/hold) pushes the phase timeout past a host's emulated wait; it is
+    signed, so a replay is genuine: each (host, phase) counts once, and a hold that does
+    not validate (garbage, a phase beyond the cap, an absurd wait) is counted and ignored."""
+    import numpy as np
+
+    from swarm.runtime.base import OnAir
+    from swarm.runtime.host import make_host
+    from swarm.runtime.hostnode import HostNode
+    from swarm.runtime.spec import HostSpec
+
+    bus = virtual_bus()
+    loop = bus.loop
+    assert loop is not None
+    node = HostNode(bus, loop, RUN, "h0", new_key())
+    try:
+        node.cfg = HostSpec.of("hoas-paln", {}, 0, max_phases=50)
+        node.host, node._cells = make_host(node.cfg, [0], node.t, run=RUN, clock=loop.time)
+        node.host.begin_epoch(3, OnAir(np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+                                       np.zeros(0)), [])
+        now = loop.time()
+        node._on_hold("k", small_to_wire(3, 1, 5.0), "h1")
+        assert node._hold_end == pytest.approx(now + 5.0)
+        node._on_hold("k", small_to_wire(3, 1, 50.0), "h1")  # the same host and phase again
+        node._on_hold("k", small_to_wire(2, 4, 90.0), "h1")  # an earlier epoch's
+        assert node._hold_end == pytest.approx(now + 5.0)
+        node._on_hold("k", small_to_wire(3, 2, 7.0), "h1")
+        assert node._hold_end == pytest.approx(now + 7.0)
+        for bad in (b"garbage", small_to_wire(3, 50, 1.0), small_to_wire(3, 5, -1.0),
+                    small_to_wire(3, 5, 1e9), small_to_wire(3, "5", 1.0)):
+            node._on_hold("k", bad, "h1")
+        assert node.control_invalid == 5 and node._hold_end == pytest.approx(now + 7.0)
+    finally:
+        node.close()
+        loop.close()

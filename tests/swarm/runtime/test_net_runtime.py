@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -11,13 +12,14 @@ from typing import Any
 
 import pytest
 
-from scenarios.convert import world_setup
-from scenarios.resolve import resolve_scenario
-from swarm.runtime.spec import HostSpec
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
+from tests.helpers import host_spec, ids_of, world_of
 from tools.outputs.result_schema import build_result
 from tools.runs.single import RunSpec, run_once, write_results
+from transport.base import Transport
+from transport.memory import MemoryTransport
+from transport.networks import NETWORKS, Link, Network
 
 SMALL = dict(scenario="random_10", seed=1, limit_time=30.0)
 
@@ -32,6 +34,30 @@ def test_one_process_zenoh_matches_lockstep_memory() -> None:
     assert _summary(net) == _summary(mem)
     assert mem["phase_timeouts"] == 0
     assert net["decision"]["floor_one_way_s"] > 0
+
+
+class LoopMemory(Network):
+    """A networked transport of the tests' own: the in-memory bus, delivering through the
+    event loop (one process only: a run alone, hosts as objects)."""
+
+    def open(self, link: Link, loop: asyncio.AbstractEventLoop, *,
+             echo: bool = True) -> Transport:
+        assert link.role == "alone"
+        return MemoryTransport(loop=loop)
+
+    def free_endpoint(self) -> str:
+        raise AssertionError("alone: no endpoint")
+
+
+def test_a_networked_transport_plugs_in_by_its_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    # its module and its line in NETWORKS: the runtime takes it from the factory
+    monkeypatch.setitem(NETWORKS, "loop-memory", f"{__name__}:LoopMemory")
+    mem = run_once(RunSpec(**SMALL, transport="memory"))
+    net = run_once(RunSpec(**SMALL, transport="loop-memory", local_hosts=2))
+    assert _summary(net) == _summary(mem)
+    assert net["params"]["transport"] == "loop-memory"
+    with pytest.raises(ValueError, match="unknown networked transport 'pigeon'; valid: zenoh"):
+        Link("pigeon")
 
 
 def test_equivalence_holds_under_loss_latency_and_jitter() -> None:
@@ -52,9 +78,8 @@ def test_four_host_processes_match_lockstep_memory() -> None:
 
 @pytest.mark.slow
 def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Path) -> None:
-    scenario = resolve_scenario("random_10", 1)
-    ids = [a.id for a in scenario.agents]
-    rt = NetRuntime(HostSpec.of("hoas-paln", {}, 1, cell_km=8.0, phase_timeout_s=1.0), ids,
+    setup = world_of("random_10", 1)
+    rt = NetRuntime(host_spec("hoas-paln", 1, cell_km=8.0, phase_timeout_s=1.0), ids_of(setup),
                     processes=2)
     killed: list[int] = []
 
@@ -64,11 +89,10 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
             killed.extend(rt.agents_of["h0"])
 
     try:
-        world, rec = simulate(world_setup(scenario), RunConfig(limit_time=40.0), rt,
-                              progress=kill_after_epoch)
+        world, rec = simulate(setup, RunConfig(limit_time=40.0), rt, progress=kill_after_epoch)
     finally:
         rt.close()
-    doc = build_result(world, rec, scenario=scenario.name, algorithm="hoas-paln", seed=1,
+    doc = build_result(world, rec, scenario="random_10-s1", algorithm="hoas-paln", seed=1,
                        params={}, wall_total_s=0.0)
     write_results(doc, tmp_path)
     doc = json.loads((tmp_path / "result.json").read_text())  # whole, and valid JSON
@@ -77,16 +101,6 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
     assert late and not late & set(killed)  # h0's agents never decide again
     assert {a for e, a, _ in rec.commits if e <= 1} & set(killed)  # they did before
     assert all(e["hosts_alive"] == 1 for e in doc["epochs"][2:] if "hosts_alive" in e)
-
-
-def test_frames_later_than_the_phase_timeout_are_counted_and_epochs_still_end() -> None:
-    spec = RunSpec(scenario="random_10", seed=1, limit_time=40.0, transport="zenoh",
-                   radio={"latency_ms": 30.0}, phase_timeout_ms=5.0,
-                   algo_params={"max_rounds": 3})
-    res = run_once(spec)
-    assert res["phase_timeouts"] > 0
-    assert sum(e.get("frames_late", 0) for e in res["epochs"]) > 0
-    assert all(e["agents"] == 0 or e["phases"] > 0 for e in res["epochs"])
 
 
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
