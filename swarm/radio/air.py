@@ -20,13 +20,13 @@ A delivery's link delay is its reception's end after the phase start: the broadc
 jitter, the wait for the medium, the airtime and the propagation. It enters the
 receiver's causal clock where ``--latency-ms`` does for the disc.
 
-Who must be known. A pair may deliver only within the interference range of the
-sender's power (beyond it a frame arrives below the sensitivity, with the most shadowing
-and fading can add); a receiver's fate depends on every frame within the medium's
-knowledge range of it (:meth:`Medium.knowledge_range_m`: for CSMA the interference range
-plus the diagonal of the access window its access rule simulates). So the context of a set
-of receivers is every agent on the air within that range of one of them, and a host
-subscribes to the cells that far around its agents.
+Who must be known. A pair may deliver only within the reception range of the sender's
+power (:meth:`Medium.reception_range_m`: beyond it a frame cannot be received, with the
+most shadowing and fading can add); a receiver's fate depends on every frame within the
+medium's knowledge range of it (:meth:`Medium.knowledge_range_m`: for CSMA the
+interference range plus the diagonal of the access window its access rule simulates). So
+the context of a set of receivers is every agent on the air within that range of one of
+them, and a host subscribes to the cells that far around its agents.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from swarm.radio.channel import Medium, RadioProfile, Receivers, Transmissions
 from swarm.radio.channel.budget import scaled_to_radius
 from swarm.radio.model import Audience, Fate, OnAirRadio, PhaseFrames, RadioConfig, pairs_within
+from swarm.radio.near import candidates
 
 
 def _power_dbm(profile: RadioProfile, radius_km: float) -> float:
@@ -69,7 +70,7 @@ class MediumRadio(OnAirRadio):
             # the medium of the largest radius (every frame carries its own power)
             self._medium = self._medium_for(float(radii.max()))
             top = float(powers.max())
-            self.reach_km = self.medium.interference_range_m(top) / 1000.0
+            self.reach_km = self.medium.reception_range_m(top) / 1000.0
             self.knowledge_km = self.medium.knowledge_range_m(top) / 1000.0
         else:
             self.reach_km = self.knowledge_km = 0.0
@@ -95,7 +96,7 @@ class MediumRadio(OnAirRadio):
         return max(self.knowledge_km, float(self.radius.max(initial=0.0)))
 
     def audience(self, receivers: NDArray[np.int64]) -> Audience:
-        """The pairs within the interference range (the medium decides which deliver), and
+        """The pairs within the reception range (the medium decides which deliver), and
         every agent within the knowledge range of a receiver (the receivers included)."""
         r_rows = self.rows(np.asarray(receivers, dtype=np.int64))
         ok = np.flatnonzero(r_rows >= 0)
@@ -116,12 +117,15 @@ class MediumRadio(OnAirRadio):
         lo, hi = xy.min(axis=0), xy.max(axis=0)
         if float(np.hypot(*(hi - lo))) <= km:  # the whole swarm is that close
             return np.arange(len(self.ids), dtype=np.int64)
-        from scipy.spatial import cKDTree
-
-        hits = cKDTree(xy[rows]).query_ball_tree(cKDTree(xy), r=km)
         near = np.zeros(len(self.ids), dtype=bool)
-        for h in hits:
-            near[h] = True
+        # the grid's candidates (no SciPy in a host), a bounded chunk of receivers at a time
+        step = max(1, 4_000_000 // len(self.ids))
+        for c0 in range(0, len(rows), step):
+            mine = rows[c0:c0 + step]
+            pts, ctr = candidates(xy, xy[mine], km * (1 + 1e-9) + 1e-12)
+            rr = mine[ctr]
+            d = np.hypot(xy[pts, 0] - xy[rr, 0], xy[pts, 1] - xy[rr, 1])
+            near[pts[d <= km]] = True
         return np.flatnonzero(near).astype(np.int64)
 
     def fate(self, phase: int, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],

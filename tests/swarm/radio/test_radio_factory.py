@@ -65,3 +65,20 @@ def test_each_senders_power_puts_half_of_a_lone_frame_through_at_its_radius() ->
     assert radio.tx_dbm[0] > radio.tx_dbm[1]  # the farther-reaching radio sends louder
     assert radio.reach_km > 8.0 and radio.knowledge_km >= radio.reach_km
     assert radio.listen_reach_km() == radio.knowledge_km
+
+
+def test_the_audience_is_the_pairs_within_reception_and_the_agents_within_knowledge() -> None:
+    radio = make_radio(RadioConfig(profile="wifi"), 0)
+    assert isinstance(radio, MediumRadio)
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, 400, (300, 2))  # km: wider than the knowledge range
+    ids = np.arange(300) * 3 + 1
+    radio.begin_epoch(2, ids, xy, np.full(300, 8.0))
+    assert radio.reach_km == radio.medium.reception_range_m() / 1000.0
+    mine = ids[:7]
+    aud = radio.audience(mine)
+    d = np.hypot(xy[:, None, 0] - xy[None, :7, 0], xy[:, None, 1] - xy[None, :7, 1])
+    want = {(s, r) for s, r in zip(*np.nonzero(d <= radio.reach_km), strict=True) if s != r}
+    assert set(zip(aud.s_rows.tolist(), aud.r_idx.tolist(), strict=True)) == want
+    context = np.flatnonzero(d.min(axis=1) <= radio.knowledge_km)
+    assert 7 <= len(context) < 300 and aud.context.tolist() == context.tolist()
