@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.radio.channel import airtime
+from swarm.radio.channel import airtime, compiled
 from swarm.radio.channel.profiles import RadioProfile
 from swarm.rng import key_state
 
@@ -124,7 +124,7 @@ class Engine:
     # ------------------------------------------------------------------ public
     def _params(self, access: bool) -> tuple[I64, F64, NDArray[np.uint64]]:
         """The compiled loop's integer and float parameters, and its keys' hash states."""
-        from swarm.radio.channel import kernel  # here: only a running medium compiles it
+        kernel = compiled.kernel()  # here: only a running medium loads (or compiles) it
 
         p = self.p
         ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
@@ -160,7 +160,7 @@ class Engine:
         """Simulate the world: access (unless its start times are given) and reception at
         every station. Its frames are in the canonical order: each sender's frames
         together, senders by station index, then by ready time (``seq`` their rank)."""
-        from swarm.radio.channel import kernel
+        kernel = compiled.kernel()
 
         p = self.p
         nf, ns = len(w.sender), len(w.station_id)
@@ -189,7 +189,7 @@ class Engine:
         """Start time and queue drop of every frame of the world (CSMA) by the access rule
         (docs/channel.md, "Locality"): each frame's from the simulation of its tile's
         window, the tile of side ``tile_m`` grown by ``halo_m``."""
-        from swarm.radio.channel import kernel
+        kernel = compiled.kernel()
 
         nf = len(w.sender)
         fx, fy = w.station_x[w.sender], w.station_y[w.sender]

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.radio.channel import budget
+from swarm.radio.channel import budget, compiled
 from swarm.radio.channel.bursts import burst_delivered
 from swarm.radio.channel.engine import BURST, DELIVERED, QUEUE, SNR, Engine, WorldInput
 from swarm.radio.channel.link import (
@@ -95,7 +95,8 @@ class Medium:
 
     #: the access window's halo, in reception ranges (how far a frame can be received,
     #: locked onto or sensed: the carrier-sense range of the shipped 802.11 profiles), and
-    #: its tile, in halos
+    #: its tile, in halos (a window is (TILE + 2) ** 2 / TILE ** 2 tiles' worth of frames:
+    #: 4 at 2 halos, against 9 at 1, for a knowledge range of I + 4 sqrt(2) H, not 3)
     HALO_RANGES = 1.0
     TILE_HALOS = 1.0
 
@@ -298,7 +299,7 @@ class Medium:
         p = self.profile
         nf = len(f_st)
         senders, inv = np.unique(f_st, return_inverse=True)
-        from swarm.radio.channel import kernel  # here: only a running medium compiles it
+        kernel = compiled.kernel()  # here: only a running medium loads (or compiles) it
 
         off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
         cnt = np.diff(off)

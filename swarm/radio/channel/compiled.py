@@ -1,0 +1,83 @@
+"""The medium's compiled loop (``kernel``), loaded once per process and compiled once per
+machine.
+
+Numba compiles ``kernel``'s functions on their first call and keeps the machine code in
+its cache (``cache=True``): beside the module when its folder is writable (a checkout, a
+virtualenv's site-packages: per installation), else in the user's cache folder
+(``NUMBA_CACHE_DIR`` moves it). A cold cache costs about 15 s of CPU, once. Two processes
+that start on a cold cache at once (two test workers, the hosts of a run) would each
+compile it, so :func:`kernel` takes an exclusive file lock while it first calls every
+entry point of the loop on a tiny world, with the argument types the medium uses: the
+first process compiles and writes the cache, the others wait and then load it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+
+_KERNEL: ModuleType | None = None
+
+
+@contextlib.contextmanager
+def _machine_lock() -> Iterator[None]:
+    """An exclusive lock shared by every process of this installation on this machine
+    (none where the platform or the temporary folder has no such lock)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    here = str(Path(__file__).resolve().parent)
+    name = f"swarm-channel-kernel-{hashlib.sha256(here.encode()).hexdigest()[:16]}.lock"
+    try:
+        fd = os.open(os.path.join(tempfile.gettempdir(), name), os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def kernel() -> ModuleType:
+    """The compiled loop, its every entry point compiled (or loaded from the cache)."""
+    global _KERNEL
+    if _KERNEL is not None:
+        return _KERNEL
+    with _machine_lock():
+        from swarm.radio.channel import kernel as k
+
+        _KERNEL = k  # the warm-up below runs the medium, which asks for it again
+        try:
+            _warm()
+        except BaseException:
+            _KERNEL = None
+            raise
+    return k
+
+
+def _warm() -> None:
+    """Run the medium on tiny worlds that reach every compiled entry point: the grid
+    query, CSMA in one access window and over several (the tiles' loop), and ALOHA."""
+    import numpy as np
+
+    from swarm.radio.channel.medium import Medium, Receivers, Transmissions
+    from swarm.radio.channel.profiles import load_profile
+
+    ids = np.arange(3, dtype=np.int64)
+    for prof, spread in ((load_profile("ns3-80211a"), 1.0), (load_profile("ns3-80211a"), 1e4),
+                         (load_profile("lora-sf7").model_copy(
+                             update={"link_budget": "absolute"}), 1.0)):
+        med = Medium(prof, 0)
+        x = ids.astype(np.float64) * spread
+        y = np.zeros(3)
+        med.run(0, 0, Transmissions(ids, x, y, np.full(3, 10, dtype=np.int64), np.zeros(3)),
+                Receivers(ids, x, y))

@@ -1,0 +1,31 @@
+"""The medium's compiled loop is compiled once per machine: a process that starts after
+another has made it ready loads every entry point from numba's cache."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+PROBE = """
+import json
+from swarm.radio.channel import compiled
+k = compiled.kernel()
+print(json.dumps({n: [sum(getattr(k, n).stats.cache_hits.values()),
+                      sum(getattr(k, n).stats.cache_misses.values())]
+                  for n in ("simulate", "access_tiles", "near")}))
+"""
+
+
+@pytest.mark.slow
+def test_a_second_process_loads_the_compiled_loop_from_the_cache() -> None:
+    def probe() -> dict[str, list[int]]:
+        out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True,
+                             check=True, timeout=600)
+        return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+    probe()  # compiles on a cold cache (under the machine lock), else loads
+    again = probe()
+    assert all(hits >= 1 and misses == 0 for hits, misses in again.values()), again
