@@ -98,7 +98,7 @@ class Medium:
     #: its tile, in halos (a window is (TILE + 2) ** 2 / TILE ** 2 tiles' worth of frames:
     #: 4 at 2 halos, against 9 at 1, for a knowledge range of I + 4 sqrt(2) H, not 3)
     HALO_RANGES = 1.0
-    TILE_HALOS = 1.0
+    TILE_HALOS = 2.0
 
     def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
                  radius_km: float | None = None) -> None:
