@@ -3,6 +3,7 @@
     python -m bench.channel                 # both parts
     python -m bench.channel --part speed    # swarm channel run, 40 nodes x 1,000 bursts, vs ns-3
     python -m bench.channel --part jitter   # delivered fraction and completion vs jitter
+    python -m bench.channel --part scale    # the radio's cost per phase, 100 to 10,000 agents
 
 speed: one scene (40 nodes on a 10 m ring, ns3-80211a, 27 B frames, 1,000 bursts 20 ms
 apart, each node's frame at the burst time plus a keyed U[0, 2 ms)) run by `swarm channel
@@ -17,6 +18,16 @@ delivered between agents within 0.7 Radius and the median time to the round's la
 delivery, over 40 keyed placements, per shipped profile and J. The default
 broadcast_jitter_s of a profile is the smallest J of the sweep at which N = 20 agents get
 90 % of what they get with the largest J (docs/channel.md, "The broadcast jitter").
+
+scale: every agent of `swarm scenario generate random_1 --scale K` (K = 1, 10, 100: 100,
+1,000 and 10,000 agents at the scenario's density, Radius 8 km) on the air at its place,
+and every one of them sending one 27 B frame per phase (as HoAs-PALN's agents do: each
+agent on the air sends in every phase of an epoch). The radio as a host asks it
+(`make_radio`): the epoch's set-up (`begin_epoch` and `audience` of every agent) once, and
+`fate` of every pair of the audience per phase, under `wifi` and under `ideal` (the disc;
+its fate is partitions and keyed loss only, so its per-phase figure is near 0). CPU time of
+this process, median over --phases phases (the compiled loop loaded first). The run-level
+figure (an epoch of 10,000 agents under wifi against ideal) is bench.channel_runs'.
 """
 
 from __future__ import annotations
@@ -24,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -137,16 +149,57 @@ def part_jitter(reps: int) -> None:
         print(f"  90 % of the largest J's delivery at N = 20 first at J = {pick:g} s")
 
 
+def part_scale(phases: int, sizes: tuple[int, ...]) -> None:
+    from scenarios.generate import generate
+    from swarm.radio.factory import make_radio
+    from swarm.radio.model import PhaseFrames, RadioConfig
+
+    print("every agent on the air sends one 27 B frame per phase; CPU s of this process "
+          f"(median of {phases} phases); load {os.getloadavg()[0]:.1f}")
+    print(f"  {'agents':>7} {'radio':>6} {'pairs asked':>11} {'epoch set-up':>12} "
+          f"{'per phase':>10} {'delivered':>9}")
+    for n in sizes:
+        sc = generate("random_1", 0, scale=n / 100)
+        ids = np.array([a.id for a in sc.agents], dtype=np.int64)
+        xy = np.array([[a.x, a.y] for a in sc.agents])
+        radius = np.array([a.radius for a in sc.agents])
+        for name in ("ideal", "wifi"):
+            radio = make_radio(RadioConfig(profile=name), 0)
+            # load the compiled loop and find the link budget first
+            radio.begin_epoch(0, ids[:3], xy[:3], radius[:3])
+            aud = radio.audience(ids[:3])
+            radio.fate(0, aud.s_rows, radio.rows(ids[:3])[aud.r_idx],
+                       PhaseFrames(np.arange(3), np.full(3, 27)))
+            t0 = time.process_time()
+            radio.begin_epoch(1, ids, xy, radius)
+            aud = radio.audience(ids)
+            t_set = time.process_time() - t0
+            r_rows = radio.rows(ids)[aud.r_idx]
+            frames = PhaseFrames(radio.rows(ids), np.full(len(ids), 27, dtype=np.int64))
+            per, lost = [], np.zeros(0, dtype=bool)
+            for ph in range(phases):
+                t0 = time.process_time()
+                lost = radio.fate(ph, aud.s_rows, r_rows, frames).lost
+                per.append(time.process_time() - t0)
+            share = 1.0 - float(np.mean(lost)) if len(lost) else math.nan
+            print(f"  {n:7d} {name:>6} {len(aud.s_rows):11d} {t_set:12.3f} "
+                  f"{statistics.median(per):10.3f} {share:9.3f}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--part", choices=("speed", "jitter", "all"), default="all")
+    ap.add_argument("--part", choices=("speed", "jitter", "scale", "all"), default="all")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--reps", type=int, default=40, help="placements per jitter setting")
+    ap.add_argument("--phases", type=int, default=3, help="phases per size (scale)")
+    ap.add_argument("--agents", default="100,1000,10000", help="sizes (scale), comma-separated")
     a = ap.parse_args(argv)
     if a.part in ("speed", "all"):
         part_speed(a.repeat)
     if a.part in ("jitter", "all"):
         part_jitter(a.reps)
+    if a.part in ("scale", "all"):
+        part_scale(a.phases, tuple(int(v) for v in a.agents.split(",")))
     return 0
 
 

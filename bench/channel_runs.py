@@ -29,9 +29,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from bench.runtimes import _load, run_cli
+from bench.runtimes import Checkout, _load, run_cli
 from scenarios.generate import generate
 from scenarios.model import save_scenario
+
+#: this checkout's CLI (``python -m tools.commands.cli``)
+HERE = Checkout("this", Path(__file__).resolve().parent.parent)
 
 MODES = {"memory": ["--transport", "memory"],
          "zenoh x4": ["--transport", "zenoh", "--processes", "4"]}
@@ -55,7 +58,7 @@ def default_run(repeat: int, profile: str, tmp: Path) -> None:
         loads = []
         for k in range(repeat):  # alternating: the load falls on both radios alike
             for radio in runs:
-                runs[radio].append(run_cli([*args, "--radio", radio],
+                runs[radio].append(run_cli(HERE, [*args, "--radio", radio],
                                            tmp / f"{mode[:3]}-{radio}-{k}"))
                 loads.append(_load())
                 print(f"  {mode} --radio {radio}: {runs[radio][-1]['wall_s']:.2f} s "
@@ -93,7 +96,7 @@ def at_scale(scale: float, profile: str, minutes: list[float], tmp: Path) -> Non
           f"{'critical ms':>11} {'load':>5}")
     per: dict[str, list[tuple[float, float]]] = {}
     for radio in ("ideal", profile):
-        r = run_cli([str(path), "--transport", "memory", "--radio", radio, "--interval",
+        r = run_cli(HERE, [str(path), "--transport", "memory", "--radio", radio, "--interval",
                      f"{step:g}", "--limit-time", f"{limit:g}"], tmp / f"scale-{radio}")
         eps = [e for e in r["result"]["epochs"] if e["t_min"] in minutes and e["agents"]]
         per[radio] = [(e["wall_s"], e["emulator_cpu_s"]) for e in eps]
