@@ -155,6 +155,47 @@ def near(qx, qy, px, py, r):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def entries(off, nb, inv, sender_st, txp, f_sid, seq, ids, mean_sp, d_sp, h_fade, rayleigh,  # type: ignore[no-untyped-def]
+            cap, sens, floor_on, floor, hearing, light):
+    """The sparse rows of ``Medium._pairs`` (its docstring): frame f takes the stations
+    ``nb[off[s]:off[s + 1]]`` near its sender (``s = inv[f]``), with the mean power
+    ``txp[f] + mean_sp`` of each, Rayleigh fading keyed by (``f_sid[f]``, ``seq[f]``, the
+    station's id) when ``rayleigh``; kept where the power reaches ``sens`` and, with
+    ``floor_on``, the mean reaches ``floor`` or the power ``hearing``. Returns ``indptr``,
+    the stations, the powers (mW) and the propagation delays."""
+    nf = len(inv)
+    total = 0
+    for f in range(nf):
+        total += off[inv[f] + 1] - off[inv[f]]
+    st = np.empty(total, dtype=np.int64)
+    pw = np.empty(total)
+    prop = np.empty(total)
+    indptr = np.zeros(nf + 1, dtype=np.int64)
+    e = 0
+    for f in range(nf):
+        s = inv[f]
+        for q in range(off[s], off[s + 1]):
+            k = nb[q]
+            if k == sender_st[f]:
+                continue
+            mean = txp[f] + mean_sp[q]
+            rx = mean
+            if rayleigh:
+                u = keyed_u(h_fade, f_sid[f], seq[f], ids[k])
+                rx = mean + 10.0 * math.log10(min(-math.log1p(-u), cap))
+            if rx < sens:
+                continue
+            if floor_on and mean < floor and rx < hearing:
+                continue
+            st[e] = k
+            pw[e] = 10.0 ** (rx / 10.0)
+            prop[e] = d_sp[q] / light
+            e += 1
+        indptr[f + 1] = e
+    return indptr, st[:e].copy(), pw[:e].copy(), prop[:e].copy()
+
+
+@njit(cache=True)
 def _at(s, f, a, e, arr, arr_n, ent_f, start, prop, air, rg, rj):  # type: ignore[no-untyped-def]
     """The entries of other frames at station s whose arrival there overlaps [a, e): their
     frames into ``rg``, the entries into ``rj`` (in the order the frames went on the air);

@@ -31,13 +31,14 @@ from swarm.radio.channel.engine import BURST, DELIVERED, QUEUE, SNR, Engine, Wor
 from swarm.radio.channel.link import (
     LIGHT_M_S,
     dbm_to_mw,
+    fading_cap,
     fading_gain,
     log_distance_loss_db,
     noise_dbm,
     shadowing_db,
 )
 from swarm.radio.channel.profiles import RadioProfile, load_profile
-from swarm.rng import uniform_array, uniform_prefixed
+from swarm.rng import key_state, uniform_array, uniform_prefixed
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -303,13 +304,6 @@ class Medium:
 
         off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
         cnt = np.diff(off)
-        # each frame takes its sender's neighbours
-        k = cnt[inv]
-        fi = np.repeat(np.arange(nf), k)
-        base = np.repeat(off[inv], k)
-        within = np.arange(len(fi)) - np.repeat(np.cumsum(k) - k, k)
-        st = nb[base + within]
-        s_of = f_st[fi]
         # the mean power per (sender, station) pair, computed once and gathered per frame
         sp = np.repeat(np.arange(len(senders)), cnt)
         d_sp = np.hypot(sx[senders[sp]] - sx[nb], sy[senders[sp]] - sy[nb])
@@ -318,17 +312,32 @@ class Medium:
         if p.shadowing.sigma_db > 0:
             mean_sp = mean_sp + shadowing_db(self.seed, ids[senders[sp]], ids[nb], epoch,
                                              p.shadowing.sigma_db, p.shadowing.clip_sigma)
-        d = d_sp[base + within]
-        rx_dbm = txp[fi] + mean_sp[base + within]
         m = p.fading.shape
-        if m is not None:
-            u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
-            rx_dbm = rx_dbm + 10.0 * np.log10(fading_gain(u, m))
+        # the interference floor: below it on the mean, a frame counts only where it can be
+        # received or sensed
+        floor_on = self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p)
+        if m is None or m == 1.0:  # no fading, or Rayleigh: compiled, frame by frame
+            return tuple(kernel.entries(
+                off, nb, np.ascontiguousarray(inv, dtype=np.int64),
+                np.ascontiguousarray(f_st, dtype=np.int64), np.ascontiguousarray(txp, dtype=np.float64),
+                np.ascontiguousarray(f_sid, dtype=np.int64), np.ascontiguousarray(seq, dtype=np.int64),
+                np.ascontiguousarray(ids, dtype=np.int64), np.ascontiguousarray(mean_sp, dtype=np.float64),
+                d_sp, np.uint64(key_state(self.seed, "fading", epoch, phase)), m is not None,
+                float(fading_cap(1.0)), float(p.sensitivity_dbm), floor_on, float(self.floor_dbm),
+                float(self.hearing_dbm), LIGHT_M_S))
+        # each frame takes its sender's neighbours
+        k = cnt[inv]
+        fi = np.repeat(np.arange(nf), k)
+        base = np.repeat(off[inv], k)
+        within = np.arange(len(fi)) - np.repeat(np.cumsum(k) - k, k)
+        st = nb[base + within]
+        s_of = f_st[fi]
+        d = d_sp[base + within]
+        mean = txp[fi] + mean_sp[base + within]
+        u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
+        rx_dbm = mean + 10.0 * np.log10(fading_gain(u, m))
         keep = (rx_dbm >= p.sensitivity_dbm) & (st != s_of)
-        if self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p):
-            # the interference floor: below it on the mean, a frame counts only where it
-            # can be received or sensed
-            mean = txp[fi] + mean_sp[base + within]
+        if floor_on:
             keep &= (mean >= self.floor_dbm) | (rx_dbm >= self.hearing_dbm)
         fi, st, d, rx_dbm = fi[keep], st[keep], d[keep], rx_dbm[keep]
         indptr = np.zeros(nf + 1, dtype=np.int64)
