@@ -118,14 +118,18 @@ class MediumRadio(OnAirRadio):
         if float(np.hypot(*(hi - lo))) <= km:  # the whole swarm is that close
             return np.arange(len(self.ids), dtype=np.int64)
         near = np.zeros(len(self.ids), dtype=bool)
+        near[rows] = True  # the receivers themselves; the others are looked for
+        others = np.flatnonzero(~near)
+        if not len(others):
+            return np.arange(len(self.ids), dtype=np.int64)
         # the grid's candidates (no SciPy in a host), a bounded chunk of receivers at a time
-        step = max(1, 4_000_000 // len(self.ids))
+        step = max(1, 4_000_000 // len(others))
         for c0 in range(0, len(rows), step):
             mine = rows[c0:c0 + step]
-            pts, ctr = candidates(xy, xy[mine], km * (1 + 1e-9) + 1e-12)
-            rr = mine[ctr]
-            d = np.hypot(xy[pts, 0] - xy[rr, 0], xy[pts, 1] - xy[rr, 1])
-            near[pts[d <= km]] = True
+            pts, ctr = candidates(xy[others], xy[mine], km * (1 + 1e-9) + 1e-12)
+            o, rr = others[pts], mine[ctr]
+            d = np.hypot(xy[o, 0] - xy[rr, 0], xy[o, 1] - xy[rr, 1])
+            near[o[d <= km]] = True
         return np.flatnonzero(near).astype(np.int64)
 
     def fate(self, phase: int, s_rows: NDArray[np.int64], r_rows: NDArray[np.int64],
