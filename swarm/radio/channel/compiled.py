@@ -6,9 +6,10 @@ its cache (``cache=True``): beside the module when its folder is writable (a che
 virtualenv's site-packages: per installation), else in the user's cache folder
 (``NUMBA_CACHE_DIR`` moves it). A cold cache costs about 15 s of CPU, once. Two processes
 that start on a cold cache at once (two test workers, the hosts of a run) would each
-compile it, so :func:`kernel` takes an exclusive file lock while it first calls every
-entry point of the loop on a tiny world, with the argument types the medium uses: the
-first process compiles and writes the cache, the others wait and then load it.
+compile it, so :func:`kernel`, when the cache lacks an entry point, takes an exclusive file
+lock and calls every entry point of the loop on tiny worlds with the argument types the
+medium uses: the first process compiles and writes the cache, the others wait and then
+load it. With a warm cache it takes no lock and each entry point loads on its first call.
 """
 
 from __future__ import annotations
@@ -52,16 +53,35 @@ def kernel() -> ModuleType:
     global _KERNEL
     if _KERNEL is not None:
         return _KERNEL
-    with _machine_lock():
-        from swarm.radio.channel import kernel as k
+    from swarm.radio.channel import kernel as k
 
+    if _cached(k):  # each entry point loads from the cache on its first call
+        _KERNEL = k
+        return k
+    with _machine_lock():
         _KERNEL = k  # the warm-up below runs the medium, which asks for it again
         try:
-            _warm()
+            if not _cached(k):  # (another process may have compiled it meanwhile)
+                _warm()
         except BaseException:
             _KERNEL = None
             raise
     return k
+
+
+#: the loop's entry points (the functions the medium calls)
+ENTRY_POINTS = ("near", "entries", "simulate", "access_tiles")
+
+
+def _cached(k: ModuleType) -> bool:
+    """Whether numba's cache holds machine code of every entry point for the module's
+    current source (its index is stamped with the source's time and size). Read through
+    numba's cache objects; any doubt counts as not cached."""
+    try:
+        return all(bool(getattr(k, name)._cache._cache_file._load_index())
+                   for name in ENTRY_POINTS)
+    except Exception:
+        return False
 
 
 def _warm() -> None:

@@ -247,26 +247,38 @@ class Medium:
         start, dropped, indptr, ent_st, deliv, cause = self._simulate(
             epoch, phase, si, s_c, seq, r_c, airtime, p_c, ids, sx, sy, is_sender)
 
+        ns_ = len(ids)
         if pairs is None:
-            ti = np.repeat(np.arange(n), m)
-            rj = np.tile(np.arange(m), n)
-            keep = sender[ti] != rid[rj]
-            ti, rj = ti[keep], rj[keep]
+            # every frame at every receiver: each entry's place in the (frame, receiver)
+            # table, then the table without each sender's own row
+            rx_of = np.full(ns_, -1, dtype=np.int64)
+            rx_of[ri] = np.arange(m)
+            e_rx = rx_of[ent_st]
+            e_in = e_rx >= 0
+            table = np.full(n * m, -1, dtype=np.int64)
+            table[order[np.repeat(np.arange(n), np.diff(indptr))[e_in]] * m + e_rx[e_in]] = \
+                np.flatnonzero(e_in)
+            keep = np.repeat(sender, m) != np.tile(rid, n)
+            pos_c = table[keep]
+            found = pos_c >= 0
+            pos_c = np.maximum(pos_c, 0)
+            ti = np.repeat(np.arange(n), m)[keep]
+            rj = np.tile(np.arange(m), n)[keep]
+            fc = inv[ti]
         else:
             ti = _arr(pairs[0], np.int64, "pairs").astype(np.int64)
             rj = _arr(pairs[1], np.int64, "pairs", len(ti)).astype(np.int64)
             if len(ti) and (ti.min() < 0 or ti.max() >= n or rj.min() < 0 or rj.max() >= m):
                 raise ValueError("pairs: an index is out of range")
-        fc = inv[ti]
+            fc = inv[ti]
+            # find each pair's entry in its frame's row (absent: out of range, cause 1)
+            ent_key = np.repeat(np.arange(n), np.diff(indptr)) * ns_ + ent_st
+            want = fc * ns_ + ri[rj]
+            pos = np.searchsorted(ent_key, want)
+            pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
+            found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
+                np.zeros(len(want), dtype=bool)
         col = ri[rj]
-        # find each pair's entry in its frame's row (absent: out of range, cause 1)
-        ns_ = len(ids)
-        ent_key = np.repeat(np.arange(n), np.diff(indptr)) * ns_ + ent_st
-        want = fc * ns_ + col
-        pos = np.searchsorted(ent_key, want)
-        pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
-        found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
-            np.zeros(len(want), dtype=bool)
         d_ok = np.where(found, deliv[pos_c] if len(deliv) else False, False).astype(bool)
         c_ok = np.where(found, cause[pos_c] if len(cause) else SNR, SNR).astype(np.int8)
         self_pair = s_c[fc] == rid[rj]

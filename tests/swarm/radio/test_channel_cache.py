@@ -13,6 +13,7 @@ PROBE = """
 import json
 from swarm.radio.channel import compiled
 k = compiled.kernel()
+compiled._warm()  # every entry point called once
 print(json.dumps({n: [sum(getattr(k, n).stats.cache_hits.values()),
                       sum(getattr(k, n).stats.cache_misses.values())]
                   for n in ("simulate", "access_tiles", "near")}))
