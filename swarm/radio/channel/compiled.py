@@ -18,7 +18,7 @@ import contextlib
 import hashlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -48,8 +48,10 @@ def _machine_lock() -> Iterator[None]:
         os.close(fd)  # closing releases the lock
 
 
-def kernel() -> ModuleType:
-    """The compiled loop, its every entry point compiled (or loaded from the cache)."""
+def kernel(warm: Callable[[], None] | None = None) -> ModuleType:
+    """The compiled loop. When numba's cache lacks one of its entry points, ``warm`` (the
+    medium's :func:`~swarm.radio.channel.medium.warm_kernel`, which calls every entry point
+    on tiny worlds) runs under the machine lock, so that one process compiles."""
     global _KERNEL
     if _KERNEL is not None:
         return _KERNEL
@@ -61,8 +63,8 @@ def kernel() -> ModuleType:
     with _machine_lock():
         _KERNEL = k  # the warm-up below runs the medium, which asks for it again
         try:
-            if not _cached(k):  # (another process may have compiled it meanwhile)
-                _warm()
+            if warm is not None and not _cached(k):  # (or another process did meanwhile)
+                warm()
         except BaseException:
             _KERNEL = None
             raise
@@ -82,22 +84,3 @@ def _cached(k: ModuleType) -> bool:
                    for name in ENTRY_POINTS)
     except Exception:
         return False
-
-
-def _warm() -> None:
-    """Run the medium on tiny worlds that reach every compiled entry point: the grid
-    query, CSMA in one access window and over several (the tiles' loop), and ALOHA."""
-    import numpy as np
-
-    from swarm.radio.channel.medium import Medium, Receivers, Transmissions
-    from swarm.radio.channel.profiles import load_profile
-
-    ids = np.arange(3, dtype=np.int64)
-    for prof, spread in ((load_profile("ns3-80211a"), 1.0), (load_profile("ns3-80211a"), 1e4),
-                         (load_profile("lora-sf7").model_copy(
-                             update={"link_budget": "absolute"}), 1.0)):
-        med = Medium(prof, 0)
-        x = ids.astype(np.float64) * spread
-        y = np.zeros(3)
-        med.run(0, 0, Transmissions(ids, x, y, np.full(3, 10, dtype=np.int64), np.zeros(3)),
-                Receivers(ids, x, y))

@@ -312,7 +312,7 @@ class Medium:
         p = self.profile
         nf = len(f_st)
         senders, inv = np.unique(f_st, return_inverse=True)
-        kernel = compiled.kernel()  # here: only a running medium loads (or compiles) it
+        kernel = compiled.kernel(warm_kernel)  # here: only a running medium loads it
 
         off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
         cnt = np.diff(off)
@@ -408,3 +408,17 @@ class Medium:
         cause = res.cause.copy()
         cause[dropped[fi_all]] = QUEUE
         return start, dropped, indptr, st_all, res.delivered & ~dropped[fi_all], cause
+
+
+def warm_kernel() -> None:
+    """Run the medium on tiny worlds that reach every compiled entry point of its loop
+    (``compiled.ENTRY_POINTS``): the grid query and the rows, CSMA in one access window and
+    over several (the tiles' loop), and ALOHA."""
+    ids = np.arange(3, dtype=np.int64)
+    ns3 = load_profile("ns3-80211a")
+    lora = load_profile("lora-sf7").model_copy(update={"link_budget": "absolute"})
+    for prof, spread in ((ns3, 1.0), (ns3, 1e4), (lora, 1.0)):
+        x = ids.astype(np.float64) * spread
+        y = np.zeros(3)
+        Medium(prof, 0).run(0, 0, Transmissions(ids, x, y, np.full(3, 10, dtype=np.int64),
+                                                np.zeros(3)), Receivers(ids, x, y))

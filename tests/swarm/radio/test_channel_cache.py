@@ -12,8 +12,9 @@ import pytest
 PROBE = """
 import json
 from swarm.radio.channel import compiled
-k = compiled.kernel()
-compiled._warm()  # every entry point called once
+from swarm.radio.channel.medium import warm_kernel
+k = compiled.kernel(warm_kernel)  # on a cold cache: compiles, under the lock
+warm_kernel()  # every entry point called once
 print(json.dumps({n: [sum(getattr(k, n).stats.cache_hits.values()),
                       sum(getattr(k, n).stats.cache_misses.values())]
                   for n in ("simulate", "access_tiles", "near")}))
