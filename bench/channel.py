@@ -4,6 +4,7 @@
     python -m bench.channel --part speed    # swarm channel run, 40 nodes x 1,000 bursts, vs ns-3
     python -m bench.channel --part jitter   # delivered fraction and completion vs jitter
     python -m bench.channel --part scale    # the radio's cost per phase, 100 to 10,000 agents
+    python -m bench.channel --part exact    # the shipped locality rules against the exact medium
 
 speed: one scene (40 nodes on a 10 m ring, ns3-80211a, 27 B frames, 1,000 bursts 20 ms
 apart, each node's frame at the burst time plus a keyed U[0, 2 ms)) run by `swarm channel
@@ -24,10 +25,18 @@ scale: every agent of `swarm scenario generate random_1 --scale K` (K = 1, 10, 1
 and every one of them sending one 27 B frame per phase (as HoAs-PALN's agents do: each
 agent on the air sends in every phase of an epoch). The radio as a host asks it
 (`make_radio`): the epoch's set-up (`begin_epoch` and `audience` of every agent) once, and
-`fate` of every pair of the audience per phase, under `wifi` and under `ideal` (the disc;
+`fate` of the audience's pairs within the sender's Radius per phase (what a host asks
+when its agents listen to their neighbours), under `wifi` and under `ideal` (the disc;
 its fate is partitions and keyed loss only, so its per-phase figure is near 0). CPU time of
 this process, median over --phases phases (the compiled loop loaded first). The run-level
 figure (an epoch of 10,000 agents under wifi against ideal) is bench.channel_runs'.
+
+exact: what the interference floor and the access windows change (docs/channel.md, "Which
+frames count at a station" and "Locality"): the agents of `random_1 --scale K` online at
+minute 60, every one sending a 27 B frame, the pairs within the Radius (8 km) asked, run
+by the shipped medium and by the exact one (`interference_margin_db: null`, one access
+window over everything); per phase the delivered share of each, the share of pairs whose
+delivery differs and of frames whose start time differs, and each one's CPU time.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -65,14 +75,19 @@ def speed_scene(n: int = 40, bursts: int = 1000) -> dict[str, object]:
             "duration_s": 1.0 + 0.02 * bursts + 1.0, "seed": 0}
 
 
-def _time(cmd: list[str], repeat: int) -> tuple[float, str]:
-    walls, out = [], ""
+def _time(cmd: list[str], repeat: int) -> tuple[float, float, str]:
+    """Median wall and CPU (user + system of the command and its children) of ``repeat``
+    runs, and the last run's output."""
+    walls, cpus, out = [], [], ""
     for _ in range(repeat):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=True)
         walls.append(time.perf_counter() - t0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
         out = p.stdout
-    return statistics.median(walls), out
+    return statistics.median(walls), statistics.median(cpus), out
 
 
 def part_speed(repeat: int) -> None:
@@ -84,7 +99,8 @@ def part_speed(repeat: int) -> None:
         sp = Path(d) / "scene.json"
         sp.write_text(json.dumps(scene))
         _time([swarm, "channel", "run", str(sp), "--json"], 1)  # numba's cache
-        ours_s, out = _time([swarm, "channel", "run", str(sp), "--json"], repeat)
+        ours_s, ours_cpu, out = _time([swarm, "channel", "run", str(sp), "--json"], repeat)
+        base_s, base_cpu, _ = _time([swarm, "--version"], repeat)
         ours = json.loads(out)
         try:
             exe = build()
@@ -94,10 +110,12 @@ def part_speed(repeat: int) -> None:
         if exe is not None:
             tp = Path(d) / "scene.txt"
             tp.write_text(_ns3_input(scene))
-            ns3_s, text = _time([str(exe), f"--scene={tp}"], repeat)
-    print(f"40 nodes x 1,000 bursts (40,000 frames), wall of the whole command, median of "
-          f"{repeat}:")
-    print(f"  swarm channel run  {ours_s:7.2f} s   {figures(ours)}")
+            ns3_s, ns3_cpu, text = _time([str(exe), f"--scene={tp}"], repeat)
+    print(f"40 nodes x 1,000 bursts (40,000 frames), the whole command, median of {repeat} "
+          f"(load {os.getloadavg()[0]:.1f}):")
+    print(f"  swarm channel run  wall {ours_s:7.2f} s  cpu {ours_cpu:7.2f} s   {figures(ours)}")
+    print(f"  swarm --version    wall {base_s:7.2f} s  cpu {base_cpu:7.2f} s   (the command "
+          "line's own start-up)")
     if exe is not None:
         from swarm.radio.channel.scene import parse_scene, scene_frames
 
@@ -106,7 +124,7 @@ def part_speed(repeat: int) -> None:
         rx = [(int(p[1]), int(p[2]), float(p[3])) for p in
               (line.split() for line in text.splitlines()) if p and p[0] == "rx"]
         ns3 = summarize(sc, node, ready, burst, rx, ns3_s)
-        print(f"  ns-3 3.37          {ns3_s:7.2f} s   {figures(ns3)}")
+        print(f"  ns-3 3.37          wall {ns3_s:7.2f} s  cpu {ns3_cpu:7.2f} s   {figures(ns3)}")
 
 
 def _round(med: Medium, n: int, jitter: float, reps: int, radius_m: float) -> tuple[float, float]:
@@ -174,21 +192,73 @@ def part_scale(phases: int, sizes: tuple[int, ...]) -> None:
             radio.begin_epoch(1, ids, xy, radius)
             aud = radio.audience(ids)
             t_set = time.process_time() - t0
-            r_rows = radio.rows(ids)[aud.r_idx]
+            # the pairs within the sender's Radius, as a host asks them of a medium when its
+            # receivers listen to their neighbours (all of the disc's)
+            ask = (np.ones(len(aud.s_rows), dtype=bool) if aud.counted is None
+                   else np.asarray(aud.counted, dtype=bool))
+            s_rows, r_rows = aud.s_rows[ask], radio.rows(ids)[aud.r_idx[ask]]
             frames = PhaseFrames(radio.rows(ids), np.full(len(ids), 27, dtype=np.int64))
             per, lost = [], np.zeros(0, dtype=bool)
             for ph in range(phases):
                 t0 = time.process_time()
-                lost = radio.fate(ph, aud.s_rows, r_rows, frames).lost
+                lost = radio.fate(ph, s_rows, r_rows, frames).lost
                 per.append(time.process_time() - t0)
             share = 1.0 - float(np.mean(lost)) if len(lost) else math.nan
-            print(f"  {n:7d} {name:>6} {len(aud.s_rows):11d} {t_set:12.3f} "
+            print(f"  {n:7d} {name:>6} {len(s_rows):11d} {t_set:12.3f} "
                   f"{statistics.median(per):10.3f} {share:9.3f}", flush=True)
+
+
+class _Exact(Medium):
+    """The medium with one access window over any swarm (no locality rule)."""
+
+    HALO_RANGES = 1e6
+
+
+def part_exact(phases: int, cases: tuple[tuple[str, float], ...]) -> None:
+    from scenarios.generate import generate
+    from swarm.radio.near import candidates
+
+    print(f"shipped medium against the exact one; load {os.getloadavg()[0]:.1f}")
+    print(f"  {'profile':>10} {'scale':>5} {'agents':>6} {'phase':>5} {'exact deliv':>11} "
+          f"{'shipped':>8} {'diff':>8} {'pairs differ':>12} {'starts differ':>13} "
+          f"{'exact cpu s':>11} {'shipped cpu s':>13}")
+    for name, scale in cases:
+        sc = generate("random_1", 0, scale=scale)
+        on = [a for a in sc.agents if a.uptime <= 60 < a.downtime]
+        ids = np.array([a.id for a in on], dtype=np.int64)
+        x = np.array([a.x for a in on]) * 1e3
+        y = np.array([a.y for a in on]) * 1e3
+        xy = np.stack([x, y], axis=1)
+        p, c = candidates(xy, xy, 8000.0 * (1 + 1e-9))
+        keep = (np.hypot(x[p] - x[c], y[p] - y[c]) <= 8000.0) & (p != c)
+        pairs = (p[keep], c[keep])
+        prof = load_profile(name)
+        shipped = Medium(prof, 0, radius_km=8.0)
+        exact = _Exact(prof.model_copy(update={"interference_margin_db": None}), 0,
+                       radius_km=8.0)
+        for med in (shipped, exact):  # the compiled loop and the budget first
+            med.run(0, 0, Transmissions(ids[:3], x[:3], y[:3], np.full(3, 27), np.zeros(3)),
+                    Receivers(ids[:3], x[:3], y[:3]))
+        for ph in range(phases):
+            tx = Transmissions(ids, x, y, np.full(len(ids), 27),
+                               shipped.broadcast_jitter_s(1, ph, ids))
+            rx = Receivers(ids, x, y)
+            t0 = time.process_time()
+            oe = exact.run(1, ph, tx, rx, pairs)
+            t1 = time.process_time()
+            o = shipped.run(1, ph, tx, rx, pairs)
+            t2 = time.process_time()
+            same_start = (np.isclose(o.start_s, oe.start_s, rtol=0, atol=1e-12)
+                          | (np.isnan(o.start_s) & np.isnan(oe.start_s)))
+            print(f"  {name:>10} {scale:5g} {len(ids):6d} {ph:5d} {oe.delivered.mean():11.4f} "
+                  f"{o.delivered.mean():8.4f} {o.delivered.mean() - oe.delivered.mean():+8.4f} "
+                  f"{(o.delivered != oe.delivered).mean():12.4f} {1 - same_start.mean():13.4f} "
+                  f"{t1 - t0:11.2f} {t2 - t1:13.2f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--part", choices=("speed", "jitter", "scale", "all"), default="all")
+    ap.add_argument("--part", choices=("speed", "jitter", "scale", "exact", "all"), default="all")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--reps", type=int, default=40, help="placements per jitter setting")
     ap.add_argument("--phases", type=int, default=3, help="phases per size (scale)")
@@ -200,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
         part_jitter(a.reps)
     if a.part in ("scale", "all"):
         part_scale(a.phases, tuple(int(v) for v in a.agents.split(",")))
+    if a.part in ("exact", "all"):
+        part_exact(a.phases, (("wifi", 100.0), ("wifi-10mhz", 30.0)))
     return 0
 
 
