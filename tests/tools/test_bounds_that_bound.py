@@ -61,28 +61,34 @@ def test_an_answer_dripped_a_byte_a_second_ends_within_the_documented_bound(
     took = time.monotonic() - t0
     assert ans.failure == "timeout" and ans.retries == 1, ans
     assert ans.answer_s <= bound + 0.5 and took <= bound + 1.0, (ans, took)
-    # a whole run against it: every answer within the bound, the run ends
+    # a whole run against it: every answer within the bound, the run ends (a failed run:
+    # no answer was valid)
     out = tmp_path / "out"
     r = subprocess.run([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "10",
                         "--algo", "llm", "--transport", "memory", "--quiet", "--out", str(out),
                         "--param", f"endpoint={url}", "--param", "model=scripted",
                         "--param", "timeout_s=1", "--param", "retries=0"],
                        capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    # (every answer failed: the run is written, and exits 3 saying so)
+    assert r.returncode == 3 and "error: llm: all " in r.stderr, r.stderr
     llm = json.loads((out / "result.json").read_text())["decision"]["llm"]
     assert llm["invalid"] == {"timeout": llm["requests"]} and llm["requests"] > 0
     assert llm["answer_s_p99"] <= 1.0 + 0.5, llm
 
 
 @pytest.mark.slow  # a scripted HTTP server process
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize(("sig", "where"), [
+    (signal.SIGINT, ["--transport", "memory"]), (signal.SIGTERM, ["--transport", "memory"]),
+    # the requests in host processes, whose agents wait for their answers: deaf to the
+    # world's stop (it waited 5 s for them before it ended them)
+    (signal.SIGINT, ["--processes", "2"]), (signal.SIGTERM, ["--processes", "2"])])
 def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
-        drip: object, tmp_path: Path, sig: signal.Signals) -> None:
-    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish
+        drip: object, tmp_path: Path, sig: signal.Signals, where: list[str]) -> None:
+    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish, _group_is_empty
 
     url = drip.url  # type: ignore[attr-defined]
     p = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "30",
-                          "--algo", "llm", "--transport", "memory", "--quiet", "--out",
+                          "--algo", "llm", *where, "--quiet", "--out",
                           str(tmp_path / "out"), "--param", f"endpoint={url}", "--param",
                           "model=scripted", "--param", "timeout_s=600", "--param",
                           "retries=0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -96,7 +102,9 @@ def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
     code, lines = _finish(p)
     took = time.monotonic() - t
     assert code == EXPECT[sig][0] and lines[-1].startswith(EXPECT[sig][1]), (code, lines)
+    assert "Traceback" not in "\n".join(lines), lines
     assert took < 5.0, took
+    assert _group_is_empty(p.pid)
 
 
 # ------------------------------------------------------------------ sizes before parsing
@@ -152,6 +160,33 @@ def test_jobs_beyond_the_cores_are_capped_with_a_warning(tmp_path: Path) -> None
     assert (f"warning: --jobs 10000 is more than the {cores} cores this process may use; "
             f"running {min(cores, 3)} worker process(es)") in p.stderr
 
+
+
+@pytest.mark.slow  # a grid in worker processes
+def test_a_grid_of_jobs_beyond_the_cores_starts_no_more_workers_than_cores(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The cap reaches the pool: ``jobs=10000`` over six cells starts at most one worker
+    process per usable core (counted by the pool itself), and every cell runs."""
+    import tools.runs.compare as compare
+    from swarm.infra.processes import Workers
+    from tools.runs.compare import Cell, run_grid, usable_cores
+
+    pools: list[tuple[int, int]] = []
+
+    class Counted(Workers):
+        def close(self, *, interrupted: bool = False) -> None:
+            pools.append((self.jobs, self._started))
+            super().close(interrupted=interrupted)
+
+    monkeypatch.setattr(compare, "Workers", Counted)
+    cells = [Cell(a, "random_10", s, "x", (("limit_time", 10.0),))
+             for a in ("greedy", "kwta") for s in range(3)]
+    run_grid(cells, tmp_path / "grid", jobs=10_000, progress=False, bound="off")
+    cores = min(usable_cores(), len(cells))
+    assert pools and all(jobs == cores and started <= cores for jobs, started in pools), pools
+    assert len(list((tmp_path / "grid").rglob("result.json"))) == len(cells)
+    assert f"--jobs 10000 is more than the {usable_cores()} cores" in capsys.readouterr().err
 
 # ------------------------------------------------------------------ finite numbers
 @pytest.mark.parametrize(("args", "says"), [
@@ -228,3 +263,34 @@ def test_a_run_input_error_is_one_line_before_anything_is_said(
                    str(tmp_path / "o"), *args)
     _one_line(p, says.replace("BADKEY", str(bad)))
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["bound", "random_10", "--time-limit", "nan"], "--time-limit must be > 0 and at most "
+                                                    "86400 seconds, got nan"),
+    (["bound", "random_10", "--time-limit", "-1"], "--time-limit must be > 0"),
+    (["bound", "random_10", "--time-limit", "1e10"], "--time-limit must be > 0"),
+    (["train", "qmix", "--episodes", "99999999999999", "--out", "T.pt"],
+     "--episodes must be 0 to 1,000,000, got 99999999999999"),
+    (["train", "qmix", "--seed", "99999999999999999999", "--out", "T.pt"],
+     "--seed must be 0 to 2147483647"),
+    (["train", "qmix", "--checkpoint-every", "-1", "--out", "T.pt"],
+     "--checkpoint-every must be 0 to 1,000,000"),
+])
+def test_the_other_commands_numbers_are_finite_and_bounded(tmp_path: Path, args: list[str],
+                                                          says: str) -> None:
+    """``swarm bound --time-limit nan`` (or -1) solved with no limit at all, and ``swarm
+    train --episodes 10**14`` trained for ever: each is refused before any work."""
+    p = swarm_here(*[a.replace("T.pt", str(tmp_path / "t.pt")) for a in args])
+    _one_line(p, says)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_bounds_solver_refuses_a_time_limit_that_is_no_limit() -> None:
+    from swarm.analysis.bounds import upper_bound
+    from tests.helpers import world_of
+
+    for bad in (float("nan"), -1.0, 0.0, float("inf")):
+        with pytest.raises(ValueError, match="the solve's time limit must be > 0"):
+            upper_bound(world_of("random_10"), limit_time=30.0, interval=5.0,
+                        time_limit_s=bad)

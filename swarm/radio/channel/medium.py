@@ -25,26 +25,24 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.radio.channel import budget
+from swarm.radio.channel import budget, compiled
 from swarm.radio.channel.bursts import burst_delivered
 from swarm.radio.channel.engine import BURST, DELIVERED, QUEUE, SNR, Engine, WorldInput
 from swarm.radio.channel.link import (
     LIGHT_M_S,
     dbm_to_mw,
+    fading_cap,
     fading_gain,
     log_distance_loss_db,
     noise_dbm,
     shadowing_db,
 )
 from swarm.radio.channel.profiles import RadioProfile, load_profile
-from swarm.rng import uniform_array, uniform_prefixed
+from swarm.rng import key_state, uniform_array, uniform_prefixed
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
 
-#: the access window's halo and tile, in interference ranges
-HALO_RANGES = 2.0
-TILE_RANGES = 6.0
 
 
 @dataclass(frozen=True)
@@ -96,8 +94,12 @@ def _arr(x: object, dtype: type, name: str, n: int | None = None) -> NDArray[np.
 class Medium:
     """The channel of one profile and seed, for any phase's frames."""
 
-    #: up to this many (sender, station) pairs are tested at once, beyond it by a k-d tree
-    DENSE_PAIRS = 200_000
+    #: the access window's halo, in reception ranges (how far a frame can be received,
+    #: locked onto or sensed: the carrier-sense range of the shipped 802.11 profiles), and
+    #: its tile, in halos (a window is (TILE + 2) ** 2 / TILE ** 2 tiles' worth of frames:
+    #: 4 at 2 halos, against 9 at 1, for a knowledge range of I + 4 sqrt(2) H, not 3)
+    HALO_RANGES = 1.0
+    TILE_HALOS = 2.0
 
     def __init__(self, profile: RadioProfile | str | dict[str, Any], seed: int,
                  radius_km: float | None = None) -> None:
@@ -116,32 +118,55 @@ class Medium:
         p = self.profile
         self.noise_dbm = noise_dbm(p.bandwidth_hz, p.noise_figure_db)
         self.noise_mw = float(dbm_to_mw(self.noise_dbm))
-        self._range = budget.reach_m(p, p.sensitivity_dbm)
-        self._ranges: dict[float, float] = {}
+        #: a frame is kept at a station if it can be received or sensed there, or if it
+        #: is above the sensitivity and its mean power above the interference floor
+        self.hearing_dbm = budget.reception_threshold_dbm(p)
+        self.floor_dbm = budget.interference_floor_dbm(p)
+        self._ranges: dict[tuple[str, float | None], float] = {}
+        self._range = self.interference_range_m()
 
     # ------------------------------------------------------------------ ranges
-    def interference_range_m(self, tx_power_dbm: float | None = None) -> float:
-        """Beyond it a frame arrives below the sensitivity (with the most shadowing and
-        fading can add): it cannot change any outcome at a receiver."""
-        if tx_power_dbm is None or tx_power_dbm == self.profile.tx_power_dbm:
-            return self._range
-        got = self._ranges.get(tx_power_dbm)
+    def _reach(self, what: str, tx_power_dbm: float | None) -> float:
+        if tx_power_dbm == self.profile.tx_power_dbm:
+            tx_power_dbm = None
+        got = self._ranges.get((what, tx_power_dbm))
         if got is None:
-            got = budget.reach_m(self.profile, self.profile.sensitivity_dbm, tx_power_dbm)
-            self._ranges[tx_power_dbm] = got
+            p = self.profile
+            if what == "reception":
+                got = budget.reach_m(p, self.hearing_dbm, tx_power_dbm)
+            elif what == "interference":
+                got = max(self._reach("reception", tx_power_dbm),
+                          budget.reach_m(p, self.floor_dbm, tx_power_dbm, fading=False))
+            else:
+                got = budget.reach_m(p, p.csma.cca_dbm, tx_power_dbm)
+            self._ranges[(what, tx_power_dbm)] = got
         return got
+
+    def reception_range_m(self, tx_power_dbm: float | None = None) -> float:
+        """Beyond it a frame is never received, locked onto or (CSMA) sensed, with the most
+        shadowing and fading can add."""
+        return self._reach("reception", tx_power_dbm)
+
+    def interference_range_m(self, tx_power_dbm: float | None = None) -> float:
+        """Beyond it a frame changes no outcome at a receiver: it cannot be received or
+        sensed there (``reception_range_m``), and its mean power is below the interference
+        floor (``interference_margin_db`` below the sensitivity, docs/channel.md)."""
+        return self._reach("interference", tx_power_dbm)
 
     def carrier_sense_range_m(self, tx_power_dbm: float | None = None) -> float:
         """How far a frame can make a sender's medium busy (0 for ALOHA)."""
         if self.profile.mac != "csma":
             return 0.0
-        return budget.reach_m(self.profile, self.profile.csma.cca_dbm, tx_power_dbm)
+        return self._reach("cca", tx_power_dbm)
 
     def access_halo_m(self, tx_power_dbm: float | None = None) -> float:
-        return HALO_RANGES * self.interference_range_m(tx_power_dbm)
+        """How far around its tile a frame's access window reaches: the distance a frame
+        can be sensed or received (locked onto, which defers a sender too) from."""
+        return self.HALO_RANGES * max(self.reception_range_m(tx_power_dbm),
+                                 self.carrier_sense_range_m(tx_power_dbm))
 
     def access_tile_m(self, tx_power_dbm: float | None = None) -> float:
-        return TILE_RANGES * self.interference_range_m(tx_power_dbm)
+        return self.TILE_HALOS * self.access_halo_m(tx_power_dbm)
 
     def knowledge_range_m(self, tx_power_dbm: float | None = None) -> float:
         """A host that knows every frame sent within this distance of its receivers gets
@@ -177,6 +202,10 @@ class Medium:
             raise ValueError("nbytes: a frame's body cannot have a negative size")
         txp = (np.full(n, p.tx_power_dbm) if tx.tx_power_dbm is None
                else _arr(tx.tx_power_dbm, np.float64, "tx_power_dbm", n).astype(np.float64))
+        if n and txp.max() > p.tx_power_dbm + 1e-9:
+            raise ValueError(f"tx_power_dbm: {txp.max():g} dBm is above the medium's "
+                             f"{p.tx_power_dbm:g} (build the medium for the largest radius: its "
+                             "ranges and access windows are sized by its own power)")
         m = len(np.asarray(rx.receiver).reshape(-1))
         rid = _arr(rx.receiver, np.int64, "receiver", m).astype(np.int64)
         rxx = _arr(rx.x_m, np.float64, "receiver x_m", m).astype(np.float64)
@@ -218,26 +247,38 @@ class Medium:
         start, dropped, indptr, ent_st, deliv, cause = self._simulate(
             epoch, phase, si, s_c, seq, r_c, airtime, p_c, ids, sx, sy, is_sender)
 
+        ns_ = len(ids)
         if pairs is None:
-            ti = np.repeat(np.arange(n), m)
-            rj = np.tile(np.arange(m), n)
-            keep = sender[ti] != rid[rj]
-            ti, rj = ti[keep], rj[keep]
+            # every frame at every receiver: each entry's place in the (frame, receiver)
+            # table, then the table without each sender's own row
+            rx_of = np.full(ns_, -1, dtype=np.int64)
+            rx_of[ri] = np.arange(m)
+            e_rx = rx_of[ent_st]
+            e_in = e_rx >= 0
+            table = np.full(n * m, -1, dtype=np.int64)
+            table[order[np.repeat(np.arange(n), np.diff(indptr))[e_in]] * m + e_rx[e_in]] = \
+                np.flatnonzero(e_in)
+            keep = np.repeat(sender, m) != np.tile(rid, n)
+            pos_c = table[keep]
+            found = pos_c >= 0
+            pos_c = np.maximum(pos_c, 0)
+            ti = np.repeat(np.arange(n), m)[keep]
+            rj = np.tile(np.arange(m), n)[keep]
+            fc = inv[ti]
         else:
             ti = _arr(pairs[0], np.int64, "pairs").astype(np.int64)
             rj = _arr(pairs[1], np.int64, "pairs", len(ti)).astype(np.int64)
             if len(ti) and (ti.min() < 0 or ti.max() >= n or rj.min() < 0 or rj.max() >= m):
                 raise ValueError("pairs: an index is out of range")
-        fc = inv[ti]
+            fc = inv[ti]
+            # find each pair's entry in its frame's row (absent: out of range, cause 1)
+            ent_key = np.repeat(np.arange(n), np.diff(indptr)) * ns_ + ent_st
+            want = fc * ns_ + ri[rj]
+            pos = np.searchsorted(ent_key, want)
+            pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
+            found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
+                np.zeros(len(want), dtype=bool)
         col = ri[rj]
-        # find each pair's entry in its frame's row (absent: out of range, cause 1)
-        ns_ = len(ids)
-        ent_key = np.repeat(np.arange(n), np.diff(indptr)) * ns_ + ent_st
-        want = fc * ns_ + col
-        pos = np.searchsorted(ent_key, want)
-        pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
-        found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
-            np.zeros(len(want), dtype=bool)
         d_ok = np.where(found, deliv[pos_c] if len(deliv) else False, False).astype(bool)
         c_ok = np.where(found, cause[pos_c] if len(cause) else SNR, SNR).astype(np.int8)
         self_pair = s_c[fc] == rid[rj]
@@ -265,37 +306,16 @@ class Medium:
                ) -> tuple[I64, I64, F64, F64]:
         """Sparse rows: every (frame, station) pair within ``reach_m`` of the frame's
         sender whose received power reaches the sensitivity (the sender left out), sorted
-        by frame then station; with the power (mW) and the propagation delay. A few
-        senders and stations are tested all at once; beyond ``DENSE_PAIRS`` a k-d tree over
-        the stations finds them, so the cost grows with the pairs in range, not with all."""
+        by frame then station; with the power (mW) and the propagation delay. A grid of
+        cells finds the stations near each sender (``kernel.near``), so the cost grows with
+        the pairs in range, not with all."""
         p = self.profile
         nf = len(f_st)
         senders, inv = np.unique(f_st, return_inverse=True)
-        if len(senders) * len(sx) <= self.DENSE_PAIRS:
-            # few enough pairs to test them all at once
-            dx = sx[senders][:, None] - sx[None, :]
-            dy = sy[senders][:, None] - sy[None, :]
-            near = np.hypot(dx, dy) <= reach_m * (1 + 1e-9) + 1e-9
-            cnt = near.sum(axis=1)
-            nb = np.nonzero(near)[1].astype(np.int64)
-        else:
-            from scipy.spatial import cKDTree  # here: hosts that never run a medium start faster
+        kernel = compiled.kernel(warm_kernel)  # here: only a running medium loads it
 
-            tree = cKDTree(np.stack([sx, sy], axis=1))
-            hits = tree.query_ball_point(np.stack([sx[senders], sy[senders]], axis=1),
-                                         r=reach_m * (1 + 1e-9) + 1e-9, return_sorted=True)
-            cnt = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-            nb = (np.fromiter((i for h in hits for i in h), dtype=np.int64, count=int(cnt.sum()))
-                  if cnt.sum() else np.zeros(0, dtype=np.int64))
-        off = np.zeros(len(senders) + 1, dtype=np.int64)
-        np.cumsum(cnt, out=off[1:])
-        # each frame takes its sender's neighbours
-        k = cnt[inv]
-        fi = np.repeat(np.arange(nf), k)
-        base = np.repeat(off[inv], k)
-        within = np.arange(len(fi)) - np.repeat(np.cumsum(k) - k, k)
-        st = nb[base + within]
-        s_of = f_st[fi]
+        off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
+        cnt = np.diff(off)
         # the mean power per (sender, station) pair, computed once and gathered per frame
         sp = np.repeat(np.arange(len(senders)), cnt)
         d_sp = np.hypot(sx[senders[sp]] - sx[nb], sy[senders[sp]] - sy[nb])
@@ -304,13 +324,33 @@ class Medium:
         if p.shadowing.sigma_db > 0:
             mean_sp = mean_sp + shadowing_db(self.seed, ids[senders[sp]], ids[nb], epoch,
                                              p.shadowing.sigma_db, p.shadowing.clip_sigma)
-        d = d_sp[base + within]
-        rx_dbm = txp[fi] + mean_sp[base + within]
         m = p.fading.shape
-        if m is not None:
-            u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
-            rx_dbm = rx_dbm + 10.0 * np.log10(fading_gain(u, m))
+        # the interference floor: below it on the mean, a frame counts only where it can be
+        # received or sensed
+        floor_on = self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p)
+        if m is None or m == 1.0:  # no fading, or Rayleigh: compiled, frame by frame
+            return tuple(kernel.entries(
+                off, nb, np.ascontiguousarray(inv, dtype=np.int64),
+                np.ascontiguousarray(f_st, dtype=np.int64), np.ascontiguousarray(txp, dtype=np.float64),
+                np.ascontiguousarray(f_sid, dtype=np.int64), np.ascontiguousarray(seq, dtype=np.int64),
+                np.ascontiguousarray(ids, dtype=np.int64), np.ascontiguousarray(mean_sp, dtype=np.float64),
+                d_sp, np.uint64(key_state(self.seed, "fading", epoch, phase)), m is not None,
+                float(fading_cap(1.0)), float(p.sensitivity_dbm), floor_on, float(self.floor_dbm),
+                float(self.hearing_dbm), LIGHT_M_S))
+        # each frame takes its sender's neighbours
+        k = cnt[inv]
+        fi = np.repeat(np.arange(nf), k)
+        base = np.repeat(off[inv], k)
+        within = np.arange(len(fi)) - np.repeat(np.cumsum(k) - k, k)
+        st = nb[base + within]
+        s_of = f_st[fi]
+        d = d_sp[base + within]
+        mean = txp[fi] + mean_sp[base + within]
+        u = uniform_prefixed(self.seed, "fading", (epoch, phase), f_sid[fi], seq[fi], ids[st])
+        rx_dbm = mean + 10.0 * np.log10(fading_gain(u, m))
         keep = (rx_dbm >= p.sensitivity_dbm) & (st != s_of)
+        if floor_on:
+            keep &= (mean >= self.floor_dbm) | (rx_dbm >= self.hearing_dbm)
         fi, st, d, rx_dbm = fi[keep], st[keep], d[keep], rx_dbm[keep]
         indptr = np.zeros(nf + 1, dtype=np.int64)
         np.cumsum(np.bincount(fi, minlength=nf), out=indptr[1:])
@@ -321,11 +361,11 @@ class Medium:
                       self._range / LIGHT_M_S)
 
     def _world(self, si: I64, sid: I64, seq: I64, ready: F64, airtime: F64, ids: I64,
-               rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_],
+               rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_], sx: F64, sy: F64,
                start: F64 | None = None) -> WorldInput:
         indptr, st, pw, prop = rows
         return WorldInput(si, sid, seq, ready, airtime, ids, indptr, st, pw, prop, start,
-                          is_sender)
+                          is_sender, sx, sy)
 
     def _simulate(self, epoch: int, phase: int, si: I64, sid: I64, seq: I64, ready: F64,
                   airtime: F64, txp: F64, ids: I64, sx: F64, sy: F64, is_sender: NDArray[np.bool_]
@@ -342,50 +382,43 @@ class Medium:
         rows = self._pairs(epoch, phase, si, sid, seq, txp, ids, sx, sy, reach)
         if self.profile.mac != "csma":
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
-        # access windows: tiles of side L, each grown by H
-        tile = self.access_tile_m(big)
-        halo = self.access_halo_m(big)
+        # access windows: tiles of side L, each grown by H (constants of the medium, so that
+        # every host cuts the same windows whichever frames it knows)
+        tile = self.access_tile_m()
+        halo = self.access_halo_m()
         fx, fy = sx[si], sy[si]
-        tx_, ty_ = np.floor(fx / tile).astype(np.int64), np.floor(fy / tile).astype(np.int64)
-        tiles = np.unique(np.stack([tx_, ty_], axis=1), axis=0)
-        lo_x, hi_x, lo_y, hi_y = fx.min(), fx.max(), fy.min(), fy.max()
-        single = all(cx * tile - halo <= lo_x and hi_x <= (cx + 1) * tile + halo
-                     and cy * tile - halo <= lo_y and hi_y <= (cy + 1) * tile + halo
-                     for cx, cy in tiles.tolist())
+        tx_, ty_ = np.floor(fx / tile), np.floor(fy / tile)
+        # one window holds every frame: the tiles' windows are all the same simulation
+        single = bool(tx_.max() * tile - halo <= fx.min() and fx.max() <= (tx_.min() + 1) * tile
+                      + halo and ty_.max() * tile - halo <= fy.min()
+                      and fy.max() <= (ty_.min() + 1) * tile + halo)
         if single:
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender))
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
             return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
-        indptr, st_all, pw_all, prop_all = rows
+        indptr, st_all = rows[0], rows[1]
         fi_all = np.repeat(np.arange(n), np.diff(indptr))
-        start = np.full(n, np.inf)
-        dropped = np.zeros(n, dtype=bool)
-        for cx, cy in tiles.tolist():
-            inwin = ((fx >= cx * tile - halo) & (fx <= (cx + 1) * tile + halo)
-                     & (fy >= cy * tile - halo) & (fy <= (cy + 1) * tile + halo))
-            fr = np.flatnonzero(inwin)
-            own = (tx_[fr] == cx) & (ty_[fr] == cy)
-            senders = np.unique(si[fr])
-            # the world: its frames, and the entries at its senders only
-            local_f = np.full(n, -1, dtype=np.int64)
-            local_f[fr] = np.arange(len(fr))
-            local_s = np.full(len(ids), -1, dtype=np.int64)
-            local_s[senders] = np.arange(len(senders))
-            e = (local_f[fi_all] >= 0) & (local_s[st_all] >= 0)
-            lf = local_f[fi_all[e]]
-            w_indptr = np.zeros(len(fr) + 1, dtype=np.int64)
-            np.cumsum(np.bincount(lf, minlength=len(fr)), out=w_indptr[1:])
-            w = WorldInput(local_s[si[fr]], sid[fr], seq[fr], ready[fr], airtime[fr],
-                           ids[senders], w_indptr, local_s[st_all[e]], pw_all[e], prop_all[e],
-                           None, np.ones(len(senders), dtype=bool))
-            res = self._engine(epoch, phase).run(w)
-            start[fr[own]] = res.start[own]
-            dropped[fr[own]] = res.dropped[own]
+        start, dropped = self._engine(epoch, phase).access_tiles(
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy), tile, halo)
         res = self._engine(epoch, phase).run(
-            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, start))
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, start))
         dropped = dropped | res.dropped
         cause = res.cause.copy()
         cause[dropped[fi_all]] = QUEUE
         return start, dropped, indptr, st_all, res.delivered & ~dropped[fi_all], cause
+
+
+def warm_kernel() -> None:
+    """Run the medium on tiny worlds that reach every compiled entry point of its loop
+    (``compiled.ENTRY_POINTS``): the grid query and the rows, CSMA in one access window and
+    over several (the tiles' loop), and ALOHA."""
+    ids = np.arange(3, dtype=np.int64)
+    ns3 = load_profile("ns3-80211a")
+    lora = load_profile("lora-sf7").model_copy(update={"link_budget": "absolute"})
+    for prof, spread in ((ns3, 1.0), (ns3, 1e4), (lora, 1.0)):
+        x = ids.astype(np.float64) * spread
+        y = np.zeros(3)
+        Medium(prof, 0).run(0, 0, Transmissions(ids, x, y, np.full(3, 10, dtype=np.int64),
+                                                np.zeros(3)), Receivers(ids, x, y))
