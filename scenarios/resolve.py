@@ -102,7 +102,8 @@ def resolve_run(spec: RunSpec) -> ResolvedRun:
         raise ScenarioError(f"a scenario is a name, a file or a Scenario document, got "
                             f"{type(spec.scenario).__name__}")
     scenario = resolve_scenario(spec.scenario, sseed, spec.radius)
-    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time)
+    config = RunConfig(interval=spec.interval, limit_time=spec.limit_time,
+                       decision_time=spec.decision_time)
     try:
         radio = RadioConfig.model_validate({**scenario.radio.model_dump(), **spec.radio})
     except ValidationError as err:

@@ -42,6 +42,13 @@ MAX_PHASE_TIMEOUT_S = 600.0
 MAX_CPU_SCALE = 1e6
 #: --hop-us: the causal clock's per-hop cost, below this many seconds
 MAX_HOP_S = 1e3
+#: the longest decision deadline (seconds of emulated time: a day)
+MAX_DEADLINE_S = 86_400.0
+#: the slowest a networked run may hold its frames, in multiples of their emulated delay
+MAX_TIME_SCALE = 1_000.0
+#: the networked runtimes' default time scale: frames are not held for their emulated
+#: delays (docs/latency.md says why)
+DEFAULT_TIME_SCALE = 0.0
 #: agent-epochs of one run: the trajectory keeps one row per agent per epoch
 #: (about 150 bytes each in memory), so 10^7 rows are ~1.5 GB
 MAX_AGENT_EPOCHS = 10_000_000

@@ -112,6 +112,25 @@ MEASURES: tuple[Measure, ...] = (
             epoch=True, total=True),
     Measure("agent_calls", "calls", "calls of the agents' algorithm", "host", epoch=True,
             csv=True),
+    Measure("deadline_cuts", "agents", "agents that had not committed when the messaging "
+            "part of their causal clock passed the decision deadline, and committed what "
+            "their algorithm commits at its round cap", "host", epoch=True, total=True,
+            csv=True, summary="deadline cuts"),
+    Measure("frames_lost_snr", "frame-receiver pairs", "frames_dropped by path loss or "
+            "fading: the signal fell short of the noise (a shared medium's radio)", "host",
+            epoch=True, total=True, csv=True),
+    Measure("frames_lost_collision", "frame-receiver pairs", "frames_dropped by a collision: "
+            "overlapping frames left too little SINR (hidden terminals, simultaneous "
+            "senders)", "host", epoch=True, total=True, csv=True),
+    Measure("frames_lost_burst", "frame-receiver pairs", "frames_dropped by a "
+            "Gilbert-Elliott burst of the link", "host", epoch=True, total=True, csv=True),
+    Measure("frames_lost_half_duplex", "frame-receiver pairs", "frames_dropped because the "
+            "receiver was transmitting", "host", epoch=True, total=True),
+    Measure("frames_lost_queue", "frame-receiver pairs", "frames_dropped that never went on "
+            "the air (the duty cycle or the sender's queue)", "host", epoch=True, total=True),
+    Measure("frames_lost_cut", "frame-receiver pairs", "frames_dropped by a partition, a "
+            "failed radio or the configured loss draw (the ideal radio's every loss)",
+            "host", epoch=True, total=True, csv=True),
     # ------------------------------------------------ the networked world node's counts
     Measure("transport_dropped", "frames", "frames the transport itself dropped (congestion), "
             "apart from what the radio dropped", "world", ZENOH, epoch=True),

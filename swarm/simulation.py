@@ -21,6 +21,7 @@ from swarm.infra import interrupts
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.measures import names
 from swarm.metrics import coupling_strength
+from swarm.runtime.airstats import ChannelTally
 from swarm.runtime.base import EpochObserver, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.world import EpochClock, World, WorldSetup
 
@@ -29,12 +30,21 @@ if TYPE_CHECKING:
     from swarm.runtime.spec import HostSpec
 
 
+#: when a commit takes effect in the world: at the epoch start (the paper's model), or
+#: at the epoch start plus its agent's decision time (the messaging part of its clock)
+DECISION_TIMES = ("instant", "world")
+
+
 @dataclass(frozen=True)
 class RunConfig:
     interval: float = 5.0
     limit_time: float = 180.0
+    decision_time: str = "instant"
 
     def __post_init__(self) -> None:
+        if self.decision_time not in DECISION_TIMES:
+            raise ValueError(f"--decision-time must be one of {', '.join(DECISION_TIMES)}, "
+                             f"got {self.decision_time!r:.40}")
         if not (self.interval > 0 and math.isfinite(self.interval)):
             raise ValueError(f"interval must be a positive number of minutes, got {self.interval}")
         if not (self.limit_time > 0 and math.isfinite(self.limit_time)):
@@ -58,6 +68,9 @@ class RunConfig:
 class RunRecord:
     epochs: list[dict[str, Any]] = field(default_factory=list)
     commits: list[tuple[int, int, Action]] = field(default_factory=list)
+    #: minutes after its epoch's start at which each commit (aligned with ``commits``) took
+    #: effect in the world: 0 under ``decision_time`` instant
+    commit_delay_min: list[float] = field(default_factory=list)
     agent_wall_s: list[float] = field(default_factory=list)
     agent_critical_s: list[float] = field(default_factory=list)
     trajectory: list[tuple[float, int, int, float, float, float, bool, int]] = field(
@@ -66,6 +79,8 @@ class RunRecord:
     #: every host count summed over the hosts and the epochs (swarm.measures names them)
     totals: HostCounters = field(default_factory=HostCounters)
     figures: dict[str, Any] = field(default_factory=dict)  # the agents' own, every epoch merged
+    #: what the radio did beyond the counts, every epoch merged (swarm.runtime.airstats)
+    channel: ChannelTally = field(default_factory=ChannelTally)
 
     @property
     def phase_timeouts(self) -> int:
@@ -115,11 +130,15 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
             raise ValueError(f"the run to resume has {done} epochs, this setting only "
                              f"{len(times)}")
         by_epoch: dict[int, dict[int, Action]] = {}
-        for e, a, act in replay.commits:
+        delay_of: dict[int, dict[int, float]] = {}
+        done_delays = replay.commit_delay_min or [0.0] * len(replay.commits)
+        for (e, a, act), d in zip(replay.commits, done_delays, strict=True):
             by_epoch.setdefault(e, {})[a] = act
+            delay_of.setdefault(e, {})[a] = d
         for f in ("agent_wall_s", "agent_critical_s"):
             getattr(rec, f).extend(getattr(replay, f))
         rec.totals += replay.totals
+        rec.channel.merge(replay.channel)
     for epoch, t in EpochClock(world, times):
         interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends the run here
         _log_positions(world, rec, t)
@@ -131,9 +150,10 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
                 rec.coupling.append(coupling_strength(world.positions()[idx],
                                                       world.radius[idx]))
             commits = by_epoch.get(epoch, {})
-            world.apply(commits)
+            world.apply(commits, delay_of.get(epoch))
             rec.epochs.append(replay.epochs[epoch])
             rec.commits.extend((epoch, a, act) for a, act in commits.items())
+            rec.commit_delay_min.extend(delay_of.get(epoch, {}).get(a, 0.0) for a in commits)
             continue
         online = world.online_indices()
         views = world.views(epoch, online, sense_all=runtime.global_knowledge)
@@ -146,24 +166,41 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         cpu = time.process_time() - cpu0
         if views:
             runtime.notify(epoch, views, outcome)
-        world.apply({a: c.action for a, c in outcome.commits.items()})
+        delays = (decision_delays_min(outcome, t, times[epoch + 1] if epoch + 1 < len(times)
+                                      else config.limit_time)
+                  if config.decision_time == "world" else {})
+        world.apply({a: c.action for a, c in outcome.commits.items()}, delays)
         entry = _epoch_entry(epoch, t, outcome, world)
+        # agent-minutes the epoch's decisions took to reach the world (0 when instant)
+        entry["negotiation_min"] = float(sum(delays.values()))
         # this process's CPU time for the epoch's negotiation (all of it in memory; the
         # world's side only over Zenoh): the emulator's cost, whatever the machine's load
         entry["emulator_cpu_s"] = cpu
         rec.epochs.append(entry)
         runtime.epoch_finished(entry, world)
         rec.commits.extend((epoch, a, c.action) for a, c in outcome.commits.items())
+        rec.commit_delay_min.extend(delays.get(a, 0.0) for a in outcome.commits)
         rec.agent_wall_s.extend(c.wall_s for c in outcome.commits.values())
         rec.agent_critical_s.extend(c.critical_s for c in outcome.commits.values())
         rec.totals += outcome.counters
         merge(rec.figures, outcome.figures)
+        if outcome.channel is not None:
+            rec.channel.merge(outcome.channel).fold()
         if progress is not None:
             progress(epoch, len(times), entry)
     _log_positions(world, rec, config.limit_time)
     if state is not None:
         state.finished = True
     return world, rec
+
+
+def decision_delays_min(outcome: EpochOutcome, t: float, next_t: float) -> dict[int, float]:
+    """When each commit of an epoch starting at minute ``t`` takes effect in the world,
+    minutes after ``t``: its agent's decision time (the messaging part of its causal
+    clock, seconds), but no later than the next epoch's start ``next_t`` (where the agent
+    decides again)."""
+    cap = max(next_t - t, 0.0)
+    return {a: min(c.message_s / 60.0, cap) for a, c in outcome.commits.items()}
 
 
 def _empty() -> EpochOutcome:

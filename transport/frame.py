@@ -4,6 +4,10 @@
 read the header; the body is the algorithm's message, opaque down here. ``clock`` is
 the sender's causal decision clock at the send (seconds of virtual time since the
 epoch start: the critical path of computation and radio hops that led to this frame).
+Where the clock's messaging part (the emulated link delays alone, without computation
+or the per-hop cost) differs from it, ``clock`` is the pair ``[clock, message_clock]``:
+:data:`MESSAGE_CLOCK_BYTES` more bytes, which the emulator's byte counts leave out (they
+are its own bookkeeping, like the clock, but their presence depends on the settings).
 
 A *standing* frame has a seventh element, ``standing``: a list of the bodies of the
 phases after this one (``[]``: this body stands for every later phase of the epoch;
@@ -29,6 +33,9 @@ MAX_HEADER_INT = 2**31 - 1
 MAX_CLOCK_S = 1e9
 #: the longest cycle a standing frame may declare (its own body and the ones after it)
 MAX_STANDING_PERIOD = 2
+#: what a message clock adds to an encoded frame: a 2-array (1 byte) of two float64
+#: (9 bytes each) in place of one float64
+MESSAGE_CLOCK_BYTES = 10
 
 
 class FrameError(ValueError):
@@ -43,13 +50,22 @@ class Frame(NamedTuple):
     clock: float = 0.0
     #: ``None``: an ordinary frame; else the bodies of the later phases of a standing cycle
     standing: tuple[Any, ...] | None = None
+    #: the messaging part of ``clock`` (``None``: the same as ``clock``)
+    message_clock: float | None = None
+
+    @property
+    def mclock(self) -> float:
+        """The sender's messaging clock at the send."""
+        return self.clock if self.message_clock is None else self.message_clock
 
 
 def encode_frame(frame: Frame) -> bytes:
     """Pack a frame; raise :class:`FrameError` if its body is not msgpack data (an
     object msgpack cannot pack, an int beyond 64 bits)."""
-    head = [FRAME_VERSION, frame.epoch, frame.phase, frame.sender, float(frame.clock),
-            frame.body]
+    clock: float | list[float] = float(frame.clock)
+    if frame.message_clock is not None and frame.message_clock != frame.clock:
+        clock = [float(frame.clock), float(frame.message_clock)]
+    head = [FRAME_VERSION, frame.epoch, frame.phase, frame.sender, clock, frame.body]
     if frame.standing is not None:
         head.append(list(frame.standing))
     try:
@@ -78,16 +94,22 @@ def frame_from_obj(obj: Any) -> Frame:
         if type(v) is not int or not 0 <= v <= MAX_HEADER_INT:
             raise FrameError(f"frame {name} {_short(v)} is not an integer in "
                              f"[0, {MAX_HEADER_INT}]")
+    mclock = None
+    if type(clock) is list and len(clock) == 2:
+        clock, mclock = clock
+        if type(mclock) is not float or not 0.0 <= mclock <= MAX_CLOCK_S:
+            raise FrameError(f"frame message clock {_short(mclock)} is not a number of "
+                             f"seconds in [0, {MAX_CLOCK_S:g}]")
     if type(clock) is not float or not 0.0 <= clock <= MAX_CLOCK_S:
         raise FrameError(f"frame clock {_short(clock)} is not a number of seconds in "
                          f"[0, {MAX_CLOCK_S:g}]")
     if len(obj) == 6:
-        return Frame(epoch, phase, sender, body, clock)
+        return Frame(epoch, phase, sender, body, clock, None, mclock)
     later = obj[6]
     if not isinstance(later, list) or len(later) >= MAX_STANDING_PERIOD:
         raise FrameError(f"frame standing cycle is not a list of at most "
                          f"{MAX_STANDING_PERIOD - 1} bodies")
-    return Frame(epoch, phase, sender, body, clock, tuple(later))
+    return Frame(epoch, phase, sender, body, clock, tuple(later), mclock)
 
 
 def _short(v: Any) -> str:

@@ -11,6 +11,11 @@ online agent has committed, unless its step declares that its message *stands*
 (``Step.standing``): then it is not called again this epoch, and the radio repeats
 its message (or its cycle of two messages) in every later phase.
 
+A run may set a decision deadline (``--decision-deadline-s``): an agent that has not
+committed when the messaging part of its causal clock passes it is asked
+:meth:`Algorithm.on_deadline` for its commit, and is called as a committed agent from
+then on.
+
 The algorithm never sees the transport, the world or another agent's object.
 """
 
@@ -95,6 +100,14 @@ class Algorithm(ABC):
     @abstractmethod
     def on_phase(self, inbox: Sequence[Received]) -> Step:
         """Called once per phase with the messages delivered in the previous phase."""
+
+    def on_deadline(self) -> Action | None:
+        """The run's decision deadline passed before this agent committed: the action it
+        commits now, on what it has heard so far; what it would commit at its round cap.
+        From here on it must behave as committed (it keeps answering as a committed agent
+        does). ``None`` (the default, for an algorithm that has no such rule): the host
+        commits stay for it, and it keeps being called as before."""
+        return None
 
     def figures(self) -> dict[str, Any]:
         """Optional measurements of this agent since its last ``on_epoch_start`` (nested

@@ -206,6 +206,10 @@ class Cbba(BeaconFirst):
                     tuple(e.bid for e in es), tuple(e.winner for e in es),
                     tuple(e.stamp for e in es), self.flood.last_active, self.flood.delta)
 
+    def at_round_cap(self) -> Action:
+        """The cap commits the point this agent currently wins."""
+        return self._action()
+
     def _action(self) -> Action:
         if self.assigned is None or self.aset.side == ActionKind.STAY:
             return Action.stay()

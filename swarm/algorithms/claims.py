@@ -118,6 +118,10 @@ class ClaimAlgorithm(BeaconFirst):
         return Step(send=self._claim(), commit=commit, expect=self.expect,
                     standing=int(commit is not None))
 
+    def at_round_cap(self) -> Action:
+        """After the last round every free agent commits its last claim."""
+        return self._action(self.current)
+
     # -- hooks ---------------------------------------------------------------
     def _preamble_message(self) -> object:
         raise NotImplementedError

@@ -268,6 +268,21 @@ class BeaconFirst(Algorithm):
             return action()
         return None
 
+    def on_deadline(self) -> Action | None:
+        """The decision deadline: commit :meth:`at_round_cap` (stay before the beacons are
+        in: nothing is known yet), flagged as the round cap is (``hit_bound``)."""
+        if self.committed is not None or self._view is None:
+            return None
+        act = self.at_round_cap() if self._phase >= 1 and not self._view.me.busy else None
+        self.committed = act if act is not None else Action.stay()
+        self.hit_bound = True
+        return self.committed
+
+    def at_round_cap(self) -> Action | None:
+        """What this agent commits at its round cap, from its state after the phase it was
+        last called in (at least phase 1: the beacons are in); None: stay."""
+        return None
+
     def reset(self, view: EpochView) -> None:
         """Per-epoch state, before the beacon goes out (``view`` includes the memory)."""
 

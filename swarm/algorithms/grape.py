@@ -319,6 +319,10 @@ class Grape(BeaconFirst):
                           tuple(self.base[a][2] for a in nb), tuple(self.values[a] for a in nb),
                           len(self.base), self.flood.last_active, self.flood.delta)
 
+    def at_round_cap(self) -> Action:
+        """The cap commits this agent's current coalition."""
+        return self._action()
+
     def _action(self) -> Action:
         pt = self.choice(self.agent_id)[1]
         if pt < 0 or self.aset.side == ActionKind.STAY:

@@ -193,6 +193,7 @@ class HoasPaln(BeaconFirst):
         self._choices: dict[int, Proposal] = {}
         self._best: tuple[float, int] = (-math.inf, -1)  # (reward, point)
         self._stable = False
+        self._said_current = True  # the last proposal sent was the current one
 
     def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
         if self._phase == 1:
@@ -231,9 +232,11 @@ class HoasPaln(BeaconFirst):
         self._choices = choices
         if self.committed is not None:
             # frozen: from here on it alternates S = 1 and its frozen proposal (sent in
-            # the previous phase) whatever it hears, so both stand for the epoch
+            # the previous phase) whatever it hears, so both stand for the epoch (once the
+            # frozen proposal has gone out: a deadline can freeze it on another)
             self._stable = True
-            return Step(send=Stability(True), expect=self.expect, standing=2)
+            return Step(send=Stability(True), expect=self.expect,
+                        standing=2 if self._said_current else 0)
         self._stable, reward = self.game.stable(self.current, choices)
         if reward > self._best[0]:
             self._best = (reward, self.current)
@@ -257,7 +260,16 @@ class HoasPaln(BeaconFirst):
                         and not r.msg.stable)):
                     self.current = self._sample()
             self.committed = commit
+        self._said_current = True
         return Step(send=self._proposal(), commit=commit, expect=self.expect)
+
+    def at_round_cap(self) -> Action:
+        """The round cap's rule: the action of the round with the highest local reward
+        (the current proposal if no round has been evaluated yet)."""
+        if self._best[0] > -math.inf and self._best[1] != self.current:
+            self.current = self._best[1]
+            self._said_current = False
+        return self._action(self.current)
 
     def _action(self, point: int) -> Action:
         side = self.game.aset.side

@@ -37,6 +37,7 @@ from typing import Annotated, ClassVar, NamedTuple
 
 from pydantic import Field
 
+from swarm.agent.actions import Action
 from swarm.agent.algorithm import Params, Received, Step
 from swarm.agent.messages import Beacon
 from swarm.agent.registry import register
@@ -147,6 +148,10 @@ class HoasMgm(HoasPaln):
                 self.rounds += 1
             self.committed = commit
         return Step(send=self._mgm_proposal(), commit=commit, expect=self.expect)
+
+    def at_round_cap(self) -> Action:
+        """MGM's cap commits the current action."""
+        return self._action(self.current)
 
     def _mgm_proposal(self) -> MgmProposal:
         return MgmProposal(int(self.game.aset.side), self.current, self.flood.last_active,

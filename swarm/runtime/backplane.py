@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from swarm import figures
 from swarm.agent.actions import Action, ActionKind
 from swarm.agent.views import EpochView, Kind, SelfState, SensedPoint
+from swarm.runtime.airstats import ChannelTally
 from swarm.runtime.base import HostCounters
 from swarm.runtime.spec import HostSpec
 
@@ -194,11 +195,12 @@ class CommitRecord:
     phase: int
     rounds: int
     critical_s: float = 0.0  # the agent's causal clock at the commit
+    message_s: float = 0.0  # its messaging part
 
 
 def commits_to_wire(host: str, epoch: int, commits: list[CommitRecord]) -> bytes:
     return pack([host, epoch, [[c.agent, int(c.action.kind), c.action.point, c.wall_s, c.phase,
-                                c.rounds, c.critical_s] for c in commits]])
+                                c.rounds, c.critical_s, c.message_s] for c in commits]])
 
 
 def commits_from_wire(data: bytes) -> tuple[str, int, list[CommitRecord]]:
@@ -208,8 +210,8 @@ def commits_from_wire(data: bytes) -> tuple[str, int, list[CommitRecord]]:
             raise TypeError("host name is not a string")
         return host, _i(epoch), [
             CommitRecord(_i(a), Action(ActionKind(_i(k)), _i(p, -1)), _f(w), _i(ph), _i(r),
-                         _f(cr))
-            for a, k, p, w, ph, r, cr in rows]
+                         _f(cr), _f(m))
+            for a, k, p, w, ph, r, cr, m in rows]
     except (TypeError, ValueError) as err:
         raise BackplaneError(f"bad commit message: {err}") from None
 
@@ -241,11 +243,13 @@ class HostReport:
     control_invalid: int  # control messages it could not decode
     cpu_s: float = 0.0  # CPU time of its agents' calls
     figures: dict[str, Any] = field(default_factory=dict)  # its agents' own (swarm.figures)
+    channel: ChannelTally = field(default_factory=ChannelTally)  # its radio's tallies
 
     def to_wire(self) -> bytes:
         d = {"host": self.host, "epoch": self.epoch, "phase": self.phase,
              "counters": self.counters.as_list(), "transport_dropped": self.transport_dropped,
-             "control_invalid": self.control_invalid, "cpu_s": self.cpu_s}
+             "control_invalid": self.control_invalid, "cpu_s": self.cpu_s,
+             "channel": self.channel.to_wire()}
         return pack(d | {"figures": self.figures} if self.figures else d)
 
     @staticmethod
@@ -259,6 +263,7 @@ class HostReport:
                               HostCounters.from_list([_i(v, 0, big) for v in d["counters"]]),
                               _i(d["transport_dropped"], 0, big),
                               _i(d["control_invalid"], 0, big), _f(d["cpu_s"]),
-                              figures.check(d.get("figures", {})))
+                              figures.check(d.get("figures", {})),
+                              ChannelTally.from_wire(d["channel"]))
         except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise BackplaneError(f"bad host report: {err}") from None

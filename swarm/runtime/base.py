@@ -40,6 +40,14 @@ class HostCounters:
     frames_wire: int = 0  # frames put on the transport (a standing frame once)
     deliveries: int = 0  # messages handed to the algorithms' inboxes
     agent_calls: int = 0  # on_epoch_start and on_phase calls
+    deadline_cuts: int = 0  # agents whose messaging clock passed the decision deadline
+    # the pairs the radio lost (frames_dropped), by cause (swarm.runtime.airstats)
+    frames_lost_snr: int = 0  # path loss or fading: the SNR fell short
+    frames_lost_collision: int = 0  # interferers on the air: the SINR fell short
+    frames_lost_burst: int = 0  # a Gilbert-Elliott burst
+    frames_lost_half_duplex: int = 0  # the receiver was transmitting
+    frames_lost_queue: int = 0  # never on the air: the duty cycle or the queue
+    frames_lost_cut: int = 0  # a partition, a failed radio or the configured loss draw
 
     def as_list(self) -> list[int]:
         return [getattr(self, f.name) for f in fields(self)]
@@ -64,6 +72,10 @@ class Commit:
     phase: int
     rounds: int
     critical_s: float = 0.0  # causal critical path to the commit (virtual seconds)
+    #: the messaging part of ``critical_s``: the emulated link delays alone (no computation,
+    #: no per-hop cost), the same in every runtime: when a decision takes effect in the
+    #: world under ``--decision-time world``
+    message_s: float = 0.0
 
 
 @dataclass
@@ -75,6 +87,8 @@ class EpochOutcome:
     extra: dict[str, float] = field(default_factory=dict)
     cpu_s: float = 0.0  # CPU time of every agent's calls (unscaled)
     figures: dict[str, Any] = field(default_factory=dict)  # the agents' own (swarm.figures)
+    #: what the radio did beyond the counts (a swarm.runtime.airstats.ChannelTally)
+    channel: Any = None
 
     @property
     def critical_s(self) -> float:

@@ -45,11 +45,20 @@ from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.figures import merge
 from swarm.radio import CellListener, PhaseFrames, RadioModel, cell_of, make_radio, radio_key
+from swarm.runtime.airstats import (
+    BurstRuns,
+    ChannelTally,
+    MediumRecorder,
+    count_causes,
+    distance_bins,
+    medium_causes,
+)
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
 from swarm.runtime.spec import HostSpec
 from transport.base import FrameHandler, Transport
 from transport.frame import (
     MAX_STANDING_PERIOD,
+    MESSAGE_CLOCK_BYTES,
     Frame,
     decode_batch,
     encode_batch,
@@ -96,6 +105,10 @@ class _Plan:
     #: is not known yet; the fates are drawn once it is empty (``None``: drawn)
     unknown: set[int] | None = None
     given_up: bool = False  # the phase timed out: what had not come is taken as absent
+    #: of every in-range pair (aligned with ``heard``): its distance bin (airstats) and why
+    #: the radio lost it (airstats' CAUSE_*; 0 where delivered)
+    bins: NDArray[np.int64] | None = None
+    cause: NDArray[np.int8] | None = None
 
 
 @dataclass(frozen=True)
@@ -109,6 +122,7 @@ class _Standing:
     clock: float  # the sender's causal clock when it declared
     arrival: float  # when the frame came in (the host clock)
     sizes: tuple[int, ...] = ()  # bytes of each cycle frame as if sent at ``phase`` (0: silent)
+    mclock: float = 0.0  # the messaging part of ``clock``
 
     def at(self, phase: int) -> tuple[Received | None] | None:
         return self.cycle[(phase - self.phase) % len(self.cycle)]
@@ -142,7 +156,7 @@ class AgentHost:
         self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
         # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
         # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
-        self._said: dict[int, dict[int, tuple[Received | None, float, float]]] = {}
+        self._said: dict[int, dict[int, tuple[Received | None, float, float, float]]] = {}
         self._stand_top = -1  # the latest phase a standing frame of this epoch starts at
         self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
         self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
@@ -150,6 +164,12 @@ class AgentHost:
         self._keys_dirty = True
         self._packed: dict[tuple[type, object], object] = {}  # message -> body (bounded)
         self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
+        #: its messaging part: the emulated link delays (and timeouts) alone, no computation
+        #: and no per-hop cost: what the decision deadline and the world's decision time
+        #: follow, the same in every runtime
+        self._mclock: dict[int, float] = {}
+        self.deadline_s = spec.decision_deadline_s
+        self.time_scale = spec.time_scale
         self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
         self._phase = 0
@@ -159,6 +179,11 @@ class AgentHost:
         self._commits: dict[int, Commit] = {}
         self._reported: set[int] = set()
         self.counters = HostCounters()
+        #: what the radio did beyond the counts, this epoch (swarm.runtime.airstats)
+        self.air = ChannelTally()
+        self._bursts = BurstRuns()
+        self._recorder = MediumRecorder.install(radio)
+        self._pair_bin = np.zeros(0, dtype=np.int64)
         self._t0 = 0.0
         self._keys: dict[int, str] = {}
         self._pairs: tuple[NDArray[np.int64], NDArray[np.int64]] = (
@@ -171,8 +196,9 @@ class AgentHost:
         self._sizes: dict[int, int] = {}
         self._last_wait = 0.0  # the longest emulated delay of the phase stepped last
         self._on_air: set[int] = set()  # every agent on the air this epoch
-        # phase -> sender -> (body, arrival time, sender's causal clock at the send)
-        self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
+        # phase -> sender -> (body, arrival time, sender's causal clock at the send, its
+        # messaging part)
+        self._buf: dict[int, dict[int, tuple[object, float, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
@@ -276,6 +302,7 @@ class AgentHost:
         self._active_rows = self.radio.rows(act)
         aud = self.radio.audience(act)
         self._pairs = (aud.s_rows, aud.r_idx)
+        self._pair_bin = distance_bins(self.radio, aud.s_rows, self._active_rows[aud.r_idx])
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
@@ -287,6 +314,8 @@ class AgentHost:
         self._commits = {}
         self._reported = set()
         self.counters = HostCounters()
+        self.air = ChannelTally()
+        self._bursts = BurstRuns()
         self._plan = None
         self._dead = set()
         self._buf = {}
@@ -301,6 +330,7 @@ class AgentHost:
         self._callers = None
         self._keys_dirty = True
         self._vclock = dict.fromkeys(self._active, 0.0)
+        self._mclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
         self._last_wait = 0.0
 
@@ -370,7 +400,7 @@ class AgentHost:
             if f.phase > self._phase:
                 c.frames_early += 1
             # (a shared medium: a body of nil says the sender is silent in that phase)
-            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock)
+            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock, f.mclock)
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
                 if plan.unknown is not None:
@@ -407,7 +437,7 @@ class AgentHost:
                       for b in bodies)
         sizes = (tuple(0 if b is None else _frame_size(f.epoch, f.phase, f.sender, b, f.clock)
                        for b in bodies) if self._medium else ())
-        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes)
+        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes, f.mclock)
         self._said = {}
         self._stand_top = max(self._stand_top, f.phase)
         plan = self._plan
@@ -416,28 +446,31 @@ class AgentHost:
             if plan.unknown is not None:
                 plan.unknown.discard(f.sender)
 
-    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
-        """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
+    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float,
+                                                          float]]:
+        """The standing senders that speak in ``phase``: (message, arrival, clock, messaging
+        clock). Cycles
         are at most two long, so once every standing frame has begun this depends on the
         phase's parity only: kept until a standing frame comes or a sender dies."""
         settled = phase >= self._stand_top
         if settled and (phase & 1) in self._said:
             return self._said[phase & 1]
-        out: dict[int, tuple[Received | None, float, float]] = {}
+        out: dict[int, tuple[Received | None, float, float, float]] = {}
         dead = self._dead
         for s, st in self._stand.items():
             if st.phase <= phase and s not in dead:
                 said = st.at(phase)
                 if said is not None:
-                    out[s] = (said[0], st.arrival, st.clock)
+                    out[s] = (said[0], st.arrival, st.clock, st.mclock)
         if settled:
             self._said[phase & 1] = out
         return out
 
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
-        missing, else the clock time by which every frame has its emulated delay behind
-        it (in the past when ready now)."""
+        missing, else the clock time by which every frame has its emulated delay, times
+        the time scale, behind it (in the past when ready now; at time scale 0 every frame
+        is due as it arrives, its delay counting on the causal clock only)."""
         plan = self._plan
         if plan is None:
             return None
@@ -447,14 +480,14 @@ class AgentHost:
             self._resolve()
         if plan.need:
             return None
-        if not len(plan.delay):
+        if not len(plan.delay) or self.time_scale == 0:
             return 0.0
         got = self._buf.get(plan.phase, {})
         stand = self._stand
         arrival = np.array([got[s][1] if s in got else
                             stand[s].arrival if s in stand and stand[s].phase <= plan.phase
                             else -np.inf for s in plan.send.tolist()])
-        return float(np.max(arrival + plan.delay, initial=0.0))
+        return float(np.max(arrival + self.time_scale * plan.delay, initial=0.0))
 
     def give_up(self) -> float | None:
         """The driver's phase timeout: what has not come by now is taken as absent (for a
@@ -476,9 +509,13 @@ class AgentHost:
         to publish by key (empty once capped).
 
         ``timed_out``: the driver gave up waiting for the phase (counted); a frame whose
-        emulated delay is not over by then is withheld from that receiver (counted as
-        late). Otherwise every frame is due (the driver waited for :meth:`ready_at`, or
-        keeps no time at all, as the lockstep driver).
+        emulated delay (times the time scale) is not over by then is withheld from that
+        receiver (counted as late). Otherwise every frame is due (the driver waited for
+        :meth:`ready_at`, or keeps no time at all, as the lockstep driver).
+
+        Before the calls, an agent that has not committed and whose messaging clock would
+        pass the decision deadline with this phase's inbox commits at the deadline
+        (:meth:`_cut`) and is then called as a committed agent.
         """
         plan = self._plan
         if plan is None or self.capped:
@@ -499,14 +536,14 @@ class AgentHost:
         inbox: dict[int, list[Received]] = {}
         reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
         floor: dict[int, float] = {}  # receiver -> its clock after waiting out the timeout
+        mreach: dict[int, float] = {}  # the same on the messaging clock
         if timed_out and len(plan.recv):
             # a receiver that waited for a frame that never came (or came too late) waited
             # the whole timeout: that wait is on its causal chain
             have = [*got, *said]
             missing = ~np.isin(plan.send, np.fromiter(have, dtype=np.int64, count=len(have)))
             for ri in np.unique(plan.recv[missing]).tolist():
-                a = self._active[ri]
-                floor[a] = self._vclock[a] + self.phase_timeout_s
+                self._wait_out(self._active[ri], floor, mreach)
         if got or said:
             got_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
             if len(plan.heard):
@@ -514,6 +551,7 @@ class AgentHost:
                 heard = np.isin(plan.heard, got_ids)
                 c.frames_delivered += int((heard & ~plan.lost).sum())
                 c.frames_dropped += int((heard & plan.lost).sum())
+                count_causes(c, self.air, plan, heard)
             if len(plan.recv):
                 spoke = np.isin(plan.send, got_ids)
                 if timed_out and len(plan.delay):
@@ -521,14 +559,14 @@ class AgentHost:
                     arrived = np.array([got[s][1] if s in got else
                                         said[s][1] if s in said else 0.0
                                         for s in plan.send.tolist()])
-                    late = spoke & (arrived + plan.delay > now + 1e-9)
+                    late = spoke & (arrived + self.time_scale * plan.delay > now + 1e-9)
                     c.frames_late += int(late.sum())
                     spoke &= ~late
                     for ri in np.unique(plan.recv[late]).tolist():
-                        a = self._active[ri]
-                        floor[a] = self._vclock[a] + self.phase_timeout_s
+                        self._wait_out(self._active[ri], floor, mreach)
                 recv, send = plan.recv[spoke], plan.send[spoke]
-                link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
+                delay = plan.delay[spoke] if len(plan.delay) else 0.0
+                link = delay + self.hop_s
                 msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
                         for s in np.unique(send).tolist()}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
@@ -540,34 +578,44 @@ class AgentHost:
                 active = self._active
                 # each sender's clock once, spread over its deliveries
                 uniq, inv = np.unique(send, return_inverse=True)
-                clocks = np.array([said[x][2] if x in said else got[x][2]
-                                   for x in uniq.tolist()], dtype=np.float64)
+                sent = [said[x] if x in said else got[x] for x in uniq.tolist()]
+                clocks = np.array([x[2] for x in sent], dtype=np.float64)
                 arrive = clocks[inv] + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                mclocks = np.array([x[3] for x in sent], dtype=np.float64)
+                mlatest = (np.maximum.reduceat(mclocks[inv] + delay, starts).tolist()
+                           if starts else [])
                 clean = None not in msgs.values()
                 n_box = 0
-                for a, b, t in zip(starts, ends, latest, strict=True):
+                for a, b, t, m in zip(starts, ends, latest, mlatest, strict=True):
                     box = ([msgs[x] for x in send_l[a:b]] if clean else
                            [m for m in (msgs[x] for x in send_l[a:b]) if m is not None])
-                    inbox[active[recv_l[a]]] = box  # type: ignore[assignment]
-                    reach[active[recv_l[a]]] = t
+                    r = active[recv_l[a]]
+                    inbox[r] = box  # type: ignore[assignment]
+                    reach[r] = t
+                    mreach[r] = max(m, mreach.get(r, 0.0))
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
         self._sizes = {}
-        self._last_wait = float(plan.delay.max(initial=0.0))
+        self._last_wait = self.time_scale * float(plan.delay.max(initial=0.0))
         out: list[tuple[int, bytes]] = []
         callers = self._callers
         if callers is None:
             stand = self._stand
             callers = self._callers = [a for a in self._active if a not in stand]
+        if self.deadline_s is not None and mreach:
+            mclk, commits, deadline = self._mclock, self._commits, self.deadline_s
+            for a in callers:
+                if a not in commits and max(mclk[a], mreach.get(a, 0.0)) > deadline:
+                    self._cut(a)
         calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
         steps = {a: st for a, (st, _cpu) in calls.items()}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
         for a in callers:
             self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
-                       steps[a].wait_s)
+                       steps[a].wait_s, mreach.get(a, 0.0))
             self._handle(a, steps[a], out)
         if self._local_stand:
             self._count_standing()
@@ -583,7 +631,12 @@ class AgentHost:
         commits = dict(self._commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
         return EpochOutcome(commits, self.counters, self._phase, wall, cpu_s=self.cpu_s,
-                            figures=self.figures())
+                            figures=self.figures(), channel=self.channel())
+
+    def channel(self) -> ChannelTally:
+        """This epoch's channel tally (the links' open burst runs closed into it)."""
+        self.air.add_bursts(self._bursts.close_all())
+        return self.air
 
     def force_commit_pending(self) -> int:
         """Agents still undecided when the epoch is given up stay; returns how many."""
@@ -591,9 +644,41 @@ class AgentHost:
         for a in self.pending:
             self._commits[a] = Commit(Action.stay(), self._clock() - self._t0, self._phase,
                                       int(getattr(self._logic[a], "rounds", 0)),
-                                      self._vclock.get(a, 0.0))
+                                      self._vclock.get(a, 0.0), self._mclock.get(a, 0.0))
             n += 1
         return n
+
+    def _wait_out(self, agent: int, floor: dict[int, float], mreach: dict[int, float]) -> None:
+        """``agent`` waited the whole phase timeout: that wait is on both its clocks."""
+        floor[agent] = self._vclock[agent] + self.phase_timeout_s
+        mreach[agent] = max(mreach.get(agent, 0.0),
+                            self._mclock[agent] + self.phase_timeout_s)
+
+    def _cut(self, agent: int) -> None:
+        """The decision deadline: ``agent``'s messaging clock passes it with what it is
+        about to consume. It commits, at the deadline, what its algorithm commits when its
+        time runs out (:meth:`Algorithm.on_deadline`: what it would commit at its round
+        cap; stay if the algorithm does not say), on what it knew before this phase."""
+        deadline = self.deadline_s
+        assert deadline is not None
+        logic = self._logic[agent]
+        act = self._deadline_action(agent, logic)
+        self.counters.deadline_cuts += 1
+        self._commits[agent] = Commit(act, self._clock() - self._t0, self._phase,
+                                      int(getattr(logic, "rounds", 0)),
+                                      max(self._vclock[agent], deadline), deadline)
+
+    def _deadline_action(self, agent: int, logic: Algorithm) -> Action:
+        """:meth:`Algorithm.on_deadline`, guarded like every call (an exception is an agent
+        error, and the agent stays)."""
+        try:
+            act = logic.on_deadline()
+        except Exception:
+            self.counters.agent_errors += 1
+            log.exception("agent %d (%s) raised in on_deadline in epoch %d phase %d", agent,
+                          self.algo_cls.name, self._epoch, self._phase)
+            act = None
+        return act if isinstance(act, Action) else Action.stay()
 
     # ---------------------------------------------------------------- internals
     def _count_standing(self) -> None:
@@ -656,7 +741,8 @@ class AgentHost:
         else:
             lost = np.zeros(0, dtype=bool)
             recv = send = np.zeros(0, dtype=np.int64)
-        self._plan = _Plan(phase, recv, send, delay, self._need(phase, send), s_ids, lost)
+        self._plan = _Plan(phase, recv, send, delay, self._need(phase, send), s_ids, lost,
+                           bins=self._pair_bin, cause=None)
         self._trace_plan(recv, send)
 
     def _need(self, phase: int, send: NDArray[np.int64]) -> set[int]:
@@ -691,6 +777,9 @@ class AgentHost:
         s_ids = radio.ids[s_rows]
         fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
         lost = fate.lost
+        bins = self._pair_bin[keep]
+        cause = medium_causes(self._recorder, phase, s_ids, radio.ids[self._active_rows[r_idx]],
+                              lost, self.air, self._bursts)
         sel = ~lost & self._wanted(r_idx, s_ids)
         recv, send = r_idx[sel], s_ids[sel]
         order = np.lexsort((send, recv))
@@ -699,7 +788,9 @@ class AgentHost:
                  else np.zeros(0))
         if fate.counted is not None:
             s_ids, lost = s_ids[fate.counted], lost[fate.counted]
+            bins, cause = bins[fate.counted], cause[fate.counted]
         plan.recv, plan.send, plan.delay, plan.heard, plan.lost = recv, send, delay, s_ids, lost
+        plan.bins, plan.cause = bins, cause
         plan.need = self._need(phase, send)
         self._trace_plan(recv, send)
 
@@ -723,7 +814,7 @@ class AgentHost:
             elif s in local:
                 n = local[s]
             elif s in got and got[s][0] is not None and s not in self._logic:
-                body, _t, clock = got[s]
+                body, _t, clock, _m = got[s]
                 n = _frame_size(epoch, phase, s, body, clock)
             else:
                 continue
@@ -809,13 +900,18 @@ class AgentHost:
         self.cpu_s += cpu
         return step, cpu
 
-    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0) -> None:
+    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0,
+              mreach: float = 0.0) -> None:
         """Lamport-style: the agent's clock after a call is the later of its own clock and
         the latest consumed frame's send clock + link delay, plus its own computation (CPU
-        time, scaled, and the time it waited on an external service, ``Step.wait_s``)."""
+        time, scaled, and the time it waited on an external service, ``Step.wait_s``). Its
+        messaging clock is the later of its own and the latest consumed frame's messaging
+        clock + emulated link delay (``mreach``): no computation, no per-hop cost."""
         clk = self._vclock
         clk[agent] = (max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
                       + max(float(wait), 0.0))
+        mclk = self._mclock
+        mclk[agent] = max(mclk.get(agent, 0.0), mreach)
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
         if self._expect.get(agent, _NOBODY) is not step.expect:
@@ -824,7 +920,8 @@ class AgentHost:
         if step.commit is not None and agent not in self._commits:
             rounds = getattr(self._logic[agent], "rounds", 0)
             self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
-                                          int(rounds), self._vclock[agent])
+                                          int(rounds), self._vclock[agent],
+                                          self._mclock[agent])
         sent: tuple[object, Received] | None = None
         if step.send is not None:
             try:
@@ -849,15 +946,18 @@ class AgentHost:
         if self.standing:
             last[agent] = sent
         if sent is not None:
-            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0],
-                                      self._vclock[agent]))
+            clock, mclock = self._vclock[agent], self._mclock[agent]
+            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0], clock, None,
+                                      mclock))
+            # the radio's bytes: the frame without its messaging clock (MESSAGE_CLOCK_BYTES)
+            n = len(data) - (MESSAGE_CLOCK_BYTES if mclock != clock else 0)
             self._own[agent] = sent
             if self.trace is not None:
                 self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
-            self.counters.bytes_sent += len(data)
+            self.counters.bytes_sent += n
             self.counters.frames_wire += 1
-            self._sizes[agent] = len(data)
+            self._sizes[agent] = n
             out.append((agent, data))
         elif self._medium:
             self._silent(agent, out)
@@ -867,7 +967,8 @@ class AgentHost:
         (a frame with a nil body; nothing goes on the air, so the radio counts nothing)."""
         self.counters.frames_wire += 1
         out.append((agent, encode_frame(Frame(self._epoch, self._phase, agent, None,
-                                              self._vclock[agent]))))
+                                              self._vclock[agent], None,
+                                              self._mclock[agent]))))
 
     def _pack(self, msg: object) -> object:
         """The validated body of a message; the same message (type and fields) is checked
@@ -895,12 +996,13 @@ class AgentHost:
             return False
         cycle = [sent] if period == 1 else [sent, self._last.get(agent)]
         epoch, phase, clock = self._epoch, self._phase, self._vclock[agent]
+        mclock = self._mclock[agent]
         sizes = tuple(0 if x is None else len(encode_frame(Frame(epoch, phase, agent, x[0],
                                                                  clock)))
                       for x in cycle)
         self._stand[agent] = _Standing(phase, tuple(None if x is None else (x[1],)
                                                     for x in cycle),
-                                       clock, self._clock(), sizes)
+                                       clock, self._clock(), sizes, mclock)
         self._local_stand.append(agent)
         self._stand_new.append(agent)
         self._said = {}
@@ -916,7 +1018,7 @@ class AgentHost:
         if self._medium or any(x is not None for x in cycle):  # (a medium: even a silence)
             data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
                                       clock, tuple(None if x is None else x[0]
-                                                   for x in cycle[1:])))
+                                                   for x in cycle[1:]), mclock))
             self.counters.frames_wire += 1
             out.append((agent, data))
         return True

@@ -175,7 +175,8 @@ class HostNode:
         self._rejected_reported = self.t.rejected
         self._send("report", HostReport(self.name, epoch, host.phase, counters,
                                         self.t.counters.dropped, self.control_invalid,
-                                        host.cpu_s, host.figures()).to_wire())
+                                        host.cpu_s, host.figures(),
+                                        host.channel()).to_wire())
 
     def _stop_waiting(self) -> None:
         self.running = False
@@ -204,7 +205,8 @@ class HostNode:
         new = host.new_commits()
         if new:
             self._send("commit", commits_to_wire(self.name, host.epoch, [
-                CommitRecord(a, c.action, c.wall_s, c.phase, c.rounds, c.critical_s)
+                CommitRecord(a, c.action, c.wall_s, c.phase, c.rounds, c.critical_s,
+                             c.message_s)
                 for a, c in new]))
         if host.capped:
             return  # wait for the end

@@ -86,6 +86,14 @@ class RunSpec:
     auth_password_file: Path | None = None
     authenticate: bool = True  # sign frames (False only to measure what the MAC costs)
     standing: bool = True  # honour standing frames (False: call every agent every phase)
+    #: emulated seconds after the epoch start by which every agent commits: a number,
+    #: "interval" (the epoch interval, the default) or "off" / None (only the round caps)
+    decision_deadline_s: float | str | None = "interval"
+    #: "instant" (the paper's model: commits take effect at the epoch start) or "world"
+    #: (each at the epoch start plus its agent's decision time, messaging part)
+    decision_time: str = "instant"
+    #: networked runtimes hold each frame this many times its emulated delay (1: real time)
+    time_scale: float = limits.DEFAULT_TIME_SCALE
 
     @property
     def resolved_scenario_seed(self) -> int:
@@ -98,7 +106,7 @@ class RunSpec:
 CARRIAGE = frozenset({
     "transport", "processes", "local_hosts", "remote_hosts", "listen", "connect", "run_id",
     "phase_timeout_ms", "hop_us", "agent_cpu_scale", "key_file", "tls_cert", "tls_key",
-    "tls_ca", "auth_user", "auth_password_file", "authenticate"})
+    "tls_ca", "auth_user", "auth_password_file", "authenticate", "time_scale"})
 #: fields kept out of the result's ``params``: where secrets live, and what the resolved
 #: value records in resolved form (the scenario document, parameters, radio)
 _UNRECORDED = frozenset({"scenario", "key_file", "tls_cert", "tls_key", "tls_ca",
@@ -142,7 +150,8 @@ class ResolvedRun:
         rec.update(scenario_seed=self.scenario_seed,
                    algorithm=self.host.params.model_dump(mode="json"),
                    radio=self.host.radio.model_dump(mode="json"), hop_s=float(hop_s),
-                   scenario_digest=self.scenario_digest)
+                   scenario_digest=self.scenario_digest,
+                   decision_deadline_s=self.host.decision_deadline_s)
         return rec
 
     def security(self) -> Security | None:
@@ -183,7 +192,25 @@ def host_settings(spec: RunSpec) -> dict[str, Any]:
     same = {k: getattr(spec, k) for k in SAME_AS_HOST - {"algorithm", "radio"}}
     return same | {"phase_timeout_s": spec.phase_timeout_ms / 1000.0,
                    "cpu_scale": spec.agent_cpu_scale,
-                   "hop_s": None if spec.hop_us is None else spec.hop_us * 1e-6}
+                   "hop_s": None if spec.hop_us is None else spec.hop_us * 1e-6,
+                   "decision_deadline_s": deadline_s(spec.decision_deadline_s, spec.interval)}
+
+
+#: the values of ``decision_time``
+DECISION_TIMES = ("instant", "world")
+
+
+def deadline_s(value: float | str | None, interval_min: float) -> float | None:
+    """The decision deadline in seconds: ``"interval"`` is the epoch interval, ``"off"``
+    (or None) none; a number is seconds (ValueError naming the option otherwise)."""
+    if value is None or value == "off":
+        return None
+    if value == "interval":
+        return float(interval_min) * 60.0
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"--decision-deadline-s must be a number of seconds, 'interval' or "
+                         f"'off', got {value!r:.40}")
+    return float(value)
 
 
 def keys_of(spec: RunSpec, scenario_digest: str, host: HostSpec) -> tuple[str, str]:

@@ -3,7 +3,8 @@
 A :class:`HostSpec` holds everything an :class:`~swarm.runtime.host.AgentHost` needs
 besides its agents: the algorithm and its validated parameters, the seed, the radio,
 the cell size, the phase cap and timeout, the CPU scale of the causal clock, the per-hop
-cost and whether standing frames are honoured. It is built once (:meth:`HostSpec.of`
+cost, whether standing frames are honoured, the decision deadline and the time scale of
+the emulated delays. It is built once (:meth:`HostSpec.of`
 validates the algorithm's parameters; the constructor checks every number against
 :mod:`swarm.limits`) and travels unchanged: the memory runtime hands it to its host, a
 networked world sends its one wire form (:meth:`to_wire`, decoded and validated by
@@ -48,6 +49,11 @@ class HostSpec:
     cpu_scale: float = 1.0  # an agent's CPU time counts this many times on the causal clock
     hop_s: float | None = None  # per-hop cost of the causal clock (None: the runtime's floor)
     standing: bool = True  # honour Step.standing (False: call every agent every phase)
+    #: emulated seconds after the epoch start by which every agent commits (on the
+    #: messaging part of its causal clock; None: no deadline, only the round caps)
+    decision_deadline_s: float | None = None
+    #: networked hosts hold each frame this many times its emulated delay (1: real time)
+    time_scale: float = limits.DEFAULT_TIME_SCALE
 
     def __post_init__(self) -> None:
         a = self.algorithm
@@ -76,6 +82,14 @@ class HostSpec:
                              f"{self.hop_s * 1e6:g}")
         if type(self.standing) is not bool:
             raise ValueError(f"host spec: standing must be a boolean, got {self.standing!r:.40}")
+        d = self.decision_deadline_s
+        if d is not None and (type(d) not in (int, float) or not 0 < d <= limits.MAX_DEADLINE_S):
+            raise ValueError(f"--decision-deadline-s must be in (0, {limits.MAX_DEADLINE_S:g}] "
+                             f"seconds or off, got {d!r:.40}")
+        t = self.time_scale
+        if type(t) not in (int, float) or not 0 <= t <= limits.MAX_TIME_SCALE:
+            raise ValueError(f"--time-scale must be in [0, {limits.MAX_TIME_SCALE:g}], got "
+                             f"{t!r:.40}")
 
     @classmethod
     def of(cls, algorithm: str | type[Algorithm], params: Params | dict[str, Any] | None = None,
@@ -125,13 +139,14 @@ class HostSpec:
             raise ValueError(f"host spec fields: missing {missing}, unknown {extra[:5]}")
         if not isinstance(d["params"], dict) or not isinstance(d["radio"], dict):
             raise ValueError("params and radio must be maps")
-        for k in ("cell_km", "phase_timeout_s", "cpu_scale"):
+        for k in ("cell_km", "phase_timeout_s", "cpu_scale", "time_scale"):
             if type(d[k]) not in (int, float):
                 raise ValueError(f"{k} must be a number")
-        if d["hop_s"] is not None and type(d["hop_s"]) not in (int, float):
-            raise ValueError("hop_s must be a number or nil")
+        for k in ("hop_s", "decision_deadline_s"):
+            if d[k] is not None and type(d[k]) not in (int, float):
+                raise ValueError(f"{k} must be a number or nil")
         rest = {k: d[k] for k in names - {"algorithm", "params", "radio"}}
-        for k in ("cell_km", "phase_timeout_s", "cpu_scale"):
+        for k in ("cell_km", "phase_timeout_s", "cpu_scale", "time_scale"):
             rest[k] = float(rest[k])
         return cls.of(d["algorithm"], d["params"], radio=RadioConfig.model_validate(d["radio"]),
                       **rest)

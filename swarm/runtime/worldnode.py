@@ -38,6 +38,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.agent.views import EpochView
 from swarm.figures import merge
+from swarm.runtime.airstats import ChannelTally
 from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
@@ -395,7 +396,8 @@ class NetRuntime(Runtime):
                 self.forged += 1
             elif r.agent in st.pending:
                 st.pending.discard(r.agent)
-                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s)
+                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s,
+                                             r.message_s)
                 st.commit_t[r.agent] = now
         self._check(st)
 
@@ -461,10 +463,12 @@ class NetRuntime(Runtime):
         tdrop = tinv = 0
         cpu = 0.0
         figs: dict[str, Any] = {}
+        air = ChannelTally()
         for rep in st.reports.values():
             counters += rep.counters
             cpu += rep.cpu_s
             merge(figs, rep.figures)
+            air.merge(rep.channel)
             tdrop = max(tdrop, rep.transport_dropped)
             tinv += rep.control_invalid
         # what the world's own signed transport refused counts as rejected frames too
@@ -478,7 +482,7 @@ class NetRuntime(Runtime):
         phases = max((c.phase for c in st.commits.values()), default=0)
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
-            st.commits, counters, phases, wall, cpu_s=cpu, figures=figs,
+            st.commits, counters, phases, wall, cpu_s=cpu, figures=figs, channel=air,
             extra={"transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
                    "control_forged": self.forged, "agents_forced": forced,

@@ -43,8 +43,9 @@ class Status(IntEnum):
 BUSY = (Status.TASKING, Status.CHARGING)
 
 # event priorities at equal times: work finishes before anyone leaves; arrivals
-# before downtimes (an agent arriving exactly at its downtime is already gone).
-_P_DONE, _P_ARRIVE, _P_DOWN, _P_UP = 0, 1, 2, 3
+# before downtimes (an agent arriving exactly at its downtime is already gone); a
+# decision that takes effect then comes after the arrivals and before the downtimes.
+_P_DONE, _P_ARRIVE, _P_COMMIT, _P_DOWN, _P_UP = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,9 @@ class World:
         self.partner = [-1] * n
         self.work_start = [0.0] * n
         self._version = [0] * n  # invalidates pending arrival events on retarget
+        #: decisions that take effect later (apply's ``delays_min``): agent index ->
+        #: (token of its event, the action); a newer decision replaces an older one
+        self._pending: dict[int, tuple[int, Action]] = {}
         self._mt0 = [0.0] * n  # time of the last position update while moving
 
         self.task_ids = np.array([t.id for t in setup.tasks], dtype=np.int64)
@@ -193,6 +197,13 @@ class World:
         self.status[i] = Status.IDLE
         self.tgt_kind[i] = ActionKind.STAY
         self._version[i] += 1
+
+    def _on_commit(self, t: float, i: int, token: int) -> None:
+        pending = self._pending.get(i)
+        if pending is None or pending[0] != token:
+            return
+        del self._pending[i]
+        self._commit(i, pending[1], t)
 
     def _on_arrive(self, t: float, i: int, version: int) -> None:
         if version != self._version[i] or self.status[i] != Status.MOVING:
@@ -405,8 +416,12 @@ class World:
                 charges=tuple(charges[k] for k in c_hits[row])))
         return out
 
-    def apply(self, commits: dict[int, Action]) -> None:
-        """Set each committing agent's target at the current time (agent id -> action).
+    def apply(self, commits: dict[int, Action],
+              delays_min: dict[int, float] | None = None) -> None:
+        """Set each committing agent's target (agent id -> action): at the current time,
+        or ``delays_min[agent]`` minutes later (a decision that takes time in the world:
+        until then the agent keeps its course, and the decision is applied by the same
+        rules at that time; a later decision of the same agent replaces it).
 
         Busy, offline or stranded agents keep their state; an action that names a
         point of the wrong kind or an unknown point counts as invalid and means stay.
@@ -417,14 +432,24 @@ class World:
             if i is None:
                 self.counters.invalid_commits += 1
                 continue
-            if not self.online[i] or self.busy(i) or self.stranded[i]:
+            d = delays_min.get(agent_id, 0.0) if delays_min else 0.0
+            if d > EPS:
+                self._seq += 1
+                self._pending[i] = (self._seq, commits[agent_id])
+                self._push(t + d, _P_COMMIT, "commit", (i, self._seq))
                 continue
-            act = commits[agent_id]
-            k = self._point_of(i, act)
-            if k is None:  # a point of the wrong kind, or no such point
-                self.counters.invalid_commits += 1
-                act, k = Action.stay(), -1
-            self._retarget(i, act.kind, k, t)
+            self._pending.pop(i, None)
+            self._commit(i, commits[agent_id], t)
+
+    def _commit(self, i: int, act: Action, t: float) -> None:
+        """Agent ``i``'s decision takes effect at ``t`` (the rules of :meth:`apply`)."""
+        if not self.online[i] or self.busy(i) or self.stranded[i]:
+            return
+        k = self._point_of(i, act)
+        if k is None:  # a point of the wrong kind, or no such point
+            self.counters.invalid_commits += 1
+            act, k = Action.stay(), -1
+        self._retarget(i, act.kind, k, t)
 
     def _point_of(self, i: int, act: Action) -> int | None:
         """The point index ``act`` names for agent ``i`` (-1 for stay); None if invalid."""

@@ -65,7 +65,7 @@ class Pair:
     def make(self, cfg: RadioConfig, xy: Sequence[tuple[float, float]], receivers: list[int],
              clock: Callable[[], float] = time.perf_counter) -> tuple[AgentHost, AgentHost]:
         ids = list(range(len(xy)))
-        spec = HostSpec(Talker, Params(), 7, radio=cfg, cell_km=CELL)
+        spec = HostSpec(Talker, Params(), 7, radio=cfg, cell_km=CELL, time_scale=1.0)
         out: list[AgentHost] = []
         for agents in ([a for a in ids if a not in receivers], receivers):
             def heard(_key: str, data: bytes, i: int = len(out)) -> None:

@@ -12,6 +12,8 @@ import argparse
 import json
 from typing import Any
 
+from swarm import limits
+
 LIMIT_TIME_MIN = 180.0  # the paper's LimitTime
 INTERVAL_MIN = 5.0  # the paper's Interval
 
@@ -50,6 +52,38 @@ def algo_name_value(text: str) -> tuple[str, str, Any]:
         raise argparse.ArgumentTypeError(f"expected ALGO.NAME=VALUE (e.g. llm.model=qwen), "
                                          f"got {text!r}")
     return algo, param, value
+
+
+def deadline(text: str) -> float | str:
+    """``--decision-deadline-s``: seconds, ``interval`` or ``off``."""
+    if text in ("interval", "off"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, 'interval' or 'off', got "
+                                         f"{text!r}") from None
+
+
+def decision_timing(p: argparse.ArgumentParser, *, grid: bool = False) -> None:
+    """``--decision-deadline-s``, ``--decision-time`` and ``--time-scale``
+    (docs/latency.md). A grid's command leaves them unset: each cell keeps its own."""
+    p.add_argument("--decision-deadline-s", type=deadline, default=None if grid else "interval",
+                   metavar="S|interval|off",
+                   help="emulated seconds after the epoch start by which every agent commits "
+                        "(on the messaging part of its causal clock); an agent past it commits "
+                        "what it would at its round cap (default: interval, the epoch "
+                        "interval; off: only the round caps)")
+    p.add_argument("--decision-time", choices=("instant", "world"),
+                   default=None if grid else "instant",
+                   help="instant (default, the paper's model): commits take effect at the "
+                        "epoch start; world: each at the epoch start plus its agent's "
+                        "decision time, the agent keeping its course until then")
+    p.add_argument("--time-scale", type=float, default=None if grid else limits.DEFAULT_TIME_SCALE,
+                   metavar="S",
+                   help=f"zenoh: hold each frame S times its emulated delay (1: real time; "
+                        f"0: as fast as frames arrive, the delays counting on the causal "
+                        f"clock only; default {limits.DEFAULT_TIME_SCALE:g})")
 
 
 def radius(p: argparse.ArgumentParser, more: str = "") -> None:

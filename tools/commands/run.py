@@ -91,6 +91,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--agent-cpu-scale", type=float, default=1.0,
                    help="an agent's CPU time counts this many times on the causal clock (4: "
                         "an onboard computer 4x slower than this core; 0: messaging only)")
+    options.decision_timing(r)
     r.add_argument("--standing", choices=("on", "off"), default="on",
                    help="on (default): an agent whose message stands is not called again "
                         "in the epoch and its frame crosses the transport once; off: call "
@@ -183,7 +184,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
                    auth_user=a.auth_user, auth_password_file=a.auth_password_file,
-                   standing=a.standing == "on")
+                   standing=a.standing == "on", decision_deadline_s=a.decision_deadline_s,
+                   decision_time=a.decision_time, time_scale=a.time_scale)
     run = resolve_run(spec)
     replay = None
     if a.resume:
@@ -239,7 +241,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
           f"agents' CPU {d['cpu_s_total']:.2f} s), rounds mean {d['rounds_mean']:.1f}, "
           f"moved {res['mean_moving_distance_km']:.2f} km/agent, "
           f"charges {res['charging_events']}, stranded {res['stranded_uavs']}, "
-          f"digest {res['schedule_digest'][:12]}")
+          f"{_deadline_said(res)}{_channel_said(res)}digest {res['schedule_digest'][:12]}")
     if "floor_ratio" in d:
         print(f"decision: epoch p50 {d['epoch_wall_s_p50'] * 1e3:.1f} ms p99 "
               f"{d['epoch_wall_s_p99'] * 1e3:.1f} ms, floor {d['floor_one_way_s'] * 1e6:.0f} µs "
@@ -253,6 +255,23 @@ def _cmd_run(a: argparse.Namespace) -> int:
               f"(is the endpoint up? docs/llm.md)", file=sys.stderr)
     print(f"wrote {rpath} and {rpath.parent / 'trajectory.csv'}")
     return _health(res, log)
+
+
+def _channel_said(res: dict[str, Any]) -> str:
+    """The summary line's radio part: the profile and the collision share."""
+    ch = res.get("channel") or {}
+    return (f"radio {ch.get('profile', 'ideal')} collisions "
+            f"{ch.get('collision_share', 0.0):.1%}, ")
+
+
+def _deadline_said(res: dict[str, Any]) -> str:
+    """The summary line's deadline part: the cuts, and the minutes lost to negotiation
+    when decisions took time in the world."""
+    cuts = res["frames"].get("deadline_cuts", 0)
+    d = res["decision"]
+    lost = (f"negotiation {d['negotiation_min_per_agent']:.2f} min/agent, "
+            if res["params"].get("decision_time") == "world" else "")
+    return f"{BY_NAME['deadline_cuts'].summary} {cuts}, {lost}"
 
 
 #: the exit code of a run that finished but whose agents raised (docs/results.md)

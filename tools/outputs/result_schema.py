@@ -22,6 +22,7 @@ from swarm.agent.views import Kind
 from swarm.figures import summary
 from swarm.measures import BY_NAME, names
 from swarm.metrics import mean, percentile, schedule_digest
+from swarm.runtime.airstats import LOST_CAUSES
 from swarm.simulation import RunRecord
 from swarm.world import World
 from swarm.world.engine import Status
@@ -95,6 +96,9 @@ class _EpochBase(_Open):
     emulator_cpu_s: float = Field(0.0, description="CPU time of this process for the "
                                                    "epoch's negotiation (memory: all of it)")
     tasks_done: int = Field(description="tasks completed so far (cumulative)")
+    negotiation_min: float = Field(0.0, description="agent-minutes this epoch's decisions "
+                                   "took to take effect in the world (--decision-time "
+                                   "world; 0 when instant)")
     llm: LlmFigures | None = Field(None, description="llm row only: this epoch's requests")
 
 
@@ -122,11 +126,84 @@ class Decision(_Open):
     agent_wall_s_p99: float
     rounds_mean: float
     rounds_max: int
+    negotiation_min_total: float = Field(0.0, description="minutes between the epoch starts "
+                                         "and the moments the decisions took effect in the "
+                                         "world, summed over every commit (--decision-time "
+                                         "world: each decision's messaging time; 0 when "
+                                         "instant)")
+    negotiation_min_per_agent: float = Field(0.0, description="negotiation_min_total over "
+                                             "the agents that decided at least once: the "
+                                             "mission minutes each lost to negotiation")
     frames_sent_total: int = Field(0, description="the radio's frames: the swarm's message cost")
     frames_wire_total: int = Field(0, description="frames on the emulator's transport")
     deliveries_total: int = Field(0, description="messages handed to inboxes")
     agent_calls_total: int = Field(0, description="algorithm calls")
     llm: LlmFigures | None = Field(None, description="llm row only: the run's model requests")
+
+
+class DistanceBin(_Open):
+    """The pairs within one tenth of the senders' Radius, and their fate."""
+
+    radius_from: float = Field(description="the bin's near edge, in the sender's Radius")
+    radius_to: float = Field(description="its far edge, in the sender's Radius")
+    pairs: int = Field(description="(frame, receiver) pairs at that distance, of senders "
+                                   "that spoke")
+    delivered: int = Field(description="those the radio delivered")
+    fraction: float | None = Field(description="delivered / pairs (null: no pair)")
+
+
+class Airtime(_Open):
+    """Air around a receiver per phase: the airtime of every frame sent within the radio's
+    interference range of it (seconds; 0 for the ideal radio, which has no airtime)."""
+
+    busiest_mean: float = Field(description="the busiest receiver's, mean over phases")
+    busiest_max: float = Field(description="the busiest receiver's, in the busiest phase")
+    mean: float = Field(description="mean over every (receiver, phase)")
+    phases: int = Field(description="phases with frames on the air")
+
+
+class Queueing(_Open):
+    """How long each delivered frame waited for the medium (seconds): from ready (the phase
+    start plus its broadcast jitter) to on the air; to within 3 % (a histogram)."""
+
+    p50: float
+    p99: float
+    deliveries: int = Field(description="deliveries counted")
+
+
+class BurstLengths(_Open):
+    """Frames a link lost in a row to a Gilbert-Elliott burst."""
+
+    runs: int = Field(description="runs of burst losses")
+    mean: float
+    p50: float
+    p99: float
+    max: int
+
+
+class Channel(_Open):
+    """What the radio did (docs/channel-runs.md): the profile, the fate of every (frame,
+    receiver) pair by cause, delivery against distance, the air, the queueing and the
+    bursts. A clean ideal run reports zeros."""
+
+    profile: str = Field(description="the radio profile's name")
+    frames_delivered: int = Field(description=BY_NAME["frames_delivered"].description)
+    frames_lost_snr: int = Field(description=BY_NAME["frames_lost_snr"].description)
+    frames_lost_collision: int = Field(description=BY_NAME["frames_lost_collision"].description)
+    frames_lost_burst: int = Field(description=BY_NAME["frames_lost_burst"].description)
+    frames_lost_half_duplex: int = Field(
+        description=BY_NAME["frames_lost_half_duplex"].description)
+    frames_lost_queue: int = Field(description=BY_NAME["frames_lost_queue"].description)
+    frames_lost_cut: int = Field(description=BY_NAME["frames_lost_cut"].description)
+    collision_share: float = Field(description="frames_lost_collision over every pair the "
+                                               "radio decided (delivered or lost)")
+    delivered_by_distance: list[DistanceBin] = Field(
+        description="ten bins, by tenth of the sender's Radius")
+    delivered_beyond_radius: int = Field(description="deliveries beyond the sender's Radius "
+                                                     "(a real radio's tail)")
+    airtime_s_per_phase: Airtime
+    queueing_s: Queueing
+    burst_lengths: BurstLengths
 
 
 class RunResult(_Open):
@@ -167,6 +244,8 @@ class RunResult(_Open):
     agent_errors: int
     coupling_strength: float = Field(description="paper Eq. 26, mean over epochs")
     schedule_digest: str = Field(description="sha256 of every committed action, in order")
+    channel: Channel | None = Field(None, description="what the radio did (written by every "
+                                                      "run; absent from older results)")
     wall_total_s: float
     finished_utc: str
     files: dict[str, str] = Field(default_factory=dict,
@@ -174,6 +253,14 @@ class RunResult(_Open):
                                               "(trajectory.csv, scenario.json) as written "
                                               "with this document: a folder whose files "
                                               "differ is not one run")
+
+
+def profile_name(radio: Any) -> str:
+    """The radio profile's name in a run's ``params.radio`` (``ideal`` when it has none)."""
+    prof = radio.get("profile", "ideal") if isinstance(radio, dict) else "ideal"
+    if isinstance(prof, dict):
+        return str(prof.get("name", "custom"))
+    return str(prof)
 
 
 def result_schema() -> dict[str, Any]:
@@ -242,6 +329,9 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
             "cpu_s_total": float(sum(e["cpu_s"] for e in rec.epochs)),
             "rounds_mean": mean([e["rounds"] for e in rec.epochs]),
             "rounds_max": max((e["rounds"] for e in rec.epochs), default=0),
+            "negotiation_min_total": float(sum(rec.commit_delay_min)),
+            "negotiation_min_per_agent": (float(sum(rec.commit_delay_min))
+                                          / max(len({a for _e, a, _c in rec.commits}), 1)),
             # the swarm's message cost (the radio's frames) beside the emulator's (what
             # crossed its transport) and the work: inbox deliveries and algorithm calls
             **{f"{k}_total": getattr(totals, k) for k in ("frames_sent", "frames_wire",
@@ -260,6 +350,9 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
         "agent_errors": rec.agent_errors,
         "coupling_strength": mean(rec.coupling),
         "schedule_digest": schedule_digest(rec.commits),
+        "channel": rec.channel.summary(profile_name(params.get("radio")),
+                                       {k: getattr(totals, k) for k in
+                                        ("frames_delivered", *LOST_CAUSES)}),
         "wall_total_s": wall_total_s,
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -17,6 +17,7 @@ from typing import Any
 
 from swarm.agent.actions import Action, ActionKind
 from swarm.measures import names
+from swarm.runtime.airstats import ChannelTally
 from swarm.runtime.base import HostCounters
 from swarm.simulation import RunRecord
 from swarm.runtime.run import ResolvedRun
@@ -28,9 +29,11 @@ def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
     """The ``resume`` object of an interrupted run's ``result.json``."""
     return {"setting_key": key,
             "commits": [[e, a, int(act.kind), act.point] for e, a, act in rec.commits],
+            "commit_delay_min": list(rec.commit_delay_min),
             "agent_wall_s": list(rec.agent_wall_s),
             "agent_critical_s": list(rec.agent_critical_s),
-            "counters": {k: getattr(rec.totals, k) for k in _COUNTERS}}
+            "counters": {k: getattr(rec.totals, k) for k in _COUNTERS},
+            "channel": rec.channel.to_wire()}
 
 
 def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
@@ -62,8 +65,12 @@ def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
                         commits=[(int(e), int(a), Action(ActionKind(int(k)), int(p)))
                                  for e, a, k, p in res["commits"]],
                         agent_wall_s=[float(x) for x in res["agent_wall_s"]],
-                        agent_critical_s=[float(x) for x in res["agent_critical_s"]])
+                        agent_critical_s=[float(x) for x in res["agent_critical_s"]],
+                        commit_delay_min=[float(x) for x in res.get("commit_delay_min", [])])
+        if rec.commit_delay_min and len(rec.commit_delay_min) != len(rec.commits):
+            raise ValueError("commit_delay_min and commits differ in length")
         rec.totals = HostCounters(**{k: int(res["counters"][k]) for k in _COUNTERS})
+        rec.channel = ChannelTally.from_wire(res["channel"])
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"{path}: damaged resume record ({type(err).__name__}: {err})") from None
     return rec

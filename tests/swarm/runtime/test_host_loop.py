@@ -40,9 +40,10 @@ class Clock:
 def _host(radio: RadioConfig, clock: Clock | None = None, *,
           positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
           seed: int = 3) -> AgentHost:
-    """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    host = AgentHost(HostSpec(Echo, Params(), 0), [0, 1], make_radio(radio, seed),
-                     clock=clock or Clock())
+    """Agents 0 and 1 are local; agent 2 is someone else's, in range of both. Frames are
+    held their emulated delay in real time (time scale 1)."""
+    host = AgentHost(HostSpec(Echo, Params(), 0, time_scale=1.0), [0, 1],
+                     make_radio(radio, seed), clock=clock or Clock())
     ids = np.arange(len(positions), dtype=np.int64)
     views = [view(me(int(a), Kind.WORKER, x, y), [], []) for a, (x, y) in zip(ids, positions,
                                                                                strict=True)]
@@ -155,13 +156,14 @@ def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
 
 # ------------------------------------------------ the networked runtime in virtual time
 def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
-             timeout_s: float = 2.0) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
+             timeout_s: float = 2.0, time_scale: float = 1.0
+             ) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
     scen = resolve_scenario("random_10", 1)
     loop = VirtualClockLoop()
     bus = MemoryTransport(loop=loop, drop=drop)
     rt = NetRuntime(HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, 180.0), 1,
                                 radio=RadioConfig.model_validate(radio), cell_km=8.0,
-                                phase_timeout_s=timeout_s),
+                                phase_timeout_s=timeout_s, time_scale=time_scale),
                     [a.id for a in scen.agents], local_hosts=hosts, transport=bus, loop=loop)
     try:
         _, rec = simulate(world_setup(scen), RunConfig(limit_time=30.0), rt)
@@ -182,7 +184,7 @@ def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
 
 def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> None:
     radio = {"loss": 0.2, "latency_ms": 4.0}
-    epochs, commits = _net_run(radio)
+    epochs, commits = _net_run(radio, time_scale=1.0)
     assert sorted(commits) == sorted(_memory_commits(radio))
     for e in epochs:
         if e["agents"]:
@@ -191,6 +193,10 @@ def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> No
             # many latencies (the last commit comes in the last phase stepped)
             assert e["wall_s"] == pytest.approx(0.004 * round(e["wall_s"] / 0.004), abs=1e-9)
     assert sum(e["wall_s"] > 0 for e in epochs) > 3
+    # at time scale 0 nothing is held: the same schedule, and no virtual time passes
+    fast, commits0 = _net_run(radio, time_scale=0.0)
+    assert sorted(commits0) == sorted(commits)
+    assert all(e["wall_s"] == 0 for e in fast)
 
 
 def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() -> None:

@@ -85,7 +85,9 @@ def test_a_frame_whose_emulated_delay_outlasts_the_phase_timeout_is_waited_out()
     spec = dict(scenario="random_10", seed=1, limit_time=40.0, radio={"latency_ms": 30.0},
                 algo_params={"max_rounds": 3})
     mem = run_once(RunSpec(**spec, transport="memory"))  # type: ignore[arg-type]
-    res = run_once(RunSpec(**spec, transport="zenoh", phase_timeout_ms=5.0))  # type: ignore[arg-type]
+    # held in real time (time scale 1): the 30 ms are waited out on the wall clock too
+    res = run_once(RunSpec(**spec, transport="zenoh", phase_timeout_ms=5.0,  # type: ignore[arg-type]
+                           time_scale=1.0))
     assert res["phase_timeouts"] == 0
     assert sum(e.get("frames_late", 0) for e in res["epochs"]) == 0
     assert _summary(res) == _summary(mem)

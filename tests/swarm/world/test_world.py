@@ -205,3 +205,36 @@ def test_views_list_only_open_tasks_and_charges_within_radius() -> None:
     (v,) = w.views(0, [0])
     assert [t.id for t in v.tasks] == [0]
     assert [c.id for c in v.charges] == [0]
+
+
+def test_a_decision_that_takes_time_takes_effect_then_and_the_old_course_holds_until() -> None:
+    # --decision-time world: the agent keeps flying to its old target until its new decision
+    # lands, and a newer decision replaces one still on its way
+    w = World(setup([worker(0, 0, 0, speed=1.0)], tasks=[(10, 0), (0, 10)]), limit_time=100)
+    w.advance(0)
+    w.apply({0: Action.task(0)})
+    w.advance(5)
+    w.apply({0: Action.task(1)}, {0: 2.0})
+    w.advance(6.5)
+    assert (w.x[0], w.y[0]) == pytest.approx((6.5, 0.0))  # still on the old course
+    w.advance(7)
+    assert w.tgt[0] == 1 and (w.x[0], w.y[0]) == pytest.approx((7.0, 0.0))  # turned here
+    w.advance(8)
+    assert w.x[0] < 7.0 and w.y[0] > 0.0
+    w.apply({0: Action.task(0)}, {0: 1.0})
+    w.apply({0: Action.stay()})  # at once: the decision on its way is void
+    w.advance(20)
+    assert w.status[0] == Status.IDLE and w.tgt[0] == -1
+
+
+def test_a_late_decision_lands_by_the_same_rules_as_an_instant_one() -> None:
+    # an agent that went offline (or is busy) when its decision lands keeps its state;
+    # a point of the wrong kind counts as invalid then, not before
+    w = World(setup([worker(0, 0, 0, down=3.0), vehicle(1, 0, 0)], tasks=[(10, 0)]),
+              limit_time=100)
+    w.advance(0)
+    w.apply({0: Action.task(0), 1: Action.task(0)}, {0: 5.0, 1: 1.0})
+    assert w.counters.invalid_commits == 0
+    w.advance(10)
+    assert w.counters.invalid_commits == 1  # the vehicle's, at minute 1
+    assert not w.online[0] and w.x[0] == 0.0
