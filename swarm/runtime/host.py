@@ -44,7 +44,16 @@ from swarm.agent.algorithm import Algorithm, Received, Step
 from swarm.agent.messages import MessageCodec, MessageError
 from swarm.agent.views import EpochView
 from swarm.figures import merge
-from swarm.radio import CellListener, PhaseFrames, RadioModel, cell_of, make_radio, radio_key
+from swarm.radio import (
+    Cell,
+    CellListener,
+    PhaseFrames,
+    RadioModel,
+    cell_of,
+    cells_around,
+    make_radio,
+    radio_key,
+)
 from swarm.runtime.airstats import (
     BurstRuns,
     ChannelTally,
@@ -190,11 +199,11 @@ class AgentHost:
             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._active_rows = np.zeros(0, dtype=np.int64)
         self._audible: set[int] = set()  # senders in range of some local agent this epoch
+        self._context_rows = np.zeros(0, dtype=np.int64)  # and their rows
         #: a shared medium: the agents of the context (_audible) on other hosts, and the
         #: bytes of each local agent's frame of the current phase
         self._remote: frozenset[int] = frozenset()
         self._sizes: dict[int, int] = {}
-        self._last_wait = 0.0  # the longest emulated delay of the phase stepped last
         self._on_air: set[int] = set()  # every agent on the air this epoch
         # phase -> sender -> (body, arrival time, sender's causal clock at the send, its
         # messaging part)
@@ -260,13 +269,6 @@ class AgentHost:
         """Whether ``sender``'s frame stands (this host has its standing frame) this epoch."""
         return sender in self._stand
 
-    @property
-    def last_wait_s(self) -> float:
-        """The longest emulated link delay of the phase stepped last (seconds): how long
-        its deliveries were held. A networked driver adds it to the next phase's timeout,
-        for its neighbours on other hosts hold theirs as long before they send."""
-        return self._last_wait
-
     def waiting_for(self) -> frozenset[int]:
         """Senders whose frame of the current phase some local agent will receive and has
         not yet arrived."""
@@ -306,6 +308,7 @@ class AgentHost:
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
+        self._context_rows = aud.context
         self._remote = (frozenset(self._audible.difference(self._active)) if self._medium
                         else frozenset())
         self._sizes = {}
@@ -332,7 +335,6 @@ class AgentHost:
         self._vclock = dict.fromkeys(self._active, 0.0)
         self._mclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
-        self._last_wait = 0.0
 
     @property
     def send_keys(self) -> frozenset[str]:
@@ -345,12 +347,23 @@ class AgentHost:
         rows = self._active_rows
         return self.radio.xy[rows[rows >= 0]]
 
-    @property
-    def listen_reach_km(self) -> float:
-        """How far around :attr:`positions` the host must hear frames this epoch (its cell
-        subscriptions): the largest radius for the disc, the distance a shared medium needs
-        to know of transmissions for a shared medium."""
-        return self.radio.listen_reach_km()
+    def listen_cells(self) -> set[Cell] | None:
+        """The radio cells the host must hear this epoch (``None``: every cell). For the
+        disc, every cell within the largest radius of a local online agent; for a shared
+        medium, the cells of the agents of the context (every agent within the medium's
+        knowledge range of a local one: whatever they send can change what the local
+        agents hear), or every cell when that is everyone on the air."""
+        if not self._active:
+            return set()
+        radio = self.radio
+        if not self._medium:
+            reach = max(radio.listen_reach_km(), self.cell_km)
+            return cells_around(self.positions, reach, self.cell_km)
+        ctx = self._context_rows
+        if len(ctx) == len(radio.ids):
+            return None
+        km = self.cell_km
+        return {cell_of(x, y, km) for x, y in radio.xy[ctx].tolist()}
 
     def start(self) -> dict[str, list[bytes]]:
         """Phase 0 for the local online agents; returns the frames to publish by key."""
@@ -598,7 +611,6 @@ class AgentHost:
                 c.deliveries += n_box
         self._phase += 1
         self._sizes = {}
-        self._last_wait = self.time_scale * float(plan.delay.max(initial=0.0))
         out: list[tuple[int, bytes]] = []
         callers = self._callers
         if callers is None:
