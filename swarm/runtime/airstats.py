@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,7 +84,7 @@ class ChannelTally:
     phase_sum: dict[int, float] = field(default_factory=dict)
     phase_n: dict[int, int] = field(default_factory=dict)
     #: the same folded over the run's phases: sum and maximum of the busiest, the phases,
-    #: the sum over every (receiver, phase) and their number
+    #: and the sum over the phases of the mean over receivers, and the phases it is over
     busiest_sum: float = 0.0
     busiest_max: float = 0.0
     phases: int = 0
@@ -159,8 +159,9 @@ class ChannelTally:
             self.busiest_sum += v
             self.busiest_max = max(self.busiest_max, v)
             self.phases += 1
-        self.air_sum += sum(self.phase_sum.values())
-        self.air_n += sum(self.phase_n.values())
+        for p, v in self.phase_sum.items():
+            self.air_sum += v / max(self.phase_n.get(p, 1), 1)
+            self.air_n += 1
         self.phase_busiest, self.phase_sum, self.phase_n = {}, {}, {}
         return self
 
@@ -317,20 +318,25 @@ def count_causes(counters: Any, tally: ChannelTally, plan: Any,
 
 
 class BurstRuns:
-    """Frames each link (sender, receiver) lost in a row to a Gilbert-Elliott burst."""
+    """Frames each link (sender, receiver) lost in a row to a Gilbert-Elliott burst: a run
+    grows with every frame the burst takes and ends at the next frame delivered (a frame
+    lost to another cause first, the SNR or a collision, says nothing of the chain's state
+    and neither grows nor ends it)."""
 
     def __init__(self) -> None:
         self.open: dict[int, int] = {}
 
-    def step(self, keys: NDArray[np.int64], burst: NDArray[np.bool_]) -> list[int]:
-        """One phase's pairs (packed link keys) and which a burst took; the runs it ends."""
+    def step(self, keys: NDArray[np.int64], burst: NDArray[np.bool_],
+             delivered: NDArray[np.bool_]) -> list[int]:
+        """One phase's pairs (packed link keys), which a burst took and which were
+        delivered; the runs it ends."""
         run = self.open
         for k in keys[burst].tolist():
             run[k] = run.get(k, 0) + 1
         if not run:
             return []
-        rest = keys[~burst]
-        ended = rest[np.isin(rest, np.fromiter(run, dtype=np.int64, count=len(run)))]
+        got = keys[delivered]
+        ended = got[np.isin(got, np.fromiter(run, dtype=np.int64, count=len(run)))]
         return [run.pop(k) for k in ended.tolist()]
 
     def close_all(self) -> list[int]:
@@ -381,16 +387,36 @@ def link_keys(senders: NDArray[np.int64], receivers: NDArray[np.int64]) -> NDArr
     return (np.asarray(senders, dtype=np.int64) << 32) | np.asarray(receivers, dtype=np.int64)
 
 
+class PhaseAir(NamedTuple):
+    """What a shared medium did in one phase at a host's receivers, tallied when the phase
+    is delivered (:meth:`tally`): the air around each receiver (s), each delivery's wait
+    for the medium (s), and every pair's link key with whether a burst took it and whether
+    it was delivered."""
+
+    phase: int
+    per_receiver_s: NDArray[np.float64]
+    waits_s: NDArray[np.float64]
+    keys: NDArray[np.int64]
+    burst: NDArray[np.bool_]
+    delivered: NDArray[np.bool_]
+
+    def tally(self, into: ChannelTally, bursts: BurstRuns) -> None:
+        into.add_air(self.phase, self.per_receiver_s)
+        into.add_queue(self.waits_s)
+        into.add_bursts(bursts.step(self.keys, self.burst, self.delivered))
+
+
 def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np.int64],
-                  r_ids: NDArray[np.int64], lost: NDArray[np.bool_], tally: ChannelTally,
-                  bursts: BurstRuns) -> NDArray[np.int8]:
+                  r_ids: NDArray[np.int64], lost: NDArray[np.bool_]
+                  ) -> tuple[NDArray[np.int8], list[PhaseAir]]:
     """Why each of a phase's pairs (sender id, receiver id) was lost, from the outcome the
     medium computed for the radio's fate (a pair the radio lost that the medium delivered
     or was not asked about was cut: a partition, a failed radio, the configured loss); and
-    the phase's airtime, queueing delays and burst runs into the tally."""
+    the phase's air, queueing delays and burst flags, to tally once it is delivered."""
     cause = np.where(lost, CAUSE_CUT, CAUSE_DELIVERED).astype(np.int8)
+    air: list[PhaseAir] = []
     if recorder is None:
-        return cause
+        return cause, air
     plan_keys = link_keys(s_ids, r_ids)
     order = np.argsort(plan_keys, kind="stable")
     sorted_keys = plan_keys[order]
@@ -409,9 +435,9 @@ def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np
             cause[order[pos[hit]]] = why[hit]
         airtime = np.asarray(recorder.profile.airtime_s(np.asarray(tx.nbytes)), dtype=np.float64)
         _u, inv = np.unique(receiver, return_inverse=True)
-        tally.add_air(phase, np.bincount(inv, weights=airtime[t]).astype(np.float64))
         start = np.asarray(out.start_s, dtype=np.float64)
         ready = np.asarray(tx.ready_s, dtype=np.float64)[t]
-        tally.add_queue(np.maximum(start[delivered] - ready[delivered], 0.0))
-        tally.add_bursts(bursts.step(keys, why == CAUSE_BURST))
-    return cause
+        air.append(PhaseAir(phase, np.bincount(inv, weights=airtime[t]).astype(np.float64),
+                            np.maximum(start[delivered] - ready[delivered], 0.0), keys,
+                            why == CAUSE_BURST, delivered))
+    return cause, air

@@ -58,6 +58,7 @@ from swarm.runtime.airstats import (
     BurstRuns,
     ChannelTally,
     MediumRecorder,
+    PhaseAir,
     count_causes,
     distance_bins,
     medium_causes,
@@ -118,6 +119,7 @@ class _Plan:
     #: the radio lost it (airstats' CAUSE_*; 0 where delivered)
     bins: NDArray[np.int64] | None = None
     cause: NDArray[np.int8] | None = None
+    air: list[PhaseAir] | None = None  # a shared medium's air, queueing and bursts
 
 
 @dataclass(frozen=True)
@@ -565,6 +567,8 @@ class AgentHost:
                 c.frames_delivered += int((heard & ~plan.lost).sum())
                 c.frames_dropped += int((heard & plan.lost).sum())
                 count_causes(c, self.air, plan, heard)
+            for pa in plan.air or ():
+                pa.tally(self.air, self._bursts)
             if len(plan.recv):
                 spoke = np.isin(plan.send, got_ids)
                 if timed_out and len(plan.delay):
@@ -790,8 +794,8 @@ class AgentHost:
         fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
         lost = fate.lost
         bins = self._pair_bin[keep]
-        cause = medium_causes(self._recorder, phase, s_ids, radio.ids[self._active_rows[r_idx]],
-                              lost, self.air, self._bursts)
+        cause, air = medium_causes(self._recorder, phase, s_ids,
+                                   radio.ids[self._active_rows[r_idx]], lost)
         sel = ~lost & self._wanted(r_idx, s_ids)
         recv, send = r_idx[sel], s_ids[sel]
         order = np.lexsort((send, recv))
@@ -802,7 +806,7 @@ class AgentHost:
             s_ids, lost = s_ids[fate.counted], lost[fate.counted]
             bins, cause = bins[fate.counted], cause[fate.counted]
         plan.recv, plan.send, plan.delay, plan.heard, plan.lost = recv, send, delay, s_ids, lost
-        plan.bins, plan.cause = bins, cause
+        plan.bins, plan.cause, plan.air = bins, cause, air
         plan.need = self._need(phase, send)
         self._trace_plan(recv, send)
 
