@@ -43,6 +43,9 @@ class Measure:
     total: bool = False  # its run total in ``result.json``'s ``frames`` section
     csv: bool = False  # a ``runs.csv`` column (a count's run total, or the run figure)
     summary: str | None = None  # its label in ``swarm run``'s health line, if it has one
+    #: where ``result.json`` keeps a run figure that is not at its top level, nor in
+    #: ``frames`` or ``decision`` (a dotted path, e.g. ``channel.collision_share``)
+    path: str | None = None
 
     @property
     def description(self) -> str:
@@ -50,9 +53,9 @@ class Measure:
         return f"{self.meaning} ({self.unit})"
 
 
-def _run(name: str, unit: str, meaning: str) -> Measure:
+def _run(name: str, unit: str, meaning: str, path: str | None = None) -> Measure:
     """A figure of the whole run that is a ``runs.csv`` column."""
-    return Measure(name, unit, meaning, "run", csv=True)
+    return Measure(name, unit, meaning, "run", csv=True, path=path)
 
 
 MEASURES: tuple[Measure, ...] = (
@@ -151,6 +154,14 @@ MEASURES: tuple[Measure, ...] = (
     _run("coupling_strength", "share", "paper Eq. 26, mean over epochs"),
     Measure("invalid_commits", "commits", "commits the world refused (an action outside the "
             "agent's set)", "run", summary="invalid commits"),
+    _run("negotiation_min_per_agent", "min", "mission minutes each agent's decisions took to "
+         "take effect in the world (--decision-time world; 0 when instant)"),
+    _run("radio", "profile name", "the radio profile the run used", path="channel.profile"),
+    _run("collision_share", "share of frame-receiver pairs", "pairs the radio lost to "
+         "collisions over every pair it decided", path="channel.collision_share"),
+    _run("airtime_busiest_s", "s of air per phase", "the airtime of the frames around the "
+         "busiest receiver, mean over phases (0 for the ideal radio)",
+         path="channel.airtime_s_per_phase.busiest_mean"),
     _run("schedule_digest", "sha256", "every committed action, in order: the same digest is "
          "the same schedule"),
     _run("wall_total_s", "s, emulator wall clock", "the whole run"),
@@ -177,7 +188,14 @@ def host_counts() -> tuple[str, ...]:
 def run_value(doc: dict[str, object], name: str) -> object:
     """Measure ``name`` of a ``result.json`` document: a run figure or count at the top
     level, a count's total in ``frames``, or a decision figure (``decision.<name>`` or its
-    ``decision.<name>_total``); None where the document has none."""
+    ``decision.<name>_total``, or its registered ``path``); None where the document has
+    none."""
+    m = BY_NAME.get(name)
+    if m is not None and m.path is not None:
+        node: object = doc
+        for part in m.path.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        return node
     for where in (doc, doc.get("frames"), doc.get("decision")):
         if isinstance(where, dict):
             if name in where:

@@ -95,7 +95,7 @@ def test_compare_command_and_its_markdown_report(tmp_path: Path) -> None:
 def test_every_paper_group_and_analysis_is_defined() -> None:
     g = groups()
     assert list(g) == ["interval", "limit", "scale", "agents", "cost-power", "radius",
-                       "coupling", "paln-vs-raln", "dim-reduction"]
+                       "coupling", "paln-vs-raln", "dim-reduction", "radios"]
     scen = {p.scenario for panel in g["scale"].panels for p in panel.points}
     assert scen == {f"random_{k}" for k in range(1, 10)}
     assert {p.scenario for panel in g["cost-power"].panels for p in panel.points} == (
@@ -185,3 +185,33 @@ def test_a_param_reaches_only_its_algorithms_rows_and_bad_ones_are_one_line(
     p = swarm_here(*base, "--param", "tau=2", "--out", str(tmp_path / "bad"))
     assert p.returncode == 2 and "expected ALGO.NAME=VALUE" in p.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_radios_group_runs_every_row_under_every_radio_with_decisions_in_the_world(
+        tmp_path: Path) -> None:
+    from tools.runs.experiment import RADIO_ROWS, RADIOS, group_rows
+
+    g = groups()["radios"]
+    assert [p.title for p in g.panels] == list(RADIOS)
+    assert group_rows(g, quick=True) == RADIO_ROWS  # every decentralized row, quick or not
+    llm = {"llm": {"endpoint": "http://127.0.0.1:9/v1", "model": "m"}}
+    assert group_rows(g, algo_params=llm) == (*RADIO_ROWS, "llm")
+    run = run_experiment("radios", tmp_path, seeds=[0], algorithms=["greedy", "hoas-paln"],
+                         limit_time=15, jobs=1, progress=False, bound="off")
+    assert not run.outcome.failures
+    rows = read_csv(run.out / "runs.csv")
+    assert {(r["algorithm"], r["setting"]) for r in rows} == {
+        (a, f"radio={r}") for a in ("greedy", "hoas-paln") for r in RADIOS}
+    by = {(r["algorithm"], r["setting"]): r for r in rows}
+    assert float(by[("greedy", "radio=ideal")]["collision_share"]) == 0.0
+    assert float(by[("greedy", "radio=wifi")]["collision_share"]) > 0.0
+    assert float(by[("greedy", "radio=lora-sf12")]["airtime_busiest_s"]) > 1.0
+    doc = json.loads((run.out / "runs/random_1/radio-wifi-bursty/greedy/seed0/result.json")
+                     .read_text())
+    assert doc["params"]["decision_time"] == "world"
+    assert doc["channel"]["profile"] == "wifi-bursty"
+    assert plot_experiment(run) == run.out / "radios.png"
+    text = write_group_markdown("radios", run.out).read_text()  # type: ignore[union-attr]
+    for r in RADIOS:
+        table = text.split(f"**{r}**")[1].split("**")[0]
+        assert "| greedy | " in table and "| hoas-paln | " in table

@@ -15,7 +15,7 @@ from tools.commands import options
 from tools.commands.run import add_plugin_option
 from tools.outputs.result_figures import plot_completion, plot_trajectory
 from tools.outputs.tables import markdown
-from tools.runs.compare import Cell, GridOutcome, parse_seeds, run_grid
+from tools.runs.compare import Cell, GridOutcome, parse_seeds, radio_cells, run_grid
 from tools.runs.experiment import (
     COMPARISON,
     DATASETS,
@@ -47,6 +47,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="a parameter of one algorithm's rows, e.g. llm.endpoint=URL or "
                         "hoas-paln.tau=2 (repeatable; default: each algorithm's defaults, "
                         "see `swarm algos`)")
+    c.add_argument("--radios", default=None, metavar="LIST",
+                   help="comma-separated radio profiles (swarm channel profiles): every run "
+                        "under each (default: each scenario's radio)")
+    options.decision_timing(c, grid=True)
     c.add_argument("--transport", default=GRID_TRANSPORT, choices=("memory", "zenoh"),
                    help="memory (lockstep, fast) or zenoh (real messaging)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -79,6 +83,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="folder of the groups' results")
     e.add_argument("--jobs", type=int, default=None,
                    help="parallel processes (default: cores)")
+    e.add_argument("--param", type=options.algo_name_value, action="append", default=[],
+                   metavar="ALGO.NAME=VALUE",
+                   help="a parameter of one algorithm's rows (repeatable); the radios group "
+                        "has the llm row when llm.endpoint is given (with llm.model)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _bound_option(e)
     add_plugin_option(e)
@@ -130,9 +138,16 @@ def _compare(a: argparse.Namespace) -> int:
     seeds = parse_seeds(a.seeds)
     overrides = tuple((k, v) for k, v in (("limit_time", a.limit_time), ("interval", a.interval),
                                           ("radius", a.radius)) if v is not None)
-    setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
+    label = ",".join(f"{k}={v:g}" for k, v in overrides)
+    timing = tuple((k, v) for k, v in (("decision_time", a.decision_time),
+                                       ("decision_deadline_s", a.decision_deadline_s),
+                                       ("time_scale", a.time_scale)) if v is not None)
+    label = ",".join(x for x in (label, *(f"{k}={v}" for k, v in timing
+                                          if k != "time_scale")) if x)
     of_algo = _algo_params(a.param, algos)
-    cells = [Cell(al, sc, s, setting, overrides + of_algo.get(al, ()))
+    cells = [Cell(al, sc, s, ",".join(x for x in (label, rlabel) if x) or "default",
+                  overrides + timing + rov + of_algo.get(al, ()))
+             for rlabel, rov in radio_cells(_split(a.radios) if a.radios else None)
              for sc in _split(a.scenarios) for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
                        bound=a.bound)
@@ -183,12 +198,17 @@ def _experiment(a: argparse.Namespace) -> int:
     if a.group != "all" and a.group not in groups():
         raise ValueError(f"unknown experiment {a.group!r}; valid: all, {', '.join(groups())}")
     seeds = parse_seeds(a.seeds or ("0" if a.quick else "0-4"))
+    given: dict[str, dict[str, Any]] = {}
+    for algo, pname, value in a.param:
+        given.setdefault(algo, {})[pname] = value
+    for algo, params in given.items():
+        make_params(get_algorithm(algo), params)  # an unknown or bad value: one line, now
     failed = skipped = 0
     for name in names:
         run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
                              algorithms=_split(a.algos) if a.algos else None,
                              datasets=_split(a.datasets), limit_time=a.limit_time, jobs=a.jobs,
-                             progress=not a.quiet, bound=a.bound)
+                             progress=not a.quiet, bound=a.bound, algo_params=given)
         for title, why in run.skipped:
             print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
         skipped += len(run.skipped)

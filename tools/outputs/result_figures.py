@@ -173,6 +173,8 @@ def group_figure(group: Any, rows: Sequence[dict[str, Any]]) -> Figure:
     algos = [a for a in group.algorithms if any(r["algorithm"] == a for r in rows)]
     if group.kind == "bars":
         return _bars(group, rows, algos)
+    if group.kind == "radios":
+        return _radios(group, rows, algos)
     comp = _values(rows, "completion_rate")
     lat = {m: _values(rows, m) for m, *_ in LATENCY_SERIES}
     coup = _values(rows, "coupling_strength")
@@ -273,6 +275,114 @@ def _bars(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figur
                ncol=max(1, len(seen)), frameon=False)
     fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})")
     return fig
+
+
+def _radios(group: Any, rows: Sequence[dict[str, Any]], algos: list[str]) -> Figure:
+    """One panel per radio: each algorithm a point at (decision latency, completion), the
+    latency the critical path's epoch median on one log scale shared by every panel
+    (milliseconds to seconds: the radios side by side), each with its 95 % interval in both
+    directions where it has n >= 3 runs (every run drawn on its own below that)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    comp = _values(rows, "completion_rate")
+    lat = _values(rows, "critical_s_p50")
+    panels = [pn for pn in group.panels
+              if any((a, pn.points[0].scenario, pn.points[0].setting) in comp for a in algos)]
+    if not panels:
+        raise ValueError(f"experiment {group.name}: no panel has a finished run to draw")
+    cols = min(3, len(panels))
+    nrow = -(-len(panels) // cols)
+    fig, axes = plt.subplots(nrow, cols, figsize=(4.2 * cols, 3.6 * nrow), squeeze=False,
+                             sharex=True, sharey=True, layout="constrained")
+    ns: list[int] = []
+    for j, panel in enumerate(panels):
+        ax = axes[j // cols][j % cols]
+        p = panel.points[0]
+        for a in algos:
+            k = (a, p.scenario, p.setting)
+            if k not in comp or k not in lat:
+                continue
+            cv, lv = comp[k], lat[k]
+            ns.append(len(cv))
+            col, mk = colour(a), marker(a)
+            ci, li = interval(cv, rate=True), interval(lv, rate=False)
+            if ci is None or li is None:
+                ax.plot(lv, cv, linestyle="none", marker=mk, color=col, alpha=0.5, ms=4)
+                ax.plot([_mean(lv)], [_mean(cv)], linestyle="none", marker=mk, color=col,
+                        label=a, ms=7)
+            else:
+                ax.errorbar([li[0]], [ci[0]], xerr=[[li[0] - li[1]], [li[2] - li[0]]],
+                            yerr=[[ci[0] - ci[1]], [ci[2] - ci[0]]], marker=mk, color=col,
+                            capsize=3, linestyle="none", label=a, ms=6)
+        ax.set_xscale("log")
+        ax.xaxis.set_major_locator(LogLocator(base=10))
+        ax.xaxis.set_major_formatter(FuncFormatter(_seconds_label))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.tick_params(axis="x", labelbottom=True)
+        ax.set_title(panel.title)
+        ax.set_xlabel(panel.xlabel)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    for j in range(len(panels), nrow * cols):
+        axes[j // cols][j % cols].set_visible(False)
+    for i in range(nrow):
+        axes[i][0].set_ylabel("task completion rate")
+    seen: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center",
+               ncol=max(1, min(len(seen), 8)), frameon=False)
+    fig.suptitle(f"{group.title}: {count_note(rows)} ({_band_note(ns)})")
+    return fig
+
+
+def comparison_figure(rows: Sequence[dict[str, Any]], metric: str, by: str) -> Figure:
+    """A comparison's ``metric`` per value of column ``by``, one bar per algorithm (mean
+    over the runs, its 95 % interval where it has n >= 3, every run's value below that)."""
+    if not rows:
+        raise ValueError("the comparison has no finished run to draw")
+    if by not in rows[0] or metric not in rows[0]:
+        raise ValueError(f"no column {by if by not in rows[0] else metric!r} in the rows "
+                         f"(columns: {', '.join(list(rows[0])[:12])}, ...)")
+    algos = list(dict.fromkeys(str(r["algorithm"]) for r in rows))
+    xs = list(dict.fromkeys(str(r[by]) for r in rows))
+    rate = metric in ("completion_rate", "weighted_completion_rate", "collision_share")
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.6 * len(xs) * max(1, len(algos))), 3.8),
+                           layout="constrained")
+    width = 0.8 / max(1, len(algos))
+    ns: list[int] = []
+    for k, a in enumerate(algos):
+        for i, x in enumerate(xs):
+            v = [float(r[metric]) for r in rows if str(r["algorithm"]) == a
+                 and str(r[by]) == x and r.get(metric) not in (None, "")]
+            if not v:
+                continue
+            ns.append(len(v))
+            pos = i + k * width
+            ax.bar([pos], [_mean(v)], width, color=colour(a), label=a if i == 0 else None)
+            iv = interval(v, rate=rate)
+            if iv is None:
+                ax.plot([pos] * len(v), v, "k.", ms=3, alpha=0.6)
+            else:
+                ax.errorbar([pos], [iv[0]], yerr=[[iv[0] - iv[1]], [iv[2] - iv[0]]], capsize=3,
+                            color="k", linestyle="none")
+    ax.set_xticks([i + width * (len(algos) - 1) / 2 for i in range(len(xs))], xs)
+    ax.set_xlabel(by)
+    ax.set_ylabel(metric)
+    if rate:
+        ax.set_ylim(0, 1.02)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(frameon=False, fontsize="small")
+    ax.set_title(f"{metric} by {by}\n{count_note(rows)} ({_band_note(ns)})", fontsize="medium")
+    return fig
+
+
+def _seconds_label(v: float, _pos: Any) -> str:
+    """A latency tick: ``1 ms``, ``100 ms``, ``10 s``."""
+    if v >= 1.0:
+        return f"{v:g} s"
+    return f"{v * 1e3:g} ms"
 
 
 KIND_STYLE = {"uav": ("tab:blue", "UAV"), "worker": ("tab:green", "worker"),

@@ -146,13 +146,13 @@ def _llm_table(groups: Sequence[tuple[str, Sequence[dict[str, str]]]]) -> list[s
     return [*out, ""]
 
 
-def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %") -> str:
+def _cell(vals: Sequence[float], scale: float = 100.0, unit: str = " %", digits: int = 1) -> str:
     if not vals:
         return "-"
     m, h = ci95([v * scale for v in vals])
     if len(vals) == 1:  # one seed has no interval: say so rather than "± 0.0"
-        return f"{m:.1f}{unit} (n = 1)"
-    return f"{m:.1f} ± {h:.1f}{unit}"
+        return f"{m:.{digits}f}{unit} (n = 1)"
+    return f"{m:.{digits}f} ± {h:.{digits}f}{unit}"
 
 
 def _present(by: dict[tuple[str, str, str], list[dict[str, str]]], a: str, p: Any,
@@ -168,7 +168,10 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
     Line groups: per panel, one row per algorithm and one column per setting
     (completion, mean ± 95 % CI over seeds), then the bound row. Coupling: per
     dataset, one row per radius (coupling strength, completion and decision time of
-    each algorithm, bound). Bars: per dataset, one row per algorithm.
+    each algorithm, bound). Bars: per dataset, one row per algorithm. Radios: per radio,
+    one row per algorithm (completion, critical path p50 and p99, deadline cuts, the
+    collision share, the busiest neighbourhood's air per phase, minutes lost to
+    negotiation per agent).
     """
     by: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
     for r in rows:
@@ -223,6 +226,21 @@ def group_markdown(rows: Sequence[dict[str, str]], group: Any) -> str:
                               _cell(_present(by, a, p, "critical_s_p50"), 1e3, ""),
                               _cell(vals(a, p, "epoch_wall_s_mean"), 1e3, "")]
                 out.append("| " + " | ".join([*cells, bound(p)]) + " |")
+        elif group.kind == "radios":
+            p = panel.points[0]
+            out += [f"**{panel.title}**", "",
+                    "| algorithm | completion | critical p50 ms | critical p99 ms | "
+                    "deadline cuts | collisions | busiest air ms/phase | "
+                    "negotiation min/agent |", "|---|---|---|---|---|---|---|---|"]
+            for a in algos:
+                cuts = _present(by, a, p, "deadline_cuts")
+                out.append(f"| {a} | {_cell(vals(a, p, 'completion_rate'))} | "
+                           f"{_cell(_present(by, a, p, 'critical_s_p50'), 1e3, '')} | "
+                           f"{_cell(_present(by, a, p, 'critical_s_p99'), 1e3, '')} | "
+                           f"{_cell(cuts, 1.0, '')} | "
+                           f"{_cell(_present(by, a, p, 'collision_share'))} | "
+                           f"{_cell(_present(by, a, p, 'airtime_busiest_s'), 1e3, '')} | "
+                           f"{_cell(_present(by, a, p, 'negotiation_min_per_agent'), 1.0, '', 2)} |")
         else:
             p = panel.points[0]
             out += [f"**{panel.title}**", "",

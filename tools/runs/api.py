@@ -30,7 +30,7 @@ from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.runs.compare import Cell, read_csv, run_grid
+from tools.runs.compare import Cell, radio_cells, read_csv, run_grid
 from tools.runs.single import run_once, write_results
 
 ScenarioLike = str | Path | Scenario
@@ -148,20 +148,23 @@ def _result(raw: dict[str, Any], out: Path | None) -> Result:
 def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed: int = 0, *,
         transport: str = RUN_TRANSPORT, scenario_seed: int | None = None, interval: float = 5.0,
         limit_time: float = 180.0, radius: float | None = None,
-        params: dict[str, Any] | None = None, radio: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None, radio: str | dict[str, Any] | None = None,
         processes: int = 0, out: str | Path | None = None, progress: bool = False,
         **options: Any) -> Result:
     """Run one scenario with one algorithm; as ``swarm run`` (Zenoh messaging by
     default; ``transport="memory"`` for the lockstep in-memory runtime).
 
     ``params`` are the algorithm's parameters (``swarm.algorithms()[algo].params_type``);
-    ``radio`` a :class:`swarm.radio.RadioConfig`'s fields; ``out`` a folder to write
-    the result files into (default: none written). Other :class:`RunSpec` fields
-    (``max_phases``, ``phase_timeout_ms``, ``listen``, ...) pass as keywords."""
+    ``radio`` a radio profile's name (``"wifi"``, ``"lora-sf7"``: ``swarm channel
+    profiles``), a profile document, or a :class:`swarm.radio.RadioConfig`'s fields
+    (``{"profile": "wifi", "loss": 0.1}``); ``out`` a folder to write the result files
+    into (default: none written). Other :class:`RunSpec` fields (``max_phases``,
+    ``decision_time``, ``decision_deadline_s``, ``time_scale``, ``listen``, ...) pass as
+    keywords."""
     spec = RunSpec(scenario=scenario, algorithm=algo, seed=seed, scenario_seed=scenario_seed,
                    interval=interval, limit_time=limit_time, radius=radius,
-                   algo_params=dict(params or {}), radio=dict(radio or {}), transport=transport,
-                   processes=processes, **options)
+                   algo_params=dict(params or {}), radio=radio_config(radio),
+                   transport=transport, processes=processes, **options)
     progress_fn: ProgressFn | None = None
     if progress:
         from tools.runs.single import print_epoch
@@ -177,6 +180,21 @@ def run(scenario: ScenarioLike = DEFAULT_SCENARIO, algo: str = "hoas-paln", seed
     return res
 
 
+def radio_config(radio: str | dict[str, Any] | None) -> dict[str, Any]:
+    """A run's radio setting from what ``swarm.run`` takes: a profile's name, a profile
+    document (it has a ``kind``), or RadioConfig fields."""
+    if radio is None:
+        return {}
+    if isinstance(radio, str):
+        return {"profile": radio}
+    if isinstance(radio, dict) and "kind" in radio and "name" in radio:
+        return {"profile": dict(radio)}
+    if isinstance(radio, dict):
+        return dict(radio)
+    raise ValueError(f"radio: a profile's name, a profile document or RadioConfig fields, "
+                     f"got {type(radio).__name__}")
+
+
 @dataclass
 class Comparison:
     """A finished grid: one row per run and the summary (mean and 95 % CI per algorithm,
@@ -186,6 +204,15 @@ class Comparison:
     rows: list[dict[str, Any]]
     summary: list[dict[str, Any]]
     failures: list[tuple[str, str]]
+
+    def plot(self, metric: str = "completion_rate", by: str = "radio") -> Any:
+        """A matplotlib figure of ``metric`` (a ``runs.csv`` column: ``completion_rate``,
+        ``critical_s_p50``, ...) per value of the column ``by`` (``radio``, ``scenario``,
+        ``setting``), one bar per algorithm: the mean over seeds with its 95 % interval
+        where there are three seeds or more."""
+        from tools.outputs.result_figures import comparison_figure
+
+        return comparison_figure(self.rows, metric, by)
 
     def __repr__(self) -> str:
         return (f"Comparison({len(self.rows)} runs, {len(self.failures)} failed, "
@@ -206,11 +233,14 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
             seeds: int | Iterable[int] | str = 5, *, out: str | Path | None = None,
             jobs: int | None = None, transport: str = GRID_TRANSPORT, limit_time: float | None = None,
             interval: float | None = None, radius: float | None = None,
+            radios: Sequence[str | dict[str, Any]] | None = None,
+            decision_time: str | None = None, decision_deadline_s: float | str | None = None,
             progress: bool = False) -> Comparison:
     """Every algorithm on every scenario at every seed (``seeds``: a count, a list or
     ``"0-4"``), in parallel processes, as ``swarm compare`` (memory transport by
-    default). Results go to ``out`` (default: a new temporary folder); runs already
-    there are read back, not repeated."""
+    default), and under every radio of ``radios`` (profile names or documents; the rows'
+    ``radio`` column names it). Results go to ``out`` (default: a new temporary folder);
+    runs already there are read back, not repeated."""
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
     if isinstance(scenarios, (str, Path, Scenario)):
         scenarios = [scenarios]
@@ -222,8 +252,14 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
             names.append(str(sc))
     overrides = tuple((k, v) for k, v in (("limit_time", limit_time), ("interval", interval),
                                           ("radius", radius)) if v is not None)
-    setting = ",".join(f"{k}={v:g}" for k, v in overrides) or "default"
-    cells = [Cell(a, s, seed, setting, overrides) for s in names for a in algos
+    label = ",".join(f"{k}={v:g}" for k, v in overrides)
+    timing = tuple((k, v) for k, v in (("decision_time", decision_time),
+                                       ("decision_deadline_s", decision_deadline_s))
+                   if v is not None)
+    label = ",".join(x for x in (label, *(f"{k}={v}" for k, v in timing)) if x)
+    cells = [Cell(a, s, seed, ",".join(x for x in (label, rlabel) if x) or "default",
+                  overrides + timing + rov)
+             for rlabel, rov in radio_cells(radios) for s in names for a in algos
              for seed in _seeds(seeds)]
     outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress)
     fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)

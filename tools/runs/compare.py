@@ -53,8 +53,9 @@ RUN_COLUMNS = ("algorithm", "scenario", "setting", "seed", *names(csv=True), "up
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
                    "rounds_mean", "frames_sent", "mean_moving_distance_km",
-                   "coupling_strength", "charging_events", "upper_bound", "llm_requests",
-                   "llm_invalid", "llm_answer_s_p50", "llm_answer_s_p99")
+                   "coupling_strength", "charging_events", "deadline_cuts", "collision_share",
+                   "airtime_busiest_s", "negotiation_min_per_agent", "upper_bound",
+                   "llm_requests", "llm_invalid", "llm_answer_s_p50", "llm_answer_s_p99")
 
 
 @dataclass(frozen=True)
@@ -69,9 +70,10 @@ class Cell:
 
     def spec(self, transport: str) -> RunSpec:
         kw = dict(self.overrides)
+        for k in ("algo_params", "radio"):
+            if isinstance(kw.get(k), str):  # (JSON text: what keeps a cell hashable)
+                kw[k] = json.loads(kw[k])
         params = kw.pop("algo_params", {})
-        if isinstance(params, str):  # (JSON text: what keeps a cell hashable)
-            params = json.loads(params)
         return RunSpec(scenario=self.scenario, algorithm=self.algorithm, seed=self.seed,
                        transport=transport, algo_params=dict(params), **kw)
 
@@ -85,6 +87,28 @@ class Cell:
 #: anything is allocated, so a typo such as ``--seeds 0-1000000000`` is an error, not a
 #: machine out of memory
 MAX_GRID_RUNS = 100_000
+
+
+def radio_cells(radios: Sequence[str | Mapping[str, Any]] | None
+                ) -> list[tuple[str, tuple[tuple[str, Any], ...]]]:
+    """The grid's radio dimension: for each radio (a shipped profile's name, or a profile
+    document), its setting label and its cell override; one unlabelled entry when no
+    radio is asked for (each scenario's own radio)."""
+    if not radios:
+        return [("", ())]
+    out: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
+    for r in radios:
+        prof: str | dict[str, Any]
+        if isinstance(r, str):
+            name, prof = r, r
+        elif isinstance(r, Mapping) and isinstance(r.get("name"), str):
+            name, prof = str(r["name"]), dict(r)
+        else:
+            raise ValueError(f"a radio is a profile's name or a profile document with a "
+                             f"name, got {r!r:.60}")
+        out.append((f"radio={name}", (("radio", json.dumps({"profile": prof},
+                                                           sort_keys=True)),)))
+    return out
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -424,7 +448,7 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     for k in order:
         g = groups[k]
         row: dict[str, Any] = {"algorithm": k[0], "scenario": k[1], "setting": k[2],
-                               "runs": len(g)}
+                               "radio": g[0].get("radio"), "runs": len(g)}
         for m in SUMMARY_METRICS:
             if any(x.get(m) in (None, "") for x in g):  # e.g. a setting without its bound
                 row[f"{m}_mean"] = row[f"{m}_ci95"] = None

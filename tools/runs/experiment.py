@@ -7,6 +7,7 @@ comparison algorithms × seeds. Each group writes ``DIR/GROUP/runs.csv``,
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -30,15 +31,40 @@ QUICK_ALGOS: tuple[str, ...] = ("greedy", "hoas-raln", "hoas-paln")
 #: half of the quick set's time (its 223,000 triples; it stays in the full set)
 QUICK_DATASETS: tuple[str, ...] = tuple(d for d in DATASETS if d != "taxi")
 
+#: ``experiment radios`` (docs/channel-runs.md): every decentralized row under every radio,
+#: decisions taking their time in the world
+RADIO_ROWS: tuple[str, ...] = ("hoas-paln", "hoas-raln", "cbba", "grape", "hoas-mgm", "kwta",
+                               "greedy")
+RADIOS: tuple[str, ...] = ("ideal", "wifi", "wifi-10mhz", "lora-sf7", "lora-sf12",
+                           "wifi-bursty")
+#: wifi with Gilbert-Elliott bursts: 10 % mean loss in bursts of 5 frames (the chain steps
+#: once a phase, and a link carries one frame a phase)
+BURSTY = {"name": "wifi-bursty", "bursts": {"mean_loss": 0.1, "mean_burst": 5.0},
+          "description": "wifi (802.11a at 6 Mbps, see its profile) with a Gilbert-Elliott "
+                         "chain on every link: 10 % mean loss in bursts of 5 frames"}
+
+
+def radio_setting(name: str) -> dict[str, Any]:
+    """A run's ``radio`` setting for one of :data:`RADIOS` (a shipped profile's name, or
+    the bursty wifi as a profile document)."""
+    if name == "wifi-bursty":
+        from swarm.radio.channel.profiles import shipped_document
+
+        return {"profile": shipped_document("wifi") | BURSTY}
+    return {"profile": name}
+
 
 @dataclass(frozen=True)
 class Point:
     x: str  # the x-axis label, e.g. "10" or "40x40"
     scenario: str
     overrides: tuple[tuple[str, Any], ...] = ()
+    label: str | None = None  # the setting's name when the overrides are not one
 
     @property
     def setting(self) -> str:
+        if self.label is not None:
+            return self.label
         return ",".join(f"{k}={v}" for k, v in self.overrides) or "default"
 
 
@@ -55,7 +81,7 @@ class Group:
     title: str
     panels: tuple[Panel, ...]
     algorithms: tuple[str, ...] = COMPARISON
-    kind: str = "lines"  # lines | coupling | bars
+    kind: str = "lines"  # lines | coupling | bars | radios
 
 
 def _over(datasets: Sequence[str], key: str, values: Sequence[Any], xlabel: str) -> tuple[Panel, ...]:
@@ -111,6 +137,13 @@ def groups(datasets: Sequence[str] = DATASETS) -> dict[str, Group]:
         Group("dim-reduction", "Decision time with (3-D) and without (5-D) dimension reduction",
               tuple(Panel(d, "", (Point(d, d),)) for d in datasets),
               algorithms=("hoas-paln", "hoas-5d"), kind="bars"),
+        Group("radios", "Which algorithm survives which radio (decision time in the world)",
+              tuple(Panel(r, "decision latency (critical path, epoch median)",
+                          (Point(r, "random_1", (("radio", json.dumps(radio_setting(r),
+                                                                     sort_keys=True)),
+                                                 ("decision_time", "world")),
+                                 label=f"radio={r}"),)) for r in RADIOS),
+              algorithms=(*RADIO_ROWS, "llm"), kind="radios"),
     )}
 
 
@@ -139,8 +172,22 @@ def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:
     return replace(group, panels=tuple(keep)), skipped
 
 
+def group_rows(group: Group, *, quick: bool = False, algorithms: Sequence[str] | None = None,
+               algo_params: dict[str, dict[str, Any]] | None = None) -> tuple[str, ...]:
+    """The rows a group runs: ``algorithms`` if given; else its own (with ``quick``, a line
+    group's core rows only); the radios group has the llm row only with an endpoint."""
+    if algorithms:
+        return tuple(algorithms)
+    wanted = (tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind != "lines")
+              if quick else group.algorithms)
+    if group.kind == "radios" and "endpoint" not in (algo_params or {}).get("llm", {}):
+        wanted = tuple(a for a in wanted if a != "llm")  # no model to ask
+    return wanted
+
+
 def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
-             limit_time: float | None = None) -> list[Cell]:
+             limit_time: float | None = None,
+             algo_params: dict[str, dict[str, Any]] | None = None) -> list[Cell]:
     cells: list[Cell] = []
     seen: set[tuple[str, str, str, int]] = set()
     for panel in group.panels:
@@ -149,19 +196,25 @@ def cells_of(group: Group, algorithms: Sequence[str], seeds: Sequence[int],
             if limit_time is not None and "limit_time" not in dict(ov):
                 ov = (*ov, ("limit_time", limit_time))
             for a in algorithms:
+                mine = (algo_params or {}).get(a)
+                aov = (*ov, ("algo_params", json.dumps(mine, sort_keys=True))) if mine else ov
                 for s in seeds:
                     key = (a, p.scenario, p.setting, s)
                     if key not in seen:
                         seen.add(key)
-                        cells.append(Cell(a, p.scenario, s, p.setting, ov))
+                        cells.append(Cell(a, p.scenario, s, p.setting, aov))
     return cells
 
 
 def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = False,
                    algorithms: Sequence[str] | None = None, datasets: Sequence[str] = DATASETS,
                    limit_time: float | None = None, jobs: int | None = None,
-                   progress: bool = True, bound: str = "solve") -> ExperimentRun:
+                   progress: bool = True, bound: str = "solve",
+                   algo_params: dict[str, dict[str, Any]] | None = None) -> ExperimentRun:
     """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
+
+    ``algo_params``: parameters of one algorithm's rows (``--param ALGO.NAME=VALUE``); the
+    radios group has the ``llm`` row only when its endpoint is given there.
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
@@ -172,9 +225,7 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
         raise ValueError(f"unknown experiment {name!r}; valid: all, {', '.join(table)}")
     group, skipped = available_panels(table[name])
     known = registered()
-    wanted = tuple(algorithms) if algorithms else (
-        tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind != "lines")
-        if quick else group.algorithms)
+    wanted = group_rows(group, quick=quick, algorithms=algorithms, algo_params=algo_params)
     missing = [a for a in wanted if a not in known]
     if algorithms and missing:
         raise ValueError(f"unknown algorithm(s) {', '.join(missing)}; valid: {', '.join(known)}")
@@ -182,7 +233,7 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     if not algos:
         raise ValueError(f"experiment {name!r}: none of {', '.join(wanted)} is registered")
     gdir = out / name
-    cells = cells_of(group, algos, seeds, limit_time)
+    cells = cells_of(group, algos, seeds, limit_time, algo_params)
     # groups share settings (Random_1 at the defaults is in most of them): a run another
     # group under ``out`` has finished with the same key is copied, not run again
     others = [d for d in sorted(out.iterdir()) if d.is_dir() and d.name != name] if (
