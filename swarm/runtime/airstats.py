@@ -348,39 +348,41 @@ class BurstRuns:
 class MediumRecorder:
     """A thin adapter over a shared medium's radio: it keeps each outcome the radio's
     medium computes (``Medium.run``: the causes, the start and end of every frame on the
-    air), so the host can tally them without computing them twice. It sees, never changes."""
+    air), so the host can tally them without computing them twice. It sees, never changes.
 
-    def __init__(self, medium: Any) -> None:
-        self._medium = medium
-        self.calls: list[tuple[Any, Any, Any]] = []
+    The radio picks its medium per epoch (``radio.medium``, that of the epoch's largest
+    radius, one per radio and so per host): :meth:`attach`, after the radio's
+    ``begin_epoch``, puts the recording in front of that medium's ``run``."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Any, Any, Any, Any]] = []
 
     @classmethod
     def install(cls, radio: Any) -> MediumRecorder | None:
-        """Put a recorder in front of ``radio``'s medium (None for a radio without one)."""
-        medium = getattr(radio, "medium", None)
-        if not getattr(radio, "needs_frames", False) or medium is None:
-            return None
-        if isinstance(medium, MediumRecorder):
-            return medium
-        rec = cls(medium)
-        radio.medium = rec
-        return rec
+        """A recorder for ``radio`` (None for a radio without a shared medium)."""
+        return cls() if getattr(radio, "needs_frames", False) else None
 
-    @property
-    def profile(self) -> Any:
-        return self._medium.profile
+    def attach(self, radio: Any) -> None:
+        """Record what the medium ``radio`` uses this epoch computes."""
+        try:
+            medium = radio.medium
+        except Exception:  # no medium yet (nobody on the air): nothing to record
+            return
+        if medium is None or getattr(medium, "_recorded_by", None) is self:
+            return
+        run = type(medium).run
 
-    def run(self, epoch: int, phase: int, tx: Any, rx: Any, pairs: Any = None) -> Any:
-        out = self._medium.run(epoch, phase, tx, rx, pairs)
-        self.calls.append((tx, rx, out))
-        return out
+        def recorded(epoch: int, phase: int, tx: Any, rx: Any, pairs: Any = None) -> Any:
+            out = run(medium, epoch, phase, tx, rx, pairs)
+            self.calls.append((tx, rx, out, medium.profile))
+            return out
 
-    def take(self) -> list[tuple[Any, Any, Any]]:
+        medium.run = recorded
+        medium._recorded_by = self
+
+    def take(self) -> list[tuple[Any, Any, Any, Any]]:
         calls, self.calls = self.calls, []
         return calls
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._medium, name)
 
 
 def link_keys(senders: NDArray[np.int64], receivers: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -420,7 +422,7 @@ def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np
     plan_keys = link_keys(s_ids, r_ids)
     order = np.argsort(plan_keys, kind="stable")
     sorted_keys = plan_keys[order]
-    for tx, _rx, out in recorder.take():
+    for tx, _rx, out, profile in recorder.take():
         if not len(out.tx):
             continue
         t = np.asarray(out.tx, dtype=np.int64)
@@ -433,7 +435,7 @@ def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np
             pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
             hit = (sorted_keys[pos] == keys) & ~delivered
             cause[order[pos[hit]]] = why[hit]
-        airtime = np.asarray(recorder.profile.airtime_s(np.asarray(tx.nbytes)), dtype=np.float64)
+        airtime = np.asarray(profile.airtime_s(np.asarray(tx.nbytes)), dtype=np.float64)
         _u, inv = np.unique(receiver, return_inverse=True)
         start = np.asarray(out.start_s, dtype=np.float64)
         ready = np.asarray(tx.ready_s, dtype=np.float64)[t]

@@ -297,6 +297,8 @@ class AgentHost:
         of the local online agents (others in ``views`` are ignored). From here on the
         host buffers the epoch's frames; :meth:`start` runs phase 0."""
         self.radio.begin_epoch(epoch, on_air.ids, on_air.xy, on_air.radius)
+        if self._recorder is not None:
+            self._recorder.attach(self.radio)
         self._epoch, self._phase = epoch, 0
         self._views = sorted((v for v in views if v.me.id in self._logic), key=lambda v: v.me.id)
         self._active = [v.me.id for v in self._views]
