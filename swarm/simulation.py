@@ -81,6 +81,9 @@ class RunRecord:
     figures: dict[str, Any] = field(default_factory=dict)  # the agents' own, every epoch merged
     #: what the radio did beyond the counts, every epoch merged (swarm.runtime.airstats)
     channel: ChannelTally = field(default_factory=ChannelTally)
+    #: per epoch decided, its links and collisions (``{"epoch", "links", "collisions"}``:
+    #: ChannelTally.epoch_links), what a run folder's channel.json keeps for the viewer
+    channel_epochs: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def phase_timeouts(self) -> int:
@@ -139,6 +142,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
             getattr(rec, f).extend(getattr(replay, f))
         rec.totals += replay.totals
         rec.channel.merge(replay.channel)
+        rec.channel_epochs.extend(replay.channel_epochs)
     for epoch, t in EpochClock(world, times):
         interrupts.raise_pending()  # a Ctrl-C some C code swallowed ends the run here
         _log_positions(world, rec, t)
@@ -185,6 +189,7 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
         rec.totals += outcome.counters
         merge(rec.figures, outcome.figures)
         if outcome.channel is not None:
+            rec.channel_epochs.append({"epoch": epoch, **outcome.channel.epoch_links()})
             rec.channel.merge(outcome.channel).fold()
         if progress is not None:
             progress(epoch, len(times), entry)

@@ -94,6 +94,11 @@ class ChannelTally:
     queue: dict[int, int] = field(default_factory=dict)
     #: frames a link lost in a row to a Gilbert-Elliott burst (length -> runs)
     bursts: dict[int, int] = field(default_factory=dict)
+    #: an epoch's links [sender, receiver, frames, delivered] (pairs within the sender's
+    #: Radius) and collisions by receiver [receiver, pairs], for the viewer (not folded
+    #: into the run's tally: a run folder keeps them per epoch, in channel.json)
+    links: list[list[int]] = field(default_factory=list)
+    collisions: list[list[int]] = field(default_factory=list)
 
     # ------------------------------------------------------------- filling
     def add_distance(self, bins: NDArray[np.int64], delivered: NDArray[np.bool_]) -> None:
@@ -150,6 +155,9 @@ class ChannelTally:
             self.queue[k] = self.queue.get(k, 0) + n
         for k, n in other.bursts.items():
             self.bursts[k] = self.bursts.get(k, 0) + n
+        room = MAX_LINKS - len(self.links)
+        self.links += other.links[:max(room, 0)]
+        self.collisions += other.collisions
         return self
 
     def fold(self) -> ChannelTally:
@@ -163,7 +171,12 @@ class ChannelTally:
             self.air_sum += v / max(self.phase_n.get(p, 1), 1)
             self.air_n += 1
         self.phase_busiest, self.phase_sum, self.phase_n = {}, {}, {}
+        self.links, self.collisions = [], []
         return self
+
+    def epoch_links(self) -> dict[str, Any]:
+        """The epoch's links and collisions as ``channel.json`` keeps them."""
+        return {"links": sorted(self.links), "collisions": sorted(self.collisions)}
 
     # ------------------------------------------------------------- reading
     def summary(self, profile: str, counts: dict[str, int]) -> dict[str, Any]:
@@ -211,7 +224,8 @@ class ChannelTally:
                 "pn": _items(self.phase_n),
                 "folded": [self.busiest_sum, self.busiest_max, self.phases, self.air_sum,
                            self.air_n],
-                "queue": _items(self.queue), "bursts": _items(self.bursts)}
+                "queue": _items(self.queue), "bursts": _items(self.bursts),
+                "links": self.links, "collisions": self.collisions}
 
     @classmethod
     def from_wire(cls, d: Any) -> ChannelTally:
@@ -230,7 +244,9 @@ class ChannelTally:
                    _map(d.get("pn"), int, MAX_PHASE_KEYS),
                    _num(bs), _num(bm), _int(ph), _num(asum), _int(an),
                    _map(d.get("queue"), int, QUEUE_BINS, hi=QUEUE_BINS - 1),
-                   _map(d.get("bursts"), int, MAX_PHASE_KEYS, hi=MAX_BURST))
+                   _map(d.get("bursts"), int, MAX_PHASE_KEYS, hi=MAX_BURST),
+                   _rows(d.get("links", []), 4, MAX_LINKS),
+                   _rows(d.get("collisions", []), 2, MAX_LINKS))
 
 
 #: the host counts of the pairs the radio did not deliver, by cause (swarm.measures)
@@ -258,6 +274,17 @@ def _ints(v: Any, n: int) -> list[int]:
     if not isinstance(v, list) or len(v) != n:
         raise ValueError(f"channel tally: expected {n} counts")
     return [_int(x) for x in v]
+
+
+def _rows(v: Any, width: int, most: int) -> list[list[int]]:
+    if not isinstance(v, list) or len(v) > most:
+        raise ValueError(f"channel tally: expected at most {most} rows")
+    out = []
+    for row in v:
+        if not isinstance(row, list) or len(row) != width:
+            raise ValueError(f"channel tally: a row is not {width} counts")
+        out.append([_int(x) for x in row])
+    return out
 
 
 def _map(v: Any, kind: type, most: int, hi: int = 2**31 - 1) -> dict[int, Any]:
@@ -407,6 +434,12 @@ class PhaseAir(NamedTuple):
         into.add_queue(self.waits_s)
         into.add_bursts(bursts.step(self.keys, self.burst, self.delivered))
 
+    def said(self) -> dict[str, float]:
+        """The phase in two figures (the negotiation view's time axis): the busiest
+        receiver's air and the median wait for the medium, seconds."""
+        return {"air_s": float(self.per_receiver_s.max(initial=0.0)),
+                "queue_s": float(np.median(self.waits_s)) if len(self.waits_s) else 0.0}
+
 
 def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np.int64],
                   r_ids: NDArray[np.int64], lost: NDArray[np.bool_]
@@ -443,3 +476,57 @@ def medium_causes(recorder: MediumRecorder | None, phase: int, s_ids: NDArray[np
                             np.maximum(start[delivered] - ready[delivered], 0.0), keys,
                             why == CAUSE_BURST, delivered))
     return cause, air
+
+
+#: links (sender, receiver) one host tallies per epoch for the viewer, at most
+MAX_LINKS = 100_000
+
+
+class LinkTally:
+    """Per epoch, every in-range link's frames and deliveries (pairs within the sender's
+    Radius) and every receiver's collisions: what the viewer draws (docs/viewer.md). Kept
+    in arrays aligned with the host's pairs of the epoch, so a phase costs a few vector
+    operations; :meth:`phase` also returns that phase's collisions by receiver."""
+
+    def __init__(self) -> None:
+        self.begin(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                   np.zeros(0, dtype=np.int64))
+
+    def begin(self, senders: NDArray[np.int64], r_idx: NDArray[np.int64],
+              receivers: NDArray[np.int64]) -> None:
+        """The epoch's pairs (sender id, receiver index) and the receivers' ids."""
+        self.senders, self.r_idx, self.receivers = senders, r_idx, receivers
+        self.sent = np.zeros(len(senders), dtype=np.int64)
+        self.got = np.zeros(len(senders), dtype=np.int64)
+        self.collided = np.zeros(len(receivers), dtype=np.int64)
+
+    def phase(self, pidx: NDArray[np.int64] | None, heard: NDArray[np.bool_],
+              lost: NDArray[np.bool_], bins: NDArray[np.int64] | None,
+              cause: NDArray[np.int8] | None) -> list[list[int]]:
+        """One delivered phase: its pairs (``pidx``: indices into the epoch's pairs, None:
+        all of them in order), which senders spoke, the fates; its collisions by receiver
+        ([receiver id, pairs lost to collisions])."""
+        idx = np.arange(len(heard)) if pidx is None else pidx
+        if len(idx) != len(heard) or not len(idx):
+            return []
+        inr = heard if bins is None else heard & (bins < DISTANCE_BINS)
+        self.sent[idx[inr]] += 1
+        self.got[idx[inr & ~lost]] += 1
+        if cause is None:
+            return []
+        sel = heard & lost & (cause == CAUSE_COLLISION)
+        if not sel.any():
+            return []
+        n = np.bincount(self.r_idx[idx[sel]], minlength=len(self.receivers))
+        self.collided += n
+        hit = np.flatnonzero(n)
+        return [[int(self.receivers[k]), int(n[k])] for k in hit.tolist()]
+
+    def epoch(self) -> tuple[list[list[int]], list[list[int]]]:
+        """The epoch's links [sender, receiver, frames, delivered] (at most MAX_LINKS) and
+        its collisions [receiver, pairs]."""
+        on = np.flatnonzero(self.sent)[:MAX_LINKS]
+        links = np.stack([self.senders[on], self.receivers[self.r_idx[on]], self.sent[on],
+                          self.got[on]], axis=1).tolist() if len(on) else []
+        hit = np.flatnonzero(self.collided)
+        return links, [[int(self.receivers[k]), int(self.collided[k])] for k in hit.tolist()]

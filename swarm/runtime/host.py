@@ -57,6 +57,7 @@ from swarm.radio import (
 from swarm.runtime.airstats import (
     BurstRuns,
     ChannelTally,
+    LinkTally,
     MediumRecorder,
     PhaseAir,
     count_causes,
@@ -120,6 +121,7 @@ class _Plan:
     bins: NDArray[np.int64] | None = None
     cause: NDArray[np.int8] | None = None
     air: list[PhaseAir] | None = None  # a shared medium's air, queueing and bursts
+    pidx: NDArray[np.int64] | None = None  # the pairs' indices in the epoch's (None: all)
 
 
 @dataclass(frozen=True)
@@ -195,6 +197,10 @@ class AgentHost:
         self._bursts = BurstRuns()
         self._recorder = MediumRecorder.install(radio)
         self._pair_bin = np.zeros(0, dtype=np.int64)
+        self._links = LinkTally()
+        #: the trace's channel observer, if it has one: per delivered phase, its collisions
+        #: by receiver and (a shared medium) its air and queueing (the viewer's recorder)
+        self._channel_trace = getattr(trace, "channel", None)
         self._t0 = 0.0
         self._keys: dict[int, str] = {}
         self._pairs: tuple[NDArray[np.int64], NDArray[np.int64]] = (
@@ -309,6 +315,7 @@ class AgentHost:
         aud = self.radio.audience(act)
         self._pairs = (aud.s_rows, aud.r_idx)
         self._pair_bin = distance_bins(self.radio, aud.s_rows, self._active_rows[aud.r_idx])
+        self._links.begin(self.radio.ids[aud.s_rows], aud.r_idx, act)
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
@@ -569,6 +576,12 @@ class AgentHost:
                 c.frames_delivered += int((heard & ~plan.lost).sum())
                 c.frames_dropped += int((heard & plan.lost).sum())
                 count_causes(c, self.air, plan, heard)
+                hit = self._links.phase(plan.pidx, heard, plan.lost, plan.bins, plan.cause)
+                if self._channel_trace is not None:
+                    seen: dict[str, Any] = {"collisions": hit}
+                    for pa in plan.air or ():
+                        seen |= pa.said()
+                    self._channel_trace(self._epoch, plan.phase, seen)
             for pa in plan.air or ():
                 pa.tally(self.air, self._bursts)
             if len(plan.recv):
@@ -652,8 +665,10 @@ class AgentHost:
                             figures=self.figures(), channel=self.channel())
 
     def channel(self) -> ChannelTally:
-        """This epoch's channel tally (the links' open burst runs closed into it)."""
+        """This epoch's channel tally (the links' open burst runs closed into it, and its
+        links and collisions)."""
         self.air.add_bursts(self._bursts.close_all())
+        self.air.links, self.air.collisions = self._links.epoch()
         return self.air
 
     def force_commit_pending(self) -> int:
@@ -796,6 +811,7 @@ class AgentHost:
         fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
         lost = fate.lost
         bins = self._pair_bin[keep]
+        pidx = np.flatnonzero(keep)
         cause, air = medium_causes(self._recorder, phase, s_ids,
                                    radio.ids[self._active_rows[r_idx]], lost)
         sel = ~lost & self._wanted(r_idx, s_ids)
@@ -807,8 +823,9 @@ class AgentHost:
         if fate.counted is not None:
             s_ids, lost = s_ids[fate.counted], lost[fate.counted]
             bins, cause = bins[fate.counted], cause[fate.counted]
+            pidx = pidx[fate.counted]
         plan.recv, plan.send, plan.delay, plan.heard, plan.lost = recv, send, delay, s_ids, lost
-        plan.bins, plan.cause, plan.air = bins, cause, air
+        plan.bins, plan.cause, plan.air, plan.pidx = bins, cause, air, pidx
         plan.need = self._need(phase, send)
         self._trace_plan(recv, send)
 

@@ -203,6 +203,7 @@ class NetRuntime(Runtime):
         self._view_run = {"algorithm": spec.algorithm.name, "seed": spec.seed, "run": self.run}
         self._view_epochs: list[dict[str, Any]] = []
         self._view_done = 0  # task completions already in an epoch summary
+        self._view_channel: dict[str, Any] = {"links": [], "collisions": []}
         answer = getattr(self.raw, "declare_queryable", None)
         self._view_q = (answer(view_key(self.run, "state"), self._view_state)
                         if answer is not None else None)
@@ -505,6 +506,7 @@ class NetRuntime(Runtime):
             forced += 1
         counters.phase_timeouts += forced
         phases = max((c.phase for c in st.commits.values()), default=0)
+        self._view_channel = air.epoch_links()
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
             st.commits, counters, phases, wall, cpu_s=cpu, figures=figs, channel=air,
@@ -531,7 +533,9 @@ class NetRuntime(Runtime):
                    "agents": [[aid, round(x, 4), round(y, 4), round(e, 3), bool(on), st]
                               for aid, _k, x, y, e, on, st in world.snapshot()],
                    "completed": [[t, tid] for t, tid in sorted(done[self._view_done:])],
-                   "row": {k: entry.get(k) for k in VIEW_FIELDS}}
+                   "row": {k: entry.get(k) for k in VIEW_FIELDS},
+                   # the epoch's links by delivery and collisions at the receivers
+                   "channel": self._view_channel}
         self._view_done = len(done)
         if len(self._view_epochs) < MAX_VIEW_EPOCHS:
             self._view_epochs.append(summary)

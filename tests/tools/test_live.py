@@ -312,3 +312,18 @@ def test_bad_live_options_are_one_line_errors(
     assert main(["view", *args]) == 2
     err = capsys.readouterr().err
     assert error in err and "Traceback" not in err
+
+
+def test_an_epoch_summary_carries_its_links_and_collisions_checked() -> None:
+    from tools.viewer.live import _summary
+
+    base = {"epoch": 2, "t_min": 10.0, "agents": [[1, 0.5, 0.5, 3.0, True, 0]],
+            "completed": [], "row": {"epoch": 2}}
+    ch = {"links": [[3, 1, 10, 7], [1, 3, 10, 9]], "collisions": [[1, 2]]}
+    got = _summary({**base, "channel": ch})
+    assert got is not None and got["channel"] == {"links": sorted(ch["links"]),
+                                                  "collisions": [[1, 2]]}
+    assert "channel" not in (_summary(base) or {})  # an older world: none, and fine
+    for bad in ({"links": [[3, 1, -1, 0]], "collisions": []}, {"links": "x", "collisions": []},
+                {"links": [[1, 2, 3]], "collisions": []}):
+        assert _summary({**base, "channel": bad}) is None

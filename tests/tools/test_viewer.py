@@ -237,3 +237,68 @@ def test_a_negotiation_record_that_is_not_one_is_a_clear_error(
     (bad / "negotiation.json").write_text('{"format": "something else"}')
     assert main(["view", str(bad)]) == 2
     assert "not a negotiation record" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def wifi_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Random_1 for 40 minutes under wifi, its negotiation recorded."""
+    out = tmp_path_factory.mktemp("wifi")
+    assert main(["run", "random_1", "--transport", "memory", "--limit-time", "40", "--quiet",
+                 "--radio", "wifi", "--out", str(out)]) == 0
+    assert main(["view", str(out), "--negotiation"]) == 0
+    return out
+
+
+def _pixels(page: Page, x: float, y: float, half: int = 6) -> list[list[int]]:
+    """The map's RGBA pixels around the km position (x, y)."""
+    return page.eval(  # type: ignore[no-any-return]
+        f"(() => {{ const c = document.getElementById('map'), g = c.getContext('2d');"
+        f" const d = g.getImageData(Math.round(X({x})) - {half}, Math.round(Y({y})) - {half},"
+        f" {2 * half + 1}, {2 * half + 1}).data; const out = [];"
+        f" for (let i = 0; i < d.length; i += 4) out.push([d[i], d[i + 1], d[i + 2], d[i + 3]]);"
+        f" return out; }})()")
+
+
+def test_a_wifi_run_draws_its_links_by_delivery_and_its_collisions_at_the_receivers(
+        wifi_dir: Path, browser: Browser) -> None:
+    chan = json.loads((wifi_dir / "channel.json").read_text())
+    rec = read_negotiation(wifi_dir)
+    assert chan["profile"] == "wifi" and rec is not None
+    # the epoch with the most collisions, and its phase with the most
+    ep = max(chan["epochs"], key=lambda e: (sum(n for _r, n in e["collisions"]), -e["epoch"]))
+    assert ep["collisions"] and ep["links"]
+    ratios = {round(d / n, 2) for _s, _r, n, d in ep["links"]}
+    assert len(ratios) > 1  # links that get through more and less often
+    phases = next(e for e in rec["epochs"] if e["epoch"] == ep["epoch"])["phases"]
+    hit = max(phases, key=lambda p: (len(p.get("collisions", [])), -p["phase"]))
+    assert hit["collisions"]
+    page = browser.new_page(f"file://{wifi_dir / 'replay.html'}#epoch={ep['epoch']}"
+                            f"&round={hit['phase']}")
+    state = json.loads(page.eval("document.getElementById('channel-state').textContent"))
+    assert state["links"] == len(ep["links"]) and state["colours"] > 1
+    assert state["phase"] == hit["phase"] and state["collisions"] == len(hit["collisions"])
+    # the marks are on the map: a red cross at a receiver of the phase's collisions
+    positions = {a: (x, y) for a, x, y, _on in page.state()["positions"]}
+    rx, ry = positions[hit["collisions"][0][0]]
+    assert any(r > 180 and g < 40 and b < 40 for r, g, b, _a in _pixels(page, rx, ry))
+    # the negotiation view's time axis: each message phase's air and queueing (every
+    # phase delivered: the epoch's last phase is sent but never delivered)
+    air = state["air"]
+    assert air["epoch"] == ep["epoch"] and air["phases"] == len(phases) - 1
+    assert air["phases"] == sum("air_s" in p for p in phases)
+    assert all(a > 0 for a in air["air_s"]) and page.eval(
+        "!document.getElementById('nego-air').hidden")
+    # links off: nothing drawn, the crosses gone with them
+    page.eval("const s = document.getElementById('links'); s.value = 'off'; "
+              "s.dispatchEvent(new Event('change'))")
+    off = json.loads(page.eval("document.getElementById('channel-state').textContent"))
+    assert off["links"] == 0 and off["collisions"] == 0
+    assert page.errors == []
+
+
+def test_an_ideal_run_has_a_channel_record_of_whole_links_and_no_collisions(
+        run_dir: Path) -> None:
+    data = replay_data(run_dir)
+    assert data["channel"]["profile"] == "ideal"
+    for e in data["channel"]["epochs"]:
+        assert e["collisions"] == [] and all(n == d for _s, _r, n, d in e["links"])

@@ -33,7 +33,16 @@ def record_to_json(rec: RunRecord, key: str) -> dict[str, Any]:
             "agent_wall_s": list(rec.agent_wall_s),
             "agent_critical_s": list(rec.agent_critical_s),
             "counters": {k: getattr(rec.totals, k) for k in _COUNTERS},
-            "channel": rec.channel.to_wire()}
+            "channel": rec.channel.to_wire(), "channel_epochs": rec.channel_epochs}
+
+
+def _channel_epoch(e: Any) -> dict[str, Any]:
+    """One epoch's links and collisions from a resume record, checked."""
+    if not isinstance(e, dict) or not isinstance(e.get("epoch"), int):
+        raise ValueError("a channel epoch is not a map with its epoch")
+    t = ChannelTally.from_wire({**ChannelTally().to_wire(), "links": e.get("links"),
+                                "collisions": e.get("collisions")})
+    return {"epoch": e["epoch"], **t.epoch_links()}
 
 
 def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
@@ -71,6 +80,7 @@ def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
             raise ValueError("commit_delay_min and commits differ in length")
         rec.totals = HostCounters(**{k: int(res["counters"][k]) for k in _COUNTERS})
         rec.channel = ChannelTally.from_wire(res["channel"])
+        rec.channel_epochs = [_channel_epoch(e) for e in res.get("channel_epochs", [])]
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"{path}: damaged resume record ({type(err).__name__}: {err})") from None
     return rec

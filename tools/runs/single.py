@@ -87,6 +87,7 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
                                                   "two processes" if spec.processes or
                                                   spec.remote_hosts else "one process"))
         result["_trajectory"] = rec.trajectory
+        result["_channel"] = channel_document(result, rec)
         result["_run"] = run
         result["_record"] = rec
         return result
@@ -109,6 +110,20 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
             on_interrupt(document(state.world, state.rec, "interrupted"))
         raise
     return document(world, rec, "complete")
+
+
+#: a run folder's record of the radio per epoch, for the viewer (docs/viewer.md)
+CHANNEL_FILE = "channel.json"
+CHANNEL_FORMAT = "swarm-channel/1"
+
+
+def channel_document(result: dict[str, Any], rec: RunRecord) -> dict[str, Any]:
+    """``channel.json``: the run's radio profile and, per epoch decided, every in-range
+    link's frames and deliveries (pairs within the sender's Radius) and each receiver's
+    collisions."""
+    return {"format": CHANNEL_FORMAT, "profile": (result.get("channel") or {}).get("profile"),
+            "schedule_digest": result.get("schedule_digest"),
+            "epochs": rec.channel_epochs}
 
 
 def floor_stats(epochs: list[dict[str, Any]], one_way_s: float, path: str) -> dict[str, Any]:
@@ -178,6 +193,9 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     files = [("trajectory.csv", buf.getvalue().encode("utf-8"))]
     if run is not None:
         files.append(("scenario.json", run.scenario_json.encode()))
+    channel = result.get("_channel")
+    if channel is not None:
+        files.append((CHANNEL_FILE, json.dumps(channel, separators=(",", ":")).encode()))
     doc["files"] = {name: hashlib.sha256(data).hexdigest() for name, data in files}
     files.append(("result.json", (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode()))
     written = atomic_write_set(out, files)

@@ -61,11 +61,25 @@ def _summary(obj: Any) -> dict[str, Any] | None:
                   for a, x, y, e, on, st in obj["agents"]]
         completed = [[float(tc), int(tid)] for tc, tid in obj["completed"]]
         row = dict(obj["row"])
+        channel = _channel(obj.get("channel"))
     except (KeyError, TypeError, ValueError):
         return None
     if epoch < 0:
         return None
-    return {"epoch": epoch, "t_min": t, "agents": agents, "completed": completed, "row": row}
+    out = {"epoch": epoch, "t_min": t, "agents": agents, "completed": completed, "row": row}
+    return out | ({"channel": channel} if channel is not None else {})
+
+
+def _channel(obj: Any) -> dict[str, Any] | None:
+    """An epoch's links and collisions (the world's summary carries them), checked and
+    bounded like a channel tally; None when the summary has none."""
+    if obj is None:
+        return None
+    from swarm.runtime.airstats import ChannelTally
+
+    t = ChannelTally.from_wire({**ChannelTally().to_wire(), "links": obj["links"],
+                                "collisions": obj["collisions"]})
+    return t.epoch_links()
 
 
 class LiveState:

@@ -56,7 +56,7 @@ class Recorder:
     """A :data:`~swarm.runtime.host.TraceHook` that keeps the negotiation, bounded."""
 
     def __init__(self, max_events: int = MAX_EVENTS) -> None:
-        self.epochs: dict[int, dict[int, dict[str, list[Any]]]] = {}
+        self.epochs: dict[int, dict[int, dict[str, Any]]] = {}
         self.events = 0
         self.max_events = max_events
         self.truncated = False
@@ -76,6 +76,16 @@ class Recorder:
             self.events += 1
         if self.events > self.max_events:
             self.truncated = True
+
+    def channel(self, epoch: int, phase: int, seen: dict[str, Any]) -> None:
+        """The host's channel observer: a delivered phase's collisions by receiver and (a
+        shared medium) its air and queueing, seconds."""
+        ph = self.epochs.setdefault(epoch, {}).setdefault(phase, {"sent": [], "links": []})
+        ph["collisions"] = [[int(r), int(n)] for r, n in seen.get("collisions", [])]
+        self.events += len(ph["collisions"])
+        for k in ("air_s", "queue_s"):
+            if k in seen:
+                ph[k] = round(float(seen[k]), 9)
 
     def document(self, result: dict[str, Any], max_phases: int) -> dict[str, Any]:
         times = {e["epoch"]: e["t_min"] for e in result["epochs"]}
@@ -98,7 +108,9 @@ def run_of(folder: Path, result: dict[str, Any], max_phases: int = 1000) -> Reso
                    seed=int(result["seed"]), interval=float(p["interval"]),
                    limit_time=float(p["limit_time"]), algo_params=dict(p.get("algorithm") or {}),
                    radio=dict(p.get("radio") or {}), transport="memory", max_phases=max_phases,
-                   hop_us=hop_s * 1e6, agent_cpu_scale=float(p.get("agent_cpu_scale", 1.0))))
+                   hop_us=hop_s * 1e6, agent_cpu_scale=float(p.get("agent_cpu_scale", 1.0)),
+                   decision_deadline_s=p.get("decision_deadline_s", "interval"),
+                   decision_time=str(p.get("decision_time", "instant"))))
 
 
 def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:

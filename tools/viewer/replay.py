@@ -63,7 +63,9 @@ def replay_data(folder: Path) -> dict[str, Any]:
         raise ScenarioError(f"{folder}: no such folder")
     result = _json(_need(folder, "result.json"))
     scen = _json(_need(folder, "scenario.json"))
-    check_run_folder(folder)  # one run, whole: not a mix of two, nor a file cut short
+    # one run, whole: not a mix of two, nor a file cut short
+    check_run_folder(folder, ("trajectory.csv", "scenario.json")
+                     + (("channel.json",) if (folder / "channel.json").is_file() else ()))
     agents: list[dict[str, Any]] = []
     for kind, key in (("uav", "uavs"), ("worker", "workers"), ("vehicle", "vehicles")):
         agents += [{"id": a["id"], "kind": kind, "radius": a["radius"]} for a in scen.get(key, [])]
@@ -108,7 +110,24 @@ def replay_data(folder: Path) -> dict[str, Any]:
         "frames": [frames[t] for t in times],
         "epochs": [{k: e.get(k) for k in EPOCH_FIELDS} for e in result["epochs"]],
         "negotiation": read_negotiation(folder),
+        "channel": read_channel(folder, result),
     }
+
+
+def read_channel(folder: Path, result: dict[str, Any]) -> dict[str, Any] | None:
+    """The folder's ``channel.json`` (``None`` where a run has none: an older one); a
+    clear error if it is not one. ``check_run_folder`` has checked its checksum."""
+    from tools.runs.single import CHANNEL_FILE, CHANNEL_FORMAT
+
+    path = folder / CHANNEL_FILE
+    if not path.is_file():
+        return None
+    doc = _json(path)
+    if doc.get("format") != CHANNEL_FORMAT or not isinstance(doc.get("epochs"), list):
+        raise ScenarioError(f"{path}: not a channel record (format {CHANNEL_FORMAT})")
+    if doc.get("schedule_digest") != result.get("schedule_digest"):
+        raise ScenarioError(f"{path}: not the run of {folder / 'result.json'} (another digest)")
+    return doc
 
 
 def render(runs: list[dict[str, Any]], live: dict[str, Any] | None = None) -> str:
