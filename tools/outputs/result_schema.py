@@ -38,7 +38,8 @@ from swarm.world.engine import Status
 RESULT_SCHEMA_VERSION = 4
 
 #: ``trajectory.csv``'s columns, in order.
-TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status")
+TRAJECTORY_COLUMNS = ("t_min", "agent", "kind", "x", "y", "energy", "online", "status",
+                      "target")
 
 #: Agent kinds as written in ``trajectory.csv`` (``Kind`` order of the world).
 KIND_NAMES = ("uav", "worker", "vehicle")
@@ -247,6 +248,10 @@ class RunResult(_Open):
     channel: Channel | None = Field(None, description="what the radio did (written by every "
                                                       "run; absent from older results)")
     wall_total_s: float
+    host_load_per_core: float | None = Field(
+        None, description="the machine's 1-minute load average over its cores when the run "
+                          "ended: above 1 the machine was busy and its wall times are noise, "
+                          "not signal (the figures mark them); null where unknown")
     finished_utc: str
     files: dict[str, str] = Field(default_factory=dict,
                                   description="SHA-256 of the run folder's other files "
@@ -284,11 +289,25 @@ def trajectory_schema() -> dict[str, Any]:
             "energy": "UAVs: km of flight left; others: 0",
             "online": {"enum": ["true", "false"], "meaning": "inside its online window"},
             "status": {"enum": list(STATUS_NAMES.values()), "meanings": STATUS_MEANINGS},
+            "target": "the point the agent is headed for or at, as the world holds it after "
+                      "its last commit: task:ID or charge:ID; empty for none (it stays, or its "
+                      "target was served); files written before it existed lack the column",
         },
     }
 
 
 # ------------------------------------------------------------------ the builder
+def host_load_per_core() -> float | None:
+    """This machine's 1-minute load average over its cores (None where the OS has none)."""
+    import os
+
+    try:
+        return round(os.getloadavg()[0] / (os.cpu_count() or 1), 3)
+    except (AttributeError, OSError):
+        return None
+
+
+
 def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str, seed: int,
                  params: dict[str, Any], wall_total_s: float) -> dict[str, Any]:
     """The ``result.json`` document of a run (:class:`RunResult` describes it), from the
@@ -354,5 +373,6 @@ def build_result(world: World, rec: RunRecord, *, scenario: str, algorithm: str,
                                        {k: getattr(totals, k) for k in
                                         ("frames_delivered", *LOST_CAUSES)}),
         "wall_total_s": wall_total_s,
+        "host_load_per_core": host_load_per_core(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -43,12 +43,12 @@ from scenarios.resolve import resolve_run
 from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
-from tools.runs.single import run_once, write_results
+from tools.runs.single import answers_all_failed, run_once, write_results
 
 #: the columns of a grid's ``runs.csv``: the cell, every registry measure that is a CSV
 #: column (swarm.measures, in its order), the bound and the llm row's figures
 RUN_COLUMNS = ("algorithm", "scenario", "setting", "seed", *names(csv=True), "upper_bound",
-               "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
+               "host_load_per_core", "llm_requests", "llm_invalid", "llm_invalid_kinds", "llm_answer_s_p50",
                "llm_answer_s_p99", "llm_tokens")
 SUMMARY_METRICS = ("completion_rate", "weighted_completion_rate", "epoch_wall_s_mean",
                    "agent_wall_s_p99", "critical_s_p50", "critical_s_p99", "cpu_s_total",
@@ -145,6 +145,7 @@ def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
     """The ``runs.csv`` row of a cell's result document."""
     return {"algorithm": cell.algorithm, "scenario": cell.scenario, "setting": cell.setting,
             "seed": cell.seed, **{k: _value(r, k) for k in names(csv=True)},
+            "host_load_per_core": r.get("host_load_per_core"),  # (older results: none)
             **llm_columns(r["decision"].get("llm"))}
 
 
@@ -193,6 +194,8 @@ def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
             write_results(result, cell.folder(Path(root)))
     finally:
         _in_run = False
+    if (why := answers_all_failed(result)) is not None:  # ran on the fallback alone
+        raise AgentErrors(why)
     if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead
         raise AgentErrors(f"{result['agent_errors']} agent errors ({result['invalid_commits']} "
                           f"invalid commits, {result['phase_timeouts']} phase timeouts); see "
