@@ -37,7 +37,7 @@ def test_result_document_has_every_required_field(tmp_path: Path) -> None:
     assert r["tasks_total"] == 80 and r["params"]["scenario_seed"] == 1
     assert r["completion_rate"] == r["tasks_completed"] / 80
     traj = (tmp_path / "out" / "trajectory.csv").read_text().splitlines()
-    assert traj[0] == "t_min,agent,kind,x,y,energy,online,status"
+    assert traj[0] == "t_min,agent,kind,x,y,energy,online,status,target"
     assert len(traj) == 1 + 60 * 7  # 60 agents at t = 0, 5, ..., 25 and at the end
 
 

@@ -87,8 +87,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="parallel processes (default: cores)")
     e.add_argument("--param", type=options.algo_name_value, action="append", default=[],
                    metavar="ALGO.NAME=VALUE",
-                   help="a parameter of one algorithm's rows (repeatable); the radios group "
-                        "has the llm row when llm.endpoint is given (with llm.model)")
+                   help="a parameter of one algorithm's rows (repeatable; default: each "
+                        "algorithm's defaults); the radios group has the llm row when "
+                        "llm.endpoint is given (with llm.model)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _bound_option(e)
     add_plugin_option(e)
