@@ -6,7 +6,7 @@ One narrow interface, :class:`RadioModel`: what an agent host asks of the radio 
 on, how far its subscriptions must reach) and per phase (the fate of each pair: lost or
 delivered, and after which link delay). One factory, :func:`make_radio`, builds it from
 the run's :class:`RadioConfig`; runtimes, hosts, the learning environment and the
-conformance kit all get theirs from it.
+conformance kit all get theirs from it (:mod:`swarm.radio.factory`).
 
 The ``ideal`` radio (:class:`DiscRadio`, the default) is a disc: a frame from sender
 ``s`` reaches receiver ``r`` iff ``Dis(s, r) <= Radius_s`` (or ``min(Radius_s,
@@ -115,11 +115,15 @@ class Audience(NamedTuple):
     epoch, the sender not being the receiver (``r_idx`` indexes the receivers asked);
     ``context``: the rows of every agent whose frames of a phase the fates at these
     receivers depend on (the senders of the pairs for the disc; for a shared medium every
-    agent within the distance it needs, the receivers included)."""
+    agent within the distance it needs, the receivers included); ``counted``: the pairs
+    the radio's delivered/dropped counters count whatever their fate (``None``: all of
+    them; a shared medium counts those within the sender's Radius, and the deliveries
+    beyond it to a receiver that listens for the sender)."""
 
     s_rows: NDArray[np.int64]
     r_idx: NDArray[np.int64]
     context: NDArray[np.int64]
+    counted: NDArray[np.bool_] | None = None
 
 
 class PhaseFrames(NamedTuple):
@@ -136,7 +140,7 @@ class Fate(NamedTuple):
     ``lost``: the frame does not reach the receiver; ``delay_s``: the link delay of each
     pair, seconds of emulated time (``None``: every delay is 0); ``counted``: the pairs
     the radio's delivered/dropped counters count (``None``: all of them; a shared medium
-    counts the pairs within the sender's Radius and every delivery beyond it)."""
+    counts the pairs within the sender's Radius and the deliveries beyond it)."""
 
     lost: NDArray[np.bool_]
     delay_s: NDArray[np.float64] | None = None
@@ -178,20 +182,6 @@ class RadioModel(Protocol):
 
     def hear(self, senders: NDArray[np.int64], receivers: NDArray[np.int64], phase: int,
              nbytes: NDArray[np.int64] | None = None) -> Heard: ...
-
-
-def make_radio(config: RadioConfig, seed: int, *, global_range: bool = False) -> RadioModel:
-    """The one factory: the radio of a run's :class:`RadioConfig` and seed. The ``ideal``
-    profile is the disc (:class:`DiscRadio`); every other profile is the shared medium
-    (:class:`~swarm.radio.air.MediumRadio`). ``global_range``: every agent hears every
-    other, on the disc whatever the profile (methods with global knowledge are reference
-    points: their agents know everything, the radio included)."""
-    profile = config.radio_profile
-    if global_range or profile.kind == "ideal":
-        return DiscRadio(config, seed, global_range=global_range)
-    from swarm.radio.air import MediumRadio
-
-    return MediumRadio(config, seed, profile)
 
 
 class OnAirRadio:
@@ -343,7 +333,7 @@ class DiscRadio(OnAirRadio):
             s_rows = np.tile(np.arange(len(self.ids)), len(ok))
             r_idx = np.repeat(ok, len(self.ids))
         else:
-            s_rows, r_idx = _pairs_within(self.xy, r_rows, ok, float(self.radius.max()))
+            s_rows, r_idx = pairs_within(self.xy, r_rows, ok, float(self.radius.max()))
             rr = r_rows[r_idx]
             d = np.hypot(self.xy[s_rows, 0] - self.xy[rr, 0], self.xy[s_rows, 1] - self.xy[rr, 1])
             reach = self.radius[s_rows]
@@ -364,7 +354,7 @@ class DiscRadio(OnAirRadio):
         return lost
 
 
-def _pairs_within(xy: NDArray[np.float64], r_rows: NDArray[np.int64], ok: NDArray[np.int64],
+def pairs_within(xy: NDArray[np.float64], r_rows: NDArray[np.int64], ok: NDArray[np.int64],
                   reach: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Candidate (row, receiver index) pairs within a hair more than ``reach`` km of the
     receivers ``r_rows[ok]`` (a k-d tree; the caller applies the exact rule)."""

@@ -37,7 +37,7 @@ def test_a_written_run_names_its_files_and_reads_back(tmp_path: Path,
                                                       runs: dict[str, dict[str, object]]) -> None:
     write_results(runs["short"], tmp_path)
     doc = check_run_folder(tmp_path)
-    assert set(doc["files"]) == {"trajectory.csv", "scenario.json"}
+    assert set(doc["files"]) == {"trajectory.csv", "scenario.json", "channel.json"}
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
