@@ -162,3 +162,60 @@ def test_world_decision_time_delays_the_commits_and_is_reproducible() -> None:
     assert instant["negotiation"] == 0
     assert world["negotiation"] > 0  # type: ignore[operator]
     assert world["digest"] != instant["digest"]
+
+
+# ------------------------------------------------------------------ across runtimes
+def _res(**kw: object) -> dict[str, object]:
+    return run_once(RunSpec(**kw))  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_deadline_cuts_are_the_same_in_memory_and_over_zenoh() -> None:
+    # the CPU counts on the critical path (scale 1) but not on the messaging clock: the
+    # cuts, and so the schedule, are the runtime's business in no way
+    spec = {"radio": {"latency_ms": 50.0, "jitter_ms": 20.0}, "limit_time": 40.0,
+            "decision_deadline_s": 0.5}
+    mem = _res(transport="memory", **spec)
+    assert mem["frames"]["deadline_cuts"] > 0  # type: ignore[index]
+    for kw in ({"local_hosts": 2}, {"processes": 4}):
+        net = _res(transport="zenoh", **spec, **kw)
+        assert net["schedule_digest"] == mem["schedule_digest"], kw
+        assert net["frames"]["deadline_cuts"] == mem["frames"]["deadline_cuts"], kw  # type: ignore[index]
+
+
+@pytest.mark.slow
+def test_wifi_over_four_processes_gives_one_digest_at_every_time_scale() -> None:
+    spec = {"radio": {"profile": "wifi"}, "limit_time": 60.0, "transport": "zenoh",
+            "processes": 4, "agent_cpu_scale": 0.0, "hop_us": 0.0}
+    held = _res(time_scale=1.0, **spec)
+    fast = _res(time_scale=0.0, **spec)
+    assert held["schedule_digest"] == fast["schedule_digest"]
+    # and the critical path, with the CPU left out, is the same too
+    assert [e["critical_s"] for e in held["epochs"]] == [  # type: ignore[attr-defined]
+        e["critical_s"] for e in fast["epochs"]]  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+def test_lora_sf12_ends_with_its_cuts_counted_one_digest_in_memory_and_over_zenoh() -> None:
+    spec = {"radio": {"profile": "lora-sf12"}, "time_scale": 0.0, "agent_cpu_scale": 0.0}
+    mem = _res(transport="memory", **spec)
+    assert mem["frames"]["deadline_cuts"] > 0  # type: ignore[index]
+    assert mem["decision"]["critical_s_p50"] <= 300.0  # type: ignore[index]
+    net = _res(transport="zenoh", processes=4, **spec)
+    assert net["schedule_digest"] == mem["schedule_digest"]
+    if not net["phase_timeouts"]:  # a timed-out phase's wait is on the messaging clock too
+        assert net["frames"]["deadline_cuts"] == mem["frames"]["deadline_cuts"]  # type: ignore[index]
+
+
+@pytest.mark.slow
+def test_lora_sf7_decisions_in_the_world_change_completion_and_are_reproducible() -> None:
+    spec = {"radio": {"profile": "lora-sf7"}, "transport": "memory"}
+    instant = _res(**spec)
+    world = _res(decision_time="world", **spec)
+    again = _res(decision_time="world", **spec)
+    assert world["schedule_digest"] == again["schedule_digest"]
+    # the world sees the decisions late: another schedule (at seed 0 the same 61 tasks
+    # done, docs/channel-runs.md), and the minutes it cost are reported
+    assert world["schedule_digest"] != instant["schedule_digest"]
+    assert world["decision"]["negotiation_min_per_agent"] > 0  # type: ignore[index]
+    assert instant["decision"]["negotiation_min_per_agent"] == 0  # type: ignore[index]
