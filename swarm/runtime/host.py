@@ -169,8 +169,11 @@ class AgentHost:
         self._last: dict[int, tuple[object, Received] | None] = {}  # what each sent last phase
         # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
         # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
-        self._said: dict[int, dict[int, tuple[Received | None, float, float, float]]] = {}
-        self._stand_top = -1  # the latest phase a standing frame of this epoch starts at
+        #: by phase parity, the standing senders that speak in such a phase (message,
+        #: arrival, clock, messaging clock), and the senders whose standing frame came since
+        #: the last phase
+        self._said: tuple[dict[int, tuple[Received | None, float, float, float]], ...] = ({}, {})
+        self._fresh: list[int] = []
         self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
         self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
         self._callers: list[int] | None = None  # active agents that do not stand
@@ -214,10 +217,14 @@ class AgentHost:
         self._remote: frozenset[int] = frozenset()
         self._sizes: dict[int, int] = {}
         self._on_air: set[int] = set()  # every agent on the air this epoch
+        self._id_cap = 0  # the epoch's tables by agent id have this many rows (0: none)
         # phase -> sender -> (body, arrival time, sender's causal clock at the send, its
         # messaging part)
         self._buf: dict[int, dict[int, tuple[object, float, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
+        #: the frames the last start or step produced: (sender, body, clock, messaging clock,
+        #: standing)
+        self._mine: list[tuple[int, object, float, float, bool]] = []
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
         self._expect_keys: dict[int, tuple[frozenset[int], NDArray[np.int64]]] = {}
@@ -254,6 +261,11 @@ class AgentHost:
         return [a for a in self._active if a not in self._commits]
 
     @property
+    def decided(self) -> bool:
+        """Every local online agent has committed (``not pending``, without the list)."""
+        return len(self._commits) >= len(self._active)
+
+    @property
     def expects(self) -> Mapping[int, frozenset[int] | None]:
         """The senders each local agent waits for in the current phase (None: anyone)."""
         return self._expect
@@ -271,7 +283,7 @@ class AgentHost:
     def idle(self) -> bool:
         """Every local agent has decided, and none waits for anybody: stepping on would
         only spin through empty phases until the epoch ends."""
-        return not self.pending and not any(
+        return self.decided and not any(
             self._expect.get(a) is None or self._expect.get(a) for a in self._active)
 
     def stands(self, sender: int) -> bool:
@@ -326,6 +338,8 @@ class AgentHost:
                         else frozenset())
         self._sizes = {}
         self._on_air = set(on_air.ids.tolist())
+        top = int(on_air.ids.max()) + 1 if len(on_air.ids) else 0
+        self._id_cap = top if top <= 8 * len(on_air.ids) + 4096 else 0  # 0: sparse ids
         self._expect = {}
         self._commits = {}
         self._reported = set()
@@ -336,11 +350,12 @@ class AgentHost:
         self._dead = set()
         self._buf = {}
         self._own = {}
+        self._mine = []
         self._stand = {}
         self._local_stand = []
         self._last = {}
-        self._said = {}
-        self._stand_top = -1
+        self._said = ({}, {})
+        self._fresh = []
         self._stand_sum = [[0, 0], [0, 0]]
         self._stand_new = []
         self._callers = None
@@ -381,19 +396,23 @@ class AgentHost:
     def start(self) -> dict[str, list[bytes]]:
         """Phase 0 for the local online agents; returns the frames to publish by key."""
         self._t0 = self._clock()
+        self._mine = []
         self._sizes = {}
         out: list[tuple[int, bytes]] = []
-        for v in self._views:
-            step, cpu = self._call(v.me.id, partial(_epoch_start, v))
-            self._tick(v.me.id, 0.0, cpu, step.wait_s)
-            self._handle(v.me.id, step, out)
+        ids = [v.me.id for v in self._views]
+        calls = self._calls(ids, [partial(_epoch_start, v) for v in self._views])
+        for a, (step, cpu) in zip(ids, calls, strict=True):
+            self._tick(a, 0.0, cpu, step.wait_s)
+            self._handle(a, step, out)
         self._plan_phase()
         return self._by_key(out)
 
     def mark_dead(self, agents: Iterable[int]) -> None:
         """These agents went offline with their host: nobody waits for them any more."""
         self._dead.update(agents)
-        self._said = {}
+        for said in self._said:
+            for a in self._dead.intersection(said):
+                del said[a]
         if self._plan is not None:
             self._plan.need -= self._dead
             if self._plan.unknown is not None:
@@ -432,6 +451,25 @@ class AgentHost:
                 if plan.unknown is not None:
                     plan.unknown.discard(f.sender)
 
+    def hear_own(self) -> None:
+        """Take the frames the last :meth:`start` or :meth:`step` produced as if they had
+        come back over the transport (:meth:`receive` of the same batches: the same
+        buffering and counts), without encoding or decoding anything: a driver whose
+        transport does not bring a host's own frames back to it calls this instead."""
+        mine, self._mine = self._mine, []
+        if not mine:
+            return
+        c, audible, plan = self.counters, self._audible, self._plan
+        now = self._clock()
+        buf = self._buf.setdefault(self._phase, {})
+        for sender, body, clock, mclock, standing in mine:
+            if sender not in audible:  # a local agent is on the air: unheard, not rejected
+                c.frames_unheard += 1
+            elif not standing:  # (a standing frame is kept since its agent declared it)
+                buf[sender] = (body, now, clock, mclock)
+                if plan is not None and plan.phase == self._phase:
+                    plan.need.discard(sender)
+
     def _admissible(self, f: Frame) -> bool:
         """A frame of this epoch some local agent can hear; the others are counted: a phase
         beyond the cap or a sender not on the air is rejected (no valid frame has either),
@@ -464,8 +502,7 @@ class AgentHost:
         sizes = (tuple(0 if b is None else _frame_size(f.epoch, f.phase, f.sender, b, f.clock)
                        for b in bodies) if self._medium else ())
         self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes, f.mclock)
-        self._said = {}
-        self._stand_top = max(self._stand_top, f.phase)
+        self._fresh.append(f.sender)
         plan = self._plan
         if plan is not None and f.phase <= plan.phase:
             plan.need.discard(f.sender)
@@ -475,22 +512,25 @@ class AgentHost:
     def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float,
                                                           float]]:
         """The standing senders that speak in ``phase``: (message, arrival, clock, messaging
-        clock). Cycles
-        are at most two long, so once every standing frame has begun this depends on the
-        phase's parity only: kept until a standing frame comes or a sender dies."""
-        settled = phase >= self._stand_top
-        if settled and (phase & 1) in self._said:
-            return self._said[phase & 1]
-        out: dict[int, tuple[Received | None, float, float, float]] = {}
-        dead = self._dead
-        for s, st in self._stand.items():
-            if st.phase <= phase and s not in dead:
-                said = st.at(phase)
-                if said is not None:
-                    out[s] = (said[0], st.arrival, st.clock, st.mclock)
-        if settled:
-            self._said[phase & 1] = out
-        return out
+        clock). Cycles are at most two long, so this depends on the phase's parity and on
+        which standing frames have begun by then: each sender is added once, when its
+        frame's phase comes (never removed, but for a sender that died)."""
+        fresh = self._fresh
+        if fresh:
+            stand, dead, keep = self._stand, self._dead, []
+            for s in fresh:
+                st = stand[s]
+                if st.phase > phase:  # it begins later
+                    keep.append(s)
+                    continue
+                if s in dead:
+                    continue
+                for q in (0, 1):
+                    said = st.cycle[(q - st.phase) % len(st.cycle)]
+                    if said is not None:
+                        self._said[q][s] = (said[0], st.arrival, st.clock, st.mclock)
+            self._fresh = keep
+        return self._said[phase & 1]
 
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
@@ -571,12 +611,15 @@ class AgentHost:
             for ri in np.unique(plan.recv[missing]).tolist():
                 self._wait_out(self._active[ri], floor, mreach)
         if got or said:
-            got_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
+            spoke_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
+            member = self._member(spoke_ids)
             if len(plan.heard):
                 # radio deliveries and drops of the senders that spoke, before the expect filter
-                heard = np.isin(plan.heard, got_ids)
-                c.frames_delivered += int((heard & ~plan.lost).sum())
-                c.frames_dropped += int((heard & plan.lost).sum())
+                heard = member(plan.heard)
+                n_heard = int(np.count_nonzero(heard))
+                n_lost = int(np.count_nonzero(heard & plan.lost)) if n_heard else 0
+                c.frames_delivered += n_heard - n_lost
+                c.frames_dropped += n_lost
                 count_causes(c, self.air, plan, heard)
                 hit = self._links.phase(plan.pidx, heard, plan.lost, plan.bins, plan.cause)
                 if self._channel_trace is not None:
@@ -587,7 +630,7 @@ class AgentHost:
             for pa in plan.air or ():
                 pa.tally(self.air, self._bursts)
             if len(plan.recv):
-                spoke = np.isin(plan.send, got_ids)
+                spoke = member(plan.send)
                 if timed_out and len(plan.delay):
                     now = self._clock()
                     arrived = np.array([got[s][1] if s in got else
@@ -601,8 +644,9 @@ class AgentHost:
                 recv, send = plan.recv[spoke], plan.send[spoke]
                 delay = plan.delay[spoke] if len(plan.delay) else 0.0
                 link = delay + self.hop_s
+                senders = self._unique(send)
                 msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
-                        for s in np.unique(send).tolist()}
+                        for s in senders}
                 # deliveries are sorted by receiver, then sender: one slice per receiver
                 cut = np.flatnonzero(np.diff(recv)) + 1
                 starts = np.concatenate(([0], cut)).tolist() if len(recv) else []
@@ -611,19 +655,18 @@ class AgentHost:
                 recv_l = recv.tolist()
                 active = self._active
                 # each sender's clock once, spread over its deliveries
-                uniq, inv = np.unique(send, return_inverse=True)
-                sent = [said[x] if x in said else got[x] for x in uniq.tolist()]
-                clocks = np.array([x[2] for x in sent], dtype=np.float64)
-                arrive = clocks[inv] + link
+                sent = [said[x] if x in said else got[x] for x in senders]
+                arrive = self._spread(senders, [x[2] for x in sent], send) + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
-                mclocks = np.array([x[3] for x in sent], dtype=np.float64)
-                mlatest = (np.maximum.reduceat(mclocks[inv] + delay, starts).tolist()
+                mclocks = self._spread(senders, [x[3] for x in sent], send)
+                mlatest = (np.maximum.reduceat(mclocks + delay, starts).tolist()
                            if starts else [])
                 clean = None not in msgs.values()
+                get = msgs.__getitem__
                 n_box = 0
                 for a, b, t, m in zip(starts, ends, latest, mlatest, strict=True):
-                    box = ([msgs[x] for x in send_l[a:b]] if clean else
-                           [m for m in (msgs[x] for x in send_l[a:b]) if m is not None])
+                    box = (list(map(get, send_l[a:b])) if clean else
+                           [x for x in map(get, send_l[a:b]) if x is not None])
                     r = active[recv_l[a]]
                     inbox[r] = box  # type: ignore[assignment]
                     reach[r] = t
@@ -631,6 +674,7 @@ class AgentHost:
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
+        self._mine = []
         self._sizes = {}
         out: list[tuple[int, bytes]] = []
         callers = self._callers
@@ -642,19 +686,20 @@ class AgentHost:
             for a in callers:
                 if a not in commits and max(mclk[a], mreach.get(a, 0.0)) > deadline:
                     self._cut(a)
-        calls = {a: self._call(a, partial(_phase, inbox.get(a, _NONE))) for a in callers}
-        steps = {a: st for a, (st, _cpu) in calls.items()}
+        calls = self._calls(callers, [partial(_phase, inbox.get(a, _NONE)) for a in callers])
+        steps = {a: st for a, (st, _cpu) in zip(callers, calls, strict=True)}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
-        for a in callers:
-            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), calls[a][1],
-                       steps[a].wait_s, mreach.get(a, 0.0))
+        for a, (_st, cpu) in zip(callers, calls, strict=True):
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), cpu, steps[a].wait_s,
+                       mreach.get(a, 0.0))
             self._handle(a, steps[a], out)
         if self._local_stand:
             self._count_standing()
         if self.capped:
             c.phase_timeouts += self.force_commit_pending()
             self._plan = None
+            self._mine = []  # (never published)
             return {}
         self._plan_phase()
         return self._by_key(out)
@@ -927,21 +972,60 @@ class AgentHost:
         self._keys_dirty = False
         return flat, mask
 
-    def _call(self, agent: int, fn: Callable[[Algorithm], Step]) -> tuple[Step, float]:
-        """The agent's step and the CPU time (the calling thread's) it took."""
-        meter = self._meter
-        self.counters.agent_calls += 1
+    # the phase's bookkeeping by agent id: a table indexed by id where the epoch's ids are
+    # dense enough (they are 0..n-1 in every shipped scenario), numpy's set routines else
+    def _member(self, ids: NDArray[np.int64]) -> Callable[[NDArray[np.int64]], NDArray[np.bool_]]:
+        """``f(values)``: which of ``values`` (ids on the air) are among ``ids``."""
+        cap = self._id_cap
+        if not cap:
+            return lambda values: np.isin(values, ids)
+        table = np.zeros(cap, dtype=bool)
+        table[ids] = True
+        return lambda values: table[values]
+
+    def _unique(self, ids: NDArray[np.int64]) -> list[int]:
+        """The distinct ``ids`` (on the air), ascending."""
+        cap = self._id_cap
+        if not cap:
+            return np.unique(ids).tolist()
+        table = np.zeros(cap, dtype=bool)
+        table[ids] = True
+        return np.flatnonzero(table).tolist()
+
+    def _spread(self, keys: list[int], values: list[float],
+                ids: NDArray[np.int64]) -> NDArray[np.float64]:
+        """``values[keys.index(i)]`` for each of ``ids`` (every one among ``keys``, which
+        are distinct and ascending)."""
+        cap = self._id_cap
+        if not cap:
+            return np.asarray(values, dtype=np.float64)[np.searchsorted(keys, ids)]
+        table = np.zeros(cap, dtype=np.float64)
+        table[keys] = values
+        return table[ids]
+
+    def _calls(self, agents: Sequence[int],
+               fns: Sequence[Callable[[Algorithm], Step]]) -> list[tuple[Step, float]]:
+        """Each agent's step (``fns[k]`` called with the logic of ``agents[k]``) and the CPU
+        time (the calling thread's) it took. The meter is read once between two calls, so
+        a call's time runs from the read before it to the read after it (a thread's CPU
+        clock is a system call: one read per call, not two)."""
+        meter, logic, commits = self._meter, self._logic, self._commits
+        self.counters.agent_calls += len(agents)
+        out: list[tuple[Step, float]] = []
         t0 = meter()
-        try:
-            step = fn(self._logic[agent])
-        except Exception:
-            self.counters.agent_errors += 1
-            log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
-                          self.algo_cls.name, self._epoch, self._phase)
-            step = Step(commit=Action.stay() if agent not in self._commits else None)
-        cpu = max(meter() - t0, 0.0)
-        self.cpu_s += cpu
-        return step, cpu
+        for agent, fn in zip(agents, fns, strict=True):
+            try:
+                step = fn(logic[agent])
+            except Exception:
+                self.counters.agent_errors += 1
+                log.exception("agent %d (%s) raised in epoch %d phase %d", agent,
+                              self.algo_cls.name, self._epoch, self._phase)
+                step = Step(commit=Action.stay() if agent not in commits else None)
+            t1 = meter()
+            out.append((step, max(t1 - t0, 0.0)))
+            t0 = t1
+        self.cpu_s += sum(cpu for _, cpu in out)
+        return out
 
     def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0,
               mreach: float = 0.0) -> None:
@@ -1002,6 +1086,7 @@ class AgentHost:
             self.counters.frames_wire += 1
             self._sizes[agent] = n
             out.append((agent, data))
+            self._mine.append((agent, sent[0], clock, mclock, False))
         elif self._medium:
             self._silent(agent, out)
 
@@ -1048,8 +1133,7 @@ class AgentHost:
                                        clock, self._clock(), sizes, mclock)
         self._local_stand.append(agent)
         self._stand_new.append(agent)
-        self._said = {}
-        self._stand_top = max(self._stand_top, phase)
+        self._fresh.append(agent)
         self._callers = None
         self._keys_dirty = True
         self._expect[agent] = _NOBODY  # it ignores its inbox from here on
@@ -1064,6 +1148,7 @@ class AgentHost:
                                                    for x in cycle[1:]), mclock))
             self.counters.frames_wire += 1
             out.append((agent, data))
+            self._mine.append((agent, None, clock, mclock, True))
         return True
 
     def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:
@@ -1127,20 +1212,16 @@ PhaseObserver = Callable[[AgentHost, Mapping[str, list[bytes]]], None]
 
 def lockstep_epoch(host: AgentHost, epoch: int, on_air: OnAir, views: Sequence[EpochView],
                    deliver: Callable[[Mapping[str, list[bytes]]], None], *,
-                   listen: Callable[[AgentHost], None] | None = None,
                    on_phase: PhaseObserver | None = None) -> EpochOutcome:
     """One epoch with phases as barriers: every frame a phase produced is handed to
     ``deliver`` (which must bring each back to the host that hears it) before the next
-    phase is stepped, until every local agent has committed or the cap is reached.
-    ``listen`` runs after the epoch began (the memory runtime moves its cells there)."""
+    phase is stepped, until every local agent has committed or the cap is reached."""
     host.begin_epoch(epoch, on_air, views)
-    if listen is not None:
-        listen(host)
     out = host.start()
     while True:
         if on_phase is not None:
             on_phase(host, out)
-        if not host.pending or host.capped:
+        if host.decided or host.capped:
             return host.outcome()
         deliver(out)
         out = host.step()

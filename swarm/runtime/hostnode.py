@@ -51,11 +51,15 @@ class HostNode:
     """One agent host of a networked run, on ``loop`` over ``transport``."""
 
     def __init__(self, transport: Transport, loop: asyncio.AbstractEventLoop, run: str,
-                 name: str, key: bytes, *, authenticate: bool = True) -> None:
+                 name: str, key: bytes, *, authenticate: bool = True,
+                 loopback: bool = False) -> None:
         if name == WORLD_SIGNER:
             raise ValueError(f"a host may not be called {WORLD_SIGNER!r}")
         self.t = SignedTransport(transport, run, key, name, authenticate=authenticate)
         self.loop, self.run, self.name = loop, run, name
+        #: the transport does not echo this host's own radio batches (a session of its own,
+        #: ``ZenohTransport(echo=False)``): the host hears its own frames as it publishes
+        self.loopback = loopback
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
         self.cfg: HostSpec | None = None
@@ -64,6 +68,7 @@ class HostNode:
         self._timer: asyncio.TimerHandle | None = None
         self._deadline = 0.0  # when the current phase times out (loop time)
         self._hold_end = 0.0  # the latest end of a hold announced in this epoch (loop time)
+        self._holds: set[tuple[str, int]] = set()  # (signer, phase) holds taken this epoch
         self._held: tuple[int, int] | None = None  # the phase whose hold was announced
         self._ready: asyncio.TimerHandle | asyncio.Handle | None = None
         self._keys_used: set[str] = set()
@@ -84,6 +89,7 @@ class HostNode:
             sub(ctl_key(run, "ping", name), self._on_ping),
             # any host of the run (signed with its key) may say it holds a phase
             self.t.subscribe_signed(ctl_key(run, "hold"), self._on_hold),
+            # the world's token, signed (a token without the run key's MAC is not shown)
             self.t.subscribe_liveliness(world_token_key(run), self._on_world),
         ]
         # the token comes last: once the world sees it, the subscriptions above exist
@@ -92,6 +98,11 @@ class HostNode:
     # ------------------------------------------------------------ control
     def _send(self, what: str, data: bytes) -> None:
         self.t.publish(ctl_key(self.run, what), data)
+
+    @property
+    def foreign_worlds(self) -> int:
+        """World tokens of this run id seen that do not verify with this host's key."""
+        return self.t.tokens_rejected
 
     def _on_world(self, _key: str, alive: bool) -> None:
         if alive:  # the world subscribes before it declares its token: it hears this
@@ -131,6 +142,7 @@ class HostNode:
             return
         self._stop_waiting()
         self._hold_end = 0.0
+        self._holds = set()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
         # subscriptions move before ``ready``, so no frame of the epoch is missed
         cells.listen(host.listen_cells())
@@ -203,6 +215,8 @@ class HostNode:
     def _publish(self, out: dict[str, list[bytes]]) -> None:
         for key, batch in batches(out):
             self.t.publish(key, batch)
+        if self.loopback and self.host is not None:
+            self.host.hear_own()  # what its cells would have brought back
 
     def _after_step(self, out: dict[str, list[bytes]]) -> None:
         """Report new commits, publish the phase's frames, start waiting for the next."""
@@ -236,23 +250,26 @@ class HostNode:
         self._deadline = deadline
         self._timer = self.loop.call_at(deadline, self._advance, host.epoch, host.phase, True)
 
-    def _on_hold(self, _key: str, data: bytes, _signer: str) -> None:
+    def _on_hold(self, _key: str, data: bytes, signer: str) -> None:
         """A host holds its deliveries of a phase for ``wait_s`` more seconds of their
         emulated delay: its agents speak again only after that, and whoever waits on them
         (directly, or through hosts that wait on them) waits that long too. So no phase
         of this epoch times out before the phase timeout has passed after the latest hold
         announced: the timeout counts from the emulated delays, not from a fixed wall time.
         """
+        host = self.host
         try:
-            epoch, _phase, wait = small_from_wire(data, 3)
+            epoch, phase, wait = small_from_wire(data, 3)
             wait = float(wait)
-            if type(epoch) is not int or not 0 <= wait <= 1e5:
+            if (type(epoch) is not int or type(phase) is not int or not 0 <= wait <= 1e5
+                    or (host is not None and not 0 <= phase < host.max_phases)):
                 raise BackplaneError("not an epoch, a phase and a wait")
         except (BackplaneError, TypeError, ValueError):
             self.control_invalid += 1
             return
-        host = self.host
-        if host is not None and epoch == host.epoch:
+        # one hold per host and phase: a replayed one (it is signed) changes nothing
+        if host is not None and epoch == host.epoch and (signer, phase) not in self._holds:
+            self._holds.add((signer, phase))
             self._held_until(self.loop.time() + wait)
 
     def _held_until(self, end: float) -> None:

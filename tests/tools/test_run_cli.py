@@ -101,7 +101,7 @@ def test_radio_takes_a_profile_name_a_radio_document_or_a_profile_document(
     ({"name": "x", "kind": "ofdm", "bandwidth_hz": -1}, "profile: bandwidth_hz: Input should be "
                                                         "greater than 0"),
     ('{"profile": {"name": "x", "kind": "ofdm", "path_loss": {"exponent": NaN}}}',
-     "profile: path_loss.exponent: Input should be a finite number"),
+     "NaN is not a JSON number (strict JSON has no NaN or Infinity)"),
 ])
 def test_a_bad_radio_is_one_line_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                   doc: object, message: str) -> None:
@@ -122,7 +122,7 @@ def test_malformed_scenario_file_names_the_field(tmp_path: Path,
     doc["uavs"][3]["speed"] = "fast"
     f.write_text(json.dumps(doc))
     assert main(["run", str(f), "--quiet", "--out", str(tmp_path / "o")]) == 2
-    assert "uavs[3].speed: Input should be a valid number" in capsys.readouterr().err
+    assert "uavs[3].speed: must be a number, not a str" in capsys.readouterr().err
 
 
 def test_an_interrupted_write_leaves_the_old_file_and_no_partial_one(tmp_path: Path,

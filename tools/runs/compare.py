@@ -13,34 +13,27 @@ end; rows that an earlier grid wrote into the same folder are kept, so folders a
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
 import json
 import math
-import multiprocessing as mp
 import os
 import shutil
-import signal
+import sys
 import tempfile
-import threading
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
-from tqdm import tqdm
 
-from swarm.infra import interrupts
-from swarm.infra.atomic_files import atomic_write_text
-from swarm.infra.interrupts import signals_deferred
 from scenarios.resolve import resolve_run
-from swarm.infra.processes import die_with_parent, main_hidden, stop_resource_tracker
+from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.processes import Workers
+from swarm.limits import MAX_ID
 from swarm.measures import names, run_value
 from swarm.runtime.run import GRID_TRANSPORT, ResolvedRun, RunSpec
 from tools.runs.single import answers_all_failed, run_once, write_results
@@ -138,7 +131,30 @@ def parse_seeds(text: str) -> list[int]:
                              f"a grid")
     if not seeds or min(seeds) < 0:
         raise ValueError(f"seeds {text!r}: need at least one seed, all >= 0")
+    if max(seeds) > MAX_ID:
+        raise ValueError(f"seeds {text!r}: {max(seeds)} is more than the largest seed, "
+                         f"{MAX_ID}")
     return sorted(set(seeds))
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_jobs(jobs: int | None, cells: int) -> int:
+    """Worker processes for ``cells`` runs: ``jobs`` (default: one per usable core), never
+    more than the cells, and never more than the usable cores -- a grid's runs are CPU
+    bound, so more processes only share the cores and take memory (``--jobs 10000``
+    started up to one interpreter per cell): capped with a warning."""
+    cores = usable_cores()
+    if jobs is not None and jobs > cores:
+        print(f"warning: --jobs {jobs} is more than the {cores} cores this process may use; "
+              f"running {min(cores, max(cells, 1))} worker process(es)", file=sys.stderr)
+    return max(1, min(jobs or cores, cores, max(cells, 1)))
 
 
 def row_of(cell: Cell, r: dict[str, Any]) -> dict[str, Any]:
@@ -175,25 +191,20 @@ def _resolved(cell: Cell, transport: str) -> ResolvedRun | str:
     try:
         return resolve_run(cell.spec(transport))
     except Exception as err:
-        return f"{type(err).__name__}: {err}"
-
-
-_PARENT_ENV = "SWARM_GRID_PARENT_PID"  # the grid's process, for its workers
-_in_run = False  # in a grid worker: whether a run is executing (see _worker_init)
+        return str(err)
 
 
 def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
-    global _in_run
+    """Run one cell and write its folder (in a grid worker, or here with one job): its
+    ``runs.csv`` row. A SIGTERM (the grid interrupted) unwinds the run: its runtime closes
+    and its files are written whole or not at all."""
     if isinstance(run, str):  # the cell did not resolve: a failed row with the reason
         raise ValueError(run)
-    _in_run = True
-    try:
-        result = run_once(run)
+    def keep(result: dict[str, Any]) -> None:  # (signals held: whole, and never lost)
         result["run_key"] = run.run_key
-        with signals_deferred():  # the run's files are written whole or not at all
-            write_results(result, cell.folder(Path(root)))
-    finally:
-        _in_run = False
+        write_results(result, cell.folder(Path(root)))
+
+    result = run_once(run, on_complete=keep)
     if (why := answers_all_failed(result)) is not None:  # ran on the fallback alone
         raise AgentErrors(why)
     if result["agent_errors"]:  # kept for inspection, but not a row: its figures mislead
@@ -205,20 +216,6 @@ def _execute(cell: Cell, root: str, run: ResolvedRun | str) -> dict[str, Any]:
 
 class AgentErrors(RuntimeError):
     """A run finished, but some of its agents raised: a failed row of a grid."""
-
-
-def _worker_init() -> None:
-    """A grid worker leaves Ctrl-C to the main process, which stops it with SIGTERM: a
-    run in progress unwinds (its runtime closes, no partial file); an idle worker ignores
-    it and leaves when the pool shuts down."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with_parent(int(os.environ.get(_PARENT_ENV, "0")) or None)  # even a kill -9 of it
-
-    def on_term(signum: int, frame: Any) -> None:
-        if _in_run:
-            interrupts.on_sigterm(signum, frame)  # raised, and raised again if swallowed
-
-    signal.signal(signal.SIGTERM, on_term)
 
 
 @dataclass
@@ -283,8 +280,13 @@ def _adopt(src: Path, dst: Path) -> None:
 
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
              transport: str = GRID_TRANSPORT, progress: bool = True, desc: str = "runs",
-             reuse: Mapping[str, Path] | None = None, bound: str = "solve") -> GridOutcome:
+             reuse: Mapping[str, Path] | None = None, bound: str = "solve",
+             unresolved_is_bad_input: bool = False) -> GridOutcome:
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
+
+    ``unresolved_is_bad_input``: when no cell resolves, raise the first cell's reason as a
+    ValueError before anything runs (the command line's ``swarm compare``: its options
+    are wrong); otherwise such cells are failed rows (the API says so in its own words).
 
     ``bound`` says where the ``upper_bound`` column comes from
     (:data:`tools.bounds.cache.BOUND_MODES`: ``solve`` solves only what no cache has).
@@ -301,12 +303,19 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     if jobs is not None and jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
                          f"core)")
+    earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
     todo: list[Cell] = []
     runs: dict[Cell, ResolvedRun | str] = {}
     for c in cells:
-        runs[c] = run = _resolved(c, transport)
+        runs[c] = _resolved(c, transport)
+    if unresolved_is_bad_input and all(isinstance(r, str) for r in runs.values()):
+        # no cell resolves: the grid's own options are wrong (a seed, the mission, a radius,
+        # a parameter, every scenario), not one scenario: bad input, said before anything runs
+        raise ValueError(next(iter(runs.values())))
+    for c in cells:
+        run = runs[c]
         key = None if isinstance(run, str) else run.run_key
         done = _finished(c.folder(out), key)
         if done is None and key is not None and reuse and key in reuse:
@@ -323,47 +332,25 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             except (KeyError, TypeError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
-    bound_jobs = max(1, jobs or os.cpu_count() or 1)  # the bounds may be many when runs are not
-    jobs = max(1, jobs or min(len(todo), os.cpu_count() or 1)) if todo else 1
+    bound_jobs = capped_jobs(jobs, len(cells))  # the bounds may be many when runs are not
+    jobs = max(1, min(bound_jobs, len(todo)))
+    from tqdm import tqdm
+
     bar = tqdm(total=len(cells), initial=outcome.resumed, desc=desc, unit="run",
                disable=not progress, dynamic_ncols=True)
-    if jobs == 1:
-        for c in todo:
-            _collect(outcome, c, lambda c=c: _execute(c, str(out), runs[c]))
-            bar.update()
-    else:
-        # workers are born ignoring SIGINT (an ignored signal stays ignored across the
-        # spawn), so a Ctrl-C that lands while one starts up cannot print its traceback;
-        # this process ignores it only while the workers are being started
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        futs: dict[Any, Cell] = {}
-        os.environ[_PARENT_ENV] = str(os.getpid())
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                 initializer=_worker_init) as pool:
-            try:
-                try:
-                    with main_hidden():  # workers never run a plain script's top level
-                        futs = {pool.submit(_execute, c, str(out), runs[c]): c
-                                for c in todo}
-                finally:
-                    if main:
-                        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
-                for fut in as_completed(futs):
-                    _collect(outcome, futs[fut], fut.result)
-                    bar.update()
-            except KeyboardInterrupt:  # and Terminated: stop the runs in flight, keep the rest
-                for fut in futs:
-                    fut.cancel()
-                for proc in list(getattr(pool, "_processes", {}).values()):
-                    with contextlib.suppress(ProcessLookupError):
-                        proc.terminate()
-                bar.close()
-                raise
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
-                stop_resource_tracker()  # else it outlives this process as a zombie
-    bar.close()
+    # a Ctrl-C or SIGTERM stops the runs in flight (they unwind, writing nothing half) and
+    # keeps every finished one (swarm.infra.processes)
+    try:
+        with Workers(jobs, name="swarm-grid") as pool:
+            for c, row, failed in pool.map(_execute, ((c, (c, str(out), runs[c]))
+                                                      for c in todo)):
+                if failed is None:
+                    outcome.rows.append(row)
+                else:  # one bad run must not lose the others
+                    outcome.failures.append((c, failed))
+                bar.update()
+    finally:
+        bar.close()  # (its line ends before an interrupt's one line)
     order = {(c.algorithm, c.scenario, c.setting, c.seed): k for k, c in enumerate(cells)}
     outcome.rows.sort(key=lambda r: order.get(
         (r["algorithm"], r["scenario"], r["setting"], r["seed"]), len(order)))
@@ -380,7 +367,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # rows of earlier grids into the same folder stay: a rerun with another grid adds to
     # runs.csv instead of shrinking it (this grid's rows replace their own earlier ones)
     mine = set(order)
-    earlier = [r for r in _earlier_rows(out / "runs.csv")
+    earlier = [r for r in earlier_rows
                if (r["algorithm"], r["scenario"], r["setting"], int(r["seed"])) not in mine]
     all_rows = earlier + outcome.rows
     write_csv(out / "runs.csv", RUN_COLUMNS, all_rows)
@@ -390,21 +377,17 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
 
 
 def _earlier_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows an earlier grid wrote into ``path`` (``runs.csv``), read strictly: a file
+    cut short or damaged is an error naming its line (before the grid runs), never rows
+    padded with empty fields that would then be written back as figures."""
     if not path.is_file():
         return []
     try:
-        rows = read_csv(path)
-    except (OSError, csv.Error):
-        return []
-    need = {"algorithm", "scenario", "setting", "seed"}
-    return [dict(r) for r in rows if need <= set(r) and r["seed"].isdigit()]
-
-
-def _collect(outcome: GridOutcome, cell: Cell, fn: Any) -> None:
-    try:
-        outcome.rows.append(fn())
-    except Exception as err:  # one bad run must not lose the others
-        outcome.failures.append((cell, f"{type(err).__name__}: {err}"))
+        rows = read_table(path, ("algorithm", "scenario", "setting", "seed"))
+    except ValueError as err:
+        raise ValueError(f"{err}; the runs below {path.parent / 'runs'} are kept: move "
+                         f"{path.name} away and run again to rewrite it") from None
+    return [dict(r) for r in rows if r["seed"].isdigit()]
 
 
 def ci95(values: Sequence[float]) -> tuple[float, float]:
@@ -413,6 +396,8 @@ def ci95(values: Sequence[float]) -> tuple[float, float]:
     m = sum(values) / n
     if n < 2:
         return m, 0.0
+    from scipy import stats  # (imported where the interval is computed: a quarter second)
+
     sd = math.sqrt(sum((v - m) ** 2 for v in values) / (n - 1))
     return m, float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
 
