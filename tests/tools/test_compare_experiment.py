@@ -10,7 +10,14 @@ import pytest
 from tests.helpers import swarm_here
 from tools.commands.cli import main
 from tools.runs.compare import Cell, ci95, parse_seeds, read_csv, result_index, run_grid
-from tools.runs.experiment import cells_of, groups, plot_experiment, run_experiment, write_group_markdown
+from tools.runs.experiment import (
+    GROUP_NAMES,
+    cells_of,
+    groups,
+    plot_experiment,
+    run_experiment,
+    write_group_markdown,
+)
 
 
 def test_seed_lists_and_ranges() -> None:
@@ -96,6 +103,7 @@ def test_every_paper_group_and_analysis_is_defined() -> None:
     g = groups()
     assert list(g) == ["interval", "limit", "scale", "agents", "cost-power", "radius",
                        "coupling", "paln-vs-raln", "dim-reduction", "radios"]
+    assert tuple(g) == GROUP_NAMES  # (the command line's help names them without building them)
     scen = {p.scenario for panel in g["scale"].panels for p in panel.points}
     assert scen == {f"random_{k}" for k in range(1, 10)}
     assert {p.scenario for panel in g["cost-power"].panels for p in panel.points} == (

@@ -14,7 +14,7 @@ from swarm.infra.names import did_you_mean
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, TRANSPORTS
 from tools.commands import options
 from tools.commands.run import add_plugin_option
-from tools.runs.experiment import DATASETS, groups
+from tools.runs.experiment import DATASETS, GROUP_NAMES, groups
 
 if TYPE_CHECKING:  # (the rest is imported by the commands that use it)
     from tools.runs.compare import Cell, GridOutcome
@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_plugin_option(c)
     c.set_defaults(func=_compare)
 
-    names = ", ".join(["all", *groups()])
+    names = ", ".join(["all", *GROUP_NAMES])
     e = sub.add_parser("experiment", help=f"the paper's experiment groups: {names}",
                        description="Rerun one of the paper's experiment groups (Table 2) or "
                                    "analyses, or all of them: a grid per group under --out, its "

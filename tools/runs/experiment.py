@@ -94,6 +94,12 @@ def _scen(title: str, xlabel: str, pairs: Sequence[tuple[str, str]]) -> Panel:
     return Panel(title, xlabel, tuple(Point(x, s) for x, s in pairs))
 
 
+#: the groups' names, in order, known without building them (the radios group reads a radio
+#: profile, which the command line's help must not pay for)
+GROUP_NAMES: tuple[str, ...] = ("interval", "limit", "scale", "agents", "cost-power", "radius",
+                                "coupling", "paln-vs-raln", "dim-reduction", "radios")
+
+
 def groups(datasets: Sequence[str] = DATASETS) -> dict[str, Group]:
     """Table 2's groups (1)-(6) and the three analyses of Section 5.6."""
     return {g.name: g for g in (
