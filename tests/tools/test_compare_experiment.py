@@ -202,6 +202,9 @@ def test_the_radios_group_runs_every_row_under_every_radio_with_decisions_in_the
     g = groups()["radios"]
     assert [p.title for p in g.panels] == list(RADIOS)
     assert group_rows(g, quick=True) == RADIO_ROWS  # every decentralized row, quick or not
+    # but in the whole quick set (experiment all --quick), the core rows as the line groups
+    assert group_rows(g, quick=True, whole_set=True) == ("hoas-paln", "hoas-raln", "greedy")
+    assert group_rows(g, whole_set=True) == RADIO_ROWS
     llm = {"llm": {"endpoint": "http://127.0.0.1:9/v1", "model": "m"}}
     assert group_rows(g, algo_params=llm) == (*RADIO_ROWS, "llm")
     run = run_experiment("radios", tmp_path, seeds=[0], algorithms=["greedy", "hoas-paln"],

@@ -245,7 +245,8 @@ def _experiment(a: argparse.Namespace) -> int:
         run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
                              algorithms=_split(a.algos) if a.algos else None,
                              datasets=_split(a.datasets), limit_time=a.limit_time, jobs=a.jobs,
-                             progress=not a.quiet, bound=a.bound, algo_params=given)
+                             progress=not a.quiet, bound=a.bound, algo_params=given,
+                             whole_set=a.group == "all")
         for title, why in run.skipped:
             print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
         skipped += len(run.skipped)

@@ -183,12 +183,16 @@ def available_panels(group: Group) -> tuple[Group, list[tuple[str, str]]]:
 
 
 def group_rows(group: Group, *, quick: bool = False, algorithms: Sequence[str] | None = None,
-               algo_params: dict[str, dict[str, Any]] | None = None) -> tuple[str, ...]:
+               algo_params: dict[str, dict[str, Any]] | None = None,
+               whole_set: bool = False) -> tuple[str, ...]:
     """The rows a group runs: ``algorithms`` if given; else its own (with ``quick``, a line
-    group's core rows only); the radios group has the llm row only with an endpoint."""
+    group's core rows only, and the radios group's too when it runs in the whole quick set,
+    ``whole_set``: its seven rows under six radios would take as long as the other groups
+    together); the radios group has the llm row only with an endpoint."""
     if algorithms:
         return tuple(algorithms)
-    wanted = (tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind != "lines")
+    core = ("lines", "radios") if whole_set else ("lines",)
+    wanted = (tuple(a for a in group.algorithms if a in QUICK_ALGOS or group.kind not in core)
               if quick else group.algorithms)
     if group.kind == "radios" and "endpoint" not in (algo_params or {}).get("llm", {}):
         wanted = tuple(a for a in wanted if a != "llm")  # no model to ask
@@ -222,11 +226,13 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
                    algorithms: Sequence[str] | None = None, datasets: Sequence[str] = DATASETS,
                    limit_time: float | None = None, jobs: int | None = None,
                    progress: bool = True, bound: str = "solve",
-                   algo_params: dict[str, dict[str, Any]] | None = None) -> ExperimentRun:
+                   algo_params: dict[str, dict[str, Any]] | None = None,
+                   whole_set: bool = False) -> ExperimentRun:
     """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
 
     ``algo_params``: parameters of one algorithm's rows (``--param ALGO.NAME=VALUE``); the
-    radios group has the ``llm`` row only when its endpoint is given there.
+    radios group has the ``llm`` row only when its endpoint is given there. ``whole_set``:
+    the group runs as part of ``experiment all`` (:func:`group_rows`).
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
@@ -243,7 +249,8 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
                          f"all, {', '.join(table)}")
     group, skipped = available_panels(table[name])
     known = algorithm_names()
-    wanted = group_rows(group, quick=quick, algorithms=algorithms, algo_params=algo_params)
+    wanted = group_rows(group, quick=quick, algorithms=algorithms, algo_params=algo_params,
+                        whole_set=whole_set)
     missing = [a for a in wanted if a not in known]
     if algorithms and missing:
         from swarm.infra.names import did_you_mean
