@@ -59,6 +59,11 @@ MAX_TIME_SCALE = 1_000.0
 #: the networked runtimes' default time scale: frames are not held for their emulated
 #: delays (docs/latency.md says why)
 DEFAULT_TIME_SCALE = 0.0
+#: a bound's integral solve: its time limit, at most this many seconds (a day)
+MAX_SOLVE_S = 86_400.0
+#: episodes of one training (``swarm train --episodes``; the quick set's trainings take
+#: hundreds): 10^14 was taken and trained for ever
+MAX_EPISODES = 1_000_000
 #: agent-epochs of one run: the trajectory keeps one row per agent per epoch
 #: (about 150 bytes each in memory), so 10^7 rows are ~1.5 GB
 MAX_AGENT_EPOCHS = 10_000_000

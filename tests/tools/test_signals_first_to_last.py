@@ -117,6 +117,15 @@ def test_an_ordinary_error_at_start_up_is_still_an_error(
     assert p.returncode == 2 and "130" not in p.stderr and "SIGINT" not in p.stderr
 
 
+def _said(lines: list[str]) -> list[str]:
+    """What a signalled run said after its opening line (``swarm run ... -> FOLDER``, on
+    standard error even with --quiet), which it prints once its input is resolved: a
+    signal landing after that line is one line more."""
+    if lines and lines[0].startswith("swarm run "):
+        return lines[1:]
+    return lines
+
+
 # ------------------------------------------------------------------ real signals
 @pytest.mark.slow
 def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> None:
@@ -137,6 +146,7 @@ def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> N
             os.killpg(p.pid, sig)
         code, lines = _finish(p)
         assert "Traceback" not in "\n".join(lines), (sig, at, lines)
+        lines = _said(lines)
         if code == 0:  # (it had finished before the moment came)
             continue
         assert code in (EXPECT[sig][0], -sig), (sig, at, code, lines)
@@ -161,6 +171,7 @@ def test_a_signal_while_host_processes_start_is_one_line(tmp_path: Path,
             os.killpg(p.pid, sig)
         code, lines = _finish(p)
         assert "Traceback" not in "\n".join(lines), (at, lines)
+        lines = _said(lines)
         assert code in (0, EXPECT[sig][0], -sig), (at, code, lines)
         if code > 0:
             assert len(lines) == 1 and lines[0].startswith(EXPECT[sig][1]), (at, lines)
@@ -177,18 +188,21 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("sig", "tries"), [(signal.SIGTERM, 10), (signal.SIGINT, 5)])
+@pytest.mark.parametrize(("sig", "tries", "transport"), [
+    (signal.SIGTERM, 10, "memory"), (signal.SIGINT, 5, "memory"), (signal.SIGTERM, 5, "zenoh")])
 def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
-        tmp_path: Path, uninterrupted: str, sig: signal.Signals, tries: int) -> None:
+        tmp_path: Path, uninterrupted: str, sig: signal.Signals, tries: int,
+        transport: str) -> None:
     """SIGTERM right after the last epoch's progress line: result.json is there in 10 of
     10 tries, whole; a finished run has the uninterrupted digest, the epochs done of an
-    interrupted one resume to it."""
+    interrupted one resume to it. Over Zenoh too (where the same moment always gave the
+    interrupted run of 36 epochs done)."""
     import os
 
     statuses = []
     for k in range(tries):
         out = tmp_path / f"o{k}"
-        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", "memory", "--out",
+        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", transport, "--out",
                               str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              start_new_session=True, preexec_fn=_default_signals)
         _read_until(p, b"epoch  36/36")
@@ -210,7 +224,7 @@ def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
             assert doc["epochs_done"] <= 36 and "resume" in doc
             if "interrupted" in statuses[:-1]:
                 continue  # (one resume shows it: the same code resumes every one)
-            r = swarm_here("run", "random_1", "--transport", "memory", "--quiet", "--out",
+            r = swarm_here("run", "random_1", "--transport", transport, "--quiet", "--out",
                            str(out), "--resume")
             assert r.returncode == 0 and f"digest {uninterrupted}" in r.stdout, r.stderr
     assert len(statuses) == tries
