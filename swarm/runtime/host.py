@@ -54,11 +54,22 @@ from swarm.radio import (
     make_radio,
     radio_key,
 )
+from swarm.runtime.airstats import (
+    BurstRuns,
+    ChannelTally,
+    LinkTally,
+    MediumRecorder,
+    PhaseAir,
+    count_causes,
+    distance_bins,
+    medium_causes,
+)
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir
 from swarm.runtime.spec import HostSpec
 from transport.base import FrameHandler, Transport
 from transport.frame import (
     MAX_STANDING_PERIOD,
+    MESSAGE_CLOCK_BYTES,
     Frame,
     decode_batch,
     encode_batch,
@@ -105,6 +116,12 @@ class _Plan:
     #: is not known yet; the fates are drawn once it is empty (``None``: drawn)
     unknown: set[int] | None = None
     given_up: bool = False  # the phase timed out: what had not come is taken as absent
+    #: of every in-range pair (aligned with ``heard``): its distance bin (airstats) and why
+    #: the radio lost it (airstats' CAUSE_*; 0 where delivered)
+    bins: NDArray[np.int64] | None = None
+    cause: NDArray[np.int8] | None = None
+    air: list[PhaseAir] | None = None  # a shared medium's air, queueing and bursts
+    pidx: NDArray[np.int64] | None = None  # the pairs' indices in the epoch's (None: all)
 
 
 @dataclass(frozen=True)
@@ -118,6 +135,7 @@ class _Standing:
     clock: float  # the sender's causal clock when it declared
     arrival: float  # when the frame came in (the host clock)
     sizes: tuple[int, ...] = ()  # bytes of each cycle frame as if sent at ``phase`` (0: silent)
+    mclock: float = 0.0  # the messaging part of ``clock``
 
     def at(self, phase: int) -> tuple[Received | None] | None:
         return self.cycle[(phase - self.phase) % len(self.cycle)]
@@ -152,8 +170,9 @@ class AgentHost:
         # per-phase bookkeeping that follows the work, not the swarm (see _standing_now,
         # _count_standing, _wanted_keys): caches rebuilt only when what they hold changes
         #: by phase parity, the standing senders that speak in such a phase (message,
-        #: arrival, clock), and the senders whose standing frame came since the last phase
-        self._said: tuple[dict[int, tuple[Received | None, float, float]], ...] = ({}, {})
+        #: arrival, clock, messaging clock), and the senders whose standing frame came since
+        #: the last phase
+        self._said: tuple[dict[int, tuple[Received | None, float, float, float]], ...] = ({}, {})
         self._fresh: list[int] = []
         self._stand_sum: list[list[int]] = [[0, 0], [0, 0]]  # by phase parity: frames, bytes
         self._stand_new: list[int] = []  # local agents that stood up, not yet in the sums
@@ -161,6 +180,12 @@ class AgentHost:
         self._keys_dirty = True
         self._packed: dict[tuple[type, object], object] = {}  # message -> body (bounded)
         self._vclock: dict[int, float] = {}  # each local agent's causal decision clock
+        #: its messaging part: the emulated link delays (and timeouts) alone, no computation
+        #: and no per-hop cost: what the decision deadline and the world's decision time
+        #: follow, the same in every runtime
+        self._mclock: dict[int, float] = {}
+        self.deadline_s = spec.decision_deadline_s
+        self.time_scale = spec.time_scale
         self.cpu_s = 0.0  # CPU time of every local agent's calls this epoch (unscaled)
         self._epoch = -1
         self._phase = 0
@@ -170,6 +195,15 @@ class AgentHost:
         self._commits: dict[int, Commit] = {}
         self._reported: set[int] = set()
         self.counters = HostCounters()
+        #: what the radio did beyond the counts, this epoch (swarm.runtime.airstats)
+        self.air = ChannelTally()
+        self._bursts = BurstRuns()
+        self._recorder = MediumRecorder.install(radio)
+        self._pair_bin = np.zeros(0, dtype=np.int64)
+        self._links = LinkTally()
+        #: the trace's channel observer, if it has one: per delivered phase, its collisions
+        #: by receiver and (a shared medium) its air and queueing (the viewer's recorder)
+        self._channel_trace = getattr(trace, "channel", None)
         self._t0 = 0.0
         self._keys: dict[int, str] = {}
         self._pairs: tuple[NDArray[np.int64], NDArray[np.int64]] = (
@@ -184,11 +218,13 @@ class AgentHost:
         self._sizes: dict[int, int] = {}
         self._on_air: set[int] = set()  # every agent on the air this epoch
         self._id_cap = 0  # the epoch's tables by agent id have this many rows (0: none)
-        # phase -> sender -> (body, arrival time, sender's causal clock at the send)
-        self._buf: dict[int, dict[int, tuple[object, float, float]]] = {}
+        # phase -> sender -> (body, arrival time, sender's causal clock at the send, its
+        # messaging part)
+        self._buf: dict[int, dict[int, tuple[object, float, float, float]]] = {}
         self._own: dict[int, tuple[object, Received]] = {}  # what local agents sent this phase
-        #: the frames the last start or step produced: (sender, body, clock, standing)
-        self._mine: list[tuple[int, object, float, bool]] = []
+        #: the frames the last start or step produced: (sender, body, clock, messaging clock,
+        #: standing)
+        self._mine: list[tuple[int, object, float, float, bool]] = []
         self._plan: _Plan | None = None
         self._dead: set[int] = set()
         self._expect_keys: dict[int, tuple[frozenset[int], NDArray[np.int64]]] = {}
@@ -280,6 +316,8 @@ class AgentHost:
         of the local online agents (others in ``views`` are ignored). From here on the
         host buffers the epoch's frames; :meth:`start` runs phase 0."""
         self.radio.begin_epoch(epoch, on_air.ids, on_air.xy, on_air.radius)
+        if self._recorder is not None:
+            self._recorder.attach(self.radio)
         self._epoch, self._phase = epoch, 0
         self._views = sorted((v for v in views if v.me.id in self._logic), key=lambda v: v.me.id)
         self._active = [v.me.id for v in self._views]
@@ -290,6 +328,8 @@ class AgentHost:
         aud = self.radio.audience(act)
         self._pairs = (aud.s_rows, aud.r_idx)
         self._counted = aud.counted
+        self._pair_bin = distance_bins(self.radio, aud.s_rows, self._active_rows[aud.r_idx])
+        self._links.begin(self.radio.ids[aud.s_rows], aud.r_idx, act)
         # the senders whose frames count here: in range (a disc), or every agent a shared
         # medium needs to know of to decide what the local agents hear
         self._audible = set(self.radio.ids[aud.context].tolist())
@@ -304,6 +344,8 @@ class AgentHost:
         self._commits = {}
         self._reported = set()
         self.counters = HostCounters()
+        self.air = ChannelTally()
+        self._bursts = BurstRuns()
         self._plan = None
         self._dead = set()
         self._buf = {}
@@ -319,6 +361,7 @@ class AgentHost:
         self._callers = None
         self._keys_dirty = True
         self._vclock = dict.fromkeys(self._active, 0.0)
+        self._mclock = dict.fromkeys(self._active, 0.0)
         self.cpu_s = 0.0
 
     @property
@@ -402,7 +445,7 @@ class AgentHost:
             if f.phase > self._phase:
                 c.frames_early += 1
             # (a shared medium: a body of nil says the sender is silent in that phase)
-            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock)
+            self._buf.setdefault(f.phase, {})[f.sender] = (f.body, now, f.clock, f.mclock)
             if plan is not None and f.phase == plan.phase:
                 plan.need.discard(f.sender)
                 if plan.unknown is not None:
@@ -419,11 +462,11 @@ class AgentHost:
         c, audible, plan = self.counters, self._audible, self._plan
         now = self._clock()
         buf = self._buf.setdefault(self._phase, {})
-        for sender, body, clock, standing in mine:
+        for sender, body, clock, mclock, standing in mine:
             if sender not in audible:  # a local agent is on the air: unheard, not rejected
                 c.frames_unheard += 1
             elif not standing:  # (a standing frame is kept since its agent declared it)
-                buf[sender] = (body, now, clock)
+                buf[sender] = (body, now, clock, mclock)
                 if plan is not None and plan.phase == self._phase:
                     plan.need.discard(sender)
 
@@ -458,7 +501,7 @@ class AgentHost:
                       for b in bodies)
         sizes = (tuple(0 if b is None else _frame_size(f.epoch, f.phase, f.sender, b, f.clock)
                        for b in bodies) if self._medium else ())
-        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes)
+        self._stand[f.sender] = _Standing(f.phase, cycle, f.clock, now, sizes, f.mclock)
         self._fresh.append(f.sender)
         plan = self._plan
         if plan is not None and f.phase <= plan.phase:
@@ -466,11 +509,12 @@ class AgentHost:
             if plan.unknown is not None:
                 plan.unknown.discard(f.sender)
 
-    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float]]:
-        """The standing senders that speak in ``phase``: (message, arrival, clock). Cycles
-        are at most two long, so this depends on the phase's parity and on which standing
-        frames have begun by then: each sender is added once, when its frame's phase comes
-        (never removed, but for a sender that died)."""
+    def _standing_now(self, phase: int) -> dict[int, tuple[Received | None, float, float,
+                                                          float]]:
+        """The standing senders that speak in ``phase``: (message, arrival, clock, messaging
+        clock). Cycles are at most two long, so this depends on the phase's parity and on
+        which standing frames have begun by then: each sender is added once, when its
+        frame's phase comes (never removed, but for a sender that died)."""
         fresh = self._fresh
         if fresh:
             stand, dead, keep = self._stand, self._dead, []
@@ -484,14 +528,15 @@ class AgentHost:
                 for q in (0, 1):
                     said = st.cycle[(q - st.phase) % len(st.cycle)]
                     if said is not None:
-                        self._said[q][s] = (said[0], st.arrival, st.clock)
+                        self._said[q][s] = (said[0], st.arrival, st.clock, st.mclock)
             self._fresh = keep
         return self._said[phase & 1]
 
     def ready_at(self) -> float | None:
         """When the current phase can be stepped: ``None`` while an expected frame is
-        missing, else the clock time by which every frame has its emulated delay behind
-        it (in the past when ready now)."""
+        missing, else the clock time by which every frame has its emulated delay, times
+        the time scale, behind it (in the past when ready now; at time scale 0 every frame
+        is due as it arrives, its delay counting on the causal clock only)."""
         plan = self._plan
         if plan is None:
             return None
@@ -501,14 +546,14 @@ class AgentHost:
             self._resolve()
         if plan.need:
             return None
-        if not len(plan.delay):
+        if not len(plan.delay) or self.time_scale == 0:
             return 0.0
         got = self._buf.get(plan.phase, {})
         stand = self._stand
         arrival = np.array([got[s][1] if s in got else
                             stand[s].arrival if s in stand and stand[s].phase <= plan.phase
                             else -np.inf for s in plan.send.tolist()])
-        return float(np.max(arrival + plan.delay, initial=0.0))
+        return float(np.max(arrival + self.time_scale * plan.delay, initial=0.0))
 
     def give_up(self) -> float | None:
         """The driver's phase timeout: what has not come by now is taken as absent (for a
@@ -530,9 +575,13 @@ class AgentHost:
         to publish by key (empty once capped).
 
         ``timed_out``: the driver gave up waiting for the phase (counted); a frame whose
-        emulated delay is not over by then is withheld from that receiver (counted as
-        late). Otherwise every frame is due (the driver waited for :meth:`ready_at`, or
-        keeps no time at all, as the lockstep driver).
+        emulated delay (times the time scale) is not over by then is withheld from that
+        receiver (counted as late). Otherwise every frame is due (the driver waited for
+        :meth:`ready_at`, or keeps no time at all, as the lockstep driver).
+
+        Before the calls, an agent that has not committed and whose messaging clock would
+        pass the decision deadline with this phase's inbox commits at the deadline
+        (:meth:`_cut`) and is then called as a committed agent.
         """
         plan = self._plan
         if plan is None or self.capped:
@@ -553,14 +602,14 @@ class AgentHost:
         inbox: dict[int, list[Received]] = {}
         reach: dict[int, float] = {}  # receiver -> latest (send clock + link delay) it consumed
         floor: dict[int, float] = {}  # receiver -> its clock after waiting out the timeout
+        mreach: dict[int, float] = {}  # the same on the messaging clock
         if timed_out and len(plan.recv):
             # a receiver that waited for a frame that never came (or came too late) waited
             # the whole timeout: that wait is on its causal chain
             have = [*got, *said]
             missing = ~np.isin(plan.send, np.fromiter(have, dtype=np.int64, count=len(have)))
             for ri in np.unique(plan.recv[missing]).tolist():
-                a = self._active[ri]
-                floor[a] = self._vclock[a] + self.phase_timeout_s
+                self._wait_out(self._active[ri], floor, mreach)
         if got or said:
             spoke_ids = np.fromiter([*got, *said], dtype=np.int64, count=len(got) + len(said))
             member = self._member(spoke_ids)
@@ -571,6 +620,15 @@ class AgentHost:
                 n_lost = int(np.count_nonzero(heard & plan.lost)) if n_heard else 0
                 c.frames_delivered += n_heard - n_lost
                 c.frames_dropped += n_lost
+                count_causes(c, self.air, plan, heard)
+                hit = self._links.phase(plan.pidx, heard, plan.lost, plan.bins, plan.cause)
+                if self._channel_trace is not None:
+                    seen: dict[str, Any] = {"collisions": hit}
+                    for pa in plan.air or ():
+                        seen |= pa.said()
+                    self._channel_trace(self._epoch, plan.phase, seen)
+            for pa in plan.air or ():
+                pa.tally(self.air, self._bursts)
             if len(plan.recv):
                 spoke = member(plan.send)
                 if timed_out and len(plan.delay):
@@ -578,14 +636,14 @@ class AgentHost:
                     arrived = np.array([got[s][1] if s in got else
                                         said[s][1] if s in said else 0.0
                                         for s in plan.send.tolist()])
-                    late = spoke & (arrived + plan.delay > now + 1e-9)
+                    late = spoke & (arrived + self.time_scale * plan.delay > now + 1e-9)
                     c.frames_late += int(late.sum())
                     spoke &= ~late
                     for ri in np.unique(plan.recv[late]).tolist():
-                        a = self._active[ri]
-                        floor[a] = self._vclock[a] + self.phase_timeout_s
+                        self._wait_out(self._active[ri], floor, mreach)
                 recv, send = plan.recv[spoke], plan.send[spoke]
-                link = (plan.delay[spoke] if len(plan.delay) else 0.0) + self.hop_s
+                delay = plan.delay[spoke] if len(plan.delay) else 0.0
+                link = delay + self.hop_s
                 senders = self._unique(send)
                 msgs = {s: said[s][0] if s in said else self._message(s, got[s][0], own.get(s))
                         for s in senders}
@@ -597,17 +655,22 @@ class AgentHost:
                 recv_l = recv.tolist()
                 active = self._active
                 # each sender's clock once, spread over its deliveries
-                clocks = [said[x][2] if x in said else got[x][2] for x in senders]
-                arrive = self._spread(senders, clocks, send) + link
+                sent = [said[x] if x in said else got[x] for x in senders]
+                arrive = self._spread(senders, [x[2] for x in sent], send) + link
                 latest = np.maximum.reduceat(arrive, starts).tolist() if starts else []
+                mclocks = self._spread(senders, [x[3] for x in sent], send)
+                mlatest = (np.maximum.reduceat(mclocks + delay, starts).tolist()
+                           if starts else [])
                 clean = None not in msgs.values()
                 get = msgs.__getitem__
                 n_box = 0
-                for a, b, t in zip(starts, ends, latest, strict=True):
+                for a, b, t, m in zip(starts, ends, latest, mlatest, strict=True):
                     box = (list(map(get, send_l[a:b])) if clean else
-                           [m for m in map(get, send_l[a:b]) if m is not None])
-                    inbox[active[recv_l[a]]] = box  # type: ignore[assignment]
-                    reach[active[recv_l[a]]] = t
+                           [x for x in map(get, send_l[a:b]) if x is not None])
+                    r = active[recv_l[a]]
+                    inbox[r] = box  # type: ignore[assignment]
+                    reach[r] = t
+                    mreach[r] = max(m, mreach.get(r, 0.0))
                     n_box += len(box)
                 c.deliveries += n_box
         self._phase += 1
@@ -618,12 +681,18 @@ class AgentHost:
         if callers is None:
             stand = self._stand
             callers = self._callers = [a for a in self._active if a not in stand]
+        if self.deadline_s is not None and mreach:
+            mclk, commits, deadline = self._mclock, self._commits, self.deadline_s
+            for a in callers:
+                if a not in commits and max(mclk[a], mreach.get(a, 0.0)) > deadline:
+                    self._cut(a)
         calls = self._calls(callers, [partial(_phase, inbox.get(a, _NONE)) for a in callers])
         steps = {a: st for a, (st, _cpu) in zip(callers, calls, strict=True)}
         if self._hook is not None:
             steps = self._hook(self._phase, self._logic, steps)
         for a, (_st, cpu) in zip(callers, calls, strict=True):
-            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), cpu, steps[a].wait_s)
+            self._tick(a, max(reach.get(a, 0.0), floor.get(a, 0.0)), cpu, steps[a].wait_s,
+                       mreach.get(a, 0.0))
             self._handle(a, steps[a], out)
         if self._local_stand:
             self._count_standing()
@@ -640,7 +709,14 @@ class AgentHost:
         commits = dict(self._commits)
         wall = max((c.wall_s for c in commits.values()), default=0.0)
         return EpochOutcome(commits, self.counters, self._phase, wall, cpu_s=self.cpu_s,
-                            figures=self.figures())
+                            figures=self.figures(), channel=self.channel())
+
+    def channel(self) -> ChannelTally:
+        """This epoch's channel tally (the links' open burst runs closed into it, and its
+        links and collisions)."""
+        self.air.add_bursts(self._bursts.close_all())
+        self.air.links, self.air.collisions = self._links.epoch()
+        return self.air
 
     def force_commit_pending(self) -> int:
         """Agents still undecided when the epoch is given up stay; returns how many."""
@@ -648,9 +724,41 @@ class AgentHost:
         for a in self.pending:
             self._commits[a] = Commit(Action.stay(), self._clock() - self._t0, self._phase,
                                       int(getattr(self._logic[a], "rounds", 0)),
-                                      self._vclock.get(a, 0.0))
+                                      self._vclock.get(a, 0.0), self._mclock.get(a, 0.0))
             n += 1
         return n
+
+    def _wait_out(self, agent: int, floor: dict[int, float], mreach: dict[int, float]) -> None:
+        """``agent`` waited the whole phase timeout: that wait is on both its clocks."""
+        floor[agent] = self._vclock[agent] + self.phase_timeout_s
+        mreach[agent] = max(mreach.get(agent, 0.0),
+                            self._mclock[agent] + self.phase_timeout_s)
+
+    def _cut(self, agent: int) -> None:
+        """The decision deadline: ``agent``'s messaging clock passes it with what it is
+        about to consume. It commits, at the deadline, what its algorithm commits when its
+        time runs out (:meth:`Algorithm.on_deadline`: what it would commit at its round
+        cap; stay if the algorithm does not say), on what it knew before this phase."""
+        deadline = self.deadline_s
+        assert deadline is not None
+        logic = self._logic[agent]
+        act = self._deadline_action(agent, logic)
+        self.counters.deadline_cuts += 1
+        self._commits[agent] = Commit(act, self._clock() - self._t0, self._phase,
+                                      int(getattr(logic, "rounds", 0)),
+                                      max(self._vclock[agent], deadline), deadline)
+
+    def _deadline_action(self, agent: int, logic: Algorithm) -> Action:
+        """:meth:`Algorithm.on_deadline`, guarded like every call (an exception is an agent
+        error, and the agent stays)."""
+        try:
+            act = logic.on_deadline()
+        except Exception:
+            self.counters.agent_errors += 1
+            log.exception("agent %d (%s) raised in on_deadline in epoch %d phase %d", agent,
+                          self.algo_cls.name, self._epoch, self._phase)
+            act = None
+        return act if isinstance(act, Action) else Action.stay()
 
     # ---------------------------------------------------------------- internals
     def _count_standing(self) -> None:
@@ -713,7 +821,8 @@ class AgentHost:
         else:
             lost = np.zeros(0, dtype=bool)
             recv = send = np.zeros(0, dtype=np.int64)
-        self._plan = _Plan(phase, recv, send, delay, self._need(phase, send), s_ids, lost)
+        self._plan = _Plan(phase, recv, send, delay, self._need(phase, send), s_ids, lost,
+                           bins=self._pair_bin, cause=None)
         self._trace_plan(recv, send)
 
     def _need(self, phase: int, send: NDArray[np.int64]) -> set[int]:
@@ -746,13 +855,18 @@ class AgentHost:
         keep = speaks[s_rows]
         counted = self._counted[keep] if self._counted is not None else None
         s_rows, r_idx = s_rows[keep], r_idx[keep]
+        pidx = np.flatnonzero(keep)  # the pairs' indices among the epoch's
         s_ids = radio.ids[s_rows]
         wanted = self._wanted(r_idx, s_ids)
         if counted is not None:  # the medium decides only the pairs that matter here
             ask = wanted | counted
             s_rows, r_idx, s_ids, wanted = s_rows[ask], r_idx[ask], s_ids[ask], wanted[ask]
+            pidx = pidx[ask]
         fate = radio.fate(phase, s_rows, self._active_rows[r_idx], frames)
         lost = fate.lost
+        bins = self._pair_bin[pidx]
+        cause, air = medium_causes(self._recorder, phase, s_ids,
+                                   radio.ids[self._active_rows[r_idx]], lost)
         sel = ~lost & wanted
         recv, send = r_idx[sel], s_ids[sel]
         order = np.lexsort((send, recv))
@@ -761,7 +875,10 @@ class AgentHost:
                  else np.zeros(0))
         if fate.counted is not None:
             s_ids, lost = s_ids[fate.counted], lost[fate.counted]
+            bins, cause = bins[fate.counted], cause[fate.counted]
+            pidx = pidx[fate.counted]
         plan.recv, plan.send, plan.delay, plan.heard, plan.lost = recv, send, delay, s_ids, lost
+        plan.bins, plan.cause, plan.air, plan.pidx = bins, cause, air, pidx
         plan.need = self._need(phase, send)
         self._trace_plan(recv, send)
 
@@ -785,7 +902,7 @@ class AgentHost:
             elif s in local:
                 n = local[s]
             elif s in got and got[s][0] is not None and s not in self._logic:
-                body, _t, clock = got[s]
+                body, _t, clock, _m = got[s]
                 n = _frame_size(epoch, phase, s, body, clock)
             else:
                 continue
@@ -910,13 +1027,18 @@ class AgentHost:
         self.cpu_s += sum(cpu for _, cpu in out)
         return out
 
-    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0) -> None:
+    def _tick(self, agent: int, reach: float, cpu: float, wait: float = 0.0,
+              mreach: float = 0.0) -> None:
         """Lamport-style: the agent's clock after a call is the later of its own clock and
         the latest consumed frame's send clock + link delay, plus its own computation (CPU
-        time, scaled, and the time it waited on an external service, ``Step.wait_s``)."""
+        time, scaled, and the time it waited on an external service, ``Step.wait_s``). Its
+        messaging clock is the later of its own and the latest consumed frame's messaging
+        clock + emulated link delay (``mreach``): no computation, no per-hop cost."""
         clk = self._vclock
         clk[agent] = (max(clk.get(agent, 0.0), reach) + cpu * self.cpu_scale
                       + max(float(wait), 0.0))
+        mclk = self._mclock
+        mclk[agent] = max(mclk.get(agent, 0.0), mreach)
 
     def _handle(self, agent: int, step: Step, out: list[tuple[int, bytes]]) -> None:
         if self._expect.get(agent, _NOBODY) is not step.expect:
@@ -925,7 +1047,8 @@ class AgentHost:
         if step.commit is not None and agent not in self._commits:
             rounds = getattr(self._logic[agent], "rounds", 0)
             self._commits[agent] = Commit(step.commit, self._clock() - self._t0, self._phase,
-                                          int(rounds), self._vclock[agent])
+                                          int(rounds), self._vclock[agent],
+                                          self._mclock[agent])
         sent: tuple[object, Received] | None = None
         if step.send is not None:
             try:
@@ -950,17 +1073,20 @@ class AgentHost:
         if self.standing:
             last[agent] = sent
         if sent is not None:
-            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0],
-                                      self._vclock[agent]))
+            clock, mclock = self._vclock[agent], self._mclock[agent]
+            data = encode_frame(Frame(self._epoch, self._phase, agent, sent[0], clock, None,
+                                      mclock))
+            # the radio's bytes: the frame without its messaging clock (MESSAGE_CLOCK_BYTES)
+            n = len(data) - (MESSAGE_CLOCK_BYTES if mclock != clock else 0)
             self._own[agent] = sent
             if self.trace is not None:
                 self.trace(self._epoch, self._phase, agent, step.send)
             self.counters.frames_sent += 1
-            self.counters.bytes_sent += len(data)
+            self.counters.bytes_sent += n
             self.counters.frames_wire += 1
-            self._sizes[agent] = len(data)
+            self._sizes[agent] = n
             out.append((agent, data))
-            self._mine.append((agent, sent[0], self._vclock[agent], False))
+            self._mine.append((agent, sent[0], clock, mclock, False))
         elif self._medium:
             self._silent(agent, out)
 
@@ -969,7 +1095,8 @@ class AgentHost:
         (a frame with a nil body; nothing goes on the air, so the radio counts nothing)."""
         self.counters.frames_wire += 1
         out.append((agent, encode_frame(Frame(self._epoch, self._phase, agent, None,
-                                              self._vclock[agent]))))
+                                              self._vclock[agent], None,
+                                              self._mclock[agent]))))
 
     def _pack(self, msg: object) -> object:
         """The validated body of a message; the same message (type and fields) is checked
@@ -997,12 +1124,13 @@ class AgentHost:
             return False
         cycle = [sent] if period == 1 else [sent, self._last.get(agent)]
         epoch, phase, clock = self._epoch, self._phase, self._vclock[agent]
+        mclock = self._mclock[agent]
         sizes = tuple(0 if x is None else len(encode_frame(Frame(epoch, phase, agent, x[0],
                                                                  clock)))
                       for x in cycle)
         self._stand[agent] = _Standing(phase, tuple(None if x is None else (x[1],)
                                                     for x in cycle),
-                                       clock, self._clock(), sizes)
+                                       clock, self._clock(), sizes, mclock)
         self._local_stand.append(agent)
         self._stand_new.append(agent)
         self._fresh.append(agent)
@@ -1017,10 +1145,10 @@ class AgentHost:
         if self._medium or any(x is not None for x in cycle):  # (a medium: even a silence)
             data = encode_frame(Frame(epoch, phase, agent, None if sent is None else sent[0],
                                       clock, tuple(None if x is None else x[0]
-                                                   for x in cycle[1:])))
+                                                   for x in cycle[1:]), mclock))
             self.counters.frames_wire += 1
             out.append((agent, data))
-            self._mine.append((agent, None, clock, True))
+            self._mine.append((agent, None, clock, mclock, True))
         return True
 
     def _by_key(self, out: list[tuple[int, bytes]]) -> dict[str, list[bytes]]:

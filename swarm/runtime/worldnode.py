@@ -40,6 +40,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.agent.views import EpochView
 from swarm.figures import merge
+from swarm.runtime.airstats import ChannelTally
 from swarm.runtime.backplane import (
     BackplaneError,
     EpochStart,
@@ -213,6 +214,7 @@ class NetRuntime(Runtime):
         self._view_run = {"algorithm": spec.algorithm.name, "seed": spec.seed, "run": self.run}
         self._view_epochs: list[dict[str, Any]] = []
         self._view_done = 0  # task completions already in an epoch summary
+        self._view_channel: dict[str, Any] = {"links": [], "collisions": []}
         answer = getattr(self.raw, "declare_queryable", None)
         self._view_q = (answer(view_key(self.run, "state"), self._view_state)
                         if answer is not None else None)
@@ -433,7 +435,8 @@ class NetRuntime(Runtime):
                 self.forged += 1
             elif r.agent in st.pending:
                 st.pending.discard(r.agent)
-                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s)
+                st.commits[r.agent] = Commit(r.action, r.wall_s, r.phase, r.rounds, r.critical_s,
+                                             r.message_s)
                 st.commit_t[r.agent] = now
         self._check(st)
 
@@ -507,10 +510,12 @@ class NetRuntime(Runtime):
         tdrop = tinv = 0
         cpu = 0.0
         figs: dict[str, Any] = {}
+        air = ChannelTally()
         for rep in st.reports.values():
             counters += rep.counters
             cpu += rep.cpu_s
             merge(figs, rep.figures)
+            air.merge(rep.channel)
             tdrop = max(tdrop, rep.transport_dropped)
             tinv += rep.control_invalid
         # what the world's own signed transport refused counts as rejected frames too
@@ -522,9 +527,10 @@ class NetRuntime(Runtime):
             forced += 1
         counters.phase_timeouts += forced
         phases = max((c.phase for c in st.commits.values()), default=0)
+        self._view_channel = air.epoch_links()
         lost = len(dead & {int(a) for a in on_air.ids})
         return EpochOutcome(
-            st.commits, counters, phases, wall, cpu_s=cpu, figures=figs,
+            st.commits, counters, phases, wall, cpu_s=cpu, figures=figs, channel=air,
             extra={"transport_dropped": tdrop + self.t.counters.dropped,
                    "control_invalid": tinv + self.invalid,
                    "control_forged": self.forged, "agents_forced": forced,
@@ -548,7 +554,9 @@ class NetRuntime(Runtime):
                    "agents": [[aid, round(x, 4), round(y, 4), round(e, 3), bool(on), st]
                               for aid, _k, x, y, e, on, st in world.snapshot()],
                    "completed": [[t, tid] for t, tid in sorted(done[self._view_done:])],
-                   "row": {k: entry.get(k) for k in VIEW_FIELDS}}
+                   "row": {k: entry.get(k) for k in VIEW_FIELDS},
+                   # the epoch's links by delivery and collisions at the receivers
+                   "channel": self._view_channel}
         self._view_done = len(done)
         if len(self._view_epochs) < MAX_VIEW_EPOCHS:
             self._view_epochs.append(summary)

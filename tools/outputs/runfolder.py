@@ -28,7 +28,7 @@ from swarm.infra.textfiles import FileFormatError, read_json_object
 from tools.outputs.result_schema import TRAJECTORY_COLUMNS, RunResult
 
 #: files a run folder may hold beside its three; each is checked like them when present
-OPTIONAL_FILES = ("negotiation.json",)
+OPTIONAL_FILES = ("negotiation.json", "channel.json")
 
 
 def read_json_doc(path: Path, what: str) -> dict[str, Any]:

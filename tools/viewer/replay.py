@@ -28,7 +28,7 @@ from typing import Any
 from scenarios.model import ScenarioError, load_scenario
 from swarm.infra.atomic_files import atomic_write_text
 from tools.outputs.result_schema import STATUS_NAMES
-from tools.outputs.runfolder import check_run_folder
+from tools.outputs.runfolder import check_run_folder, read_json_doc
 from tools.viewer.negotiation import read_negotiation
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
@@ -108,7 +108,24 @@ def replay_data(folder: Path) -> dict[str, Any]:
         "frames": [frames[t] for t in times],
         "epochs": [{k: e.get(k) for k in EPOCH_FIELDS} for e in result["epochs"]],
         "negotiation": read_negotiation(folder, result),
+        "channel": read_channel(folder, result),
     }
+
+
+def read_channel(folder: Path, result: dict[str, Any]) -> dict[str, Any] | None:
+    """The folder's ``channel.json`` (``None`` where a run has none: an older one); a
+    clear error if it is not one. ``check_run_folder`` has checked its checksum."""
+    from tools.runs.single import CHANNEL_FILE, CHANNEL_FORMAT
+
+    path = folder / CHANNEL_FILE
+    if not path.is_file():
+        return None
+    doc = read_json_doc(path, "channel record")
+    if doc.get("format") != CHANNEL_FORMAT or not isinstance(doc.get("epochs"), list):
+        raise ScenarioError(f"{path}: not a channel record (format {CHANNEL_FORMAT})")
+    if doc.get("schedule_digest") != result.get("schedule_digest"):
+        raise ScenarioError(f"{path}: not the run of {folder / 'result.json'} (another digest)")
+    return doc
 
 
 #: what JSON inside a ``<script>`` element must not hold as such: ``<`` and ``>`` (no

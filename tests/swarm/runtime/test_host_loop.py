@@ -33,9 +33,10 @@ class Clock:
 def _host(radio: RadioConfig, clock: Clock | None = None, *,
           positions: Sequence[tuple[float, float]] = ((0, 0), (1, 0), (2, 0)),
           seed: int = 3) -> AgentHost:
-    """Agents 0 and 1 are local; agent 2 is someone else's, in range of both."""
-    return begun_host(HostSpec(Echo, Params(), 0), [0, 1], positions, radio, radio_seed=seed,
-                      clock=clock or Clock())
+    """Agents 0 and 1 are local; agent 2 is someone else's, in range of both. Frames are
+    held their emulated delay in real time (time scale 1)."""
+    return begun_host(HostSpec(Echo, Params(), 0, time_scale=1.0), [0, 1], positions, radio,
+                      radio_seed=seed, clock=clock or Clock())
 
 
 def _frame(sender: int, phase: int, epoch: int = 0) -> bytes:
@@ -138,11 +139,13 @@ def test_agents_undecided_at_the_phase_cap_stay_and_count() -> None:
 
 # ------------------------------------------------ the networked runtime in virtual time
 def _net_run(radio: dict[str, Any], *, hosts: int = 3, drop: Any = None,
-             timeout_s: float = 2.0) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
+             timeout_s: float = 2.0, time_scale: float = 1.0
+             ) -> tuple[list[dict[str, Any]], list[tuple[int, int, Action]]]:
     setup, bus = world_of("random_10", 1), virtual_bus(drop)
     rt = net_in_virtual_time(host_spec("hoas-paln", 1, limit_time=180.0, cell_km=8.0,
                                        radio=RadioConfig.model_validate(radio),
-                                       phase_timeout_s=timeout_s), setup, bus, hosts=hosts)
+                                       phase_timeout_s=timeout_s, time_scale=time_scale),
+                             setup, bus, hosts=hosts)
     try:
         _, rec = simulate(setup, RunConfig(limit_time=30.0), rt)
     finally:
@@ -161,7 +164,7 @@ def _memory_commits(radio: dict[str, Any]) -> list[tuple[int, int, Action]]:
 
 def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> None:
     radio = {"loss": 0.2, "latency_ms": 4.0}
-    epochs, commits = _net_run(radio)
+    epochs, commits = _net_run(radio, time_scale=1.0)
     assert sorted(commits) == sorted(_memory_commits(radio))
     for e in epochs:
         if e["agents"]:
@@ -170,6 +173,10 @@ def test_the_networked_protocol_in_virtual_time_matches_lockstep_exactly() -> No
             # many latencies (the last commit comes in the last phase stepped)
             assert e["wall_s"] == pytest.approx(0.004 * round(e["wall_s"] / 0.004), abs=1e-9)
     assert sum(e["wall_s"] > 0 for e in epochs) > 3
+    # at time scale 0 nothing is held: the same schedule, and no virtual time passes
+    fast, commits0 = _net_run(radio, time_scale=0.0)
+    assert sorted(commits0) == sorted(commits)
+    assert all(e["wall_s"] == 0 for e in fast)
 
 
 def test_a_host_whose_frames_never_arrive_makes_the_others_time_out_exactly() -> None:

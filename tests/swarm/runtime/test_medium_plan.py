@@ -193,10 +193,12 @@ def test_a_failed_radio_is_off_the_air_but_a_partitioned_one_still_interferes() 
 
 
 def _net_vs_memory(profile: str, *, scale: float, hosts: int, limit: float,
-                   timeout_s: float = 2.0) -> tuple[Any, Any, NetRuntime]:
+                   timeout_s: float = 2.0, time_scale: float = 1.0
+                   ) -> tuple[Any, Any, NetRuntime]:
     scen = generate("random_1", 0, scale=scale)
     spec = HostSpec.of("hoas-paln", {}, 0, radio=RadioConfig(profile=profile),
-                       cell_km=8.0, phase_timeout_s=timeout_s, cpu_scale=0.0, hop_s=0.0)
+                       cell_km=8.0, phase_timeout_s=timeout_s, cpu_scale=0.0, hop_s=0.0,
+                       time_scale=time_scale)
     ids = [a.id for a in scen.agents]
     _, mem = simulate(world_setup(scen), RunConfig(limit_time=limit), MemoryRuntime(spec, ids))
     loop = VirtualClockLoop()
@@ -233,3 +235,10 @@ def test_an_emulated_delay_far_beyond_the_phase_timeout_never_times_out() -> Non
     assert [e["critical_s"] for e in net.epochs] == [e["critical_s"] for e in mem.epochs]
     assert not any(e.get("phase_timeouts") for e in net.epochs)
     assert max(e["wall_s"] for e in net.epochs) > 8.0  # virtual seconds: it did wait
+    # at time scale 0 nothing is waited for: the same commits and critical paths, and no
+    # virtual time passes
+    _mem, fast, _rt0 = _net_vs_memory("lora-sf12", scale=1, hosts=3, limit=20, timeout_s=0.5,
+                                      time_scale=0.0)
+    assert sorted(fast.commits) == sorted(mem.commits)
+    assert [e["critical_s"] for e in fast.epochs] == [e["critical_s"] for e in mem.epochs]
+    assert max(e["wall_s"] for e in fast.epochs) == 0.0
