@@ -2,9 +2,9 @@
 depends only on positions, the seed and which frames are sent, never on measured CPU
 time or arrival order. The default scenario under ``wifi`` in memory, over Zenoh in one
 process and over Zenoh with four host processes; under ``lora-sf7`` (airtimes of tens of
-milliseconds, half a second of broadcast jitter, waited out in real time) in memory and
-over four processes. With the CPU left out of the causal clock the critical path of
-every epoch is the same too."""
+milliseconds, half a second of broadcast jitter, waited out in real time at
+``--time-scale 1``) in memory and over four processes. With the CPU left out of the
+causal clock the critical path of every epoch is the same too."""
 
 from __future__ import annotations
 
@@ -50,8 +50,9 @@ def test_the_default_run_under_wifi_has_one_schedule_in_every_runtime() -> None:
 @pytest.mark.slow
 def test_lora_sf7_has_one_schedule_in_memory_and_over_four_processes() -> None:
     runs = {"memory": _run("lora-sf7", 15.0, transport="memory"),
-            "zenoh x4": _run("lora-sf7", 15.0, transport="zenoh", processes=4, **NET)}
+            "zenoh x4": _run("lora-sf7", 15.0, transport="zenoh", processes=4, time_scale=1.0,
+                             **NET)}
     _same(runs)
-    # the networked run waited out the emulated delays in real time
+    # at --time-scale 1 the networked run waited out the emulated delays in real time
     net, mem = runs["zenoh x4"], runs["memory"]
     assert sum(e["wall_s"] for e in net["epochs"]) >= sum(e["critical_s"] for e in mem["epochs"])
