@@ -93,7 +93,8 @@ class Stack:
     def run(self) -> subprocess.Popen[bytes]:
         return self.start("run", "run", "random_1", "--connect", self.endpoint, "--run-id",
                           self.run_id, "--key-file", str(self.key), "--limit-time", str(LIMIT),
-                          "--latency-ms", str(LATENCY_MS), "--quiet", "--out",
+                          "--latency-ms", str(LATENCY_MS), "--time-scale", "1",  # real time
+                          "--quiet", "--out",
                           str(self.tmp / "out"))
 
     def log(self, name: str) -> str:
