@@ -94,6 +94,11 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
         target(*args)
     except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
         raise SystemExit(EXIT_INTERRUPTED) from None
+    finally:
+        # what is left is the interpreter's exit (multiprocessing's clean-up): a SIGTERM
+        # now ends the process as the default does, not as a Terminated raised into that
+        # clean-up, which escaped it as a traceback on the terminal
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 @contextlib.contextmanager
