@@ -28,34 +28,19 @@ from swarm import limits as L
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.infra.textfiles import FileFormatError, check_depth, decode, parse_json
 from swarm.radio import RadioConfig
+from swarm.radio.model import strict_int, strict_number
 
 SCHEMA_VERSION = 1
 
 
-
-def _integer(v: Any) -> Any:
-    """An id is an integer as the schema says: not a string ("1000"), a float (1000.0)
-    or a boolean (true), which a lax reading would turn into one."""
-    if isinstance(v, bool | str | bytes | float):
-        raise ValueError(f"must be an integer, not a {type(v).__name__}")
-    return v
-
-
-def _number(v: Any) -> Any:
-    """A number is a JSON number, as the schema says: not a string ("1.5") or a boolean."""
-    if isinstance(v, bool | str | bytes):
-        raise ValueError(f"must be a number, not a {type(v).__name__}")
-    return v
-
-
 def _num(**bounds: Any) -> Any:
-    return (Field(allow_inf_nan=False, **bounds), BeforeValidator(_number))
+    return (Field(allow_inf_nan=False, **bounds), BeforeValidator(strict_number))
 
 
 # every number of the document is finite and bounded (swarm/limits.py, docs/model.md "Limits")
 # and typed strictly, so `swarm schema scenario` says exactly what the reader accepts (the
 # Field first: its bounds then show in the JSON Schema as minimum / maximum)
-Id = Annotated[int, Field(ge=0, le=L.MAX_ID), BeforeValidator(_integer)]
+Id = Annotated[int, Field(ge=0, le=L.MAX_ID), BeforeValidator(strict_int)]
 Km = Annotated[float, *_num(gt=0, le=L.MAX_KM)]
 Coord = Annotated[float, *_num(ge=-L.MAX_KM, le=L.MAX_KM)]
 Minutes = Annotated[float, *_num(ge=0, le=L.MAX_MINUTES)]

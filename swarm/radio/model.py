@@ -42,7 +42,7 @@ from swarm.radio.near import candidates
 from swarm.rng import uniform_array
 
 
-def _strict_int(v: Any) -> Any:
+def strict_int(v: Any) -> Any:
     """An id or an epoch is an integer as the schema says: not a string ("1000"), a float
     (1000.0) or a boolean (true), which a lax reading would turn into one."""
     if isinstance(v, bool | str | bytes | float):
@@ -50,7 +50,7 @@ def _strict_int(v: Any) -> Any:
     return v
 
 
-def _strict_number(v: Any) -> Any:
+def strict_number(v: Any) -> Any:
     """A number is a JSON number: not a string ("0.5") or a boolean."""
     if isinstance(v, bool | str | bytes):
         raise ValueError(f"must be a number, not a {type(v).__name__}")
@@ -60,12 +60,12 @@ def _strict_number(v: Any) -> Any:
 # every number of a radio document is typed and bounded in the model itself (swarm.limits),
 # so `swarm schema radio` says exactly what the reader accepts
 # (the Field before the validator: so the constraints show in the JSON Schema as such)
-Id = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_strict_int)]
-Epoch = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_strict_int)]
+Id = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(strict_int)]
+Epoch = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(strict_int)]
 Coord = Annotated[float, Field(ge=-MAX_KM, le=MAX_KM, allow_inf_nan=False),
-                  BeforeValidator(_strict_number)]
+                  BeforeValidator(strict_number)]
 Millis = Annotated[float, Field(ge=0, le=MAX_LATENCY_MS, allow_inf_nan=False),
-                   BeforeValidator(_strict_number)]
+                   BeforeValidator(strict_number)]
 
 
 def _exactly_one(schema: dict[str, Any]) -> None:
@@ -118,7 +118,7 @@ class RadioConfig(BaseModel):
         "ideal", description="the radio: a shipped profile's name (swarm channel profiles) "
                              "or a profile document; 'ideal' (the default) is the disc")
     loss: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False),
-                    BeforeValidator(_strict_number)] = 0.0
+                    BeforeValidator(strict_number)] = 0.0
     latency_ms: Millis = 0.0
     jitter_ms: Millis = 0.0
     range_rule: Literal["sender", "min"] = "sender"

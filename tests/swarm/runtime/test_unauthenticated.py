@@ -130,6 +130,25 @@ def test_a_host_token_names_its_signer() -> None:
 STEPS = ("declare", "ask", "decide")
 
 
+def _play(claims: list[RunClaim], order: tuple[int, ...], ask_s: float
+          ) -> tuple[dict[int, list[tuple[bytes, str]]], dict[int, bool]]:
+    """Step the claims in ``order`` (each claim's steps in STEPS order): what each asking
+    claim saw, and whether each holds the run id once it decided."""
+    step = [0] * len(claims)
+    seen: dict[int, list[tuple[bytes, str]]] = {}
+    held: dict[int, bool] = {}
+    for c in order:
+        what = STEPS[step[c]]
+        step[c] += 1
+        if what == "declare":
+            claims[c].declare()
+        elif what == "ask":
+            seen[c] = claims[c].ask(ask_s)
+        else:
+            held[c] = claims[c].decide(seen[c])
+    return seen, held
+
+
 def _interleavings(n: int) -> Iterator[tuple[int, ...]]:
     """Every order of ``n`` claimants' three steps (each claimant's in its own order)."""
     yield from set(itertools.permutations([c for c in range(n) for _ in STEPS]))
@@ -146,18 +165,7 @@ def test_of_claims_made_at_once_exactly_one_holds_the_run_id(nonces: tuple[bytes
     for order in orders:
         bus = MemoryTransport()
         claims = [RunClaim(bus, RUN, key, nonce=n) for n in nonces]
-        step = [0] * len(claims)
-        seen: dict[int, list[tuple[bytes, str]]] = {}
-        held: dict[int, bool] = {}
-        for c in order:
-            what = STEPS[step[c]]
-            step[c] += 1
-            if what == "declare":
-                claims[c].declare()
-            elif what == "ask":
-                seen[c] = claims[c].ask(1.0)
-            else:
-                held[c] = claims[c].decide(seen[c])
+        _seen, held = _play(claims, order, 1.0)
         assert sum(held.values()) == 1, (order, held)
         late = RunClaim(bus, RUN, key, nonce=b"\x00")  # the smallest nonce, but late
         assert not late.claim(1.0), order
@@ -231,16 +239,7 @@ def test_two_worlds_claiming_at_once_over_zenoh_leave_one(order: tuple[int, ...]
     try:
         claims = [RunClaim(t, RUN, key, nonce=n)  # type: ignore[arg-type]
                   for t, n in zip(sessions[1:], (b"\x05", b"\x02"), strict=True)]
-        step, seen, held = [0, 0], {}, {}
-        for c in order:
-            what = STEPS[step[c]]
-            step[c] += 1
-            if what == "declare":
-                claims[c].declare()
-            elif what == "ask":
-                seen[c] = claims[c].ask(5.0)
-            else:
-                held[c] = claims[c].decide(seen[c])
+        seen, held = _play(claims, order, 5.0)
         assert sum(held.values()) == 1, (order, held, seen)
         for c in claims:
             c.close()
