@@ -34,12 +34,47 @@ class Terminated(KeyboardInterrupt):
 
 #: the interrupt raised by the last signal while :func:`installed` holds (or None)
 _pending: type[KeyboardInterrupt] | None = None
+#: an interrupt came to this process (never cleared: the finalizers it leaves behind run
+#: as late as the interpreter's exit)
+_interrupted = False
+_hushed = False
 
 
 def _remember(kind: type[KeyboardInterrupt]) -> None:
     global _pending
     _pending = kind
+    note_interrupt()
     raise kind
+
+
+def note_interrupt() -> None:
+    """Say that an interrupt came to this process (see :func:`hush_finalizers`)."""
+    global _interrupted
+    _interrupted = True
+
+
+def hush_finalizers() -> None:
+    """From now on in this process, an error in a finalizer (``__del__``, a weakref
+    callback) after an interrupt is not printed: Python reports such an error as
+    "Exception ignored in ..." with a traceback on stderr, and after an interrupt it is the
+    interrupt's doing (the KeyboardInterrupt itself raised in a finalizer, or an object the
+    interrupt cut short in its ``__init__``: an asyncio loop without its self-pipe fails in
+    its ``__del__`` with ``AttributeError: ... '_ssock'``). The command's one exit line
+    says what happened. Before any interrupt, such errors are reported as before.
+    Installed once per process (by a command's process and every spawned child, not by
+    :func:`installed`, which a library user may call); it stays for the interpreter's
+    exit."""
+    global _hushed
+    if _hushed:
+        return
+    _hushed = True
+    hook = sys.unraisablehook
+
+    def quiet(u: Any) -> None:
+        if not _interrupted:
+            hook(u)
+
+    sys.unraisablehook = quiet
 
 
 def on_sigint(_signum: int, _frame: Any) -> None:

@@ -88,11 +88,13 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (one that came since birth was blocked:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # now it is discarded)
     die_with_parent(parent_pid)  # even a kill -9 of the parent
+    interrupts.hush_finalizers()
     if on_sigterm == "raise":
         signal.signal(signal.SIGTERM, interrupts.on_sigterm)  # raised, and raised again if swallowed
     try:
         target(*args)
     except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
+        interrupts.note_interrupt()
         raise SystemExit(EXIT_INTERRUPTED) from None
     finally:
         # what is left is the interpreter's exit (multiprocessing's clean-up): a SIGTERM

@@ -49,17 +49,24 @@ def _signal_behind(err: BaseException) -> int | None:
     return None
 
 
+def _ignore(_unraisable: Any) -> None:
+    """After an interrupt, a finalizer's error is the interrupt's doing: no word of it."""
+
+
 def main() -> int:
     """Import the command line under the handlers, then run it."""
     previous = signal.signal(signal.SIGTERM, _on_term)
     try:
+        from swarm.infra.interrupts import hush_finalizers
         from tools.commands.cli import main as cli_main
 
+        hush_finalizers()  # (no "Exception ignored in" tracebacks after an interrupt)
         return cli_main()  # (it installs its own handlers, and puts ours back after)
     except BaseException as err:  # (re-raised below unless it is a signal)
         code = _signal_behind(err)
         if code is None:
             raise
+        sys.unraisablehook = _ignore  # (what the interrupt cut short fails in its __del__)
         print("swarm: terminated (SIGTERM)" if code == 143 else "swarm: interrupted (SIGINT)",
               file=sys.stderr)
         return code

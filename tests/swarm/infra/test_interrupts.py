@@ -4,6 +4,9 @@ raised inside an attribute lookup it makes for itself, and the run loop raises i
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -78,3 +81,28 @@ def test_an_interrupt_in_a_finalizer_is_raised_again_without_a_word(
         with pytest.raises(KeyboardInterrupt):
             interrupts.raise_pending()
     assert capsys.readouterr().err == ""
+
+
+def test_after_an_interrupt_a_finalizers_error_is_not_printed() -> None:
+    """An asyncio loop whose ``__init__`` an interrupt cut short fails in its ``__del__``
+    (``AttributeError: ... '_ssock'``), which Python prints as "Exception ignored in" with a
+    traceback; a command's process and its children hush such errors once an interrupt has
+    come, and only then (the hook is process-wide: a process of its own)."""
+    code = """
+import sys
+from swarm.infra import interrupts
+
+class Broken:
+    def __del__(self):
+        raise AttributeError("cut short: " + self.tag)
+
+interrupts.hush_finalizers()
+b = Broken(); b.tag = "before"; del b
+interrupts.note_interrupt()
+b = Broken(); b.tag = "after"; del b
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, cwd=Path(__file__).resolve().parents[3])
+    assert done.returncode == 0, done.stderr
+    assert "cut short: before" in done.stderr  # a finalizer's error before any interrupt
+    assert "cut short: after" not in done.stderr, done.stderr
