@@ -13,7 +13,9 @@ Shared fixtures:
 * ``finished_run``: the folder of one finished run (Random_10, 40 minutes, in memory),
   made once per session and only read by the tests that take it;
 * ``scripted_llm``: the scripted chat-completions server (``tests/llm_server.py``, seed
-  0), one per test module.
+  0), one per test module;
+* ``browser``: one headless chromium (``tests/browser.py``, a 1280 x 1000 window) for the
+  page tests of a session; they skip where chromium is not installed.
 
 The builders (``tests/helpers.py``): ``SWARM`` (the command as a process), ``swarm_here``
 (the command in this process), ``world_of`` (a named scenario's world, made once),
@@ -25,12 +27,16 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from swarm.world import WorldSetup
 from tests.helpers import world_of
 from tests.llm_server import Scripted
+
+if TYPE_CHECKING:
+    from tests.browser import Browser
 
 HERE = Path(__file__).resolve().parent
 LAYERS = ("transport", "swarm", "scenarios", "tools")
@@ -69,3 +75,16 @@ def scripted_llm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Scripted]
     server = Scripted(tmp_path_factory.mktemp("llm"), "--seed", "0")
     yield server
     server.stop()
+
+
+@pytest.fixture(scope="session")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
+    """One chromium for every page test of the session (imported here, not above: most
+    sessions open no page)."""
+    from tests.browser import Browser, chromium_or_skip
+
+    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"), size=(1280, 1000))
+    try:
+        yield b
+    finally:
+        b.close()

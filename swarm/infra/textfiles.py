@@ -10,6 +10,7 @@ not JSON (the line and column), a JSON constant strict JSON does not have (``NaN
 from __future__ import annotations
 
 import json
+from itertools import accumulate
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,23 @@ def depth(doc: Any) -> int:
     return deepest
 
 
+#: outside its strings, JSON text is ASCII: every character but the brackets deleted
+_BRACKETS_ONLY = {c: None for c in range(128) if chr(c) not in "[]{}"}
+_STEP = {"[": 1, "{": 1, "]": -1, "}": -1}
+
+
+def text_depth(text: str) -> int:
+    """:func:`depth` of the document that valid JSON ``text`` holds, read from the text:
+    escaped backslashes and quotes dropped, every quote left opens or closes a string,
+    and outside the strings the deepest run of open brackets is the nesting. Tens of
+    times faster than walking the parsed document (a run's negotiation record is tens of
+    megabytes)."""
+    bare = text.replace("\\\\", "").replace('\\"', "")
+    outside = "".join(bare.split('"')[::2])
+    return max(accumulate(map(_STEP.__getitem__, outside.translate(_BRACKETS_ONLY))),
+               default=0)
+
+
 def check_depth(doc: Any, where: str | Path, max_depth: int = MAX_JSON_DEPTH) -> Any:
     """``doc`` if its nesting is at most ``max_depth``; else a FileFormatError."""
     d = depth(doc)
@@ -94,7 +112,9 @@ def parse_json(text: str, where: str | Path, *, max_depth: int | None = MAX_JSON
         raise FileFormatError(f"{where}: JSON nested too deeply to read") from None
     except ValueError as err:  # a NaN constant, an integer literal of over 4300 digits
         raise FileFormatError(f"{where}: unreadable JSON value: {err}") from None
-    return doc if max_depth is None else check_depth(doc, where, max_depth)
+    if max_depth is not None and (d := text_depth(text)) > max_depth:
+        raise FileFormatError(f"{where}: JSON nested {d} deep; at most {max_depth}")
+    return doc
 
 
 def read_json(path: str | Path, *, what: str = "file", max_bytes: int | None = None,

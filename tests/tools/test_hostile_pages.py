@@ -13,14 +13,13 @@ import asyncio
 import hashlib
 import json
 import socket
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from scenarios.generate import generate
 from scenarios.model import ScenarioError, save_scenario
-from tests.browser import Browser, chromium_or_skip
+from tests.browser import Browser
 from tests.helpers import swarm_here
 from tools.viewer.replay import render, replay_data
 
@@ -29,15 +28,6 @@ from tools.viewer.replay import render, replay_data
 HOSTILE = ["<!--<script>", "</script><script>window.pwned = 1</script>",
            "<!-- </script --><script>", "<script>", "</SCRIPT >", "]]><!--", "x\u2028y\u2029z",
            '<img src=x onerror="window.pwned = 1">', "&lt;&amp;"]
-
-
-@pytest.fixture(scope="module")
-def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
-    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"))
-    try:
-        yield b
-    finally:
-        b.close()
 
 
 def _run(folder: Path, name: str, tmp: Path) -> Path:

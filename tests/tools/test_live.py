@@ -27,7 +27,7 @@ from typing import Any
 import pytest
 
 from scenarios.resolve import resolve_scenario
-from tests.browser import Browser, chromium_or_skip
+from tests.browser import Browser
 from tests.helpers import REPO_ROOT, free_port
 from tests.tools.test_viewer import screenshot
 from tools.runs.single import RunSpec, run_once
@@ -143,15 +143,6 @@ def unwatched_digest() -> str:
     res = run_once(RunSpec(scenario="random_1", limit_time=LIMIT, interval=INTERVAL,
                            transport="zenoh", radio={"latency_ms": LATENCY_MS}))
     return str(res["schedule_digest"])
-
-
-@pytest.fixture(scope="module")
-def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
-    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"))
-    try:
-        yield b
-    finally:
-        b.close()
 
 
 def _digest(stack: Stack) -> str:

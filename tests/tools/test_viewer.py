@@ -12,12 +12,11 @@ import hashlib
 import json
 import os
 import re
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from tests.browser import Browser, Page, chromium_or_skip
+from tests.browser import Browser, Page
 from tests.helpers import REPO_ROOT
 from tools.commands.cli import main
 from tools.viewer.negotiation import read_negotiation
@@ -49,15 +48,6 @@ def nego_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert main(["run", "random_1", "--transport", "memory", "--quiet", "--out", str(out)]) == 0
     assert main(["view", str(out), "--negotiation"]) == 0
     return out
-
-
-@pytest.fixture(scope="module")
-def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Browser]:
-    b = Browser(chromium_or_skip(), tmp_path_factory.mktemp("profile"), size=(1280, 1000))
-    try:
-        yield b
-    finally:
-        b.close()
 
 
 def _positions_at(run_dir: Path, t: float) -> dict[int, tuple[float, float, bool]]:

@@ -124,9 +124,11 @@ _B_VALUE = {(1, 2): 1, (2, 3): 2, (3, 4): 3}
 
 
 def _erfc(x: F64) -> F64:
-    from scipy.special import erfc  # here: only the OFDM error model needs it
-
-    return np.asarray(erfc(x))
+    """The C library's erfc, element by element: the one the compiled loop calls
+    (``kernel.chunk_success``), so the link budget and the medium agree to the last bit
+    (and no SciPy import, a quarter of a second, for a handful of values)."""
+    a = np.asarray(x, dtype=np.float64)
+    return np.fromiter(map(math.erfc, a.ravel().tolist()), np.float64, a.size).reshape(a.shape)
 
 
 def uncoded_ber(snr: ArrayLike, constellation: int) -> F64:
