@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -55,6 +56,7 @@ def kernel(warm: Callable[[], None] | None = None) -> ModuleType:
     global _KERNEL
     if _KERNEL is not None:
         return _KERNEL
+    _array_library_without_scipy()
     from swarm.radio.channel import kernel as k
 
     if _cached(k):  # each entry point loads from the cache on its first call
@@ -69,6 +71,23 @@ def kernel(warm: Callable[[], None] | None = None) -> ModuleType:
             _KERNEL = None
             raise
     return k
+
+
+def _array_library_without_scipy() -> None:
+    """Load numba's array library (``numba.np.arraymath``) without the SciPy import it
+    makes to ask whether a BLAS is there (``scipy.linalg``: about 0.28 s, a tenth of a
+    ``swarm channel run``). The answer only picks how numba compiles ``np.convolve`` and
+    ``np.correlate`` (a loop of its own without one), which the loop never calls; numba's
+    linear algebra asks SciPy again when it is compiled, so another user of numba in the
+    process loses nothing. Where SciPy's BLAS or numba's array library is loaded already,
+    nothing is done."""
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg.cython_blas" in sys.modules:
+        return
+    sys.modules["scipy.linalg.cython_blas"] = None  # type: ignore[assignment]  # import fails
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        del sys.modules["scipy.linalg.cython_blas"]
 
 
 #: the loop's entry points (the functions the medium calls)

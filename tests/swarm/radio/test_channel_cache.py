@@ -31,3 +31,23 @@ def test_a_second_process_loads_the_compiled_loop_from_the_cache() -> None:
     probe()  # compiles on a cold cache (under the machine lock), else loads
     again = probe()
     assert all(hits >= 1 and misses == 0 for hits, misses in again.values()), again
+
+
+def test_the_loop_loads_without_scipy_and_numbas_linear_algebra_still_works() -> None:
+    """numba asks SciPy whether a BLAS is there when its array library loads (0.28 s of
+    SciPy); the medium loads that library without it, and numba's own linear algebra,
+    compiled afterwards in the same process, still finds SciPy's BLAS."""
+    code = """
+import sys
+import numpy as np
+from swarm.radio.channel.medium import warm_kernel
+warm_kernel()
+assert "scipy.linalg" not in sys.modules, "scipy.linalg was imported"
+from numba import njit
+dot = njit(lambda a, b: np.dot(a, b))
+assert dot(np.ones(3), np.arange(3.0)) == 3.0
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
