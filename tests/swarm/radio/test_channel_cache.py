@@ -4,8 +4,10 @@ another has made it ready loads every entry point from numba's cache."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -31,6 +33,25 @@ def test_a_second_process_loads_the_compiled_loop_from_the_cache() -> None:
     probe()  # compiles on a cold cache (under the machine lock), else loads
     again = probe()
     assert all(hits >= 1 and misses == 0 for hits, misses in again.values()), again
+
+
+@pytest.mark.slow
+def test_two_processes_on_a_cold_cache_compile_the_loop_once(tmp_path: Path) -> None:
+    """Two processes that start at once on an empty numba cache (``NUMBA_CACHE_DIR``):
+    one compiles under the machine lock, which takes seconds; the other waits for it and
+    loads every entry point from the cache it wrote."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    procs = [subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=900)
+        assert p.returncode == 0, err[-2000:]
+        outs.append(dict(json.loads(out.strip().splitlines()[-1])))
+    compiled = [any(misses for _, misses in o.values()) for o in outs]
+    assert compiled.count(True) == 1, outs  # one compiled, the other only loaded
+    loaded = outs[compiled.index(False)]
+    assert all(hits >= 1 for hits, _ in loaded.values()), loaded
 
 
 def test_the_loop_loads_without_scipy_and_numbas_linear_algebra_still_works() -> None:
