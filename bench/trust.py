@@ -44,21 +44,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import selectors
 import shutil
 import signal
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from tests.terminal import SWARM, read_until, start
+
 ROOT = Path(__file__).resolve().parent.parent
-SWARM = [sys.executable, "-c", "import sys; from tools.commands.entry import main; "
-                               "sys.exit(main())"]
 SECTIONS = ("late", "keyless", "twins", "drip", "llm-signal", "jobs", "page")
 HOSTILE = "<!--<script></script><script>window.pwned=1</script><!-- </SCRIPT ><img src=x>&amp;"
 
@@ -67,30 +65,12 @@ def _load() -> str:
     return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def _default_signals() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 def _start(*args: str, log: Path | None = None) -> subprocess.Popen[bytes]:
-    out: Any = log.open("wb") if log else subprocess.PIPE
-    return subprocess.Popen([*SWARM, *args], stdout=out,
-                            stderr=subprocess.STDOUT if log else subprocess.PIPE,
-                            start_new_session=True, cwd=ROOT, preexec_fn=_default_signals)
+    return start(*args, log=log, cwd=ROOT)
 
 
 def _read_until(p: subprocess.Popen[bytes], marker: bytes, deadline_s: float = 300) -> None:
-    assert p.stderr is not None
-    sel = selectors.DefaultSelector()
-    sel.register(p.stderr, selectors.EVENT_READ)
-    buf, end = b"", time.monotonic() + deadline_s
-    while marker not in buf:
-        if not sel.select(timeout=max(0.0, end - time.monotonic())):
-            raise RuntimeError(f"no {marker!r} within {deadline_s} s")
-        chunk = os.read(p.stderr.fileno(), 65536)
-        if not chunk:
-            raise RuntimeError(f"the process ended before {marker!r}: {buf[-300:]!r}")
-        buf += chunk
+    read_until(p, marker, deadline_s)
 
 
 def _key(folder: Path) -> Path:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import selectors
 import signal
 import subprocess
 import sys
@@ -23,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import REPO_ROOT
+from tests.terminal import default_signals, read_until, start
 from tools.outputs.result_schema import RunResult
 
 pytestmark = pytest.mark.slow
@@ -32,37 +32,16 @@ ROOT = REPO_ROOT
 DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
 
 
-def _default_signals() -> None:
-    # a shell without job control starts background jobs with SIGINT ignored, and an
-    # ignored signal stays ignored across exec: whoever ran pytest, the child gets a
-    # terminal's defaults
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+_default_signals = default_signals  # (the names other test modules import from here)
 
 
 def _start(*args: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([*SWARM, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True, cwd=REPO_ROOT,
-                            preexec_fn=_default_signals)
+    return start(*args, command=SWARM)
 
 
 def _read_until(p: subprocess.Popen[bytes], marker: bytes) -> bytes:
-    """Standard error up to and including the first line that contains ``marker``."""
-    assert p.stderr is not None
-    sel = selectors.DefaultSelector()
-    sel.register(p.stderr, selectors.EVENT_READ)
-    buf = b""
-    end = time.monotonic() + DEADLINE_S
-    fd = p.stderr.fileno()
-    while marker not in buf:
-        if not sel.select(timeout=max(0.0, end - time.monotonic())):
-            raise AssertionError(f"no {marker!r} within {DEADLINE_S} s: {buf[-500:]!r}")
-        chunk = os.read(fd, 65536)
-        if not chunk:
-            raise AssertionError(f"ended before {marker!r}: {buf[-2000:]!r}")
-        buf += chunk
-    sel.close()
-    return buf
+    """Standard error up to and including the first chunk that contains ``marker``."""
+    return read_until(p, marker, DEADLINE_S)
 
 
 def _finish(p: subprocess.Popen[bytes]) -> tuple[int, list[str]]:
