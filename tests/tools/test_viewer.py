@@ -2,7 +2,8 @@
 chromium over the DevTools protocol, tests/browser.py; skipped where chromium is absent).
 
 With SWARM_SCREENSHOTS=1 the tests also write the screenshots of docs/viewer.md
-(docs/img/viewer-*.png) from the runs they make; a normal test run writes nothing there.
+(docs/img/viewer-*.png) from the runs they make, and docs/img/experiment-figure.png (the
+experiment figures of docs/ in the browser); a normal test run writes nothing there.
 """
 
 from __future__ import annotations
@@ -400,3 +401,25 @@ def test_an_ideal_run_has_a_channel_record_of_whole_links_and_no_collisions(
     assert data["channel"]["profile"] == "ideal"
     for e in data["channel"]["epochs"]:
         assert e["collisions"] == [] and all(n == d for _s, _r, n, d in e["links"])
+
+
+def test_every_experiment_figure_of_the_docs_draws_in_a_browser(browser: Browser,
+                                                               tmp_path: Path) -> None:
+    """Every figure in docs/img/experiments opens in the real browser, decoded at its own
+    size and without an error; with SWARM_SCREENSHOTS=1 the page, the first figure in
+    view, is docs/img/experiment-figure.png."""
+    figs = sorted((DOCS_IMG / "experiments").glob("*.png"))
+    assert len(figs) >= 10, figs
+    html = tmp_path / "figures.html"
+    head = ("<!doctype html><meta charset=utf-8><style>body{margin:8px} figure{margin:0 0 16px}"
+            " img{max-width:100%}</style><output id=state></output>")
+    html.write_text(head + "".join(
+        f'<figure><img src="{f.as_uri()}" alt="{f.stem}">'
+        f"<figcaption>docs/img/experiments/{f.name}</figcaption></figure>" for f in figs))
+    page = browser.new_page(html.as_uri())
+    page.wait_for("[...document.images].every(i => i.complete)")
+    sizes = page.eval("[...document.images].map(i => [i.alt, i.naturalWidth, i.naturalHeight])")
+    assert [s[0] for s in sizes] == [f.stem for f in figs]
+    assert all(w >= 800 and h >= 400 for _, w, h in sizes), sizes
+    assert not page.errors, page.errors
+    screenshot(page, "experiment-figure")
