@@ -61,6 +61,3 @@ def read_until(p: subprocess.Popen[bytes], marker: bytes, deadline_s: float = 12
     finally:
         sel.close()
     return buf
-
-
-__all__ = ["SWARM", "default_signals", "read_until", "start"]

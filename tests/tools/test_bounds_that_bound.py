@@ -84,15 +84,14 @@ def test_an_answer_dripped_a_byte_a_second_ends_within_the_documented_bound(
     (signal.SIGINT, ["--processes", "2"]), (signal.SIGTERM, ["--processes", "2"])])
 def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
         drip: object, tmp_path: Path, sig: signal.Signals, where: list[str]) -> None:
-    from tests.tools.test_interrupts import EXPECT, _default_signals, _finish, _group_is_empty
+    from tests.terminal import start
+    from tests.tools.test_interrupts import EXPECT, _finish, _group_is_empty
 
     url = drip.url  # type: ignore[attr-defined]
-    p = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "2", "--limit-time", "30",
-                          "--algo", "llm", *where, "--quiet", "--out",
-                          str(tmp_path / "out"), "--param", f"endpoint={url}", "--param",
-                          "model=scripted", "--param", "timeout_s=600", "--param",
-                          "retries=0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         start_new_session=True, cwd=ROOT, preexec_fn=_default_signals)
+    p = start("run", "random_10", "--seed", "2", "--limit-time", "30", "--algo", "llm", *where,
+              "--quiet", "--out", str(tmp_path / "out"), "--param", f"endpoint={url}",
+              "--param", "model=scripted", "--param", "timeout_s=600", "--param", "retries=0",
+              command=SWARM, cwd=ROOT)
     end = time.monotonic() + 120
     while not drip.requests():  # type: ignore[attr-defined]  # a request in flight
         assert time.monotonic() < end and p.poll() is None, p.stderr

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import REPO_ROOT
-from tests.terminal import default_signals, read_until, start
+from tests.terminal import read_until, start
 from tools.outputs.result_schema import RunResult
 
 pytestmark = pytest.mark.slow
@@ -30,9 +30,6 @@ pytestmark = pytest.mark.slow
 SWARM = [sys.executable, "-c", "import sys; from tools.commands.cli import main; sys.exit(main())"]
 ROOT = REPO_ROOT
 DEADLINE_S = 120.0  # a safety net only: every wait below ends on an event
-
-
-_default_signals = default_signals  # (the names other test modules import from here)
 
 
 def _start(*args: str) -> subprocess.Popen[bytes]:
@@ -197,11 +194,8 @@ def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
 def test_a_signal_during_the_imports_prints_one_line(tmp_path: Path) -> None:
     # the first bytes the interpreter writes are the header line; before that the
     # imports are running: a signal then must not print a KeyboardInterrupt traceback
-    entry = [sys.executable, "-c", "import sys; from tools.commands.entry import main; sys.exit(main())"]
     for sig in (signal.SIGINT, signal.SIGTERM):
-        p = subprocess.Popen([*entry, "run", "random_1", "--transport", "memory", "--out",
-                              str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             start_new_session=True, cwd=ROOT, preexec_fn=_default_signals)
+        p = start("run", "random_1", "--transport", "memory", "--out", str(tmp_path))
         os.killpg(p.pid, sig)  # at once: somewhere in start-up, most likely the imports
         code, lines = _finish(p)
         # (-sig: it landed before the interpreter had set any handler: no output at all)

@@ -15,23 +15,20 @@ import json
 import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from tests.helpers import swarm_here
+from tests.terminal import start  # (the entry point: signals handled from the first instant)
 from tests.tools.test_interrupts import (
     EXPECT,
-    _default_signals,
     _finish,
     _group_is_empty,
     _no_partial_files,
     _read_until,
 )
 from tools.outputs.result_schema import RunResult
-
-ENTRY = [sys.executable, "-c", "import sys; from tools.commands.entry import main; sys.exit(main())"]
 
 #: plugins whose import is interrupted the ways a signal inside an import shows up
 WRAPPED = {
@@ -136,10 +133,7 @@ def test_signals_spread_over_the_start_up_are_one_line_each(tmp_path: Path) -> N
     tries = [(signal.SIGINT, t) for t in moments] + [(signal.SIGTERM, t) for t in moments[::3]]
     for sig, at in tries:
         out = tmp_path / f"o{sig}-{at:.3f}"
-        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", "memory", "--quiet",
-                              "--out", str(out)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, start_new_session=True,
-                             preexec_fn=_default_signals)
+        p = start("run", "random_1", "--transport", "memory", "--quiet", "--out", str(out))
         with contextlib.suppress(subprocess.TimeoutExpired):
             p.wait(at)  # the moment comes (or the command ends first)
         if p.poll() is None:
@@ -161,10 +155,8 @@ def test_a_signal_while_host_processes_start_is_one_line(tmp_path: Path,
                                                          sig: signal.Signals) -> None:
     for k, at in enumerate((0.6, 1.0, 1.4)):
         out = tmp_path / f"o{k}"
-        p = subprocess.Popen([*ENTRY, "run", "random_1", "--processes", "2", "--limit-time",
-                              "20", "--quiet", "--out", str(out)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, start_new_session=True,
-                             preexec_fn=_default_signals)
+        p = start("run", "random_1", "--processes", "2", "--limit-time", "20", "--quiet",
+                  "--out", str(out))
         try:
             p.wait(at)
         except subprocess.TimeoutExpired:
@@ -202,9 +194,7 @@ def test_a_signal_right_after_the_last_epoch_never_loses_the_run(
     statuses = []
     for k in range(tries):
         out = tmp_path / f"o{k}"
-        p = subprocess.Popen([*ENTRY, "run", "random_1", "--transport", transport, "--out",
-                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             start_new_session=True, preexec_fn=_default_signals)
+        p = start("run", "random_1", "--transport", transport, "--out", str(out))
         _read_until(p, b"epoch  36/36")
         os.kill(p.pid, sig)
         code, lines = _finish(p)
