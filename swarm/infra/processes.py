@@ -111,9 +111,9 @@ def _signals_held() -> Iterator[None]:
     this process meanwhile are remembered, not raised inside the start, and raised after
     the block, once the caller knows the child. (Outside the main thread, which runs no
     Python signal handler and may not set one, only the mask.)"""
-    resource_tracker.ensure_running()  # (starting it unblocks SIGINT: first, then)
     sigint = {signal.SIGINT}
     if threading.current_thread() is not threading.main_thread():
+        _tracker_running()
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
         try:
             yield
@@ -124,6 +124,7 @@ def _signals_held() -> Iterator[None]:
     sigs = (signal.SIGINT, signal.SIGTERM)
     old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
     try:
+        _tracker_running()  # (held from here: an interrupt cannot orphan a new tracker)
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
         try:
             yield
@@ -134,6 +135,17 @@ def _signals_held() -> Iterator[None]:
             signal.signal(s, h if h is not None else signal.SIG_DFL)
         if held:
             signal.raise_signal(held[0])
+
+
+def _tracker_running() -> None:
+    """Multiprocessing's resource tracker started, before the mask is set (starting it
+    unblocks SIGINT), and stopped when this process exits: from its start, not from the
+    first :func:`stop`, so that an interrupt before any child is known (none to stop)
+    does not leave the tracker outliving this process."""
+    global _stop_at_exit
+    resource_tracker.ensure_running()
+    if _stop_at_exit is None:
+        _stop_at_exit = util.Finalize(None, _stop_now, exitpriority=-100)
 
 
 def start(target: Callable[..., object], args: Sequence[Any] = (), *, name: str,

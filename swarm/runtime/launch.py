@@ -103,16 +103,17 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
-def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security) -> list[Any]:
+def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security,
+                procs: list[Any]) -> None:
     """Start one agent-host process per name, each joining as ``link`` says
-    (:func:`swarm.infra.processes.start`). Ctrl-C (SIGINT to the whole process group) is
+    (:func:`swarm.infra.processes.start`), into the caller's ``procs``: an interrupt that
+    comes while they start is raised with every host started so far already there, for
+    the caller's cleanup to stop and reap. Ctrl-C (SIGINT to the whole process group) is
     the world's to handle: it stops its hosts over the backplane and joins them, so a host
     prints nothing and leaves when told (or when the world's token goes away)."""
-    procs: list[Any] = []
     for name in names:
         processes.start(host_process_main, (link, run, name, sec, logging.getLogger().level),
                         name=f"swarm-host-{name}", into=procs)
-    return procs
 
 
 def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:

@@ -230,12 +230,14 @@ class NetRuntime(Runtime):
                 names.append(name)
                 self.local.append(HostNode(self.raw, self.loop, self.run, name, sec.key,
                                            authenticate=sec.authenticate))
-        else:
-            from swarm.runtime.launch import spawn_hosts
-
-            names = [f"h{k}" for k in range(processes)]
-            self.procs = spawn_hosts(names, link.member(), self.run, sec)
         try:
+            if processes or remote_hosts:
+                from swarm.runtime.launch import spawn_hosts
+
+                # into self.procs as each starts: an interrupt among the starts still
+                # has the started ones stopped and reaped by close() below
+                names = [f"h{k}" for k in range(processes)]
+                spawn_hosts(names, link.member(), self.run, sec, self.procs)
             self._arun(self._join(names, remote_hosts))
             self._joining = False  # the hosts are fixed from here: later hellos do nothing
             hosts = sorted(self.hosts_alive, key=_host_order)

@@ -171,6 +171,67 @@ def test_a_signal_while_host_processes_start_is_one_line(tmp_path: Path,
         _no_partial_files(out)
 
 
+#: plugins that send a Ctrl-C (SIGINT to the whole process group) at a known point of the
+#: host processes' start, in the main process only (the hosts load the plugin too)
+AT_START = {
+    # between the first host's start and the second's: the first is the world's to reap
+    "between_hosts": '''
+import multiprocessing, os, signal
+from swarm.infra import processes
+
+if multiprocessing.parent_process() is None:
+    real_start, count = processes.start, []
+
+    def start(*args, **kwargs):
+        proc = real_start(*args, **kwargs)
+        count.append(proc)
+        if len(count) == 1:
+            os.killpg(os.getpgid(0), signal.SIGINT)
+        return proc
+
+    processes.start = start
+''',
+    # while the first start runs the resource tracker up: no host known yet
+    "in_tracker_start": '''
+import multiprocessing, os, signal
+from multiprocessing import resource_tracker
+
+if multiprocessing.parent_process() is None:
+    real = resource_tracker.ensure_running
+
+    def ensure_running():
+        real()
+        os.killpg(os.getpgid(0), signal.SIGINT)
+        resource_tracker.ensure_running = real
+
+    resource_tracker.ensure_running = ensure_running
+''',
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(AT_START))
+def test_a_ctrl_c_among_the_host_starts_leaves_no_process(
+        plugins: Path, tmp_path: Path, name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A Ctrl-C that lands at a set point of the hosts' start (after the first host
+    started, before the second; inside the first start, once multiprocessing's resource
+    tracker runs): one line, exit 130, and the moment the command has exited nothing of
+    its process group is left, no host, no tracker. (A tracker started by an interrupted
+    first start used to be stopped by nobody: it outlived the command for a moment, and
+    a check of the group right after the exit failed, once in a CI run.)"""
+    (plugins / f"ctrl_c_{name}.py").write_text(AT_START[name])
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(plugins), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    out = tmp_path / "o"
+    p = start("run", "random_1", "--processes", "2", "--limit-time", "20", "--quiet",
+              "--plugin", f"ctrl_c_{name}", "--out", str(out))
+    code, lines = _finish(p)
+    lines = _said(lines)
+    assert (code, lines) == (130, [EXPECT[signal.SIGINT][1]]), (code, lines)
+    assert _group_is_empty(p.pid)
+    _no_partial_files(out)
+
+
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> str:
     p = swarm_here("run", "random_1", "--transport", "memory", "--quiet", "--out",
