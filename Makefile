@@ -32,12 +32,13 @@ lint: $(LEARN_STAMP)
 	$(BIN)/mypy
 
 # every test: those not marked slow spread over two processes (pytest-xdist), then the slow
-# ones (multi-process runs, timing, whole-machine checks) one at a time; both parts run
-# whatever the first gives, and the target fails if either did. Each part ends with its
-# slowest tests and their times (where the suite's time goes, in every CI log)
+# ones (multi-process runs, timing, whole-machine checks) over two processes too, those of
+# one xdist_group (the network-namespace tests) in one process, one after another; both
+# parts run whatever the first gives, and the target fails if either did. Each part ends
+# with its slowest tests and their times (where the suite's time goes, in every CI log)
 test: $(LEARN_STAMP) lint
 	@fast=0; $(BIN)/pytest -n 2 -m "not slow" --durations=15 || fast=$$?; \
-	slow=0; $(BIN)/pytest -m slow --durations=40 || slow=$$?; \
+	slow=0; $(BIN)/pytest -n 2 --dist loadgroup -m slow --durations=40 || slow=$$?; \
 	if [ $$fast -ne 0 ] || [ $$slow -ne 0 ]; then \
 	    echo "make test: not-slow tests exit $$fast, slow tests exit $$slow"; exit 1; fi
 

@@ -47,11 +47,18 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line("markers", f"{layer}: a test of the {layer} layer (by its folder)")
 
 
+#: the modules of the longest tests (README.md's recipes: 4-7 minutes), collected first:
+#: over two processes (``make test``'s slow part) a long test that starts last is the
+#: whole suite's tail
+LONGEST_FIRST = ("tests/tools/test_docs_recipes.py",)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         rel = Path(str(item.fspath)).resolve().relative_to(HERE).parts
         if len(rel) > 1 and rel[0] in LAYERS:
             item.add_marker(getattr(pytest.mark, rel[0]))
+    items.sort(key=lambda item: not item.nodeid.startswith(LONGEST_FIRST))  # (stable)
 
 
 @pytest.fixture(scope="session")

@@ -47,7 +47,9 @@ def _netns_usable() -> str | None:
 
 
 _why = _netns_usable()
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(_why is not None, reason=_why or "")]
+#: (one xdist group: over two test processes, the namespace tests run in one, in turn)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("netns"),
+              pytest.mark.skipif(_why is not None, reason=_why or "")]
 
 
 @pytest.fixture

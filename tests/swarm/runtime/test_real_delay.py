@@ -28,7 +28,9 @@ from bench.real_delay import Case, compare, measure, predict
 ROOT = Path(__file__).resolve().parents[3]
 
 _why = unavailable()
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(_why is not None, reason=_why or "")]
+#: (one xdist group: over two test processes, the namespace tests run in one, in turn)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("netns"),
+              pytest.mark.skipif(_why is not None, reason=_why or "")]
 
 #: epochs 1-4 of the default scenario (3, 3, 7 and 14 agents; 3, 7, 59 and 101 phases);
 #: CPU scale 0, so that the prediction is the messaging chain alone, exactly reproducible
