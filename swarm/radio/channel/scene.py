@@ -146,27 +146,32 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     ids = np.asarray([n.id for n in scene.nodes], dtype=np.int64)
     xs = np.asarray([n.x_m for n in scene.nodes])
     ys = np.asarray([n.y_m for n in scene.nodes])
-    pos = {int(i): k for k, i in enumerate(ids.tolist())}
-    rows = np.asarray([pos[int(n)] for n in node.tolist()], dtype=np.int64)
+    place = np.argsort(ids, kind="stable")
+
+    def row_of(v: NDArray[np.int64]) -> NDArray[np.int64]:  # node ids -> their row in ids
+        return np.asarray(place[np.searchsorted(ids[place], v)], dtype=np.int64)
+
+    rows = row_of(node) if len(node) else np.zeros(0, dtype=np.int64)
     medium = Medium(prof, scene.seed)
     out = medium.run(0, 0, Transmissions(node, xs[rows], ys[rows], nb, ready),
                      Receivers(ids, xs, ys))
     f, r = out.tx, out.receiver
     delay_ms = (out.end_s - ready[f]) * 1e3
     # per link (sender, receiver): counts and delay percentiles, grouped by sorting
-    rank = {int(i): k for k, i in enumerate(ids.tolist())}
-    sk = np.asarray([rank[int(v)] for v in node.tolist()], dtype=np.int64)[f] if len(f) else \
-        np.zeros(0, dtype=np.int64)
-    rk = np.searchsorted(ids, r) if len(ids) and (np.diff(ids) > 0).all() else \
-        np.asarray([rank[int(v)] for v in r.tolist()], dtype=np.int64)
     nn = len(ids)
+    sk = rows[f]
+    rk = row_of(r) if len(r) else np.zeros(0, dtype=np.int64)
     link = sk * nn + rk
     dl = out.delivered
-    sent_by = np.bincount(np.asarray([rank[int(v)] for v in node.tolist()], dtype=np.int64),
-                          minlength=nn) if len(node) else np.zeros(nn, dtype=np.int64)
+    sent_by = np.bincount(rows, minlength=nn)
     got = np.bincount(link[dl], minlength=nn * nn)
-    order = np.lexsort((delay_ms[dl], link[dl]))
-    dk, dv = link[dl][order], delay_ms[dl][order]
+    # the delays in order within each link: sorted by delay, then (stably) by link, which
+    # is a radix sort where the link numbers fit 16 bits (what np.lexsort gives, faster)
+    dkey, dval = link[dl], delay_ms[dl]
+    by_delay = np.argsort(dval)
+    lk = dkey[by_delay]
+    order = by_delay[np.argsort(lk.astype(np.int16) if nn * nn <= 2**15 else lk, kind="stable")]
+    dk, dv = dkey[order], dval[order]
     first = np.searchsorted(dk, np.arange(nn * nn))
     pairs = np.unique(link)
 
@@ -218,15 +223,14 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     iv = np.stack([start[sent], start[sent] + air[sent]], axis=1) if sent.any() else np.zeros((0, 2))
     busy = 0.0
     if len(iv):
+        # the union of the intervals: sorted by start, a new stretch wherever a start comes
+        # after every end so far; each stretch from its first start to its last end
         iv = iv[np.argsort(iv[:, 0])]
-        cur0, cur1 = iv[0]
-        for a, b in iv[1:]:
-            if a > cur1:
-                busy += cur1 - cur0
-                cur0, cur1 = a, b
-            else:
-                cur1 = max(cur1, b)
-        busy += cur1 - cur0
+        reach = np.maximum.accumulate(iv[:, 1])
+        opens = np.flatnonzero(np.concatenate([[True], iv[1:, 0] > reach[:-1]]))
+        closes = np.concatenate([opens[1:] - 1, [len(iv) - 1]])
+        for length in (reach[closes] - iv[opens, 0]).tolist():  # (summed in order)
+            busy += length
     counts = np.bincount(out.cause, minlength=6).tolist()
     return {
         "radio": prof.name,
