@@ -58,6 +58,14 @@ def fresh_checkout(dest: Path) -> Path:
                    cwd=dest, check=True, capture_output=True)
     for stamp in (".installed", ".installed-learn"):  # `make run` finds it installed
         (venv / stamp).touch()
+    # the radio's built loop, where this installation has it: a build cache keyed by the
+    # loop's source (the same here), so each copy does not spend half a minute building
+    # it again (a cold build is tested on its own: tests/swarm/radio/test_channel_cache.py)
+    built = REPO_ROOT / "swarm" / "radio" / "channel" / "__pycache__"
+    for so in built.glob("swarm_channel_loop_*"):
+        if not so.name.endswith(".failed.txt"):  # (a failed build's note is not copied)
+            (dest / so.relative_to(REPO_ROOT)).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(so, dest / so.relative_to(REPO_ROOT))
     return dest
 
 

@@ -1,29 +1,60 @@
-"""The medium's compiled loop (``kernel``), loaded once per process and compiled once per
-machine.
+"""The medium's compiled loop (``kernel``), loaded once per process and built once per
+installation, in one of two forms.
 
-Numba compiles ``kernel``'s functions on their first call and keeps the machine code in
-its cache (``cache=True``): beside the module when its folder is writable (a checkout, a
-virtualenv's site-packages: per installation), else in the user's cache folder
-(``NUMBA_CACHE_DIR`` moves it). A cold cache costs about 15 s of CPU, once. Two processes
-that start on a cold cache at once (two test workers, the hosts of a run) would each
-compile it, so :func:`kernel`, when the cache lacks an entry point, takes an exclusive file
-lock and calls every entry point of the loop on tiny worlds with the argument types the
-medium uses: the first process compiles and writes the cache, the others wait and then
-load it. With a warm cache it takes no lock and each entry point loads on its first call.
+**Built** (the default): the loop's four entry points compiled ahead of time by numba
+(``numba.pycc``) into an extension module of their own, once per installation and source:
+``__pycache__`` beside this module when its folder is writable, else the user's cache
+folder (``SWARM_CHANNEL_LOOP_DIR`` moves it). A process that finds it loads it like any
+extension, without importing numba at all (about 0.9 s of numba's own start-up saved in
+every process that runs a radio: ``swarm channel run``, a run under wifi, each host of
+one). Building it takes about 20-40 s of CPU, once; it runs in a child process (the
+compiler's output stays out of the command's) under an exclusive file lock, so of several
+processes that start at once the first builds and the others wait and load it. Where it
+cannot be built (numba without ``pycc``, no C compiler) a note of why is left beside it, and
+the loop runs in the JIT form; every later process reads the note and goes straight there.
+
+**JIT** (``SWARM_CHANNEL_LOOP=jit``, and the fall-back): numba compiles ``kernel``'s functions
+on their first call and keeps the machine code in its cache (``cache=True``): beside the
+module when its folder is writable, else in the user's cache folder (``NUMBA_CACHE_DIR``
+moves it). A cold cache costs about 15 s of CPU, once. Two processes that start on a cold
+cache at once would each compile it, so :func:`kernel`, when the cache lacks an entry point,
+takes the same lock and calls every entry point of the loop on tiny worlds with the
+argument types the medium uses: the first process compiles and writes the cache, the
+others wait and then load it. With a warm cache it takes no lock and each entry point
+loads on its first call.
+
+Both forms are the same numba compilation of the same source (no fast-math in either):
+the same outcomes to the bit (``tests/swarm/radio/test_channel_cache.py``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib.util
 import os
+import re
+import subprocess
 import sys
+import sysconfig
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 _KERNEL: ModuleType | None = None
+
+#: the loop's form: "built" (the default: the extension, or the JIT where it cannot be
+#: built) or "jit"
+FORM_ENV = "SWARM_CHANNEL_LOOP"
+#: where the built extension is kept (default: ``__pycache__`` beside this module when
+#: writable, else the user's cache folder)
+DIR_ENV = "SWARM_CHANNEL_LOOP_DIR"
+#: the whole build's bound (a compiler that hangs must not hang the run)
+BUILD_TIMEOUT_S = 900.0
+#: whether this process built the extension (rather than finding it built)
+BUILT_HERE = False
 
 
 @contextlib.contextmanager
@@ -56,6 +87,11 @@ def kernel(warm: Callable[[], None] | None = None) -> ModuleType:
     global _KERNEL
     if _KERNEL is not None:
         return _KERNEL
+    if os.environ.get(FORM_ENV, "built") != "jit":
+        loop = _built()
+        if loop is not None:
+            _KERNEL = loop
+            return loop
     _array_library_without_scipy()
     from swarm.radio.channel import kernel as k
 
@@ -103,3 +139,163 @@ def _cached(k: ModuleType) -> bool:
                    for name in ENTRY_POINTS)
     except Exception:
         return False
+
+
+# ---------------------------------------------------------------------- the built form
+def _signatures() -> dict[str, Any]:
+    """The entry points' types, as the medium calls them (C-contiguous 1-d arrays)."""
+    from numba import types as t
+
+    def a(dt: Any) -> Any:
+        return t.Array(dt, 1, "C")
+
+    ia, fa, ua, ba = a(t.int64), a(t.float64), a(t.uint64), a(t.boolean)
+    i8, f8, u8, b1 = t.int64, t.float64, t.uint64, t.boolean
+    return {
+        "near": t.UniTuple(ia, 2)(fa, fa, fa, fa, f8),
+        "entries": t.Tuple((ia, ia, fa, fa))(ia, ia, ia, ia, fa, ia, ia, ia, fa, fa, u8, b1, f8,
+                                             f8, b1, f8, f8, f8),
+        "simulate": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ba, fa, ia, ia, ba, ia, ia, fa,
+                       fa, ba, a(t.int8)),
+        "access_tiles": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ia, ia, fa, fa, fa, fa, ia,
+                           ia, ia, ia, ia, ia, f8, f8, fa, ba),
+    }
+
+
+def _version(dist: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "-"
+
+
+def _built_path() -> Path | None:
+    """The extension's file for this source, this numba and this interpreter (None: no
+    folder to keep it in)."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in ("kernel.py", "slots.py"):
+        h.update((here / f).read_bytes())
+    for part in (_version("numba"), _version("llvmlite"), _version("numpy"), sys.version,
+                 sysconfig.get_platform()):
+        h.update(part.encode())
+    name = f"swarm_channel_loop_{h.hexdigest()[:16]}"
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    folder = os.environ.get(DIR_ENV)
+    if folder:
+        candidates = [Path(folder)]
+    else:
+        cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        candidates = [here / "__pycache__", cache / "swarm" / "channel-loop"]
+    for d in candidates:
+        with contextlib.suppress(OSError):
+            d.mkdir(parents=True, exist_ok=True)
+            if os.access(d, os.W_OK) or (d / (name + suffix)).exists():
+                return d / (name + suffix)
+    return None
+
+
+def _failed(path: Path) -> Path:
+    return path.with_name(path.name.split(".")[0] + ".failed.txt")
+
+
+def _built() -> ModuleType | None:
+    """The built extension, built first if this installation has none for this source
+    (None: it cannot be built here, or its file does not load: the JIT form then)."""
+    global BUILT_HERE
+    path = _built_path()
+    if path is None:
+        return None
+    if not path.exists() and not _failed(path).exists():
+        with _machine_lock():
+            if not path.exists() and not _failed(path).exists():  # (or another process did)
+                BUILT_HERE = True
+                _build(path)
+    if not path.exists():
+        return None
+    try:
+        return _load(path)
+    except Exception as err:  # a damaged file: noted, and the JIT from now on
+        _note_failure(path, f"the built loop {path} does not load: {type(err).__name__}: {err}")
+        return None
+
+
+def _note_failure(path: Path, why: str) -> None:
+    with contextlib.suppress(OSError):
+        tmp = _failed(path).with_suffix(".tmp")
+        tmp.write_text(why.strip() + "\n")
+        os.replace(tmp, _failed(path))
+
+
+def _build(path: Path) -> None:
+    """Build the extension in a child process (its compiler's output captured), written
+    to ``path`` whole or not at all; a failure leaves the note :func:`_failed` instead."""
+    root = str(Path(__file__).resolve().parents[3])
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+            "from swarm.radio.channel.compiled import _build_here; _build_here(sys.argv[2])")
+    try:
+        out = subprocess.run([sys.executable, "-c", code, root, str(path)],
+                             capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        _note_failure(path, f"building the loop took over {BUILD_TIMEOUT_S:g} s")
+        return
+    if out.returncode != 0 or not path.exists():
+        lines = [ln.strip() for ln in (out.stderr or out.stdout).splitlines() if ln.strip()]
+        errors = [ln for ln in lines if re.match(r"[\w.]+(Error|Exception)\b", ln)]
+        _note_failure(path, f"building the loop failed (exit {out.returncode}): "
+                            + (errors or lines or ["no output"])[-1])
+        return
+    if path.parent == Path(__file__).resolve().parent / "__pycache__":
+        # this installation's own folder holds one source's loop: the older ones go (a
+        # shared cache folder keeps every one, other installations may use them)
+        for old in path.parent.glob("swarm_channel_loop_*"):
+            if not old.name.startswith(path.name.split(".")[0] + "."):
+                with contextlib.suppress(OSError):
+                    old.unlink()
+
+
+def _build_here(target: str) -> None:
+    """(In the build's child process.) Compile the entry points with numba's ahead-of-time
+    compiler into a temporary folder beside ``target``, then move the file into place."""
+    import warnings
+
+    path = Path(target)
+    _array_library_without_scipy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numba.pycc's pending deprecation
+        from numba.pycc import CC
+
+        from swarm.radio.channel import kernel as k
+
+        name = path.name.split(".")[0]
+        with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
+            cc = CC(name)
+            cc.output_dir = tmp
+            cc.verbose = False
+            for fn, sig in _signatures().items():
+                cc.export(fn, sig)(getattr(k, fn).py_func)
+            cc.compile()
+            [made] = [p for p in Path(tmp).iterdir() if p.name.startswith(name + ".")]
+            os.replace(made, path)
+
+
+def _load(path: Path) -> ModuleType:
+    """Import the built extension, with the loop's codes and parameter slots beside its
+    four functions (what the JIT form's module has)."""
+    from swarm.radio.channel import slots
+
+    name = path.name.split(".")[0]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"no loader for {path}")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for key in ENTRY_POINTS:
+        if not callable(getattr(mod, key, None)):
+            raise ImportError(f"{path} has no {key}")
+    for key in dir(slots):
+        if key.isupper():
+            setattr(mod, key, getattr(slots, key))
+    return mod

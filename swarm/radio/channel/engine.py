@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm.radio.channel import airtime, compiled
+from swarm.radio.channel import airtime, compiled, slots
 from swarm.radio.channel.profiles import RadioProfile
 from swarm.rng import key_state
 
@@ -124,28 +124,26 @@ class Engine:
     # ------------------------------------------------------------------ public
     def _params(self, access: bool) -> tuple[I64, F64, NDArray[np.uint64]]:
         """The compiled loop's integer and float parameters, and its keys' hash states."""
-        kernel = compiled.kernel()  # here: only a running medium loads (or compiles) it
-
         p = self.p
         ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
                        {(1, 2): 1, (2, 3): 2, (3, 4): 3}[(self.mod[1], self.mod[2])],
                        p.csma.queue_frames, self.cw], dtype=np.int64)
         fp = np.zeros(20)
-        fp[kernel.P_WIN] = self.win
-        fp[kernel.P_PD_ON] = float(p.preamble_detection is not None)
-        fp[kernel.P_PD_RSSI] = self.pd_rssi_mw
-        fp[kernel.P_PD_THR] = self.pd_thr
-        fp[kernel.P_PRE], fp[kernel.P_SIG] = self.pre, self.sig
-        fp[kernel.P_HDR_RATE], fp[kernel.P_RATE] = self.hdr_rate_bps, self.rate_bps
-        fp[kernel.P_NOISE], fp[kernel.P_CCA] = self.noise_mw, self.cca_mw
-        fp[kernel.P_SLOT], fp[kernel.P_DIFS], fp[kernel.P_EIFS] = self.slot, self.difs, self.eifs
-        fp[kernel.P_QDELAY] = p.csma.queue_delay_s
-        fp[kernel.P_CAP_ON] = float(self.capture_mw is not None)
-        fp[kernel.P_CAP_MW] = self.capture_mw or 0.0
-        fp[kernel.P_CAP_WIN] = self.capture_win
-        fp[kernel.P_BOUND] = self.prop_bound
-        fp[kernel.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
-        fp[kernel.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
+        fp[slots.P_WIN] = self.win
+        fp[slots.P_PD_ON] = float(p.preamble_detection is not None)
+        fp[slots.P_PD_RSSI] = self.pd_rssi_mw
+        fp[slots.P_PD_THR] = self.pd_thr
+        fp[slots.P_PRE], fp[slots.P_SIG] = self.pre, self.sig
+        fp[slots.P_HDR_RATE], fp[slots.P_RATE] = self.hdr_rate_bps, self.rate_bps
+        fp[slots.P_NOISE], fp[slots.P_CCA] = self.noise_mw, self.cca_mw
+        fp[slots.P_SLOT], fp[slots.P_DIFS], fp[slots.P_EIFS] = self.slot, self.difs, self.eifs
+        fp[slots.P_QDELAY] = p.csma.queue_delay_s
+        fp[slots.P_CAP_ON] = float(self.capture_mw is not None)
+        fp[slots.P_CAP_MW] = self.capture_mw or 0.0
+        fp[slots.P_CAP_WIN] = self.capture_win
+        fp[slots.P_BOUND] = self.prop_bound
+        fp[slots.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
+        fp[slots.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
         # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
         key = (self.epoch, self.phase)
         hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in

@@ -2,8 +2,10 @@
 scalar step at a time. Frames' stations are in CSR form (``indptr``, ``indices``, with the
 pair's power, propagation delay, no-interference outcomes and keyed draws per entry).
 
-Numba compiles this once per installation (``cache=True``); the module is imported only
-when a medium runs, so commands and hosts that never simulate a channel do not load it.
+It is made once per installation (``compiled``): built ahead of time into an extension
+module (the default; a process that loads it imports no numba), or compiled by numba's JIT
+(``cache=True``). Either way only a running medium loads it, so commands and hosts that
+never simulate a channel do not.
 """
 
 from __future__ import annotations
@@ -14,16 +16,46 @@ import math
 import numpy as np
 from numba import njit
 
-DELIVERED, SNR, COLLISION, BURST, HALF_DUPLEX, QUEUE = 0, 1, 2, 3, 4, 5
-RXEND, DETECT, TXEND, START, READY, ACCESS = 0, 1, 2, 3, 4, 5
-INF = np.inf
-
-# parameter slots of the float vector
-P_WIN, P_PD_ON, P_PD_RSSI, P_PD_THR, P_PRE, P_SIG, P_HDR_RATE, P_RATE, P_NOISE, P_CCA, \
-    P_SLOT, P_DIFS, P_EIFS, P_QDELAY, P_CAP_ON, P_CAP_MW, P_CAP_WIN, P_BOUND, P_HDR_BITS, \
-    P_LORA_FLOOR = range(20)
-# integer parameters
-I_ACCESS, I_LORA, I_CONST, I_B, I_QFRAMES, I_CW = range(6)
+from swarm.radio.channel.slots import (  # the loop's codes and parameter slots
+    ACCESS,
+    COLLISION,
+    DELIVERED,
+    DETECT,
+    HALF_DUPLEX,
+    I_ACCESS,
+    I_B,
+    I_CONST,
+    I_CW,
+    I_LORA,
+    I_QFRAMES,
+    INF,
+    P_BOUND,
+    P_CAP_MW,
+    P_CAP_ON,
+    P_CAP_WIN,
+    P_CCA,
+    P_DIFS,
+    P_EIFS,
+    P_HDR_BITS,
+    P_HDR_RATE,
+    P_LORA_FLOOR,
+    P_NOISE,
+    P_PD_ON,
+    P_PD_RSSI,
+    P_PD_THR,
+    P_PRE,
+    P_QDELAY,
+    P_RATE,
+    P_SIG,
+    P_SLOT,
+    P_WIN,
+    QUEUE,
+    READY,
+    RXEND,
+    SNR,
+    START,
+    TXEND,
+)
 
 
 @njit(cache=True)
