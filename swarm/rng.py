@@ -54,12 +54,22 @@ def _mix_np(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
 
 
 def uniform_array(seed: int, purpose: str, *ids: int | NDArray[np.integer]) -> NDArray[np.float64]:
-    """Vectorized :func:`uniform`: ids may be arrays (broadcast together)."""
-    parts = [np.asarray(seed), np.asarray(purpose_code(purpose)), *map(np.asarray, ids)]
-    shape = np.broadcast_shapes(*(p.shape for p in parts))
-    h = np.zeros(shape, dtype=np.uint64)
+    """Vectorized :func:`uniform`: ids may be arrays (broadcast together). The leading
+    scalar parts are hashed in Python and a scalar part after an array is one constant
+    added (the same sums modulo 2**64, so the same draws, with fewer array passes)."""
+    parts = (seed, purpose_code(purpose), *ids)
+    k, h0 = 0, 0
+    while k < len(parts) and isinstance(parts[k], int | np.integer):
+        h0 = _mix((h0 + _GOLDEN + (int(parts[k]) & _MASK)) & _MASK)
+        k += 1
+    rest = [np.asarray(p) for p in parts[k:]]
+    shape = np.broadcast_shapes(*(p.shape for p in rest)) if rest else ()
+    h = np.full(shape, h0, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        for p in parts:
+        for p in rest:
+            if p.ndim == 0:
+                h = _mix_np(h + np.uint64((_GOLDEN + (int(p) & _MASK)) & _MASK))
+                continue
             # two's-complement view of negative ids, exactly as `p & _MASK` in the scalar form
             pu = np.broadcast_to(p.astype(np.int64).view(np.uint64), shape)
             h = _mix_np(h + np.uint64(_GOLDEN) + pu)
