@@ -231,7 +231,10 @@ def _note_failure(path: Path, why: str) -> None:
 
 def _build(path: Path) -> None:
     """Build the extension in a child process (its compiler's output captured), written
-    to ``path`` whole or not at all; a failure leaves the note :func:`_failed` instead."""
+    to ``path`` whole or not at all; a failure leaves the note :func:`_failed` instead.
+    (A plain subprocess waited for here, like a compiler run, not one of the workers of
+    ``swarm.infra.processes``: a Ctrl-C reaches it with the process group and ends it,
+    and an interrupted build leaves no note, so the next process tries again.)"""
     root = str(Path(__file__).resolve().parents[3])
     code = ("import sys; sys.path.insert(0, sys.argv[1]); "
             "from swarm.radio.channel.compiled import _build_here; _build_here(sys.argv[2])")
@@ -241,6 +244,8 @@ def _build(path: Path) -> None:
     except subprocess.TimeoutExpired:
         _note_failure(path, f"building the loop took over {BUILD_TIMEOUT_S:g} s")
         return
+    if out.returncode < 0 or out.returncode in (130, 143):
+        return  # the build was interrupted, not refused: the next process tries again
     if out.returncode != 0 or not path.exists():
         lines = [ln.strip() for ln in (out.stderr or out.stdout).splitlines() if ln.strip()]
         errors = [ln for ln in lines if re.match(r"[\w.]+(Error|Exception)\b", ln)]
