@@ -81,9 +81,12 @@ def _machine_lock() -> Iterator[None]:
 
 
 def kernel(warm: Callable[[], None] | None = None) -> ModuleType:
-    """The compiled loop. When numba's cache lacks one of its entry points, ``warm`` (the
-    medium's :func:`~swarm.radio.channel.medium.warm_kernel`, which calls every entry point
-    on tiny worlds) runs under the machine lock, so that one process compiles."""
+    """The compiled loop: the built extension (built first under the machine lock if this
+    installation has none for the current source), or, where it cannot be built or the
+    JIT form is asked for, numba's JIT. In the JIT form, when numba's cache lacks one of
+    its entry points, ``warm`` (the medium's :func:`~swarm.radio.channel.medium.warm_kernel`,
+    which calls every entry point on tiny worlds) runs under the machine lock, so that one
+    process compiles."""
     global _KERNEL
     if _KERNEL is not None:
         return _KERNEL
