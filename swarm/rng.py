@@ -58,10 +58,10 @@ def uniform_array(seed: int, purpose: str, *ids: int | NDArray[np.integer]) -> N
     scalar parts are hashed in Python and a scalar part after an array is one constant
     added (the same sums modulo 2**64, so the same draws, with fewer array passes)."""
     parts = (seed, purpose_code(purpose), *ids)
-    k, h0 = 0, 0
+    k = 0
     while k < len(parts) and isinstance(parts[k], int | np.integer):
-        h0 = _mix((h0 + _GOLDEN + (int(parts[k]) & _MASK)) & _MASK)
         k += 1
+    h0 = _key_hash(tuple(int(p) for p in parts[:k]))
     rest = [np.asarray(p) for p in parts[k:]]
     shape = np.broadcast_shapes(*(p.shape for p in rest)) if rest else ()
     h = np.full(shape, h0, dtype=np.uint64)
@@ -91,14 +91,7 @@ def key_state(seed: int, purpose: str, *prefix: int) -> int:
 
 def uniform_prefixed(seed: int, purpose: str, prefix: tuple[int, ...],
                      *ids: int | NDArray[np.integer]) -> NDArray[np.float64]:
-    """``uniform_array(seed, purpose, *prefix, *ids)`` with the scalar ``prefix`` hashed
-    once in Python: the same draws, cheaper when a few array ids follow many scalar ones."""
-    h0 = key_state(seed, purpose, *prefix)
-    parts = [np.asarray(p) for p in ids]
-    shape = np.broadcast_shapes(*(p.shape for p in parts)) if parts else ()
-    h = np.full(shape, h0, dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        for p in parts:
-            pu = np.broadcast_to(p.astype(np.int64).view(np.uint64), shape)
-            h = _mix_np(h + np.uint64(_GOLDEN) + pu)
-    return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+    """``uniform_array(seed, purpose, *prefix, *ids)``: the scalar ``prefix`` named apart
+    (where a caller keeps it as a key; :func:`uniform_array` hashes leading scalars once in
+    Python, so the two cost the same)."""
+    return uniform_array(seed, purpose, *prefix, *ids)

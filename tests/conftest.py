@@ -47,7 +47,7 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line("markers", f"{layer}: a test of the {layer} layer (by its folder)")
 
 
-#: the modules of the longest tests (README.md's recipes: 4-7 minutes), collected first:
+#: the modules of the longest tests (README.md's recipes: 4-9 minutes), collected first:
 #: over two processes (``make test``'s slow part) a long test that starts last is the
 #: whole suite's tail
 LONGEST_FIRST = ("tests/tools/test_docs_recipes.py",)

@@ -200,8 +200,13 @@ def _built_path() -> Path | None:
     return None
 
 
+def _module_name(path: Path) -> str:
+    """The built extension's module name (its file name without the extension suffix)."""
+    return path.name.split(".")[0]
+
+
 def _failed(path: Path) -> Path:
-    return path.with_name(path.name.split(".")[0] + ".failed.txt")
+    return path.with_name(_module_name(path) + ".failed.txt")
 
 
 def _built() -> ModuleType | None:
@@ -259,7 +264,7 @@ def _build(path: Path) -> None:
         # this installation's own folder holds one source's loop: the older ones go (a
         # shared cache folder keeps every one, other installations may use them)
         for old in path.parent.glob("swarm_channel_loop_*"):
-            if not old.name.startswith(path.name.split(".")[0] + "."):
+            if not old.name.startswith(_module_name(path) + "."):
                 with contextlib.suppress(OSError):
                     old.unlink()
 
@@ -277,7 +282,7 @@ def _build_here(target: str) -> None:
 
         from swarm.radio.channel import kernel as k
 
-        name = path.name.split(".")[0]
+        name = _module_name(path)
         with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
             cc = CC(name)
             cc.output_dir = tmp
@@ -294,7 +299,7 @@ def _load(path: Path) -> ModuleType:
     four functions (what the JIT form's module has)."""
     from swarm.radio.channel import slots
 
-    name = path.name.split(".")[0]
+    name = _module_name(path)
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
         raise ImportError(f"no loader for {path}")
