@@ -185,7 +185,8 @@ def test_a_signal_at_any_moment_of_a_multi_process_run_ends_it_quickly(
         # (after the last epoch the signal may land once the run has written its results
         # and is leaving: then it ends as a finished run, which is as good)
         assert code == EXPECT[sig][0] and len(lines) == 1 and lines[0].startswith(
-            EXPECT[sig][1]), (code, lines)
+            EXPECT[sig][1]), f"exit {code}, stderr:\n" + "\n".join(lines)  # (whole: a
+        # traceback here once, in CI, cut short by the tuple's repr)
     assert took < 15.0, took
     assert _group_is_empty(p.pid)
     _no_partial_files(tmp_path)
