@@ -159,7 +159,7 @@ def _signatures() -> dict[str, Any]:
         "entries": t.Tuple((ia, ia, fa, fa))(ia, ia, ia, ia, fa, ia, ia, ia, fa, fa, u8, b1, f8,
                                              f8, b1, f8, f8, f8),
         "simulate": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ba, fa, ia, ia, ba, ia, ia, fa,
-                       fa, ba, a(t.int8)),
+                       fa, ba, a(t.int8), ba),
         "access_tiles": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ia, ia, fa, fa, fa, fa, ia,
                            ia, ia, ia, ia, ia, f8, f8, fa, ba),
     }

@@ -61,6 +61,9 @@ class WorldInput:
     is_sender: B = field(default_factory=lambda: np.zeros(0, dtype=bool))
     station_x: F64 = field(default_factory=lambda: np.zeros(0))  # metres
     station_y: F64 = field(default_factory=lambda: np.zeros(0))
+    #: the entries whose outcome is wanted (None: all); the others are decided only where
+    #: they can change a wanted one
+    asked: B | None = None
 
 
 @dataclass
@@ -178,7 +181,9 @@ class Engine:
                         _i64(w.station_id), _f64(w.ready), _f64(w.airtime), start, dropped,
                         self._pay_bits(_f64(w.airtime)), q_indptr, np.arange(nf, dtype=np.int64),
                         np.ascontiguousarray(w.is_sender, dtype=np.bool_), _i64(indptr), _i64(si),
-                        _f64(w.power_mw), _f64(w.prop_s), delivered, cause)
+                        _f64(w.power_mw), _f64(w.prop_s), delivered, cause,
+                        np.ones(len(si), dtype=np.bool_) if w.asked is None
+                        else np.ascontiguousarray(w.asked, dtype=np.bool_))
         cause[dropped[fi]] = QUEUE
         delivered &= ~dropped[fi]
         return WorldResult(start, dropped, delivered, cause)

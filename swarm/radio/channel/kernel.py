@@ -257,7 +257,27 @@ def _busy(hist_s, hist_e, s, a, e):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
-             pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause):
+             pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause,
+             asked):
+    """The event loop over a phase's frames: their starts (under ``ip[I_ACCESS]``) and the
+    reception (``delivered``, ``cause``) of every entry that is ``asked`` or can change one
+    that is. An entry too weak for preamble detection changes no other (see ``_run``): when
+    nobody asks for it, its reception is left undecided (not delivered, cause SNR)."""
+    return _run(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,
+                pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered,
+                cause, asked, False)
+
+
+@njit(cache=True)
+def _run(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, start, dropped,  # type: ignore[no-untyped-def]
+         pay_bits, q_indptr, q_frames, is_sender, indptr, indices, pw, prop, delivered, cause,
+         asked, starts_only):
+    """``simulate``; with ``starts_only`` (an access window, where only the starts and drops
+    are asked) it leaves out the work at a station that has no frame left to send: what a
+    station hears, senses or receives changes only its own state, and once its last frame
+    is on the air or dropped that state no longer decides any start. Without EIFS, the ends
+    of receptions change no start either. Starts and drops are the same either way; the
+    receptions it leaves out are left undecided (no entry of a window is asked)."""
     nf = len(sender)
     ns = len(is_sender)
     access = ip[I_ACCESS] == 1
@@ -290,6 +310,19 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
     qpos = np.zeros(ns, dtype=np.int64)
     arrived = np.zeros(ns, dtype=np.int64)
     max_air = 0.0
+    # frames of each station not yet on the air or dropped (starts_only: a station at 0 is
+    # done, and the work at it is left out)
+    left = np.empty(ns, dtype=np.int64)
+    for s in range(ns):
+        left[s] = q_indptr[s + 1] - q_indptr[s] if starts_only else 1
+    rx_end_on = not starts_only or (access and eifs > difs)
+    # a frame weaker than preamble detection asks can be no station's lock (nor capture
+    # one: a capture margin of 0 dB or more is above a locked frame), so its detection
+    # changes nothing but its own cause, which is left out unless asked; it still
+    # interferes with the others
+    undetectable = -INF
+    if pd_on and (not cap_on or cap_mw >= 1.0):
+        undetectable = pd_rssi
     ent_f = np.empty(len(indices), dtype=np.int64)  # the frame of each entry
     for f in range(nf):
         max_air = max(max_air, air[f])
@@ -327,6 +360,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
             req[s] = False
             acc[s] = INF
             start[f] = t
+            if starts_only:
+                left[s] -= 1
             end = t + air[f]
             tx_end[s] = end
             gstart[s] = max(gstart[s], end + difs)
@@ -353,13 +388,16 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 lock_end[s] = t
             counter += 1
             heapq.heappush(heap, (t + win + bound, DETECT, counter, f))
-            counter += 1
-            heapq.heappush(heap, (t + air[f] + bound, RXEND, counter, f))
+            if rx_end_on:
+                counter += 1
+                heapq.heappush(heap, (t + air[f] + bound, RXEND, counter, f))
             # the frame arrives at its stations (arrivals that ended too long ago to meet a
             # reception still to be decided make room)
             horizon = t - max_air - bound - win
             for k in range(indptr[f], indptr[f + 1]):
                 s2 = indices[k]
+                if left[s2] == 0:
+                    continue
                 if arr_n[s2] == arr.shape[1]:
                     m = 0
                     for i in range(arr_n[s2]):
@@ -382,7 +420,7 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 # carrier sense at the other senders
                 for k in range(indptr[f], indptr[f + 1]):
                     s2 = indices[k]
-                    if is_sender[s2] and pw[k] >= cca:
+                    if is_sender[s2] and pw[k] >= cca and left[s2] > 0:
                         on = t + prop[k] + win
                         e2 = t + prop[k] + air[f]
                         hit = on < acc[s2]
@@ -411,6 +449,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                 if serving[s] >= 0:
                     if arrived[s] - qpos[s] > qframes:
                         dropped[f] = True
+                        if starts_only:
+                            left[s] -= 1
                         for k in range(indptr[f], indptr[f + 1]):
                             cause[k] = QUEUE
                     continue
@@ -430,6 +470,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
                     continue
                 if t - ready[h] > qdelay:
                     dropped[h] = True
+                    if starts_only:
+                        left[s] -= 1
                     for k in range(indptr[h], indptr[h + 1]):
                         cause[k] = QUEUE
                     continue
@@ -465,6 +507,8 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
         if kind == DETECT:
             for k in range(indptr[f], indptr[f + 1]):
                 s = indices[k]
+                if left[s] == 0 or (pw[k] < undetectable and not asked[k]):
+                    continue
                 a = tf + prop[k]
                 pf = pw[k]
                 # the other frames on the air at this station meanwhile
@@ -544,6 +588,9 @@ def simulate(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, star
             if not locked[k]:
                 continue
             s = indices[k]
+            if left[s] == 0:
+                locked[k] = False
+                continue
             a = tf + prop[k]
             end = a + air[f]
             pf = pw[k]
@@ -760,10 +807,10 @@ def access_tiles(ip, fp, hkeys, sender, sender_id, seq, station_id, ready, air, 
             f = fr[i]
             w_sid[i], w_seq[i], w_ready[i], w_air[i], w_bits[i] = \
                 sender_id[f], seq[f], ready[f], air[f], pay_bits[f]
-        simulate(ip, fp, hkeys, w_sender, w_sid, w_seq, station_id[w_station], w_ready, w_air,
-                 w_start, w_drop, w_bits, q_indptr, np.arange(m), np.ones(n_s, dtype=np.bool_),
-                 w_indptr, w_idx, w_pw, w_prop, np.zeros(n_e, dtype=np.bool_),
-                 np.full(n_e, SNR, dtype=np.int8))
+        _run(ip, fp, hkeys, w_sender, w_sid, w_seq, station_id[w_station], w_ready, w_air,
+             w_start, w_drop, w_bits, q_indptr, np.arange(m), np.ones(n_s, dtype=np.bool_),
+             w_indptr, w_idx, w_pw, w_prop, np.zeros(n_e, dtype=np.bool_),
+             np.full(n_e, SNR, dtype=np.int8), np.zeros(n_e, dtype=np.bool_), True)
         for i in range(m):
             f = fr[i]
             if tkx[f] == cx and tky[f] == cy:

@@ -124,6 +124,10 @@ class Medium:
         self.floor_dbm = budget.interference_floor_dbm(p)
         self._ranges: dict[tuple[str, float | None], float] = {}
         self._range = self.interference_range_m()
+        #: the last call's stations near each sender and their mean powers: the phases of
+        #: an epoch ask the same again (agents do not move between them); one entry, read
+        #: only by the calls after it
+        self._near_memo: tuple[tuple[Any, ...], tuple[I64, I64, F64, F64]] | None = None
 
     # ------------------------------------------------------------------ ranges
     def _reach(self, what: str, tx_power_dbm: float | None) -> float:
@@ -244,8 +248,8 @@ class Medium:
         is_sender[si] = True
 
         airtime = np.asarray(p.airtime_s(b_c), dtype=np.float64) if n else np.zeros(0)
-        start, dropped, indptr, ent_st, deliv, cause = self._simulate(
-            epoch, phase, si, s_c, seq, r_c, airtime, p_c, ids, sx, sy, is_sender)
+        rows = self._rows(epoch, phase, si, s_c, seq, p_c, ids, sx, sy)
+        indptr, ent_st = rows[0], rows[1]
 
         ns_ = len(ids)
         if pairs is None:
@@ -278,6 +282,11 @@ class Medium:
             pos_c = np.minimum(pos, max(len(ent_key) - 1, 0))
             found = (pos < len(ent_key)) & (ent_key[pos_c] == want) if len(ent_key) else \
                 np.zeros(len(want), dtype=bool)
+        # the entries asked for: the others are decided only where they change one of them
+        asked = np.zeros(len(ent_st), dtype=bool)
+        asked[pos_c[found]] = True
+        start, dropped, deliv, cause = self._simulate(
+            epoch, phase, si, s_c, seq, r_c, airtime, ids, sx, sy, is_sender, rows, asked)
         col = ri[rj]
         d_ok = np.where(found, deliv[pos_c] if len(deliv) else False, False).astype(bool)
         c_ok = np.where(found, cause[pos_c] if len(cause) else SNR, SNR).astype(np.int8)
@@ -314,16 +323,8 @@ class Medium:
         senders, inv = np.unique(f_st, return_inverse=True)
         kernel = compiled.kernel(warm_kernel)  # here: only a running medium loads it
 
-        off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
+        off, nb, d_sp, mean_sp = self._near(kernel, epoch, senders, ids, sx, sy, reach_m)
         cnt = np.diff(off)
-        # the mean power per (sender, station) pair, computed once and gathered per frame
-        sp = np.repeat(np.arange(len(senders)), cnt)
-        d_sp = np.hypot(sx[senders[sp]] - sx[nb], sy[senders[sp]] - sy[nb])
-        mean_sp = (p.tx_gain_db + p.rx_gain_db
-                   - log_distance_loss_db(d_sp, p.path_loss.exponent, p.path_loss.reference_loss_db))
-        if p.shadowing.sigma_db > 0:
-            mean_sp = mean_sp + shadowing_db(self.seed, ids[senders[sp]], ids[nb], epoch,
-                                             p.shadowing.sigma_db, p.shadowing.clip_sigma)
         m = p.fading.shape
         # the interference floor: below it on the mean, a frame counts only where it can be
         # received or sensed
@@ -356,34 +357,68 @@ class Medium:
         np.cumsum(np.bincount(fi, minlength=nf), out=indptr[1:])
         return indptr, st, dbm_to_mw(rx_dbm), d / LIGHT_M_S
 
+    def _near(self, kernel: Any, epoch: int, senders: I64, ids: I64, sx: F64, sy: F64,
+              reach_m: float) -> tuple[I64, I64, F64, F64]:
+        """The stations within ``reach_m`` of each sender (CSR: ``off``, ``nb``), with the
+        distance and the mean power (path loss, gains, the epoch's shadowing) of each pair:
+        what depends only on where the stations are and the epoch, so the same arrays as
+        the last call's when they are asked again."""
+        key = (epoch, reach_m, ids, sx, sy, senders)
+        memo = self._near_memo
+        if memo is not None and memo[0][:2] == key[:2] and all(
+                np.array_equal(a, b) for a, b in zip(memo[0][2:], key[2:], strict=True)):
+            return memo[1]
+        p = self.profile
+        off, nb = kernel.near(sx[senders], sy[senders], sx, sy, reach_m * (1 + 1e-9) + 1e-9)
+        cnt = np.diff(off)
+        # the mean power per (sender, station) pair, computed once and gathered per frame
+        sp = np.repeat(np.arange(len(senders)), cnt)
+        d_sp = np.hypot(sx[senders[sp]] - sx[nb], sy[senders[sp]] - sy[nb])
+        mean_sp = (p.tx_gain_db + p.rx_gain_db
+                   - log_distance_loss_db(d_sp, p.path_loss.exponent, p.path_loss.reference_loss_db))
+        if p.shadowing.sigma_db > 0:
+            mean_sp = mean_sp + shadowing_db(self.seed, ids[senders[sp]], ids[nb], epoch,
+                                             p.shadowing.sigma_db, p.shadowing.clip_sigma)
+        out = (off, nb, d_sp, np.ascontiguousarray(mean_sp, dtype=np.float64))
+        self._near_memo = ((epoch, reach_m, ids.copy(), sx.copy(), sy.copy(), senders.copy()),
+                           out)
+        return out
+
     def _engine(self, epoch: int, phase: int) -> Engine:
         return Engine(self.profile, self.seed, epoch, phase, self.noise_mw,
                       self._range / LIGHT_M_S)
 
     def _world(self, si: I64, sid: I64, seq: I64, ready: F64, airtime: F64, ids: I64,
                rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_], sx: F64, sy: F64,
-               start: F64 | None = None) -> WorldInput:
+               asked: NDArray[np.bool_] | None, start: F64 | None = None) -> WorldInput:
         indptr, st, pw, prop = rows
         return WorldInput(si, sid, seq, ready, airtime, ids, indptr, st, pw, prop, start,
-                          is_sender, sx, sy)
+                          is_sender, sx, sy, asked)
+
+    def _rows(self, epoch: int, phase: int, si: I64, sid: I64, seq: I64, txp: F64, ids: I64,
+              sx: F64, sy: F64) -> tuple[I64, I64, F64, F64]:
+        """The sparse rows of the frames (``_pairs``) over the interference range of the
+        strongest."""
+        if len(si) == 0:
+            return (np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
+                    np.zeros(0))
+        reach = self.interference_range_m(float(np.max(txp)))
+        return self._pairs(epoch, phase, si, sid, seq, txp, ids, sx, sy, reach)
 
     def _simulate(self, epoch: int, phase: int, si: I64, sid: I64, seq: I64, ready: F64,
-                  airtime: F64, txp: F64, ids: I64, sx: F64, sy: F64, is_sender: NDArray[np.bool_]
-                  ) -> tuple[F64, NDArray[np.bool_], I64, I64, NDArray[np.bool_], NDArray[np.int8]]:
-        """Start and drop of every frame, and the sparse rows' outcomes (indptr, station,
-        delivered, cause)."""
+                  airtime: F64, ids: I64, sx: F64, sy: F64, is_sender: NDArray[np.bool_],
+                  rows: tuple[I64, I64, F64, F64], asked: NDArray[np.bool_]
+                  ) -> tuple[F64, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
+        """Start and drop of every frame, and the outcomes of the rows' entries (delivered,
+        cause; those not ``asked`` may be left undecided)."""
         n = len(si)
         if n == 0:
-            z = np.zeros(0, dtype=np.int64)
-            return (np.zeros(0), np.zeros(0, dtype=bool), np.zeros(1, dtype=np.int64), z,
-                    np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int8))
-        big = float(np.max(txp))
-        reach = self.interference_range_m(big)
-        rows = self._pairs(epoch, phase, si, sid, seq, txp, ids, sx, sy, reach)
+            return (np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0, dtype=bool),
+                    np.zeros(0, dtype=np.int8))
         if self.profile.mac != "csma":
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
-            return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, asked))
+            return res.start, res.dropped, res.delivered, res.cause
         # access windows: tiles of side L, each grown by H (constants of the medium, so that
         # every host cuts the same windows whichever frames it knows)
         tile = self.access_tile_m()
@@ -396,18 +431,18 @@ class Medium:
                       and fy.max() <= (ty_.min() + 1) * tile + halo)
         if single:
             res = self._engine(epoch, phase).run(
-                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy))
-            return res.start, res.dropped, rows[0], rows[1], res.delivered, res.cause
-        indptr, st_all = rows[0], rows[1]
-        fi_all = np.repeat(np.arange(n), np.diff(indptr))
+                self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, asked))
+            return res.start, res.dropped, res.delivered, res.cause
+        fi_all = np.repeat(np.arange(n), np.diff(rows[0]))
         start, dropped = self._engine(epoch, phase).access_tiles(
-            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy), tile, halo)
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, None), tile,
+            halo)
         res = self._engine(epoch, phase).run(
-            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, start))
+            self._world(si, sid, seq, ready, airtime, ids, rows, is_sender, sx, sy, asked, start))
         dropped = dropped | res.dropped
         cause = res.cause.copy()
         cause[dropped[fi_all]] = QUEUE
-        return start, dropped, indptr, st_all, res.delivered & ~dropped[fi_all], cause
+        return start, dropped, res.delivered & ~dropped[fi_all], cause
 
 
 def warm_kernel() -> None:

@@ -156,3 +156,116 @@ def test_the_grid_finds_exactly_the_stations_within_reach() -> None:
         d2 = (qs[:, None, 0] - pts[None, :, 0]) ** 2 + (qs[:, None, 1] - pts[None, :, 1]) ** 2
         for q in range(len(qs)):
             assert idx[indptr[q]:indptr[q + 1]].tolist() == np.flatnonzero(d2[q] <= r * r).tolist()
+
+
+def _crowd(seed: int, n: int, side_m: float, frames: int, spread_s: float
+           ) -> tuple[Transmissions, Receivers]:
+    """n stations over a square, each with 1..frames frames of mixed sizes ready within
+    spread_s (queues fill, some frames wait, some are dropped)."""
+    rng = np.random.default_rng(seed)
+    ids = rng.choice(10 * n, n, replace=False)
+    x, y = rng.uniform(0, side_m, n), rng.uniform(0, side_m, n)
+    per = rng.integers(1, frames + 1, n)
+    s = np.repeat(np.arange(n), per)
+    tx = Transmissions(ids[s], x[s], y[s], rng.integers(20, 1500, len(s)),
+                       rng.uniform(0, spread_s, len(s)))
+    return tx, Receivers(ids, x, y)
+
+
+def _small_rayleigh() -> Medium:
+    # ns3-80211a-rayleigh at 0 dBm: preamble detection, EIFS and fading, tiles of a few
+    # hundred metres; short queues, so that some frames are dropped
+    prof = load_profile("ns3-80211a-rayleigh")
+    csma = prof.csma.model_copy(update={"queue_frames": 2, "queue_delay_s": 4e-3})
+    return Medium(prof.model_copy(update={"tx_power_dbm": 0.0, "csma": csma}), 7)
+
+
+def test_each_access_window_is_the_exact_simulation_of_its_frames(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The access rule, against a reference written from its definition: each frame's start
+    (and drop) is the one of the full simulation (every reception decided) of the frames
+    whose senders lie in its tile grown by the halo, with their entries at those senders
+    only. The compiled windows leave out the receptions that cannot change a start."""
+    from swarm.radio.channel.engine import Engine, WorldInput
+
+    med = _small_rayleigh()
+    tile, halo = med.access_tile_m(), med.access_halo_m()
+    tx, rx = _crowd(3, 160, 3.2 * tile, 3, 4e-3)
+    seen: list[tuple[Engine, WorldInput, np.ndarray, np.ndarray]] = []
+    real = Engine.access_tiles
+
+    def spy(self: Engine, w: WorldInput, tile_m: float, halo_m: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+        start, dropped = real(self, w, tile_m, halo_m)
+        seen.append((self, w, start, dropped))
+        return start, dropped
+
+    monkeypatch.setattr(Engine, "access_tiles", spy)
+    med.run(0, 0, tx, rx)
+    (eng, w, start, dropped), = seen
+    fx, fy = w.station_x[w.sender], w.station_y[w.sender]
+    tkx, tky = np.floor(fx / tile), np.floor(fy / tile)
+    want_start, want_drop = np.full(len(fx), np.inf), np.zeros(len(fx), dtype=bool)
+    tiles = sorted(set(zip(tkx.tolist(), tky.tolist(), strict=True)))
+    assert len(tiles) >= 9
+    for cx, cy in tiles:
+        fr = np.flatnonzero((fx >= cx * tile - halo) & (fx <= (cx + 1) * tile + halo)
+                            & (fy >= cy * tile - halo) & (fy <= (cy + 1) * tile + halo))
+        st = np.unique(w.sender[fr])
+        loc = np.full(len(w.station_id), -1)
+        loc[st] = np.arange(len(st))
+        ks = [np.arange(w.indptr[f], w.indptr[f + 1]) for f in fr]
+        ks = [k[loc[w.indices[k]] >= 0] for k in ks]
+        kk = np.concatenate(ks).astype(np.int64)
+        sub = WorldInput(loc[w.sender[fr]], w.sender_id[fr], w.seq[fr], w.ready[fr],
+                         w.airtime[fr], w.station_id[st],
+                         np.concatenate([[0], np.cumsum([len(k) for k in ks])]).astype(np.int64),
+                         loc[w.indices[kk]].astype(np.int64), w.power_mw[kk], w.prop_s[kk],
+                         None, np.ones(len(st), dtype=bool), w.station_x[st], w.station_y[st])
+        res = eng.run(sub)
+        core = (tkx[fr] == cx) & (tky[fr] == cy)
+        want_start[fr[core]] = res.start[core]
+        want_drop[fr[core]] = res.dropped[core]
+    assert 0 < want_drop.sum() < len(fx) // 2  # queues overflowed somewhere
+    assert np.array_equal(start, want_start) and np.array_equal(dropped, want_drop)
+
+
+def test_the_pairs_asked_get_their_rows_of_the_whole_answer() -> None:
+    """Receptions nobody asks for, too weak to be detected, are left undecided: what the
+    asked pairs get is what they get when every pair is asked (several tiles, fading, EIFS,
+    weak pairs among those asked)."""
+    med = _small_rayleigh()
+    tx, rx = _crowd(5, 120, 2.5 * med.access_tile_m(), 2, 3e-3)
+    full = med.run(4, 1, tx, rx)
+    # every frame at every receiver: most pairs are out of range (cause 1); ask for 400 of
+    # those that were in range and 400 others
+    near = np.flatnonzero(full.delivered | (full.cause != 1))
+    assert full.delivered.sum() > 100 and (full.cause == 2).sum() > 100
+    rng = np.random.default_rng(6)
+    pick = np.concatenate([rng.choice(near, 400, replace=False),
+                           rng.choice(len(full.tx), 400, replace=False)])
+    some = _small_rayleigh().run(4, 1, tx, rx, (full.tx[pick], _index(rx, full.receiver[pick])))
+    for a, b in zip(some, full, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b)[pick], equal_nan=True)
+
+
+def _index(rx: Receivers, ids: np.ndarray) -> np.ndarray:
+    pos = {int(r): i for i, r in enumerate(rx.receiver)}
+    return np.array([pos[int(i)] for i in ids], dtype=np.int64)
+
+
+def test_a_medium_asked_again_in_an_epoch_answers_as_a_fresh_one() -> None:
+    """The stations near each sender are kept from one call to the next (the phases of an
+    epoch ask the same): kept only while the epoch, the stations, their places and the
+    senders are the same."""
+    tx, rx = _crowd(8, 60, 2.0 * _small_rayleigh().access_tile_m(), 2, 3e-3)
+    moved = Transmissions(tx.sender, tx.x_m + (tx.sender == tx.sender[0]) * 90.0, tx.y_m,
+                          tx.nbytes, tx.ready_s)
+    rx_moved = Receivers(rx.receiver, rx.x_m + (rx.receiver == tx.sender[0]) * 90.0, rx.y_m)
+    fewer = Transmissions(tx.sender[5:], tx.x_m[5:], tx.y_m[5:], tx.nbytes[5:], tx.ready_s[5:])
+    kept = _small_rayleigh()
+    for epoch, phase, t, r in [(2, 0, tx, rx), (2, 1, tx, rx), (2, 2, moved, rx_moved),
+                               (2, 3, fewer, rx), (3, 0, tx, rx), (2, 4, tx, rx)]:
+        a, b = kept.run(epoch, phase, t, r), _small_rayleigh().run(epoch, phase, t, r)
+        assert all(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+                   for x, y in zip(a, b, strict=True))
