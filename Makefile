@@ -19,9 +19,13 @@ $(STAMP): pyproject.toml
 
 # the learning extra (torch, torchrl, pettingzoo) for the tests of MADL / QMIX and the llm
 # extra (the openai client) for the tests of the llm row; `make run` needs neither. torch is installed first, on its own, so nothing can pull another build.
+# It also builds the radio medium's compiled loop (about 50 s of CPU, once per installation
+# and loop source; a later edit of the loop rebuilds it at its first use), so that the
+# tests time the tests, not the build.
 $(LEARN_STAMP): $(STAMP)
 	$(BIN)/pip install --quiet 'torch==2.13.0'
 	$(BIN)/pip install --quiet -e '.[dev,learn,llm]'
+	$(BIN)/python -c "from swarm.radio.channel import compiled; compiled.kernel()"
 	touch $(LEARN_STAMP)
 
 run: $(STAMP)

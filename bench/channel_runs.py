@@ -6,6 +6,9 @@ online) under ``wifi`` against ``ideal``, in memory.
     python -m bench.channel_runs [--repeat 3] [--skip-default] [--skip-scale] [--scale 100]
                                  [--profile wifi] [--minutes 60,90]
 
+``--repeat`` runs each case that many times, the radios alternating; the figures are the
+medians.
+
 Every figure says what it measures:
 * ``wall s``: the whole ``swarm run`` process, start to exit (emulator wall clock; it
   depends on the machine's load, printed beside it; the two radios' runs alternate, so a
@@ -83,7 +86,7 @@ def default_run(repeat: int, profile: str, tmp: Path) -> None:
           f"{'yes' if rows[('zenoh x4', profile)]['digest'] == mem['digest'] else 'NO'}")
 
 
-def at_scale(scale: float, profile: str, minutes: list[float], tmp: Path) -> None:
+def at_scale(scale: float, profile: str, minutes: list[float], tmp: Path, repeat: int) -> None:
     agents = int(100 * scale)
     path = tmp / f"random_1-x{scale:g}.json"
     save_scenario(generate("random_1", 0, scale=scale), path)
@@ -91,24 +94,31 @@ def at_scale(scale: float, profile: str, minutes: list[float], tmp: Path) -> Non
     limit = max(minutes) + 1
     print(f"\n{agents:,} agents (random_1 --scale {scale:g}, hoas-paln, seed 0), memory, the "
           f"epochs at minutes {', '.join(f'{m:g}' for m in minutes)} (--interval {step:g} "
-          f"--limit-time {limit:g})")
-    print(f"{'radio':<9} {'epoch':>5} {'online':>6} {'phases':>6} {'wall s':>8} {'cpu s':>8} "
-          f"{'critical ms':>11} {'load':>5}")
-    per: dict[str, list[tuple[float, float]]] = {}
-    for radio in ("ideal", profile):
-        r = run_cli(HERE, [str(path), "--transport", "memory", "--radio", radio, "--interval",
-                     f"{step:g}", "--limit-time", f"{limit:g}"], tmp / f"scale-{radio}")
-        eps = [e for e in r["result"]["epochs"] if e["t_min"] in minutes and e["agents"]]
-        per[radio] = [(e["wall_s"], e["emulator_cpu_s"]) for e in eps]
-        for e in eps:
-            print(f"{radio:<9} {e['epoch']:>5} {e['agents']:>6} {e['phases']:>6} "
-                  f"{e['wall_s']:>8.2f} {e['emulator_cpu_s']:>8.2f} "
-                  f"{e['critical_s'] * 1e3:>11.2f} {_load():>5}", flush=True)
-    w = {k: statistics.mean(x for x, _ in v) for k, v in per.items()}
-    c = {k: statistics.mean(y for _, y in v) for k, v in per.items()}
-    print(f"per epoch, {profile} against ideal: wall {w[profile] / w['ideal']:.2f}x, cpu "
-          f"{c[profile] / c['ideal']:.2f}x (target <= 2x: "
-          f"{'met' if w[profile] <= 2 * w['ideal'] else 'missed'})")
+          f"--limit-time {limit:g}); {repeat} run(s) of each radio, alternating")
+    print(f"{'radio':<9} {'run':>3} {'epoch':>5} {'online':>6} {'phases':>6} {'wall s':>8} "
+          f"{'cpu s':>8} {'critical ms':>11} {'load':>5}  digest")
+    # per radio, per run: the mean over the epochs asked of (wall, cpu)
+    per: dict[str, list[tuple[float, float]]] = {"ideal": [], profile: []}
+    for k in range(repeat):  # alternating: a change of the machine's speed falls on both
+        for radio in per:
+            r = run_cli(HERE, [str(path), "--transport", "memory", "--radio", radio,
+                               "--interval", f"{step:g}", "--limit-time", f"{limit:g}"],
+                        tmp / f"scale-{radio}-{k}")
+            eps = [e for e in r["result"]["epochs"] if e["t_min"] in minutes and e["agents"]]
+            per[radio].append((statistics.mean(e["wall_s"] for e in eps),
+                               statistics.mean(e["emulator_cpu_s"] for e in eps)))
+            for e in eps:
+                print(f"{radio:<9} {k:>3} {e['epoch']:>5} {e['agents']:>6} {e['phases']:>6} "
+                      f"{e['wall_s']:>8.2f} {e['emulator_cpu_s']:>8.2f} "
+                      f"{e['critical_s'] * 1e3:>11.2f} {_load():>5}  "
+                      f"{r['result']['schedule_digest'][:12]}", flush=True)
+    w = {k: statistics.median(x for x, _ in v) for k, v in per.items()}
+    c = {k: statistics.median(y for _, y in v) for k, v in per.items()}
+    pairs = [a[0] / b[0] for a, b in zip(per[profile], per["ideal"], strict=True)]
+    print(f"per epoch, medians of {repeat}: ideal {w['ideal']:.2f} s, {profile} "
+          f"{w[profile]:.2f} s; {profile} against ideal: wall {w[profile] / w['ideal']:.2f}x "
+          f"(run by run {min(pairs):.2f}-{max(pairs):.2f}x), cpu {c[profile] / c['ideal']:.2f}x "
+          f"(target <= 2x: {'met' if w[profile] <= 2 * w['ideal'] else 'missed'})")
 
 
 def main() -> None:
@@ -130,7 +140,8 @@ def main() -> None:
         if not a.skip_default:
             default_run(a.repeat, a.profile, tmp)
         if not a.skip_scale:
-            at_scale(a.scale, a.profile, [float(m) for m in a.minutes.split(",")], tmp)
+            at_scale(a.scale, a.profile, [float(m) for m in a.minutes.split(",")], tmp,
+                     a.repeat)
     print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 

@@ -23,6 +23,7 @@ the error model chunk by chunk of constant interference (ns-3's chunk rule).
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -124,9 +125,30 @@ class Engine:
         else:
             self.eifs = self.difs
 
+        self._fixed: dict[bool, tuple[I64, F64]] = {}
+
+    def at(self, epoch: int, phase: int) -> Engine:
+        """This engine for another (epoch, phase): the same profile and constants, the
+        phase's own keys."""
+        other = copy.copy(self)
+        other.epoch, other.phase = epoch, phase
+        return other
+
     # ------------------------------------------------------------------ public
     def _params(self, access: bool) -> tuple[I64, F64, NDArray[np.uint64]]:
-        """The compiled loop's integer and float parameters, and its keys' hash states."""
+        """The compiled loop's integer and float parameters (made once per engine and
+        access flag: the loop only reads them), and its keys' hash states."""
+        fixed = self._fixed.get(access)
+        if fixed is None:
+            fixed = self._fixed[access] = self._fixed_params(access)
+        # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
+        key = (self.epoch, self.phase)
+        hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in
+                          ("rx-header", "rx-payload", "backoff", "backoff-queue")],
+                         dtype=np.uint64)
+        return fixed[0], fixed[1], hkeys
+
+    def _fixed_params(self, access: bool) -> tuple[I64, F64]:
         p = self.p
         ip = np.array([int(access), int(p.kind == "lora"), self.mod[0],
                        {(1, 2): 1, (2, 3): 2, (3, 4): 3}[(self.mod[1], self.mod[2])],
@@ -147,12 +169,7 @@ class Engine:
         fp[slots.P_BOUND] = self.prop_bound
         fp[slots.P_HDR_BITS] = math.floor(self.hdr_rate_bps * self.sig + 1e-6)
         fp[slots.P_LORA_FLOOR] = 10 ** (p.lora_floor_db / 10)
-        # the keyed draws the loop makes (swarm.rng's keys, hashed from these states)
-        key = (self.epoch, self.phase)
-        hkeys = np.array([key_state(self.seed, purpose, *key) for purpose in
-                          ("rx-header", "rx-payload", "backoff", "backoff-queue")],
-                         dtype=np.uint64)
-        return ip, fp, hkeys
+        return ip, fp
 
     def _pay_bits(self, air: F64) -> F64:
         return np.floor(self.rate_bps * (air - self.pre - self.sig) + 1e-6)

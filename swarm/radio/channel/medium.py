@@ -128,6 +128,8 @@ class Medium:
         #: an epoch ask the same again (agents do not move between them); one entry, read
         #: only by the calls after it
         self._near_memo: tuple[tuple[Any, ...], tuple[I64, I64, F64, F64]] | None = None
+        self._engine0: Engine | None = None  # the profile's constants, made at first use
+        self._floor_on = self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p)
 
     # ------------------------------------------------------------------ ranges
     def _reach(self, what: str, tx_power_dbm: float | None) -> float:
@@ -328,7 +330,7 @@ class Medium:
         m = p.fading.shape
         # the interference floor: below it on the mean, a frame counts only where it can be
         # received or sensed
-        floor_on = self.floor_dbm > p.sensitivity_dbm - budget.fading_cap_db(p)
+        floor_on = self._floor_on
         if m is None or m == 1.0:  # no fading, or Rayleigh: compiled, frame by frame
             return tuple(kernel.entries(
                 off, nb, np.ascontiguousarray(inv, dtype=np.int64),
@@ -385,8 +387,10 @@ class Medium:
         return out
 
     def _engine(self, epoch: int, phase: int) -> Engine:
-        return Engine(self.profile, self.seed, epoch, phase, self.noise_mw,
-                      self._range / LIGHT_M_S)
+        if self._engine0 is None:
+            self._engine0 = Engine(self.profile, self.seed, 0, 0, self.noise_mw,
+                                   self._range / LIGHT_M_S)
+        return self._engine0.at(epoch, phase)
 
     def _world(self, si: I64, sid: I64, seq: I64, ready: F64, airtime: F64, ids: I64,
                rows: tuple[I64, I64, F64, F64], is_sender: NDArray[np.bool_], sx: F64, sy: F64,

@@ -60,10 +60,12 @@ def test_two_processes_on_a_cold_cache_compile_the_loop_once(tmp_path: Path) -> 
     assert all(hits >= 1 for hits, _ in loaded.values()), loaded
 
 
+@pytest.mark.slow
 def test_the_loop_loads_without_scipy_and_numbas_linear_algebra_still_works() -> None:
     """numba asks SciPy whether a BLAS is there when its array library loads (0.28 s of
-    SciPy); the medium loads that library without it, and numba's own linear algebra,
-    compiled afterwards in the same process, still finds SciPy's BLAS."""
+    SciPy); the medium's JIT form loads that library without it, and numba's own linear
+    algebra, compiled afterwards in the same process, still finds SciPy's BLAS. (Slow: on a
+    cold numba cache it compiles the whole loop, about 40 s.)"""
     code = """
 import sys
 import numpy as np
