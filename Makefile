@@ -35,22 +35,24 @@ lint: $(LEARN_STAMP)
 	$(BIN)/ruff check swarm transport scenarios tools tests bench
 	$(BIN)/mypy
 
-# every test: those not marked slow spread over two processes (pytest-xdist), then the slow
+# every test: those not marked slow spread over two processes (pytest-xdist, a module at a
+# time), then the slow
 # ones (multi-process runs, timing, whole-machine checks) over two processes too, those of
 # one xdist_group (the network-namespace tests) in one process, one after another; both
 # parts run whatever the first gives, and the target fails if either did. Each part ends
 # with its slowest tests and their times (where the suite's time goes, in every CI log)
 test: $(LEARN_STAMP) lint
-	@fast=0; $(BIN)/pytest -n 2 -m "not slow" --durations=15 || fast=$$?; \
+	@fast=0; $(BIN)/pytest -n 2 --dist loadscope -m "not slow" --durations=15 || fast=$$?; \
 	slow=0; $(BIN)/pytest -n 2 --dist loadgroup -m slow --durations=40 || slow=$$?; \
 	if [ $$fast -ne 0 ] || [ $$slow -ne 0 ]; then \
 	    echo "make test: not-slow tests exit $$fast, slow tests exit $$slow"; exit 1; fi
 
 # the edit-test loop: every test not marked slow (no multi-process runs, no long grids),
-# spread over the cores (pytest-xdist); `make test` (the README's test command, and CI's)
-# runs these and then the slow ones
+# spread over the cores (pytest-xdist) a module at a time (--dist loadscope: a module's
+# fixtures, some of which run the emulator, are made once, not once per worker); `make
+# test` (the README's test command, and CI's) runs these and then the slow ones
 test-fast: $(LEARN_STAMP)
-	$(BIN)/pytest -q -n auto -m "not slow"
+	$(BIN)/pytest -q -n auto --dist loadscope -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.runtimes

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,7 +27,13 @@ def _module_name(path: Path) -> str:
 
 
 def _graph() -> dict[str, set[str]]:
-    """Every project module -> the project modules it imports (anywhere in the file)."""
+    """Every project module -> the project modules it imports (anywhere in the file); a
+    fresh copy of one parse of the tree (each test reads it; parsing is about a second)."""
+    return {m: set(d) for m, d in _parsed_graph().items()}
+
+
+@functools.cache
+def _parsed_graph() -> dict[str, frozenset[str]]:
     mods = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for name, path in mods.items():
@@ -48,7 +55,7 @@ def _graph() -> dict[str, set[str]]:
                     t = t.rpartition(".")[0]
                 if t and t != name and (name, t) not in LAZY_UPWARD:
                     graph[name].add(t)
-    return graph
+    return {m: frozenset(d) for m, d in graph.items()}
 
 
 def test_the_only_upward_import_is_swarms_lazy_api() -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from scenarios.generate import generate
-from scenarios.model import ScenarioError, load_scenario, parse_scenario
+from scenarios.model import Scenario, ScenarioError, load_scenario, parse_scenario
 from swarm import limits
 from tests.helpers import swarm_here
 
@@ -107,10 +107,12 @@ def test_a_signal_while_requests_drip_ends_the_run_within_5_s(
 
 
 # ------------------------------------------------------------------ sizes before parsing
-def test_a_scenario_of_too_many_points_is_refused_before_it_is_validated(tmp_path: Path
-                                                                       ) -> None:
+def test_a_scenario_of_too_many_points_is_refused_before_it_is_validated(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The counts are read off the decoded document before pydantic builds anything: the
-    error is the count's, though every point is invalid."""
+    error is the count's, though every point is invalid, and a file of three times the
+    limit never reaches the model's validation (a file of 3,000,000 such points once took
+    270 s and 6 GB in it)."""
     doc = json.loads(generate("random_1", 0).model_dump_json())
     for key, limit, what in (("tasks", limits.MAX_TASKS, "task points"),
                              ("charges", limits.MAX_CHARGES, "charge points")):
@@ -118,12 +120,16 @@ def test_a_scenario_of_too_many_points_is_refused_before_it_is_validated(tmp_pat
         with pytest.raises(ScenarioError, match=rf"s.json: the scenario has {limit + 1:,} "
                                                 rf"{what}; the limit is {limit:,}"):
             parse_scenario(bad, "s.json")
-    t0 = time.process_time()
     f = tmp_path / "big.json"
-    f.write_text(json.dumps(dict(doc, tasks=[[0]] * 3_000_000)))
-    with pytest.raises(ScenarioError, match="3,000,000 task points; the limit is 100,000"):
+    f.write_text(json.dumps(dict(doc, tasks=[[0]] * (3 * limits.MAX_TASKS))))
+
+    def no_validation(*_a: object, **_k: object) -> None:
+        raise AssertionError("the scenario model validated a document over the limits")
+
+    monkeypatch.setattr(Scenario, "model_validate", no_validation)
+    with pytest.raises(ScenarioError, match=rf"{3 * limits.MAX_TASKS:,} task points; the "
+                                            rf"limit is {limits.MAX_TASKS:,}"):
         load_scenario(f)
-    assert time.process_time() - t0 < 30  # (3,000,000 tasks took 270 s and 6 GB)
 
 
 def test_a_scenario_file_beyond_its_size_limit_is_not_read(tmp_path: Path) -> None:

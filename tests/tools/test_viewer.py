@@ -43,10 +43,12 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def nego_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Random_1, the whole mission (docs/viewer.md's example): neighbourhoods that talk
-    and tasks done, recorded with --negotiation."""
+    """Random_1's first two hours: neighbourhoods that talk and tasks done, recorded with
+    --negotiation (for docs/viewer.md's screenshots, its example: the whole mission)."""
     out = tmp_path_factory.mktemp("nego")
-    assert main(["run", "random_1", "--transport", "memory", "--quiet", "--out", str(out)]) == 0
+    span = [] if os.environ.get("SWARM_SCREENSHOTS") == "1" else ["--limit-time", "120"]
+    assert main(["run", "random_1", "--transport", "memory", *span, "--quiet",
+                 "--out", str(out)]) == 0
     assert main(["view", str(out), "--negotiation"]) == 0
     return out
 

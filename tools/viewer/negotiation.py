@@ -141,8 +141,11 @@ def record_negotiation(folder: Path, *, max_phases: int = 1000) -> Path:
 MAX_TYPE_CHARS = 64
 
 
+_INT_END = 2**31
+
+
 def _int(v: Any) -> bool:
-    return type(v) is int and 0 <= v < 2**31
+    return type(v) is int and 0 <= v < _INT_END
 
 
 def check_negotiation(doc: Any, where: str | Path) -> dict[str, Any]:
@@ -176,9 +179,13 @@ def check_negotiation(doc: Any, where: str | Path) -> dict[str, Any]:
                         and isinstance(m[2], dict | str)):
                     raise fail(f"{pat}.sent[{k}]", "expected [agent id, message type, "
                                                    "fields]")
+            # the bulk of a record (hundreds of thousands of links): checked inline
             for k, link in enumerate(ph["links"]):
-                if not (isinstance(link, list) and len(link) == 2
-                        and all(_int(a) for a in link)):
+                if type(link) is not list or len(link) != 2:
+                    raise fail(f"{pat}.links[{k}]", "expected [receiver id, sender id]")
+                a, b = link
+                if not (type(a) is int and type(b) is int and 0 <= a < _INT_END
+                        and 0 <= b < _INT_END):
                     raise fail(f"{pat}.links[{k}]", "expected [receiver id, sender id]")
     return doc
 

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -38,20 +39,39 @@ def test_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
     assert not (tmp_path / "r" / "result.json").exists()
 
 
-torch = pytest.importorskip("torch")
-pytest.importorskip("torchrl")
+if TYPE_CHECKING:
+    import torch
 
-from swarm.algorithms import policy_net  # noqa: E402
-from swarm.env import parallel_env  # noqa: E402
-from swarm.learn import madl, qmix  # noqa: E402
-from swarm.learn.common import evaluate  # noqa: E402
-from swarm.rng import generator  # noqa: E402
+    from swarm.algorithms import policy_net
+    from swarm.env import parallel_env
+    from swarm.learn import madl, qmix
+    from swarm.learn.common import evaluate
+    from swarm.rng import generator
+
+
+@pytest.fixture(scope="module")
+def learning() -> None:
+    """torch and the learning modules, imported (or the test skipped without them) when a
+    test of this module runs, not while pytest collects it (every worker collects every
+    module: torch and TorchRL take about 2 s to import)."""
+    g = globals()
+    g["torch"] = pytest.importorskip("torch")
+    pytest.importorskip("torchrl")
+    from swarm.algorithms import policy_net
+    from swarm.env import parallel_env
+    from swarm.learn import madl, qmix
+    from swarm.learn.common import evaluate
+    from swarm.rng import generator
+
+    g.update(policy_net=policy_net, parallel_env=parallel_env, madl=madl, qmix=qmix,
+             evaluate=evaluate, generator=generator)
+
 
 EVAL_SEEDS = [0, 1, 2]
 
 
 @pytest.mark.slow
-def test_a_ci_sized_madl_run_learns() -> None:
+def test_a_ci_sized_madl_run_learns(learning: None) -> None:
     """Eight short episodes: the loss on held-out decisions falls, and the greedy policy
     completes more tasks than the initial network on a fixed evaluation seed set."""
     env = parallel_env("random_1", limit_time=90.0, knowledge="global")
@@ -67,7 +87,7 @@ def test_a_ci_sized_madl_run_learns() -> None:
     assert np.mean(after) > np.mean(before) + 0.1, (before, after)
 
 
-def test_qmix_mixer_is_monotone_in_every_agent_q() -> None:
+def test_qmix_mixer_is_monotone_in_every_agent_q(learning: None) -> None:
     from torchrl.modules import QMixer
 
     torch.manual_seed(0)
@@ -78,7 +98,7 @@ def test_qmix_mixer_is_monotone_in_every_agent_q() -> None:
 
 
 @pytest.mark.slow
-def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch() -> None:
+def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch(learning: None) -> None:
     env = parallel_env("random_1", limit_time=60.0)
     trained, curve = qmix.train_qmix(env, 2, 0, config=qmix.QmixConfig(batch=8))
     assert len(curve.loss) == 2 and np.isfinite(curve.loss[-1])
@@ -103,7 +123,8 @@ def test_qmix_trains_and_its_td_loss_falls_on_a_fixed_batch() -> None:
     assert losses[-1] < 0.5 * losses[0]
 
 
-def test_swarm_train_writes_checkpoint_curve_and_command(tmp_path: Path) -> None:
+def test_swarm_train_writes_checkpoint_curve_and_command(tmp_path: Path, learning: None
+                                                         ) -> None:
     out = tmp_path / "m.pt"
     assert main(["train", "madl", "random_1", "--episodes", "1", "--limit-time", "30",
                  "--out", str(out), "--quiet"]) == 0
@@ -117,7 +138,7 @@ def test_swarm_train_writes_checkpoint_curve_and_command(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("algo", ["madl", "qmix"])
-def test_shipped_checkpoints_are_small_and_documented(algo: str) -> None:
+def test_shipped_checkpoints_are_small_and_documented(algo: str, learning: None) -> None:
     pt = CHECKPOINT_DIR / f"{algo}.pt"
     assert pt.stat().st_size < 1_000_000
     meta = policy_net.meta_of(pt)
@@ -127,7 +148,8 @@ def test_shipped_checkpoints_are_small_and_documented(algo: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["madl", "qmix"])
-def test_same_schedule_in_memory_and_over_zenoh_with_two_processes(algo: str) -> None:
+def test_same_schedule_in_memory_and_over_zenoh_with_two_processes(algo: str,
+                                                                    learning: None) -> None:
     common = dict(scenario="random_1", seed=0, limit_time=40.0, algorithm=algo)
     mem = run_once(RunSpec(transport="memory", **common))  # type: ignore[arg-type]
     net = run_once(RunSpec(transport="zenoh", processes=2, **common))  # type: ignore[arg-type]
