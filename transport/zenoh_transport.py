@@ -2,9 +2,12 @@
 
 Every callback Zenoh runs on its own threads does one thing: copy the payload
 out of the sample and hand ``handler(key, data)`` to the asyncio loop with
-``call_soon_threadsafe``. Publishers use blocking congestion control and
-express (unbatched) sends, so the transport never drops a frame silently: a
-put that fails is counted in ``counters.dropped`` and never raised.
+``call_soon_threadsafe``. Publishers use blocking congestion control, so the
+transport never drops a frame silently: a put that fails is counted in
+``counters.dropped`` and never raised. Their puts are not express: Zenoh may
+batch them (express puts made the default run over four host processes slower
+here, 7.1-8.4 s against 6.4-8.0 s in four alternating pairs, with more system
+time).
 
 Samples wait for the loop in an inbox with a bound (frames and bytes): a loop
 stalled for so long that the inbox fills loses the samples that do not fit, counted
