@@ -47,10 +47,26 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line("markers", f"{layer}: a test of the {layer} layer (by its folder)")
 
 
-#: the modules of the longest tests (README.md's recipes: 4-9 minutes), collected first:
-#: over two processes (``make test``'s slow part) a long test that starts last is the
-#: whole suite's tail
-LONGEST_FIRST = ("tests/tools/test_docs_recipes.py",)
+#: the modules of the longest tests, collected first, longest first: over two processes a
+#: long test or module that starts last is the whole suite's tail. README.md's recipes
+#: (4-9 minutes) lead ``make test``'s slow part; the modules of the not-slow part whose
+#: tests take longest together (5-11 s each; they go to the processes a module at a time)
+#: lead that part.
+LONGEST_FIRST = ("tests/tools/test_docs_recipes.py",
+                 "tests/tools/test_viewer.py",
+                 "tests/swarm/algorithms/test_algorithm_conformance.py",
+                 "tests/tools/test_compare_experiment.py",
+                 "tests/swarm/analysis/test_bounds.py",
+                 "tests/scenarios/test_env.py",
+                 "tests/tools/test_hostile_pages.py",
+                 "tests/swarm/runtime/test_runtime_equivalence.py")
+
+
+def _rank(item: pytest.Item) -> int:
+    for k, prefix in enumerate(LONGEST_FIRST):
+        if item.nodeid.startswith(prefix):
+            return k
+    return len(LONGEST_FIRST)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -58,7 +74,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         rel = Path(str(item.fspath)).resolve().relative_to(HERE).parts
         if len(rel) > 1 and rel[0] in LAYERS:
             item.add_marker(getattr(pytest.mark, rel[0]))
-    items.sort(key=lambda item: not item.nodeid.startswith(LONGEST_FIRST))  # (stable)
+    items.sort(key=_rank)  # (stable)
 
 
 @pytest.fixture(scope="session")
