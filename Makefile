@@ -36,11 +36,11 @@ lint: $(LEARN_STAMP)
 	$(BIN)/mypy
 
 # every test: those not marked slow spread over two processes (pytest-xdist, a module at a
-# time), then the slow
-# ones (multi-process runs, timing, whole-machine checks) over two processes too, those of
-# one xdist_group (the network-namespace tests) in one process, one after another; both
-# parts run whatever the first gives, and the target fails if either did. Each part ends
-# with its slowest tests and their times (where the suite's time goes, in every CI log)
+# time), then the slow ones (multi-process runs, timing, whole-machine checks) over two
+# processes too, those of one xdist_group (the network-namespace tests) in one process,
+# one after another; both parts run whatever the first gives, and the target fails if
+# either did. Each part ends with its slowest tests and their times (where the suite's
+# time goes, in every CI log)
 test: $(LEARN_STAMP) lint
 	@fast=0; $(BIN)/pytest -n 2 --dist loadscope -m "not slow" --durations=15 || fast=$$?; \
 	slow=0; $(BIN)/pytest -n 2 --dist loadgroup -m slow --durations=40 || slow=$$?; \

@@ -181,11 +181,9 @@ def check_negotiation(doc: Any, where: str | Path) -> dict[str, Any]:
                                                    "fields]")
             # the bulk of a record (hundreds of thousands of links): checked inline
             for k, link in enumerate(ph["links"]):
-                if type(link) is not list or len(link) != 2:
-                    raise fail(f"{pat}.links[{k}]", "expected [receiver id, sender id]")
-                a, b = link
-                if not (type(a) is int and type(b) is int and 0 <= a < _INT_END
-                        and 0 <= b < _INT_END):
+                if not (isinstance(link, list) and len(link) == 2
+                        and type(link[0]) is int and 0 <= link[0] < _INT_END
+                        and type(link[1]) is int and 0 <= link[1] < _INT_END):
                     raise fail(f"{pat}.links[{k}]", "expected [receiver id, sender id]")
     return doc
 

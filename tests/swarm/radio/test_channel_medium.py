@@ -186,8 +186,11 @@ def test_each_access_window_is_the_exact_simulation_of_its_frames(
     (and drop) is the one of the full simulation (every reception decided) of the frames
     whose senders lie in its tile grown by the halo, with their entries at those senders
     only. The compiled windows leave out the receptions that cannot change a start."""
+    from swarm.radio.channel import compiled
     from swarm.radio.channel.engine import Engine, WorldInput
+    from swarm.radio.channel.medium import warm_kernel
 
+    compiled.kernel(warm_kernel)  # (a cold JIT cache warms up on tiny worlds: not spied on)
     med = _small_rayleigh()
     tile, halo = med.access_tile_m(), med.access_halo_m()
     tx, rx = _crowd(3, 160, 3.2 * tile, 3, 4e-3)
@@ -247,6 +250,18 @@ def test_the_pairs_asked_get_their_rows_of_the_whole_answer() -> None:
     some = _small_rayleigh().run(4, 1, tx, rx, (full.tx[pick], _index(rx, full.receiver[pick])))
     for a, b in zip(some, full, strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b)[pick], equal_nan=True)
+    # and an asked weak pair is decided, not left out: under ns3-80211a (no fading, preamble
+    # detection at -82 dBm, about 51 m) a receiver at 0 m, a strong sender at 10 m and a
+    # weak one at 100 m (-90 dBm there) that cannot sense each other send at one instant;
+    # the weak frame is lost at the receiver to the strong one (cause 2), asked alone or
+    # with every pair
+    x, y = np.array([10.0, 100.0]), np.zeros(2)
+    pair = Transmissions(np.array([1, 2]), x, y, np.full(2, 100), np.full(2, 0.5))
+    r0 = Receivers(np.array([0]), np.zeros(1), np.zeros(1))
+    for asked in (None, (np.array([1]), np.array([0]))):
+        out = Medium("ns3-80211a", 0).run(0, 0, pair, r0, asked)
+        weak = int(np.flatnonzero(out.tx == 1)[0])
+        assert not out.delivered[weak] and out.cause[weak] == 2, out
 
 
 def _index(rx: Receivers, ids: np.ndarray) -> np.ndarray:
