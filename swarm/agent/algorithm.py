@@ -9,7 +9,11 @@ once per epoch, the action to commit. After committing, an agent keeps being
 called (and may keep answering) until the epoch ends, which happens when every
 online agent has committed, unless its step declares that its message *stands*
 (``Step.standing``): then it is not called again this epoch, and the radio repeats
-its message (or its cycle of two messages) in every later phase.
+its message (or its cycle of two messages) in every later phase. A committed agent
+whose step sends nothing and waits for nobody (``expect`` empty) is taken as done
+talking too: its silence stands (what it says could depend on nothing it hears), and
+it is not called again this epoch (with ``--standing off``, every agent is called
+every phase; the conformance kit checks that the schedule is the same).
 
 A run may set a decision deadline (``--decision-deadline-s``): an agent that has not
 committed when the messaging part of its causal clock passes it is asked

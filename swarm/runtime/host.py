@@ -1062,11 +1062,13 @@ class AgentHost:
         if step.standing and self.standing and self._stand_local(agent, step.standing, sent,
                                                                  out):
             return
-        if (self._medium and self.standing and sent is None and step.expect is not None
-                and not step.expect and agent in self._commits):
+        if (self.standing and sent is None and step.expect is not None and not step.expect
+                and agent in self._commits):
             # decided, silent and deaf: it stays silent (what it says can depend on nothing
-            # it hears), and a shared medium's hosts must know that without a frame per
-            # phase (a host whose agents are all so steps no more)
+            # it hears), so it is not called again this epoch, in every runtime; a shared
+            # medium's hosts learn it from one frame instead of one a phase (on any other
+            # radio nothing crosses: a silence is nobody's to wait for), and a networked
+            # host whose agents are all so steps no more
             self._stand_local(agent, 1, None, out)
             return
         last = self._last

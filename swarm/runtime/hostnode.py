@@ -9,7 +9,8 @@ fires, and publishes what the step returns (one batch per cell key) and the new 
 
 No phase is a barrier across hosts: each host advances as soon as its own agents have
 what they will receive. Hosts keep stepping (committed agents keep answering) until
-the world announces the epoch's end.
+the world announces the epoch's end, or until every local agent has decided, is silent
+and waits for nobody: then nothing a later phase brings can change what it says.
 
 Everything it publishes is signed with its own key (derived from the run key,
 :mod:`transport.auth`); it takes a control message only if the world signed it, and only
@@ -65,6 +66,9 @@ class HostNode:
         self.cfg: HostSpec | None = None
         self._cells: CellListener | None = None
         self.running = False  # between go and end
+        #: every local agent has decided, sent nothing and waits for nobody: no more steps
+        #: this epoch (a frame that comes in is still taken: counted, buffered)
+        self._quiet = False
         self._timer: asyncio.TimerHandle | None = None
         self._deadline = 0.0  # when the current phase times out (loop time)
         self._hold_end = 0.0  # the latest end of a hold announced in this epoch (loop time)
@@ -141,6 +145,7 @@ class HostNode:
         if st.epoch <= host.epoch:  # epochs only go forward: an old start is a replay
             return
         self._stop_waiting()
+        self._quiet = False
         self._hold_end = 0.0
         self._holds = set()
         host.begin_epoch(st.epoch, OnAir(st.ids, st.xy, st.radius), st.views)
@@ -234,7 +239,9 @@ class HostNode:
             self._publish(out)
         elif host.idle:
             # every local agent has decided, sent nothing and waits for nobody (or there
-            # is none): stepping on would only spin through empty phases until the end
+            # is none): stepping on would only spin through empty phases until the end,
+            # and a frame that comes in does not wake it either (every agent of it is deaf)
+            self._quiet = True
             return
         self._arm(max(self.loop.time(), self._hold_end) + self.cfg.phase_timeout_s)
         # never step straight from here: a host whose agents wait for nobody would
@@ -286,7 +293,7 @@ class HostNode:
         """Step now, soon, or when the last frame's emulated delay is over, once every
         expected frame of the phase is in."""
         host = self.host
-        if host is None or not self.running or self._ready is not None:
+        if host is None or not self.running or self._ready is not None or self._quiet:
             return
         due = host.ready_at()
         if due is None:

@@ -289,3 +289,75 @@ def test_the_deliveries_of_a_standing_sender_follow_each_phase_s_loss_draw() -> 
             seen.append((waits, lost))
     assert (True, False) in seen and (True, True) in seen  # the draw decided both ways
     assert host.counters.frames_early == 0
+
+
+class Hush(Algorithm):
+    """Says Ping(phase) to whoever is in range; agent 1 commits at phase 2 and from then
+    on says nothing and waits for nobody; agent 0 talks on and commits at phase 5.
+    Counts its calls."""
+
+    name: ClassVar[str] = "hush-test"
+    messages: ClassVar[tuple[type, ...]] = (Ping,)
+
+    def on_epoch_start(self, view: EpochView) -> Step:
+        self.calls = 0
+        return Step(send=Ping(0))
+
+    def on_phase(self, inbox: Sequence[Received]) -> Step:
+        self.calls += 1
+        n = self.calls
+        if self.agent_id == 1 and n >= 2:
+            return Step(commit=Action.stay() if n == 2 else None, expect=frozenset())
+        return Step(send=Ping(n), commit=Action.stay() if n == 5 else None)
+
+
+def _hush_run(standing: bool) -> AgentHost:
+    host = begun_host(HostSpec(Hush, Params(), 0, standing=standing), [0, 1],
+                      [(0.0, 0.0), (1.0, 0.0)], RadioConfig(), radio_seed=5)
+    out = host.start()
+    while host.pending and not host.capped:
+        _feed(host, out)
+        out = host.step()
+    return host
+
+
+def test_a_committed_agent_that_is_silent_and_deaf_is_not_called_again() -> None:
+    # its silence stands (what it says can depend on nothing it hears): with standing on
+    # it is called no more; with it off it is called every phase, and nothing else moves
+    on, off = _hush_run(True), _hush_run(False)
+    assert on.logic[1].calls == 2 and off.logic[1].calls == 5  # type: ignore[attr-defined]
+    assert on.logic[0].calls == off.logic[0].calls == 5  # type: ignore[attr-defined]
+    def decided(h: AgentHost) -> dict[int, tuple[Action, int]]:
+        return {a: (c.action, c.phase) for a, c in h.commits.items()}
+
+    assert decided(on) == decided(off) and on.commits.keys() == {0, 1}
+    assert on.stands(1) and not off.stands(1)
+    c_on, c_off = on.counters, off.counters
+    for name in ("frames_sent", "bytes_sent", "frames_delivered", "frames_wire"):
+        assert getattr(c_on, name) == getattr(c_off, name), name  # a silence crosses nothing
+    assert c_off.agent_calls - c_on.agent_calls == 3
+
+
+def test_a_networked_host_whose_agents_are_all_silent_and_deaf_steps_no_more(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # once a host's step sent nothing and every agent of it has decided and waits for
+    # nobody, the frames the other hosts go on sending do not make it step again that epoch
+    steps: list[tuple[int, int, int, bool]] = []  # (host, epoch, phase, idle and silent)
+    step = AgentHost.step
+
+    def spy(self: AgentHost, *, timed_out: bool = False) -> dict[str, list[bytes]]:
+        out = step(self, timed_out=timed_out)
+        steps.append((id(self), self.epoch, self.phase, not out and self.idle))
+        return out
+
+    monkeypatch.setattr(AgentHost, "step", spy)
+    _, commits = _net_run({}, hosts=3)
+    assert sorted(commits) == sorted(_memory_commits({}))
+    quiet: set[tuple[int, int]] = set()
+    after = 0
+    for host, epoch, _phase, hushed in steps:
+        after += (host, epoch) in quiet
+        if hushed:
+            quiet.add((host, epoch))
+    assert quiet, "some host must have gone quiet before its epoch ended"
+    assert after == 0
