@@ -48,6 +48,10 @@ MAX_PHASES = 100_000
 #: most (10 minutes)
 DEFAULT_PHASE_TIMEOUT_S = 2.0
 MAX_PHASE_TIMEOUT_S = 600.0
+#: how long a world waits for its agent hosts to join, and a host for a world to admit it
+#: (seconds of wall time): the default, and at most (a day)
+DEFAULT_JOIN_TIMEOUT_S = 60.0
+MAX_JOIN_TIMEOUT_S = 86_400.0
 #: --agent-cpu-scale: below this factor
 MAX_CPU_SCALE = 1e6
 #: --hop-us: the causal clock's per-hop cost, below this many seconds

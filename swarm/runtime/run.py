@@ -79,6 +79,8 @@ class RunSpec:
     connect: str | None = None  # zenoh: join an existing router instead
     run_id: str | None = None  # zenoh key-space name (default: random)
     phase_timeout_ms: float = limits.DEFAULT_PHASE_TIMEOUT_S * 1e3
+    #: zenoh: how long the world waits for its hosts to join (spawned and remote), seconds
+    join_timeout_s: float = limits.DEFAULT_JOIN_TIMEOUT_S
     hop_us: float | None = None  # causal clock's per-hop cost (None: zenoh floor; memory 0)
     agent_cpu_scale: float = 1.0  # agents' CPU time on the causal clock, times this
     key_file: Path | None = None  # zenoh: the run key (read, or written there if missing)
@@ -108,8 +110,11 @@ class RunSpec:
 #: schedule, so they stay out of the setting key (they do enter the run key)
 CARRIAGE = frozenset({
     "transport", "processes", "local_hosts", "remote_hosts", "listen", "connect", "run_id",
-    "phase_timeout_ms", "hop_us", "agent_cpu_scale", "key_file", "tls_cert", "tls_key",
+    "phase_timeout_ms", "join_timeout_s", "hop_us", "agent_cpu_scale", "key_file", "tls_cert", "tls_key",
     "tls_ca", "auth_user", "auth_password_file", "authenticate", "time_scale"})
+#: carriage that does not enter the run key either: how long the world waits for its hosts
+#: at the start changes nothing of a run that starts
+_UNKEYED = frozenset({"join_timeout_s"})
 #: fields kept out of the result's ``params``: where secrets live, and what the resolved
 #: value records in resolved form (the scenario document, parameters, radio)
 _UNRECORDED = frozenset({"scenario", "key_file", "tls_cert", "tls_key", "tls_ca",
@@ -229,7 +234,7 @@ def keys_of(spec: RunSpec, scenario_digest: str, host: HostSpec) -> tuple[str, s
     setting = {"scenario": scenario_digest, "params": host.params.model_dump(mode="json"),
                "radio": host.radio.model_dump(mode="json"),
                **{k: v for k, v in rest.items() if k not in CARRIAGE}}
-    carriage = {k: v for k, v in rest.items() if k in CARRIAGE}
+    carriage = {k: v for k, v in rest.items() if k in CARRIAGE and k not in _UNKEYED}
     skey = _digest(setting)
     return skey, _digest({"setting": skey, "carriage": carriage})
 
@@ -266,6 +271,7 @@ def make_runtime(run: ResolvedRun, host: HostSpec | None = None,
         return NetRuntime(host, ids, network=spec.transport, processes=spec.processes,
                           local_hosts=spec.local_hosts, remote_hosts=spec.remote_hosts,
                           listen=spec.listen, connect=spec.connect, run_id=spec.run_id,
+                          join_timeout_s=spec.join_timeout_s,
                           positions={a.id: (a.x, a.y) for a in run.setup.agents},
                           security=run.security())
     raise ValueError(f"unknown transport {spec.transport!r}; valid: {', '.join(TRANSPORTS)}")

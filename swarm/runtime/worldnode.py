@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm import limits
 from swarm.agent.actions import Action
 from swarm.agent.views import EpochView
 from swarm.figures import merge
@@ -72,7 +73,7 @@ VIEW_FIELDS = ("epoch", "t_min", "rounds", "phases", "agents", "frames_sent",
 #: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
 MAX_VIEW_EPOCHS = 100_000
 #: how long a world waits for its hosts to join (and a host for a world), at most: a day
-MAX_JOIN_TIMEOUT_S = 86_400.0
+MAX_JOIN_TIMEOUT_S = limits.MAX_JOIN_TIMEOUT_S
 
 
 def view_key(run: str, what: str) -> str:
@@ -114,7 +115,8 @@ class NetRuntime(Runtime):
     def __init__(self, spec: HostSpec, agent_ids: Sequence[int], *,
                  processes: int = 0, local_hosts: int = 1, remote_hosts: int = 0,
                  listen: str | None = None, connect: str | None = None,
-                 run_id: str | None = None, join_timeout_s: float = 60.0,
+                 run_id: str | None = None,
+                 join_timeout_s: float = limits.DEFAULT_JOIN_TIMEOUT_S,
                  floor_samples: int = 200, network: str = "zenoh",
                  transport: Transport | None = None,
                  positions: Mapping[int, tuple[float, float]] | None = None,
@@ -123,8 +125,8 @@ class NetRuntime(Runtime):
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
         if not join_timeout_s > 0 or join_timeout_s > MAX_JOIN_TIMEOUT_S:  # (NaN too)
-            raise ValueError(f"the join timeout must be in (0, {MAX_JOIN_TIMEOUT_S:g}] s, "
-                             f"got {join_timeout_s}")
+            raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
+                             f"seconds, got {join_timeout_s}")
         self.global_knowledge = spec.global_knowledge
         self.max_phases = spec.max_phases
         self.run = check_name("--run-id", run_id) if run_id is not None else uuid.uuid4().hex[:10]

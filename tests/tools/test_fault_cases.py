@@ -182,7 +182,7 @@ def test_a_host_no_world_admits_gives_up_naming_the_cause(tmp_path: Path) -> Non
         # a wrong key: the world is there, but its token is not signed with this key (the
         # host never takes it for its world, so it never sends it a hello)
         p = _swarm("host", "--connect", ep, "--run-id", "admit", "--key-file", str(wrong),
-                   "--join-timeout", "20")
+                   "--join-timeout", "10")
         assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
         assert (f"a world runs run id 'admit' at {ep}, but its token is not signed with this "
                 f"--key-file: the key is not that run's") in p.stderr, p.stderr

@@ -81,6 +81,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--run-id", default=None, help="zenoh key space name (default: random)")
     r.add_argument("--phase-timeout-ms", type=float, default=limits.DEFAULT_PHASE_TIMEOUT_S * 1e3,
                    help="zenoh: how long a phase waits for a missing frame")
+    r.add_argument("--join-timeout", dest="join_timeout_s", type=float,
+                   default=limits.DEFAULT_JOIN_TIMEOUT_S, metavar="S",
+                   help="zenoh: give up, naming who is missing, when the agent hosts "
+                        "(--processes, --remote-hosts) have not all joined within S seconds "
+                        f"(default {limits.DEFAULT_JOIN_TIMEOUT_S:g})")
     r.add_argument("--max-phases", type=int, default=limits.DEFAULT_MAX_PHASES,
                    help="phase cap per epoch")
     r.add_argument("--hop-us", type=float, default=None,
@@ -115,7 +120,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     h.add_argument("--name", default=None, help="host name (default: r<pid>)")
     h.add_argument("--key-file", type=Path, required=True, metavar="FILE",
                    help="the run key (the file `swarm run --key-file` wrote)")
-    h.add_argument("--join-timeout", dest="join_timeout_s", type=float, default=60.0,
+    h.add_argument("--join-timeout", dest="join_timeout_s", type=float,
+                   default=limits.DEFAULT_JOIN_TIMEOUT_S,
                    metavar="S", help="give up, naming the likely cause (a wrong --run-id or "
                                      "--key-file), when no world admits this host within S "
                                      "seconds")
@@ -162,6 +168,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     from tools.runs.resume import load_interrupted, record_to_json
     from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
 
+    _check_join_timeout(a.join_timeout_s)
     a.scenario = _scenario_of(a)
     params = dict(a.param)
     if a.max_rounds is not None:
@@ -176,6 +183,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    radius=a.radius, algo_params=params, radio=radio, transport=a.transport,
                    processes=a.processes, remote_hosts=a.remote_hosts, listen=a.listen,
                    connect=a.connect, run_id=a.run_id, phase_timeout_ms=a.phase_timeout_ms,
+                   join_timeout_s=a.join_timeout_s,
                    max_phases=a.max_phases, hop_us=a.hop_us, agent_cpu_scale=a.agent_cpu_scale,
                    key_file=a.key_file, tls_cert=a.tls_cert, tls_key=a.tls_key, tls_ca=a.tls_ca,
                    auth_user=a.auth_user, auth_password_file=a.auth_password_file,
@@ -316,20 +324,23 @@ def _health(res: dict[str, Any], log: Path | None) -> int:
     return EXIT_AGENT_ERRORS if errors else 0
 
 
+def _check_join_timeout(value: float) -> None:
+    if not 0 < value <= limits.MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
+        raise ValueError(f"--join-timeout must be > 0 and at most "
+                         f"{limits.MAX_JOIN_TIMEOUT_S:g} seconds, got {value}")
+
+
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
     from swarm.runtime.backplane import check_name
     from swarm.runtime.launch import host_process_main
     from swarm.runtime.security import Security, read_key_file, read_secret_file
-    from swarm.runtime.worldnode import MAX_JOIN_TIMEOUT_S
     from transport.networks import Link
 
     name = check_name("--name", a.name if a.name is not None else f"r{os.getpid()}")
     check_name("--run-id", a.run_id)
-    if not 0 < a.join_timeout_s <= MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
-        raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
-                         f"seconds, got {a.join_timeout_s}")
+    _check_join_timeout(a.join_timeout_s)
     password = (None if a.auth_password_file is None
                 else read_secret_file(a.auth_password_file, "--auth-password-file"))
     sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,

@@ -205,10 +205,14 @@ def test_a_join_timeout_that_is_not_finite_and_positive_is_one_line(value: str,
     key = tmp_path / "k"
     key.write_text("ab" * 32 + "\n")
     key.chmod(0o600)
-    p = swarm_here("host", "--connect", "tcp/127.0.0.1:9", "--run-id", "r", "--key-file",
-                   str(key), "--join-timeout", value)
-    assert p.returncode == 2 and p.stderr.strip().splitlines()[-1].startswith(
-        "swarm: error: --join-timeout must be > 0 and at most 86400 seconds"), p.stderr
+    for p in (swarm_here("host", "--connect", "tcp/127.0.0.1:9", "--run-id", "r",
+                         "--key-file", str(key), "--join-timeout", value),
+              swarm_here("run", "--processes", "1", "--join-timeout", value, "--out",
+                         str(tmp_path / "out"))):
+        assert p.returncode == 2 and p.stderr.strip().splitlines()[-1].startswith(
+            "swarm: error: --join-timeout must be > 0 and at most 86400 seconds"), p.stderr
+        assert "Traceback" not in p.stderr
+    assert not (tmp_path / "out").exists()
 
 
 # ------------------------------------------------------------------ over Zenoh
@@ -313,9 +317,10 @@ def test_a_stock_zenoh_session_without_the_key_changes_nothing(tmp_path: Path) -
 def test_a_host_with_another_key_says_so(tmp_path: Path) -> None:
     """A host whose --key-file is not the run's never takes the world's token for one
     (its MAC does not verify): it warns at once, and at its join timeout it exits 2
-    naming the key, instead of exiting 0 with "the world went away". Under the default
-    timeouts (both sides wait 60 s, so the world gives up first) both say why: the host
-    names its key, the world the host tokens of another key it saw."""
+    naming the key, instead of exiting 0 with "the world went away". When the world gives
+    up first (as under the defaults: both wait 60 s, and the world started first; here
+    10 s and 15 s) both say why: the host names its key, the world the host tokens of
+    another key it saw."""
     from transport.zenoh_transport import free_tcp_endpoint
 
     ep = free_tcp_endpoint()
@@ -327,10 +332,11 @@ def test_a_host_with_another_key_says_so(tmp_path: Path) -> None:
         keys.append(k)
     world = _start("run", "random_10", "--limit-time", "15", "--quiet", "--listen", ep,
                    "--run-id", "wk", "--key-file", str(keys[0]), "--remote-hosts", "1",
-                   "--out", str(tmp_path / "out"), log=tmp_path / "world.log")
+                   "--join-timeout", "10", "--out", str(tmp_path / "out"),
+                   log=tmp_path / "world.log")
     try:
         host = subprocess.run([*SWARM, "host", "--connect", ep, "--run-id", "wk",
-                               "--key-file", str(keys[1])],
+                               "--key-file", str(keys[1]), "--join-timeout", "15"],
                               capture_output=True, text=True, timeout=240)
         assert world.wait(120) == 2
     finally:
@@ -345,7 +351,7 @@ def test_a_host_with_another_key_says_so(tmp_path: Path) -> None:
         "this --key-file: the key is not that run's" in lines[-1], lines
     said = (tmp_path / "world.log").read_text().strip().splitlines()
     assert said[-1].startswith("swarm: error: only 0 of 1 agent hosts joined run wk within "
-                               "60 s") and "1 host token(s) not signed with this run's key " \
+                               "10 s") and "1 host token(s) not signed with this run's key " \
         "were seen (a host started with another --key-file?)" in said[-1], said
     assert "Traceback" not in "\n".join(said)
 
