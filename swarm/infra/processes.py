@@ -94,6 +94,10 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
     try:
         target(*args)
     except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
+        # a second SIGTERM from here on (the group's, then the pool's own) ends the process
+        # as the default does, not as a Terminated raised into the SystemExit below, which
+        # multiprocessing printed as a traceback (seen under load in an interrupted grid)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         interrupts.note_interrupt()
         raise SystemExit(EXIT_INTERRUPTED) from None
     finally:
