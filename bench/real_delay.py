@@ -42,6 +42,7 @@ import contextlib
 import json
 import os
 import secrets
+import signal
 import subprocess
 import sys
 import tempfile
@@ -172,6 +173,11 @@ def measure(case: Case, tmp: Path) -> tuple[dict[str, Any], dict[str, Any]]:
                      for h, e in zip(hosts, err[1:], strict=True)]
             net.stats()  # from here on the counters are the run's
             rc = world.wait(timeout=3600)
+            if rc in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+                # the world says it was interrupted (a Ctrl-C reaches the whole process
+                # group): so is this bench, whether or not its own copy of the signal got
+                # here first; the line and everything on it are removed on the way out
+                raise KeyboardInterrupt
         line = net.stats()
         for p in procs:
             try:
@@ -367,6 +373,10 @@ def main() -> None:
                 loss=a.loss, line_loss=a.line_loss, cpu_scale=a.agent_cpu_scale,
                 scenario=a.scenario, seed=a.seed, limit_time=a.limit_time,
                 keep_order=a.keep_order, radio_path=a.radio_path, nice=a.nice)
+    # Ctrl-C stops the bench (and the line is removed) even if whoever started it had
+    # SIGINT ignored or blocked, which this process would have inherited
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} "
           f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}", flush=True)
     try:
