@@ -27,11 +27,11 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from swarm import limits
 from swarm.radio.cells import radio_prefix
 from swarm.runtime.backplane import check_name
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import read_key_file
-from swarm.runtime.worldnode import MAX_JOIN_TIMEOUT_S
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
@@ -76,7 +76,7 @@ class RadioThroughRouter(Transport):
 
 
 async def run_host(endpoint: str, run: str, name: str, key: bytes,
-                   join_timeout_s: float = 60.0,
+                   join_timeout_s: float = limits.DEFAULT_JOIN_TIMEOUT_S,
                    on_join: Callable[[], None] | None = None) -> None:
     """Join the run at ``endpoint`` and serve it until the world says stop or leaves."""
     loop = asyncio.get_running_loop()
@@ -113,16 +113,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--run-id", required=True)
     ap.add_argument("--key-file", type=Path, required=True)
     ap.add_argument("--name", required=True)
-    ap.add_argument("--join-timeout", type=float, default=60.0)
+    ap.add_argument("--join-timeout", type=float, default=limits.DEFAULT_JOIN_TIMEOUT_S)
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING,
                         format=f"host {a.name}: %(levelname)s %(message)s")
     try:  # the checks of `swarm host`: bad input is one line and exit 2
         check_name("--name", a.name)
         check_name("--run-id", a.run_id)
-        if not 0 < a.join_timeout <= MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
-            raise ValueError(f"--join-timeout must be > 0 and at most "
-                             f"{MAX_JOIN_TIMEOUT_S:g} seconds, got {a.join_timeout}")
+        limits.check_join_timeout(a.join_timeout)
         key = read_key_file(a.key_file)
     except (ValueError, OSError) as err:
         print(f"radio_host {a.name}: {err}", file=sys.stderr)

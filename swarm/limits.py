@@ -86,6 +86,15 @@ def check_finite(name: str, value: Any, lo: float, hi: float) -> float:
     return v
 
 
+def check_join_timeout(value: float) -> float:
+    """``value`` if it is a join timeout (``--join-timeout``: > 0 and at most
+    :data:`MAX_JOIN_TIMEOUT_S` seconds; NaN and infinity are not); else a ValueError."""
+    if not 0 < value <= MAX_JOIN_TIMEOUT_S:
+        raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
+                         f"seconds, got {value}")
+    return value
+
+
 def check_id(name: str, value: Any) -> int:
     """``value`` if it is an int id in ``[0, MAX_ID]``; else a ValueError naming it."""
     if type(value) is not int:

@@ -72,8 +72,6 @@ VIEW_FIELDS = ("epoch", "t_min", "rounds", "phases", "agents", "frames_sent",
                "frames_delivered", "wall_s", "critical_s", "tasks_done")
 #: epoch summaries kept for late joiners (a run has at most limits' epochs; this bounds it)
 MAX_VIEW_EPOCHS = 100_000
-#: how long a world waits for its hosts to join (and a host for a world), at most: a day
-MAX_JOIN_TIMEOUT_S = limits.MAX_JOIN_TIMEOUT_S
 
 
 def view_key(run: str, what: str) -> str:
@@ -124,9 +122,7 @@ class NetRuntime(Runtime):
                  security: Security | None = None) -> None:
         if processes < 0 or remote_hosts < 0 or local_hosts < 0:
             raise ValueError("processes, local_hosts and remote_hosts must be >= 0")
-        if not join_timeout_s > 0 or join_timeout_s > MAX_JOIN_TIMEOUT_S:  # (NaN too)
-            raise ValueError(f"--join-timeout must be > 0 and at most {MAX_JOIN_TIMEOUT_S:g} "
-                             f"seconds, got {join_timeout_s}")
+        limits.check_join_timeout(join_timeout_s)
         self.global_knowledge = spec.global_knowledge
         self.max_phases = spec.max_phases
         self.run = check_name("--run-id", run_id) if run_id is not None else uuid.uuid4().hex[:10]

@@ -168,7 +168,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     from tools.runs.resume import load_interrupted, record_to_json
     from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
 
-    _check_join_timeout(a.join_timeout_s)
+    limits.check_join_timeout(a.join_timeout_s)
     a.scenario = _scenario_of(a)
     params = dict(a.param)
     if a.max_rounds is not None:
@@ -324,12 +324,6 @@ def _health(res: dict[str, Any], log: Path | None) -> int:
     return EXIT_AGENT_ERRORS if errors else 0
 
 
-def _check_join_timeout(value: float) -> None:
-    if not 0 < value <= limits.MAX_JOIN_TIMEOUT_S:  # (NaN and infinity too)
-        raise ValueError(f"--join-timeout must be > 0 and at most "
-                         f"{limits.MAX_JOIN_TIMEOUT_S:g} seconds, got {value}")
-
-
 def _cmd_host(a: argparse.Namespace) -> int:
     import os
 
@@ -340,7 +334,7 @@ def _cmd_host(a: argparse.Namespace) -> int:
 
     name = check_name("--name", a.name if a.name is not None else f"r{os.getpid()}")
     check_name("--run-id", a.run_id)
-    _check_join_timeout(a.join_timeout_s)
+    limits.check_join_timeout(a.join_timeout_s)
     password = (None if a.auth_password_file is None
                 else read_secret_file(a.auth_password_file, "--auth-password-file"))
     sec = Security(read_key_file(a.key_file), tls_ca=a.tls_ca, auth_user=a.auth_user,
