@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from swarm.infra.blas import one_thread_unless_set
 from swarm.world import WorldSetup
 from tests.helpers import world_of
 from tests.llm_server import Scripted
@@ -43,6 +44,9 @@ LAYERS = ("transport", "swarm", "scenarios", "tools")
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    # the processes the tests start run numpy's BLAS in one thread, as the swarm
+    # command's do (swarm.infra.blas: its idle threads' spin is a tenth of a short run's CPU)
+    one_thread_unless_set()
     for layer in LAYERS:
         config.addinivalue_line("markers", f"{layer}: a test of the {layer} layer (by its folder)")
 
