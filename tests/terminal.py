@@ -37,9 +37,11 @@ def start(*args: str, command: list[str] | None = None, log: Path | None = None,
     """``command`` (default :data:`SWARM`) with ``args`` in a process group of its own;
     standard output and error piped, or both written to ``log``."""
     out: IO[bytes] | int = log.open("wb") if log else subprocess.PIPE
+    # (faulthandler: a process the test finds stuck dumps its threads' stacks on SIGABRT)
     return subprocess.Popen([*(command or SWARM), *args], stdout=out,
                             stderr=subprocess.STDOUT if log else subprocess.PIPE,
-                            start_new_session=True, cwd=cwd, preexec_fn=default_signals)
+                            start_new_session=True, cwd=cwd, preexec_fn=default_signals,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"})
 
 
 def read_until(p: subprocess.Popen[bytes], marker: bytes, deadline_s: float = 120.0) -> bytes:

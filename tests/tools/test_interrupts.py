@@ -44,7 +44,21 @@ def _read_until(p: subprocess.Popen[bytes], marker: bytes) -> bytes:
 def _finish(p: subprocess.Popen[bytes]) -> tuple[int, list[str]]:
     """Wait for the process; its exit code and the rest of standard error, progress lines
     (printed before the signal landed) left out."""
-    _out, err = p.communicate(timeout=DEADLINE_S)
+    try:
+        _out, err = p.communicate(timeout=DEADLINE_S)
+    except subprocess.TimeoutExpired:
+        # stuck: which processes are left, and (faulthandler, tests/terminal.py) where
+        # each one's threads stand, then the group ended
+        ps = subprocess.run(["ps", "-o", "pid,ppid,stat,wchan:24,cmd", "-g", str(p.pid)],
+                            capture_output=True, text=True).stdout
+        os.killpg(p.pid, signal.SIGABRT)
+        try:
+            _out, err = p.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            _out, err = p.communicate()
+        pytest.fail(f"no exit within {DEADLINE_S} s; the group:\n{ps}\nits stacks "
+                    f"(SIGABRT):\n{err.decode(errors='replace')[-8000:]}")
     lines = [ln for ln in err.decode().replace("\r", "\n").splitlines()
              if ln.strip() and not ln.startswith(("  epoch", "runs: ", "bounds: "))]
     return p.returncode, lines
