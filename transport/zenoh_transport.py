@@ -60,6 +60,11 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
         return f"tcp/{host}:{s.getsockname()[1]}"
 
 
+#: a client's retries while its router is not up yet: 20 ms, then twice as long each time,
+#: at most half a second apart
+CLIENT_RETRY = {"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2}
+
+
 @dataclass(frozen=True)
 class ZenohConfig:
     """How a session joins: ``mode`` peer / client / router, and its endpoints."""
@@ -79,8 +84,11 @@ class ZenohConfig:
         conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.mode == "client" and self.connect:
-            # keep retrying while the router comes up instead of failing at once
+            # keep retrying while the router comes up instead of failing at once, and soon:
+            # a run's hosts start before its world opens the router (Zenoh's first retry
+            # comes after a second, which was most of a 4-host run's start-up)
             conf.insert_json5("connect/timeout_ms", "10000")
+            conf.insert_json5("connect/retry", json.dumps(CLIENT_RETRY))
         for k, v in self.extra.items():
             conf.insert_json5(k, json.dumps(v))
         return conf

@@ -9,10 +9,12 @@ spent about 9 % of its CPU there (0.17 s of 1.93 s, measured on a 2-core machine
 run over four host processes pays it five times (its CPU 12.5 -> 11.6 s, its wall 7.2 ->
 6.7 s, the same schedule digest).
 
-So the ``swarm`` command sets ``OPENBLAS_NUM_THREADS=1`` before numpy is imported,
-unless the environment already says how many (a value someone set is kept), and the
-processes it starts (agent hosts, grid workers, bound solvers) inherit it. The Python
-API leaves its caller's environment alone.
+So the ``swarm`` command (``tools.commands.cli.main``) sets ``OPENBLAS_NUM_THREADS=1``
+before numpy is imported, unless the environment already says how many (a value someone
+set is kept), and the processes it starts (agent hosts, grid workers, bound solvers)
+inherit it. The Python API leaves its caller's environment alone. (A BLAS pool is
+threads, and only a process that runs one thread forks its agent hosts instead of
+spawning them: :mod:`swarm.infra.processes`.)
 """
 
 from __future__ import annotations

@@ -27,8 +27,14 @@ lives in a :class:`Workers` pool, which uses both). That one way holds these pro
 * **A plain script is not run again.** A spawned child normally runs its parent's
   ``__main__`` file again before its target (:func:`main_hidden`).
 
-Children are started with ``spawn``: a forked child of a process that has a Zenoh
-session (or any other threads) open can hang in its first lock.
+Children are started with ``spawn``, or forked where the caller asks for it
+(``fork=True``) and this process runs one thread only: a forked child of a process that
+has a Zenoh session (or any other thread) open can hang in its first lock, but one of a
+single-threaded process starts in milliseconds with everything its parent imported
+(an agent host of ``swarm run --processes N`` skipped about 0.45 s of CPU of imports).
+A forked child drops what it inherited that is its parent's to act on: the parent's
+signal handlers (SIGTERM is the default again, or the child's own) and its event loop's
+wake-up descriptor.
 """
 
 from __future__ import annotations
@@ -87,11 +93,18 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
     ``target(*args)``. An interrupt ends it quietly with :data:`EXIT_INTERRUPTED`."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (one that came since birth was blocked:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # now it is discarded)
+    # (a forked child's inheritance, no-ops for a spawned one: the parent's SIGTERM handler,
+    # and its event loop's wake-up descriptor, which would wake the parent's loop)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.set_wakeup_fd(-1)
     die_with_parent(parent_pid)  # even a kill -9 of the parent
     interrupts.hush_finalizers()
     if on_sigterm == "raise":
         signal.signal(signal.SIGTERM, interrupts.on_sigterm)  # raised, and raised again if swallowed
     try:
+        # a forked child is born with SIGTERM blocked too (it had its parent's handler until
+        # the line above): one that came meanwhile lands now, as its caller asked
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
         target(*args)
     except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
         # a second SIGTERM from here on (the group's, then the pool's own) ends the process
@@ -108,16 +121,19 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
 
 
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
+def _signals_held(fork: bool = False) -> Iterator[None]:
     """While a child starts: SIGINT blocked in this thread, so that the child is born with
     it blocked (a process inherits the mask of the thread that started it) and its own
     first step ignores it before it can be delivered there; SIGINT and SIGTERM that reach
     this process meanwhile are remembered, not raised inside the start, and raised after
     the block, once the caller knows the child. (Outside the main thread, which runs no
-    Python signal handler and may not set one, only the mask.)"""
-    sigint = {signal.SIGINT}
+    Python signal handler and may not set one, only the mask.) ``fork``: the child is
+    forked, so it is born with SIGTERM blocked as well (it inherits this process's handlers
+    until its first steps set its own), and it needs no resource tracker."""
+    sigint = {signal.SIGINT, signal.SIGTERM} if fork else {signal.SIGINT}
     if threading.current_thread() is not threading.main_thread():
-        _tracker_running()
+        if not fork:
+            _tracker_running()
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
         try:
             yield
@@ -128,7 +144,8 @@ def _signals_held() -> Iterator[None]:
     sigs = (signal.SIGINT, signal.SIGTERM)
     old = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in sigs}
     try:
-        _tracker_running()  # (held from here: an interrupt cannot orphan a new tracker)
+        if not fork:
+            _tracker_running()  # (held from here: an interrupt cannot orphan a new tracker)
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
         try:
             yield
@@ -153,23 +170,35 @@ def _tracker_running() -> None:
 
 
 def start(target: Callable[..., object], args: Sequence[Any] = (), *, name: str,
-          on_sigterm: OnSigterm = "exit", into: list[BaseProcess] | None = None
-          ) -> BaseProcess:
+          on_sigterm: OnSigterm = "exit", into: list[BaseProcess] | None = None,
+          fork: bool = False) -> BaseProcess:
     """Start ``target(*args)`` in a spawned child process named ``name`` and return it
     (``target`` and ``args`` are pickled: a module-level function and plain values). The
     child keeps the module's promises; ``on_sigterm`` says what it does on SIGTERM.
     ``into``: the caller's list of its children, which gets the child before an interrupt
-    that came while it started is raised (so the caller's cleanup reaps it). A daemon: if
-    nobody stops it, multiprocessing ends it when this process exits."""
-    ctx = get_context("spawn")
+    that came while it started is raised (so the caller's cleanup reaps it). ``fork``:
+    fork it instead where that is safe (:func:`can_fork`). A daemon: if nobody stops it,
+    multiprocessing ends it when this process exits."""
+    forked = fork and can_fork()
+    ctx = get_context("fork") if forked else get_context("spawn")
     proc = ctx.Process(target=_child_main, args=(os.getpid(), on_sigterm, target, tuple(args)),
                        name=name, daemon=True)
-    with _signals_held():
+    with _signals_held(fork=forked):
         with main_hidden():
             proc.start()
         if into is not None:
             into.append(proc)
     return proc
+
+
+def can_fork() -> bool:
+    """Whether a child may be forked from this process: Linux, and this process runs one
+    thread, counted by the kernel (a Zenoh session's threads, BLAS pools and Python
+    threads alike), so no lock can be held by a thread the child would not have."""
+    try:
+        return sys.platform.startswith("linux") and len(os.listdir("/proc/self/task")) == 1
+    except OSError:
+        return False
 
 
 def stop(children: Iterable[BaseProcess], *, grace_s: float = 5.0, kill: bool = False) -> None:
@@ -388,6 +417,13 @@ def stop_resource_tracker() -> None:
 
 
 def _stop_now() -> None:
+    # the interpreter is exiting (this runs last among its exit callbacks): a Ctrl-C or
+    # SIGTERM now has nothing left to stop but this stop, so it is ignored, and the tracker
+    # is stopped all the same (one that landed in the collection below, as a fast run
+    # ended, came out as a KeyboardInterrupt traceback from this callback)
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     gc.collect()
     tracker = getattr(resource_tracker, "_resource_tracker", None)
     stop_tracker = getattr(tracker, "_stop", None)  # CPython >= 3.11.? has it; else nothing to do

@@ -89,7 +89,9 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
     """Entry point of a spawned (or standalone) agent-host process: it joins its run as
     ``link`` says (a member of the world's meeting point). ``join_timeout_s`` (standalone
     hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
-    logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s")
+    # (force: a forked host drops the handlers it inherited from its world)
+    logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s",
+                        force=True)
     errorlog.install()  # agents' errors into the run's log file, when it names one
     main = _host_main(link, run, name, sec, join_timeout_s)
     prof_dir = os.environ.get(PROFILE_ENV)
@@ -106,14 +108,16 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
 def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security,
                 procs: list[Any]) -> None:
     """Start one agent-host process per name, each joining as ``link`` says
-    (:func:`swarm.infra.processes.start`), into the caller's ``procs``: an interrupt that
+    (:func:`swarm.infra.processes.start`: forked while the world still runs one thread,
+    before it opens its session, so a host starts with the world's imports; spawned
+    otherwise), into the caller's ``procs``: an interrupt that
     comes while they start is raised with every host started so far already there, for
     the caller's cleanup to stop and reap. Ctrl-C (SIGINT to the whole process group) is
     the world's to handle: it stops its hosts over the backplane and joins them, so a host
     prints nothing and leaves when told (or when the world's token goes away)."""
     for name in names:
         processes.start(host_process_main, (link, run, name, sec, logging.getLogger().level),
-                        name=f"swarm-host-{name}", into=procs)
+                        name=f"swarm-host-{name}", into=procs, fork=True)
 
 
 def stop_hosts(procs: Sequence[Any], grace_s: float = 5.0) -> None:

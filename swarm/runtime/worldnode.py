@@ -152,6 +152,62 @@ class NetRuntime(Runtime):
             link = Link(network)
         self.link = link
         self.endpoint = link.endpoint
+        self.procs: list[Any] = []
+        names: list[str] = [f"h{k}" for k in range(processes)]
+        if processes:
+            # the hosts first, while this process runs one thread (no session yet): they
+            # are forked, with everything imported (swarm.infra.processes), and retry
+            # their router until this process opens it, just below
+            from swarm.runtime.launch import spawn_hosts
+
+            try:
+                spawn_hosts(names, link.member(), self.run, sec, self.procs)
+            except BaseException:  # (an interrupt among the starts: reap those started)
+                self._stop_early_hosts()
+                raise
+        try:
+            self._open(spec, link, transport, sec, processes, local_hosts, remote_hosts,
+                       listen, connect, join_timeout_s)
+        except BaseException:
+            self._stop_early_hosts()
+            raise
+        if processes == 0 and remote_hosts == 0:
+            for k in range(max(local_hosts, 1)):
+                name = f"h{k}"
+                names.append(name)
+                self.local.append(HostNode(self.raw, self.loop, self.run, name, sec.key,
+                                           authenticate=sec.authenticate))
+        try:
+            self._arun(self._join(names, remote_hosts))
+            self._joining = False  # the hosts are fixed from here: later hellos do nothing
+            hosts = sorted(self.hosts_alive, key=_host_order)
+            # the floor first: by default it is the per-hop cost of the causal clock
+            self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
+            self.hop_s = self.floor_one_way_s if spec.hop_s is None else spec.hop_s
+            self.spec = spec.with_hop(self.hop_s)  # what every host runs, the floor resolved
+            for h, shard in zip(hosts, shards(agent_ids, positions, len(hosts)), strict=True):
+                self.agents_of[h] = shard
+                self.t.publish(ctl_key(self.run, "config", h),
+                               host_config_to_wire(self.spec, shard))
+            self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
+        except BaseException:
+            self.close()
+            raise
+        self.phase_timeout_s = spec.phase_timeout_s
+
+    def _stop_early_hosts(self) -> None:
+        """End the hosts started before the world's session was up (it failed to open, or
+        the run id is taken): none has joined, so none is told; each is ended and reaped."""
+        if self.procs:
+            from swarm.runtime.launch import stop_hosts
+
+            stop_hosts(self.procs, grace_s=0.0)
+
+    def _open(self, spec: HostSpec, link: Link, transport: Transport | None, sec: Security,
+              processes: int, local_hosts: int, remote_hosts: int, listen: str | None,
+              connect: str | None, join_timeout_s: float) -> None:
+        """The world's session and its run id: opened (or ``transport``, injected),
+        claimed, subscribed to the hosts' words and announced by the world's token."""
         own_transport = transport is None
         if transport is None:
             transport = open_transport(link, self.loop)
@@ -220,38 +276,6 @@ class NetRuntime(Runtime):
         self._world_token = self.t.declare_token(world_token_key(self.run))
         self._closing = False
         self.local: list[HostNode] = []
-        self.procs: list[Any] = []
-        names: list[str] = []
-        if processes == 0 and remote_hosts == 0:
-            for k in range(max(local_hosts, 1)):
-                name = f"h{k}"
-                names.append(name)
-                self.local.append(HostNode(self.raw, self.loop, self.run, name, sec.key,
-                                           authenticate=sec.authenticate))
-        try:
-            if processes or remote_hosts:
-                from swarm.runtime.launch import spawn_hosts
-
-                # into self.procs as each starts: an interrupt among the starts still
-                # has the started ones stopped and reaped by close() below
-                names = [f"h{k}" for k in range(processes)]
-                spawn_hosts(names, link.member(), self.run, sec, self.procs)
-            self._arun(self._join(names, remote_hosts))
-            self._joining = False  # the hosts are fixed from here: later hellos do nothing
-            hosts = sorted(self.hosts_alive, key=_host_order)
-            # the floor first: by default it is the per-hop cost of the causal clock
-            self.floor_one_way_s = self._arun(self._measure_floor(hosts[0], floor_samples))
-            self.hop_s = self.floor_one_way_s if spec.hop_s is None else spec.hop_s
-            self.spec = spec.with_hop(self.hop_s)  # what every host runs, the floor resolved
-            for h, shard in zip(hosts, shards(agent_ids, positions, len(hosts)), strict=True):
-                self.agents_of[h] = shard
-                self.t.publish(ctl_key(self.run, "config", h),
-                               host_config_to_wire(self.spec, shard))
-            self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
-        except BaseException:
-            self.close()
-            raise
-        self.phase_timeout_s = spec.phase_timeout_s
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:

@@ -191,12 +191,15 @@ if multiprocessing.parent_process() is None:
 
     processes.start = start
 ''',
-    # while the first start runs the resource tracker up: no host known yet
+    # while the first start runs the resource tracker up: no host known yet (a second
+    # thread in the world, so that its hosts are spawned, not forked: a forked child
+    # needs no tracker, swarm.infra.processes)
     "in_tracker_start": '''
-import multiprocessing, os, signal
+import multiprocessing, os, signal, threading, time
 from multiprocessing import resource_tracker
 
 if multiprocessing.parent_process() is None:
+    threading.Thread(target=time.sleep, args=(3600,), daemon=True).start()
     real = resource_tracker.ensure_running
 
     def ensure_running():
@@ -214,8 +217,9 @@ if multiprocessing.parent_process() is None:
 def test_a_ctrl_c_among_the_host_starts_leaves_no_process(
         plugins: Path, tmp_path: Path, name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """A Ctrl-C that lands at a set point of the hosts' start (after the first host
-    started, before the second; inside the first start, once multiprocessing's resource
-    tracker runs): one line, exit 130, and the moment the command has exited nothing of
+    started, before the second; inside the first start of spawned hosts, once
+    multiprocessing's resource tracker runs): one line, exit 130, and the moment the
+    command has exited nothing of
     its process group is left, no host, no tracker. (A tracker started by an interrupted
     first start used to be stopped by nobody: it outlived the command for a moment, and
     a check of the group right after the exit failed, once in a CI run.)"""

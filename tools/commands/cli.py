@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from swarm.infra import interrupts
+from swarm.infra.blas import one_thread_unless_set
 from swarm.infra.names import did_you_mean
 from tools.commands import bound, channel, compare, run, scenario, schema, train, view
 from transport.base import TransportError
@@ -136,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     Bad input of any kind ends in one line on stderr and exit code 2, never a traceback; a
     reader that closes the pipe early (``swarm scenario show f | head``) ends it quietly;
     Ctrl-C (SIGINT) exits 130 and SIGTERM 143, each with one line."""
+    one_thread_unless_set()  # numpy's BLAS, before numpy is imported (swarm.infra.blas)
     parser = _parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # the subcommand's own usage, not the top level's

@@ -57,9 +57,6 @@ def main() -> int:
     """Import the command line under the handlers, then run it."""
     previous = signal.signal(signal.SIGTERM, _on_term)
     try:
-        from swarm.infra.blas import one_thread_unless_set
-
-        one_thread_unless_set()  # before numpy is imported (swarm.infra.blas says why)
         from swarm.infra.interrupts import hush_finalizers
         from tools.commands.cli import main as cli_main
 

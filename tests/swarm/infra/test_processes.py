@@ -103,3 +103,66 @@ def test_an_interrupt_ends_the_workers_as_the_pool_says(tmp_path: Path, on_inter
             raise KeyboardInterrupt  # what Ctrl-C raises in the caller
     assert [p.exitcode for p in procs] == [code, code]  # the idle one and the busy one
     assert not multiprocessing.active_children()
+
+
+#: set by the parent before it starts a child: a forked child sees it, a spawned one not
+MARK = "module"
+
+
+def _report(path: str) -> None:
+    """Write what this child inherited, then sit until ended from outside."""
+    import json
+
+    again = signal.set_wakeup_fd(-1)  # (the descriptor the child has: -1 once cleared)
+    Path(path + ".tmp").write_text(json.dumps({
+        "mark": MARK, "sigint_ignored": _sigint_ignored(),
+        "sigterm_default": signal.getsignal(signal.SIGTERM) is signal.SIG_DFL,
+        "wakeup_fd": again}))
+    os.replace(path + ".tmp", path)
+    while True:
+        time.sleep(0.05)  # until SIGTERM ends it (its default action)
+
+
+PARENT = """
+import json, os, signal, socket, sys, threading, time
+from pathlib import Path
+from swarm.infra import interrupts, processes
+import tests.swarm.infra.test_processes as here
+here.MARK = "parent"
+a, b = socket.socketpair()
+a.setblocking(False)
+signal.set_wakeup_fd(a.fileno())  # as an event loop's would be
+if sys.argv[1] == "thread":
+    threading.Thread(target=time.sleep, args=(30,), daemon=True).start()
+out = []
+with interrupts.installed():  # the parent's own SIGTERM handler, as a run has it
+    p = processes.start(here._report, (sys.argv[2],), name="probe", fork=True)
+    t = time.monotonic() + 60
+    while not Path(sys.argv[2]).is_file() and time.monotonic() < t:
+        time.sleep(0.02)  # (polling for the child's report, with a deadline)
+    p.terminate()
+    p.join(30)
+print(json.dumps({"exitcode": p.exitcode, "child": json.loads(Path(sys.argv[2]).read_text())}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("threads", "forked"), [("one", True), ("thread", False)])
+def test_a_child_is_forked_only_from_a_single_threaded_process_and_keeps_the_promises(
+        tmp_path: Path, threads: str, forked: bool) -> None:
+    import json
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[3]
+    out = subprocess.run([sys.executable, "-c", PARENT, threads, str(tmp_path / "report")],
+                         capture_output=True, text=True, timeout=120, cwd=root,
+                         env={**os.environ, "PYTHONPATH": str(root)})
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["child"]["mark"] == ("parent" if forked else "module")
+    # whichever way it started: Ctrl-C is the parent's, SIGTERM ends it (the default), and
+    # the parent's event-loop wake-up descriptor is not the child's
+    assert got["child"]["sigint_ignored"] and got["child"]["sigterm_default"]
+    assert got["child"]["wakeup_fd"] == -1
+    assert got["exitcode"] == -signal.SIGTERM
