@@ -14,6 +14,8 @@ from __future__ import annotations
 import logging
 import os
 
+from swarm.infra import interrupts
+
 #: the environment variable naming the run's agent error log
 ENV = "SWARM_AGENT_ERROR_LOG"
 #: the log stops growing past this size (the count in result.json stays exact)
@@ -51,11 +53,15 @@ def install(path: str | None = None) -> bool:
     if not path:
         return False
     logger = logging.getLogger(LOGGER)
-    for h in list(logger.handlers):
-        if isinstance(h, _FileHandler):
-            logger.removeHandler(h)
-    logger.addHandler(_FileHandler(path))
-    logger.propagate = False
+    # a Ctrl-C or SIGTERM waits until the handler is whole: one that landed in its
+    # __init__ left logging a handler without its lock, and logging's exit callback then
+    # printed an AttributeError traceback after the command's one line
+    with interrupts.signals_deferred():
+        for h in list(logger.handlers):
+            if isinstance(h, _FileHandler):
+                logger.removeHandler(h)
+        logger.addHandler(_FileHandler(path))
+        logger.propagate = False
     return True
 
 

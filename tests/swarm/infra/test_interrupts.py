@@ -3,6 +3,7 @@ raised inside an attribute lookup it makes for itself, and the run loop raises i
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -106,3 +107,28 @@ b = Broken(); b.tag = "after"; del b
     assert done.returncode == 0, done.stderr
     assert "cut short: before" in done.stderr  # a finalizer's error before any interrupt
     assert "cut short: after" not in done.stderr, done.stderr
+
+
+def test_an_interrupt_while_the_error_log_is_installed_leaves_no_half_built_handler(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    # the signal lands inside logging.Handler.__init__, after logging has listed the
+    # handler and before it has its lock: logging's exit callback would fail on it
+    import logging
+
+    from swarm.infra import errorlog
+
+    real = logging._addHandlerRef  # type: ignore[attr-defined]
+
+    def listed_then_signalled(handler: logging.Handler) -> None:
+        real(handler)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(logging, "_addHandlerRef", listed_then_signalled)
+    try:
+        with interrupts.installed(), pytest.raises(interrupts.Terminated):
+            errorlog.install(str(tmp_path / "agent-errors.log"))
+        handlers = [h for h in logging.getLogger(errorlog.LOGGER).handlers
+                    if isinstance(h, errorlog._FileHandler)]
+        assert len(handlers) == 1 and handlers[0].lock is not None  # whole
+    finally:
+        errorlog.uninstall()
