@@ -130,11 +130,11 @@ def _signals_held(fork: bool = False) -> Iterator[None]:
     Python signal handler and may not set one, only the mask.) ``fork``: the child is
     forked, so it is born with SIGTERM blocked as well (it inherits this process's handlers
     until its first steps set its own), and it needs no resource tracker."""
-    sigint = {signal.SIGINT, signal.SIGTERM} if fork else {signal.SIGINT}
+    blocked = {signal.SIGINT, signal.SIGTERM} if fork else {signal.SIGINT}
     if threading.current_thread() is not threading.main_thread():
         if not fork:
             _tracker_running()
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
         try:
             yield
         finally:
@@ -146,7 +146,7 @@ def _signals_held(fork: bool = False) -> Iterator[None]:
     try:
         if not fork:
             _tracker_running()  # (held from here: an interrupt cannot orphan a new tracker)
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigint)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
         try:
             yield
         finally:
@@ -172,8 +172,8 @@ def _tracker_running() -> None:
 def start(target: Callable[..., object], args: Sequence[Any] = (), *, name: str,
           on_sigterm: OnSigterm = "exit", into: list[BaseProcess] | None = None,
           fork: bool = False) -> BaseProcess:
-    """Start ``target(*args)`` in a spawned child process named ``name`` and return it
-    (``target`` and ``args`` are pickled: a module-level function and plain values). The
+    """Start ``target(*args)`` in a child process named ``name`` and return it (spawned:
+    ``target`` and ``args`` are pickled, a module-level function and plain values). The
     child keeps the module's promises; ``on_sigterm`` says what it does on SIGTERM.
     ``into``: the caller's list of its children, which gets the child before an interrupt
     that came while it started is raised (so the caller's cleanup reaps it). ``fork``:

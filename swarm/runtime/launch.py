@@ -86,7 +86,7 @@ async def _host_main(link: Link, run: str, name: str, sec: Security,
 def host_process_main(link: Link, run: str, name: str, sec: Security,
                       log_level: int = logging.WARNING,
                       join_timeout_s: float | None = None) -> None:
-    """Entry point of a spawned (or standalone) agent-host process: it joins its run as
+    """Entry point of a forked, spawned or standalone agent-host process: it joins its run as
     ``link`` says (a member of the world's meeting point). ``join_timeout_s`` (standalone
     hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
     # (force: a forked host drops the handlers it inherited from its world)

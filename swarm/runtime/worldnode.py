@@ -153,6 +153,7 @@ class NetRuntime(Runtime):
         self.link = link
         self.endpoint = link.endpoint
         self.procs: list[Any] = []
+        self.local: list[HostNode] = []
         names: list[str] = [f"h{k}" for k in range(processes)]
         if processes:
             # the hosts first, while this process runs one thread (no session yet): they
@@ -275,7 +276,6 @@ class NetRuntime(Runtime):
         # the token comes after the subscriptions: a host says hello when it sees it
         self._world_token = self.t.declare_token(world_token_key(self.run))
         self._closing = False
-        self.local: list[HostNode] = []
 
     # ------------------------------------------------------------- helpers
     def _arun(self, coro: Any) -> Any:

@@ -5,9 +5,12 @@ child is reaped."""
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -111,8 +114,6 @@ MARK = "module"
 
 def _report(path: str) -> None:
     """Write what this child inherited, then sit until ended from outside."""
-    import json
-
     again = signal.set_wakeup_fd(-1)  # (the descriptor the child has: -1 once cleared)
     Path(path + ".tmp").write_text(json.dumps({
         "mark": MARK, "sigint_ignored": _sigint_ignored(),
@@ -150,10 +151,6 @@ print(json.dumps({"exitcode": p.exitcode, "child": json.loads(Path(sys.argv[2]).
 @pytest.mark.parametrize(("threads", "forked"), [("one", True), ("thread", False)])
 def test_a_child_is_forked_only_from_a_single_threaded_process_and_keeps_the_promises(
         tmp_path: Path, threads: str, forked: bool) -> None:
-    import json
-    import subprocess
-    import sys
-
     root = Path(__file__).resolve().parents[3]
     out = subprocess.run([sys.executable, "-c", PARENT, threads, str(tmp_path / "report")],
                          capture_output=True, text=True, timeout=120, cwd=root,
