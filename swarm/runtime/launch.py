@@ -18,6 +18,7 @@ from typing import Any
 from swarm.infra import errorlog, processes
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
+from transport import zenoh_threads
 from transport.networks import Link, open_transport
 
 log = logging.getLogger(__name__)
@@ -89,6 +90,8 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
     """Entry point of a forked, spawned or standalone agent-host process: it joins its run as
     ``link`` says (a member of the world's meeting point). ``join_timeout_s`` (standalone
     hosts): fail with :class:`NotAdmitted` if no world admits it by then."""
+    # before its one session opens: Zenoh's runtimes on one thread (transport.zenoh_threads)
+    zenoh_threads.one_thread_unless_set()
     # (force: a forked host drops the handlers it inherited from its world)
     logging.basicConfig(level=log_level, format=f"host {name}: %(levelname)s %(message)s",
                         force=True)
