@@ -88,12 +88,16 @@ def frame_from_obj(obj: Any) -> Frame:
     if not isinstance(obj, list) or len(obj) not in (6, 7):
         raise FrameError("frame is not a 6-element (or, standing, 7-element) array")
     version, epoch, phase, sender, clock, body = obj[:6]
-    if type(version) is not int or version != FRAME_VERSION:
-        raise FrameError(f"frame version {_short(version)} is not {FRAME_VERSION}")
-    for name, v in (("epoch", epoch), ("phase", phase), ("sender", sender)):
-        if type(v) is not int or not 0 <= v <= MAX_HEADER_INT:
-            raise FrameError(f"frame {name} {_short(v)} is not an integer in "
-                             f"[0, {MAX_HEADER_INT}]")
+    if not (type(version) is int and version == FRAME_VERSION and type(epoch) is int
+            and type(phase) is int and type(sender) is int
+            and 0 <= epoch <= MAX_HEADER_INT and 0 <= phase <= MAX_HEADER_INT
+            and 0 <= sender <= MAX_HEADER_INT):  # (every frame heard: one test, then why)
+        if type(version) is not int or version != FRAME_VERSION:
+            raise FrameError(f"frame version {_short(version)} is not {FRAME_VERSION}")
+        for name, v in (("epoch", epoch), ("phase", phase), ("sender", sender)):
+            if type(v) is not int or not 0 <= v <= MAX_HEADER_INT:
+                raise FrameError(f"frame {name} {_short(v)} is not an integer in "
+                                 f"[0, {MAX_HEADER_INT}]")
     mclock = None
     if type(clock) is list and len(clock) == 2:
         clock, mclock = clock
