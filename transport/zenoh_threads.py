@@ -24,13 +24,16 @@ about as much, 6.42 -> 5.81 s in another set of six, and 1,000 agents over four 
 kept their epoch time, 0.22-0.23 s: the router's threads are not what costs.)
 
 A value someone set is kept (a host started with ``ZENOH_RUNTIME`` in its environment
-runs as it says). This module imports nothing of Zenoh.
+runs as it says), and checked (:func:`problem`) before a session opens: Zenoh parses it
+with an ``unwrap``, so a value it cannot read is a Rust panic and its backtrace. This
+module imports nothing of Zenoh.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import MutableMapping
+import re
+from collections.abc import Mapping, MutableMapping
 
 #: the variable Zenoh reads (in RON) for its runtimes' parameters
 VARIABLE = "ZENOH_RUNTIME"
@@ -44,3 +47,78 @@ def one_thread_unless_set(environ: MutableMapping[str, str] = os.environ) -> Non
     """Zenoh's runtimes on one worker thread for this process (if it has not used Zenoh
     yet), unless ``environ`` already configures them."""
     environ.setdefault(VARIABLE, ONE_THREAD)
+
+
+#: Zenoh's runtimes and the parameters each takes (zenoh-runtime's ``RuntimeParam``)
+RUNTIMES = ("app", "acc", "tx", "rx", "net")
+_COUNTS = ("worker_threads", "max_blocking_threads")
+_TOKEN = re.compile(r"\s*(?:([A-Za-z_][A-Za-z0-9_]*)|(\d+)|([():,]))")
+
+
+def problem(environ: Mapping[str, str] = os.environ) -> str | None:
+    """What is wrong with ``ZENOH_RUNTIME`` in ``environ`` (None: unset, or of the form
+    ``(rx: (handover: app), app: (worker_threads: 2), ...)``: each of Zenoh's runtimes at
+    most once, with ``worker_threads`` and ``max_blocking_threads`` at least 1 and
+    ``handover`` another runtime)."""
+    value = environ.get(VARIABLE)
+    if value is None:
+        return None
+    where = f"{VARIABLE}={value[:120]!r}"
+    tokens: list[str] = []
+    pos = 0
+    text = value.rstrip()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if m is None or m.end() == pos:
+            return f"{where}: unexpected {text[pos:pos + 10].strip()!r}"
+        tokens.append(m.group(m.lastindex or 0))
+        pos = m.end()
+
+    def take(i: int, want: str) -> int:
+        if i >= len(tokens) or tokens[i] != want:
+            raise ValueError(f"expected {want!r} at {' '.join(tokens[i:i + 3]) or 'the end'}")
+        return i + 1
+
+    def items(i: int, one: object) -> int:  # '(' [item (',' item)* [',']] ')'
+        i = take(i, "(")
+        while i < len(tokens) and tokens[i] != ")":
+            i = one(i)  # type: ignore[operator]
+            if i < len(tokens) and tokens[i] != ")":
+                i = take(i, ",")
+        return take(i, ")")
+
+    seen: set[str] = set()
+
+    def runtime(i: int) -> int:
+        name = tokens[i] if i < len(tokens) else ""
+        if name not in RUNTIMES:
+            raise ValueError(f"{name or 'the end'!r} is not one of Zenoh's runtimes "
+                             f"({', '.join(RUNTIMES)})")
+        if name in seen:
+            raise ValueError(f"{name} is given twice")
+        seen.add(name)
+        return items(take(i + 1, ":"), param)
+
+    def param(i: int) -> int:
+        name = tokens[i] if i < len(tokens) else ""
+        i = take(i + 1, ":")
+        got = tokens[i] if i < len(tokens) else ""
+        if name in _COUNTS:
+            if not got.isdigit() or int(got) < 1:
+                raise ValueError(f"{name} is a whole number >= 1, got {got or 'nothing'!r}")
+        elif name == "handover":
+            if got not in RUNTIMES:
+                raise ValueError(f"handover names one of {', '.join(RUNTIMES)}, got "
+                                 f"{got or 'nothing'!r}")
+        else:
+            raise ValueError(f"{name or 'the end'!r} is not a runtime parameter "
+                             f"({', '.join((*_COUNTS, 'handover'))})")
+        return i + 1
+
+    try:
+        end = items(0, runtime)
+    except ValueError as err:
+        return f"{where}: {err}"
+    if end != len(tokens):
+        return f"{where}: unexpected {' '.join(tokens[end:end + 3])!r} after the closing ')'"
+    return None

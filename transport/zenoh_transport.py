@@ -38,6 +38,7 @@ from typing import Any
 
 import zenoh
 
+from transport import zenoh_threads
 from transport.base import (
     FrameHandler,
     LivelinessHandler,
@@ -92,6 +93,35 @@ class ZenohConfig:
         for k, v in self.extra.items():
             conf.insert_json5(k, json.dumps(v))
         return conf
+
+
+def _open(config: ZenohConfig) -> Any:
+    """``zenoh.open`` of ``config``; any failure is a one-line :class:`TransportError`
+    (what went wrong and where, never a Rust backtrace)."""
+    runtimes = zenoh_threads.problem()  # (Zenoh would panic on it, with a backtrace)
+    if runtimes is not None:
+        raise TransportError(f"{runtimes}; unset it for Zenoh's defaults")
+    try:
+        return zenoh.open(config.to_zenoh())
+    except zenoh.ZError as err:  # one line naming the endpoint
+        raise _open_error(config, err) from None
+    except BaseException as err:  # a panic in Zenoh (pyo3's PanicException)
+        if type(err).__name__ != "PanicException":
+            raise
+        raise _panic_error(err) from None
+
+
+def _panic_error(err: BaseException) -> TransportError:
+    """A one-line :class:`TransportError` for a panic inside ``zenoh.open``: the one seen
+    is Zenoh failing to parse its runtimes' variable (``ZENOH_RUNTIME``, which it reads at
+    the first session of a process), which is named with its value."""
+    text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    runtime = os.environ.get(zenoh_threads.VARIABLE)
+    if runtime is not None and "RuntimeParam" in text:
+        return TransportError(f"{zenoh_threads.VARIABLE}={runtime[:200]!r} is not a Zenoh "
+                              f"runtime configuration (RON, such as "
+                              f"{zenoh_threads.ONE_THREAD!r}); unset it for Zenoh's defaults")
+    return TransportError(f"zenoh failed to open a session: {text[:300]}")
 
 
 def _open_error(config: ZenohConfig, err: Exception) -> TransportError:
@@ -186,10 +216,7 @@ class ZenohTransport(Transport):
         #: other sessions'; for a session whose one user hands its own data to itself)
         self.echo = echo
         self.counters = TransportCounters()
-        try:
-            self.session: Any = zenoh.open(config.to_zenoh())
-        except zenoh.ZError as err:  # one line naming the endpoint, not a Rust backtrace
-            raise _open_error(config, err) from None
+        self.session: Any = _open(config)
         self._pubs: dict[str, Any] = {}
         self._inbox: collections.deque[tuple[FrameHandler, str, bytes]] = collections.deque()
         self._inbox_bytes = 0
@@ -453,9 +480,6 @@ def run_router(listen: Sequence[str], stop: threading.Event,
     with _dictionary(security) as words:
         config = ZenohConfig(mode="router", listen=tuple(listen),
                              extra=link_extra(security, listening=True, dictionary_file=words))
-        try:
-            session = zenoh.open(config.to_zenoh())
-        except zenoh.ZError as err:
-            raise _open_error(config, err) from None
+        session = _open(config)
     with session:
         stop.wait()

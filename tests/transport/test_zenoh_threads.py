@@ -7,9 +7,12 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
-from tests.helpers import free_port
-from transport.zenoh_threads import ONE_THREAD, VARIABLE, one_thread_unless_set
+import pytest
+
+from tests.helpers import SWARM, free_port
+from transport.zenoh_threads import ONE_THREAD, VARIABLE, one_thread_unless_set, problem
 
 #: a host's entry point up to its session (its coroutine replaced by one that notes the
 #: variable), then a router session and a client of it, which start every one of Zenoh's
@@ -86,3 +89,43 @@ def test_the_world_keeps_zenohs_threads() -> None:
                           "print(os.environ.get('ZENOH_RUNTIME'))"],
                          env=clean, capture_output=True, text=True, check=True, timeout=120)
     assert out.stdout.split()[-1] == "None"
+
+
+@pytest.mark.parametrize("value", [
+    ONE_THREAD, "()", "(rx: (worker_threads: 1))", "(app: (worker_threads: 2,),)",
+    "  (\n rx: (handover: app),\n app: (worker_threads: 2, max_blocking_threads: 4)\n)\n"])
+def test_values_zenoh_reads_pass_the_check(value: str) -> None:
+    assert problem({VARIABLE: value}) is None
+    assert problem({}) is None
+
+
+@pytest.mark.parametrize(("value", "says"), [
+    ("garbage", "expected '('"), ("", "expected '('"),
+    ("(rx: (handover: foo))", "handover names one of"),
+    ("(rx: (worker_threads: 0))", "worker_threads is a whole number >= 1"),
+    ("(rx: (threads: 1))", "'threads' is not a runtime parameter"),
+    ("(rx: (handover: app)", "expected ')' at the end"),
+    ("(rx: (handover: app)) x", "after the closing ')'"),
+    ("(rx: (), rx: ())", "rx is given twice"),
+    ("(gpu: ())", "'gpu' is not one of Zenoh's runtimes"),
+])
+def test_values_zenoh_cannot_read_are_named(value: str, says: str) -> None:
+    got = problem({VARIABLE: value})
+    assert got is not None and got.startswith(f"{VARIABLE}=") and says in got, got
+
+
+@pytest.mark.parametrize("how", [["--transport", "zenoh"], ["--processes", "2"]])
+def test_a_run_with_a_value_zenoh_cannot_read_is_one_line(how: list[str],
+                                                           tmp_path: Path) -> None:
+    """Zenoh parses the variable with an unwrap: without the check, a Rust panic and its
+    backtrace from the world and from every host."""
+    env = {**os.environ, VARIABLE: "(rx: (worker_threads: 0))", "RUST_BACKTRACE": "1"}
+    p = subprocess.run([*SWARM, "run", *how, "--limit-time", "20", "--out",
+                        str(tmp_path / "run")], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2, p.stderr[-2000:]
+    errors = [line for line in p.stderr.splitlines() if line.startswith("swarm: error:")]
+    assert errors == [f"swarm: error: {VARIABLE}='(rx: (worker_threads: 0))': worker_threads "
+                      f"is a whole number >= 1, got '0'; unset it for Zenoh's defaults"]
+    assert "panicked" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert not (tmp_path / "run" / "result.json").exists()
