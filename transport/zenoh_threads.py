@@ -19,9 +19,11 @@ namespace test) stalled every other link too, and the world declared the healthy
 gone with the cut one. So the world (the router of a ``--processes N`` run), ``swarm
 router`` and the viewer keep Zenoh's defaults. Measured on a 2-core machine, the default
 run over four host processes, 6 alternating pairs: wall 6.09 -> 5.65 s, CPU 10.2 -> 9.3 s
-(user and system), the same schedule digest. (The world on one thread as well gained
-about as much, 6.42 -> 5.81 s in another set of six, and 1,000 agents over four hosts
-kept their epoch time, 0.22-0.23 s: the router's threads are not what costs.)
+(user and system), the same schedule digest; in ``bench.runtimes --targets`` twice
+0.87x of the wall and 0.85-0.87x of the CPU. (The world on one thread as well gained
+about as much, 6.42 -> 5.81 s in another set of six.) At 1,000 agents over four hosts
+the epoch time stayed within the machine's noise (0.212 against 0.210 s, medians of 5
+pairs; a single pair twice 13-17 % slower).
 
 A value someone set is kept (a host started with ``ZENOH_RUNTIME`` in its environment
 runs as it says), and checked (:func:`problem`) before a session opens: Zenoh parses it
