@@ -81,7 +81,9 @@ def problem(environ: Mapping[str, str] = os.environ) -> str | None:
             raise ValueError(f"expected {want!r} at {' '.join(tokens[i:i + 3]) or 'the end'}")
         return i + 1
 
-    def items(i: int, one: object) -> int:  # '(' [item (',' item)* [',']] ')'
+    def items(i: int, one: object, name: str) -> int:  # [name] '(' [item (',' item)* [',']] ')'
+        if i < len(tokens) and tokens[i] == name:  # (RON's optional struct name)
+            i += 1
         i = take(i, "(")
         while i < len(tokens) and tokens[i] != ")":
             i = one(i)  # type: ignore[operator]
@@ -99,10 +101,16 @@ def problem(environ: Mapping[str, str] = os.environ) -> str | None:
         if name in seen:
             raise ValueError(f"{name} is given twice")
         seen.add(name)
-        return items(take(i + 1, ":"), param)
+        given.clear()
+        return items(take(i + 1, ":"), param, "RuntimeParamHelper")
+
+    given: set[str] = set()
 
     def param(i: int) -> int:
         name = tokens[i] if i < len(tokens) else ""
+        if name in given:
+            raise ValueError(f"{name} is given twice")
+        given.add(name)
         i = take(i + 1, ":")
         got = tokens[i] if i < len(tokens) else ""
         if name in _COUNTS:
@@ -118,7 +126,7 @@ def problem(environ: Mapping[str, str] = os.environ) -> str | None:
         return i + 1
 
     try:
-        end = items(0, runtime)
+        end = items(0, runtime, "AbstractRuntimeParam")
     except ValueError as err:
         return f"{where}: {err}"
     if end != len(tokens):

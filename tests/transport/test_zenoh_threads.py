@@ -93,6 +93,7 @@ def test_the_world_keeps_zenohs_threads() -> None:
 
 @pytest.mark.parametrize("value", [
     ONE_THREAD, "()", "(rx: (worker_threads: 1))", "(app: (worker_threads: 2,),)",
+    "AbstractRuntimeParam(rx: RuntimeParamHelper(handover: app))",
     "  (\n rx: (handover: app),\n app: (worker_threads: 2, max_blocking_threads: 4)\n)\n"])
 def test_values_zenoh_reads_pass_the_check(value: str) -> None:
     assert problem({VARIABLE: value}) is None
@@ -107,6 +108,8 @@ def test_values_zenoh_reads_pass_the_check(value: str) -> None:
     ("(rx: (handover: app)", "expected ')' at the end"),
     ("(rx: (handover: app)) x", "after the closing ')'"),
     ("(rx: (), rx: ())", "rx is given twice"),
+    ("(rx: (handover: app, handover: tx))", "handover is given twice"),
+    ("(rx: RuntimeParam(handover: app))", "expected '('"),
     ("(gpu: ())", "'gpu' is not one of Zenoh's runtimes"),
 ])
 def test_values_zenoh_cannot_read_are_named(value: str, says: str) -> None:
