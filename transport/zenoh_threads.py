@@ -19,11 +19,12 @@ namespace test) stalled every other link too, and the world declared the healthy
 gone with the cut one. So the world (the router of a ``--processes N`` run), ``swarm
 router`` and the viewer keep Zenoh's defaults. Measured on a 2-core machine, the default
 run over four host processes, 6 alternating pairs: wall 6.09 -> 5.65 s, CPU 10.2 -> 9.3 s
-(user and system), the same schedule digest; in ``bench.runtimes --targets`` twice
-0.87x of the wall and 0.85-0.87x of the CPU. (The world on one thread as well gained
-about as much, 6.42 -> 5.81 s in another set of six.) At 1,000 agents over four hosts
-the epoch time stayed within the machine's noise (0.212 against 0.210 s, medians of 5
-pairs; a single pair twice 13-17 % slower).
+(user and system), the same schedule digest; in ``bench.runtimes --targets`` three
+times 0.87x, 0.87x and 0.93x of the wall. (The world on one thread as well gained about
+as much, 6.42 -> 5.81 s in another set of six.) At 1,000 agents over four hosts (250 a
+host, far more traffic a thread) it is probably a little slower: the epoch p50 1.06x,
+1.13x and 1.17x in the bench's single pairs, 1.01x and 1.15x as medians of 5 and 4
+alternating pairs (0.21-0.37 s, under the 0.5 s target either way).
 
 A value someone set is kept (a host started with ``ZENOH_RUNTIME`` in its environment
 runs as it says), and checked (:func:`problem`) before a session opens: Zenoh parses it
