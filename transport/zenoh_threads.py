@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Mapping, MutableMapping
+from collections.abc import Callable, Mapping, MutableMapping
 
 #: the variable Zenoh reads (in RON) for its runtimes' parameters
 VARIABLE = "ZENOH_RUNTIME"
@@ -55,14 +55,17 @@ def one_thread_unless_set(environ: MutableMapping[str, str] = os.environ) -> Non
 #: Zenoh's runtimes and the parameters each takes (zenoh-runtime's ``RuntimeParam``)
 RUNTIMES = ("app", "acc", "tx", "rx", "net")
 _COUNTS = ("worker_threads", "max_blocking_threads")
+#: the most threads a count may ask for (a typo of a few digits is not a thread pool)
+MAX_THREADS = 4096
 _TOKEN = re.compile(r"\s*(?:([A-Za-z_][A-Za-z0-9_]*)|(\d+)|([():,]))")
 
 
 def problem(environ: Mapping[str, str] = os.environ) -> str | None:
     """What is wrong with ``ZENOH_RUNTIME`` in ``environ`` (None: unset, or of the form
     ``(rx: (handover: app), app: (worker_threads: 2), ...)``: each of Zenoh's runtimes at
-    most once, with ``worker_threads`` and ``max_blocking_threads`` at least 1 and
-    ``handover`` another runtime)."""
+    most once, with ``worker_threads`` and ``max_blocking_threads`` in [1,
+    :data:`MAX_THREADS`] and ``handover`` a runtime, no parameter twice; RON's optional
+    struct names ``AbstractRuntimeParam`` and ``RuntimeParamHelper`` as Zenoh reads them)."""
     value = environ.get(VARIABLE)
     if value is None:
         return None
@@ -82,12 +85,14 @@ def problem(environ: Mapping[str, str] = os.environ) -> str | None:
             raise ValueError(f"expected {want!r} at {' '.join(tokens[i:i + 3]) or 'the end'}")
         return i + 1
 
-    def items(i: int, one: object, name: str) -> int:  # [name] '(' [item (',' item)* [',']] ')'
-        if i < len(tokens) and tokens[i] == name:  # (RON's optional struct name)
+    def items(i: int, one: Callable[[int], int], name: str) -> int:
+        """``[name] '(' [one (',' one)* [',']] ')'`` from token ``i`` on (a RON struct,
+        its name optional): the index after it."""
+        if i < len(tokens) and tokens[i] == name:
             i += 1
         i = take(i, "(")
         while i < len(tokens) and tokens[i] != ")":
-            i = one(i)  # type: ignore[operator]
+            i = one(i)
             if i < len(tokens) and tokens[i] != ")":
                 i = take(i, ",")
         return take(i, ")")
@@ -115,8 +120,9 @@ def problem(environ: Mapping[str, str] = os.environ) -> str | None:
         i = take(i + 1, ":")
         got = tokens[i] if i < len(tokens) else ""
         if name in _COUNTS:
-            if not got.isdigit() or int(got) < 1:
-                raise ValueError(f"{name} is a whole number >= 1, got {got or 'nothing'!r}")
+            if not got.isdigit() or not 1 <= int(got) <= MAX_THREADS:
+                raise ValueError(f"{name} is a whole number in [1, {MAX_THREADS}], got "
+                                 f"{got[:20] or 'nothing'!r}")
         elif name == "handover":
             if got not in RUNTIMES:
                 raise ValueError(f"handover names one of {', '.join(RUNTIMES)}, got "

@@ -103,7 +103,8 @@ def test_values_zenoh_reads_pass_the_check(value: str) -> None:
 @pytest.mark.parametrize(("value", "says"), [
     ("garbage", "expected '('"), ("", "expected '('"),
     ("(rx: (handover: foo))", "handover names one of"),
-    ("(rx: (worker_threads: 0))", "worker_threads is a whole number >= 1"),
+    ("(rx: (worker_threads: 0))", "worker_threads is a whole number in [1, 4096]"),
+    ("(rx: (max_blocking_threads: 99999999999999999999999))", "got '99999999999999999999'"),
     ("(rx: (threads: 1))", "'threads' is not a runtime parameter"),
     ("(rx: (handover: app)", "expected ')' at the end"),
     ("(rx: (handover: app)) x", "after the closing ')'"),
@@ -129,6 +130,7 @@ def test_a_run_with_a_value_zenoh_cannot_read_is_one_line(how: list[str],
     assert p.returncode == 2, p.stderr[-2000:]
     errors = [line for line in p.stderr.splitlines() if line.startswith("swarm: error:")]
     assert errors == [f"swarm: error: {VARIABLE}='(rx: (worker_threads: 0))': worker_threads "
-                      f"is a whole number >= 1, got '0'; unset it for Zenoh's defaults"]
+                      f"is a whole number in [1, 4096], got '0'; unset it for Zenoh's "
+                      f"defaults"]
     assert "panicked" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
     assert not (tmp_path / "run" / "result.json").exists()
