@@ -25,27 +25,23 @@ from typing import Any
 
 def run(scenario: str, hosts: int) -> dict[str, Any]:
     """One run with ``hosts`` hosts in this process in virtual time: CPU s and figures."""
-    from scenarios.convert import world_setup
-    from scenarios.resolve import resolve_scenario
+    from scenarios.resolve import resolve_run
     from swarm.metrics import schedule_digest
-    from swarm.runtime.run import resolve_params
-    from swarm.runtime.spec import HostSpec, cell_km_of
+    from swarm.runtime.run import RunSpec
     from swarm.runtime.worldnode import NetRuntime
-    from swarm.simulation import RunConfig, simulate
+    from swarm.simulation import simulate
     from swarm.testing import VirtualClockLoop
     from transport.memory import MemoryTransport
 
-    setup = world_setup(resolve_scenario(scenario, 0))
-    config = RunConfig()
-    spec = HostSpec.of("hoas-paln", resolve_params("hoas-paln", {}, config.limit_time), 0,
-                       cell_km=cell_km_of(setup.agents))
+    resolved = resolve_run(RunSpec(scenario=scenario))  # the run `swarm run` would make
+    setup = resolved.setup
     bus = MemoryTransport(loop=VirtualClockLoop())
     assert bus.loop is not None
     cpu0 = time.process_time()
-    rt = NetRuntime(spec, [a.id for a in setup.agents], local_hosts=hosts, transport=bus,
+    rt = NetRuntime(resolved.host, [a.id for a in setup.agents], local_hosts=hosts, transport=bus,
                     loop=bus.loop, positions={a.id: (a.x, a.y) for a in setup.agents})
     try:
-        _, rec = simulate(setup, config, rt)
+        _, rec = simulate(setup, resolved.config, rt)
     finally:
         rt.close()
         bus.loop.close()

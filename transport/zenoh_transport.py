@@ -112,16 +112,13 @@ def _open(config: ZenohConfig) -> Any:
 
 
 def _panic_error(err: BaseException) -> TransportError:
-    """A one-line :class:`TransportError` for a panic inside ``zenoh.open``: the one seen
-    is Zenoh failing to parse its runtimes' variable (``ZENOH_RUNTIME``, which it reads at
-    the first session of a process), which is named with its value."""
+    """A one-line :class:`TransportError` for a panic inside ``zenoh.open`` (the one
+    known, a ``ZENOH_RUNTIME`` Zenoh cannot read, is refused before it by
+    :func:`transport.zenoh_threads.problem`; this names the variable if it is set)."""
     text = str(err).splitlines()[0] if str(err) else type(err).__name__
     runtime = os.environ.get(zenoh_threads.VARIABLE)
-    if runtime is not None and "RuntimeParam" in text:
-        return TransportError(f"{zenoh_threads.VARIABLE}={runtime[:200]!r} is not a Zenoh "
-                              f"runtime configuration (RON, such as "
-                              f"{zenoh_threads.ONE_THREAD!r}); unset it for Zenoh's defaults")
-    return TransportError(f"zenoh failed to open a session: {text[:300]}")
+    named = f" ({zenoh_threads.VARIABLE}={runtime[:200]!r})" if runtime is not None else ""
+    return TransportError(f"zenoh failed to open a session{named}: {text[:300]}")
 
 
 def _open_error(config: ZenohConfig, err: Exception) -> TransportError:

@@ -80,8 +80,9 @@ def test_zenoh_runtimes_someone_set_are_kept() -> None:
     assert empty == {VARIABLE: ONE_THREAD}
 
 
-def test_the_world_keeps_zenohs_threads() -> None:
-    """The command itself (the world, the router of a multi-process run) sets nothing."""
+def test_the_command_itself_sets_no_runtimes() -> None:
+    """The command's process (the world, the router of a multi-process run) leaves the
+    variable unset, so its session keeps Zenoh's threads."""
     clean = {k: v for k, v in os.environ.items() if k != VARIABLE}
     out = subprocess.run([sys.executable, "-c", "import os, sys; sys.argv = ['swarm', "
                           "'--version']\nfrom tools.commands import entry\ntry:\n"
