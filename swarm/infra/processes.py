@@ -16,7 +16,8 @@ lives in a :class:`Workers` pool, which uses both). That one way holds these pro
 * **SIGTERM is the child's to act on** as its caller says (``on_sigterm``): ``"exit"``
   (the default action: it ends at once; a host, a solver sitting in C code) or
   ``"raise"`` (:class:`~swarm.infra.interrupts.Terminated` is raised where it is: a run
-  in progress unwinds, its runtime closes, it writes nothing half).
+  in progress unwinds, its runtime closes, it writes nothing half; raised once: a later
+  SIGTERM ends the child at once, wherever it lands).
 * **Nothing is left behind.** :func:`stop` joins every child it ends, so none is left a
   zombie. Starting a process with multiprocessing's ``spawn`` method also starts its
   resource tracker, a helper process that ignores SIGINT and SIGTERM and lives until its
@@ -87,10 +88,32 @@ def die_with_parent(parent_pid: int | None = None) -> bool:
     return True
 
 
+#: in a child whose caller asked for ``on_sigterm="raise"``: the next SIGTERM raises
+#: :class:`~swarm.infra.interrupts.Terminated` (True until the first one, or until the
+#: target ends)
+_sigterm_raises = False
+
+
+def _child_sigterm(signum: int, frame: Any) -> None:
+    """The SIGTERM handler of an ``on_sigterm="raise"`` child. The first SIGTERM raises
+    :class:`~swarm.infra.interrupts.Terminated` where the child is, so its work unwinds;
+    any later one, and one after the target ended, ends the process at once with
+    :data:`EXIT_INTERRUPTED`, wherever it lands. An interrupted pool's worker gets two or
+    three SIGTERMs close together (the process group's, then the pool's own): a second
+    Terminated raised while the first was being handled (inside the very call that
+    restored the default handler) escaped as multiprocessing's traceback (seen in CI)."""
+    global _sigterm_raises
+    if _sigterm_raises:
+        _sigterm_raises = False
+        interrupts.on_sigterm(signum, frame)  # (raises)
+    os._exit(EXIT_INTERRUPTED)
+
+
 def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., object],
                 args: tuple[Any, ...]) -> None:
     """What every child runs first (in the child): the promises of the module, then
     ``target(*args)``. An interrupt ends it quietly with :data:`EXIT_INTERRUPTED`."""
+    global _sigterm_raises
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (one that came since birth was blocked:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # now it is discarded)
     # (a forked child's inheritance, no-ops for a spawned one: the parent's SIGTERM handler,
@@ -99,25 +122,22 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
     signal.set_wakeup_fd(-1)
     die_with_parent(parent_pid)  # even a kill -9 of the parent
     interrupts.hush_finalizers()
-    if on_sigterm == "raise":
-        signal.signal(signal.SIGTERM, interrupts.on_sigterm)  # raised, and raised again if swallowed
     try:
-        # a forked child is born with SIGTERM blocked too (it had its parent's handler until
-        # the line above): one that came meanwhile lands now, as its caller asked
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-        target(*args)
-    except KeyboardInterrupt:  # (Terminated): its caller asked for it, and said so
-        # a second SIGTERM from here on (the group's, then the pool's own) ends the process
-        # as the default does, not as a Terminated raised into the SystemExit below, which
-        # multiprocessing printed as a traceback (seen under load in an interrupted grid)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        try:
+            if on_sigterm == "raise":  # (inside the try: the one Terminated is caught below)
+                _sigterm_raises = True
+                signal.signal(signal.SIGTERM, _child_sigterm)
+            # a forked child is born with SIGTERM blocked too (it had its parent's handler
+            # until the lines above): one that came meanwhile lands now, as its caller asked
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+            target(*args)
+        finally:
+            # what is left is the interpreter's exit (multiprocessing's clean-up): a SIGTERM
+            # now ends the process at once, not as a Terminated raised into that clean-up
+            _sigterm_raises = False
+    except KeyboardInterrupt:  # (Terminated, at most one): its caller asked for it
         interrupts.note_interrupt()
         raise SystemExit(EXIT_INTERRUPTED) from None
-    finally:
-        # what is left is the interpreter's exit (multiprocessing's clean-up): a SIGTERM
-        # now ends the process as the default does, not as a Terminated raised into that
-        # clean-up, which escaped it as a traceback on the terminal
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 @contextlib.contextmanager

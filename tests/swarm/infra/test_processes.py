@@ -108,6 +108,41 @@ def test_an_interrupt_ends_the_workers_as_the_pool_says(tmp_path: Path, on_inter
     assert not multiprocessing.active_children()
 
 
+def _swallow_one(path: str) -> None:
+    """Mark that the call began, swallow the first Terminated (as numpy can), then send
+    this process a second SIGTERM and say (a file) whether it was raised again."""
+    try:
+        Path(path).write_text("began")
+        while True:
+            time.sleep(0.05)  # until SIGTERM ends the call
+    except interrupts.Terminated:
+        pass
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)  # the second, as the pool's own would land
+        time.sleep(5.0)
+    except interrupts.Terminated:
+        Path(path + ".again").write_text("a second Terminated was raised")
+
+
+@pytest.mark.slow
+def test_a_raising_child_raises_one_terminated_and_a_second_sigterm_ends_it(
+        tmp_path: Path) -> None:
+    # two SIGTERMs close together (the group's, the pool's) must not raise a second
+    # Terminated into the handling of the first, where it escaped as a traceback
+    mark = tmp_path / "began"
+    p = processes.start(_swallow_one, (str(mark),), name="probe", on_sigterm="raise")
+    try:
+        end = time.monotonic() + 60.0
+        while not mark.exists() and time.monotonic() < end:
+            time.sleep(0.02)  # polling for the call to begin, with a deadline
+        p.terminate()
+        p.join(30.0)
+    finally:
+        processes.stop([p], grace_s=0.0)
+    assert not Path(str(mark) + ".again").exists()
+    assert p.exitcode == processes.EXIT_INTERRUPTED
+
+
 #: set by the parent before it starts a child: a forked child sees it, a spawned one not
 MARK = "module"
 
