@@ -70,6 +70,7 @@ def fresh_checkout(dest: Path) -> Path:
 
 
 @pytest.mark.slow  # every recipe of a document: runs, grids, servers, a browser page
+@pytest.mark.timeout(0)  # (no suite limit: each block has its own, BLOCK_TIMEOUT_S)
 @pytest.mark.parametrize("doc", RUNNABLE)
 def test_the_recipes_of_a_document_run_as_written(doc: str, tmp_path: Path) -> None:
     root = fresh_checkout(tmp_path / "checkout")

@@ -302,13 +302,24 @@ def test_a_page_that_cannot_keep_up_loses_frames_of_its_view_only() -> None:
     (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "a/b"], "one key chunk"),
     (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--port", "70000"],
      "not a TCP port"),
-    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--key-file", "/nonexistent"],
-     "--key-file /nonexistent"),
+    # (a key file not there yet is waited for: the run writes it; one that is there and is
+    # not a key is an error; {dir} is the test's folder, {garbage} a file in it)
+    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--key-file", "{dir}"],
+     "--key-file {dir}: Is a directory"),
+    (["--live", "--connect", "tcp/127.0.0.1:1", "--run-id", "x", "--key-file", "{garbage}"],
+     "--key-file {garbage}: not a key (64 hex digits)"),
 ])
 def test_bad_live_options_are_one_line_errors(
-        args: list[str], error: str, capsys: pytest.CaptureFixture[str]) -> None:
+        args: list[str], error: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
     from tools.commands.cli import main
 
+    garbage = tmp_path / "garbage.key"
+    garbage.write_text("not hex\n")
+    garbage.chmod(0o600)
+    where = {"dir": str(tmp_path), "garbage": str(garbage)}
+    args = [a.format(**where) for a in args]
+    error = error.format(**where)
     assert main(["view", *args]) == 2
     err = capsys.readouterr().err
     assert error in err and "Traceback" not in err
