@@ -16,8 +16,8 @@ lives in a :class:`Workers` pool, which uses both). That one way holds these pro
 * **SIGTERM is the child's to act on** as its caller says (``on_sigterm``): ``"exit"``
   (the default action: it ends at once; a host, a solver sitting in C code) or
   ``"raise"`` (:class:`~swarm.infra.interrupts.Terminated` is raised where it is: a run
-  in progress unwinds, its runtime closes, it writes nothing half; raised once: a later
-  SIGTERM ends the child at once, wherever it lands).
+  in progress unwinds, its runtime closes, it writes nothing half; once the child's work
+  has ended, a later SIGTERM ends it at once, wherever it lands).
 * **Nothing is left behind.** :func:`stop` joins every child it ends, so none is left a
   zombie. Starting a process with multiprocessing's ``spawn`` method also starts its
   resource tracker, a helper process that ignores SIGINT and SIGTERM and lives until its
@@ -88,23 +88,23 @@ def die_with_parent(parent_pid: int | None = None) -> bool:
     return True
 
 
-#: in a child whose caller asked for ``on_sigterm="raise"``: the next SIGTERM raises
-#: :class:`~swarm.infra.interrupts.Terminated` (True until the first one, or until the
-#: target ends)
+#: in a child whose caller asked for ``on_sigterm="raise"``: a SIGTERM now raises
+#: :class:`~swarm.infra.interrupts.Terminated` (True while its target runs)
 _sigterm_raises = False
 
 
 def _child_sigterm(signum: int, frame: Any) -> None:
-    """The SIGTERM handler of an ``on_sigterm="raise"`` child. The first SIGTERM raises
-    :class:`~swarm.infra.interrupts.Terminated` where the child is, so its work unwinds;
-    any later one, and one after the target ended, ends the process at once with
-    :data:`EXIT_INTERRUPTED`, wherever it lands. An interrupted pool's worker gets two or
-    three SIGTERMs close together (the process group's, then the pool's own): a second
-    Terminated raised while the first was being handled (inside the very call that
-    restored the default handler) escaped as multiprocessing's traceback (seen in CI)."""
-    global _sigterm_raises
+    """The SIGTERM handler of an ``on_sigterm="raise"`` child. While the target runs, a
+    SIGTERM raises :class:`~swarm.infra.interrupts.Terminated` where the child is, so its
+    work unwinds (and a later one raises it again, should the first have been swallowed).
+    Once the target has ended, by an interrupt or not, a SIGTERM ends the process at once
+    with :data:`EXIT_INTERRUPTED`, wherever it lands: an interrupted pool's worker gets
+    two or three SIGTERMs close together (the process group's, then the pool's own), and a
+    Terminated raised into the handling of the first one (it landed inside the very call
+    that restored the default handler) escaped as multiprocessing's traceback (seen in
+    CI). The switch is a flag set by plain assignments, which no signal handler can
+    interrupt halfway, not a handler changed by a call."""
     if _sigterm_raises:
-        _sigterm_raises = False
         interrupts.on_sigterm(signum, frame)  # (raises)
     os._exit(EXIT_INTERRUPTED)
 
@@ -124,7 +124,7 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
     interrupts.hush_finalizers()
     try:
         try:
-            if on_sigterm == "raise":  # (inside the try: the one Terminated is caught below)
+            if on_sigterm == "raise":  # (inside the try: a Terminated from here is caught below)
                 _sigterm_raises = True
                 signal.signal(signal.SIGTERM, _child_sigterm)
             # a forked child is born with SIGTERM blocked too (it had its parent's handler
@@ -132,10 +132,17 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
             target(*args)
         finally:
-            # what is left is the interpreter's exit (multiprocessing's clean-up): a SIGTERM
-            # now ends the process at once, not as a Terminated raised into that clean-up
+            # (first, before any call: from here a SIGTERM ends the process at once, not
+            # as a Terminated raised into this handling or multiprocessing's clean-up)
             _sigterm_raises = False
-    except KeyboardInterrupt:  # (Terminated, at most one): its caller asked for it
+    except BaseException as err:
+        _sigterm_raises = False  # (already so; said again before the first call)
+        # a Terminated (its caller asked for it), or another error it became: one that
+        # lands inside an import or a class body (a spawned worker unpickling its first
+        # call imports the call's module) can come out as an ImportError or RuntimeError
+        # raised from it (:func:`~swarm.infra.interrupts.interrupt_in`)
+        if interrupts.interrupt_in(err) is None:
+            raise
         interrupts.note_interrupt()
         raise SystemExit(EXIT_INTERRUPTED) from None
 
@@ -269,6 +276,8 @@ def _serve(conn: connection.Connection) -> None:
         try:
             answer: tuple[bool, Any] = (True, fn(*args))
         except Exception as err:  # the call's failure is its caller's to report
+            if interrupts.interrupt_in(err) is not None:
+                raise  # (an interrupt that came out as another error: not the call's)
             answer = (False, describe(err))
         with interrupts.signals_deferred():  # an answer goes whole or not at all
             try:

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -118,28 +119,94 @@ def _swallow_one(path: str) -> None:
     except interrupts.Terminated:
         pass
     try:
-        os.kill(os.getpid(), signal.SIGTERM)  # the second, as the pool's own would land
+        os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(5.0)
     except interrupts.Terminated:
-        Path(path + ".again").write_text("a second Terminated was raised")
+        Path(path + ".again").write_text("raised again")
+
+
+def _wait_out(path: str) -> None:
+    end = time.monotonic() + 60.0
+    while not Path(path).exists() and time.monotonic() < end:
+        time.sleep(0.02)  # polling for the call to begin, with a deadline
 
 
 @pytest.mark.slow
-def test_a_raising_child_raises_one_terminated_and_a_second_sigterm_ends_it(
-        tmp_path: Path) -> None:
-    # two SIGTERMs close together (the group's, the pool's) must not raise a second
-    # Terminated into the handling of the first, where it escaped as a traceback
-    mark = tmp_path / "began"
-    p = processes.start(_swallow_one, (str(mark),), name="probe", on_sigterm="raise")
+def test_a_swallowed_terminated_is_raised_again_by_the_next_sigterm(tmp_path: Path) -> None:
+    mark = str(tmp_path / "began")
+    p = processes.start(_swallow_one, (mark,), name="probe", on_sigterm="raise")
     try:
-        end = time.monotonic() + 60.0
-        while not mark.exists() and time.monotonic() < end:
-            time.sleep(0.02)  # polling for the call to begin, with a deadline
+        _wait_out(mark)
         p.terminate()
         p.join(30.0)
     finally:
         processes.stop([p], grace_s=0.0)
-    assert not Path(str(mark) + ".again").exists()
+    assert Path(mark + ".again").exists() and p.exitcode == 0  # (it then returned)
+
+
+def _second_sigterm_in_the_handling(path: str) -> None:
+    """From now on, every call this child makes to ``signal.signal`` or
+    ``interrupts.note_interrupt`` is where a second SIGTERM lands (sent first, so its
+    handler runs right there); then mark that the call began and sit until the first
+    SIGTERM ends it."""
+    def landing(fn: Any) -> Any:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            if sys._getframe(1).f_code.co_name != "_remember":  # (not the handler's own)
+                os.kill(os.getpid(), signal.SIGTERM)  # (delivered before kill returns)
+            return fn(*args, **kwargs)
+        return call
+
+    signal.signal = landing(signal.signal)  # type: ignore[assignment]
+    interrupts.note_interrupt = landing(interrupts.note_interrupt)  # type: ignore[assignment]
+    Path(path).write_text("began")
+    while True:
+        time.sleep(0.05)  # until SIGTERM ends the call
+
+
+@pytest.mark.slow
+def test_a_sigterm_landing_while_a_child_handles_its_interrupt_ends_it_quietly(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    # the group's SIGTERM, then the pool's own, close together: the second landed inside
+    # the first's handling and escaped as multiprocessing's traceback (seen in CI)
+    mark = str(tmp_path / "began")
+    p = processes.start(_second_sigterm_in_the_handling, (mark,), name="probe",
+                        on_sigterm="raise")
+    try:
+        _wait_out(mark)
+        p.terminate()
+        p.join(30.0)
+    finally:
+        processes.stop([p], grace_s=0.0)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err[-3000:]
+    assert p.exitcode == processes.EXIT_INTERRUPTED
+
+
+def _interrupt_becomes_another_error(path: str) -> None:
+    """Mark that the call began, sit until SIGTERM, and let the Terminated come out as
+    another error, as one that lands inside an import or a class body can."""
+    try:
+        Path(path).write_text("began")
+        while True:
+            time.sleep(0.05)
+    except interrupts.Terminated as err:
+        raise RuntimeError("Error calling __set_name__ on '_Field' instance") from err
+
+
+@pytest.mark.slow
+def test_an_interrupt_that_came_out_as_another_error_ends_the_child_quietly(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    mark = str(tmp_path / "began")
+    p = processes.start(_interrupt_becomes_another_error, (mark,), name="probe",
+                        on_sigterm="raise")
+    try:
+        _wait_out(mark)
+        p.terminate()
+        p.join(30.0)
+    finally:
+        processes.stop([p], grace_s=0.0)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err[-3000:]
     assert p.exitcode == processes.EXIT_INTERRUPTED
 
 
