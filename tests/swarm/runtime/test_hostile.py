@@ -1,10 +1,10 @@
 """A hostile publisher against a live networked run: a second Zenoh session without the
-run key connects to the run's router and publishes random bytes, wrong-schema frames,
-genuine frames re-signed with a wrong key (and edited: busy beacons, NaN positions,
-future epochs), forged control messages (everyone stays, stop), replays of genuine
-frames, and a flood of 10^5 frames for future epochs. The schedule digest equals the
-clean run's, the rejections are counted, and the run's resident memory (world and host
-processes, peak) stays within 50 MB of the clean run's."""
+run key connects to the run's router (started first, as `swarm router`) and publishes
+random bytes, wrong-schema frames, genuine frames re-signed with a wrong key (and edited:
+busy beacons, NaN positions, future epochs), forged control messages (everyone stays,
+stop), replays of genuine frames, and a flood of 10^5 frames for future epochs. The
+schedule digest equals the clean run's, the rejections are counted, and the run's
+resident memory (world and host processes, peak) stays within 50 MB of the clean run's."""
 
 from __future__ import annotations
 
@@ -56,17 +56,29 @@ def _children(pid: int) -> set[int]:
 
 
 def _run(tmp: Path, name: str, attack: bool) -> tuple[dict[str, Any], int, Any]:
-    """One run as a subprocess; the peak resident memory of it and its hosts, in kB."""
+    """One run as a subprocess; the peak resident memory of it and its hosts, in kB.
+
+    The run's router is started first and Mallory's subscription is declared on it before
+    the world starts: the run takes about a second, and a Mallory that connected to a
+    world's own router once it listened could retry its way in after the run had ended
+    (it heard nothing, seen on a fast machine)."""
     endpoint = free_tcp_endpoint()
     out = tmp / name
-    world = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "1", "--limit-time", "120",
-                              "--processes", "2", "--listen", endpoint, "--run-id", RUN,
-                              "--key-file", str(tmp / f"{name}.key"), "--quiet",
-                              "--out", str(out)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    mallory = Mallory(endpoint) if attack else None
-    peak: dict[int, int] = {}
+    router = subprocess.Popen([*SWARM, "router", "--listen", endpoint],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    world = None
+    mallory = None
     try:
+        assert router.stderr is not None
+        line = router.stderr.readline()  # (it says so once it listens)
+        assert "listening on" in line, line + router.stderr.read()[-3000:]
+        mallory = Mallory(endpoint) if attack else None
+        world = subprocess.Popen([*SWARM, "run", "random_10", "--seed", "1", "--limit-time",
+                                  "120", "--processes", "2", "--connect", endpoint, "--run-id",
+                                  RUN, "--key-file", str(tmp / f"{name}.key"), "--quiet",
+                                  "--out", str(out)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        peak: dict[int, int] = {}
         while True:  # sample the peaks (VmHWM only grows) until the world exits
             for pid in {world.pid, *_children(world.pid)}:
                 peak[pid] = max(peak.get(pid, 0), _rss_kb(pid))
@@ -78,9 +90,15 @@ def _run(tmp: Path, name: str, attack: bool) -> tuple[dict[str, Any], int, Any]:
     finally:
         if mallory is not None:
             mallory.close()
-        if world.poll() is None:
-            world.kill()
-        _, err = world.communicate(timeout=30)
+        for p in (world, router):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        err = world.communicate(timeout=30)[1] if world is not None else ""
+        router.communicate(timeout=30)
     assert world.returncode == 0, err[-3000:]
     return json.loads((out / "result.json").read_text()), sum(peak.values()), mallory
 
