@@ -1,7 +1,8 @@
 """The builders the tests share (their fixtures are in ``tests/conftest.py``): where the
 repository is and the command line as a process; the worlds of named scenarios, made
 once; host specs of registered algorithms; agent hosts with their first epoch begun; the
-networked runtime in virtual time; small hand-built worlds and views; free ports."""
+networked runtime in virtual time; small hand-built worlds and views; free ports; the
+processes a test started, stopped."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import io
 import socket
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -135,6 +136,23 @@ def swarm_here(*args: str) -> subprocess.CompletedProcess[str]:
         except SystemExit as exit_:  # argparse: usage errors (2), --help and --version (0)
             code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
     return subprocess.CompletedProcess(["swarm", *args], code, out.getvalue(), err.getvalue())
+
+
+def stop_processes(procs: Iterable[subprocess.Popen[Any] | None], timeout_s: float = 30.0
+                   ) -> None:
+    """SIGTERM to each of ``procs`` still running (``None``: one never started), then wait
+    for every one; one that has not ended within ``timeout_s`` is killed. All are reaped
+    (their pipes, if any, are left for the caller to read)."""
+    started = [p for p in procs if p is not None]
+    for p in started:
+        if p.poll() is None:
+            p.terminate()
+    for p in started:
+        try:
+            p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=timeout_s)
 
 
 def uav(i: int, x: float, y: float, *, power: float = 40.0, full: float = 40.0, speed: float = 1.0,

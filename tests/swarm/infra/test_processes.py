@@ -12,6 +12,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Any
 
@@ -100,9 +102,7 @@ def test_an_interrupt_ends_the_workers_as_the_pool_says(tmp_path: Path, on_inter
     with pytest.raises(KeyboardInterrupt), pool:
         for key, _value, _failed in pool.map(_wait_for, [(0, ("",)), (1, (str(mark),))]):
             assert key == 0  # the first answered; the second sits in its call
-            end = time.monotonic() + 60.0
-            while not mark.exists() and time.monotonic() < end:
-                time.sleep(0.05)  # polling for the call to begin, with a deadline
+            _wait_out(mark)
             procs = [w.proc for w in pool._workers]
             raise KeyboardInterrupt  # what Ctrl-C raises in the caller
     assert [p.exitcode for p in procs] == [code, code]  # the idle one and the busy one
@@ -125,22 +125,29 @@ def _swallow_one(path: str) -> None:
         Path(path + ".again").write_text("raised again")
 
 
-def _wait_out(path: str) -> None:
+def _wait_out(path: str | Path) -> None:
     end = time.monotonic() + 60.0
     while not Path(path).exists() and time.monotonic() < end:
         time.sleep(0.02)  # polling for the call to begin, with a deadline
 
 
-@pytest.mark.slow
-def test_a_swallowed_terminated_is_raised_again_by_the_next_sigterm(tmp_path: Path) -> None:
+def _terminated(target: Callable[[str], None], tmp_path: Path) -> tuple[BaseProcess, str]:
+    """``target(mark)`` in a child that raises on SIGTERM; once it has marked that its call
+    began, one SIGTERM (as a pool sends), then the child reaped. The child and the mark."""
     mark = str(tmp_path / "began")
-    p = processes.start(_swallow_one, (mark,), name="probe", on_sigterm="raise")
+    p = processes.start(target, (mark,), name="probe", on_sigterm="raise")
     try:
         _wait_out(mark)
         p.terminate()
         p.join(30.0)
     finally:
         processes.stop([p], grace_s=0.0)
+    return p, mark
+
+
+@pytest.mark.slow
+def test_a_swallowed_terminated_is_raised_again_by_the_next_sigterm(tmp_path: Path) -> None:
+    p, mark = _terminated(_swallow_one, tmp_path)
     assert Path(mark + ".again").exists() and p.exitcode == 0  # (it then returned)
 
 
@@ -168,15 +175,7 @@ def test_a_sigterm_landing_while_a_child_handles_its_interrupt_ends_it_quietly(
         tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
     # the group's SIGTERM, then the pool's own, close together: the second landed inside
     # the first's handling and escaped as multiprocessing's traceback (seen in CI)
-    mark = str(tmp_path / "began")
-    p = processes.start(_second_sigterm_in_the_handling, (mark,), name="probe",
-                        on_sigterm="raise")
-    try:
-        _wait_out(mark)
-        p.terminate()
-        p.join(30.0)
-    finally:
-        processes.stop([p], grace_s=0.0)
+    p, _mark = _terminated(_second_sigterm_in_the_handling, tmp_path)
     err = capfd.readouterr().err
     assert "Traceback" not in err, err[-3000:]
     assert p.exitcode == processes.EXIT_INTERRUPTED
@@ -196,15 +195,7 @@ def _interrupt_becomes_another_error(path: str) -> None:
 @pytest.mark.slow
 def test_an_interrupt_that_came_out_as_another_error_ends_the_child_quietly(
         tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
-    mark = str(tmp_path / "began")
-    p = processes.start(_interrupt_becomes_another_error, (mark,), name="probe",
-                        on_sigterm="raise")
-    try:
-        _wait_out(mark)
-        p.terminate()
-        p.join(30.0)
-    finally:
-        processes.stop([p], grace_s=0.0)
+    p, _mark = _terminated(_interrupt_becomes_another_error, tmp_path)
     err = capfd.readouterr().err
     assert "Traceback" not in err, err[-3000:]
     assert p.exitcode == processes.EXIT_INTERRUPTED

@@ -28,7 +28,15 @@ from swarm.runtime.backplane import (
 from swarm.runtime.security import Security, is_loopback, key_from_file, read_key_file
 from swarm.runtime.worldnode import NetRuntime
 from swarm.simulation import RunConfig, simulate
-from tests.helpers import SWARM, host_spec, net_in_virtual_time, positions_of, virtual_bus, world_of
+from tests.helpers import (
+    SWARM,
+    host_spec,
+    net_in_virtual_time,
+    positions_of,
+    stop_processes,
+    virtual_bus,
+    world_of,
+)
 from tools.runs.single import RunSpec, run_once
 from transport.auth import AuthError, SignedTransport, new_key, payload_of, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
@@ -418,14 +426,7 @@ def test_a_run_through_a_tls_router_with_passwords_gets_the_memory_digest(
         assert world.returncode == 0, err[-2000:]
         host.wait(timeout=60)
     finally:
-        for p in (world, host, router):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                try:
-                    p.communicate(timeout=30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.communicate(timeout=30)
+        stop_processes((world, host, router))
     assert router.returncode == 0  # SIGTERM: a clean stop, the password file removed
     assert set(Path(tempfile.gettempdir()).glob("swarm-usrpwd-*")) <= dictionaries
     res = json.loads((tmp_path / "out" / "result.json").read_text())

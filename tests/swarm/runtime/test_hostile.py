@@ -24,7 +24,7 @@ import zenoh
 
 from swarm.agent.actions import Action
 from swarm.runtime.backplane import CommitRecord, commits_to_wire, small_to_wire
-from tests.helpers import SWARM
+from tests.helpers import SWARM, stop_processes
 from transport.auth import new_key, seal, signer_key
 from transport.frame import Frame, decode_batch, encode_batch, encode_frame
 from transport.zenoh_transport import MAX_INBOX_BYTES, free_tcp_endpoint
@@ -91,13 +91,7 @@ def _run(tmp: Path, name: str, attack: bool) -> tuple[dict[str, Any], int, Any]:
     finally:
         if mallory is not None:
             mallory.close()
-        for p in (world, router):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        stop_processes((world, router))
         err = world.communicate(timeout=30)[1] if world is not None else ""
         router.communicate(timeout=30)
     assert world.returncode == 0, err[-3000:]

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from swarm.runtime.security import key_from_file
-from tests.helpers import SWARM
+from tests.helpers import SWARM, stop_processes
 from tools.runs.single import RunSpec, run_once
 
 SUBNET = "10.213.7"  # the namespaces' own addresses; nothing outside them is touched
@@ -83,18 +83,6 @@ def _in(ns: str, *cmd: str, **kw: object) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)  # type: ignore[call-overload]
 
 
-def _stop(procs: list[subprocess.Popen[str]]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=5)
-
-
 def _world_and_hosts(net: dict[str, str], tmp: Path, run: str, cut_after_epoch: int | None
                      ) -> tuple[int, dict[str, object], str]:
     key = tmp / "run.key"
@@ -124,7 +112,7 @@ def _world_and_hosts(net: dict[str, str], tmp: Path, run: str, cut_after_epoch: 
         doc = json.loads((out / "result.json").read_text()) if rc == 0 else {}
         return rc, doc, "".join(log)
     finally:
-        _stop(procs)
+        stop_processes(procs, timeout_s=10.0)
 
 
 def test_a_run_across_namespaces_gets_the_memory_digest(net: dict[str, str],
