@@ -9,7 +9,8 @@ batch them (express puts made the default run over four host processes slower
 here, 7.1-8.4 s against 6.4-8.0 s in four alternating pairs, with more system
 time).
 
-Samples wait for the loop in an inbox with a bound (frames and bytes): a loop
+Samples wait for the loop in an inbox with a bound (frames, and bytes of memory:
+payload, key and the sample's own objects): a loop
 stalled for so long that the inbox fills loses the samples that do not fit, counted
 in ``counters.dropped`` and logged once, instead of growing without limit under a
 flood.
@@ -29,6 +30,8 @@ import logging
 import os
 import re
 import socket
+import struct
+import sys
 import tempfile
 import threading
 import weakref
@@ -189,9 +192,15 @@ class _ZSub(Subscription):
 
 #: the inbox bound: samples received but not yet handed to the loop. A run drains it
 #: every loop iteration (a few hundred frames); a hostile flood of 10^5 frames kept
-#: about 22 MB queued at its peak
+#: about 22 MB of payload queued at its peak
 MAX_INBOX_FRAMES = 200_000
 MAX_INBOX_BYTES = 64 * 1024 * 1024
+#: what a queued sample costs beyond its payload and key, counted against the byte bound
+#: so that it bounds the memory the inbox holds, not only the payload: the bytes and str
+#: objects' headers, the (handler, key, payload) tuple and its deque slot (154 bytes on
+#: CPython 3.11; a flood of 180-byte frames holds twice its payload)
+SAMPLE_OVERHEAD = (sys.getsizeof(b"") + sys.getsizeof("") + sys.getsizeof((None, None, None))
+                   + struct.calcsize("P"))
 
 
 class ZenohTransport(Transport):
@@ -257,7 +266,7 @@ class ZenohTransport(Transport):
         def on_sample(sample: Any) -> None:  # Zenoh thread: copy out, queue, return
             try:
                 item = (handler, str(sample.key_expr), sample.payload.to_bytes())
-                size = len(item[2])
+                size = len(item[1]) + len(item[2]) + SAMPLE_OVERHEAD
                 with lock:
                     wake = not inbox and not self._overflow
                     if (len(inbox) >= self._max_frames

@@ -1,6 +1,7 @@
 """The Zenoh transport's inbox (samples waiting for the loop) has a bound in frames and
-in bytes: a stalled loop under a flood loses what does not fit, counted, and then
-receives normally again."""
+in bytes (a sample's payload, its key and what its objects cost: the memory it holds): a
+stalled loop under a flood loses what does not fit, counted, and then receives normally
+again."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ import time
 
 import pytest
 
-from transport.zenoh_transport import ZenohConfig, ZenohTransport
+from transport.zenoh_transport import SAMPLE_OVERHEAD, ZenohConfig, ZenohTransport
+
+#: what one 30-byte sample on key inbox/a counts against the byte bound
+SAMPLE = 30 + len("inbox/a") + SAMPLE_OVERHEAD
 
 
 def _wait_queued(z: ZenohTransport, n: int, timeout: float = 10.0) -> None:
@@ -29,7 +33,8 @@ async def _settle(got: list[bytes], n: int, timeout: float = 10.0) -> None:
 
 
 @pytest.mark.parametrize(("frames", "nbytes", "size", "fit"),
-                         [(10, 1 << 20, 20, 10), (1000, 100, 30, 3)])
+                         [(10, 1 << 20, 30, 10), (1000, 3 * SAMPLE + SAMPLE // 2, 30, 3),
+                          (1000, 3 * SAMPLE, 30, 3), (1000, 3 * SAMPLE - 1, 30, 2)])
 async def test_a_full_inbox_drops_and_counts_and_then_recovers(
         frames: int, nbytes: int, size: int, fit: int) -> None:
     z = ZenohTransport(ZenohConfig(mode="peer"), asyncio.get_running_loop(),
