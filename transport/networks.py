@@ -126,6 +126,13 @@ class Network(ABC):
     def free_endpoint(self) -> str:
         """An endpoint on the loopback that is free now: a hub's default."""
 
+    def check(self) -> None:
+        """A one-line :class:`~transport.base.TransportError` if this process's
+        environment keeps the transport from opening (a run checks it before it starts
+        any process, so that the one error is its own, not also each host's). Nothing,
+        unless a transport has such a check."""
+        return None
+
 
 _opened: dict[str, Network] = {}
 

@@ -101,9 +101,7 @@ class ZenohConfig:
 def _open(config: ZenohConfig) -> Any:
     """``zenoh.open`` of ``config``; any failure is a one-line :class:`TransportError`
     (what went wrong and where, never a Rust backtrace)."""
-    runtimes = zenoh_threads.problem()  # (Zenoh would panic on it, with a backtrace)
-    if runtimes is not None:
-        raise TransportError(f"{runtimes}; unset it for Zenoh's defaults")
+    _check_environment()
     try:
         return zenoh.open(config.to_zenoh())
     except zenoh.ZError as err:  # one line naming the endpoint
@@ -112,6 +110,14 @@ def _open(config: ZenohConfig) -> Any:
         if type(err).__name__ != "PanicException":
             raise
         raise _panic_error(err) from None
+
+
+def _check_environment() -> None:
+    """A one-line :class:`TransportError` for a ``ZENOH_RUNTIME`` Zenoh cannot read (it
+    would panic on it, with a backtrace)."""
+    runtimes = zenoh_threads.problem()
+    if runtimes is not None:
+        raise TransportError(f"{runtimes}; unset it for Zenoh's defaults")
 
 
 def _panic_error(err: BaseException) -> TransportError:
@@ -474,6 +480,9 @@ class ZenohNetwork(Network):
 
     def free_endpoint(self) -> str:
         return free_tcp_endpoint()
+
+    def check(self) -> None:
+        _check_environment()
 
 
 def run_router(listen: Sequence[str], stop: threading.Event,

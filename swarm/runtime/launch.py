@@ -19,6 +19,7 @@ from swarm.infra import errorlog, processes
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
 from transport import zenoh_threads
+from transport.base import TransportError
 from transport.networks import Link, open_transport
 
 log = logging.getLogger(__name__)
@@ -108,6 +109,18 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 
 
+def _spawned_host_main(link: Link, run: str, name: str, sec: Security,
+                       log_level: int = logging.WARNING) -> None:
+    """A host the world started: :func:`host_process_main`, and a transport that cannot
+    open is one line (``host NAME: ERROR ...``) and exit code 2, never multiprocessing's
+    traceback (which the world's SIGTERM, after its own error, could also cut short)."""
+    try:
+        host_process_main(link, run, name, sec, log_level)
+    except TransportError as err:
+        log.error("%s", err)
+        raise SystemExit(2) from None
+
+
 def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security,
                 procs: list[Any]) -> None:
     """Start one agent-host process per name, each joining as ``link`` says
@@ -119,7 +132,7 @@ def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security,
     the world's to handle: it stops its hosts over the backplane and joins them, so a host
     prints nothing and leaves when told (or when the world's token goes away)."""
     for name in names:
-        processes.start(host_process_main, (link, run, name, sec, logging.getLogger().level),
+        processes.start(_spawned_host_main, (link, run, name, sec, logging.getLogger().level),
                         name=f"swarm-host-{name}", into=procs, fork=True)
 
 

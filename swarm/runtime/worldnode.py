@@ -158,7 +158,10 @@ class NetRuntime(Runtime):
         if processes:
             # the hosts first, while this process runs one thread (no session yet): they
             # are forked, with everything imported (swarm.infra.processes), and retry
-            # their router until this process opens it, just below
+            # their router until this process opens it, just below. What would keep that
+            # session from opening is said first, before any host starts (a host would
+            # fail on it too, as the world stopped it)
+            network_of(network).check()
             from swarm.runtime.launch import spawn_hosts
 
             try:

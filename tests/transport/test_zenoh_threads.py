@@ -135,3 +135,34 @@ def test_a_run_with_a_value_zenoh_cannot_read_is_one_line(how: list[str],
                       f"defaults"]
     assert "panicked" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
     assert not (tmp_path / "run" / "result.json").exists()
+    # (the world says it before it starts any host: a host started first failed on it too,
+    # and multiprocessing's traceback of it, cut short by the world's SIGTERM, came out in
+    # 3 of 10 runs beside a busy process)
+    assert "swarm-host" not in p.stderr, p.stderr[-2000:]
+
+
+#: a host started as a run starts it, whose own session cannot open (the variable set in
+#: its environment only, after the world's check): its exit code and what it said
+SPAWNED = """
+import os, sys
+from swarm.runtime.launch import spawn_hosts
+from swarm.runtime.security import Security
+from transport.auth import new_key
+from transport.networks import Link
+os.environ["ZENOH_RUNTIME"] = "(rx: (worker_threads: 0))"
+procs = []
+spawn_hosts(["h0"], Link("zenoh", "member", connect=("tcp/127.0.0.1:1",)), "run",
+            Security(new_key()), procs)
+procs[0].join(60)
+print(procs[0].exitcode)
+"""
+
+
+def test_a_spawned_host_whose_session_cannot_open_says_one_line() -> None:
+    clean = {k: v for k, v in os.environ.items() if k != VARIABLE}
+    p = subprocess.run([sys.executable, "-c", SPAWNED], env=clean, capture_output=True,
+                       text=True, timeout=120)
+    assert p.stdout.split() == ["2"], (p.stdout, p.stderr[-2000:])
+    assert p.stderr.splitlines() == [
+        f"host h0: ERROR {VARIABLE}='(rx: (worker_threads: 0))': worker_threads is a whole "
+        f"number in [1, 4096], got '0'; unset it for Zenoh's defaults"], p.stderr[-2000:]
