@@ -266,8 +266,17 @@ async def test_the_viewer_keeps_only_epochs_the_runs_world_signed() -> None:
             world.publish(k, summary(0))  # the real one
             await asyncio.sleep(0.1)
         assert list(state.epochs) == [0]
-        assert follower.signed is not None and follower.signed.rejected >= 2
-        assert state.invalid >= 1
+        # the subscription may have come in between the forgeries and the real one: once
+        # the real one is in, every later one arrives (in order, over the one link)
+        signed = follower.signed
+        assert signed is not None
+        wrong.publish(k, summary(1))
+        host.publish(k, summary(2))
+        world.publish(k, msgpack.packb([1, 2]))
+        while (signed.rejected < 2 or state.invalid < 1) and loop.time() < end:
+            await asyncio.sleep(0.01)
+        assert signed.rejected >= 2 and state.invalid >= 1, (signed.rejected, state.invalid)
+        assert list(state.epochs) == [0]
     finally:
         follower.close()
         router.close()
