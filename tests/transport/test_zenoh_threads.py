@@ -144,7 +144,7 @@ def test_a_run_with_a_value_zenoh_cannot_read_is_one_line(how: list[str],
 #: a host started as a run starts it, whose own session cannot open (the variable set in
 #: its environment only, after the world's check): its exit code and what it said
 SPAWNED = """
-import os, sys
+import os
 from swarm.runtime.launch import spawn_hosts
 from swarm.runtime.security import Security
 from transport.auth import new_key

@@ -221,6 +221,7 @@ def test_a_hostile_publisher_changes_nothing_and_memory_stays_bounded(tmp_path: 
     # memory stays within the bounds of the receivers' inboxes (MAX_INBOX_BYTES in each of
     # the world and the two hosts, counting the samples' objects as well as their payload),
     # which hold the flood until it is rejected: 42-62 MB more peak RSS than the clean run,
-    # seen here (24 Dec 2026). (Before the
-    # router came first, Mallory mostly came in after the run and this read 2-4 MB.)
+    # seen here (24 Dec 2026), 20-22 MB in each of the two processes that subscribe to the
+    # flooded cell. (Before the router came first, Mallory mostly came in after the run and
+    # this read 2-4 MB.)
     assert hit_kb - clean_kb < 3 * MAX_INBOX_BYTES // 1024, (hit_kb, clean_kb)
