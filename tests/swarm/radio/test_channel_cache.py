@@ -29,31 +29,40 @@ print(json.dumps({n: [sum(getattr(k, n).stats.cache_hits.values()),
 """
 
 
-@pytest.mark.slow
-def test_a_second_process_loads_the_compiled_loop_from_the_cache() -> None:
-    def probe() -> dict[str, list[int]]:
-        out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True,
-                             check=True, timeout=600, env=JIT)
-        return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+#: every test here in one process of the suite, one after another: they share one numba
+#: cache (below), and a compile holds the machine's build lock anyway
+pytestmark = pytest.mark.xdist_group("numba-cache")
 
-    probe()  # compiles on a cold cache (under the machine lock), else loads
-    again = probe()
-    assert all(hits >= 1 and misses == 0 for hits, misses in again.values()), again
+ColdStart = tuple[list[dict[str, list[int]]], dict[str, str]]
 
 
-@pytest.mark.slow
-def test_two_processes_on_a_cold_cache_compile_the_loop_once(tmp_path: Path) -> None:
-    """Two processes that start at once on an empty numba cache (``NUMBA_CACHE_DIR``):
-    one compiles under the machine lock, which takes seconds; the other waits for it and
-    loads every entry point from the cache it wrote."""
-    env = {**JIT, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
-    procs = [subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
+def _probe(env: dict[str, str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+@pytest.fixture(scope="module")
+def cold_start(tmp_path_factory: pytest.TempPathFactory) -> ColdStart:
+    """Two processes started at once on an empty numba cache (``NUMBA_CACHE_DIR``), and
+    the JIT form's environment on the cache they left: the module's JIT-form tests use it
+    warm, so the suite compiles the JIT form once (about 35 s of CPU), not once more into
+    the package's own cache."""
+    env = {**JIT, "NUMBA_CACHE_DIR": str(tmp_path_factory.mktemp("numba"))}
+    procs = [_probe(env) for _ in range(2)]
     outs = []
     for p in procs:
         out, err = p.communicate(timeout=900)
         assert p.returncode == 0, err[-2000:]
         outs.append(dict(json.loads(out.strip().splitlines()[-1])))
+    return outs, env
+
+
+@pytest.mark.slow
+def test_two_processes_on_a_cold_cache_compile_the_loop_once(cold_start: ColdStart) -> None:
+    """Two processes that start at once on an empty numba cache: one compiles under the
+    machine lock, which takes seconds; the other waits for it and loads every entry point
+    from the cache it wrote."""
+    outs, _env = cold_start
     compiled = [any(misses for _, misses in o.values()) for o in outs]
     assert compiled.count(True) == 1, outs  # one compiled, the other only loaded
     loaded = outs[compiled.index(False)]
@@ -61,11 +70,18 @@ def test_two_processes_on_a_cold_cache_compile_the_loop_once(tmp_path: Path) -> 
 
 
 @pytest.mark.slow
-def test_the_loop_loads_without_scipy_and_numbas_linear_algebra_still_works() -> None:
+def test_a_later_process_loads_the_compiled_loop_from_the_cache(cold_start: ColdStart) -> None:
+    out, err = _probe(cold_start[1]).communicate(timeout=600)
+    again = dict(json.loads(out.strip().splitlines()[-1]))
+    assert all(hits >= 1 and misses == 0 for hits, misses in again.values()), (again, err)
+
+
+@pytest.mark.slow
+def test_the_loop_loads_without_scipy_and_numbas_linear_algebra_still_works(
+        cold_start: ColdStart) -> None:
     """numba asks SciPy whether a BLAS is there when its array library loads (0.28 s of
     SciPy); the medium's JIT form loads that library without it, and numba's own linear
-    algebra, compiled afterwards in the same process, still finds SciPy's BLAS. (Slow: on a
-    cold numba cache it compiles the whole loop, about 40 s.)"""
+    algebra, compiled afterwards in the same process, still finds SciPy's BLAS."""
     code = """
 import sys
 import numpy as np
@@ -78,7 +94,7 @@ assert dot(np.ones(3), np.arange(3.0)) == 3.0
 print("ok")
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=600, env=JIT)
+                         timeout=600, env=cold_start[1])
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
 
 
@@ -119,12 +135,13 @@ def _outcomes(env: dict[str, str]) -> dict[str, object]:
 
 
 @pytest.mark.slow
-def test_the_built_loop_gives_the_jits_outcomes_without_numba() -> None:
+def test_the_built_loop_gives_the_jits_outcomes_without_numba(
+        cold_start: ColdStart) -> None:
     """The installation's built loop (built here first if it has none) and numba's JIT
     give the same outcomes to the bit on a scene and on worlds that reach every entry
     point; the process that loads the built loop never imports numba."""
     built = _outcomes({k: v for k, v in os.environ.items() if k != "SWARM_CHANNEL_LOOP"})
-    jit = _outcomes(JIT)
+    jit = _outcomes(cold_start[1])
     assert built["file"] and not jit["file"].endswith(".so"), (built, jit)
     assert built["numba"] is False and jit["numba"] is True
     assert built["digest"] == jit["digest"]
@@ -153,12 +170,13 @@ def test_two_processes_on_no_built_loop_build_it_once(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_loop_that_cannot_be_built_falls_back_to_the_jit_once(tmp_path: Path) -> None:
+def test_a_loop_that_cannot_be_built_falls_back_to_the_jit_once(
+        tmp_path: Path, cold_start: ColdStart) -> None:
     """With a C compiler that fails (``CC=false``), the build fails: the run goes on in
     the JIT form with the same outcomes, a one-line note of why is left, and the next
     process reads it and does not try again."""
     env = {**os.environ, "SWARM_CHANNEL_LOOP": "built", "SWARM_CHANNEL_LOOP_DIR": str(tmp_path),
-           "CC": "false"}
+           "CC": "false", "NUMBA_CACHE_DIR": cold_start[1]["NUMBA_CACHE_DIR"]}
     first = _outcomes(env)
     notes = list(tmp_path.glob("*.failed.txt"))
     assert len(notes) == 1 and len(notes[0].read_text().strip().splitlines()) == 1, notes
