@@ -311,6 +311,7 @@ class Workers:
         self.jobs, self.name = jobs, name
         self._on_sigterm, self._on_interrupt = on_sigterm, on_interrupt
         self._workers: list[_Worker] = []
+        self._stale: list[_Worker] = []  # left in a call by a map that was not read out
         self._started = 0
 
     def __enter__(self) -> Workers:
@@ -336,7 +337,20 @@ class Workers:
             return
         todo = deque(calls)
         busy: dict[int, tuple[_Worker, Any]] = {}  # by worker pid
-        idle: list[_Worker] = []
+        # the workers an earlier map left (a pool lives across maps: every group of
+        # ``swarm experiment all`` in the same workers)
+        idle: list[_Worker] = [w for w in self._workers if w not in self._stale]
+        try:
+            yield from self._map(fn, todo, busy, idle)
+        finally:
+            # a map left before its calls came back (the caller stopped reading, or an
+            # interrupt): a worker still in a call would answer a later map's call with
+            # this one's answer, so no later map uses it (it is ended with the pool)
+            self._stale.extend(w for w, _key in busy.values())
+
+    def _map(self, fn: Callable[..., Any], todo: deque[tuple[Any, Sequence[Any]]],
+             busy: dict[int, tuple[_Worker, Any]], idle: list[_Worker]
+             ) -> Iterator[tuple[Any, Any, str | None]]:
         while todo or busy:
             while todo and len(busy) < self.jobs:
                 w = idle.pop() if idle else self._start()
@@ -393,7 +407,7 @@ class Workers:
     def close(self, *, interrupted: bool = False) -> None:
         """End every worker: told to leave and given a grace, or, ``interrupted``, stopped
         as ``on_interrupt`` says. Every one is reaped."""
-        workers, self._workers = self._workers, []
+        workers, self._workers, self._stale = self._workers, [], []
         if not workers:
             return
         if interrupted and self._on_interrupt == "terminate":

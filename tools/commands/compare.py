@@ -226,7 +226,7 @@ def _report_bounds(outcome: GridOutcome, mode: str) -> None:
 def _experiment(a: argparse.Namespace) -> int:
     from swarm.agent.registry import make_params
     from swarm.algorithms import get_algorithm
-    from tools.runs.compare import parse_seeds
+    from tools.runs.compare import MAX_GRID_RUNS, capped_jobs, check_jobs, grid_pool, parse_seeds
     from tools.runs.experiment import plot_experiment, run_experiment, write_group_markdown
 
     names = list(groups()) if a.group == "all" else [a.group]
@@ -240,26 +240,30 @@ def _experiment(a: argparse.Namespace) -> int:
         given.setdefault(algo, {})[pname] = value
     for algo, params in given.items():
         make_params(get_algorithm(algo), params)  # an unknown or bad value: one line, now
+    check_jobs(a.jobs)
     failed = skipped = 0
-    for name in names:
-        run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
-                             algorithms=_split(a.algos) if a.algos else None,
-                             datasets=_split(a.datasets), limit_time=a.limit_time, jobs=a.jobs,
-                             progress=not a.quiet, bound=a.bound, algo_params=given,
-                             whole_set=a.group == "all")
-        for title, why in run.skipped:
-            print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
-        skipped += len(run.skipped)
-        total = len(run.outcome.rows) + len(run.outcome.failures)
-        # failures first: a figure must never hide that some of its runs are missing
-        _report(run.outcome.failures, total, run.outcome.resumed, run.out,
-                run.outcome.reused)
-        _report_bounds(run.outcome, a.bound)
-        failed += len(run.outcome.failures)
-        if (png := plot_experiment(run)) is not None:
-            print(f"wrote {png}")
-        if (md := write_group_markdown(name, run.out)) is not None:
-            print(f"wrote {md}")
+    # one pool of workers for every group (started as the first group needs them): a
+    # group's workers would otherwise start and import everything again, group by group
+    with grid_pool(capped_jobs(a.jobs, MAX_GRID_RUNS, warn=False)) as pool:
+        for name in names:
+            run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
+                                 algorithms=_split(a.algos) if a.algos else None,
+                                 datasets=_split(a.datasets), limit_time=a.limit_time,
+                                 jobs=a.jobs, progress=not a.quiet, bound=a.bound, algo_params=given,
+                                 whole_set=a.group == "all", pool=pool)
+            for title, why in run.skipped:
+                print(f"  skipped panel {name}/{title}: {why}", file=sys.stderr)
+            skipped += len(run.skipped)
+            total = len(run.outcome.rows) + len(run.outcome.failures)
+            # failures first: a figure must never hide that some of its runs are missing
+            _report(run.outcome.failures, total, run.outcome.resumed, run.out,
+                    run.outcome.reused)
+            _report_bounds(run.outcome, a.bound)
+            failed += len(run.outcome.failures)
+            if (png := plot_experiment(run)) is not None:
+                print(f"wrote {png}")
+            if (md := write_group_markdown(name, run.out)) is not None:
+                print(f"wrote {md}")
     if failed or skipped:
         print(f"swarm experiment: {failed} run(s) failed, {skipped} panel(s) skipped",
               file=sys.stderr)

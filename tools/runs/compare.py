@@ -13,6 +13,7 @@ end; rows that an earlier grid wrote into the same folder are kept, so folders a
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -145,13 +146,14 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def capped_jobs(jobs: int | None, cells: int) -> int:
+def capped_jobs(jobs: int | None, cells: int, *, warn: bool = True) -> int:
     """Worker processes for ``cells`` runs: ``jobs`` (default: one per usable core), never
     more than the cells, and never more than the usable cores -- a grid's runs are CPU
     bound, so more processes only share the cores and take memory (``--jobs 10000``
-    started up to one interpreter per cell): capped with a warning."""
+    started up to one interpreter per cell): capped with a warning (``warn`` False: the
+    caller has warned, or will)."""
     cores = usable_cores()
-    if jobs is not None and jobs > cores:
+    if warn and jobs is not None and jobs > cores:
         print(f"warning: --jobs {jobs} is more than the {cores} cores this process may use; "
               f"running {min(cores, max(cells, 1))} worker process(es)", file=sys.stderr)
     return max(1, min(jobs or cores, cores, max(cells, 1)))
@@ -278,10 +280,17 @@ def _adopt(src: Path, dst: Path) -> None:
         raise
 
 
+def check_jobs(jobs: int | None) -> None:
+    """``--jobs`` given as less than one: the one-line error, before any process starts."""
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
+                         f"core)")
+
+
 def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
              transport: str = GRID_TRANSPORT, progress: bool = True, desc: str = "runs",
              reuse: Mapping[str, Path] | None = None, bound: str = "solve",
-             unresolved_is_bad_input: bool = False) -> GridOutcome:
+             unresolved_is_bad_input: bool = False, pool: Workers | None = None) -> GridOutcome:
     """Run every cell (resuming finished ones) and write ``runs.csv`` and ``summary.csv``.
 
     ``unresolved_is_bad_input``: when no cell resolves, raise the first cell's reason as a
@@ -293,16 +302,19 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
 
     ``reuse`` maps run keys to folders of runs finished elsewhere (:func:`result_index`):
     a cell whose key is there is copied, not run again (the same key is the same run:
-    the same schedule digest; its timings are that run's)."""
+    the same schedule digest; its timings are that run's).
+
+    ``pool``: worker processes to run the cells in, started by the caller and left open
+    (``swarm experiment all`` runs every group in one pool, so each group does not start
+    and import its workers again); without it, a pool of ``jobs`` is started here and
+    ended when the grid ends."""
     if not cells:
         raise ValueError("the grid is empty: no algorithm, scenario or seed to run (check "
                          "--algos, --scenarios and --seeds)")
     if len(cells) > MAX_GRID_RUNS:
         raise ValueError(f"the grid has {len(cells)} runs, more than the limit of "
                          f"{MAX_GRID_RUNS}")
-    if jobs is not None and jobs < 1:
-        raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
-                         f"core)")
+    check_jobs(jobs)
     earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
@@ -341,7 +353,9 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # a Ctrl-C or SIGTERM stops the runs in flight (they unwind, writing nothing half) and
     # keeps every finished one (swarm.infra.processes)
     try:
-        with Workers(jobs, name="swarm-grid") as pool:
+        with contextlib.ExitStack() as stack:
+            if pool is None:
+                pool = stack.enter_context(grid_pool(jobs))
             for c, row, failed in pool.map(_execute, ((c, (c, str(out), runs[c]))
                                                       for c in todo)):
                 if failed is None:
@@ -374,6 +388,11 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     summary = summarize(all_rows)
     write_csv(out / "summary.csv", tuple(summary[0]) if summary else ("algorithm",), summary)
     return outcome
+
+
+def grid_pool(jobs: int) -> Workers:
+    """The worker processes of a grid's runs (a context manager: :class:`Workers`)."""
+    return Workers(jobs, name="swarm-grid")
 
 
 def _earlier_rows(path: Path) -> list[dict[str, Any]]:

@@ -17,6 +17,7 @@ from swarm.learn import learning_available
 
 if TYPE_CHECKING:  # (the groups are data the command line reads at once; running them
     # imports the grid)
+    from swarm.infra.processes import Workers
     from tools.runs.compare import Cell, GridOutcome
 
 #: the four datasets of groups 1, 2 and 6 and of the analyses (real-world builders + Random_1)
@@ -227,12 +228,13 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
                    limit_time: float | None = None, jobs: int | None = None,
                    progress: bool = True, bound: str = "solve",
                    algo_params: dict[str, dict[str, Any]] | None = None,
-                   whole_set: bool = False) -> ExperimentRun:
+                   whole_set: bool = False, pool: Workers | None = None) -> ExperimentRun:
     """Run one group (or analysis) and write its CSVs; :func:`plot_experiment` draws it.
 
     ``algo_params``: parameters of one algorithm's rows (``--param ALGO.NAME=VALUE``); the
     radios group has the ``llm`` row only when its endpoint is given there. ``whole_set``:
-    the group runs as part of ``experiment all`` (:func:`group_rows`).
+    the group runs as part of ``experiment all`` (:func:`group_rows`). ``pool``: the
+    worker processes to run its cells in, left open (:func:`tools.runs.compare.run_grid`).
 
     Panels whose input cannot be had (a real data set missing) are skipped and listed
     in :attr:`ExperimentRun.skipped`; runs that fail are in ``outcome.failures``."""
@@ -270,7 +272,7 @@ def run_experiment(name: str, out: Path, *, seeds: Sequence[int], quick: bool = 
     reuse = result_index(others)
     _share_bounds(others, gdir)
     outcome = run_grid(cells, gdir, jobs=jobs, progress=progress, desc=name,
-                       reuse=reuse, bound=bound) if cells else GridOutcome()
+                       reuse=reuse, bound=bound, pool=pool) if cells else GridOutcome()
     return ExperimentRun(group, gdir, outcome, algos, skipped)
 
 

@@ -84,6 +84,32 @@ def test_a_worker_that_dies_fails_its_call_only() -> None:
     assert not multiprocessing.active_children()
 
 
+def _pid_after(wait_s: float) -> int:
+    time.sleep(wait_s)  # (a call still in progress when its map is left)
+    return os.getpid()
+
+
+@pytest.mark.slow
+def test_a_pool_serves_map_after_map_in_the_same_workers_and_a_map_left_early_in_none() -> None:
+    """The workers of one map answer the next (``swarm experiment all``: every group in one
+    pool); a map left while a call is still in progress leaves that worker out of every
+    later map, so no later call gets the earlier call's answer."""
+    with Workers(2) as pool:
+        first = {v for _k, v, _e in pool.map(_pid_after, ((k, (0.0,)) for k in range(4)))}
+        second = {v for _k, v, _e in pool.map(_pid_after, ((k, (0.0,)) for k in range(4)))}
+        assert first == second and len(first) == 2 and os.getpid() not in first
+        left = pool.map(_pid_after, [("fast", (0.0,)), ("slow", (3.0,))])
+        key, pid, _e = next(left)  # the fast call's answer; the slow one is still running
+        assert key == "fast"
+        left.close()  # the caller stops reading
+        after = list(pool.map(_pid_after, ((k, (0.0,)) for k in range(4))))
+        assert {k for k, _v, _e in after} == {0, 1, 2, 3}
+        assert all(isinstance(v, int) and e is None for _k, v, e in after), after
+        busy_one = (first - {pid}).pop()  # the worker left in the slow call
+        assert busy_one not in {v for _k, v, _e in after}
+    assert not multiprocessing.active_children()
+
+
 @pytest.mark.slow
 def test_children_ignore_sigint() -> None:
     with Workers(2) as pool:
