@@ -99,6 +99,18 @@ class Algorithm(ABC):
         self.params = params
         self.seed = seed
 
+    @classmethod
+    def preload(cls, params: Params) -> None:
+        """Load what every process that makes agents of this algorithm with ``params``
+        would load anyway and is slow to load (a library, a model), once, into this
+        process. The process that starts agent-host processes calls it just before it
+        forks them, so each host starts with it loaded instead of loading it again. It
+        must start no thread (a process that runs threads spawns its hosts instead), and
+        what it loads must be what a host would load (the schedule must not change). A
+        failure here is not an error: each host meets it when it makes its agents.
+        Nothing by default."""
+        return None
+
     @abstractmethod
     def on_epoch_start(self, view: EpochView) -> Step:
         """Called once per epoch for an online agent; usually returns a beacon."""

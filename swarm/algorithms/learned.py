@@ -88,9 +88,19 @@ class LearnedPolicy(BeaconFirst):
         # seconds, which inside a phase would run into the Zenoh phase timeout
         self.net = load_policy(self.weights_path())
 
+    @classmethod
+    def preload(cls, params: Params) -> None:
+        # torch and the checkpoint, once, in the world before it forks its hosts (about
+        # 2.6 s of CPU a process here, which four hosts on two cores each paid at start-up)
+        load_policy(cls._weights(params))
+
     def weights_path(self) -> Path:
-        w = self.params.weights  # type: ignore[attr-defined]
-        return Path(w) if w else CHECKPOINT_DIR / self.checkpoint
+        return self._weights(self.params)
+
+    @classmethod
+    def _weights(cls, params: Params) -> Path:
+        w = params.weights  # type: ignore[attr-defined]
+        return Path(w) if w else CHECKPOINT_DIR / cls.checkpoint
 
     def step(self, view: EpochView, inbox: Sequence[Received]) -> Step:
         if self.committed is not None:

@@ -18,6 +18,7 @@ from typing import Any
 from swarm.infra import errorlog, processes
 from swarm.runtime.hostnode import HostNode
 from swarm.runtime.security import Security
+from swarm.runtime.spec import HostSpec
 from transport import zenoh_threads
 from transport.base import TransportError
 from transport.networks import Link, open_transport
@@ -119,6 +120,19 @@ def _spawned_host_main(link: Link, run: str, name: str, sec: Security,
     except TransportError as err:
         log.error("%s", err)
         raise SystemExit(2) from None
+
+
+def preload(spec: HostSpec) -> None:
+    """The algorithm's :meth:`~swarm.agent.algorithm.Algorithm.preload`, where the hosts
+    about to start will be forked from this process (spawned ones would load it again):
+    loaded once here, each host inherits it. A failure is left to the hosts, which meet it
+    making their agents and say so as they always do."""
+    if not processes.can_fork():
+        return
+    try:
+        spec.algorithm.preload(spec.params)
+    except Exception as err:  # (an optimisation only: the hosts report the real error)
+        log.debug("preloading %s failed: %s", spec.algorithm.name, err)
 
 
 def spawn_hosts(names: Sequence[str], link: Link, run: str, sec: Security,

@@ -162,7 +162,9 @@ class NetRuntime(Runtime):
             # session from opening is said first, before any host starts (a host would
             # fail on it too, as the world stopped it)
             network_of(network).check()
-            from swarm.runtime.launch import spawn_hosts
+            from swarm.runtime.launch import preload, spawn_hosts
+
+            preload(spec)  # what every host would load anyway, loaded once, inherited
 
             try:
                 spawn_hosts(names, link.member(), self.run, sec, self.procs)
