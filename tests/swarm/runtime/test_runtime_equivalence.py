@@ -82,7 +82,10 @@ _memory: dict[tuple[str, str, float], list[float]] = {}
 
 
 def _run(algo: str, scenario: str, params: dict[str, Any], loss: float = 0.0,
-         **kw: Any) -> tuple[str, int]:
+         check_standing: bool = True, **kw: Any) -> tuple[str, int]:
+    """The run's (digest, tasks); in memory, with ``check_standing``, the same run with
+    standing off must match it (the memory tests check that; the other runtimes' tests
+    only need memory's critical paths to compare with, one run)."""
     causal = {**CAUSAL, "radio": {**CAUSAL["radio"], "loss": loss}}  # type: ignore[dict-item]
 
     def once(**more: Any) -> dict[str, Any]:
@@ -95,6 +98,8 @@ def _run(algo: str, scenario: str, params: dict[str, Any], loss: float = 0.0,
     critical = [e["critical_s"] for e in r["epochs"]]
     if kw.get("transport") == "memory":
         _memory[(algo, scenario, loss)] = critical
+        if not check_standing:
+            return r["schedule_digest"][:16], r["tasks_completed"]
         off = once(standing=False)  # every agent called every phase: the very same run
         assert off["schedule_digest"] == r["schedule_digest"]
         assert [e["critical_s"] for e in off["epochs"]] == critical
@@ -103,7 +108,7 @@ def _run(algo: str, scenario: str, params: dict[str, Any], loss: float = 0.0,
         assert off["frames"]["frames_wire"] >= r["frames"]["frames_wire"]
     else:
         if (algo, scenario, loss) not in _memory:
-            _run(algo, scenario, params, loss, transport="memory")
+            _run(algo, scenario, params, loss, check_standing=False, transport="memory")
         assert critical == _memory[(algo, scenario, loss)], "critical path differs from memory's"
     return r["schedule_digest"][:16], r["tasks_completed"]
 
