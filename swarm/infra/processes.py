@@ -301,6 +301,7 @@ class Workers:
     With ``jobs`` 1 the calls run in this process, one after the other: the same answers,
     no process to start. A worker that dies in a call (a crash, a kill) fails that call
     only; a new worker takes the next one. ``on_sigterm`` is the workers' (:func:`start`).
+    The workers outlive a map: the next map's calls go to them, started once.
     """
 
     def __init__(self, jobs: int, *, name: str = "swarm-worker",
