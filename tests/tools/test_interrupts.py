@@ -338,3 +338,25 @@ def test_a_compare_interrupted_while_it_solves_bounds_stops_at_once(
     assert len(list(tmp_path.rglob("result.json"))) == 2  # the runs were all kept
     if (tmp_path / "bounds.json").exists():  # written whole, after each solve
         json.loads((tmp_path / "bounds.json").read_text())
+
+
+def test_an_experiment_interrupted_in_its_second_group_keeps_the_first_and_ends_its_pool(
+        tmp_path: Path) -> None:
+    """``experiment all`` runs every group in one pool of workers: a Ctrl-C in the second
+    group ends that pool (no process left), writes nothing half, and the first group's
+    runs are all there for the next command to resume."""
+    args = ("experiment", "all", "--quick", "--limit-time", "10", "--bound", "off",
+            "--out", str(tmp_path))
+    p = _start(*args)
+    _read_until(p, b"limit:")  # the second group's progress bar: the first is written
+    os.killpg(p.pid, signal.SIGINT)
+    code, lines = _finish(p)
+    lines = [ln for ln in lines if not ln.startswith(("interval:", "limit:"))]
+    assert (code, lines) == (130, ["swarm: interrupted (SIGINT)"])
+    assert _group_is_empty(p.pid)
+    _no_partial_files(tmp_path)
+    first = ("experiment", "interval", *args[2:], "--quiet")  # the first group, again
+    again = subprocess.run([*SWARM, *first], capture_output=True, text=True,
+                           timeout=DEADLINE_S, cwd=REPO_ROOT)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert again.stdout.startswith("27/27 runs (27 resumed"), again.stdout
