@@ -244,7 +244,7 @@ def _experiment(a: argparse.Namespace) -> int:
     failed = skipped = 0
     # one pool of workers for every group (started as the first group needs them): a
     # group's workers would otherwise start and import everything again, group by group
-    with grid_pool(capped_jobs(a.jobs, MAX_GRID_RUNS, warn=False)) as pool:
+    with grid_pool(capped_jobs(a.jobs, MAX_GRID_RUNS)) as pool:  # (warns once, here)
         for name in names:
             run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
                                  algorithms=_split(a.algos) if a.algos else None,

@@ -344,7 +344,8 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             except (KeyError, TypeError, AttributeError):
                 pass  # a result from an older format: run it again
         todo.append(c)
-    bound_jobs = capped_jobs(jobs, len(cells))  # the bounds may be many when runs are not
+    # the bounds may be many when runs are not (a caller with its own pool has warned)
+    bound_jobs = capped_jobs(jobs, len(cells), warn=pool is None)
     jobs = max(1, min(bound_jobs, len(todo)))
     from tqdm import tqdm
 
