@@ -90,8 +90,8 @@ class LearnedPolicy(BeaconFirst):
 
     @classmethod
     def preload(cls, params: Params) -> None:
-        # torch and the checkpoint, once, in the world before it forks its hosts (about
-        # 2.6 s of CPU a process here, which four hosts on two cores each paid at start-up)
+        # torch and the checkpoint, once, in the world before it forks its hosts (2.3-3.1
+        # s of CPU a process here, which four hosts on two cores each paid at start-up)
         load_policy(cls._weights(params))
 
     def weights_path(self) -> Path:

@@ -354,11 +354,10 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
     # a Ctrl-C or SIGTERM stops the runs in flight (they unwind, writing nothing half) and
     # keeps every finished one (swarm.infra.processes)
     try:
-        with contextlib.ExitStack() as stack:
-            if pool is None:
-                pool = stack.enter_context(grid_pool(jobs))
-            for c, row, failed in pool.map(_execute, ((c, (c, str(out), runs[c]))
-                                                      for c in todo)):
+        # (a caller's pool is left open: only one started here is ended here)
+        with contextlib.nullcontext(pool) if pool is not None else grid_pool(jobs) as workers:
+            for c, row, failed in workers.map(_execute, ((c, (c, str(out), runs[c]))
+                                                         for c in todo)):
                 if failed is None:
                     outcome.rows.append(row)
                 else:  # one bad run must not lose the others
