@@ -126,6 +126,34 @@ def test_the_cli_refuses_an_empty_or_huge_grid_and_no_jobs(tmp_path: Path) -> No
     assert not (tmp_path / "c").exists()
 
 
+def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> None:
+    # one run twice would be run again into its own folder and counted twice in the
+    # summary's mean and confidence interval
+    base = ["compare", "--seeds", "0", "--limit-time", "10", "--out", str(tmp_path / "c")]
+    for option, given, twice in (("--algos", "greedy,kwta,greedy", "greedy"),
+                                 ("--scenarios", "random_10,random_10", "random_10"),
+                                 ("--radios", "wifi,ideal,wifi", "wifi")):
+        args = {"--algos": "greedy", "--scenarios": "random_10", option: given}
+        _one_error_line(_swarm(*base, *(x for kv in args.items() for x in kv)),
+                        f"{option}: {twice!r} is given twice")
+    _one_error_line(_swarm("experiment", "interval", "--quick", "--algos", "greedy,greedy",
+                           "--out", str(tmp_path / "c")), "--algos: 'greedy' is given twice")
+    assert not (tmp_path / "c").exists()
+    cell = Cell("greedy", "random_10", 0, "limit_time=10", (("limit_time", 10.0),))
+    with pytest.raises(ValueError, match=r"the grid has one run twice: greedy on random_10 "
+                                         r"\[limit_time=10\] seed 0"):
+        run_grid([cell, Cell("kwta", "random_10", 0), cell], tmp_path / "c")
+    assert not (tmp_path / "c").exists()
+    import swarm
+
+    with pytest.raises(ValueError, match="algos: 'greedy' is given twice"):
+        swarm.compare(["greedy", "greedy"], "random_10", 1, out=tmp_path / "c")
+    with pytest.raises(ValueError, match="scenarios: 'random_10' is given twice"):
+        swarm.compare(["greedy"], ["random_10", "random_10"], 1, out=tmp_path / "c")
+    with pytest.raises(ValueError, match="radios: 'radio=wifi' is given twice"):
+        swarm.compare(["greedy"], "random_10", 1, radios=["wifi", "wifi"], out=tmp_path / "c")
+
+
 # -------------------------------------------------------------- input files
 def test_a_deep_geojson_is_a_clear_error(tmp_path: Path) -> None:
     f = tmp_path / "deep.geojson"

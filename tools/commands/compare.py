@@ -26,11 +26,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                    "transport by default); write runs.csv and summary.csv into "
                                    "--out. Runs already in --out are read back, not repeated, and "
                                    "rows of earlier grids there are kept.")
-    c.add_argument("--algos", required=True, help="comma-separated algorithm names")
+    c.add_argument("--algos", required=True,
+                   help="comma-separated algorithm names (each once: a name given twice, "
+                        "here or in --scenarios or --radios, is an error)")
     c.add_argument("--scenarios", "--scenario", dest="scenarios", default=DEFAULT_SCENARIO,
                    metavar="LIST",
                    help="comma-separated scenario files, generator or builder names")
-    c.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,2,7 (default 0-4)")
+    c.add_argument("--seeds", default="0-4",
+                   help="e.g. 0-4 or 0,2,7 (a set: 0-4,3 is 0-4; default 0-4)")
     c.add_argument("--out", type=Path, required=True, help="folder of the grid's results")
     c.add_argument("--jobs", type=int, default=None, help="parallel processes (default: cores)")
     options.mission_time(c, grid=True)
@@ -132,8 +135,11 @@ def _bound_option(p: argparse.ArgumentParser) -> None:
                         "seconds to minutes each, docs/bounds.md), off (no bound)")
 
 
-def _split(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
+def _split(text: str, option: str) -> list[str]:
+    """A comma-separated option's names; one given twice is an error naming the option."""
+    from tools.runs.compare import distinct
+
+    return distinct([x.strip() for x in text.split(",") if x.strip()], option)
 
 
 def _compare(a: argparse.Namespace) -> int:
@@ -141,7 +147,7 @@ def _compare(a: argparse.Namespace) -> int:
     from tools.outputs.tables import record_command
     from tools.runs.compare import Cell, parse_seeds, radio_cells, run_grid
 
-    algos = _split(a.algos)
+    algos = _split(a.algos, "--algos")
     for name in algos:
         get_algorithm(name)  # unknown names: a clear error listing the valid ones
     seeds = parse_seeds(a.seeds)
@@ -157,8 +163,8 @@ def _compare(a: argparse.Namespace) -> int:
     of_algo = _algo_params(a.param, algos)
     cells = [Cell(al, sc, s, ",".join(x for x in (label, rlabel) if x) or "default",
                   overrides + timing + rov + of_algo.get(al, ()))
-             for rlabel, rov in radio_cells(_split(a.radios) if a.radios else None)
-             for sc in _split(a.scenarios) for al in algos for s in seeds]
+             for rlabel, rov in radio_cells(_split(a.radios, "--radios") if a.radios else None)
+             for sc in _split(a.scenarios, "--scenarios") for al in algos for s in seeds]
     outcome = run_grid(cells, a.out, jobs=a.jobs, transport=a.transport, progress=not a.quiet,
                        bound=a.bound, unresolved_is_bad_input=True)
     record_command(a.out, shlex.join(["swarm", *a.argv]))  # for `swarm report`'s header
@@ -247,8 +253,8 @@ def _experiment(a: argparse.Namespace) -> int:
     with grid_pool(capped_jobs(a.jobs, MAX_GRID_RUNS)) as pool:  # (warns once, here)
         for name in names:
             run = run_experiment(name, a.out, seeds=seeds, quick=a.quick,
-                                 algorithms=_split(a.algos) if a.algos else None,
-                                 datasets=_split(a.datasets), limit_time=a.limit_time,
+                                 algorithms=_split(a.algos, "--algos") if a.algos else None,
+                                 datasets=_split(a.datasets, "--scenarios"), limit_time=a.limit_time,
                                  jobs=a.jobs, progress=not a.quiet, bound=a.bound, algo_params=given,
                                  whole_set=a.group == "all", pool=pool)
             for title, why in run.skipped:

@@ -298,8 +298,9 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     runs already there are read back, not repeated. ``bound``: where the ``upper_bound``
     column comes from, as ``--bound``: ``"cached"`` (cached or shipped bounds only),
     ``"solve"`` (solve the missing settings too), ``"off"``."""
-    from tools.runs.compare import Cell, radio_cells, read_csv, run_grid
+    from tools.runs.compare import Cell, distinct, radio_cells, read_csv, run_grid
 
+    algos = distinct(list(algos), "algos")
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
     if isinstance(scenarios, (str, Path, Scenario)):
         scenarios = [scenarios]
@@ -309,6 +310,7 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
             names.append(str(save_scenario(sc, root / "scenarios" / f"{sc.name}.json")))
         else:
             names.append(str(sc))
+    names = distinct(names, "scenarios")  # (two scenarios of one name: one file)
     overrides = tuple((k, v) for k, v in (("limit_time", limit_time), ("interval", interval),
                                           ("radius", radius)) if v is not None)
     label = ",".join(f"{k}={v:g}" for k, v in overrides)

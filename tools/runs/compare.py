@@ -102,7 +102,20 @@ def radio_cells(radios: Sequence[str | Mapping[str, Any]] | None
                              f"name, got {r!r:.60}")
         out.append((f"radio={name}", (("radio", json.dumps({"profile": prof},
                                                            sort_keys=True)),)))
+    distinct([label for label, _ in out], "radios")
     return out
+
+
+def distinct(names: Sequence[str], what: str) -> list[str]:
+    """``names`` (a grid's algorithms, scenarios or radios) as given, or the one-line error
+    naming one given twice: each would be run again under the same folder, and counted
+    again in the summary's mean and confidence interval as if it were another sample."""
+    seen: set[str] = set()
+    for n in names:
+        if n in seen:
+            raise ValueError(f"{what}: {n!r} is given twice")
+        seen.add(n)
+    return list(names)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -315,6 +328,12 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
         raise ValueError(f"the grid has {len(cells)} runs, more than the limit of "
                          f"{MAX_GRID_RUNS}")
     check_jobs(jobs)
+    seen: set[tuple[str, str, str, int]] = set()
+    for c in cells:  # (one run twice: one folder, and one sample counted twice)
+        if (ident := (c.algorithm, c.scenario, c.setting, c.seed)) in seen:
+            raise ValueError(f"the grid has one run twice: {c.algorithm} on {c.scenario} "
+                             f"[{c.setting}] seed {c.seed}")
+        seen.add(ident)
     earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     out.mkdir(parents=True, exist_ok=True)
     outcome = GridOutcome()
