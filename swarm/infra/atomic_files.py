@@ -10,7 +10,9 @@ for the moment between writing and renaming).
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import stat
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +30,32 @@ def _umask() -> int:
     old = os.umask(0o022)  # no way to read it without setting it: set it straight back
     os.umask(old)
     return old
+
+
+def _destination(path: Path) -> Path | None:
+    """Where a write to ``path`` is renamed into place: ``path``, or the file a symlink
+    there names (the link stays a link); None for what exists and is not a regular file
+    or a folder (a terminal, a pipe, ``/dev/stdout``, ``/dev/null``): a stream, written
+    straight, never replaced by a file (as root, a rename onto ``/dev/null`` replaces
+    the device)."""
+    try:
+        st = os.stat(path)  # (through symlinks)
+    except (FileNotFoundError, NotADirectoryError):
+        return Path(os.path.realpath(path)) if os.path.islink(path) else path
+    if stat.S_ISDIR(st.st_mode):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if stat.S_ISREG(st.st_mode):
+        return Path(os.path.realpath(path))
+    return None
+
+
+def _write_stream(path: Path, data: bytes) -> None:
+    """``data`` written straight to the stream at ``path``; a failure names ``path``."""
+    try:
+        with open(path, "wb") as f:
+            f.write(data)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror, str(path)) from None
 
 
 def _stage(path: Path, data: bytes, mode: int | None = None) -> str:
@@ -53,11 +81,17 @@ def _stage(path: Path, data: bytes, mode: int | None = None) -> str:
 
 def atomic_write_bytes(path: Path, data: bytes, *, mode: int | None = None) -> Path:
     """Write ``data`` to ``path`` via a temporary file in the same folder and a rename;
-    ``mode``: its mode from the first byte on (default: an ordinary new file's)."""
+    ``mode``: its mode from the first byte on (default: an ordinary new file's). A
+    symlink's file is replaced and the link kept; a stream (``/dev/stdout``, a pipe) is
+    written straight (:func:`_destination`)."""
     path = Path(path)
-    tmp = _stage(path, data, mode)
+    dest = _destination(path)
+    if dest is None:
+        _write_stream(path, data)
+        return path
+    tmp = _stage(dest, data, mode)
     try:
-        os.replace(tmp, path)
+        os.replace(tmp, dest)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -76,15 +110,18 @@ def atomic_write_set(folder: Path, files: Sequence[tuple[str, bytes]]) -> list[P
     staged: list[tuple[str, Path]] = []
     try:
         for name, data in files:
-            staged.append((_stage(folder / name, data), folder / name))
-        for tmp, path in staged:
-            os.replace(tmp, path)
+            if (dest := _destination(folder / name)) is None:
+                raise OSError(errno.EINVAL, "not a regular file (a folder's files are "
+                              "written as a set)", str(folder / name))
+            staged.append((_stage(dest, data), dest))
+        for tmp, dest in staged:
+            os.replace(tmp, dest)
     except BaseException:
         for tmp, _ in staged:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
         raise
-    return [p for _, p in staged]
+    return [folder / name for name, _ in files]
 
 
 def atomic_write_text(path: Path, text: str) -> Path:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import stat
 from pathlib import Path
 
 import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
 from swarm.radio.channel.profiles import shipped_document
+from tests.helpers import swarm_here
 from tools.commands.cli import main
 
 REQUIRED = ("scenario", "algorithm", "seed", "params", "completion_rate", "tasks_completed",
@@ -139,6 +142,51 @@ def test_an_interrupted_write_leaves_the_old_file_and_no_partial_one(tmp_path: P
         atomic_write_text(target, "new")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+def test_a_write_keeps_a_symlink_and_never_replaces_a_stream_or_names_its_temporary(
+        tmp_path: Path) -> None:
+    real = tmp_path / "real.json"
+    (tmp_path / "link.json").symlink_to(real)
+    atomic_write_text(tmp_path / "link.json", "one")  # a dangling link: its file is made
+    atomic_write_text(tmp_path / "link.json", "two")
+    assert (tmp_path / "link.json").is_symlink() and real.read_text() == "two"
+    fifo = tmp_path / "pipe"  # a stream (/dev/stdout, a pipe): written straight, kept
+    os.mkfifo(fifo)
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        atomic_write_text(fifo, "streamed")
+        assert os.read(reader, 100) == b"streamed"
+    finally:
+        os.close(reader)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    with pytest.raises(IsADirectoryError) as err:  # named as given, not its temporary file
+        atomic_write_text(tmp_path, "x")
+    assert err.value.filename == str(tmp_path)
+    if os.path.exists("/dev/full"):  # a device that fails every write: its error, named
+        with pytest.raises(OSError, match="No space left on device") as full:
+            atomic_write_text(Path("/dev/full"), "x")
+        assert full.value.filename == "/dev/full"
+        assert stat.S_ISCHR(os.lstat("/dev/full").st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "pipe", "real.json"]
+
+
+def test_resume_names_a_complete_run_of_another_setting_and_out_must_be_a_folder(
+        tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    base = ["run", "random_10", "--limit-time", "10", "--quiet", "--out", str(out)]
+    assert swarm_here(*base).returncode == 0
+    same = swarm_here(*base, "--resume")
+    assert same.returncode == 0 and "the run there is complete; nothing to resume" in same.stdout
+    other = swarm_here(*base, "--resume", "--seed", "3")
+    assert other.returncode == 2 and other.stderr.strip() == (
+        f"swarm: error: {out / 'result.json'}: the complete run there is another setting "
+        f"(scenario, algorithm, seed, parameters, radio or mission differ): nothing to "
+        f"resume; run with the same options, or another --out")
+    into_file = swarm_here(*base[:-1], str(out / "result.json"))
+    assert into_file.returncode == 2 and into_file.stderr.strip() == (
+        f"swarm: error: {out / 'result.json'}: is a file, expected a folder")
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary
 
 
 def test_scenario_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

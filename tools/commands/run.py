@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sys
@@ -190,6 +191,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    standing=a.standing == "on", decision_deadline_s=a.decision_deadline_s,
                    decision_time=a.decision_time, time_scale=a.time_scale)
     run = resolve_run(spec)
+    if a.out.exists() and not a.out.is_dir():  # (before the run, not at its first write)
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(a.out))
     replay = None
     if a.resume:
         if (a.out / "result.json").is_file():

@@ -253,6 +253,15 @@ class RunResult(_Open):
                           "ended: above 1 the machine was busy and its wall times are noise, "
                           "not signal (the figures mark them); null where unknown")
     finished_utc: str
+    setting_key: str | None = Field(
+        None, description="a hash of what decides the schedule (the scenario document, the "
+                          "algorithm and its parameters, the seed, the radio, the mission): "
+                          "`swarm run --resume` continues, and calls complete, only a run of "
+                          "the key it would run; absent from older results")
+    run_key: str | None = Field(
+        None, description="the setting key and how the run was carried (transport, hosts): "
+                          "a grid's runs, which a later grid reads back instead of running "
+                          "them again")
     files: dict[str, str] = Field(default_factory=dict,
                                   description="SHA-256 of the run folder's other files "
                                               "(trajectory.csv, scenario.json) as written "

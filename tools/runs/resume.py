@@ -57,6 +57,11 @@ def load_interrupted(path: Path, run: ResolvedRun) -> RunRecord | None:
         raise ValueError(f"{path}: not a result document with a status (written by an "
                          f"older version?): cannot resume from it")
     if doc["status"] == "complete":
+        if doc.get("setting_key") not in (None, run.setting_key):  # (None: an older result)
+            raise ValueError(f"{path}: the complete run there is another setting (scenario, "
+                             f"algorithm, seed, parameters, radio or mission differ): "
+                             f"nothing to resume; run with the same options, or another "
+                             f"--out")
         return None
     res = doc.get("resume")
     epochs = doc.get("epochs")

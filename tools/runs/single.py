@@ -84,7 +84,8 @@ def run_once(run: ResolvedRun | RunSpec, *, progress: ProgressFn | None = None,
 
     def document(world: World, rec: RunRecord, status: str) -> dict[str, Any]:
         head: dict[str, Any] = {"schema_version": RESULT_SCHEMA_VERSION, "status": status,
-                                "epochs_done": len(rec.epochs), "epochs_total": config.epochs}
+                                "epochs_done": len(rec.epochs), "epochs_total": config.epochs,
+                                "setting_key": run.setting_key}
         hop_s = float(getattr(runtime, "hop_s", (spec.hop_us or 0.0) * 1e-6))
         result = head | build_result(
             world, rec, scenario=run.scenario_name, algorithm=spec.algorithm, seed=spec.seed,
