@@ -127,3 +127,10 @@ def atomic_write_set(folder: Path, files: Sequence[tuple[str, bytes]]) -> list[P
 def atomic_write_text(path: Path, text: str) -> Path:
     """Text version of :func:`atomic_write_bytes` (UTF-8)."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def check_folder(path: Path) -> None:
+    """An output folder given as ``path``: NotADirectoryError naming it if something else
+    is there (a file), before anything is run or written, not at the first write into it."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path))

@@ -124,6 +124,12 @@ def test_the_cli_refuses_an_empty_or_huge_grid_and_no_jobs(tmp_path: Path) -> No
     _one_error_line(_swarm(*base, "--algos", "greedy", "--jobs", "0"),
                     "--jobs must be at least 1, got 0 (leave it out for one per core)")
     assert not (tmp_path / "c").exists()
+    (tmp_path / "c").write_text("a file")  # an --out that is not a folder: named as given
+    for cmd in (["compare", "--algos", "greedy", "--scenarios", "random_10"],
+                ["experiment", "interval", "--quick"], ["run", "random_10"]):
+        _one_error_line(_swarm(*cmd, "--out", str(tmp_path / "c")),
+                        f"{tmp_path / 'c'}: is a file, expected a folder")
+    assert (tmp_path / "c").read_text() == "a file"
 
 
 def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> None:

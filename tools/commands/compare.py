@@ -232,6 +232,7 @@ def _report_bounds(outcome: GridOutcome, mode: str) -> None:
 def _experiment(a: argparse.Namespace) -> int:
     from swarm.agent.registry import make_params
     from swarm.algorithms import get_algorithm
+    from swarm.infra.atomic_files import check_folder
     from tools.runs.compare import MAX_GRID_RUNS, capped_jobs, check_jobs, grid_pool, parse_seeds
     from tools.runs.experiment import plot_experiment, run_experiment, write_group_markdown
 
@@ -247,6 +248,7 @@ def _experiment(a: argparse.Namespace) -> int:
     for algo, params in given.items():
         make_params(get_algorithm(algo), params)  # an unknown or bad value: one line, now
     check_jobs(a.jobs)
+    check_folder(a.out)
     failed = skipped = 0
     # one pool of workers for every group (started as the first group needs them): a
     # group's workers would otherwise start and import everything again, group by group

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import errno
 import json
 import os
 import sys
@@ -12,6 +11,7 @@ from typing import Any
 
 from swarm import limits
 from swarm.infra import errorlog
+from swarm.infra.atomic_files import check_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
@@ -191,8 +191,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    standing=a.standing == "on", decision_deadline_s=a.decision_deadline_s,
                    decision_time=a.decision_time, time_scale=a.time_scale)
     run = resolve_run(spec)
-    if a.out.exists() and not a.out.is_dir():  # (before the run, not at its first write)
-        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(a.out))
+    check_folder(a.out)
     replay = None
     if a.resume:
         if (a.out / "result.json").is_file():

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.resolve import resolve_run
-from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text, check_folder
 from swarm.infra.processes import Workers
 from swarm.limits import MAX_ID
 from swarm.measures import names, run_value
@@ -328,6 +328,7 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
         raise ValueError(f"the grid has {len(cells)} runs, more than the limit of "
                          f"{MAX_GRID_RUNS}")
     check_jobs(jobs)
+    check_folder(out)
     seen: set[tuple[str, str, str, int]] = set()
     for c in cells:  # (one run twice: one folder, and one sample counted twice)
         if (ident := (c.algorithm, c.scenario, c.setting, c.seed)) in seen:
