@@ -11,6 +11,8 @@ filter, classify and annotate"), with every step a documented rule:
    coordinate lists) as pick-ups, drop-offs, both or every point;
    :func:`read_stations` reads stations/depots. :func:`import_file` picks the
    reader and builds in one call.
+   A CSV's delimiter is detected (``,``, ``;``, tab or ``|``); where it is not the
+   comma, a number written with a decimal comma (``40,7128``) is read as one.
    A row that cannot be used is reported with its line number and a reason and
    counted (:class:`ReadReport`); a file with no usable row is an error. One
    malformation is recovered instead, and reported as such: a row one field

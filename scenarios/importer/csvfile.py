@@ -26,6 +26,15 @@ from scenarios.importer.values import _number, minute_of_day, parse_lat_lon
 from scenarios.model import ScenarioError
 
 _GLUED = re.compile(r"^\s*([+-]?\d+(?:\.\d+)?)([+-]\d+(?:\.\d+)?)\s*$")
+#: a number written with a decimal comma (``40,7128``), as spreadsheets in much of Europe
+#: save it in a file delimited by ``;`` or tabs
+_DECIMAL_COMMA = re.compile(r"^\s*[+-]?\d+,\d+\s*$")
+
+
+def _points(row: list[str]) -> list[str]:
+    """``row`` with every decimal comma of a number a decimal point (only in a file whose
+    delimiter is not the comma: there a comma inside a field cannot separate two)."""
+    return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in row]
 
 
 def _is_number(text: str) -> bool:
@@ -74,10 +83,11 @@ def _open_rows(path: Path, header_row: bool | None = None
             why = "a quoted field starts here and is never closed (an unmatched \")"
         return ScenarioError(f"{source}: line {line}: not a well-formed CSV record: {why}")
 
+    decimal_comma = delimiter != ","
     try:
         for row in reader:
             if row and any(f.strip() for f in row):
-                header = [h.strip() for h in row]
+                header = [h.strip() for h in (_points(row) if decimal_comma else row)]
                 header_line = reader.line_num
                 break
     except csv.Error as err:
@@ -101,7 +111,7 @@ def _open_rows(path: Path, header_row: bool | None = None
                 raise bad(err, prev + 1) from None
             start, prev = prev + 1, reader.line_num
             if row and any(f.strip() for f in row):
-                yield start, row
+                yield start, _points(row) if decimal_comma else row
 
     return header, rows(), source
 

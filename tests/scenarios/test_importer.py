@@ -209,6 +209,19 @@ abc,-74.00,2015-09-21 08:00:00,1
     assert summary["reads"][0]["bad_rows"][0].startswith("line 3: ")
 
 
+def test_decimal_commas_are_read_where_the_delimiter_is_not_the_comma(tmp_path: Path) -> None:
+    # a European spreadsheet's CSV: ';' between fields, ',' before the decimals
+    pts = read_points(_csv(tmp_path / "p.csv", "lat;lon;w\n40,7;-73,95;2,5\n40,71;-73,9;1\n"),
+                      weight="w")
+    assert np.allclose(pts.lat, [40.7, 40.71]) and np.allclose(pts.lon, [-73.95, -73.9])
+    assert np.allclose(pts.weight, [2.5, 1.0])
+    tabs = read_points(_csv(tmp_path / "t.csv", 'lat\tlon\tnote\n40,7\t-73,9\t"5,5 km, east"\n'))
+    assert np.allclose(tabs.lat, [40.7]) and np.allclose(tabs.lon, [-73.9])
+    # where the comma is the delimiter, nothing changes: "40,7" is two fields
+    with pytest.raises(ScenarioError, match="expected 2 fields, found 4"):
+        read_points(_csv(tmp_path / "c.csv", 'lat,lon\n40,7,-73,9\n'))
+
+
 def test_empty_file_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="empty"):
         read_points(_csv(tmp_path / "p.csv", ""))
