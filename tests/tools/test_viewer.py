@@ -323,6 +323,19 @@ def test_view_of_a_folder_without_a_run_is_a_clear_error(
     assert "give a run folder" in capsys.readouterr().err
 
 
+def test_labels_that_are_not_one_per_folder_are_a_clear_error(
+        run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # (`--label a,b` for two folders was an IndexError's traceback)
+    for given, folders in ((["a,b"], 2), (["a", "b"], 1)):
+        assert main(["view", *[str(run_dir)] * folders, *(x for g in given for x in
+                                                          ("--label", g)),
+                     "--out", str(tmp_path / "v.html")]) == 2
+        err = capsys.readouterr().err
+        assert err.strip() == (f"swarm: error: --label: {len(given)} labels for {folders} "
+                               f"folders (give one --label per folder, in the same order)"), err
+    assert not (tmp_path / "v.html").exists()
+
+
 def test_a_negotiation_record_that_is_not_one_is_a_clear_error(
         run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad"

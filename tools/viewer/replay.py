@@ -159,6 +159,9 @@ def write_viewer(folders: Path | list[Path], out: Path, *, negotiation: bool = F
     dirs = [Path(folders)] if isinstance(folders, str | Path) else [Path(f) for f in folders]
     if not 1 <= len(dirs) <= 2:
         raise ScenarioError(f"swarm view takes one run folder, or two to compare; got {len(dirs)}")
+    if labels is not None and len(labels) != len(dirs):  # (as `swarm plot completion` says it)
+        raise ScenarioError(f"--label: {len(labels)} labels for {len(dirs)} folders (give one "
+                            f"--label per folder, in the same order)")
     runs = []
     for k, d in enumerate(dirs):
         if negotiation and d.is_dir() and not (d / "negotiation.json").is_file():
