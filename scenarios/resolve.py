@@ -128,7 +128,8 @@ def resolve_run(spec: RunSpec) -> ResolvedRun:
                     resolve_params(spec.algorithm, spec.algo_params, spec.limit_time), radio=radio,
                     cell_km=cell_km_of(scenario.agents), **host_settings(spec))
     # refused before anything is built or spawned: the figure and the limit
-    limits.check_run_size(len(scenario.agents), config.epochs, spec.processes)
+    limits.check_run_size(len(scenario.agents), config.epochs, spec.processes,
+                          spec.remote_hosts)
     text = scenario.model_dump_json(indent=1) + "\n"
     digest = hashlib.sha256(text.encode()).hexdigest()
     setting_key, run_key = keys_of(spec, digest, host)

@@ -145,9 +145,11 @@ def epoch_times(interval: float, limit_time: float) -> list[float]:
     return [k * interval for k in range(n) if k * interval < limit_time]
 
 
-def check_run_size(agents: int, epochs: int, processes: int) -> None:
+def check_run_size(agents: int, epochs: int, processes: int, remote_hosts: int = 0) -> None:
     """Refuse a run whose agent count, agent-epochs or host processes exceed the limits
-    (``processes`` at most the number of agents), with the figure and the limit."""
+    (``processes`` and ``remote_hosts`` together at most the number of agents: a host
+    without an agent would be waited for and never needed), with the figure and the
+    limit."""
     if agents > MAX_AGENTS:
         raise ValueError(f"the scenario has {agents:,} agents; the limit is {MAX_AGENTS:,}")
     if agents * epochs > MAX_AGENT_EPOCHS:
@@ -158,3 +160,8 @@ def check_run_size(agents: int, epochs: int, processes: int) -> None:
     if processes > max(agents, 1):
         raise ValueError(f"--processes {processes} exceeds the number of agents ({agents}): "
                          f"at most one host process per agent")
+    if processes + remote_hosts > max(agents, 1):
+        given = (f"--remote-hosts {remote_hosts}" if not processes else
+                 f"--processes {processes} with --remote-hosts {remote_hosts}")
+        raise ValueError(f"{given} exceeds the number of agents ({agents}): at most one "
+                         f"host per agent")

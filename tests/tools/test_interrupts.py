@@ -158,6 +158,24 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_digest(tmp_path: Path,
     assert same.returncode == 0 and "nothing to resume" in same.stdout
 
 
+def test_an_interrupt_before_a_run_wrote_anything_does_not_claim_an_earlier_result(
+        tmp_path: Path) -> None:
+    # the folder holds an earlier, complete run; this one is stopped while it waits for a
+    # host, before it has written anything: the line must not say "the run had finished"
+    out = tmp_path / "run"
+    first = subprocess.run([*SWARM, "run", "random_10", "--limit-time", "10", "--quiet",
+                            "--out", str(out)], capture_output=True, text=True,
+                           timeout=DEADLINE_S, cwd=ROOT)
+    assert first.returncode == 0, first.stderr
+    before = (out / "result.json").read_bytes()
+    p = _start("run", "random_10", "--limit-time", "10", "--transport", "zenoh",
+               "--remote-hosts", "1", "--out", str(out))
+    _read_until(p, b"swarm run random_10")
+    code, lines = _signal_and_finish(p, signal.SIGTERM, whole_group=False)
+    assert code == 143 and lines == ["swarm: terminated (SIGTERM)"], lines
+    assert (out / "result.json").read_bytes() == before and _group_is_empty(p.pid)
+
+
 def test_resume_refuses_another_setting(tmp_path: Path) -> None:
     out = tmp_path / "cut"
     p = _start("run", "random_1", "--transport", "memory", "--out", str(out))

@@ -108,6 +108,12 @@ def test_a_bad_scenario_file_on_the_command_line_is_exit_2(
     (["--max-phases", "0"], "--max-phases 0 is outside [1, 100000]"),
     (["--transport", "zenoh", "--processes", "1000"],
      "--processes 1000 exceeds the number of agents (60)"),
+    # (hosts that could hold no agent: the run would wait its --join-timeout for them)
+    (["--transport", "zenoh", "--remote-hosts", "9" * 30],
+     f"--remote-hosts {'9' * 30} exceeds the number of agents (60): at most one host per "
+     f"agent"),
+    (["--transport", "zenoh", "--processes", "30", "--remote-hosts", "31"],
+     "--processes 30 with --remote-hosts 31 exceeds the number of agents (60)"),
     (["--seed", str(2**40)], "seeds must be at most 2147483647"),
 ])
 def test_extreme_flags_are_refused_up_front(
@@ -134,6 +140,9 @@ def test_run_size_limits_name_the_figure_and_the_limit() -> None:
         limits.check_run_size(50_000, 1_000, 0)
     with pytest.raises(ValueError, match="--processes 5 exceeds the number of agents \\(4\\)"):
         limits.check_run_size(4, 10, 5)
+    with pytest.raises(ValueError, match="--processes 2 with --remote-hosts 3 exceeds"):
+        limits.check_run_size(4, 10, 2, 3)
+    limits.check_run_size(4, 10, 2, 2)
     limits.check_run_size(100_000, 100, 4)
 
 

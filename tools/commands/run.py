@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -211,10 +210,13 @@ def _cmd_run(a: argparse.Namespace) -> int:
     os.environ[errorlog.ENV] = str(log_tmp)  # spawned hosts append there too
     errorlog.install()
 
+    wrote: list[str] = []  # the status of what this run wrote (not a file there before it)
+
     def write(doc: dict[str, Any]) -> None:
         with signals_deferred():  # the run's files and its error log as one
             write_results(doc, a.out)
             _keep_log(log_tmp, a.out)
+            wrote.append(doc["status"])
 
     def on_interrupt(doc: dict[str, Any]) -> None:
         if doc["status"] != "complete":
@@ -226,12 +228,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
                        on_interrupt=on_interrupt, on_complete=write)
     except KeyboardInterrupt as err:  # (and Terminated): the one line says what was kept
         kept = a.out / "result.json"
-        if kept.is_file():
-            try:
-                done = json.loads(kept.read_text()).get("status") == "complete"
-            except (OSError, ValueError, AttributeError):
-                done = False
-            err.args = ((f"the run had finished: its result is in {kept}",) if done else
+        if wrote:  # (a result.json of an earlier run there is not this run's)
+            err.args = ((f"the run had finished: its result is in {kept}",)
+                        if wrote[-1] == "complete" else
                         (f"kept the epochs done in {kept}; `swarm run ... --out {a.out} "
                          f"--resume` continues",))
         raise
