@@ -15,7 +15,6 @@ import pytest
 
 from swarm.infra.atomic_files import atomic_write_text
 from tools.commands.cli import _parser, main
-from tools.outputs.result_figures import PALETTE, colour, completion_curves
 from tools.runs.compare import read_csv
 
 SWARM = str(Path(sys.executable).with_name("swarm"))
@@ -113,6 +112,8 @@ def test_compare_keeps_the_rows_of_an_earlier_grid_and_plots_ci_per_algorithm(
 
 
 def test_completion_curves_are_means_with_a_confidence_interval() -> None:
+    from tools.outputs.result_figures import completion_curves  # (matplotlib: not at collection)
+
     def res(seed: int, times: list[float]) -> dict[str, object]:
         return {"algorithm": "a", "seed": seed, "scenario": "s", "tasks_total": 4,
                 "task_completion_times_min": times, "params": {"limit_time": 10.0}}
@@ -123,6 +124,8 @@ def test_completion_curves_are_means_with_a_confidence_interval() -> None:
 
 
 def test_an_algorithm_has_one_colour_in_every_figure() -> None:
+    from tools.outputs.result_figures import PALETTE, colour
+
     assert colour("hoas-paln") == PALETTE["hoas-paln"]
     assert len(set(PALETTE.values())) == len(PALETTE)  # no two built-ins share one
     assert colour("my-own") == colour("my-own")  # stable for names we do not know

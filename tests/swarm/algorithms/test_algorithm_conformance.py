@@ -15,7 +15,6 @@ from swarm.agent.registry import make_params
 from swarm.agent.views import EpochView
 from swarm.algorithms import get_algorithm, registered
 from swarm.algorithms.greedy import Greedy
-from swarm.analysis.hindsight import planned_params
 from swarm.world import WorldSetup
 from tests.helpers import world_of
 from tests.llm_server import Scripted
@@ -40,6 +39,8 @@ def _params(name: str, request: pytest.FixtureRequest) -> Params | None:
         return make_params(algo, request.getfixturevalue(SERVICES[name]))
     if not getattr(algo, "plans_offline", False):
         return None
+    from swarm.analysis.hindsight import planned_params  # (SciPy's solver: not at collection)
+
     return planned_params(algo, make_params(algo, {"moves": 1}), request.getfixturevalue("small_world"),
                           limit_time=40.0, interval=5.0, seed=0)
 

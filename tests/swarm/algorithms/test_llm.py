@@ -8,6 +8,7 @@ processes, with no server at all."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import re
@@ -38,7 +39,8 @@ from swarm.testing import check_algorithm
 from tests.helpers import REPO_ROOT, SWARM, free_port, host_spec, swarm_here, world_of
 from tests.llm_server import Scripted
 
-pytest.importorskip("openai")
+if importlib.util.find_spec("openai") is None:  # (found, not imported: 0.9 s per collection)
+    pytest.skip("the llm extra (openai) is not installed", allow_module_level=True)
 
 ROOT = REPO_ROOT
 SECRET = "sk-scripted-7f3a9c1e5b2d4f60-never-in-a-file"
