@@ -279,6 +279,9 @@ if tuple(BUILDERS) != BUILDER_NAMES:  # (one list of names: the data files', in 
 
 def build(name: str, seed: int = 0, folder: Path | None = None) -> ImportResult:
     """Build the real-world scenario ``name`` (``bicycle``, ``taxi``, ``ridehail``, ``napa``)."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"a builder is a name ({', '.join(BUILDER_NAMES)}), got "
+                            f"{type(name).__name__} {name!r:.40}")
     key = name.lower()
     if key not in BUILDERS:
         raise ScenarioError(f"unknown scenario builder {name!r}; valid: {', '.join(BUILDER_NAMES)}")

@@ -17,7 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenarios import defaults
-from scenarios.model import ChargePoint, Scenario, TaskPoint, Uav, Vehicle, Worker
+from scenarios.model import (
+    ChargePoint,
+    Scenario,
+    ScenarioError,
+    TaskPoint,
+    Uav,
+    Vehicle,
+    Worker,
+)
 from swarm.rng import generator
 
 Range = float | tuple[float, float]
@@ -109,9 +117,12 @@ def scaled(row: GeneratorRow, k: float) -> GeneratorRow:
 def generate(name: str, seed: int, scale: float = 1.0) -> Scenario:
     """The instance ``seed`` of generator ``name`` (``random_1`` ... ``random_27``), at
     ``scale`` times its agents, tasks and charge points on ``scale`` times the area."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"a generator is a name (random_1 ... random_27), got "
+                            f"{type(name).__name__} {name!r:.40}")
     key = name.lower()
     if key not in TABLE_1:
-        raise KeyError(f"unknown generator {name!r}; valid: {', '.join(GENERATOR_NAMES)}")
+        raise ScenarioError(f"unknown generator {name!r}; valid: {', '.join(GENERATOR_NAMES)}")
     if seed < 0:
         raise ValueError(f"scenario seed must be >= 0, got {seed}")
     row = TABLE_1[key] if scale == 1 else scaled(TABLE_1[key], scale)

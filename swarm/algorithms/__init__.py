@@ -103,6 +103,9 @@ def registered() -> dict[str, type[Algorithm]]:
 def get_algorithm(name: str) -> type[Algorithm]:
     """The algorithm registered as ``name`` (a built-in one's module imported now, and
     only it); an :class:`AlgorithmError` lists the valid names."""
+    if not isinstance(name, str):
+        raise AlgorithmError(f"an algorithm is a name (swarm algos lists them), got "
+                             f"{type(name).__name__} {name!r:.40}")
     algo = registered_so_far().get(name)
     if algo is not None:
         return algo

@@ -46,7 +46,7 @@ def test_the_same_seed_gives_the_same_file_and_another_seed_another(tmp_path: Pa
 
 
 def test_unknown_generator_names_the_valid_ones() -> None:
-    with pytest.raises(KeyError, match="random_1, random_2"):
+    with pytest.raises(ScenarioError, match="random_1, random_2"):
         generate("random_99", 0)
 
 

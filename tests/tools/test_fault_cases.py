@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -158,6 +159,33 @@ def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> N
         swarm.compare(["greedy"], ["random_10", "random_10"], 1, out=tmp_path / "c")
     with pytest.raises(ValueError, match="radios: 'radio=wifi' is given twice"):
         swarm.compare(["greedy"], "random_10", 1, radios=["wifi", "wifi"], out=tmp_path / "c")
+
+
+@pytest.mark.parametrize(("call", "kind", "says"), [
+    # names that are not text were AttributeErrors ('int' object has no attribute 'lower')
+    (lambda sw: sw.run("random_10", algo=3, transport="memory", limit_time=10),
+     ValueError, "an algorithm is a name (swarm algos lists them), got int 3"),
+    (lambda sw: sw.generate(None), ValueError, "a generator is a name (random_1 ... "
+                                               "random_27), got NoneType None"),
+    (lambda sw: sw.generate("random_99"), ValueError, "unknown generator 'random_99'"),
+    (lambda sw: sw.build(["taxi"]), ValueError, "a builder is a name (bicycle, taxi"),
+    # a count of seeds beyond the grid limit was an OverflowError; a float was taken whole
+    (lambda sw: sw.compare(["greedy"], "random_10", 10**30), ValueError,
+     "seeds: a count from 1 to 100000"),
+    (lambda sw: sw.compare(["greedy"], "random_10", 2.5), TypeError, "seeds: a count, a list"),
+    (lambda sw: sw.compare(["greedy"], "random_10", [0, "1"]), TypeError,
+     "seeds: each seed is an integer, got '1'"),
+    # a float jobs ran a grid with a warning about 'inf' cores
+    (lambda sw: sw.compare(["greedy"], "random_10", 1, jobs=float("inf")), ValueError,
+     "--jobs must be a whole number of processes, got inf"),
+])
+def test_the_api_names_a_value_of_the_wrong_kind(call: Any, kind: type[Exception],
+                                                 says: str) -> None:
+    import swarm
+
+    with pytest.raises(kind) as err:
+        call(swarm)
+    assert str(err.value).startswith(says) or says in str(err.value), str(err.value)
 
 
 # -------------------------------------------------------------- input files

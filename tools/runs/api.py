@@ -275,13 +275,28 @@ def _frame(rows: list[dict[str, Any]]) -> Any:
 
 
 def _seeds(seeds: int | Iterable[int] | str) -> list[int]:
-    from tools.runs.compare import parse_seeds
+    from tools.runs.compare import MAX_GRID_RUNS, parse_seeds
 
     if isinstance(seeds, str):
         return parse_seeds(seeds)
+    if isinstance(seeds, bool):
+        raise TypeError(f"seeds: a count, a list of seeds or a text such as '0-4', got {seeds}")
     if isinstance(seeds, int):
+        if not 1 <= seeds <= MAX_GRID_RUNS:
+            raise ValueError(f"seeds: a count from 1 to {MAX_GRID_RUNS} (or a list, or "
+                             f"'0-4'), got {seeds}")
         return list(range(seeds))
-    return sorted(set(int(s) for s in seeds))
+    try:
+        listed = list(seeds)
+    except TypeError:
+        raise TypeError(f"seeds: a count, a list of seeds or a text such as '0-4', got "
+                        f"{type(seeds).__name__}") from None
+    if bad := [s for s in listed if not isinstance(s, int) or isinstance(s, bool)]:
+        raise TypeError(f"seeds: each seed is an integer, got {bad[0]!r:.40}")
+    if len(listed) > MAX_GRID_RUNS:
+        raise ValueError(f"seeds: {len(listed)} seeds, more than the limit of {MAX_GRID_RUNS} "
+                         f"runs of a grid")
+    return sorted(set(listed))
 
 
 def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLike] = DEFAULT_SCENARIO,
@@ -298,9 +313,11 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     runs already there are read back, not repeated. ``bound``: where the ``upper_bound``
     column comes from, as ``--bound``: ``"cached"`` (cached or shipped bounds only),
     ``"solve"`` (solve the missing settings too), ``"off"``."""
-    from tools.runs.compare import Cell, distinct, radio_cells, read_csv, run_grid
+    from tools.runs.compare import Cell, check_jobs, distinct, radio_cells, read_csv, run_grid
 
     algos = distinct(list(algos), "algos")
+    seed_list = _seeds(seeds)  # (checked before a temporary folder is made for the grid)
+    check_jobs(jobs)
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
     if isinstance(scenarios, (str, Path, Scenario)):
         scenarios = [scenarios]
@@ -321,7 +338,7 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     cells = [Cell(a, s, seed, ",".join(x for x in (label, rlabel) if x) or "default",
                   overrides + timing + rov)
              for rlabel, rov in radio_cells(radios) for s in names for a in algos
-             for seed in _seeds(seeds)]
+             for seed in seed_list]
     outcome = run_grid(cells, root, jobs=jobs, transport=transport, progress=progress,
                        bound=bound)
     fails = [(f"{c.algorithm} on {c.scenario} [{c.setting}] seed {c.seed}", why)

@@ -295,6 +295,8 @@ def _adopt(src: Path, dst: Path) -> None:
 
 def check_jobs(jobs: int | None) -> None:
     """``--jobs`` given as less than one: the one-line error, before any process starts."""
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int)):
+        raise ValueError(f"--jobs must be a whole number of processes, got {jobs!r:.40}")
     if jobs is not None and jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {jobs} (leave it out for one per "
                          f"core)")
