@@ -141,8 +141,50 @@ def resolve_run(spec: RunSpec) -> ResolvedRun:
                        host=host, setting_key=setting_key, run_key=run_key)
 
 
+#: RunSpec fields by the kind of value each takes (the API passes them as given; the
+#: command line's parser has made them so already): checked first, so that a wrong kind
+#: is one line naming the field, not a TypeError from deep inside
+_WHOLE = ("max_phases", "processes", "local_hosts", "remote_hosts")
+_NUMBERS = ("interval", "limit_time", "phase_timeout_ms", "join_timeout_s", "agent_cpu_scale",
+            "time_scale")
+_NUMBERS_OR_NONE = ("radius", "hop_us")
+_FLAGS = ("authenticate", "standing")
+_TEXTS_OR_NONE = ("algorithm", "transport", "listen", "connect", "run_id", "tls_cert",
+                  "tls_key", "tls_ca", "auth_user", "decision_time")
+_PATHS_OR_NONE = ("key_file", "auth_password_file")
+
+
+def _check_kinds(spec: RunSpec) -> None:
+    """Each field of ``spec`` of the kind it takes (ValueError naming the field)."""
+    def wrong(name: str, want: str) -> ValueError:
+        return ValueError(f"{name} must be {want}, got {getattr(spec, name)!r:.40}")
+
+    for name in _WHOLE:
+        v = getattr(spec, name)
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise wrong(name, "a whole number")
+    for name in (*_NUMBERS, *_NUMBERS_OR_NONE):
+        v = getattr(spec, name)
+        if v is None and name in _NUMBERS_OR_NONE:
+            continue
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            raise wrong(name, "a number")
+    for name in _FLAGS:
+        if not isinstance(getattr(spec, name), bool):
+            raise wrong(name, "True or False")
+    for name in _TEXTS_OR_NONE:
+        v = getattr(spec, name)
+        if v is not None and not isinstance(v, str):
+            raise wrong(name, "a text")
+    for name in _PATHS_OR_NONE:
+        v = getattr(spec, name)
+        if v is not None and not isinstance(v, str | Path):
+            raise wrong(name, "a file path")
+
+
 def _check_numbers(spec: RunSpec) -> None:
     """The run-level numbers a scenario does not check: finite and within the limits."""
+    _check_kinds(spec)
     for name, seed in (("seed", spec.seed), ("scenario seed", spec.scenario_seed)):
         if seed is None:
             continue

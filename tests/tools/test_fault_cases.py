@@ -164,7 +164,18 @@ def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> N
 @pytest.mark.parametrize(("call", "kind", "says"), [
     # names that are not text were AttributeErrors ('int' object has no attribute 'lower')
     (lambda sw: sw.run("random_10", algo=3, transport="memory", limit_time=10),
-     ValueError, "an algorithm is a name (swarm algos lists them), got int 3"),
+     ValueError, "algorithm must be a text, got 3"),
+    (lambda sw: sw.compare([3], "random_10", 1), ValueError,
+     "an algorithm is a name (swarm algos lists them), got int 3"),
+    # a run's other keywords, of the wrong kind, were TypeErrors from deep inside, or taken
+    (lambda sw: sw.run("random_10", transport="zenoh", processes=2.5), ValueError,
+     "processes must be a whole number, got 2.5"),
+    (lambda sw: sw.run("random_10", transport="memory", join_timeout_s="x"), ValueError,
+     "join_timeout_s must be a number, got 'x'"),
+    (lambda sw: sw.run("random_10", transport="memory", authenticate="no"), ValueError,
+     "authenticate must be True or False, got 'no'"),
+    (lambda sw: sw.run("random_10", transport="memory", listen=0), ValueError,
+     "listen must be a text, got 0"),
     (lambda sw: sw.generate(None), ValueError, "a generator is a name (random_1 ... "
                                                "random_27), got NoneType None"),
     (lambda sw: sw.generate("random_99"), ValueError, "unknown generator 'random_99'"),

@@ -23,7 +23,7 @@ from scenarios.generate import generate as _generate
 from scenarios.model import Scenario, save_scenario
 from scenarios.model import load_scenario as _load
 from scenarios.resolve import resolve_run, scenario_picker
-from swarm.algorithms import registered
+from swarm.algorithms import get_algorithm, registered
 from swarm.measures import BY_NAME, HEALTH, MEASURES
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
@@ -316,6 +316,8 @@ def compare(algos: Sequence[str], scenarios: ScenarioLike | Sequence[ScenarioLik
     from tools.runs.compare import Cell, check_jobs, distinct, radio_cells, read_csv, run_grid
 
     algos = distinct(list(algos), "algos")
+    for name in algos:  # an unknown name (or not a name): one error, before any run
+        get_algorithm(name)
     seed_list = _seeds(seeds)  # (checked before a temporary folder is made for the grid)
     check_jobs(jobs)
     root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="swarm-compare-"))
