@@ -176,6 +176,9 @@ def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> N
      "authenticate must be True or False, got 'no'"),
     (lambda sw: sw.run("random_10", transport="memory", listen=0), ValueError,
      "listen must be a text, got 0"),
+    # a result saved onto a file: the folder it should be, named (was 'File exists')
+    (lambda sw: sw.run("random_10", transport="memory", limit_time=10).save("/dev/null"),
+     NotADirectoryError, "[Errno 20] Not a directory: '/dev/null'"),
     (lambda sw: sw.generate(None), ValueError, "a generator is a name (random_1 ... "
                                                "random_27), got NoneType None"),
     (lambda sw: sw.generate("random_99"), ValueError, "unknown generator 'random_99'"),

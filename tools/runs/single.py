@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from scenarios.resolve import resolve_run
-from swarm.infra.atomic_files import atomic_write_set, atomic_write_text
+from swarm.infra.atomic_files import atomic_write_set, atomic_write_text, check_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.runtime.host import TraceHook
 from swarm.runtime.run import (
@@ -191,6 +191,7 @@ def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     ``result.json`` is strict JSON: a non-finite number (which the input limits should
     never let through) is written as null, with a warning naming where it was.
     """
+    check_folder(out)  # (a file there: named as the folder it should be)
     out.mkdir(parents=True, exist_ok=True)
     traj = result.get("_trajectory", [])
     run: ResolvedRun | None = result.get("_run")
