@@ -161,6 +161,31 @@ def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> N
         swarm.compare(["greedy"], "random_10", 1, radios=["wifi", "wifi"], out=tmp_path / "c")
 
 
+def test_a_grid_folder_another_grid_is_writing_is_refused(tmp_path: Path) -> None:
+    # two grids into one folder: each writes runs.csv from the rows it read at its start,
+    # so the later one would drop the other's rows. Another process holds the folder:
+    out = tmp_path / "c"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDONLY); "
+         "fcntl.flock(fd, fcntl.LOCK_EX); print('held', flush=True); sys.stdin.read()",
+         str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        _one_error_line(_swarm("compare", "--algos", "greedy", "--scenarios", "random_10",
+                               "--seeds", "0", "--limit-time", "10", "--out", str(out)),
+                        f"{out}: another grid (a swarm compare or experiment) is running "
+                        f"there; wait for it to end, or give another --out")
+        assert list(out.iterdir()) == []
+    finally:
+        holder.communicate(timeout=30)  # (its stdin closed: it ends, and the lock with it)
+    # once it has ended, the folder is free
+    p = _swarm("compare", "--algos", "greedy", "--scenarios", "random_10", "--seeds", "0",
+               "--limit-time", "10", "--quiet", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert (out / "runs.csv").is_file()
+
+
 @pytest.mark.parametrize(("call", "kind", "says"), [
     # names that are not text were AttributeErrors ('int' object has no attribute 'lower')
     (lambda sw: sw.run("random_10", algo=3, transport="memory", limit_time=10),

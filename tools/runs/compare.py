@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import hashlib
 import io
 import json
@@ -24,7 +25,7 @@ import shutil
 import sys
 import tempfile
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -337,8 +338,35 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
             raise ValueError(f"the grid has one run twice: {c.algorithm} on {c.scenario} "
                              f"[{c.setting}] seed {c.seed}")
         seen.add(ident)
-    earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     out.mkdir(parents=True, exist_ok=True)
+    with _folder_held(out):
+        return _run_grid(cells, out, jobs=jobs, transport=transport, progress=progress,
+                         desc=desc, reuse=reuse, bound=bound,
+                         unresolved_is_bad_input=unresolved_is_bad_input, pool=pool)
+
+
+@contextlib.contextmanager
+def _folder_held(out: Path) -> Iterator[None]:
+    """``out`` held for one grid at a time (a lock on the folder itself, released however
+    this process ends): two grids writing one folder would each write ``runs.csv`` from
+    the rows it read when it started, and the later one would drop the other's rows."""
+    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(f"{out}: another grid (a swarm compare or experiment) is running "
+                             f"there; wait for it to end, or give another --out") from None
+        yield
+    finally:
+        os.close(fd)  # (the lock goes with it)
+
+
+def _run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None, transport: str,
+              progress: bool, desc: str, reuse: Mapping[str, Path] | None, bound: str,
+              unresolved_is_bad_input: bool, pool: Workers | None) -> GridOutcome:
+    """:func:`run_grid` once its arguments are checked and ``out`` is held."""
+    earlier_rows = _earlier_rows(out / "runs.csv")  # a damaged file stops the grid here
     outcome = GridOutcome()
     todo: list[Cell] = []
     runs: dict[Cell, ResolvedRun | str] = {}
