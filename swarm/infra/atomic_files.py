@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import os
 import stat
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 
@@ -134,3 +135,19 @@ def check_folder(path: Path) -> None:
     is there (a file), before anything is run or written, not at the first write into it."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path))
+
+
+@contextlib.contextmanager
+def hold_folder(path: Path, busy: str) -> Iterator[None]:
+    """The folder ``path`` (it exists) held by this process for the block: a lock on the
+    folder itself (``flock`` on its descriptor: no file is made in it, and the lock goes
+    however the process ends). Another process holding it: ValueError ``busy``."""
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(busy) from None
+        yield
+    finally:
+        os.close(fd)  # (the lock goes with it)

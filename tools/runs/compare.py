@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import fcntl
 import hashlib
 import io
 import json
@@ -25,7 +24,7 @@ import shutil
 import sys
 import tempfile
 from collections import defaultdict
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.resolve import resolve_run
-from swarm.infra.atomic_files import atomic_write_text, check_folder
+from swarm.infra.atomic_files import atomic_write_text, check_folder, hold_folder
 from swarm.infra.processes import Workers
 from swarm.limits import MAX_ID
 from swarm.measures import names, run_value
@@ -339,27 +338,13 @@ def run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None = None,
                              f"[{c.setting}] seed {c.seed}")
         seen.add(ident)
     out.mkdir(parents=True, exist_ok=True)
-    with _folder_held(out):
+    # two grids writing one folder would each write runs.csv from the rows it read when it
+    # started, and the later one would drop the other's rows
+    with hold_folder(out, f"{out}: another grid (a swarm compare or experiment) is running "
+                          f"there; wait for it to end, or give another --out"):
         return _run_grid(cells, out, jobs=jobs, transport=transport, progress=progress,
                          desc=desc, reuse=reuse, bound=bound,
                          unresolved_is_bad_input=unresolved_is_bad_input, pool=pool)
-
-
-@contextlib.contextmanager
-def _folder_held(out: Path) -> Iterator[None]:
-    """``out`` held for one grid at a time (a lock on the folder itself, released however
-    this process ends): two grids writing one folder would each write ``runs.csv`` from
-    the rows it read when it started, and the later one would drop the other's rows."""
-    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ValueError(f"{out}: another grid (a swarm compare or experiment) is running "
-                             f"there; wait for it to end, or give another --out") from None
-        yield
-    finally:
-        os.close(fd)  # (the lock goes with it)
 
 
 def _run_grid(cells: Sequence[Cell], out: Path, *, jobs: int | None, transport: str,
