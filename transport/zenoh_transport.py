@@ -35,7 +35,7 @@ import sys
 import tempfile
 import threading
 import weakref
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -486,10 +486,12 @@ class ZenohNetwork(Network):
 
 
 def run_router(listen: Sequence[str], stop: threading.Event,
-               security: LinkSecurity | None = None) -> None:
+               security: LinkSecurity | None = None,
+               on_open: Callable[[], None] | None = None) -> None:
     """Run a plain Zenoh router (no swarm code) until ``stop`` is set: a meeting point
     for ``swarm run --connect`` and ``swarm host --connect`` on several machines, with
-    the links' ``security`` (TLS, user/password)."""
+    the links' ``security`` (TLS, user/password). ``on_open`` is called once it listens
+    (not before: an endpoint that cannot be opened is the error alone)."""
     zenoh.init_log_from_env_or("error")
     security = security or LinkSecurity()
     with _dictionary(security) as words:
@@ -497,4 +499,6 @@ def run_router(listen: Sequence[str], stop: threading.Event,
                              extra=link_extra(security, listening=True, dictionary_file=words))
         session = _open(config)
     with session:
+        if on_open is not None:
+            on_open()
         stop.wait()

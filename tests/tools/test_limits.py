@@ -228,6 +228,19 @@ def test_a_malformed_listen_endpoint_is_one_line(
                                "<protocol>/<address>, e.g. tcp/127.0.0.1:7447"]
 
 
+def test_a_router_that_cannot_listen_says_only_that(capsys: pytest.CaptureFixture[str]) -> None:
+    # (it printed "swarm router listening on garbage" before the error)
+    assert main(["router", "--listen", "garbage"]) == 2
+    assert _errors(capsys) == ["swarm: error: zenoh endpoint 'garbage' is not of the form "
+                               "<protocol>/<address>, e.g. tcp/127.0.0.1:7447"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        ep = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+        assert main(["router", "--listen", ep]) == 2
+    assert _errors(capsys) == [f"swarm: error: cannot listen on {ep}: the address is already in use"]
+
+
 def test_a_busy_port_is_one_line_naming_it(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with socket.socket() as s:

@@ -360,13 +360,21 @@ def _cmd_router(a: argparse.Namespace) -> int:
                         auth_user=a.auth_user, auth_password=password)
     link.check_listen(a.listen)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     secured = ", TLS" if link.tls_cert else ""
     secured += ", user/password" if link.auth_user else ""
-    print(f"swarm router listening on {a.listen}{secured} (Ctrl-C to stop)",
-          file=sys.stderr, flush=True)
-    run_router((a.listen,), stop, link)
+    before: dict[int, Any] = {}
+
+    def listening() -> None:  # (the session is open: Ctrl-C or SIGTERM now ends it)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            before[sig] = signal.signal(sig, lambda *_: stop.set())
+        print(f"swarm router listening on {a.listen}{secured} (Ctrl-C to stop)",
+              file=sys.stderr, flush=True)
+
+    try:
+        run_router((a.listen,), stop, link, on_open=listening)
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
     return 0
 
 
