@@ -4,6 +4,8 @@ the outcomes of one that knows them all)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -144,7 +146,15 @@ def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
 
 
 def test_the_grid_finds_exactly_the_stations_within_reach() -> None:
-    from swarm.radio.channel.kernel import near
+    # the loop the medium runs (the built extension; the JIT form where it is asked for):
+    # importing the JIT source's function would compile it here, 4-5 s on a fresh checkout.
+    # The built entry points take C-contiguous arrays, as the medium gives them (a column
+    # view of an (n, 2) array would be read as if it were one)
+    from swarm.radio.channel.compiled import kernel
+
+    def near(qx: Any, qy: Any, px: Any, py: Any, r: float) -> Any:
+        c = np.ascontiguousarray
+        return kernel().near(c(qx), c(qy), c(px), c(py), r)
 
     rng = np.random.default_rng(2)
     # a dense cluster, a far outlier (the grid coarsens rather than span it cell by cell),
