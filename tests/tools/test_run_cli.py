@@ -63,6 +63,9 @@ def test_run_options_reach_the_run(tmp_path: Path) -> None:
     assert r["params"]["algorithm"]["max_rounds"] == 4 and r["params"]["radius"] == 3
     assert r["algorithm"] == "hoas-raln"
     assert all(e["rounds"] <= 4 for e in r["epochs"])
+    # a parameter as compare writes it (ALGO.NAME=VALUE) is the run's algorithm's
+    q = _run(tmp_path, "random_10", "--limit-time", "20", "--param", "hoas-paln.tau=2")
+    assert q["params"]["algorithm"]["tau"] == 2.0
 
 
 @pytest.mark.parametrize(("args", "message"), [
@@ -70,6 +73,8 @@ def test_run_options_reach_the_run(tmp_path: Path) -> None:
     (["run", "--param", "colour=1"], "has no parameter 'colour'; valid: assumed_charge_rate (float), "
                                    "nominal_uav_speed (float), max_rounds (int)"),
     (["run", "--max-rounds", "0"], "parameter max_rounds: Input should be greater than or equal"),
+    (["run", "--param", "greedy.tau=2"], "--param greedy.tau: greedy is not this run's algorithm "
+                                         "(hoas-paln)"),
     (["run", "no-such-file.json"], "no such scenario file, and not a generator name"),
     (["run", "--interval", "0"], "interval must be a positive number of minutes"),
     (["run", "--radius", "-1"], "radius must be > 0 km"),

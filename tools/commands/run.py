@@ -53,7 +53,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r.add_argument("--tau", type=float, default=None,
                    help="softmax temperature, km (default: the algorithm's)")
     r.add_argument("--param", type=options.name_value, action="append", default=[], metavar="NAME=VALUE",
-                   help="any other algorithm parameter (repeatable; default: the algorithm's "
+                   help="any other algorithm parameter (repeatable; ALGO.NAME=VALUE too, as "
+                        "compare takes it, for this run's ALGO; default: the algorithm's "
                         "defaults, see `swarm algos`)")
     r.add_argument("--loss", type=float, default=None,
                    help="radio frame loss probability (default: the scenario's radio, 0)")
@@ -170,7 +171,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
 
     limits.check_join_timeout(a.join_timeout_s)
     a.scenario = _scenario_of(a)
-    params = dict(a.param)
+    params: dict[str, Any] = {}
+    for name, value in a.param:
+        algo, dot, own = name.rpartition(".")  # ALGO.NAME, as compare takes it: this run's
+        if dot and algo != a.algo:
+            raise ValueError(f"--param {name}: {algo} is not this run's algorithm ({a.algo})")
+        params[own if dot else name] = value
     if a.max_rounds is not None:
         params["max_rounds"] = a.max_rounds
     if a.tau is not None:
