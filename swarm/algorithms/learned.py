@@ -39,6 +39,9 @@ CHECKPOINT_DIR = _shipped_dir()
 class LearnedParams(Params):
     """Where the policy's weights come from."""
 
+    #: the method whose checkpoints these weights must be (a row's own parameters say)
+    method: ClassVar[str | None] = None
+
     weights: str | None = Field(
         None, description="a checkpoint file (`swarm train`); default: the shipped one")
 
@@ -47,6 +50,12 @@ class LearnedParams(Params):
     def _exists(cls, v: str | None) -> str | None:
         if v is not None and not Path(v).is_file():
             raise ValueError(f"no such checkpoint file: {v}")
+        if v is not None and learning_available():
+            # read now, before anything runs: a file that is not a checkpoint of this
+            # method is one line here, not each host failing to make its agents
+            from swarm.algorithms import policy_net
+
+            policy_net.check(Path(v), cls.method)
         return v
 
     @model_validator(mode="after")
@@ -60,14 +69,15 @@ _NETS: dict[str, Any] = {}
 _NETS_LOCK = threading.Lock()
 
 
-def load_policy(path: Path) -> Any:
-    """The network of checkpoint ``path``, loaded once per process (eval mode, one thread)."""
-    key = str(path.resolve())
+def load_policy(path: Path, method: str | None = None) -> Any:
+    """The network of checkpoint ``path`` (of ``method``, when given), loaded once per
+    process (eval mode, one thread)."""
+    key = f"{method}:{path.resolve()}"
     with _NETS_LOCK:
         if key not in _NETS:
             from swarm.algorithms import policy_net
 
-            _NETS[key] = policy_net.load(path)
+            _NETS[key] = policy_net.load(path, method)
         return _NETS[key]
 
 
@@ -86,13 +96,13 @@ class LearnedPolicy(BeaconFirst):
         super().__init__(agent_id, params, seed)
         # loaded when the agent is made, before the first epoch: importing torch takes
         # seconds, which inside a phase would run into the Zenoh phase timeout
-        self.net = load_policy(self.weights_path())
+        self.net = load_policy(self.weights_path(), self.name)
 
     @classmethod
     def preload(cls, params: Params) -> None:
         # torch and the checkpoint, once, in the world before it forks its hosts (2.3-3.1
         # s of CPU a process here, which four hosts on two cores each paid at start-up)
-        load_policy(cls._weights(params))
+        load_policy(cls._weights(params), cls.name)
 
     def weights_path(self) -> Path:
         return self._weights(self.params)

@@ -13,9 +13,15 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from swarm.agent.algorithm import Knowledge
+from swarm.agent.algorithm import Knowledge, Params
 from swarm.agent.registry import register
-from swarm.algorithms.learned import LearnedPolicy
+from swarm.algorithms.learned import LearnedParams, LearnedPolicy
+
+
+class MadlParams(LearnedParams):
+    """MADL's weights: a checkpoint that `swarm train madl` made."""
+
+    method: ClassVar[str | None] = "madl"
 
 
 @register
@@ -25,3 +31,4 @@ class Madl(LearnedPolicy):
     name: ClassVar[str] = "madl"
     knowledge: ClassVar[Knowledge] = Knowledge.GLOBAL
     checkpoint: ClassVar[str] = "madl.pt"
+    params_type: ClassVar[type[Params]] = MadlParams

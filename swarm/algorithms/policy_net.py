@@ -74,20 +74,49 @@ def save(net: PolicyNet, path: Path, meta: dict[str, Any]) -> Path:
     return path
 
 
-def load(path: Path) -> PolicyNet:
-    """The network stored in ``path`` (a :func:`save` checkpoint), ready for inference."""
-    setup_inference()
+def _document(path: Path, method: str | None) -> dict[str, Any]:
+    """The checkpoint document in ``path``, checked: ValueError naming the file for one
+    that does not read (any file torch cannot load with ``weights_only``: a web page, a
+    truncated file), is not ours, was made for other observations, or (``method``) says
+    it was trained by another method (one whose metadata names none is taken)."""
     try:
         doc = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError) as err:
-        raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
+    except Exception as err:  # (UnpicklingError, EOFError, zip errors, ...: not a checkpoint)
+        why = err.strerror if isinstance(err, OSError) and err.strerror else type(err).__name__
+        raise ValueError(f"{path}: not a readable checkpoint (torch.load: {why})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} checkpoint")
-    if doc["obs_size"] != OBS_SIZE or doc["slots"] != SLOTS:
-        raise ValueError(f"{path}: made for observations of {doc['obs_size']} values and "
-                         f"{doc['slots']} slots, this code builds {OBS_SIZE} and {SLOTS}")
+    try:
+        if doc["obs_size"] != OBS_SIZE or doc["slots"] != SLOTS:
+            raise ValueError(f"{path}: made for observations of {doc['obs_size']} values and "
+                             f"{doc['slots']} slots, this code builds {OBS_SIZE} and {SLOTS}")
+        made_by = json.loads(doc["meta"]).get("method")
+    except (KeyError, TypeError, AttributeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: a damaged {FORMAT} checkpoint ({type(err).__name__}: "
+                         f"{err})") from None
+    if method is not None and made_by is not None and made_by != method:  # (None: unsaid)
+        raise ValueError(f"{path}: a {made_by} checkpoint, not {method}'s (`swarm train "
+                         f"{method}` makes one)")
+    return dict(doc)
+
+
+def check(path: Path, method: str | None = None) -> None:
+    """Raise ValueError naming ``path`` unless it is a checkpoint this code can load
+    (of ``method``, when given): what :func:`load` checks, without building the net."""
+    setup_inference()
+    _document(path, method)
+
+
+def load(path: Path, method: str | None = None) -> PolicyNet:
+    """The network stored in ``path`` (a :func:`save` checkpoint, of ``method`` when
+    given), ready for inference."""
+    setup_inference()
+    doc = _document(path, method)
     net = PolicyNet(int(doc["hidden"]))
-    net.load_state_dict(doc["state_dict"])
+    try:
+        net.load_state_dict(doc["state_dict"])
+    except (KeyError, TypeError, RuntimeError) as err:
+        raise ValueError(f"{path}: a damaged {FORMAT} checkpoint ({type(err).__name__})") from None
     net.eval()
     return net
 

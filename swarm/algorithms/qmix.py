@@ -11,8 +11,15 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from swarm.agent.algorithm import Params
 from swarm.agent.registry import register
-from swarm.algorithms.learned import LearnedPolicy
+from swarm.algorithms.learned import LearnedParams, LearnedPolicy
+
+
+class QmixParams(LearnedParams):
+    """QMIX's weights: a checkpoint that `swarm train qmix` made."""
+
+    method: ClassVar[str | None] = "qmix"
 
 
 @register
@@ -21,3 +28,4 @@ class Qmix(LearnedPolicy):
 
     name: ClassVar[str] = "qmix"
     checkpoint: ClassVar[str] = "qmix.pt"
+    params_type: ClassVar[type[Params]] = QmixParams

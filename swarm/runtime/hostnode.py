@@ -47,6 +47,13 @@ from transport.base import FrameHandler, Subscription, Transport
 
 log = logging.getLogger(__name__)
 
+#: the longest reason a host gives the world for failing to make its agents
+MAX_FAILURE_CHARS = 300
+
+
+class HostFailed(RuntimeError):
+    """This host could not make its agents (the world was told, and ends the run)."""
+
 
 class HostNode:
     """One agent host of a networked run, on ``loop`` over ``transport``."""
@@ -64,6 +71,8 @@ class HostNode:
         self.stopped = asyncio.Event()
         self.host: AgentHost | None = None
         self.cfg: HostSpec | None = None
+        #: why this host could not make its agents (it told the world, which ends the run)
+        self.failure: str | None = None
         self._cells: CellListener | None = None
         self.running = False  # between go and end
         #: every local agent has decided, sent nothing and waits for nobody: no more steps
@@ -113,7 +122,8 @@ class HostNode:
             self.world_seen = True
             self._send("hello", small_to_wire(self.name))
             return
-        log.warning("host %s: the world went away; stopping", self.name)
+        if self.failure is None:  # (one that failed knows why the world ended the run)
+            log.warning("host %s: the world went away; stopping", self.name)
         self.stopped.set()
 
     def _on_ping(self, _key: str, data: bytes) -> None:
@@ -128,8 +138,17 @@ class HostNode:
             log.error("host %s: bad config: %s", self.name, err)
             return
         self.cfg = spec
-        self.host, self._cells = make_host(spec, agents, self.t, run=self.run,
-                                           clock=self.loop.time, on_batch=self._on_radio)
+        try:
+            self.host, self._cells = make_host(spec, agents, self.t, run=self.run,
+                                               clock=self.loop.time, on_batch=self._on_radio)
+        except Exception as err:  # the algorithm's agents cannot be made: the world says so
+            why = f"{type(err).__name__}: {err}"[:MAX_FAILURE_CHARS]
+            self.failure = f"host {self.name} could not make its agents: {why}"
+            log.debug("%s", self.failure)
+            # the host stays up (its token with it) until the world ends the run, so the
+            # world hears this before it could take the host for lost
+            self._send("failed", small_to_wire(self.name, why))
+            return
         self._send("ready", small_to_wire(self.name, -1))
 
     def _on_start(self, _key: str, data: bytes) -> None:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarm.infra import errorlog, processes
-from swarm.runtime.hostnode import HostNode
+from swarm.runtime.hostnode import HostFailed, HostNode
 from swarm.runtime.security import Security
 from swarm.runtime.spec import HostSpec
 from transport import zenoh_threads
@@ -81,6 +81,8 @@ async def _host_main(link: Link, run: str, name: str, sec: Security,
         if join_timeout_s is not None:
             await _admitted(node, join_timeout_s, ", ".join(link.connect))
         await node.stopped.wait()
+        if node.failure is not None:  # (told the world, which ended the run)
+            raise HostFailed(node.failure)
     finally:
         node.close()
         t.close()
@@ -119,6 +121,8 @@ def _spawned_host_main(link: Link, run: str, name: str, sec: Security,
         host_process_main(link, run, name, sec, log_level)
     except TransportError as err:
         log.error("%s", err)
+        raise SystemExit(2) from None
+    except HostFailed:  # the world reports it, as the run's one error line
         raise SystemExit(2) from None
 
 

@@ -58,7 +58,7 @@ from swarm.runtime.backplane import (
 )
 from swarm.runtime.base import Commit, EpochOutcome, HostCounters, OnAir, Runtime
 from swarm.runtime.claim import RunClaim
-from swarm.runtime.hostnode import HostNode
+from swarm.runtime.hostnode import MAX_FAILURE_CHARS, HostNode
 from swarm.runtime.security import WORLD_SIGNER, Security, is_loopback
 from swarm.runtime.spec import HostSpec
 from transport.auth import SignedTransport, mac, new_key, signer_key
@@ -196,6 +196,8 @@ class NetRuntime(Runtime):
                 self.t.publish(ctl_key(self.run, "config", h),
                                host_config_to_wire(self.spec, shard))
             self._arun(self._wait_event(self._ready0_ev, "hosts to configure"))
+            if self._config_failure is not None:  # (the algorithm's own error: no run)
+                raise RuntimeError(self._config_failure)
         except BaseException:
             self.close()
             raise
@@ -232,6 +234,7 @@ class NetRuntime(Runtime):
         self._state: _EpochState | None = None
         self._ready0: set[str] = set()
         self._ready0_ev = asyncio.Event()
+        self._config_failure: str | None = None  # a host could not make its agents
         self.invalid = 0
         self.forged = 0  # signed by a host of the run, but for someone else's agents
         self.agents_of: dict[str, tuple[int, ...]] = {}
@@ -266,6 +269,7 @@ class NetRuntime(Runtime):
             sub(ctl_key(self.run, "report"), self._on_report),
             sub(ctl_key(self.run, "pong", "*"), self._on_pong),
             sub(ctl_key(self.run, "hold"), self._on_hold),
+            sub(ctl_key(self.run, "failed"), self._on_failed),
             self.t.subscribe_liveliness(host_token_key(self.run, "*"), self._on_host),
         ]
         # the live view (docs/viewer.md): each finished epoch's summary, signed as the
@@ -425,6 +429,21 @@ class NetRuntime(Runtime):
                 and (signer, phase) not in st.holds):
             st.holds.add((signer, phase))
             st.hold_end = max(st.hold_end, self._clock() + wait)
+
+    def _on_failed(self, _key: str, data: bytes, signer: str) -> None:
+        """A host could not make its agents (the algorithm raised): the run ends at once,
+        with its reason, instead of waiting the join timeout for its ``ready``."""
+        try:
+            name, why = small_from_wire(data, 2)
+        except BackplaneError:
+            self.invalid += 1
+            return
+        if name != signer or signer not in self.hosts_alive or not isinstance(why, str):
+            return
+        if self._config_failure is None:
+            shown = "".join(c if c.isprintable() else "?" for c in why[:MAX_FAILURE_CHARS])
+            self._config_failure = f"agent host {name} could not make its agents: {shown}"
+        self._ready0_ev.set()
 
     def _on_ready(self, _key: str, data: bytes, signer: str) -> None:
         try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -60,13 +61,53 @@ def _one_error_line(p: subprocess.CompletedProcess[str], text: str) -> None:
     assert p.stderr.strip().splitlines()[-1] == f"swarm: error: {text}", p.stderr[-2000:]
 
 
+#: a plugin whose agents cannot be made at all
+UNMAKEABLE = '''
+from typing import ClassVar
+
+from swarm.agent.registry import register
+from swarm.algorithms.greedy import Greedy
+
+
+@register
+class Unmakeable(Greedy):
+    """Greedy whose agents cannot be made."""
+
+    name: ClassVar[str] = "unmakeable"
+
+    def __init__(self, agent_id, params, seed):
+        raise RuntimeError("no agent of this kind can be made")
+'''
+
+
 # -------------------------------------------------------------- errors that fail
 @pytest.fixture
 def raiser(tmp_path: Path) -> Path:
     site = tmp_path / "site"
     site.mkdir()
     (site / "raiser.py").write_text(RAISER)
+    (site / "unmakeable.py").write_text(UNMAKEABLE)
     return site
+
+
+@pytest.mark.parametrize("runtime", [
+    ["--transport", "memory"], ["--transport", "zenoh"],
+    pytest.param(["--processes", "2"], marks=pytest.mark.slow)])
+def test_agents_that_cannot_be_made_fail_the_run_at_once_naming_why(
+        tmp_path: Path, raiser: Path, runtime: list[str]) -> None:
+    # over Zenoh the world waited its whole join timeout (60 s) for the hosts' ready, and
+    # then said "timed out waiting for hosts to configure", under the host's traceback
+    p = _swarm("run", "random_10", "--algo", "unmakeable", "--plugin", "unmakeable",
+               "--limit-time", "20", "--join-timeout", "30", "--quiet", "--out",
+               str(tmp_path / "out"), *runtime, extra_path=raiser)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-3000:]
+    last = p.stderr.strip().splitlines()[-1]
+    assert last.startswith("swarm: error: ") and last.endswith(
+        "no agent of this kind can be made"), p.stderr[-3000:]
+    if runtime != ["--transport", "memory"]:  # (whichever host said it first)
+        assert re.fullmatch(r"swarm: error: agent host h\d+ could not make its agents: "
+                            r"RuntimeError: no agent of this kind can be made", last), last
+    assert not (tmp_path / "out" / "result.json").exists()
 
 
 @pytest.mark.parametrize("runtime", [["--transport", "memory"],

@@ -137,6 +137,32 @@ def test_swarm_train_writes_checkpoint_curve_and_command(tmp_path: Path, learnin
     assert res["agent_errors"] == 0
 
 
+def test_a_file_that_is_not_this_rows_checkpoint_is_a_one_line_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], learning: None) -> None:
+    # a web page was torch.load's UnpicklingError traceback (over Zenoh: a 60 s wait), and
+    # a MADL checkpoint ran as the qmix row, its figures labelled qmix
+    page = tmp_path / "page.html"
+    page.write_text("<!doctype html><p>not weights</p>\n")
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes((CHECKPOINT_DIR / "qmix.pt").read_bytes()[:1000])
+    for algo, weights, says in (
+            ("qmix", page, f"{page}: not a readable checkpoint (torch.load: UnpicklingError)"),
+            ("qmix", cut, f"{cut}: not a readable checkpoint (torch.load: RuntimeError)"),
+            ("qmix", CHECKPOINT_DIR / "madl.pt", f"{CHECKPOINT_DIR / 'madl.pt'}: a madl "
+                                                 f"checkpoint, not qmix's (`swarm train "
+                                                 f"qmix` makes one)"),
+            ("madl", CHECKPOINT_DIR / "qmix.pt", "a qmix checkpoint, not madl's")):
+        rc = main(["run", "--algo", algo, "--transport", "zenoh", "--quiet", "--out",
+                   str(tmp_path / "r"), "--param", f"weights={weights}"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1, err
+        assert err[0].startswith(f"swarm: error: algorithm '{algo}': parameter weights: "
+                                 f"Value error, ") and says in err[0], err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(ValueError, match="a madl checkpoint, not qmix's"):
+        policy_net.load(CHECKPOINT_DIR / "madl.pt", "qmix")
+
+
 @pytest.mark.parametrize("algo", ["madl", "qmix"])
 def test_shipped_checkpoints_are_small_and_documented(algo: str, learning: None) -> None:
     pt = CHECKPOINT_DIR / f"{algo}.pt"
