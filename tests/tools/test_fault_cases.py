@@ -171,6 +171,12 @@ def test_the_cli_refuses_an_empty_or_huge_grid_and_no_jobs(tmp_path: Path) -> No
                 ["experiment", "interval", "--quick"], ["run", "random_10"]):
         _one_error_line(_swarm(*cmd, "--out", str(tmp_path / "c")),
                         f"{tmp_path / 'c'}: is a file, expected a folder")
+    # a checkpoint whose folder is a file, or that is a folder: before any episode
+    _one_error_line(_swarm("train", "madl", "--episodes", "1", "--out",
+                           str(tmp_path / "c" / "m.pt")),
+                    f"{tmp_path / 'c'}: is a file, expected a folder")
+    _one_error_line(_swarm("train", "madl", "--episodes", "1", "--out", str(tmp_path)),
+                    f"{tmp_path}: is a folder, expected a file")
     assert (tmp_path / "c").read_text() == "a file"
 
 

@@ -13,14 +13,16 @@ floor). Needs the ``[learn]`` extra.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import os
 import shlex
 import sys
 import time
 from pathlib import Path
 from typing import Any, Literal
 
-from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text, check_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.learn import learning_available
 from tools.commands import options
@@ -98,6 +100,9 @@ def _cmd_train(a: argparse.Namespace) -> int:
         raise ValueError(f"--episodes must be 0 to {MAX_EPISODES:,}, got {a.episodes}")
     if not 0 <= a.seed <= MAX_ID:
         raise ValueError(f"--seed must be 0 to {MAX_ID}, got {a.seed}")
+    if a.out.is_dir():  # (the checkpoint is a file: said before any episode, not after)
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(a.out))
+    check_folder(a.out.parent)
     if not 0 <= a.checkpoint_every <= MAX_EPISODES:
         raise ValueError(f"--checkpoint-every must be 0 to {MAX_EPISODES:,}, got "
                          f"{a.checkpoint_every}")
