@@ -271,7 +271,7 @@ def test_the_api_names_a_value_of_the_wrong_kind(call: Any, kind: type[Exception
 
     with pytest.raises(kind) as err:
         call(swarm)
-    assert str(err.value).startswith(says) or says in str(err.value), str(err.value)
+    assert says in str(err.value), str(err.value)
 
 
 # -------------------------------------------------------------- input files

@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_bytes
 from swarm.runtime.run import CARRIAGE
-from tools.outputs.runfolder import check_run_folder, read_json_doc, read_result
+from tools.outputs.runfolder import check_labels, check_run_folder, read_json_doc, read_result
 from tools.runs.compare import ci95, rate_interval
 
 MARKERS = "osD^vP*Xh"
@@ -510,9 +510,7 @@ def collect_results(dirs: Sequence[Path], labels: Sequence[str] | None = None
     interrupted run below a compare or experiment folder covers only the epochs it did, so
     it is left out of the figures, with a warning, rather than counted as a whole run (a
     run folder given by itself is drawn as it is)."""
-    if labels is not None and len(labels) != len(dirs):
-        raise ScenarioError(f"--label: {len(labels)} labels for {len(dirs)} folders (give one "
-                            f"--label per folder, in the same order)")
+    check_labels(labels, dirs)
     found: list[dict[str, Any]] = []
     skipped: list[Path] = []
     for k, d in enumerate(dirs):

@@ -126,3 +126,10 @@ def add_to_run_folder(folder: Path, name: str, data: bytes) -> Path:
     text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
     atomic_write_set(folder, [(name, data), ("result.json", text.encode())])
     return folder / name
+
+
+def check_labels(labels: Sequence[str] | None, folders: Sequence[Path]) -> None:
+    """``--label``: one per run folder, in order (ScenarioError naming the counts)."""
+    if labels is not None and len(labels) != len(folders):
+        raise ScenarioError(f"--label: {len(labels)} labels for {len(folders)} folders (give "
+                            f"one --label per folder, in the same order)")

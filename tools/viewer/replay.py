@@ -28,7 +28,7 @@ from typing import Any
 from scenarios.model import ScenarioError, load_scenario
 from swarm.infra.atomic_files import atomic_write_text
 from tools.outputs.result_schema import STATUS_NAMES
-from tools.outputs.runfolder import check_run_folder, read_json_doc
+from tools.outputs.runfolder import check_labels, check_run_folder, read_json_doc
 from tools.viewer.negotiation import read_negotiation
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
@@ -159,9 +159,7 @@ def write_viewer(folders: Path | list[Path], out: Path, *, negotiation: bool = F
     dirs = [Path(folders)] if isinstance(folders, str | Path) else [Path(f) for f in folders]
     if not 1 <= len(dirs) <= 2:
         raise ScenarioError(f"swarm view takes one run folder, or two to compare; got {len(dirs)}")
-    if labels is not None and len(labels) != len(dirs):  # (as `swarm plot completion` says it)
-        raise ScenarioError(f"--label: {len(labels)} labels for {len(dirs)} folders (give one "
-                            f"--label per folder, in the same order)")
+    check_labels(labels, dirs)
     runs = []
     for k, d in enumerate(dirs):
         if negotiation and d.is_dir() and not (d / "negotiation.json").is_file():
