@@ -145,24 +145,65 @@ def _cached(k: ModuleType) -> bool:
 
 
 # ---------------------------------------------------------------------- the built form
+#: each entry point's arguments and results, as the medium passes them: a lower-case
+#: code is a C-contiguous array of one dimension, an upper-case one a scalar, of int64
+#: (i), float64 (f), uint64 (u), bool (b) or int8 (c). The built form is compiled for
+#: exactly these, and its wrapper (:func:`_guarded`) refuses anything else; the JIT form
+#: would compile another version for other types.
+ARGS: dict[str, tuple[str, str]] = {
+    "near": ("ffffF", "ii"),
+    "entries": ("iiiifiiiffUBFFBFFF", "iiff"),
+    "simulate": ("ifuiiiifffbfiibiiffbcb", "I"),
+    "access_tiles": ("ifuiiiifffiiffffiiiiiiFFfb", "I"),
+}
+_DTYPES = {"i": "int64", "f": "float64", "u": "uint64", "b": "bool", "c": "int8"}
+
+
 def _signatures() -> dict[str, Any]:
-    """The entry points' types, as the medium calls them (C-contiguous 1-d arrays)."""
+    """The entry points' numba types, from :data:`ARGS`."""
     from numba import types as t
 
-    def a(dt: Any) -> Any:
-        return t.Array(dt, 1, "C")
+    def one(code: str) -> Any:
+        scalar = getattr(t, "boolean" if code.lower() == "b" else _DTYPES[code.lower()])
+        return scalar if code.isupper() else t.Array(scalar, 1, "C")
 
-    ia, fa, ua, ba = a(t.int64), a(t.float64), a(t.uint64), a(t.boolean)
-    i8, f8, u8, b1 = t.int64, t.float64, t.uint64, t.boolean
-    return {
-        "near": t.UniTuple(ia, 2)(fa, fa, fa, fa, f8),
-        "entries": t.Tuple((ia, ia, fa, fa))(ia, ia, ia, ia, fa, ia, ia, ia, fa, fa, u8, b1, f8,
-                                             f8, b1, f8, f8, f8),
-        "simulate": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ba, fa, ia, ia, ba, ia, ia, fa,
-                       fa, ba, a(t.int8), ba),
-        "access_tiles": i8(ia, fa, ua, ia, ia, ia, ia, fa, fa, fa, ia, ia, fa, fa, fa, fa, ia,
-                           ia, ia, ia, ia, ia, f8, f8, fa, ba),
-    }
+    def result(codes: str) -> Any:
+        if len(codes) == 1:
+            return one(codes)
+        if len(set(codes)) == 1:
+            return t.UniTuple(one(codes[0]), len(codes))
+        return t.Tuple(tuple(one(c) for c in codes))
+
+    return {fn: result(out)(*(one(c) for c in args)) for fn, (args, out) in ARGS.items()}
+
+
+def _guarded(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` (an entry point of the built extension), refusing with a TypeError naming
+    the argument what it was not compiled for: its machine code reads an array as
+    C-contiguous of its one type, so a strided view would be read wrongly and another
+    type could crash the process. (About 0.1 us an array.)"""
+    import numpy as np
+
+    codes = ARGS[name][0]
+    arrays = tuple((i, np.dtype(_DTYPES[c])) for i, c in enumerate(codes) if c.islower())
+    n = len(codes)
+
+    def call(*args: Any) -> Any:
+        if len(args) != n:
+            raise TypeError(f"the channel loop's {name} takes {n} arguments, not {len(args)}")
+        for i, dt in arrays:
+            a = args[i]
+            if not (isinstance(a, np.ndarray) and a.dtype == dt and a.ndim == 1
+                    and a.flags.c_contiguous):
+                what = (f"a {a.ndim}-d {a.dtype} array{'' if a.flags.c_contiguous else ' view'}"
+                        if isinstance(a, np.ndarray) else type(a).__name__)
+                raise TypeError(f"the channel loop's {name}: argument {i + 1} must be a "
+                                f"C-contiguous 1-d {dt} array, not {what}")
+        return fn(*args)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = getattr(fn, "__doc__", None)
+    return call
 
 
 def _version(dist: str) -> str:
@@ -296,7 +337,8 @@ def _build_here(target: str) -> None:
 
 def _load(path: Path) -> ModuleType:
     """Import the built extension, with the loop's codes and parameter slots beside its
-    four functions (what the JIT form's module has)."""
+    four functions (what the JIT form's module has), each function behind its check of
+    its arguments (:func:`_guarded`)."""
     from swarm.radio.channel import slots
 
     name = _module_name(path)
@@ -308,6 +350,7 @@ def _load(path: Path) -> ModuleType:
     for key in ENTRY_POINTS:
         if not callable(getattr(mod, key, None)):
             raise ImportError(f"{path} has no {key}")
+        setattr(mod, key, _guarded(key, getattr(mod, key)))
     for key in dir(slots):
         if key.isupper():
             setattr(mod, key, getattr(slots, key))

@@ -4,6 +4,8 @@ the outcomes of one that knows them all)."""
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -148,8 +150,8 @@ def test_the_compiled_loop_draws_the_keys_of_swarm_rng() -> None:
 def test_the_grid_finds_exactly_the_stations_within_reach() -> None:
     # the loop the medium runs (the built extension; the JIT form where it is asked for):
     # importing the JIT source's function would compile it here, 4-5 s on a fresh checkout.
-    # The built entry points take C-contiguous arrays, as the medium gives them (a column
-    # view of an (n, 2) array would be read as if it were one)
+    # The entry points take C-contiguous arrays, as the medium gives them (the built form
+    # refuses a column view of an (n, 2) array: the test below)
     from swarm.radio.channel.compiled import kernel
 
     def near(qx: Any, qy: Any, px: Any, py: Any, r: float) -> Any:
@@ -166,6 +168,45 @@ def test_the_grid_finds_exactly_the_stations_within_reach() -> None:
         d2 = (qs[:, None, 0] - pts[None, :, 0]) ** 2 + (qs[:, None, 1] - pts[None, :, 1]) ** 2
         for q in range(len(qs)):
             assert idx[indptr[q]:indptr[q + 1]].tolist() == np.flatnonzero(d2[q] <= r * r).tolist()
+
+
+def test_the_loop_refuses_arrays_it_was_not_compiled_for_naming_the_argument() -> None:
+    # the built form reads every array as C-contiguous of one type: a strided view would be
+    # read wrongly (its rows out of place) and another type could crash the process, so
+    # its entry points check their arguments (ARGS), and ARGS agrees with the source
+    import ast
+
+    from swarm.radio.channel import compiled
+
+    src = ast.parse((Path(compiled.__file__).parent / "kernel.py").read_text())
+    arity = {f.name: len(f.args.args) for f in src.body if isinstance(f, ast.FunctionDef)}
+    assert {n: len(a) for n, (a, _) in compiled.ARGS.items()} == {
+        n: arity[n] for n in compiled.ENTRY_POINTS}
+    seen: list[tuple[Any, ...]] = []
+
+    def loop_near(*a: Any) -> str:
+        seen.append(a)
+        return "ran"
+
+    near = compiled._guarded("near", loop_near)
+    x = np.arange(8, dtype=np.float64)
+    assert near(x, x, x, x, 2.0) == "ran" and len(seen) == 1
+    for args, says in (((x[::2], x[:4], x, x, 2.0), "argument 1 must be a C-contiguous 1-d "
+                                                     "float64 array, not a 1-d float64 array view"),
+                       ((x, x.astype(np.float32), x, x, 2.0), "argument 2 must be a C-contiguous "
+                                                             "1-d float64 array, not a 1-d float32"),
+                       ((x, x, x.reshape(2, 4), x, 2.0), "argument 3 must be a C-contiguous 1-d "
+                                                         "float64 array, not a 2-d float64"),
+                       ((x, x, x, list(x), 2.0), "argument 4 must be a C-contiguous 1-d float64 "
+                                                 "array, not list"),
+                       ((x, x, x, x), "near takes 5 arguments, not 4")):
+        with pytest.raises(TypeError, match=re.escape(says)):
+            near(*args)
+    assert len(seen) == 1  # nothing refused reached the loop
+    loop = compiled.kernel()
+    if str(getattr(loop, "__file__", "")).endswith(".so"):  # the built form is guarded
+        with pytest.raises(TypeError, match="argument 1 must be a C-contiguous"):
+            loop.near(x[::2], x[:4], x, x, 2.0)
 
 
 def _crowd(seed: int, n: int, side_m: float, frames: int, spread_s: float
