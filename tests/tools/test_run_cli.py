@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.atomic_files import atomic_write_text, hold_folder
 from swarm.radio.channel.profiles import shipped_document
 from tests.helpers import swarm_here
 from tools.commands.cli import main
@@ -181,6 +181,7 @@ def test_resume_names_a_complete_run_of_another_setting_and_out_must_be_a_folder
     out = tmp_path / "out"
     base = ["run", "random_10", "--limit-time", "10", "--quiet", "--out", str(out)]
     assert swarm_here(*base).returncode == 0
+    kept = {p.name: p.read_bytes() for p in out.iterdir()}
     same = swarm_here(*base, "--resume")
     assert same.returncode == 0 and "the run there is complete; nothing to resume" in same.stdout
     other = swarm_here(*base, "--resume", "--seed", "3")
@@ -191,7 +192,28 @@ def test_resume_names_a_complete_run_of_another_setting_and_out_must_be_a_folder
     into_file = swarm_here(*base[:-1], str(out / "result.json"))
     assert into_file.returncode == 2 and into_file.stderr.strip() == (
         f"swarm: error: {out / 'result.json'}: is a file, expected a folder")
-    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == kept  # untouched, no temporary
+
+
+def test_a_run_into_a_folder_another_run_writes_is_refused_and_a_failed_one_leaves_none(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    args = ["run", "random_10", "--transport", "memory", "--limit-time", "10", "--quiet",
+            "--out", str(out)]
+    assert main(args) == 0
+    kept = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    with hold_folder(out, "held"):  # what a run writing the folder holds, to its end
+        assert main([*args[:-3], "--seed", "3", "--quiet", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"swarm: error: {out}: another swarm run is writing this folder; give another "
+        f"--out, or wait for it to end")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == kept
+    new = tmp_path / "new"
+    assert main(["run", "no-such-scenario", "--quiet", "--out", str(new)]) == 2
+    assert main([*args[:-1], str(new), "--max-rounds", "0"]) == 2
+    assert not new.exists()
+    assert main([*args[:-1], str(new)]) == 0 and (new / "result.json").is_file()
 
 
 def test_scenario_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

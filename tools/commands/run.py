@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -10,10 +11,10 @@ from typing import Any
 
 from swarm import limits
 from swarm.infra import errorlog
-from swarm.infra.atomic_files import check_folder
+from swarm.infra.atomic_files import check_folder, hold_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.measures import BY_NAME, HEALTH
-from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, RunSpec
+from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, ResolvedRun, RunSpec
 from tools.commands import options
 from transport.networks import NETWORKS
 
@@ -166,8 +167,6 @@ def _scenario_of(a: argparse.Namespace) -> str:
 def _cmd_run(a: argparse.Namespace) -> int:
 
     from scenarios.resolve import resolve_run
-    from tools.runs.resume import load_interrupted, record_to_json
-    from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
 
     limits.check_join_timeout(a.join_timeout_s)
     a.scenario = _scenario_of(a)
@@ -197,6 +196,23 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    decision_time=a.decision_time, time_scale=a.time_scale)
     run = resolve_run(spec)
     check_folder(a.out)
+    made = not a.out.exists()
+    a.out.mkdir(parents=True, exist_ok=True)
+    try:  # one run at a time writes a folder (its files, its error log, what it resumes)
+        with hold_folder(a.out, f"{a.out}: another swarm run is writing this folder; give "
+                                f"another --out, or wait for it to end"):
+            return _run_into(a, run)
+    finally:
+        if made:  # a run that wrote nothing leaves no folder of its own
+            with contextlib.suppress(OSError):
+                a.out.rmdir()
+
+
+def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:
+    """The run of ``_cmd_run``, into ``a.out`` (held by this process)."""
+    from tools.runs.resume import load_interrupted, record_to_json
+    from tools.runs.single import answers_all_failed, print_epoch, run_once, write_results
+
     replay = None
     if a.resume:
         if (a.out / "result.json").is_file():
