@@ -37,6 +37,22 @@ def _points(row: list[str]) -> list[str]:
     return [f.replace(",", ".") if _DECIMAL_COMMA.match(f) else f for f in row]
 
 
+def _delimiter(line: str) -> str:
+    """The delimiter of a CSV whose first line is ``line``: the sniffer's, but where it
+    says comma and the line splits on ``;``, a tab or ``|`` into fields whose commas are
+    all decimal commas (``40,7128;-74,0060``: a headerless European file), that one."""
+    try:
+        found = csv.Sniffer().sniff(line, delimiters=",;\t|").delimiter
+    except csv.Error:
+        found = ","
+    if found == ",":
+        for other in ";\t|":
+            fields = line.split(other)
+            if len(fields) > 1 and all(_DECIMAL_COMMA.match(f) for f in fields if "," in f):
+                return other
+    return found
+
+
 def _is_number(text: str) -> bool:
     try:
         float(text)
@@ -65,11 +81,7 @@ def _open_rows(path: Path, header_row: bool | None = None
     if text.lstrip()[:1] in ("{", "["):
         raise ScenarioError(f"{source}: starts like JSON ({short(text.lstrip()[:30])}), not a CSV "
                             f"table; for GeoJSON use --format geojson (or a .geojson name)")
-    sample = text[:8192]
-    try:
-        delimiter = csv.Sniffer().sniff(sample.splitlines()[0], delimiters=",;\t|").delimiter
-    except csv.Error:
-        delimiter = ","
+    delimiter = _delimiter(text[:8192].splitlines()[0])
     # strict: a quote that is never closed is an error naming its line, not one field that
     # swallows every row after it
     reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter, strict=True)

@@ -217,6 +217,15 @@ def test_decimal_commas_are_read_where_the_delimiter_is_not_the_comma(tmp_path: 
     assert np.allclose(pts.weight, [2.5, 1.0])
     tabs = read_points(_csv(tmp_path / "t.csv", 'lat\tlon\tnote\n40,7\t-73,9\t"5,5 km, east"\n'))
     assert np.allclose(tabs.lat, [40.7]) and np.allclose(tabs.lon, [-73.9])
+    # a headerless one: the first line's commas are all decimal commas, so ';' (or a tab)
+    # is the delimiter, and the columns are named by number
+    for sep in (";", "\t"):
+        bare = read_points(_csv(tmp_path / "b.csv", f"40,7128{sep}-74,0060\n40,72{sep}-74,01\n"),
+                           lat="1", lon="2")
+        assert np.allclose(bare.lat, [40.7128, 40.72]) and np.allclose(bare.lon, [-74.006, -74.01])
+    # a comma file with a ';' in its first line, not between decimal commas, stays one
+    text = read_points(_csv(tmp_path / "s.csv", "id;name,lat,lon\na,40.7,-73.9\nb,40.8,-73.8\n"))
+    assert np.allclose(text.lat, [40.7, 40.8])
     # where the comma is the delimiter, nothing changes: "40,7" is two fields
     with pytest.raises(ScenarioError, match="expected 2 fields, found 4"):
         read_points(_csv(tmp_path / "c.csv", 'lat,lon\n40,7,-73,9\n'))
