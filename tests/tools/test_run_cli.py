@@ -209,6 +209,13 @@ def test_a_run_into_a_folder_another_run_writes_is_refused_and_a_failed_one_leav
         f"swarm: error: {out}: another swarm run is writing this folder; give another "
         f"--out, or wait for it to end")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == kept
+    import swarm  # the API's save is one such writer too
+
+    res = swarm.run("random_10", transport="memory", limit_time=10, seed=3)
+    with hold_folder(out, "held"), pytest.raises(ValueError, match="another swarm run is "
+                                                                   "writing this folder"):
+        res.save(out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == kept
     new = tmp_path / "new"
     assert main(["run", "no-such-scenario", "--quiet", "--out", str(new)]) == 2
     assert main([*args[:-1], str(new), "--max-rounds", "0"]) == 2

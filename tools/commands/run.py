@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 from pathlib import Path
@@ -11,7 +10,6 @@ from typing import Any
 
 from swarm import limits
 from swarm.infra import errorlog
-from swarm.infra.atomic_files import check_folder, hold_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.measures import BY_NAME, HEALTH
 from swarm.runtime.run import DEFAULT_SCENARIO, RUN_TRANSPORT, TRANSPORTS, ResolvedRun, RunSpec
@@ -167,6 +165,7 @@ def _scenario_of(a: argparse.Namespace) -> str:
 def _cmd_run(a: argparse.Namespace) -> int:
 
     from scenarios.resolve import resolve_run
+    from tools.runs.single import run_folder_held
 
     limits.check_join_timeout(a.join_timeout_s)
     a.scenario = _scenario_of(a)
@@ -195,17 +194,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
                    standing=a.standing == "on", decision_deadline_s=a.decision_deadline_s,
                    decision_time=a.decision_time, time_scale=a.time_scale)
     run = resolve_run(spec)
-    check_folder(a.out)
-    made = not a.out.exists()
-    a.out.mkdir(parents=True, exist_ok=True)
-    try:  # one run at a time writes a folder (its files, its error log, what it resumes)
-        with hold_folder(a.out, f"{a.out}: another swarm run is writing this folder; give "
-                                f"another --out, or wait for it to end"):
-            return _run_into(a, run)
-    finally:
-        if made:  # a run that wrote nothing leaves no folder of its own
-            with contextlib.suppress(OSError):
-                a.out.rmdir()
+    with run_folder_held(a.out):  # one run at a time writes a folder
+        return _run_into(a, run)
 
 
 def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:

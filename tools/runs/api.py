@@ -28,7 +28,7 @@ from swarm.measures import BY_NAME, HEALTH, MEASURES
 from swarm.runtime.run import DEFAULT_SCENARIO, GRID_TRANSPORT, RUN_TRANSPORT, RunSpec
 from swarm.simulation import ProgressFn
 from tools.outputs.result_schema import KIND_NAMES, STATUS_NAMES, RunResult
-from tools.runs.single import answers_all_failed, run_once, write_results
+from tools.runs.single import answers_all_failed, run_folder_held, run_once, write_results
 
 ScenarioLike = str | Path | Scenario
 
@@ -128,7 +128,8 @@ class Result:
 
     def save(self, out: str | Path) -> Path:
         """Write ``result.json``, ``trajectory.csv`` and ``scenario.json`` into ``out``."""
-        rpath, _ = write_results(self._raw, Path(out))
+        with run_folder_held(Path(out)):  # (not while a run writes it)
+            rpath, _ = write_results(self._raw, Path(out))
         self.out = Path(out)
         return rpath
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -10,7 +11,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from scenarios.resolve import resolve_run
-from swarm.infra.atomic_files import atomic_write_set, atomic_write_text, check_folder
+from swarm.infra.atomic_files import atomic_write_set, atomic_write_text, check_folder, hold_folder
 from swarm.infra.interrupts import signals_deferred
 from swarm.runtime.host import TraceHook
 from swarm.runtime.run import (
@@ -180,6 +181,25 @@ def finite_json(doc: Any, path: str = "") -> tuple[Any, list[str]]:
         return v
 
     return walk(doc, path), bad
+
+
+@contextlib.contextmanager
+def run_folder_held(out: Path) -> Iterator[None]:
+    """The run folder ``out`` held by this process for the block (made if it is not
+    there), so that one run at a time writes it: its files, its error log, what a
+    ``--resume`` reads. Another run holding it: ValueError naming the folder. A folder
+    made here that is still empty at the end (the run failed before writing) is removed."""
+    check_folder(out)  # (a file there: named as the folder it should be)
+    made = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with hold_folder(out, f"{out}: another swarm run is writing this folder; give "
+                              f"another --out, or wait for it to end"):
+            yield
+    finally:
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # (only an empty one)
 
 
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
