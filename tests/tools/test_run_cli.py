@@ -231,3 +231,16 @@ def test_scenario_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "charges                            25" in out
     assert main(["scenario", "schema", "--out", str(tmp_path / "schema.json")]) == 0
     assert json.loads((tmp_path / "schema.json").read_text())["title"] == "Scenario"
+
+
+def test_the_summary_names_agent_hosts_lost_during_the_run() -> None:
+    from tools.commands.run import _hosts_lost
+
+    def doc(*alive: int | None) -> dict:
+        return {"epochs": [{} if n is None else {"hosts_alive": n} for n in alive]}
+
+    assert _hosts_lost(doc(None, None)) is None  # in memory: no hosts
+    assert _hosts_lost(doc(None, 4, 4, 4)) is None
+    assert _hosts_lost(doc(None, 4, 4, 3, 3, 2)) == (
+        "2 of 4 agent hosts lost during the run (the first in epoch 4); their agents were "
+        "offline from then on (hosts_alive and agents_lost_with_host in result.json's epochs)")

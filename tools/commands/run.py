@@ -284,8 +284,28 @@ def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:
         print(f"warning: llm: {sum(llm['invalid'].values())} of {llm['requests']} answers "
               f"invalid or missing ({kinds}); those agents took the fallback action "
               f"(is the endpoint up? docs/llm.md)", file=sys.stderr)
+    lost = _hosts_lost(res)
+    if lost:
+        print(f"warning: {lost}", file=sys.stderr)
     print(f"wrote {rpath} and {rpath.parent / 'trajectory.csv'}")
     return _health(res, log)
+
+
+def _hosts_lost(res: dict[str, Any]) -> str | None:
+    """What the run's lost agent hosts were (None: none was lost, or no hosts): the run
+    goes on without their agents, so its figures are of a smaller swarm from then on."""
+    alive = [(i, e["hosts_alive"]) for i, e in enumerate(res["epochs"])
+             if e.get("hosts_alive") is not None]
+    if not alive:
+        return None
+    most = max(n for _, n in alive)
+    first = next((i for i, n in alive if n < most), None)
+    if first is None:
+        return None
+    n = most - alive[-1][1]
+    return (f"{n} of {most} agent host{'s' if most != 1 else ''} lost during the run (the "
+            f"first in epoch {first + 1}); their agents were offline from then on "
+            f"(hosts_alive and agents_lost_with_host in result.json's epochs)")
 
 
 def _channel_said(res: dict[str, Any]) -> str:
