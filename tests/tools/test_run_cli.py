@@ -219,7 +219,16 @@ def test_a_run_into_a_folder_another_run_writes_is_refused_and_a_failed_one_leav
     new = tmp_path / "new"
     assert main(["run", "no-such-scenario", "--quiet", "--out", str(new)]) == 2
     assert main([*args[:-1], str(new), "--max-rounds", "0"]) == 2
-    assert not new.exists()
+    import tools.runs.single
+
+    def fails(*_a: object, **_k: object) -> None:
+        raise ValueError("the run failed")
+
+    with pytest.MonkeyPatch.context() as mp:  # a run that fails once the folder is held
+        mp.setattr(tools.runs.single, "run_once", fails)
+        assert main([*args[:-1], str(new / "a" / "b")]) == 2
+        assert capsys.readouterr().err.strip().endswith("the run failed")
+    assert not new.exists()  # (nor the folders made for it)
     assert main([*args[:-1], str(new)]) == 0 and (new / "result.json").is_file()
 
 

@@ -187,19 +187,25 @@ def finite_json(doc: Any, path: str = "") -> tuple[Any, list[str]]:
 def run_folder_held(out: Path) -> Iterator[None]:
     """The run folder ``out`` held by this process for the block (made if it is not
     there), so that one run at a time writes it: its files, its error log, what a
-    ``--resume`` reads. Another run holding it: ValueError naming the folder. A folder
-    made here that is still empty at the end (the run failed before writing) is removed."""
+    ``--resume`` reads. Another run holding it: ValueError naming the folder. The folders
+    made here that are still empty at the end (the run failed before writing) are removed."""
     check_folder(out)  # (a file there: named as the folder it should be)
-    made = not out.exists()
+    made = []  # the folders made here, the innermost first
+    p = Path(os.path.abspath(out))
+    while not p.exists() and p != p.parent:
+        made.append(p)
+        p = p.parent
     out.mkdir(parents=True, exist_ok=True)
     try:
         with hold_folder(out, f"{out}: another swarm run is writing this folder; give "
                               f"another --out, or wait for it to end"):
             yield
     finally:
-        if made:
-            with contextlib.suppress(OSError):
-                out.rmdir()  # (only an empty one)
+        for d in made:
+            try:
+                d.rmdir()  # (only an empty one)
+            except OSError:
+                break
 
 
 def write_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
