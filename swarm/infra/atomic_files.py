@@ -135,6 +135,9 @@ def check_folder(path: Path) -> None:
     is there (a file), before anything is run or written, not at the first write into it."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path))
+    if os.path.islink(path) and not os.path.exists(path):  # (mkdir would say "File exists")
+        raise FileNotFoundError(errno.ENOENT, f"a symbolic link to {os.readlink(path)}, "
+                                              f"which is not there", str(path))
 
 
 @contextlib.contextmanager

@@ -229,6 +229,11 @@ def test_a_run_into_a_folder_another_run_writes_is_refused_and_a_failed_one_leav
         assert main([*args[:-1], str(new / "a" / "b")]) == 2
         assert capsys.readouterr().err.strip().endswith("the run failed")
     assert not new.exists()  # (nor the folders made for it)
+    (tmp_path / "link").symlink_to(tmp_path / "nowhere")  # was mkdir's "File exists"
+    assert main([*args[:-1], str(tmp_path / "link")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"swarm: error: {tmp_path / 'link'}: a symbolic link to {tmp_path / 'nowhere'}, "
+        f"which is not there")
     assert main([*args[:-1], str(new)]) == 0 and (new / "result.json").is_file()
 
 
