@@ -516,6 +516,11 @@ class NetRuntime(Runtime):
         return outcome
 
     async def _epoch(self, epoch: int, views: Sequence[EpochView], on_air: OnAir) -> EpochOutcome:
+        if not self.hosts_alive and self.hosts_lost:  # nobody is left to decide: the run
+            # stops here (its epochs done are kept) rather than run on without a swarm
+            names = ", ".join(sorted(self.hosts_lost, key=_host_order))
+            raise RuntimeError(f"every agent host was lost ({names}) before epoch {epoch + 1}: "
+                               f"no agent is left to decide")
         dead = self.dead_agents
         keep = np.array([int(a) not in dead for a in on_air.ids], dtype=bool)
         ids, xy, radius = on_air.ids[keep], on_air.xy[keep], on_air.radius[keep]

@@ -6,6 +6,7 @@ import json
 import os
 import stat
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -256,5 +257,46 @@ def test_the_summary_names_agent_hosts_lost_during_the_run() -> None:
     assert _hosts_lost(doc(None, None)) is None  # in memory: no hosts
     assert _hosts_lost(doc(None, 4, 4, 4)) is None
     assert _hosts_lost(doc(None, 4, 4, 3, 3, 2)) == (
-        "2 of 4 agent hosts lost during the run (the first in epoch 4); their agents were "
-        "offline from then on (hosts_alive and agents_lost_with_host in result.json's epochs)")
+        "agent hosts were lost during the run: 3 of its 6 epochs ran with fewer than its 4 "
+        "hosts (as few as 2, from epoch 4); their agents were offline then (hosts_alive and "
+        "agents_lost_with_host in result.json's epochs)")
+    # every host lost, then the run resumed with new ones
+    resumed = _hosts_lost(doc(None, 2, 0, 2, 2))
+    assert resumed is not None and resumed.startswith(
+        "agent hosts were lost during the run: 1 of its 5 epochs ran with fewer than its 2 "
+        "hosts (as few as 0, from epoch 3)")
+
+
+def test_a_run_that_fails_midway_says_where_its_epochs_are_and_resumes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+        ) -> None:
+    # a failure once epochs are done (every host lost, say) keeps them, and its one line
+    # says where and how to go on
+    import tools.runs.single
+
+    real = tools.runs.single.run_once
+    lost = "every agent host was lost (h0) before epoch 3: no agent is left to decide"
+
+    def fails_at_epoch_2(run: Any, **kw: Any) -> Any:
+        def progress(epoch: int, _total: int, _entry: Any) -> None:
+            if epoch == 2:
+                raise RuntimeError(lost)
+
+        return real(run, **{**kw, "progress": progress})
+
+    out = tmp_path / "out"
+    args = ["run", "random_10", "--transport", "memory", "--limit-time", "30", "--quiet",
+            "--out", str(out)]
+    monkeypatch.setattr(tools.runs.single, "run_once", fails_at_epoch_2)
+    assert main(args) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"swarm: error: {lost}; kept the epochs done in {out / 'result.json'} "
+        f"(`swarm run ... --out {out} --resume` continues)")
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["status"] == "interrupted" and doc["epochs_done"] == 3  # (epoch 2 counts from 0)
+    monkeypatch.setattr(tools.runs.single, "run_once", real)
+    assert main([*args, "--resume"]) == 0
+    whole = tmp_path / "whole"
+    assert main([*args[:-1], str(whole)]) == 0
+    digest = [json.loads((d / "result.json").read_text())["schedule_digest"] for d in (out, whole)]
+    assert digest[0] == digest[1]

@@ -246,6 +246,12 @@ def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:
                         (f"kept the epochs done in {kept}; `swarm run ... --out {a.out} "
                          f"--resume` continues",))
         raise
+    except Exception as err:  # a failure once the world had started: where its epochs are
+        log_tmp.unlink(missing_ok=True)
+        if wrote and wrote[-1] == "interrupted" and len(err.args) == 1:
+            err.args = (f"{err.args[0]}; kept the epochs done in {a.out / 'result.json'} "
+                        f"(`swarm run ... --out {a.out} --resume` continues)",)
+        raise
     except BaseException:
         log_tmp.unlink(missing_ok=True)
         raise
@@ -293,19 +299,21 @@ def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:
 
 def _hosts_lost(res: dict[str, Any]) -> str | None:
     """What the run's lost agent hosts were (None: none was lost, or no hosts): the run
-    goes on without their agents, so its figures are of a smaller swarm from then on."""
+    goes on without their agents, so its figures are of a smaller swarm from then on (a
+    resumed run starts its hosts anew)."""
     alive = [(i, e["hosts_alive"]) for i, e in enumerate(res["epochs"])
              if e.get("hosts_alive") is not None]
     if not alive:
         return None
     most = max(n for _, n in alive)
-    first = next((i for i, n in alive if n < most), None)
-    if first is None:
+    short = [(i, n) for i, n in alive if n < most]
+    if not short:
         return None
-    n = most - alive[-1][1]
-    return (f"{n} of {most} agent host{'s' if most != 1 else ''} lost during the run (the "
-            f"first in epoch {first + 1}); their agents were offline from then on "
-            f"(hosts_alive and agents_lost_with_host in result.json's epochs)")
+    return (f"agent hosts were lost during the run: {len(short)} of its {len(res['epochs'])} "
+            f"epochs ran with fewer than its {most} host{'s' if most != 1 else ''} (as few "
+            f"as {min(n for _, n in short)}, from epoch {short[0][0] + 1}); their agents "
+            f"were offline then (hosts_alive and agents_lost_with_host in result.json's "
+            f"epochs)")
 
 
 def _channel_said(res: dict[str, Any]) -> str:

@@ -103,6 +103,33 @@ def test_a_killed_host_takes_its_agents_offline_and_the_run_goes_on(tmp_path: Pa
     assert all(e["hosts_alive"] == 1 for e in doc["epochs"][2:] if "hosts_alive" in e)
 
 
+@pytest.mark.slow
+def test_a_run_whose_every_host_is_lost_stops_keeping_its_epochs() -> None:
+    # with no host left nobody decides: the run stops (run_once then writes it as
+    # interrupted, its epochs kept for a --resume with new hosts) instead of running its
+    # remaining epochs without a swarm
+    from swarm.simulation import RunState
+
+    setup = world_of("random_10", 1)
+    rt = NetRuntime(host_spec("hoas-paln", 1, cell_km=8.0, phase_timeout_s=1.0), ids_of(setup),
+                    processes=2)
+    state = RunState()
+
+    def kill_after_epoch(epoch: int, _total: int, _entry: dict[str, Any]) -> None:
+        if epoch == 1:
+            for p in rt.procs:
+                os.kill(p.pid, signal.SIGKILL)
+
+    try:
+        with pytest.raises(RuntimeError, match=r"^every agent host was lost \(h0, h1\) "
+                                               r"before epoch \d+: no agent is left to decide$"):
+            simulate(setup, RunConfig(limit_time=40.0), rt, progress=kill_after_epoch,
+                     state=state)
+    finally:
+        rt.close()
+    assert state.rec is not None and 2 <= len(state.rec.epochs) < 8  # (8: the whole run)
+
+
 def test_agents_forced_at_the_phase_cap_count_as_timeouts_in_both_runtimes() -> None:
     from tools.runs.single import RunSpec, run_once
 

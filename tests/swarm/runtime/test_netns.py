@@ -134,4 +134,4 @@ def test_cutting_a_hosts_link_mid_run_still_ends_with_a_whole_result(
     assert alive[0] == 2 and alive[-1] == 1, alive
     assert any(e.get("agents_lost_with_host", 0) > 0 for e in epochs)
     assert "is gone" in log
-    assert "warning: 1 of 2 agent hosts lost during the run (the first in epoch " in log
+    assert "warning: agent hosts were lost during the run: " in log
