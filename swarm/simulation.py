@@ -18,6 +18,7 @@ import numpy as np
 from swarm.agent.actions import Action
 from swarm.figures import merge, summary
 from swarm.infra import interrupts
+from swarm.infra.collector import few_collections
 from swarm.limits import MAX_MINUTES, epoch_count, epoch_times
 from swarm.measures import names
 from swarm.metrics import coupling_strength
@@ -121,7 +122,18 @@ def simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
     still report the epochs done. ``replay`` is the record of an interrupted run of the
     same setting: its epochs are not negotiated again, the world applies their recorded
     commits (deterministic, so the world is where it was), and the runtime takes over
-    from the first epoch it lacks."""
+    from the first epoch it lacks.
+
+    The cyclic garbage collector is set for a long run meanwhile
+    (:func:`swarm.infra.collector.few_collections`), and put back after."""
+    with few_collections():
+        return _simulate(setup, config, runtime, progress=progress, state=state,
+                         replay=replay)
+
+
+def _simulate(setup: WorldSetup, config: RunConfig, runtime: Runtime, *,
+              progress: ProgressFn | None, state: RunState | None,
+              replay: RunRecord | None) -> tuple[World, RunRecord]:
     world = World(setup, limit_time=config.limit_time)
     rec = RunRecord()
     if state is not None:

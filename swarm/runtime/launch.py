@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarm.infra import errorlog, processes
+from swarm.infra.collector import few_collections
 from swarm.runtime.hostnode import HostFailed, HostNode
 from swarm.runtime.security import Security
 from swarm.runtime.spec import HostSpec
@@ -103,11 +104,12 @@ def host_process_main(link: Link, run: str, name: str, sec: Security,
     main = _host_main(link, run, name, sec, join_timeout_s)
     prof_dir = os.environ.get(PROFILE_ENV)
     if not prof_dir:
-        asyncio.run(main)
+        with few_collections():  # the host's life is the run's (swarm.infra.collector)
+            asyncio.run(main)
         return
     import cProfile
 
-    with cProfile.Profile() as prof:
+    with cProfile.Profile() as prof, few_collections():
         asyncio.run(main)
     prof.dump_stats(os.path.join(prof_dir, f"host-{run}-{name}.prof"))
 

@@ -1,0 +1,57 @@
+"""A run holds the cyclic garbage collector at fewer collections, what existed before it
+frozen, and gives the collector back as it found it, however the run ends."""
+
+from __future__ import annotations
+
+import gc
+
+import pytest
+
+from swarm.infra.collector import YOUNG_THRESHOLD, few_collections
+from swarm.simulation import RunConfig, simulate
+from tests.helpers import world_of
+
+
+def test_the_block_sets_the_collector_and_gives_it_back_however_it_ends() -> None:
+    before = gc.get_threshold()
+    assert gc.get_freeze_count() == 0
+    with few_collections():
+        assert gc.get_threshold() == (YOUNG_THRESHOLD, *before[1:])
+        frozen = gc.get_freeze_count()
+        assert frozen > 0  # what existed is frozen: never scanned during the block
+        with few_collections():  # a nested block keeps the outer one's setting
+            assert gc.get_freeze_count() == frozen
+        assert gc.get_freeze_count() == frozen and gc.get_threshold()[0] == YOUNG_THRESHOLD
+    assert gc.get_threshold() == before and gc.get_freeze_count() == 0
+    with pytest.raises(RuntimeError), few_collections():
+        raise RuntimeError("a run that fails")
+    assert gc.get_threshold() == before and gc.get_freeze_count() == 0
+
+
+def test_cycles_made_during_the_block_are_still_collected() -> None:
+    class Node:
+        def __init__(self) -> None:
+            self.me = self
+
+    with few_collections():
+        import weakref
+
+        ref = weakref.ref(Node())  # a cycle, unreachable at once
+        assert ref() is not None  # (reference counting alone cannot free it)
+        for _ in range(3):
+            gc.collect()
+        assert ref() is None
+
+
+def test_a_run_is_held_so_and_leaves_the_collector_as_it_was() -> None:
+    from swarm.runtime.memory import MemoryRuntime
+    from tests.helpers import host_spec, ids_of
+
+    before = gc.get_threshold()
+    seen: list[tuple[int, int, int]] = []
+    setup = world_of("random_10", 1)
+    rt = MemoryRuntime(host_spec("hoas-paln", 1), ids_of(setup))
+    simulate(setup, RunConfig(limit_time=20.0), rt,
+             progress=lambda *_: seen.append(gc.get_threshold()))
+    assert seen and all(t[0] == YOUNG_THRESHOLD for t in seen)
+    assert gc.get_threshold() == before and gc.get_freeze_count() == 0
