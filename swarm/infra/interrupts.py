@@ -111,6 +111,19 @@ def interrupt_in(err: BaseException) -> BaseException | None:
     return None
 
 
+def interrupt_behind(err: BaseException) -> BaseException | None:
+    """:func:`interrupt_in`, or, where ``err`` shows none but a signal came while
+    :func:`installed` holds, that signal's interrupt: its exception was swallowed on the
+    way and ``err`` is what became of it. pydantic-core, when SIGINT lands while it builds
+    a model's schema (a ``class Scenario(...)`` body at its first import), folds the
+    KeyboardInterrupt into the text of a ``SchemaError`` (``... literal serializer:
+    KeyboardInterrupt:``), with no exception to follow."""
+    found = interrupt_in(err)
+    if found is None and _pending is not None:
+        return _pending()
+    return found
+
+
 def exit_line(interrupt: BaseException, note: str = "") -> tuple[int, str]:
     """The exit code and the one line of a command that ``interrupt`` ended: 143 for
     SIGTERM (a :class:`Terminated`, or a SystemExit raised under another error), 130 for

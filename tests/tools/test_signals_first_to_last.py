@@ -107,6 +107,31 @@ def test_the_entry_point_turns_a_wrapped_signal_into_one_line(
     assert capsys.readouterr().err.strip().splitlines() == [WANT[name][1]]
 
 
+def test_a_signal_that_a_library_folds_into_another_error_is_still_that_signal(
+        plugins: Path) -> None:
+    # pydantic-core, building a model's schema when SIGINT lands, turns the
+    # KeyboardInterrupt into the text of a SchemaError with nothing to follow back to it
+    # (seen in CI once among the start-up test's 40 signals, and here once in about 100 on
+    # a loaded machine): the handler remembered it, so it is still the signal
+    (plugins / "folded.py").write_text("""
+import signal
+
+
+class SchemaError(Exception):
+    pass
+
+
+try:
+    signal.raise_signal(signal.SIGINT)  # the command's handler runs, and raises
+except KeyboardInterrupt:
+    pass  # (swallowed, as the library's native code does)
+raise SchemaError("Error building `literal` serializer: KeyboardInterrupt: ")
+""")
+    p = swarm_here("algos", "--plugin", "folded")
+    assert p.returncode == 130, (p.returncode, p.stderr)
+    assert p.stderr.strip().splitlines() == ["swarm: interrupted (SIGINT)"], p.stderr
+
+
 def test_an_ordinary_error_at_start_up_is_still_an_error(
         plugins: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     (plugins / "plain_bad.py").write_text("raise ValueError('not a signal')\n")
