@@ -94,8 +94,13 @@ def interrupt_in(err: BaseException) -> BaseException | None:
     way). A signal that lands inside an import or a class body is often re-raised as
     another error: ``RuntimeError: Error calling __set_name__ ...`` (its cause the
     KeyboardInterrupt), ``ImportError: initialization failed`` of an extension module; it
-    is still the signal. ``None``: no interrupt (a plain ``SystemExit``, such as
-    argparse's, is an exit, not an interrupt)."""
+    is still the signal. Where the chain shows none but a signal came while
+    :func:`installed` holds, it is that signal's interrupt: its exception was swallowed on
+    the way and ``err`` is what became of it (pydantic-core, when SIGINT lands while it
+    builds a model's schema, a ``class Scenario(...)`` body at its first import, folds the
+    KeyboardInterrupt into the text of a ``SchemaError``: ``... literal serializer:
+    KeyboardInterrupt:``, with no exception to follow). ``None``: no interrupt (a plain
+    ``SystemExit``, such as argparse's, is an exit, not an interrupt)."""
     if isinstance(err, KeyboardInterrupt):
         return err
     seen: set[int] = set()
@@ -108,20 +113,7 @@ def interrupt_in(err: BaseException) -> BaseException | None:
         if isinstance(e, KeyboardInterrupt | SystemExit):
             return e
         todo += [e.__cause__, e.__context__]
-    return None
-
-
-def interrupt_behind(err: BaseException) -> BaseException | None:
-    """:func:`interrupt_in`, or, where ``err`` shows none but a signal came while
-    :func:`installed` holds, that signal's interrupt: its exception was swallowed on the
-    way and ``err`` is what became of it. pydantic-core, when SIGINT lands while it builds
-    a model's schema (a ``class Scenario(...)`` body at its first import), folds the
-    KeyboardInterrupt into the text of a ``SchemaError`` (``... literal serializer:
-    KeyboardInterrupt:``), with no exception to follow."""
-    found = interrupt_in(err)
-    if found is None and _pending is not None:
-        return _pending()
-    return found
+    return _pending() if _pending is not None else None
 
 
 def exit_line(interrupt: BaseException, note: str = "") -> tuple[int, str]:

@@ -141,7 +141,7 @@ def _child_main(parent_pid: int, on_sigterm: OnSigterm, target: Callable[..., ob
         # lands inside an import or a class body (a spawned worker unpickling its first
         # call imports the call's module) can come out as an ImportError or RuntimeError
         # raised from it (:func:`~swarm.infra.interrupts.interrupt_in`)
-        if interrupts.interrupt_behind(err) is None:
+        if interrupts.interrupt_in(err) is None:
             raise
         interrupts.note_interrupt()
         raise SystemExit(EXIT_INTERRUPTED) from None
@@ -276,7 +276,7 @@ def _serve(conn: connection.Connection) -> None:
         try:
             answer: tuple[bool, Any] = (True, fn(*args))
         except Exception as err:  # the call's failure is its caller's to report
-            if interrupts.interrupt_behind(err) is not None:
+            if interrupts.interrupt_in(err) is not None:
                 raise  # (an interrupt that came out as another error: not the call's)
             answer = (False, describe(err))
         with interrupts.signals_deferred():  # an answer goes whole or not at all

@@ -167,7 +167,7 @@ def _run(args: argparse.Namespace) -> int:
     except BaseException as err:
         # a signal, or an error raised from or while handling one (a Ctrl-C inside an
         # import comes out as ImportError or RuntimeError): one line, 130 / 143
-        interrupt = interrupts.interrupt_behind(err)
+        interrupt = interrupts.interrupt_in(err)
         if interrupt is not None:
             code, line = interrupts.exit_line(interrupt, _note(interrupt))
             print(line, file=sys.stderr)

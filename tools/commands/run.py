@@ -246,14 +246,12 @@ def _run_into(a: argparse.Namespace, run: ResolvedRun) -> int:
                         (f"kept the epochs done in {kept}; `swarm run ... --out {a.out} "
                          f"--resume` continues",))
         raise
-    except Exception as err:  # a failure once the world had started: where its epochs are
+    except BaseException as err:  # a failure once the world had started: where its epochs are
         log_tmp.unlink(missing_ok=True)
-        if wrote and wrote[-1] == "interrupted" and len(err.args) == 1:
+        if (isinstance(err, Exception) and wrote and wrote[-1] == "interrupted"
+                and len(err.args) == 1):
             err.args = (f"{err.args[0]}; kept the epochs done in {a.out / 'result.json'} "
                         f"(`swarm run ... --out {a.out} --resume` continues)",)
-        raise
-    except BaseException:
-        log_tmp.unlink(missing_ok=True)
         raise
     finally:
         errorlog.uninstall()
