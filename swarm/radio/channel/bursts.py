@@ -50,26 +50,31 @@ INF = math.inf
 
 def _phase_start_bad(b: Bursts, seed: int, s: I64, r: I64, epoch: int, phase: int) -> NDArray[np.bool_]:
     """State at the start of ``phase`` for links (s, r): stationary at phase 0 of the epoch,
-    then one step per phase (keep or redraw)."""
+    then one step per phase (keep or redraw).
+
+    Walking back from ``phase``, a link's state is the one drawn at the latest phase
+    ``j`` whose step redrew it (``j = 0`` always does). The step draws are taken a block
+    of phases at a time, one array for every link still looking and every phase of the
+    block (the blocks double: a chain that keeps its state with probability ``keep``
+    usually finds its phase in the first few), then one state draw per link at its phase.
+    The same keyed draws as one phase at a time, so the same states, in a few array
+    passes instead of two per phase walked."""
     p, rr = b.chain
     pb = stationary_bad(p, rr)
     keep = 1.0 - p - rr
-    n = len(s)
-    bad = np.zeros(n, dtype=bool)
-    todo = np.ones(n, dtype=bool)
-    for j in range(phase, -1, -1):
-        if not todo.any():
-            break
-        idx = np.flatnonzero(todo)
-        if j == 0:
-            redraw = np.ones(len(idx), dtype=bool)
-        else:
-            redraw = uniform_array(seed, "burst-step", s[idx], r[idx], epoch, j) >= keep
-        if redraw.any():
-            k = idx[redraw]
-            bad[k] = uniform_array(seed, "burst-state", s[k], r[k], epoch, j) < pb
-            todo[k] = False
-    return bad
+    at = np.zeros(len(s), dtype=np.int64)  # the phase whose draw sets each link's state
+    todo = np.arange(len(s))
+    hi, width = phase, 8
+    while len(todo) and hi > 0:
+        js = np.arange(hi, max(hi - width, 0), -1, dtype=np.int64)  # hi, hi - 1, ..., >= 1
+        redraw = uniform_array(seed, "burst-step", s[todo, None], r[todo, None], epoch,
+                               js[None, :]) >= keep
+        found = redraw.any(axis=1)
+        at[todo[found]] = js[redraw[found].argmax(axis=1)]  # the latest phase that redrew
+        todo = todo[~found]
+        hi -= len(js)
+        width *= 2
+    return uniform_array(seed, "burst-state", s, r, epoch, at) < pb
 
 
 def burst_delivered(b: Bursts, seed: int, epoch: int, phase: int, sender: I64, receiver: I64,

@@ -129,6 +129,39 @@ def test_gilbert_elliott_stationary_loss_and_burst_length(bursts: Bursts, loss: 
     assert lost.sum() / max(starts.sum(), 1) == pytest.approx(burst_len, rel=0.07)
 
 
+def _start_bad_one_phase_at_a_time(b: Bursts, seed: int, s: np.ndarray, r: np.ndarray,
+                                   epoch: int, phase: int) -> np.ndarray:
+    """The chain's state at a phase's start, walked back one phase at a time (the form
+    the blocked walk replaced): the draw at the latest phase whose step redrew it."""
+    p, rr = b.chain
+    keep, pb = 1.0 - p - rr, p / (p + rr)
+    bad = np.zeros(len(s), dtype=bool)
+    for i in range(len(s)):
+        j = phase
+        while j > 0 and uniform_array(seed, "burst-step", s[i:i + 1], r[i:i + 1], epoch,
+                                      j)[0] < keep:
+            j -= 1
+        bad[i] = uniform_array(seed, "burst-state", s[i:i + 1], r[i:i + 1], epoch, j)[0] < pb
+    return bad
+
+
+@pytest.mark.parametrize("bursts", [Bursts(mean_loss=0.1, mean_burst=5.0),
+                                    Bursts(p=0.001, r=0.002),  # keeps its state ~all epoch
+                                    Bursts(p=0.5, r=0.49)])  # redraws almost every phase
+@pytest.mark.parametrize("phase", [0, 1, 8, 9, 23, 100])
+def test_a_links_state_at_a_phase_start_is_the_one_phase_at_a_time_walks(
+        bursts: Bursts, phase: int) -> None:
+    from swarm.radio.channel.bursts import _phase_start_bad
+
+    rng = np.random.default_rng(phase)
+    s = rng.integers(0, 60, 150)
+    r = rng.integers(0, 60, 150)
+    got = _phase_start_bad(bursts, 7, s, r, 3, phase)
+    assert got.dtype == bool and got.shape == s.shape
+    assert (got == _start_bad_one_phase_at_a_time(bursts, 7, s, r, 3, phase)).all()
+    assert _phase_start_bad(bursts, 7, s[:0], r[:0], 3, phase).shape == (0,)
+
+
 def test_gilbert_elliott_steps_in_time_not_in_frames() -> None:
     b = Bursts(mean_loss=0.2, mean_burst=10.0, step_s=0.01)
     n = 100_000
