@@ -8,10 +8,12 @@ the ``[learn]`` extra.
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
+from types import ModuleType
 from typing import Any, ClassVar
 
 from pydantic import Field, field_validator, model_validator
@@ -21,6 +23,7 @@ from swarm.agent.messages import Beacon
 from swarm.agent.views import EpochView
 from swarm.algorithms.common import BeaconFirst, neighbour_table
 from swarm.algorithms.observation import observe
+from swarm.infra.collector import big_import
 from swarm.learn import checkpoints, learning_available
 
 
@@ -53,9 +56,7 @@ class LearnedParams(Params):
         if v is not None and learning_available():
             # read now, before anything runs: a file that is not a checkpoint of this
             # method is one line here, not each host failing to make its agents
-            from swarm.algorithms import policy_net
-
-            policy_net.check(Path(v), cls.method)
+            policy_net().check(Path(v), cls.method)
         return v
 
     @model_validator(mode="after")
@@ -63,6 +64,18 @@ class LearnedParams(Params):
         if not learning_available():
             raise ValueError("learned policies need torch: pip install -e '.[learn]'")
         return self
+
+
+def policy_net() -> ModuleType:
+    """:mod:`swarm.algorithms.policy_net`, imported at its first use, and set for
+    inference, as one big import (:func:`swarm.infra.collector.big_import`: torch's, and
+    the compiler packages its deterministic mode imports)."""
+    if "swarm.algorithms.policy_net" not in sys.modules:
+        with big_import():
+            import swarm.algorithms.policy_net
+
+            swarm.algorithms.policy_net.setup_inference()
+    return sys.modules["swarm.algorithms.policy_net"]
 
 
 _NETS: dict[str, Any] = {}
@@ -75,9 +88,7 @@ def load_policy(path: Path, method: str | None = None) -> Any:
     key = f"{method}:{path.resolve()}"
     with _NETS_LOCK:
         if key not in _NETS:
-            from swarm.algorithms import policy_net
-
-            _NETS[key] = policy_net.load(path, method)
+            _NETS[key] = policy_net().load(path, method)
         return _NETS[key]
 
 
@@ -116,8 +127,6 @@ class LearnedPolicy(BeaconFirst):
         if self.committed is not None:
             return Step(expect=frozenset(), standing=1)
         obs = observe(view, neighbour_table(self.agent_id, inbox))
-        from swarm.algorithms import policy_net
-
-        self.committed = obs.action(policy_net.greedy(self.net, obs.vector, obs.mask))
+        self.committed = obs.action(policy_net().greedy(self.net, obs.vector, obs.mask))
         self.rounds = 1
         return Step(commit=self.committed, expect=frozenset(), standing=1)  # silent from here

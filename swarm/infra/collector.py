@@ -18,9 +18,17 @@ every collection, 43 full collections in 12 epochs, and the run's wall varied wi
 Cycles made in the block are still collected, later; reference counting frees the rest at
 once as always. At the end both are undone (``gc.unfreeze``, the old thresholds), so the
 caller's later work (a notebook's next cell) finds the collector as it was. The same run
-measured the same way: 3 % of its CPU in the collector, 2 full collections, and peak
-resident memory 214 MB against 211 MB. Nothing a run computes depends on when the
+measured the same way: 4 % of its CPU in the collector and 3 full collections; a
+1,000-epoch run ends 2-3 MB higher in resident memory (cycles wait longer to be freed).
+Nothing a run computes depends on when the
 collector runs: every digest is the same.
+
+:func:`big_import` is for one large import in the middle of work: torch's (with the
+compiler packages its deterministic mode imports), which makes hundreds of thousands of
+containers. Counting them, the collector ran five full collections during it, each
+scanning all of them, and more after it: 0.6 s of a learned row's 2.8 s run here. With the
+collector off during the import and what it made frozen at its end, it runs none of
+those, and no later collection scans them again.
 """
 
 from __future__ import annotations
@@ -48,3 +56,21 @@ def few_collections() -> Iterator[None]:
     finally:
         gc.set_threshold(*old)
         gc.unfreeze()
+
+
+@contextlib.contextmanager
+def big_import() -> Iterator[None]:
+    """A block that imports a large library (module docstring): the collector off during
+    it, then everything alive at its end frozen (``gc.freeze``) and the collector as it
+    was. A :func:`few_collections` block around it unfreezes them at its end, as it does
+    its own; outside one they stay frozen, as a module's objects live as long as the
+    process anyway (the caller's objects of that moment too: cycles among them wait
+    for the next ``gc.unfreeze``)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        if was:
+            gc.enable()

@@ -1,15 +1,18 @@
 """A run holds the cyclic garbage collector at fewer collections, what existed before it
-frozen, and gives the collector back as it found it, however the run ends."""
+frozen, and gives the collector back as it found it, however the run ends; a big import
+(torch's) runs no collection and is never scanned after it."""
 
 from __future__ import annotations
 
 import gc
+import subprocess
+import sys
 
 import pytest
 
-from swarm.infra.collector import YOUNG_THRESHOLD, few_collections
+from swarm.infra.collector import YOUNG_THRESHOLD, big_import, few_collections
 from swarm.simulation import RunConfig, simulate
-from tests.helpers import world_of
+from tests.helpers import REPO_ROOT, world_of
 
 
 def test_the_block_sets_the_collector_and_gives_it_back_however_it_ends() -> None:
@@ -55,3 +58,40 @@ def test_a_run_is_held_so_and_leaves_the_collector_as_it_was() -> None:
              progress=lambda *_: seen.append(gc.get_threshold()))
     assert seen and all(t[0] == YOUNG_THRESHOLD for t in seen)
     assert gc.get_threshold() == before and gc.get_freeze_count() == 0
+
+
+def test_a_big_import_runs_no_collection_and_is_frozen_after_it() -> None:
+    try:
+        with big_import():
+            assert not gc.isenabled()
+            made = [[k] for k in range(1000)]  # (what an import makes, and keeps)
+        assert gc.isenabled() and gc.get_freeze_count() >= len(made)
+        gc.unfreeze()
+        gc.disable()  # a caller that had the collector off keeps it off
+        with pytest.raises(ImportError), big_import():
+            raise ImportError("a library that fails to import")
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    with few_collections(), big_import():  # in a run's block: its end unfreezes them
+        pass
+    assert gc.get_freeze_count() == 0
+
+
+@pytest.mark.slow  # (a process that imports torch)
+def test_the_learned_rows_network_imports_torch_without_a_collection() -> None:
+    # torch's import, and the compiler packages its deterministic mode imports, made the
+    # collector run 5 full collections among 660 (0.6 s) and scan the same objects after
+    code = """
+import gc
+full = []  # the collections during the import
+from swarm.algorithms import learned
+gc.callbacks.append(lambda phase, info: phase == "stop" and full.append(info["generation"]))
+learned.policy_net()
+assert "torch" in __import__("sys").modules and gc.isenabled()
+print(len(full), gc.get_freeze_count())
+"""
+    out = subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO_ROOT,
+                         capture_output=True, text=True).stdout.split()
+    assert out[0] == "0" and int(out[1]) > 100_000, out
