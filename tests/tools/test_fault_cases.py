@@ -180,6 +180,24 @@ def test_the_cli_refuses_an_empty_or_huge_grid_and_no_jobs(tmp_path: Path) -> No
     assert (tmp_path / "c").read_text() == "a file"
 
 
+def test_a_folder_to_read_that_is_not_one_is_named_for_what_it_is(tmp_path: Path) -> None:
+    # a file, a named pipe and a link to nothing used to be "no such folder" to view and
+    # plot trajectory, and "F/runs.csv: is a file, expected a folder" to report
+    (tmp_path / "file").write_text("a file")
+    os.mkfifo(tmp_path / "pipe")
+    (tmp_path / "link").symlink_to(tmp_path / "gone")
+    said = {"file": "is a file, expected a folder",
+            "pipe": "is not a folder (nor a file: a named pipe, a socket or a device)",
+            "link": f"a symbolic link to {tmp_path / 'gone'}, which is not there",
+            "none": "no such folder"}
+    for name, what in said.items():
+        d = str(tmp_path / name)
+        for cmd in (["view", d], ["report", d], ["plot", "trajectory", d],
+                    ["plot", "completion", d, "--out", str(tmp_path / "c.png")]):
+            _one_error_line(_swarm(*cmd), f"{d}: {what}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "link", "pipe"]
+
+
 def test_a_name_given_twice_is_an_error_not_a_second_sample(tmp_path: Path) -> None:
     # one run twice would be run again into its own folder and counted twice in the
     # summary's mean and confidence interval

@@ -30,7 +30,13 @@ from matplotlib.figure import Figure
 from scenarios.model import ScenarioError
 from swarm.infra.atomic_files import atomic_write_bytes
 from swarm.runtime.run import CARRIAGE
-from tools.outputs.runfolder import check_labels, check_run_folder, read_json_doc, read_result
+from tools.outputs.runfolder import (
+    check_labels,
+    check_run_folder,
+    need_folder,
+    read_json_doc,
+    read_result,
+)
 from tools.runs.compare import ci95, rate_interval
 
 MARKERS = "osD^vP*Xh"
@@ -449,8 +455,7 @@ KIND_STYLE = {"uav": ("tab:blue", "UAV"), "worker": ("tab:green", "worker"),
 
 def _run_folder(run_dir: Path, what: str) -> Path:
     """``run_dir`` if it holds one run's files; otherwise a clear error naming what it is."""
-    if not run_dir.is_dir():
-        raise ScenarioError(f"{run_dir}: no such folder")
+    need_folder(run_dir)
     if (run_dir / "result.json").is_file():
         return run_dir
     if (run_dir / "runs.csv").is_file() or (run_dir / "runs").is_dir():
@@ -514,8 +519,7 @@ def collect_results(dirs: Sequence[Path], labels: Sequence[str] | None = None
     found: list[dict[str, Any]] = []
     skipped: list[Path] = []
     for k, d in enumerate(dirs):
-        if not d.is_dir():
-            raise ScenarioError(f"{d}: no such folder")
+        need_folder(d)
         alone = (d / "result.json").is_file()
         files = [d / "result.json"] if alone else sorted(d.rglob("result.json"))
         if not files:

@@ -31,6 +31,22 @@ from tools.outputs.result_schema import TRAJECTORY_COLUMNS, RunResult
 OPTIONAL_FILES = ("negotiation.json", "channel.json")
 
 
+def need_folder(path: Path) -> Path:
+    """``path`` if it is a folder to read; otherwise ScenarioError saying what it is:
+    nothing, a symbolic link to nothing, a file, or something else (a named pipe)."""
+    path = Path(path)
+    if path.is_dir():
+        return path
+    if path.is_symlink() and not path.exists():
+        raise ScenarioError(f"{path}: a symbolic link to {path.readlink()}, which is not there")
+    if not path.exists():
+        raise ScenarioError(f"{path}: no such folder")
+    if path.is_file():
+        raise ScenarioError(f"{path}: is a file, expected a folder")
+    raise ScenarioError(f"{path}: is not a folder (nor a file: a named pipe, a socket or a "
+                        f"device)")
+
+
 def read_json_doc(path: Path, what: str) -> dict[str, Any]:
     """A JSON object file of a run folder; ScenarioError naming the file otherwise (not
     UTF-8, not JSON, not an object)."""

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tools.outputs.runfolder import need_folder
 from tools.runs.compare import ci95, read_table
 
 COLUMNS = (
@@ -93,7 +94,7 @@ def made_by(run_dir: Path, rows: Sequence[dict[str, str]]) -> list[str]:
 def markdown(run_dir: Path, command: str | None = None, order: Sequence[str] = ()) -> str:
     """The folder's tables; the header names ``command`` (default: the commands that
     made the folder, :func:`made_by`)."""
-    rows = read_table(run_dir / "runs.csv", ("algorithm", "scenario", "setting", "seed",
+    rows = read_table(need_folder(run_dir) / "runs.csv", ("algorithm", "scenario", "setting", "seed",
                                              "completion_rate"))
     for n, r in enumerate(rows, start=2):
         for key, *_ in COLUMNS:

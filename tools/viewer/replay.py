@@ -28,7 +28,7 @@ from typing import Any
 from scenarios.model import ScenarioError, load_scenario
 from swarm.infra.atomic_files import atomic_write_text
 from tools.outputs.result_schema import STATUS_NAMES
-from tools.outputs.runfolder import check_labels, check_run_folder, read_json_doc
+from tools.outputs.runfolder import check_labels, check_run_folder, need_folder, read_json_doc
 from tools.viewer.negotiation import read_negotiation
 
 PLACEHOLDER = "/*__SWARM_REPLAY_DATA__*/"
@@ -53,9 +53,7 @@ def replay_data(folder: Path) -> dict[str, Any]:
     """The page's data from a run folder (compact: one frame of agent states per time).
     Every file it reads is one of the folder's checksummed set, each read only once the
     folder checks (:func:`tools.outputs.runfolder.check_run_folder`)."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise ScenarioError(f"{folder}: no such folder")
+    folder = need_folder(folder)
     _need(folder, "result.json")
     _need(folder, "scenario.json")
     # one run, whole: not a mix of two, nor a file cut short, nor another run's record
