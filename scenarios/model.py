@@ -26,6 +26,7 @@ from pydantic import (
 
 from swarm import limits as L
 from swarm.infra.atomic_files import atomic_write_text
+from swarm.infra.names import shown
 from swarm.infra.textfiles import FileFormatError, check_depth, decode, parse_json
 from swarm.radio import RadioConfig
 from swarm.radio.model import strict_int, strict_number
@@ -48,6 +49,33 @@ Speed = Annotated[float, *_num(gt=0, le=L.MAX_SPEED_KM_PER_MIN)]
 PositiveEnergy = Annotated[float, *_num(gt=0, le=L.MAX_ENERGY_KM)]
 Energy = Annotated[float, *_num(ge=0, le=L.MAX_ENERGY_KM)]
 Weight = Annotated[float, *_num(gt=0, le=L.MAX_WEIGHT)]
+
+
+def control_character(text: str) -> str | None:
+    """Why ``text`` cannot be a name, if it holds a control character (C0, DEL, C1) or a
+    bidirectional override (it reorders what a terminal shows: U+202A-202E, U+2066-2069)."""
+    bad = next((c for c in text if ord(c) < 32 or 127 <= ord(c) < 160
+                or 0x202A <= ord(c) <= 0x202E or 0x2066 <= ord(c) <= 0x2069), None)
+    return None if bad is None else f"must not hold control characters (found U+{ord(bad):04X})"
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a scenario's name (its length, a control character), or None."""
+    if not 1 <= len(name) <= L.MAX_NAME_CHARS:
+        return f"must be 1 to {L.MAX_NAME_CHARS} characters, not {len(name):,}"
+    return control_character(name)
+
+
+def printable_name(v: Any) -> Any:
+    """A name with no control character (:func:`control_character`); its length and type
+    are left to the field's own checks."""
+    if isinstance(v, str) and (why := control_character(v)) is not None:
+        raise ValueError(why)
+    return v
+
+
+Name = Annotated[str, Field(min_length=1, max_length=L.MAX_NAME_CHARS),
+                 BeforeValidator(printable_name)]
 
 
 class _Strict(BaseModel):
@@ -119,7 +147,7 @@ class Scenario(_Strict):
     """One instance: area, points and agents. Serialized as JSON."""
 
     schema_version: Literal[1] = 1
-    name: str
+    name: Name
     width: Km = Field(description="area width, km")
     height: Km = Field(description="area height, km")
     uavs: list[Uav]
@@ -211,9 +239,9 @@ def _format_errors(source: str, err: ValidationError) -> str:
     for e in err.errors():
         loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e["loc"]).lstrip(".")
         value = e.get("input")
-        shown = json.dumps(value) if isinstance(value, int | float | str | bool) else None
+        got = shown(json.dumps(value)) if isinstance(value, int | float | str | bool) else None
         msg = e["msg"].removeprefix("Value error, ")
-        lines.append(f"  {loc or '<document>'}: {msg}" + (f" (got {shown})" if shown else ""))
+        lines.append(f"  {loc or '<document>'}: {msg}" + (f" (got {got})" if got else ""))
     return "\n".join(lines)
 
 

@@ -35,6 +35,7 @@ from scenarios.generate import GENERATOR_NAMES, generate
 from scenarios.model import Scenario, ScenarioError, load_scenario
 from swarm import limits
 from swarm.algorithms import get_algorithm
+from swarm.infra.names import shown
 from swarm.radio import RadioConfig
 from swarm.runtime.backplane import check_name
 from swarm.runtime.run import (
@@ -122,7 +123,7 @@ def resolve_run(spec: RunSpec) -> ResolvedRun:
     except ValidationError as err:
         e = err.errors()[0]
         raise ValueError(f"radio setting {'.'.join(map(str, e['loc']))}: {e['msg']} "
-                         f"(got {e.get('input')!r})") from None
+                         f"(got {shown(repr(e.get('input')))})") from None
     limits.check_radio(radio, "radio")
     host = HostSpec(get_algorithm(spec.algorithm),
                     resolve_params(spec.algorithm, spec.algo_params, spec.limit_time), radio=radio,

@@ -29,6 +29,10 @@ MAX_WEIGHT = 1e6
 MAX_LATENCY_MS = 60_000.0
 #: epochs of one run (decision times ``t * interval < limit_time``)
 MAX_EPOCHS = 100_000
+#: a scenario's name: 1 to this many characters, none of them a control character (it is
+#: printed to terminals, tables and pages: an escape sequence or a newline in it would
+#: repaint a terminal or forge a line)
+MAX_NAME_CHARS = 200
 #: agents of one run: 100,000 agents' per-epoch state and metrics fit in a few GB
 MAX_AGENTS = 100_000
 #: task points and charge points of one scenario (each kind): counted before the document

@@ -8,7 +8,8 @@ from typing import Any
 
 from scenarios import defaults
 from scenarios.importer.records import WeightAgg
-from scenarios.model import Scenario, ScenarioError
+from scenarios.model import Scenario, ScenarioError, name_problem
+from swarm.infra.names import shown
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,8 @@ class ImportSpec:
             if not ok:
                 raise ScenarioError(f"import: {what}")
 
+        why = name_problem(self.name)
+        need(why is None, f"the name {shown(repr(self.name))} {why} (give one with --name)")
         need(self.cell_km > 0 and math.isfinite(self.cell_km), f"cell_km must be > 0, got {self.cell_km}")
         need(self.tasks >= 1, f"tasks must be >= 1, got {self.tasks}")
         need(self.charges >= 0, f"charges must be >= 0, got {self.charges}")

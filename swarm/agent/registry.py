@@ -44,7 +44,10 @@ def make_params(cls: type[Algorithm], values: dict[str, Any]) -> Params:
     try:
         return cls.params_type.model_validate(values)
     except ValidationError as err:
+        from swarm.infra.names import shown
+
         e = err.errors()[0]
         loc = ".".join(str(p) for p in e["loc"])
+        got = shown(repr(e.get("input")))
         raise AlgorithmError(
-            f"algorithm {cls.name!r}: parameter {loc}: {e['msg']} (got {e.get('input')!r})") from None
+            f"algorithm {cls.name!r}: parameter {loc}: {e['msg']} (got {got})") from None

@@ -2,7 +2,8 @@
 
 ``hoas_paln`` for ``hoas-paln``, ``random1`` for ``random_1``, ``--limit_time`` for
 ``--limit-time``: case, ``_`` and ``-`` are ignored first, then the closest names by
-:func:`difflib.get_close_matches` (at most three).
+:func:`difflib.get_close_matches` (at most three). And :func:`shown`: a value as a
+one-line error quotes it, cut to a readable length.
 """
 
 from __future__ import annotations
@@ -35,3 +36,13 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str:
     if not near:
         return ""
     return " (did you mean " + " or ".join(repr(c) for c in near) + "?)"
+
+
+#: at most this many characters of a value quoted in an error line
+SHOWN_CHARS = 100
+
+
+def shown(text: str, limit: int = SHOWN_CHARS) -> str:
+    """``text`` (a value as an error quotes it: its repr or JSON) cut to ``limit``
+    characters, with how long it was; a 100,000-character name is not echoed whole."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"

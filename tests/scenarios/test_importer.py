@@ -276,6 +276,27 @@ def test_cli_reports_bad_input_as_an_error_message_not_a_traceback(
     assert "Traceback" not in err and not (tmp_path / "o.json").exists()
 
 
+def test_a_file_whose_stem_cannot_be_a_name_says_so_and_takes_name(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the stem is the default name: one with a newline, or of 210 characters, was
+    # pydantic's four-line ValidationError from inside the build
+    rows = "lat,lon\n" + "".join(f"{40.70 + k * 0.001},{-74.00 + k * 0.001}\n" for k in range(30))
+    for stem, why in (("a\nb", "'a\\nb' must not hold control characters (found U+000A)"),
+                      ("p" * 210, "must be 1 to 200 characters, not 210")):
+        path = _csv(tmp_path / f"{stem}.csv", rows)
+        args = ["scenario", "import", str(path), "--tasks", "3", "--charges-k", "1",
+                "--agents", "1,1,0", "--out", str(tmp_path / "o.json")]
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and err.startswith("swarm: error: import: the name '"), err
+        assert why in err and err.endswith("(give one with --name)"), err
+        assert not (tmp_path / "o.json").exists()
+        assert main([*args, "--name", "mine"]) == 0
+        assert json.loads((tmp_path / "o.json").read_text())["name"] == "mine"
+        (tmp_path / "o.json").unlink()
+        capsys.readouterr()
+
+
 @pytest.mark.parametrize(("text", "minutes"), [
     ("2015-09-21 14:53:16", 14 * 60 + 53 + 16 / 60),
     ("2014/4/1 00:11:00", 11.0),

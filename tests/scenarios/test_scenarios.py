@@ -69,6 +69,30 @@ def test_invalid_documents_name_the_field_and_the_value(path: tuple, value: obje
         parse_scenario(doc, "s.json")
 
 
+@pytest.mark.parametrize(("name", "code"), [
+    ("a\x1b[2Jb", "001B"),  # an escape sequence: it would repaint the terminal
+    ("two\nlines", "000A"),  # a newline: it would forge a line of the summary
+    ("tab\there", "0009"), ("del\x7f", "007F"), ("c1\x85", "0085"),
+    ("evil\u202egnp.exe", "202E"), ("iso\u2066late", "2066"),  # bidirectional overrides
+])
+def test_a_name_with_a_control_character_is_refused_naming_it(name: str, code: str) -> None:
+    with pytest.raises(ScenarioError, match=rf"name: must not hold control characters "
+                                            rf"\(found U\+{code}\)"):
+        parse_scenario({**_doc(), "name": name}, "s.json")
+
+
+def test_a_name_is_1_to_200_characters_and_a_long_value_is_not_echoed_whole() -> None:
+    for ok in ("x", "a" * 200, "São Paulo – 東京 (réplica) 🚁", "../../etc/passwd"):
+        assert parse_scenario({**_doc(), "name": ok}, "s.json").name == ok
+    with pytest.raises(ScenarioError, match="name: String should have at least 1 character"):
+        parse_scenario({**_doc(), "name": ""}, "s.json")
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario({**_doc(), "name": "a" * 100_000}, "s.json")
+    line = str(err.value).splitlines()[-1]
+    assert line.startswith("  name: String should have at most 200 characters (got \"aaa")
+    assert line.endswith("... (100,002 characters))") and len(line) < 200
+
+
 def test_unreadable_and_foreign_files_are_clear_errors(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="cannot read scenario file"):
         load_scenario(tmp_path / "missing.json")

@@ -192,6 +192,13 @@ def test_a_param_reaches_only_its_algorithms_rows_and_bad_ones_are_one_line(
         assert p.stderr.strip().count("\n") == 0 and says in p.stderr, p.stderr
     p = swarm_here(*base, "--param", "tau=2", "--out", str(tmp_path / "bad"))
     assert p.returncode == 2 and "expected ALGO.NAME=VALUE" in p.stderr
+    # an integer longer than Python reads (4,300 digits) was argparse's "invalid name_value
+    # value: '...'" echoing all of it
+    p = swarm_here(*base, "--param", "hoas-paln.max_rounds=" + "9" * 5000, "--out",
+                   str(tmp_path / "bad"))
+    assert p.returncode == 2 and p.stderr.strip().splitlines()[-1] == (
+        "swarm compare: error: argument --param: hoas-paln.max_rounds: a number of 5,000 "
+        "characters, too long to be any parameter's value"), p.stderr[-500:]
     assert not (tmp_path / "bad").exists()
 
 

@@ -45,6 +45,9 @@ def name_value(text: str) -> tuple[str, Any]:
         return k, json.loads(v)
     except json.JSONDecodeError:
         return k, v
+    except ValueError:  # (an integer of more digits than Python converts: 4,300)
+        raise argparse.ArgumentTypeError(f"{k}: a number of {len(v):,} characters, too long "
+                                         f"to be any parameter's value") from None
 
 
 def algo_name_value(text: str) -> tuple[str, str, Any]:
