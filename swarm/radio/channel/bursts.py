@@ -46,6 +46,9 @@ def tau_s(b: Bursts) -> float:
 
 
 INF = math.inf
+#: at most this many step draws in one block of the walk back (links x phases): 8 MB a
+#: temporary array, however many links a call of a large swarm has
+BLOCK_DRAWS = 1 << 20
 
 
 def _phase_start_bad(b: Bursts, seed: int, s: I64, r: I64, epoch: int, phase: int) -> NDArray[np.bool_]:
@@ -55,8 +58,9 @@ def _phase_start_bad(b: Bursts, seed: int, s: I64, r: I64, epoch: int, phase: in
     Walking back from ``phase``, a link's state is the one drawn at the latest phase
     ``j`` whose step redrew it (``j = 0`` always does). The step draws are taken a block
     of phases at a time, one array for every link still looking and every phase of the
-    block (the blocks double: a chain that keeps its state with probability ``keep``
-    usually finds its phase in the first few), then one state draw per link at its phase.
+    block (the blocks double, up to :data:`BLOCK_DRAWS` draws: a chain that keeps its
+    state with probability ``keep`` usually finds its phase in the first few), then one
+    state draw per link at its phase.
     The same keyed draws as one phase at a time, so the same states, in a few array
     passes instead of two per phase walked."""
     p, rr = b.chain
@@ -66,7 +70,8 @@ def _phase_start_bad(b: Bursts, seed: int, s: I64, r: I64, epoch: int, phase: in
     todo = np.arange(len(s))
     hi, width = phase, 8
     while len(todo) and hi > 0:
-        js = np.arange(hi, max(hi - width, 0), -1, dtype=np.int64)  # hi, hi - 1, ..., >= 1
+        w = max(1, min(width, BLOCK_DRAWS // len(todo)))  # (a block's arrays stay bounded)
+        js = np.arange(hi, max(hi - w, 0), -1, dtype=np.int64)  # hi, hi - 1, ..., >= 1
         redraw = uniform_array(seed, "burst-step", s[todo, None], r[todo, None], epoch,
                                js[None, :]) >= keep
         found = redraw.any(axis=1)

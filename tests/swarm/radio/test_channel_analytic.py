@@ -150,16 +150,19 @@ def _start_bad_one_phase_at_a_time(b: Bursts, seed: int, s: np.ndarray, r: np.nd
                                     Bursts(p=0.5, r=0.49)])  # redraws almost every phase
 @pytest.mark.parametrize("phase", [0, 1, 8, 9, 23, 100])
 def test_a_links_state_at_a_phase_start_is_the_one_phase_at_a_time_walks(
-        bursts: Bursts, phase: int) -> None:
-    from swarm.radio.channel.bursts import _phase_start_bad
+        bursts: Bursts, phase: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from swarm.radio.channel import bursts as module
 
     rng = np.random.default_rng(phase)
     s = rng.integers(0, 60, 150)
     r = rng.integers(0, 60, 150)
-    got = _phase_start_bad(bursts, 7, s, r, 3, phase)
-    assert got.dtype == bool and got.shape == s.shape
-    assert (got == _start_bad_one_phase_at_a_time(bursts, 7, s, r, 3, phase)).all()
-    assert _phase_start_bad(bursts, 7, s[:0], r[:0], 3, phase).shape == (0,)
+    want = _start_bad_one_phase_at_a_time(bursts, 7, s, r, 3, phase)
+    got = module._phase_start_bad(bursts, 7, s, r, 3, phase)
+    assert got.dtype == bool and got.shape == s.shape and (got == want).all()
+    assert module._phase_start_bad(bursts, 7, s[:0], r[:0], 3, phase).shape == (0,)
+    # blocks held to fewer draws than links x 8 (a large swarm's call): the same states
+    monkeypatch.setattr(module, "BLOCK_DRAWS", 200)
+    assert (module._phase_start_bad(bursts, 7, s, r, 3, phase) == want).all()
 
 
 def test_gilbert_elliott_steps_in_time_not_in_frames() -> None:
