@@ -20,8 +20,7 @@ once as always. At the end both are undone (``gc.unfreeze``, the old thresholds)
 caller's later work (a notebook's next cell) finds the collector as it was. The same run
 measured the same way: 4 % of its CPU in the collector and 3 full collections; a
 1,000-epoch run ends 2-3 MB higher in resident memory (cycles wait longer to be freed).
-Nothing a run computes depends on when the
-collector runs: every digest is the same.
+Nothing a run computes depends on when the collector runs: every digest is the same.
 
 :func:`big_import` is for one large import in the middle of work: torch's (with the
 compiler packages its deterministic mode imports), which makes hundreds of thousands of
