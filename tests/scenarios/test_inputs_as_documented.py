@@ -204,6 +204,25 @@ def test_a_scenario_nested_too_deeply_is_refused_by_show_and_run_alike(
     assert swarm_here("scenario", "show", str(f)).returncode == 0
 
 
+def test_show_prints_a_free_form_meta_with_control_characters_escaped(tmp_path: Path) -> None:
+    # meta is anything the file's author wrote: its escape sequences and newlines were
+    # printed raw (a repainted terminal, a forged line)
+    doc = _scenario()
+    doc["meta"] = {"note": "x\x1b[31mRED\x1b[0m\nforged line", "k\x1b[2J": 1,
+                   "import": {"a\nb": "c\x07"}, "plain": "São Paulo"}
+    f = tmp_path / "meta.json"
+    f.write_text(json.dumps(doc))
+    p = swarm_here("scenario", "show", str(f))
+    assert p.returncode == 0, p.stderr
+    assert not any(c in p.stdout for c in "\x1b\x07"), p.stdout
+    lines = p.stdout.splitlines()
+    assert any(x.split() == ["meta.note", '"x\\u001b[31mRED\\u001b[0m\\nforged', 'line"']
+               for x in lines), lines
+    assert any(x.startswith('meta."k\\u001b[2J"') for x in lines), lines
+    assert any(x.split() == ['meta.import."a\\nb"', '"c\\u0007"'] for x in lines), lines
+    assert any(x.split() == ["meta.plain", "São", "Paulo"] for x in lines), lines
+
+
 # ------------------------------------------------------------------ partitions
 @pytest.mark.parametrize("count", [1, 64, 65, 200])
 def test_every_partition_counts_however_many_there_are(count: int) -> None:

@@ -213,8 +213,16 @@ def _import(a: argparse.Namespace) -> int:
 
 
 def _short(value: Any, limit: int = 160) -> str:
-    text = value if isinstance(value, str) else json.dumps(value, default=str)
+    """A ``meta`` value (free-form: anything the file's author wrote) as one printable
+    line: a string with a control character quoted as JSON, which escapes it."""
+    text = _plain(value) if isinstance(value, str) else json.dumps(value, default=str)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _plain(text: str) -> str:
+    from scenarios.model import control_character
+
+    return json.dumps(text) if control_character(text) else text
 
 
 def _show(a: argparse.Namespace) -> int:
@@ -227,19 +235,22 @@ def _show(a: argparse.Namespace) -> int:
         print(f"{k:34s} {v}")
     paper = meta.get("table_1")
     if isinstance(paper, dict) and "agents" in paper:
-        print(f"{'paper Table 1 (' + str(meta.get('stands_in_for', '?')) + ')':34s} "
-              f"area {paper.get('area')}, tasks {paper.get('tasks')}, charges "
-              f"{paper.get('charges')}, agents {tuple(paper.get('agents', ()))}, online "
-              f"> {paper.get('online_min')} min")
+        def of(x: Any) -> str:  # (free-form too)
+            return _plain(str(x))
+
+        print(f"{'paper Table 1 (' + of(meta.get('stands_in_for', '?')) + ')':34s} "
+              f"area {of(paper.get('area'))}, tasks {of(paper.get('tasks'))}, charges "
+              f"{of(paper.get('charges'))}, agents {of(tuple(paper.get('agents', ())))}, "
+              f"online > {of(paper.get('online_min'))} min")
     for k, v in meta.items():
         if k == "import" and isinstance(v, dict):
             for ik, iv in v.items():
                 if ik != "reads":
-                    print(f"{'meta.import.' + ik:34s} {_short(iv)}")
+                    print(f"{'meta.import.' + _plain(ik):34s} {_short(iv)}")
             for r in v.get("reads", []):
                 print(f"{'meta.import.read':34s} {_short(r, 400)}")
         else:
-            print(f"{'meta.' + k:34s} {_short(v, 400 if k == 'choices' else 160)}")
+            print(f"{'meta.' + _plain(k):34s} {_short(v, 400 if k == 'choices' else 160)}")
     return 0
 
 
