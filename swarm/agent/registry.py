@@ -3,6 +3,7 @@ parameters; an unknown name or parameter is an error that lists the valid ones."
 
 from __future__ import annotations
 
+import re
 from typing import TYPE_CHECKING, Any, TypeVar
 
 if TYPE_CHECKING:  # (the registry itself is light: the catalogue reads names through it)
@@ -17,8 +18,18 @@ _REGISTRY: dict[str, type[Algorithm]] = {}
 A = TypeVar("A", bound="type[Algorithm]")
 
 
+#: an algorithm's name: it names folders of a grid (``runs/SCENARIO/SETTING/ALGO``), CSV
+#: rows and key chunks, so no '/', space or control character
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+
 def register(cls: A) -> A:
     """Class decorator: make an algorithm available under ``cls.name``."""
+    name = getattr(cls, "name", None)
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
+        raise AlgorithmError(f"algorithm name {name!r} ({cls.__qualname__}): 1 to 64 letters, "
+                             f"digits, '.', '_' or '-', starting with a letter or digit (it "
+                             f"names folders and rows)")
     if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
         raise AlgorithmError(f"algorithm name {cls.name!r} is registered twice")
     _REGISTRY[cls.name] = cls

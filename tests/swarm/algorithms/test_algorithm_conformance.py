@@ -116,3 +116,28 @@ def test_the_kit_catches_an_agent_that_knows_beyond_its_radius() -> None:
     _Eavesdropper.everyone.clear()
     with pytest.raises(kit.ConformanceError, match="local information only"):
         kit.check_local_only(_Eavesdropper)
+
+
+@pytest.mark.parametrize("bad", ["../../evil", "two words", "a/b", "", ".hidden", "-x",
+                                 "tab\there", "e\x1b[2J", "x" * 65, 3])
+def test_register_refuses_a_name_that_cannot_name_a_folder(bad: object) -> None:
+    # the name is a grid's folder (runs/SCENARIO/SETTING/ALGO) and a CSV column: a plugin
+    # named "../../evil" wrote its runs two folders above the grid's
+    from swarm.agent.registry import AlgorithmError, register, registered_so_far
+
+    before = registered_so_far()
+    cls = type("Bad", (Greedy,), {"name": bad})
+    with pytest.raises(AlgorithmError, match=r"algorithm name .* \(Bad\): 1 to 64 letters"):
+        register(cls)
+    assert registered_so_far() == before
+
+
+def test_register_takes_a_plain_name() -> None:
+    from swarm.agent import registry
+
+    for good in ("name-test", "my_algo.v2", "A1", "x" * 64):  # (registered, then taken back)
+        assert good not in registry._REGISTRY
+        try:
+            assert registry.register(type("Good", (Greedy,), {"name": good})).name == good
+        finally:
+            registry._REGISTRY.pop(good, None)
