@@ -104,6 +104,24 @@ def test_radio_takes_a_profile_name_a_radio_document_or_a_profile_document(
     assert r["params"]["radio"]["profile"]["sf"] == 8
 
 
+@pytest.mark.parametrize(("arg", "message"), [
+    # JSON text was taken as a profile's name ("unknown radio profile '{...}'") or, past
+    # 255 characters, as a file's ("...: File name too long"), echoing all of it
+    ('{"loss": 0.1}', "--radio '{\"loss\": 0.1}': a profile's name or a radio file, not JSON "
+                      "text (write the document to a file; swarm schema radio gives its fields)"),
+    (" [1]", "--radio ' [1]': a profile's name or a radio file, not JSON text"),
+    ('{"loss": "' + "x" * 300 + '"}', "(314 characters): a profile's name or a radio file"),
+    ("w" * 300, "--radio " + "w" * 100 + "... (300 characters): no radio profile of that "
+                "name, nor a file"),
+])
+def test_a_radio_that_is_text_not_a_name_is_one_short_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], arg: str, message: str) -> None:
+    assert main(["run", "--radio", arg, "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1 and len(err) < 300, err
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize(("doc", "message"), [
     ("nope", "--radio nope: unknown radio profile 'nope' (one of ideal, "),
     ({"name": "x", "kind": "ofdm", "colour": 1}, "profile: colour: Extra inputs are not permitted"),

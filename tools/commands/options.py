@@ -135,16 +135,26 @@ def radio_settings(value: str) -> dict[str, Any]:
     from pydantic import ValidationError
 
     from swarm import limits
+    from swarm.infra.names import shown
     from swarm.infra.textfiles import FileFormatError, read_json
     from swarm.radio import RadioConfig
     from swarm.radio.channel import load_profile
 
+    if value.lstrip().startswith(("{", "[")):
+        raise ValueError(f"--radio {shown(repr(value), 40)}: a profile's name or a radio file, "
+                         f"not JSON text (write the document to a file; swarm schema radio "
+                         f"gives its fields)")
     path = Path(value)
-    if not (path.suffix.lower() == ".json" or path.exists()):
+    try:
+        a_file = path.suffix.lower() == ".json" or path.exists()
+    except OSError:  # (a name too long to be a file's)
+        a_file = False
+    if not a_file:
         try:
             load_profile(value)
-        except ValueError as err:
-            raise ValueError(f"--radio {value}: {err}") from None
+        except ValueError as err:  # (which quotes the name: not a long one again)
+            why = err if len(value) <= 100 else "no radio profile of that name, nor a file"
+            raise ValueError(f"--radio {shown(value)}: {why}") from None
         return {"profile": value}
     try:
         doc = read_json(path, what="radio file", max_bytes=limits.MAX_RADIO_BYTES)
