@@ -48,6 +48,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -455,7 +456,7 @@ def stop_resource_tracker() -> None:
     Pools that were shut down can still hold their queues' semaphores in reference
     cycles; those are collected now."""
     global _stop_at_exit
-    gc.collect()
+    _collect_quietly()
     if _stop_at_exit is None:
         _stop_at_exit = util.Finalize(None, _stop_now, exitpriority=-100)
 
@@ -468,7 +469,7 @@ def _stop_now() -> None:
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
-    gc.collect()
+    _collect_quietly()
     tracker = getattr(resource_tracker, "_resource_tracker", None)
     stop_tracker = getattr(tracker, "_stop", None)  # CPython >= 3.11.? has it; else nothing to do
     if stop_tracker is not None:
@@ -477,6 +478,18 @@ def _stop_now() -> None:
 
 
 _stop_at_exit: util.Finalize | None = None
+
+
+def _collect_quietly() -> None:
+    """A full collection, without the RuntimeWarning of a coroutine that was made but
+    never awaited: what an interrupt leaves behind when it cancels a task between making
+    a coroutine and awaiting it (``wait_for(event.wait(), ...)``). Collected here, at
+    exit, it printed two lines after the interrupt's one (seen once in CI, SIGTERM to a
+    run over two host processes)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"coroutine .* was never awaited",
+                                category=RuntimeWarning)
+        gc.collect()
 
 
 @contextlib.contextmanager

@@ -282,3 +282,28 @@ def test_a_child_is_forked_only_from_a_single_threaded_process_and_keeps_the_pro
     assert got["child"]["sigint_ignored"] and got["child"]["sigterm_default"]
     assert got["child"]["wakeup_fd"] == -1
     assert got["exitcode"] == -signal.SIGTERM
+
+
+def test_the_exit_collection_says_nothing_of_a_coroutine_an_interrupt_left_unawaited() -> None:
+    # a task cancelled between making a coroutine and awaiting it leaves the coroutine in
+    # a cycle; the collection at exit printed "coroutine '...' was never awaited" and a
+    # tracemalloc hint after the interrupt's one line (once in CI)
+    import warnings
+
+    async def wait() -> None:
+        return None
+
+    class Holder:
+        pass
+
+    h = Holder()
+    h.me = h  # type: ignore[attr-defined]
+    h.coro = wait()  # type: ignore[attr-defined]  # (never awaited)
+    del h
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        processes._collect_quietly()
+        other = Holder()  # any other warning still shows
+        other.me = other  # type: ignore[attr-defined]
+        warnings.warn("another", RuntimeWarning, stacklevel=1)
+    assert [str(w.message) for w in got] == ["another"]
