@@ -111,13 +111,12 @@ def _cmd_train(a: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from scenarios.learning_env import parallel_env
+    from swarm.algorithms.learned import policy_net
     from swarm.infra.collector import big_import
 
-    with big_import():  # (torch's)
-        from swarm.algorithms import policy_net
+    with big_import():  # (torch's: the network's module first, set for inference)
+        policy_net()
         from swarm.learn import madl, qmix
-
-        policy_net.setup_inference()
 
     knowledge: Literal["local", "global"] = "global" if a.method == "madl" else "local"
     env = parallel_env(a.scenario, seed=0, interval=a.interval, limit_time=a.limit_time,
